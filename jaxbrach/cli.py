@@ -1,0 +1,108 @@
+"""Command-line interface: ``jaxbrach <command> ...`` (also ``python -m jaxbrach``).
+
+User errors (a bad config, a missing file) print one line naming the file and
+field and exit with status 2; they never end in a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ROOT / "configs" / "experiments"
+
+
+def _experiment_path(ref: str, prefix: str) -> Path:
+    """An experiment config path, or a model name resolved to ``<prefix>_<name>.toml``."""
+    p = Path(ref)
+    if p.suffix == ".toml":
+        return p
+    cand = EXPERIMENTS / f"{prefix}_{ref}.toml"
+    if cand.exists():
+        return cand
+    from ._errors import ConfigError
+
+    known = sorted(f.stem.removeprefix(prefix + "_") for f in EXPERIMENTS.glob(f"{prefix}_*.toml"))
+    raise ConfigError(ref, "<experiment>", f"an experiment .toml file or a model name with a "
+                      f"shipped {prefix} config, one of {known}")
+
+
+def cmd_free_swing(args) -> int:
+    from .experiments import load_free_swing, run_free_swing
+
+    cfg = load_free_swing(_experiment_path(args.config, "free_swing"))
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    summary = run_free_swing(cfg, out)
+    th = summary["thesis"]
+    print(f"free swing, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
+          f"dt {cfg.dt} s, {summary['n_steps']} RK4 steps")
+    rows = [("peak kinetic energy [J]", "peak_kinetic_J", "peak_kinetic_time_s"),
+            ("COM height at start [m]", "com_start_m", None),
+            ("lowest COM height [m]", "com_min_m", "com_min_time_s"),
+            ("highest COM on the up-swing [m]", "com_upswing_max_m", "com_upswing_max_time_s"),
+            ("closest approach to target [m]", "closest_approach_m", "closest_approach_time_s")]
+    print(f"  {'':34s} {'jaxbrach':>10s} {'at [s]':>7s} {'thesis':>8s} {'at [s]':>7s}")
+    for label, key, tkey in rows:
+        tv = th.get(key)
+        tt = th.get(tkey) if tkey else None
+        print(f"  {label:34s} {summary[key]:10.3f} "
+              f"{(f'{summary[tkey]:.3f}' if tkey else ''):>7s} "
+              f"{(f'{tv:.3f}' if tv is not None else '-'):>8s} "
+              f"{(f'{tt:.3f}' if tt is not None else '-'):>7s}")
+    print(f"  grasped: {summary['grasped']}")
+    if summary["failed_at_s"] != float("inf"):
+        print(f"  WARNING: the state became non-finite at t = {summary['failed_at_s']} s")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_export_mjcf(args) -> int:
+    from .mjcf import export_mjcf
+    from .model import load_model
+
+    model = load_model(args.model)
+    text = export_mjcf(model, dt=args.dt)
+    if args.out:
+        from .io import atomic_write_text
+
+        atomic_write_text(args.out, text)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxbrach", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    fs = sub.add_parser("free-swing", help="thesis §8.1: release the grasping hand, no torque")
+    fs.add_argument("config", nargs="?", default="nine_link",
+                    help="experiment config (.toml) or model name (default: nine_link)")
+    fs.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    fs.set_defaults(func=cmd_free_swing)
+    ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
+    ex.add_argument("model", help="model name or model .toml")
+    ex.add_argument("--out", help="output .xml (default: stdout)")
+    ex.add_argument("--dt", type=float, default=None, help="timestep in s (default: DEFAULT_DT)")
+    ex.set_defaults(func=cmd_export_mjcf)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from ._errors import ConfigError, SimulationError
+
+    try:
+        return args.func(args)
+    except (ConfigError, SimulationError) as exc:
+        print(f"jaxbrach: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("jaxbrach: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

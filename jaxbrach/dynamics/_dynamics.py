@@ -1,0 +1,127 @@
+"""Equations of motion of any planar link tree (thesis eq. 3.1).
+
+``M(q) q'' + V(q, q') + G(q) = tau + Q_ext``, written once for every tree.
+
+With absolute angles ``phi = A q`` and the COM of link ``i`` at
+``anchor + sum_k B[i, k] u(phi_k)`` (see ``_kinematics``), the kinetic energy is
+``T = 1/2 phi'^T H(phi) phi'`` with
+
+    H[k, l] = C[k, l] cos(phi_k - phi_l) + delta_kl I_k,   C = B^T diag(m) B,
+
+so that, in absolute coordinates, the Coriolis/centrifugal vector is
+``h_k = sum_l C[k, l] sin(phi_k - phi_l) phi'_l^2`` and gravity is
+``g_k = g (B^T m)_k sin(phi_k)``. Joint coordinates follow by the chain rule:
+``M = A^T H A``, ``V = A^T h``, ``G = A^T g``. Forward dynamics solves in absolute
+coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled Cholesky
+(``H`` is SPD), then ``q'' = A^{-1} phi''`` — no inverse is formed.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ..model._model import Model
+from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
+from ._linalg import cholesky_solve
+
+
+def _A(model: Model, dtype) -> Array:
+    return jnp.asarray(ancestor_matrix(model), dtype)
+
+
+def _abs_terms(model: Model, q: Array):
+    """Absolute-coordinate pieces: phi, C (n,n), w = B^T m (n,)."""
+    B = com_coefficients(model)
+    phi = _A(model, q.dtype) @ q
+    C = B.T @ (model.mass[:, None] * B)
+    w = B.T @ model.mass
+    return phi, C, w
+
+
+def _H(model: Model, phi: Array, C: Array) -> Array:
+    return C * jnp.cos(phi[:, None] - phi[None, :]) + jnp.diag(model.inertia)
+
+
+def mass_matrix(model: Model, q: Array) -> Array:
+    """(n, n) kg m^2, the joint-space inertia matrix M(q); symmetric positive definite."""
+    phi, C, _ = _abs_terms(model, q)
+    A = _A(model, q.dtype)
+    return A.T @ _H(model, phi, C) @ A
+
+
+def bias_forces(model: Model, q: Array, qd: Array) -> Array:
+    """(n,) N m, the centrifugal and Coriolis vector V(q, q')."""
+    phi, C, _ = _abs_terms(model, q)
+    A = _A(model, q.dtype)
+    phid = A @ qd
+    h = (C * jnp.sin(phi[:, None] - phi[None, :])) @ (phid * phid)
+    return A.T @ h
+
+
+def gravity_forces(model: Model, q: Array) -> Array:
+    """(n,) N m, the gravity vector G(q) (= dU/dq)."""
+    phi, _, w = _abs_terms(model, q)
+    return _A(model, q.dtype).T @ (model.gravity * w * jnp.sin(phi))
+
+
+def _parent_difference(model: Model, x: Array) -> Array:
+    """``A^{-1} x``: each entry minus its parent's (relative from absolute)."""
+    par = np.asarray(model.parents)
+    has = par >= 0
+    return x - jnp.where(has, x[np.where(has, par, 0)], 0.0)
+
+
+def _children_difference(model: Model, f: Array) -> Array:
+    """``A^{-T} f``: each entry minus the sum over its children."""
+    par = np.asarray(model.parents)
+    has = par >= 0
+    return f - jnp.zeros_like(f).at[np.where(has, par, 0)].add(jnp.where(has, f, 0.0))
+
+
+def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
+                     q_ext: Array | None = None) -> Array:
+    """(n,) rad/s^2, ``q'' = M^{-1} (tau + q_ext - V - G)`` (eq. 3.1), solved not inverted.
+
+    ``tau`` (n,) N m are joint torques (as given: mask passive joints yourself, or
+    use the simulator, which does); ``q_ext`` (n,) generalised external forces,
+    e.g. from :func:`external_force`.
+    """
+    phi, C, w = _abs_terms(model, q)
+    A = _A(model, q.dtype)
+    phid = A @ qd
+    diff = phi[:, None] - phi[None, :]
+    h = (C * jnp.sin(diff)) @ (phid * phid)
+    g = model.gravity * w * jnp.sin(phi)
+    f = tau if q_ext is None else tau + q_ext
+    rhs = _children_difference(model, f) - h - g
+    H = C * jnp.cos(diff) + jnp.diag(model.inertia)
+    return _parent_difference(model, cholesky_solve(H, rhs))
+
+
+def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
+    """(kinetic J, potential J); potential is zero at the level ``y = 0`` (the holding bar)."""
+    phi, C, w = _abs_terms(model, q)
+    phid = _A(model, q.dtype) @ qd
+    ke = 0.5 * phid @ (_H(model, phi, C) @ phid)
+    y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-jnp.cos(phi))
+    return ke, model.gravity * y_com
+
+
+def com_height(model: Model, q: Array) -> Array:
+    """() m, height of the whole-body centre of mass above the holding bar (y = 0)."""
+    phi, _, w = _abs_terms(model, q)
+    return model.anchor[1] + w @ (-jnp.cos(phi)) / jnp.sum(model.mass)
+
+
+def external_force(model: Model, q: Array, link: int, s, force: Array) -> Array:
+    """(n,) generalised force ``J^T F`` of a point force ``force`` (2,) N applied at
+    distance ``s`` (m) along ``link``."""
+    c = point_coefficients(model, link, s)
+    phi = _A(model, q.dtype) @ q
+    return _A(model, q.dtype).T @ (c * (unit_perp(phi) @ force))
+
+
+__all__ = ["mass_matrix", "bias_forces", "gravity_forces", "forward_dynamics", "energy",
+           "com_height", "external_force", "unit"]

@@ -1,0 +1,220 @@
+"""Free swing, thesis §8.1: start on both bars, release the grasping hand, no torque.
+
+Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
+
+    [experiment]
+    kind = "free_swing"
+    model = "nine_link"        # shipped name, or a path relative to this file
+    duration_s = 1.2
+    dt_s = 0.002               # default: jaxbrach.DEFAULT_DT
+    release_s = 0.0            # the palm holds the rear bar until this time
+    dtype = "float64"          # or "float32"
+    [initial]
+    pose_deg = [...]           # angular sensors in DEGREES, model link order
+    [scene]                    # see jaxbrach.model.Scene
+    [hold]                     # holding-bar PD of eq. 4.9 while t < release_s
+    kp = [2000.0, 2000.0]      # N/m
+    kd = [60.0, 60.0]          # N s/m
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ConfigError
+from .._toml import read_toml
+from ..dynamics._forces import HoldingBar
+from ..dynamics._kinematics import link_frames, palm
+from ..model._load import load_model, model_to_dict, resolve_model_path
+from ..model._model import Model
+from ..model._scene import Scene, scene_from_table
+from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
+from ..sim._sensors import phase_sequence
+from ._metrics import energy_series, palm_distance_series, swing_features
+
+_EXP_KEYS = {"kind", "name", "model", "duration_s", "dt_s", "release_s", "dtype", "description"}
+
+
+@dataclass(frozen=True)
+class FreeSwingConfig:
+    """A validated free-swing experiment. Angles in rad, times in s."""
+
+    source: str
+    name: str
+    model_path: str
+    model: Model
+    scene: Scene
+    q0: np.ndarray
+    qd0: np.ndarray
+    duration: float
+    dt: float
+    release: float
+    dtype: str
+    hold_kp: tuple[float, float]
+    hold_kd: tuple[float, float]
+    raw: dict
+
+    def hold(self) -> HoldingBar | None:
+        if self.release <= 0:
+            return None
+        return HoldingBar(bar=self.scene.rear_bar, kp=jnp.asarray(self.hold_kp),
+                          kd=jnp.asarray(self.hold_kd), release=jnp.asarray(self.release))
+
+    def resolved(self) -> dict:
+        """The config as run: defaults filled in, rear bar placed."""
+        s = self.scene
+        return {
+            "experiment": {"kind": "free_swing", "name": self.name, "model": self.model_path,
+                           "duration_s": self.duration, "dt_s": self.dt,
+                           "release_s": self.release, "dtype": self.dtype},
+            "initial": {"pose_deg": [math.degrees(x) for x in self.q0],
+                        "velocity_deg_s": [math.degrees(x) for x in self.qd0]},
+            "scene": {"target_bar": np.asarray(s.target_bar).tolist(),
+                      "rear_bar": np.asarray(s.rear_bar).tolist(),
+                      "grasp_radius": float(s.grasp_radius),
+                      "alert_radius": float(s.alert_radius),
+                      "alert_angle_deg": math.degrees(float(s.alert_angle))},
+            "hold": {"kp": list(self.hold_kp), "kd": list(self.hold_kd)},
+        }
+
+
+def set_precision(dtype: str) -> None:
+    """Switch JAX's float64 on or off; call before creating any arrays."""
+    jax.config.update("jax_enable_x64", dtype == "float64")
+
+
+def load_free_swing(path: str | Path) -> FreeSwingConfig:
+    """Read and validate a free-swing experiment config (see module docstring)."""
+    path = Path(path)
+    t = read_toml(path)
+    t.check_keys({"experiment", "initial", "scene", "hold"})
+    e = t.table("experiment")
+    e.check_keys(_EXP_KEYS)
+    kind = e.string("kind")
+    if kind != "free_swing":
+        raise e.error("kind", '"free_swing"', kind)
+    dtype = e.string("dtype", "float64", choices={"float32", "float64"})
+    set_precision(dtype)
+    mref = e.string("model")
+    cand = (path.parent / mref) if mref.endswith(".toml") else Path(mref)
+    try:
+        mpath = resolve_model_path(cand if cand.exists() else mref)
+        model = load_model(mpath)
+    except ConfigError as exc:
+        if exc.field == "<model>" or exc.field == "<file>":
+            raise e.error("model", "a shipped model name or an existing model file", mref) from None
+        raise
+    dt = e.number("dt_s", DEFAULT_DT, positive=True)
+    duration = e.number("duration_s", 1.2, positive=True)
+    release = e.number("release_s", 0.0, nonneg=True)
+    if duration < 5 * dt:
+        raise e.error("duration_s", f"at least 5 steps of dt_s = {dt}", duration)
+    ini = t.table("initial")
+    ini.check_keys({"pose_deg", "velocity_deg_s"})
+    q0 = np.radians(ini.numbers("pose_deg", length=model.n))
+    qd0 = np.radians(ini.numbers("velocity_deg_s", (0.0,) * model.n, length=model.n))
+    sc_t = t.table("scene")
+    scene = scene_from_table(sc_t)
+    p0 = np.asarray(palm(model, jnp.asarray(q0)))
+    rear = np.asarray(scene.rear_bar)
+    if np.all(np.isnan(rear)):
+        scene = scene.with_rear_bar(p0)
+    elif np.linalg.norm(rear - p0) > float(scene.grasp_radius):
+        raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
+                         "(within grasp_radius), or omit it to place the bar there",
+                         rear.tolist())
+    h = t.table("hold", {})
+    h.check_keys({"kp", "kd"})
+    kp = h.numbers("kp", (2000.0, 2000.0), length=2)
+    kd = h.numbers("kd", (60.0, 60.0), length=2)
+    name = e.string("name", path.stem)
+    return FreeSwingConfig(source=str(path), name=name, model_path=str(mpath), model=model,
+                           scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,
+                           release=release, dtype=dtype, hold_kp=kp, hold_kd=kd, raw=t.data)
+
+
+def free_swing_trajectory(cfg: FreeSwingConfig) -> Trajectory:
+    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, duration=cfg.duration,
+                    hold=cfg.hold())
+
+
+THESIS_FREE_SWING = {
+    # thesis §8.1 and Table 8.1 (E_P read as COM height in m, E_K in J)
+    "nine_link": {"com_start_m": -0.49, "com_min_m": -0.80, "com_min_time_s": 0.52,
+                  "peak_kinetic_J": 19.6, "peak_kinetic_time_s": 0.52,
+                  "closest_approach_m": 0.26, "closest_approach_time_s": 0.925,
+                  "com_upswing_max_m": -0.63, "com_upswing_max_time_s": 0.995},
+    "three_link": {"com_start_m": -0.78, "com_upswing_max_m": -0.89, "peak_kinetic_J": 24.7},
+}
+
+
+def _reference_marks(model_name: str) -> dict:
+    ref = THESIS_FREE_SWING.get(model_name, {})
+    marks: dict = {"kinetic": [], "com": [], "distance": []}
+    if "peak_kinetic_time_s" in ref:
+        marks["kinetic"].append((ref["peak_kinetic_time_s"], ref["peak_kinetic_J"]))
+    if "com_min_time_s" in ref:
+        marks["com"].append((ref["com_min_time_s"], ref["com_min_m"]))
+    if "com_upswing_max_time_s" in ref:
+        marks["com"].append((ref["com_upswing_max_time_s"], ref["com_upswing_max_m"]))
+    if "com_start_m" in ref:
+        marks["com"].append((0.0, ref["com_start_m"]))
+    if "closest_approach_time_s" in ref:
+        marks["distance"].append((ref["closest_approach_time_s"], ref["closest_approach_m"]))
+    return marks
+
+
+def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) -> dict:
+    """Write the run directory: trajectory.npz, summary.json, plots, resolved config."""
+    from ..io._files import atomic_write_text, save_npz, to_toml, write_json
+    from ..io._plots import plot_energy_distance, plot_strobe
+
+    model, scene = cfg.model, cfg.scene
+    out.mkdir(parents=True, exist_ok=True)
+    feats = {k: v.item() for k, v in swing_features(model, scene, traj, cfg.release).items()}
+    e = {k: np.asarray(v) for k, v in energy_series(model, traj).items()}
+    dist = np.asarray(palm_distance_series(model, scene, traj))
+    phases = np.asarray(phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release))
+    summary = {
+        "experiment": cfg.name, "model": model.name,
+        "units": {"energy": "J", "height": "m (COM above the holding bar)", "distance": "m",
+                  "time": "s"},
+        **{k: (bool(v) if k == "grasped" else v) for k, v in feats.items()},
+        "thesis": THESIS_FREE_SWING.get(model.name, {}),
+        "dt_s": cfg.dt, "n_steps": int(traj.t.shape[0] - 1),
+    }
+    save_npz(out / "trajectory.npz", t=traj.t, q=traj.q, qd=traj.qd, tau=traj.tau,
+             work=traj.work, kinetic_J=e["kinetic"], potential_J=e["potential"],
+             com_height_m=e["com_height"], palm_distance_m=dist, phase=phases)
+    write_json(out / "summary.json", summary)
+    atomic_write_text(out / "config.toml", to_toml(cfg.resolved(), header=f"resolved from "
+                                                   f"{cfg.source}"))
+    atomic_write_text(out / "model.toml", to_toml(model_to_dict(model),
+                                                  header=f"resolved from {cfg.model_path}"))
+    plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
+                         dist, weight_N=float(model.total_mass * model.gravity), title=title,
+                         grasp_radius=float(scene.grasp_radius), release=cfg.release,
+                         reference=_reference_marks(model.name))
+    idx = np.linspace(0, traj.t.shape[0] - 1, 13).round().astype(int)
+    frames = []
+    for i in idx:
+        fr = link_frames(model, traj.q[i])
+        frames.append(np.stack([np.asarray(fr["proximal"]), np.asarray(fr["distal"])], axis=1))
+    plot_strobe(out / "strobe.png", frames,
+                {"holding bar": np.asarray(model.anchor), "rear bar": np.asarray(scene.rear_bar),
+                 "target bar": np.asarray(scene.target_bar)},
+                title=title, grasp_radius=float(scene.grasp_radius),
+                times=np.asarray(traj.t)[idx])
+    return summary
+
+
+def run_free_swing(cfg: FreeSwingConfig, out: str | Path) -> dict:
+    """Run §8.1's free swing for ``cfg`` and write its run directory; returns the summary."""
+    traj = free_swing_trajectory(cfg)
+    return write_run(Path(out), cfg, traj, title=f"free swing: {cfg.model.name}")

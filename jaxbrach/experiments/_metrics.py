@@ -1,0 +1,81 @@
+"""The free-swing figures of thesis §8.1 / Table 8.1, computed from a trajectory.
+
+Extrema are located on the samples and refined by a parabola through the three
+samples around them, so the values *and times* vary smoothly with the model
+parameters: the same function serves the run summary and the gradient-based
+calibration (scripts/calibrate.py).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from ..dynamics._dynamics import com_height, energy
+from ..dynamics._kinematics import palm
+from ..model._model import Model
+from ..model._scene import Scene
+from ..sim._integrate import Trajectory
+
+
+def _refine(t: Array, y: Array, i: Array) -> tuple[Array, Array]:
+    """Parabolic refinement of the extremum of ``y`` at sample ``i``: (time s, value)."""
+    i = jnp.clip(i, 1, y.shape[0] - 2)
+    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+    den = y0 - 2 * y1 + y2
+    safe = jnp.where(jnp.abs(den) > 1e-12, den, 1.0)
+    off = jnp.where(jnp.abs(den) > 1e-12, jnp.clip(0.5 * (y0 - y2) / safe, -0.5, 0.5), 0.0)
+    dt = t[1] - t[0]
+    return t[i] + off * dt, y1 - 0.25 * (y0 - y2) * off
+
+
+def _argext(y: Array, mask: Array, largest: bool) -> Array:
+    fill = -jnp.inf if largest else jnp.inf
+    z = jnp.where(mask, y, fill)
+    return jnp.argmax(z) if largest else jnp.argmin(z)
+
+
+def energy_series(model: Model, traj: Trajectory) -> dict[str, Array]:
+    """(T,) series: kinetic J, potential J, COM height m."""
+    ke, pe = jax.vmap(lambda q, qd: energy(model, q, qd))(traj.q, traj.qd)
+    return {"kinetic": ke, "potential": pe,
+            "com_height": jax.vmap(lambda q: com_height(model, q))(traj.q)}
+
+
+def palm_distance_series(model: Model, scene: Scene, traj: Trajectory) -> Array:
+    """(T,) m, collision sensor: palm to target bar."""
+    return jnp.linalg.norm(jax.vmap(lambda q: palm(model, q))(traj.q) - scene.target_bar, axis=-1)
+
+
+def swing_features(model: Model, scene: Scene, traj: Trajectory,
+                   release: float | Array = 0.0) -> dict[str, Array]:
+    """Table 8.1-style figures of a swing (differentiable; see module docstring).
+
+    ``com_upswing_max`` is the highest COM *after its lowest point*: the thesis's
+    "highest potential energy after release" (its start is higher still).
+    """
+    t = traj.t
+    e = energy_series(model, traj)
+    d = palm_distance_series(model, scene, traj)
+    free = t >= release
+    i_ke = _argext(e["kinetic"], free, True)
+    i_lo = _argext(e["com_height"], free, False)
+    i_hi = _argext(e["com_height"], free & (jnp.arange(t.shape[0]) > i_lo), True)
+    i_d = _argext(d, free, False)
+    t_ke, ke = _refine(t, e["kinetic"], i_ke)
+    t_lo, lo = _refine(t, e["com_height"], i_lo)
+    t_hi, hi = _refine(t, e["com_height"], i_hi)
+    t_d, dmin = _refine(t, d, i_d)
+    grasped = jnp.any(free & (d < scene.grasp_radius))
+    i_g = jnp.argmax(free & (d < scene.grasp_radius))
+    return {
+        "peak_kinetic_J": ke, "peak_kinetic_time_s": t_ke,
+        "com_start_m": e["com_height"][0],
+        "com_min_m": lo, "com_min_time_s": t_lo,
+        "com_upswing_max_m": hi, "com_upswing_max_time_s": t_hi,
+        "closest_approach_m": dmin, "closest_approach_time_s": t_d,
+        "grasped": grasped, "grasp_time_s": jnp.where(grasped, t[i_g], jnp.nan),
+        "total_mass_kg": jnp.sum(model.mass),
+        "failed_at_s": traj.failed_at,
+    }

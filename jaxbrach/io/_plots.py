@@ -1,0 +1,91 @@
+"""Figures of a run: energy/distance against time (thesis Figs 8.2, 8.4) and strobes
+(Figs 8.1, 8.3). Matplotlib with the Agg backend; every axis carries its unit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ._files import atomic_write_bytes  # noqa: E402
+
+
+def _save(fig, path: str | Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, title="",
+                         grasp_radius=None, release=0.0, reference: dict | None = None) -> None:
+    """Three stacked panels: kinetic energy (J), COM height (m) with potential energy (J)
+    on a twin axis (``weight_N`` = m g converts), and palm-to-target distance (m).
+    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks."""
+    t = np.asarray(t)
+    fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    ax[0].plot(t, kinetic, color="tab:red")
+    ax[0].set_ylabel("kinetic energy E_K [J]")
+    ax[1].plot(t, com_height, color="tab:blue", label="COM height")
+    ax[1].set_ylabel("COM height above bar [m]\n(thesis's E_P)")
+    tw = ax[1].twinx()
+    tw.set_ylabel("potential energy m g y [J]")
+    lo, hi = ax[1].get_ylim()
+    tw.set_ylim(lo * weight_N, hi * weight_N)
+    ax[2].plot(t, distance, color="tab:green")
+    ax[2].set_ylabel("palm to target [m]")
+    ax[2].set_xlabel("time [s]")
+    if grasp_radius is not None:
+        ax[2].axhline(grasp_radius, ls=":", color="k", lw=1, label="grasp radius")
+        ax[2].legend(loc="upper right", fontsize=8)
+    if release > 0:
+        for a in ax:
+            a.axvline(release, ls="--", color="grey", lw=0.8)
+    for key, a in {"kinetic": ax[0], "com": ax[1], "distance": ax[2]}.items():
+        for tt, yy in (reference or {}).get(key, []):
+            a.plot([tt], [yy], marker="x", color="k", ms=9, mew=2)
+    if reference:
+        ax[0].plot([], [], "kx", label="thesis §8.1")
+        ax[0].legend(loc="upper right", fontsize=8)
+    for a in ax:
+        a.grid(alpha=0.3)
+    if title:
+        ax[0].set_title(title)
+    _save(fig, path)
+
+
+def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, title="",
+                grasp_radius=None, times=None) -> None:
+    """Stick figures over time. ``frames`` is a list of (n, 2, 2) arrays of link
+    segments ``[proximal, distal]`` in m; ``bars`` maps a label to a (2,) position."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    cmap = plt.get_cmap("viridis")
+    k = max(len(frames) - 1, 1)
+    for j, seg in enumerate(frames):
+        c = cmap(j / k)
+        for s in seg:
+            ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=2, alpha=0.85, solid_capstyle="round")
+    colors = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
+    for label, p in bars.items():
+        p = np.asarray(p)
+        if np.all(np.isfinite(p)):
+            ax.plot(*p, "o", color=colors.get(label, "k"), ms=9, label=label)
+    if grasp_radius is not None and "target bar" in bars:
+        ax.add_patch(plt.Circle(bars["target bar"], grasp_radius, fill=False, ls=":", color="r"))
+    if times is not None and len(times) > 1:
+        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(times[0], times[-1]))
+        fig.colorbar(sm, ax=ax, label="time [s]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (forward) [m]")
+    ax.set_ylabel("y (up) [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    if title:
+        ax.set_title(title)
+    _save(fig, path)

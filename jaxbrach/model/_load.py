@@ -1,0 +1,169 @@
+"""Load and validate a link-tree model from TOML (format: configs/models/README.md)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax.numpy as jnp
+
+from .._errors import ConfigError
+from .._toml import Table, read_toml
+from ._model import Model
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "configs" / "models"
+
+_TOP_KEYS = {"name", "description", "gravity", "anchor", "sensors", "links"}
+_LINK_KEYS = {"name", "parent", "attach", "length", "mass", "com", "inertia", "radius",
+              "actuated", "angle_limits_deg", "torque_limit"}
+_SENSOR_KEYS = {"grasp_link", "trunk_link", "shoulder_link"}
+
+
+def resolve_model_path(name_or_path: str | Path) -> Path:
+    """A shipped model name (``"nine_link"``) or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    shipped = MODELS_DIR / f"{name_or_path}.toml"
+    if shipped.exists():
+        return shipped
+    known = sorted(f.stem for f in MODELS_DIR.glob("*.toml"))
+    raise ConfigError(str(name_or_path), "<model>", f"a model file or one of {known}")
+
+
+def load_model(name_or_path: str | Path) -> Model:
+    """Load a model by shipped name (``"three_link"``, ``"nine_link"``) or TOML path.
+
+    Raises :class:`~jaxbrach.ConfigError` (a ``ValueError``) naming the file and
+    field on any malformed entry.
+    """
+    path = resolve_model_path(name_or_path)
+    return model_from_table(read_toml(path))
+
+
+def model_from_table(t: Table) -> Model:
+    """Validate a parsed model table and build the :class:`Model` pytree."""
+    t.check_keys(_TOP_KEYS)
+    name = t.string("name")
+    gravity = t.number("gravity", 9.81, positive=True)
+    anchor = t.numbers("anchor", (0.0, 0.0), length=2)
+    links = t.tables("links")
+
+    names: list[str] = []
+    for lk in links:
+        lk.check_keys(_LINK_KEYS)
+        nm = lk.string("name")
+        if not nm:
+            raise lk.error("name", "a non-empty string", nm)
+        if nm in names:
+            raise lk.error("name", "a name not used by another link", nm)
+        names.append(nm)
+
+    parents: list[int] = []
+    for lk in links:
+        if "parent" not in lk:
+            parents.append(-1)
+            continue
+        pn = lk.string("parent")
+        if pn not in names:
+            raise lk.error("parent", f"the name of another link, one of {names}", pn)
+        if pn == lk.data["name"]:
+            raise lk.error("parent", "a different link (a link cannot be its own parent)", pn)
+        parents.append(names.index(pn))
+    roots = [i for i, p in enumerate(parents) if p < 0]
+    if len(roots) != 1:
+        raise t.error("links", "exactly one root link (one link without 'parent')",
+                      f"{len(roots)} roots: {[names[i] for i in roots]}")
+    for i in range(len(links)):
+        seen, k = set(), i
+        while k >= 0:
+            if k in seen:
+                raise links[i].error("parent", "a tree without cycles",
+                                     f"cycle through {[names[j] for j in sorted(seen)]}")
+            seen.add(k)
+            k = parents[k]
+
+    cols: dict[str, list[float]] = {
+        k: [] for k in ("mass", "length", "com", "inertia", "attach", "tau", "lo", "hi")}
+    actuated: list[bool] = []
+    for i, lk in enumerate(links):
+        length = lk.number("length", positive=True)
+        mass = lk.number("mass", positive=True)
+        com = lk.number("com", lo=0.0, hi=1.0)
+        if ("inertia" in lk) == ("radius" in lk):
+            raise lk.error("inertia", "exactly one of 'inertia' (kg m^2 about the COM) or "
+                           "'radius' (m, uniform solid cylinder)", "both" if "inertia" in lk
+                           else "neither")
+        if "inertia" in lk:
+            inertia = lk.number("inertia", positive=True)
+        else:
+            r = lk.number("radius", positive=True)
+            inertia = mass * (3 * r * r + length * length) / 12.0
+        if parents[i] < 0:
+            if "attach" in lk:
+                raise lk.error("attach", "no 'attach' on the root link (it hangs from the anchor)",
+                               lk.data["attach"])
+            attach = 0.0
+        else:
+            attach = lk.number("attach", lo=0.0, hi=1.0)
+        act = lk.boolean("actuated")
+        if act:
+            tau = lk.number("torque_limit", positive=True)
+        elif "torque_limit" in lk and lk.number("torque_limit", nonneg=True) != 0.0:
+            raise lk.error("torque_limit", "0 or no 'torque_limit' on a passive joint",
+                           lk.data["torque_limit"])
+        else:
+            tau = 0.0
+        lo, hi = lk.numbers("angle_limits_deg", (-360.0, 360.0), length=2)
+        if not lo < hi:
+            raise lk.error("angle_limits_deg", "[lower, upper] with lower < upper", [lo, hi])
+        for key, v in (("mass", mass), ("length", length), ("com", com * length),
+                       ("inertia", inertia), ("attach", attach), ("tau", tau),
+                       ("lo", math.radians(lo)), ("hi", math.radians(hi))):
+            cols[key].append(v)
+        actuated.append(act)
+    sensors = t.table("sensors")
+    sensors.check_keys(_SENSOR_KEYS)
+    sens: dict[str, int] = {}
+    for key in sorted(_SENSOR_KEYS):
+        ln = sensors.string(key)
+        if ln not in names:
+            raise sensors.error(key, f"a link name, one of {names}", ln)
+        sens[key] = names.index(ln)
+
+    arr = {k: jnp.asarray(v) for k, v in cols.items()}
+    return Model(mass=arr["mass"], length=arr["length"], com=arr["com"], inertia=arr["inertia"],
+                 attach=arr["attach"], torque_limit=arr["tau"], angle_lower=arr["lo"],
+                 angle_upper=arr["hi"], anchor=jnp.asarray(anchor), gravity=jnp.asarray(gravity),
+                 name=name, names=tuple(names), parents=tuple(parents), actuated=tuple(actuated),
+                 grasp_link=sens["grasp_link"], trunk_link=sens["trunk_link"],
+                 shoulder_link=sens["shoulder_link"])
+
+
+def model_to_dict(model: Model, comments: dict[str, str] | None = None) -> dict:
+    """The TOML-ready table of ``model`` (inverse of :func:`model_from_table`)."""
+    import numpy as np
+
+    f = {k: np.asarray(getattr(model, k), dtype=float) for k in
+         ("mass", "length", "com", "inertia", "attach", "torque_limit", "angle_lower",
+          "angle_upper")}
+    links = []
+    for i, nm in enumerate(model.names):
+        d = {"name": nm}
+        if model.parents[i] >= 0:
+            d["parent"] = model.names[model.parents[i]]
+            d["attach"] = round(float(f["attach"][i]), 6)
+        d.update(length=round(float(f["length"][i]), 6), mass=round(float(f["mass"][i]), 6),
+                 com=round(float(f["com"][i] / f["length"][i]), 6),
+                 inertia=float(f"{f['inertia'][i]:.6g}"), actuated=bool(model.actuated[i]))
+        if model.actuated[i]:
+            d["torque_limit"] = round(float(f["torque_limit"][i]), 6)
+        d["angle_limits_deg"] = [round(math.degrees(f["angle_lower"][i]), 4),
+                                 round(math.degrees(f["angle_upper"][i]), 4)]
+        links.append(d)
+    return {"name": model.name, "gravity": float(model.gravity),
+            "anchor": [float(x) for x in np.asarray(model.anchor)],
+            "sensors": {"grasp_link": model.names[model.grasp_link],
+                        "trunk_link": model.names[model.trunk_link],
+                        "shoulder_link": model.names[model.shoulder_link]},
+            "links": links}

@@ -1,0 +1,156 @@
+"""Fixed-step RK4 (thesis §3.3) with the time loop in ``jax.lax.scan``.
+
+A controller is a pure function ``controller(t, q, qd, params) -> tau`` (n,) N m.
+It is evaluated at **every RK4 stage** (the torque is a function of the
+integrator's stage state, so RK4 stays fourth order for smooth controllers).
+Torques on passive joints are zeroed and the rest are saturated at
+``±model.torque_limit`` by ``jnp.clip`` before they reach the dynamics.
+
+The work done on the body (joint torques plus the holding-bar force) is
+integrated alongside the state by the same RK4 stages, so the work–energy
+identity ``ΔE = W`` can be checked to integrator accuracy.
+
+A rollout whose state becomes non-finite is not propagated: from the first
+non-finite step on the state is frozen at the last finite one and
+``Trajectory.failed_at`` holds the time (s) it happened (``inf`` if never).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from .._errors import SimulationError
+from ..dynamics._dynamics import forward_dynamics
+from ..dynamics._forces import HoldingBar, holding_generalised_force
+from ..model._model import Model
+
+DEFAULT_DT = 0.002  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
+
+Controller = Callable[[Array, Array, Array, object], Array]
+
+
+class Trajectory(eqx.Module):
+    """A rollout sampled at every step. ``T = n_steps + 1`` samples (t = 0 included)."""
+
+    t: Array          # (T,) s
+    q: Array          # (T, n) rad
+    qd: Array         # (T, n) rad/s
+    tau: Array        # (T, n) N m, applied joint torque at each sample (after mask and clip)
+    work: Array       # (T,) J, work done by joint torques and external forces since t = 0
+    failed_at: Array  # () s, first time the state became non-finite, inf if it never did
+
+    @property
+    def ok(self) -> Array:
+        return jnp.isinf(self.failed_at)
+
+    def check(self) -> Trajectory:
+        """Raise :class:`SimulationError` if the rollout blew up (call outside jit)."""
+        t = float(self.failed_at)
+        if t != float("inf"):
+            raise SimulationError(f"the state became non-finite at t = {t:.4f} s; try a smaller "
+                                  "dt or smaller gains/torques")
+        return self
+
+
+def applied_torque(model: Model, controller: Controller | None, params, t, q, qd) -> Array:
+    """Controller torque with passive joints zeroed and saturation at the torque limits."""
+    if controller is None:
+        return jnp.zeros_like(q)
+    tau = jnp.asarray(controller(t, q, qd, params), q.dtype) * model.actuated_mask
+    return jnp.clip(tau, -model.torque_limit, model.torque_limit)
+
+
+def _vector_field(model, controller, params, hold):
+    def f(t, q, qd):
+        tau = applied_torque(model, controller, params, t, q, qd)
+        power = tau @ qd
+        q_ext = None
+        if hold is not None:
+            q_ext, p_ext = holding_generalised_force(model, hold, t, q, qd)
+            power = power + p_ext
+        return qd, forward_dynamics(model, q, qd, tau, q_ext), power, tau
+    return f
+
+
+def rk4_step(f, t, q, qd, dt):
+    """One classical RK4 step of ``(q, qd, work)``; returns increments and the stage-1 torque."""
+    k1q, k1v, k1w, tau = f(t, q, qd)
+    k2q, k2v, k2w, _ = f(t + dt / 2, q + dt / 2 * k1q, qd + dt / 2 * k1v)
+    k3q, k3v, k3w, _ = f(t + dt / 2, q + dt / 2 * k2q, qd + dt / 2 * k2v)
+    k4q, k4v, k4w, _ = f(t + dt, q + dt * k3q, qd + dt * k3v)
+    dq = dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+    dv = dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    dw = dt / 6 * (k1w + 2 * k2w + 2 * k3w + k4w)
+    return dq, dv, dw, tau
+
+
+@functools.partial(jax.jit, static_argnames=("n_steps", "controller"))
+def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
+    f = _vector_field(model, controller, params, hold)
+    dtype = q0.dtype
+
+    def step(carry, k):
+        q, qd, w, failed_at = carry
+        t = t0 + k * dt
+        dq, dv, dw, tau = rk4_step(f, t, q, qd, dt)
+        q1, qd1, w1 = q + dq, qd + dv, w + dw
+        finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1)) & jnp.isfinite(w1)
+        alive = jnp.isinf(failed_at)
+        failed_at = jnp.where(alive & ~finite, t + dt, failed_at)
+        keep = alive & finite
+        q1, qd1, w1 = (jnp.where(keep, a, b) for a, b in ((q1, q), (qd1, qd), (w1, w)))
+        return (q1, qd1, w1, failed_at), (q1, qd1, w1, tau)
+
+    init = (q0, qd0, jnp.zeros((), dtype), jnp.asarray(jnp.inf, dtype))
+    (qT, qdT, _, failed_at), (qs, qds, ws, taus) = jax.lax.scan(
+        step, init, jnp.arange(n_steps, dtype=dtype))
+    t_end = t0 + n_steps * dt
+    tau_end = applied_torque(model, controller, params, t_end, qT, qdT)
+    return Trajectory(
+        t=t0 + dt * jnp.arange(n_steps + 1, dtype=dtype),
+        q=jnp.concatenate([q0[None], qs]), qd=jnp.concatenate([qd0[None], qds]),
+        tau=jnp.concatenate([taus, tau_end[None]]), work=jnp.concatenate([jnp.zeros(1, dtype), ws]),
+        failed_at=failed_at)
+
+
+def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
+             n_steps: int | None = None, controller: Controller | None = None, params=None,
+             hold: HoldingBar | None = None, t0: float = 0.0) -> Trajectory:
+    """Integrate eq. 3.1 with fixed-step RK4 from ``(q0, qd0)``.
+
+    Parameters
+    ----------
+    model : the link tree; its dtype sets the computation dtype.
+    q0, qd0 : (n,) rad and rad/s (``qd0`` defaults to rest).
+    dt : s, step. ``duration`` (s) or ``n_steps`` sets the length.
+    controller, params : torque law ``controller(t, q, qd, params) -> (n,)`` N m.
+    hold : optional holding-bar PD force on the palm (eqs 4.8–4.9).
+
+    Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
+    """
+    dtype = model.mass.dtype
+    q0 = jnp.asarray(q0, dtype)
+    if q0.shape != (model.n,):
+        raise ValueError(f"q0: expected shape ({model.n},) for model {model.name!r}, "
+                         f"got {q0.shape}")
+    qd0 = jnp.zeros_like(q0) if qd0 is None else jnp.asarray(qd0, dtype)
+    if qd0.shape != (model.n,):
+        raise ValueError(f"qd0: expected shape ({model.n},), got {qd0.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt: expected a positive step in s, got {dt}")
+    if n_steps is None:
+        if not duration > 0:
+            raise ValueError(f"duration: expected a positive time in s, got {duration}")
+        n_steps = int(round(duration / dt))
+    return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
+                     jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller)
+
+
+
+__all__ = ["DEFAULT_DT", "Trajectory", "simulate", "rk4_step", "applied_torque", "SimulationError"]
