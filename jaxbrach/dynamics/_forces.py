@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax.numpy as jnp
 from jax import Array
 
 from ..model._model import Model
@@ -27,13 +28,9 @@ def holding_force(model: Model, hold: HoldingBar, q: Array, qd: Array) -> Array:
     return hold.kp * (hold.bar - palm(model, q)) - hold.kd * palm_velocity(model, q, qd)
 
 
-def holding_generalised_force(model: Model, hold: HoldingBar, t, q: Array, qd: Array
+def holding_generalised_force(model: Model, hold: HoldingBar, holding, q: Array, qd: Array
                               ) -> tuple[Array, Array]:
-    """(n,) ``J^T F`` while holding (zero after release) and the force's power (W)."""
-    import jax.numpy as jnp
-
-    on = (t < hold.release).astype(q.dtype)
-    f = on * holding_force(model, hold, q, qd)
+    """(n,) ``J^T F`` while ``holding`` (a bool), zero otherwise, and the force's power (W)."""
+    f = jnp.asarray(holding, q.dtype) * holding_force(model, hold, q, qd)
     power = f @ palm_velocity(model, q, qd)
-    return external_force(model, q, model.grasp_link, model.length[model.grasp_link], f), \
-        jnp.asarray(power)
+    return external_force(model, q, model.grasp_link, model.length[model.grasp_link], f), power

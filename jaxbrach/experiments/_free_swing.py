@@ -13,8 +13,8 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     pose_deg = [...]           # angular sensors in DEGREES, model link order
     [scene]                    # see jaxbrach.model.Scene
     [hold]                     # holding-bar PD of eq. 4.9 while t < release_s
-    kp = [2000.0, 2000.0]      # N/m
-    kd = [60.0, 60.0]          # N s/m
+    kp = [1000.0, 1000.0]      # N/m
+    kd = [10.0, 10.0]          # N s/m (a light palm: larger kd is stiff for RK4)
 """
 
 from __future__ import annotations
@@ -131,8 +131,8 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                          rear.tolist())
     h = t.table("hold", {})
     h.check_keys({"kp", "kd"})
-    kp = h.numbers("kp", (2000.0, 2000.0), length=2)
-    kd = h.numbers("kd", (60.0, 60.0), length=2)
+    kp = h.numbers("kp", (1000.0, 1000.0), length=2)
+    kd = h.numbers("kd", (10.0, 10.0), length=2)
     name = e.string("name", path.stem)
     return FreeSwingConfig(source=str(path), name=name, model_path=str(mpath), model=model,
                            scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,

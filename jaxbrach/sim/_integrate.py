@@ -6,6 +6,10 @@ integrator's stage state, so RK4 stays fourth order for smooth controllers).
 Torques on passive joints are zeroed and the rest are saturated at
 ``±model.torque_limit`` by ``jnp.clip`` before they reach the dynamics.
 
+The holding-bar force (eqs 4.8–4.9) is switched per step: a step is held when
+its midpoint is before ``hold.release``, i.e. the release time is rounded to the
+nearest step boundary.
+
 The work done on the body (joint torques plus the holding-bar force) is
 integrated alongside the state by the same RK4 stages, so the work–energy
 identity ``ΔE = W`` can be checked to integrator accuracy.
@@ -30,7 +34,7 @@ from ..dynamics._dynamics import forward_dynamics
 from ..dynamics._forces import HoldingBar, holding_generalised_force
 from ..model._model import Model
 
-DEFAULT_DT = 0.002  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
+DEFAULT_DT = 0.005  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
 
 Controller = Callable[[Array, Array, Array, object], Array]
 
@@ -67,23 +71,26 @@ def applied_torque(model: Model, controller: Controller | None, params, t, q, qd
 
 
 def _vector_field(model, controller, params, hold):
-    def f(t, q, qd):
+    """``f(t, q, qd, holding) -> (qd, qdd, power, tau)``; ``holding`` switches the palm force."""
+    def f(t, q, qd, holding):
         tau = applied_torque(model, controller, params, t, q, qd)
         power = tau @ qd
         q_ext = None
         if hold is not None:
-            q_ext, p_ext = holding_generalised_force(model, hold, t, q, qd)
+            q_ext, p_ext = holding_generalised_force(model, hold, holding, q, qd)
             power = power + p_ext
         return qd, forward_dynamics(model, q, qd, tau, q_ext), power, tau
     return f
 
 
-def rk4_step(f, t, q, qd, dt):
-    """One classical RK4 step of ``(q, qd, work)``; returns increments and the stage-1 torque."""
-    k1q, k1v, k1w, tau = f(t, q, qd)
-    k2q, k2v, k2w, _ = f(t + dt / 2, q + dt / 2 * k1q, qd + dt / 2 * k1v)
-    k3q, k3v, k3w, _ = f(t + dt / 2, q + dt / 2 * k2q, qd + dt / 2 * k2v)
-    k4q, k4v, k4w, _ = f(t + dt, q + dt * k3q, qd + dt * k3v)
+def rk4_step(f, t, q, qd, dt, *args):
+    """One classical RK4 step of ``(q, qd, work)``; returns increments and the stage-1 torque.
+
+    ``args`` are passed to every stage unchanged (e.g. whether the palm holds)."""
+    k1q, k1v, k1w, tau = f(t, q, qd, *args)
+    k2q, k2v, k2w, _ = f(t + dt / 2, q + dt / 2 * k1q, qd + dt / 2 * k1v, *args)
+    k3q, k3v, k3w, _ = f(t + dt / 2, q + dt / 2 * k2q, qd + dt / 2 * k2v, *args)
+    k4q, k4v, k4w, _ = f(t + dt, q + dt * k3q, qd + dt * k3v, *args)
     dq = dt / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
     dv = dt / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
     dw = dt / 6 * (k1w + 2 * k2w + 2 * k3w + k4w)
@@ -98,7 +105,10 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
     def step(carry, k):
         q, qd, w, failed_at = carry
         t = t0 + k * dt
-        dq, dv, dw, tau = rk4_step(f, t, q, qd, dt)
+        # the palm holds over whole steps: release rounds to the nearest step boundary,
+        # so no step straddles the switch (which would cost RK4 its order)
+        holding = None if hold is None else (t + dt / 2 < hold.release)
+        dq, dv, dw, tau = rk4_step(f, t, q, qd, dt, holding)
         q1, qd1, w1 = q + dq, qd + dv, w + dw
         finite = jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1)) & jnp.isfinite(w1)
         alive = jnp.isinf(failed_at)

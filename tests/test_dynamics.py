@@ -1,0 +1,120 @@
+"""Equations of motion against independent derivations (float64).
+
+Tolerances: M, V, G against autodiff of a Lagrangian built from point kinematics to
+1e-10 (relative); hand-computed positions to 1e-12 m.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import jaxbrach as jb
+from jaxbrach.dynamics import link_frames
+
+MODELS = {name: jb.load_model(name) for name in ("three_link", "nine_link")}
+
+
+def lagrangian_terms(model, q, qd):
+    """M, V, G from T and U written with point velocities (jvp of positions), no H."""
+
+    def coms(q):
+        return link_frames(model, q)["com"]
+
+    def kinetic(q, qd):
+        _, v = jax.jvp(coms, (q,), (qd,))
+        phid = jnp.asarray(jb.absolute_angles(model, qd))  # linear in qd
+        return 0.5 * jnp.sum(model.mass * jnp.sum(v * v, axis=1)) + 0.5 * jnp.sum(
+            model.inertia * phid ** 2)
+
+    def potential(q):
+        return model.gravity * jnp.sum(model.mass * coms(q)[:, 1])
+
+    M = jax.hessian(kinetic, argnums=1)(q, qd)
+    dT_dqd = jax.grad(kinetic, argnums=1)
+    V = jax.jacfwd(dT_dqd, argnums=0)(q, qd) @ qd - jax.grad(kinetic, argnums=0)(q, qd)
+    G = jax.grad(potential)(q)
+    return M, V, G
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_mass_matrix_bias_gravity_match_lagrangian_autodiff(name, rng):
+    model = MODELS[name]
+    for _ in range(20):
+        q = jnp.asarray(rng.uniform(-np.pi, np.pi, model.n))
+        qd = jnp.asarray(rng.normal(0, 3, model.n))
+        M_ref, V_ref, G_ref = lagrangian_terms(model, q, qd)
+        scale = float(jnp.max(jnp.abs(M_ref)))
+        np.testing.assert_allclose(jb.mass_matrix(model, q), M_ref, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(jb.bias_forces(model, q, qd), V_ref, rtol=1e-10,
+                                   atol=1e-10 * float(jnp.max(jnp.abs(V_ref))))
+        np.testing.assert_allclose(jb.gravity_forces(model, q), G_ref, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_forward_dynamics_solves_equation_of_motion(name, rng):
+    model = MODELS[name]
+    for _ in range(20):
+        q = jnp.asarray(rng.uniform(-np.pi, np.pi, model.n))
+        qd = jnp.asarray(rng.normal(0, 3, model.n))
+        tau = jnp.asarray(rng.normal(0, 5, model.n))
+        qdd = jb.forward_dynamics(model, q, qd, tau)
+        M, V, G = lagrangian_terms(model, q, qd)
+        np.testing.assert_allclose(M @ qdd + V + G, tau, rtol=1e-9, atol=1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(q=arrays(np.float64, 9, elements=st.floats(-7.0, 7.0)))
+def test_mass_matrix_symmetric_positive_definite(q):
+    for model in MODELS.values():
+        M = np.asarray(jb.mass_matrix(model, jnp.asarray(q[: model.n])))
+        np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-14)
+        assert np.linalg.eigvalsh(M).min() > 0
+
+
+def test_three_link_kinematics_by_hand():
+    m = MODELS["three_link"]
+    L = np.asarray(m.length)
+    th = np.radians([30.0, -50.0, 120.0])  # RA from vertical, TK to RA, LA to TK
+    f = link_frames(m, jnp.asarray(th))
+    shoulder = L[0] * np.array([np.sin(th[0]), -np.cos(th[0])])
+    a_tk, a_la = th[0] + th[1], th[0] + th[1] + th[2]
+    hip = shoulder + L[1] * np.array([np.sin(a_tk), -np.cos(a_tk)])
+    hand = shoulder + L[2] * np.array([np.sin(a_la), -np.cos(a_la)])
+    np.testing.assert_allclose(f["distal"], np.stack([shoulder, hip, hand]), atol=1e-12)
+    np.testing.assert_allclose(jb.palm(m, jnp.asarray(th)), hand, atol=1e-12)
+    # anticlockwise positive: a positive root angle swings the shoulder forward (+x)
+    assert shoulder[0] > 0
+
+
+def test_external_force_is_jacobian_transpose(rng):
+    m = MODELS["nine_link"]
+    q = jnp.asarray(rng.uniform(-2, 2, m.n))
+    f = jnp.asarray([3.0, -2.0])
+    link, s = m.grasp_link, m.length[m.grasp_link]
+    J = jax.jacfwd(lambda q: jb.point_position(m, q, link, s))(q)
+    np.testing.assert_allclose(jb.external_force(m, q, link, s, f), J.T @ f, atol=1e-12)
+    np.testing.assert_allclose(jb.point_jacobian(m, q, link, s), J, atol=1e-12)
+
+
+def test_vmap_and_grad_through_dynamics(rng):
+    m = MODELS["nine_link"]
+    qs = jnp.asarray(rng.uniform(-1, 1, (5, m.n)))
+    qds = jnp.asarray(rng.normal(0, 1, (5, m.n)))
+    tau = jnp.zeros(m.n)
+    batched = jax.vmap(lambda q, qd: jb.forward_dynamics(m, q, qd, tau))(qs, qds)
+    looped = jnp.stack([jb.forward_dynamics(m, q, qd, tau) for q, qd in zip(qs, qds)])
+    np.testing.assert_allclose(batched, looped, atol=1e-12)
+
+    def ke_after(mass):
+        mm = m.replace(mass=mass)
+        return jb.energy(mm, qs[0], jb.forward_dynamics(mm, qs[0], qds[0], tau))[0]
+
+    g = jax.grad(ke_after)(m.mass)
+    eps = 1e-6
+    fd = [(ke_after(m.mass.at[i].add(eps)) - ke_after(m.mass.at[i].add(-eps))) / (2 * eps)
+          for i in range(m.n)]
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)

@@ -1,0 +1,141 @@
+"""RK4 in lax.scan: energy conservation, fourth order, work-energy, blow-up detection."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxbrach as jb
+from jaxbrach.experiments import load_free_swing
+from jaxbrach.sim._integrate import _simulate
+
+CONFIGS = {name: load_free_swing(f"configs/experiments/free_swing_{name}.toml")
+           for name in ("three_link", "nine_link")}
+
+
+def total_energy(model, traj):
+    ke, pe = jax.vmap(lambda q, qd: jb.energy(model, q, qd))(traj.q, traj.qd)
+    return np.asarray(ke + pe)
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_free_swing_conserves_energy_at_default_dt(name):
+    """Drift over 1.2 s at DEFAULT_DT below 1e-4 of the peak kinetic energy."""
+    cfg = CONFIGS[name]
+    traj = jb.simulate(cfg.model, cfg.q0, dt=jb.DEFAULT_DT, duration=1.2).check()
+    e = total_energy(cfg.model, traj)
+    ke_peak = float(np.max(np.asarray(jax.vmap(lambda q, qd: jb.energy(cfg.model, q, qd)[0])(
+        traj.q, traj.qd))))
+    assert np.max(np.abs(e - e[0])) < 1e-4 * ke_peak
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_rk4_is_fourth_order(name):
+    """Halving dt divides the final-state error by ~16 (RK4), against a dt/8 reference.
+
+    dt from 2 ms to 0.5 ms: in the asymptotic range (at 4 ms the ratio is still ~21)."""
+    cfg = CONFIGS[name]
+    T = 0.4
+    ref = jb.simulate(cfg.model, cfg.q0, dt=0.0005 / 8, duration=T)
+    errs = []
+    for dt in (0.002, 0.001, 0.0005):
+        tr = jb.simulate(cfg.model, cfg.q0, dt=dt, duration=T)
+        errs.append(float(jnp.max(jnp.abs(tr.q[-1] - ref.q[-1]))))
+    ratios = [errs[0] / errs[1], errs[1] / errs[2]]
+    assert all(13.0 < r < 19.0 for r in ratios), (errs, ratios)
+
+
+def test_work_energy_identity_with_torques_and_hold_force():
+    """E(T) - E(0) equals the integrated work of joint torques and the palm force."""
+    cfg = CONFIGS["nine_link"]
+    m = cfg.model
+    amp = jnp.linspace(0.5, 2.0, m.n)
+
+    def controller(t, q, qd, params):
+        return params * jnp.sin(7.0 * t + jnp.arange(m.n)) - 0.3 * qd
+
+    hold = jb.HoldingBar(bar=cfg.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
+                         kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.3))
+    tr = jb.simulate(m, cfg.q0, dt=0.001, duration=0.8, controller=controller, params=amp,
+                     hold=hold).check()
+    e = total_energy(m, tr)
+    assert abs(float(tr.work[-1])) > 1.0  # the torques and the force really do work
+    np.testing.assert_allclose(e - e[0], np.asarray(tr.work), rtol=0, atol=2e-5)
+
+
+def test_hold_force_keeps_palm_on_the_bar():
+    cfg = CONFIGS["nine_link"]
+    hold = jb.HoldingBar(bar=cfg.scene.rear_bar, kp=jnp.array([1000.0, 1000.0]),
+                         kd=jnp.array([10.0, 10.0]), release=jnp.asarray(10.0))
+    tr = jb.simulate(cfg.model, cfg.q0, duration=0.5, hold=hold).check()
+    d = jnp.linalg.norm(jax.vmap(lambda q: jb.palm(cfg.model, q))(tr.q) - cfg.scene.rear_bar,
+                        axis=1)
+    assert float(jnp.max(d)) < 0.03
+
+
+def test_blow_up_is_detected_with_its_time():
+    cfg = CONFIGS["nine_link"]
+
+    def wild(t, q, qd, k):  # absurd PD gains make RK4 at this dt unstable
+        return -k * q - 0.0 * qd
+
+    model = cfg.model.replace(torque_limit=jnp.full(cfg.model.n, 1e30))
+    tr = jb.simulate(model, cfg.q0, duration=1.0, controller=wild, params=1e7)
+    t_fail = float(tr.failed_at)
+    assert 0 < t_fail < 1.0
+    assert bool(jnp.all(jnp.isfinite(tr.q))) and bool(jnp.all(jnp.isfinite(tr.qd)))
+    after = np.asarray(tr.t) >= t_fail
+    np.testing.assert_array_equal(np.asarray(tr.q)[after], np.asarray(tr.q)[after][:1].repeat(
+        after.sum(), 0))  # frozen at the last finite state
+    with pytest.raises(jb.SimulationError, match=f"t = {t_fail:.4f} s"):
+        tr.check()
+
+
+def test_nan_torque_is_reported_not_propagated():
+    cfg = CONFIGS["three_link"]
+
+    def bad(t, q, qd, p):
+        return jnp.where(t > 0.25, jnp.nan, 0.0) * jnp.ones_like(q)
+
+    tr = jb.simulate(cfg.model, cfg.q0, dt=0.002, duration=0.5, controller=bad)
+    # the step starting at 0.25 s has stages after 0.25 s: it fails, reported at its end
+    assert abs(float(tr.failed_at) - 0.252) < 1e-9
+    assert not bool(tr.ok)
+
+
+def test_torques_are_masked_and_clipped():
+    cfg = CONFIGS["nine_link"]
+    m = cfg.model
+    tr = jb.simulate(m, cfg.q0, duration=0.01, controller=lambda t, q, qd, p: 1e6 * jnp.ones(m.n))
+    np.testing.assert_allclose(tr.tau[0], m.torque_limit * m.actuated_mask)
+    assert float(tr.tau[0, 0]) == 0.0  # the holding-hand joint is passive
+
+
+def test_vmap_matches_loop_and_jit_does_not_retrace(rng):
+    cfg = CONFIGS["nine_link"]
+    q0s = jnp.asarray(cfg.q0) + 0.05 * jnp.asarray(rng.normal(size=(4, cfg.model.n)))
+    run = jax.vmap(lambda q0: jb.simulate(cfg.model, q0, duration=0.2).q[-1])
+    batched = run(q0s)
+    looped = jnp.stack([jb.simulate(cfg.model, q0, duration=0.2).q[-1] for q0 in q0s])
+    np.testing.assert_allclose(batched, looped, atol=1e-10)
+    before = _simulate._cache_size()
+    for q0 in q0s[:2]:
+        jb.simulate(cfg.model, q0, duration=0.2)
+    jb.simulate(cfg.model.replace(mass=cfg.model.mass * 1.1), cfg.q0, duration=0.2)
+    assert _simulate._cache_size() == before
+
+
+def test_gradient_through_rollout_matches_finite_differences():
+    cfg = CONFIGS["three_link"]
+
+    def final_height(scale):
+        tr = jb.simulate(cfg.model.replace(length=cfg.model.length * scale), cfg.q0,
+                         duration=0.3)
+        return jb.com_height(cfg.model.replace(length=cfg.model.length * scale), tr.q[-1])
+
+    s = jnp.ones(cfg.model.n)
+    g = jax.grad(final_height)(s)
+    eps = 1e-6
+    fd = np.array([(final_height(s.at[i].add(eps)) - final_height(s.at[i].add(-eps))) / (2 * eps)
+                   for i in range(cfg.model.n)])
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-8)
