@@ -23,7 +23,6 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxbrach as jb  # noqa: E402
@@ -86,6 +85,12 @@ def ok(row) -> bool:
     return True
 
 
+def verdict(row) -> str:
+    if ok(row):
+        return "yes"
+    return "no (blew up)" if not np.isfinite(row["drift"]) else "no"
+
+
 def main() -> int:
     import matplotlib
 
@@ -114,7 +119,7 @@ def main() -> int:
             lines.append(f"| {r['dt'] * 1e3:g} | {r['traj_err']:.2e} | {r['drift']:.2e} | "
                          f"{r['peak_kinetic_J']:.2e} | {r['com_min_m']:.2e} | "
                          f"{r['closest_approach_m']:.2e} | {r['closest_approach_time_s']:.2e} | "
-                         f"{'yes' if ok(r) else ('no (blew up)' if not np.isfinite(r['drift']) else 'no')} |")
+                         f"{verdict(r)} |")
         lines.append("")
         fin = [r for r in rows if np.isfinite(r["traj_err"])]
         ax[0].loglog([r["dt"] for r in fin], [r["traj_err"] for r in fin], "o-", label=name)
@@ -137,7 +142,7 @@ def main() -> int:
     atomic_write_bytes(ROOT / "results" / "dt_convergence.png", buf.getvalue())
     default = min(chosen.values())
     lines += ["## Choice", "",
-              f"Largest acceptable dt: " + ", ".join(f"{k} {v * 1e3:g} ms" for k, v in
+              "Largest acceptable dt: " + ", ".join(f"{k} {v * 1e3:g} ms" for k, v in
                                                     chosen.items()) + ".",
               f"Default `jaxbrach.DEFAULT_DT` = {jb.DEFAULT_DT * 1e3:g} ms; this study "
               f"recommends {default * 1e3:g} ms.", "",

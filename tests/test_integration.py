@@ -64,13 +64,15 @@ def test_work_energy_identity_with_torques_and_hold_force():
 
 
 def test_hold_force_keeps_palm_on_the_bar():
-    cfg = CONFIGS["nine_link"]
-    hold = jb.HoldingBar(bar=cfg.scene.rear_bar, kp=jnp.array([1000.0, 1000.0]),
-                         kd=jnp.array([10.0, 10.0]), release=jnp.asarray(10.0))
-    tr = jb.simulate(cfg.model, cfg.q0, duration=0.5, hold=hold).check()
+    """With the default holding-bar gains and no joint torque (the body sags on its
+    joints), the palm stays within the grasp radius of the rear bar for 1 s."""
+    import dataclasses
+
+    cfg = dataclasses.replace(CONFIGS["nine_link"], release=10.0)
+    tr = jb.simulate(cfg.model, cfg.q0, duration=1.0, hold=cfg.hold()).check()
     d = jnp.linalg.norm(jax.vmap(lambda q: jb.palm(cfg.model, q))(tr.q) - cfg.scene.rear_bar,
                         axis=1)
-    assert float(jnp.max(d)) < 0.03
+    assert float(jnp.max(d)) < float(cfg.scene.grasp_radius)
 
 
 def test_blow_up_is_detected_with_its_time():

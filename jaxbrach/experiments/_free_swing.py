@@ -13,8 +13,8 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     pose_deg = [...]           # angular sensors in DEGREES, model link order
     [scene]                    # see jaxbrach.model.Scene
     [hold]                     # holding-bar PD of eq. 4.9 while t < release_s
-    kp = [1000.0, 1000.0]      # N/m
-    kd = [10.0, 10.0]          # N s/m (a light palm: larger kd is stiff for RK4)
+    kp = [3000.0, 3000.0]      # N/m
+    kd = [15.0, 15.0]          # N s/m (a light palm: a much larger kd is stiff for RK4)
 """
 
 from __future__ import annotations
@@ -66,11 +66,13 @@ class FreeSwingConfig:
         return HoldingBar(bar=self.scene.rear_bar, kp=jnp.asarray(self.hold_kp),
                           kd=jnp.asarray(self.hold_kd), release=jnp.asarray(self.release))
 
-    def resolved(self) -> dict:
-        """The config as run: defaults filled in, rear bar placed."""
+    def resolved(self, model_ref: str | None = None) -> dict:
+        """The config as run: defaults filled in, rear bar placed. ``model_ref`` replaces
+        the model reference (a run directory points at its own copy, ``model.toml``)."""
         s = self.scene
         return {
-            "experiment": {"kind": "free_swing", "name": self.name, "model": self.model_path,
+            "experiment": {"kind": "free_swing", "name": self.name,
+                           "model": model_ref or self.model_path,
                            "duration_s": self.duration, "dt_s": self.dt,
                            "release_s": self.release, "dtype": self.dtype},
             "initial": {"pose_deg": [math.degrees(x) for x in self.q0],
@@ -131,8 +133,8 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                          rear.tolist())
     h = t.table("hold", {})
     h.check_keys({"kp", "kd"})
-    kp = h.numbers("kp", (1000.0, 1000.0), length=2)
-    kd = h.numbers("kd", (10.0, 10.0), length=2)
+    kp = h.numbers("kp", (3000.0, 3000.0), length=2)
+    kd = h.numbers("kd", (15.0, 15.0), length=2)
     name = e.string("name", path.stem)
     return FreeSwingConfig(source=str(path), name=name, model_path=str(mpath), model=model,
                            scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,
@@ -193,8 +195,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
              work=traj.work, kinetic_J=e["kinetic"], potential_J=e["potential"],
              com_height_m=e["com_height"], palm_distance_m=dist, phase=phases)
     write_json(out / "summary.json", summary)
-    atomic_write_text(out / "config.toml", to_toml(cfg.resolved(), header=f"resolved from "
-                                                   f"{cfg.source}"))
+    atomic_write_text(out / "config.toml", to_toml(cfg.resolved("model.toml"),
+                                                   header=f"resolved from {cfg.source}"))
     atomic_write_text(out / "model.toml", to_toml(model_to_dict(model),
                                                   header=f"resolved from {cfg.model_path}"))
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],

@@ -148,18 +148,18 @@ def model_to_dict(model: Model, comments: dict[str, str] | None = None) -> dict:
          ("mass", "length", "com", "inertia", "attach", "torque_limit", "angle_lower",
           "angle_upper")}
     links = []
-    for i, nm in enumerate(model.names):
+    for i, nm in enumerate(model.names):  # full precision: a resolved model reruns exactly
         d = {"name": nm}
         if model.parents[i] >= 0:
             d["parent"] = model.names[model.parents[i]]
-            d["attach"] = round(float(f["attach"][i]), 6)
-        d.update(length=round(float(f["length"][i]), 6), mass=round(float(f["mass"][i]), 6),
-                 com=round(float(f["com"][i] / f["length"][i]), 6),
-                 inertia=float(f"{f['inertia'][i]:.6g}"), actuated=bool(model.actuated[i]))
+            d["attach"] = float(f["attach"][i])
+        d.update(length=float(f["length"][i]), mass=float(f["mass"][i]),
+                 com=float(f["com"][i] / f["length"][i]), inertia=float(f["inertia"][i]),
+                 actuated=bool(model.actuated[i]))
         if model.actuated[i]:
-            d["torque_limit"] = round(float(f["torque_limit"][i]), 6)
-        d["angle_limits_deg"] = [round(math.degrees(f["angle_lower"][i]), 4),
-                                 round(math.degrees(f["angle_upper"][i]), 4)]
+            d["torque_limit"] = float(f["torque_limit"][i])
+        d["angle_limits_deg"] = [math.degrees(f["angle_lower"][i]),
+                                 math.degrees(f["angle_upper"][i])]
         links.append(d)
     return {"name": model.name, "gravity": float(model.gravity),
             "anchor": [float(x) for x in np.asarray(model.anchor)],
