@@ -59,7 +59,7 @@ def read_sensors(model: Model, scene: Scene, q: Array, qd: Array) -> dict[str, A
 def swing_phase(model: Model, com: Array, com_velocity: Array) -> Array:
     """SFD/SFU/SBD/SBU from the COM's side of the bar and its horizontal velocity (Fig. 4.2)."""
     behind = com[0] < model.anchor[0]
-    forward = com_velocity[0] > 0
+    forward = com_velocity[0] >= 0  # at rest counts as forward: a release starts SFD
     return jnp.where(behind, jnp.where(forward, Phase.SFD, Phase.SBU),
                      jnp.where(forward, Phase.SFU, Phase.SBD)).astype(jnp.int32)
 

@@ -1,0 +1,131 @@
+"""Tailored phase-based PD control (thesis Chapter 4) for any link tree.
+
+Three layers (§4.3): *phase control* picks the phase from the state, *state control*
+gives each joint's desired angle and velocity for that phase, *PD control* turns them
+into torques, ``tau_i = Kp_i (theta_D_i - theta_i) + Kd_i (thetadot_D_i - thetadot_i)``
+(eqs 4.1, 4.10). The 3-link laws of eqs 4.2–4.7 and the 9-link tables 4.2–4.5 are both
+instances: the model-specific parts live in configs/controllers/*.toml, not in code.
+
+Phase control (§4.2.1, §4.3.1), evaluated from the current state at every RK4 stage:
+HLD while ``t < release`` (both hands hold: the holding-bar PD force of eqs 4.8–4.9 is
+applied by the simulator's ``hold``, posture control by the HLD row); then GRP while the
+palm is inside the alert radius of the target or the holding-arm angle is past the alert
+angle; otherwise SFD/SFU/SBD/SBU from the COM's side of the bar and its velocity (Fig. 4.2).
+
+Desired angles are a number (a relative joint angle) or a geometric rule computed from
+the state (§4.2.4, §4.3.2):
+
+* ``trunk_vertical`` — the link hangs straight down (perpendicular to the ground);
+  for the 3-link trunk this is ``-theta_ra`` (eqs 4.5, 4.7);
+* ``point_at_target`` — the link points from its proximal joint at the target bar: the
+  grasp angle alpha of the triangle shoulder–palm–target (Fig. 4.6, eq. 4.6);
+* ``reach_target`` — on the grasping link and its parent: two-link inverse kinematics
+  putting the palm on the target bar (elbow bend sign from the config), or the straight
+  arm pointing at it when it is out of reach.
+
+Geometric targets are unwrapped to the nearest turn of the current angle; fixed angles
+are used as given (so an arm can be sent "the long way", forward over the head).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jax import Array
+
+from ..dynamics._kinematics import (
+    absolute_angles,
+    center_of_mass,
+    center_of_mass_velocity,
+    link_frames,
+)
+from ..model._model import Model
+from ..sim._sensors import Phase, holding_arm_angle, swing_phase
+
+PHASES = (Phase.HLD, Phase.SFD, Phase.SFU, Phase.SBD, Phase.SBU, Phase.GRP)
+RULES = ("fixed", "trunk_vertical", "point_at_target", "reach_target")
+
+
+class TailoredParams(eqx.Module):
+    """Gains and targets, one row per phase in the order of :data:`PHASES`.
+
+    Array shapes: ``(6, n)``; angles rad, velocities rad/s, ``kp`` N m/rad, ``kd`` N m s/rad.
+    """
+
+    kp: Array
+    kd: Array
+    angle: Array          # fixed desired angles (ignored where a rule applies)
+    velocity: Array       # desired angular velocities
+    target: Array         # (2,) m, the target bar
+    release: Array        # () s, end of HLD
+    alert_radius: Array   # () m, R_grp / D_GRP
+    alert_angle: Array    # () rad, alpha_grp / Theta_GRP (holding-arm angle)
+    rules: tuple[tuple[str, ...], ...] = eqx.field(static=True)  # (6, n) rule names
+    elbow: int = eqx.field(static=True, default=-1)  # sign of the bend for reach_target
+
+
+def _wrap_near(target: Array, current: Array) -> Array:
+    return current + jnp.remainder(target - current + jnp.pi, 2 * jnp.pi) - jnp.pi
+
+
+def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array) -> Array:
+    """() int32 row of :data:`PHASES` for this state (see module docstring)."""
+    from ..dynamics._kinematics import palm
+
+    d = jnp.linalg.norm(palm(model, q) - p.target)
+    alert = (d < p.alert_radius) | (holding_arm_angle(model, q) >= p.alert_angle)
+    swing = swing_phase(model, center_of_mass(model, q), center_of_mass_velocity(model, q, qd))
+    row = jnp.where(alert, PHASES.index(Phase.GRP), swing)  # SFD..SBU are rows 1..4
+    return jnp.where(t < p.release, PHASES.index(Phase.HLD), row).astype(jnp.int32)
+
+
+def _geometric_angles(model: Model, p: TailoredParams, q: Array) -> dict[str, Array]:
+    """(n,) desired relative angles for each rule, computed once per evaluation."""
+    phi = absolute_angles(model, q)
+    par = jnp.asarray([max(k, 0) for k in model.parents])
+    has_parent = jnp.asarray([k >= 0 for k in model.parents])
+    phi_parent = jnp.where(has_parent, phi[par], 0.0)
+    prox = link_frames(model, q)["proximal"]
+    d = p.target - prox                                   # (n, 2) joint -> target
+    heading = jnp.arctan2(d[:, 0], -d[:, 1])              # absolute angle pointing at target
+    out = {"trunk_vertical": -phi_parent, "point_at_target": heading - phi_parent}
+    # two-link IK for the grasping link g and its parent u
+    g = model.grasp_link
+    u = model.parents[g]
+    reach = jnp.zeros_like(q)
+    if u >= 0:
+        l1, l2 = model.length[u], model.length[g]
+        r = jnp.linalg.norm(d[u])
+        c2 = jnp.clip((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
+        bend = p.elbow * jnp.arccos(c2)                   # relative angle of g to u
+        offset = jnp.arctan2(l2 * jnp.sin(bend), l1 + l2 * jnp.cos(bend))
+        upper_abs = heading[u] - offset
+        reach = reach.at[u].set(upper_abs - phi_parent[u]).at[g].set(bend)
+    out["reach_target"] = reach
+    return out
+
+
+def desired_angles(model: Model, p: TailoredParams, q: Array) -> Array:
+    """(6, n) rad, the desired angle of every joint in every phase."""
+    geo = _geometric_angles(model, p, q)
+    rows = []
+    for ph, rules in enumerate(p.rules):
+        row = p.angle[ph]
+        for j, rule in enumerate(rules):
+            if rule != "fixed":
+                row = row.at[j].set(_wrap_near(geo[rule][j], q[j]))
+        rows.append(row)
+    return jnp.stack(rows)
+
+
+def tailored(t, q: Array, qd: Array, p: TailoredParams, model: Model) -> Array:
+    """(n,) N m, the tailored PD torque (eq. 4.10) of the current phase."""
+    ph = tailored_phase(model, p, t, q, qd)
+    theta_d = desired_angles(model, p, q)[ph]
+    return p.kp[ph] * (theta_d - q) + p.kd[ph] * (p.velocity[ph] - qd)
+
+
+def tailored_controller(t, q: Array, qd: Array, params) -> Array:
+    """Controller for :func:`jaxbrach.simulate` with ``params = (model, TailoredParams)``."""
+    model, p = params
+    return tailored(t, q, qd, p, model)

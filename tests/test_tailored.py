@@ -1,0 +1,105 @@
+"""Tailored control (thesis Chapter 4): PD laws by hand, phases, geometric desired angles,
+and config errors."""
+
+import math
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxbrach as jb
+from jaxbrach.control._tailored import PHASES, desired_angles, tailored, tailored_phase
+from jaxbrach.control._tailored_config import load_tailored
+from jaxbrach.model import Scene
+from jaxbrach.sim import Phase
+
+THREE = jb.load_model("three_link")
+NINE = jb.load_model("nine_link")
+SCENE = Scene(target_bar=jnp.array([0.7, 0.0]), rear_bar=jnp.array([-0.7, 0.0]),
+              grasp_radius=jnp.asarray(0.04), alert_radius=jnp.asarray(0.25),
+              alert_angle=jnp.asarray(math.radians(45.0)))
+ROW = {p: i for i, p in enumerate(PHASES)}
+
+
+def params(name, model):
+    return load_tailored(f"configs/controllers/{name}_tailored.toml", model).params(model, SCENE)
+
+
+def test_three_link_pd_laws_by_hand():
+    """Eqs 4.2-4.7 evaluated by hand on one state per phase."""
+    p = params("three_link", THREE)
+    kp_tk, kd_tk = float(p.kp[ROW[Phase.SFU], 1]), float(p.kd[ROW[Phase.SFU], 1])
+    kp_la, kd_la = float(p.kp[ROW[Phase.SFU], 2]), float(p.kd[ROW[Phase.SFU], 2])
+    q = jnp.array([0.3, -0.1, 0.8])
+    qd = jnp.array([1.0, 0.5, -0.7])  # COM ahead of the bar moving forward: SFU
+    assert int(tailored_phase(THREE, p, 1.0, q, qd)) == ROW[Phase.SFU]
+    tau = tailored(1.0, q, qd, p, THREE)
+    np.testing.assert_allclose(tau[1], kp_tk * (-0.3 - (-0.1)) + kd_tk * (0 - 0.5), rtol=1e-12)
+    np.testing.assert_allclose(tau[2], kp_la * (math.pi - 0.8) + kd_la * (0 + 0.7), rtol=1e-12)
+    # SFD: COM behind the bar moving forward, desired angles 0 (eqs 4.2, 4.3)
+    q2 = jnp.array([-0.4, 0.2, 0.5])
+    r = ROW[Phase.SFD]
+    assert int(tailored_phase(THREE, p, 0.1, q2, qd)) == r
+    tau2 = tailored(0.1, q2, qd, p, THREE)
+    np.testing.assert_allclose(
+        tau2[1], float(p.kp[r, 1]) * (-0.2) + float(p.kd[r, 1]) * (float(p.velocity[r, 1]) - 0.5))
+    np.testing.assert_allclose(
+        tau2[2], float(p.kp[r, 2]) * (-0.5) + float(p.kd[r, 2]) * (float(p.velocity[r, 2]) + 0.7))
+
+
+def test_grasp_angle_points_arm_at_target():
+    """GRP desired LA angle (Fig. 4.6): the arm from the shoulder points at the target."""
+    p = params("three_link", THREE)
+    q = jnp.array([0.6, -0.2, 1.0])
+    th = desired_angles(THREE, p, q)[ROW[Phase.GRP]]
+    L = np.asarray(THREE.length)
+    shoulder = L[0] * np.array([math.sin(0.6), -math.cos(0.6)])
+    phi_la = 0.6 + (-0.2) + float(th[2])
+    direction = np.array([math.sin(phi_la), -math.cos(phi_la)])
+    to_target = np.array([0.7, 0.0]) - shoulder
+    np.testing.assert_allclose(direction, to_target / np.linalg.norm(to_target), atol=1e-12)
+    np.testing.assert_allclose(th[1], -0.6, atol=1e-12)  # trunk vertical: -theta_ra
+
+
+def test_nine_link_reach_target_is_two_link_ik():
+    p = params("nine_link", NINE)
+    q = jnp.radians(jnp.array([40.0, 5.0, -30.0, 150.0, -20.0, 10.0, 0, 0, 0]))
+    # move the target within reach of the shoulder so the IK is exact
+    sh = np.asarray(jb.dynamics.shoulder(NINE, q))
+    target = sh + np.array([0.35, 0.25])
+    p = p.__class__(**{**{f: getattr(p, f) for f in p.__dataclass_fields__},
+                       "target": jnp.asarray(target)})
+    th = desired_angles(NINE, p, q)[ROW[Phase.GRP]]
+    q_des = q.at[3].set(th[3]).at[4].set(th[4])
+    np.testing.assert_allclose(jb.palm(NINE, q_des), target, atol=1e-10)
+    assert float(th[4]) < 0  # elbow = -1
+    phi = jb.absolute_angles(NINE, q)
+    np.testing.assert_allclose(float(phi[1] + th[2]), 0.0, atol=1e-12)  # trunk vertical
+
+
+def test_phase_grp_by_alert_angle_and_hld_before_release():
+    p = params("three_link", THREE)
+    q = jnp.array([math.radians(50.0), 0.0, 0.0])
+    assert int(tailored_phase(THREE, p, 0.5, q, jnp.zeros(3))) == ROW[Phase.GRP]
+    p_hold = p.__class__(**{**{f: getattr(p, f) for f in p.__dataclass_fields__},
+                            "release": jnp.asarray(0.3)})
+    assert int(tailored_phase(THREE, p_hold, 0.2, q, jnp.zeros(3))) == ROW[Phase.HLD]
+
+
+@pytest.mark.parametrize("old,new,field", [
+    ('TK = { angle_deg = 0.0, kp = 50.0', 'XX = { angle_deg = 0.0, kp = 50.0', r"phases\.SFD\.XX"),
+    ('kp = 50.0, kd = 6.0, velocity_deg_s = 0.0 }', 'kd = 6.0, velocity_deg_s = 0.0 }',
+     r"phases\.SFD\.TK\.kp"),
+    ('kp = 50.0, kd = 6.0, velocity_deg_s = 0.0 }', 'kp = "big", kd = 6.0 }',
+     r"phases\.SFD\.TK\.kp"),
+    ('LA = { angle_deg = 180.0', 'LA = { angle_deg = "sideways"', r"phases\.SFU\.LA\.angle_deg"),
+    ('kind = "tailored"', 'kind = "magic"', r"controller\.kind"),
+])
+def test_bad_controller_config_names_field(tmp_path, old, new, field):
+    text = Path("configs/controllers/three_link_tailored.toml").read_text()
+    assert old in text
+    p = tmp_path / "c.toml"
+    p.write_text(text.replace(old, new, 1))
+    with pytest.raises(jb.ConfigError, match=f"{p}: {field}"):
+        load_tailored(p, THREE)
