@@ -29,14 +29,19 @@ def _experiment_path(ref: str, prefix: str) -> Path:
                       f"shipped {prefix} config, one of {known}")
 
 
-def cmd_free_swing(args) -> int:
-    from .experiments import load_free_swing, run_free_swing
+def _run(args, prefix: str, what: str) -> int:
+    from .experiments import load_experiment, run_experiment
 
-    cfg = load_free_swing(_experiment_path(args.config, "free_swing"))
+    cfg = load_experiment(_experiment_path(args.config, prefix))
+    if cfg.kind != prefix:
+        from ._errors import ConfigError
+
+        raise ConfigError(cfg.source, "experiment.kind", f'"{prefix}" for `jaxbrach {what}`',
+                          cfg.kind)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
-    summary = run_free_swing(cfg, out)
+    summary = run_experiment(cfg, out)
     th = summary["thesis"]
-    print(f"free swing, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
+    print(f"{what} {cfg.name}, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
           f"dt {cfg.dt} s, {summary['n_steps']} RK4 steps")
     rows = [("peak kinetic energy [J]", "peak_kinetic_J", "peak_kinetic_time_s"),
             ("COM height at start [m]", "com_start_m", None),
@@ -51,11 +56,21 @@ def cmd_free_swing(args) -> int:
               f"{(f'{summary[tkey]:.3f}' if tkey else ''):>7s} "
               f"{(f'{tv:.3f}' if tv is not None else '-'):>8s} "
               f"{(f'{tt:.3f}' if tt is not None else '-'):>7s}")
-    print(f"  grasped: {summary['grasped']}")
+    print(f"  trunk from vertical at closest approach: {summary['trunk_at_closest_deg']:.1f} deg")
+    print(f"  grasped: {summary['grasped']}" + (f" at {summary['grasp_time_s']:.3f} s"
+                                                 if summary["grasped"] else ""))
     if summary["failed_at_s"] != float("inf"):
         print(f"  WARNING: the state became non-finite at t = {summary['failed_at_s']} s")
     print(f"wrote {out}")
     return 0
+
+
+def cmd_free_swing(args) -> int:
+    return _run(args, "free_swing", "free-swing")
+
+
+def cmd_tailored(args) -> int:
+    return _run(args, "tailored", "tailored")
 
 
 def cmd_export_mjcf(args) -> int:
@@ -82,6 +97,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="experiment config (.toml) or model name (default: nine_link)")
     fs.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
     fs.set_defaults(func=cmd_free_swing)
+    tl = sub.add_parser("tailored", help="thesis §8.2: tailored phase-based PD control")
+    tl.add_argument("config", nargs="?", default="nine_link",
+                    help="experiment config (.toml) or one of three_link, nine_link, "
+                    "nine_link_hold_arm (default: nine_link)")
+    tl.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    tl.set_defaults(func=cmd_tailored)
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
     ex.add_argument("model", help="model name or model .toml")
     ex.add_argument("--out", help="output .xml (default: stdout)")

@@ -1,4 +1,11 @@
-"""Free swing, thesis §8.1: start on both bars, release the grasping hand, no torque.
+"""Experiments of thesis Chapter 8 from TOML: free swing (§8.1) and tailored control (§8.2).
+
+Free swing: start on both bars, release the grasping hand, no torque. Tailored: the same
+start under a tailored controller (``kind = "tailored"``, ``controller = "<file>"``
+relative to the experiment file, e.g. ``"../controllers/nine_link_tailored.toml"``);
+its HLD phase, release time and holding-bar gains come from the controller file.
+``start_from = "<experiment file>"`` takes ``[initial]`` and ``[scene]`` from another
+experiment where this file has none (tailored runs start where the free swing starts).
 
 Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
 
@@ -29,6 +36,8 @@ import numpy as np
 
 from .._errors import ConfigError
 from .._toml import read_toml
+from ..control._tailored import tailored_controller
+from ..control._tailored_config import TailoredConfig, load_tailored
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
 from ..model._load import load_model, model_to_dict, resolve_model_path
@@ -38,14 +47,17 @@ from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import phase_sequence
 from ._metrics import energy_series, palm_distance_series, swing_features
 
-_EXP_KEYS = {"kind", "name", "model", "duration_s", "dt_s", "release_s", "dtype", "description"}
+_EXP_KEYS = {"kind", "name", "model", "controller", "duration_s", "dt_s", "release_s", "dtype",
+             "description", "start_from"}
+KINDS = {"free_swing", "tailored"}
 
 
 @dataclass(frozen=True)
 class FreeSwingConfig:
-    """A validated free-swing experiment. Angles in rad, times in s."""
+    """A validated experiment (free swing or tailored). Angles in rad, times in s."""
 
     source: str
+    kind: str
     name: str
     model_path: str
     model: Model
@@ -59,6 +71,14 @@ class FreeSwingConfig:
     hold_kp: tuple[float, float]
     hold_kd: tuple[float, float]
     raw: dict
+    controller: TailoredConfig | None = None
+    controller_path: str = ""
+
+    def controller_params(self):
+        """``(controller, params)`` for :func:`jaxbrach.simulate` (``(None, None)`` if free)."""
+        if self.controller is None:
+            return None, None
+        return tailored_controller, (self.model, self.controller.params(self.model, self.scene))
 
     def hold(self) -> HoldingBar | None:
         if self.release <= 0:
@@ -66,15 +86,18 @@ class FreeSwingConfig:
         return HoldingBar(bar=self.scene.rear_bar, kp=jnp.asarray(self.hold_kp),
                           kd=jnp.asarray(self.hold_kd), release=jnp.asarray(self.release))
 
-    def resolved(self, model_ref: str | None = None) -> dict:
-        """The config as run: defaults filled in, rear bar placed. ``model_ref`` replaces
-        the model reference (a run directory points at its own copy, ``model.toml``)."""
+    def resolved(self, model_ref: str | None = None, controller_ref: str | None = None) -> dict:
+        """The config as run: defaults filled in, rear bar placed. ``model_ref`` and
+        ``controller_ref`` replace the references (a run directory points at its copies)."""
         s = self.scene
-        return {
-            "experiment": {"kind": "free_swing", "name": self.name,
-                           "model": model_ref or self.model_path,
-                           "duration_s": self.duration, "dt_s": self.dt,
-                           "release_s": self.release, "dtype": self.dtype},
+        exp = {"kind": self.kind, "name": self.name, "model": model_ref or self.model_path,
+               "duration_s": self.duration, "dt_s": self.dt, "dtype": self.dtype}
+        if self.controller is None:
+            exp["release_s"] = self.release
+        else:
+            exp["controller"] = controller_ref or self.controller_path
+        out = {
+            "experiment": exp,
             "initial": {"pose_deg": [math.degrees(x) for x in self.q0],
                         "velocity_deg_s": [math.degrees(x) for x in self.qd0]},
             "scene": {"target_bar": np.asarray(s.target_bar).tolist(),
@@ -82,8 +105,10 @@ class FreeSwingConfig:
                       "grasp_radius": float(s.grasp_radius),
                       "alert_radius": float(s.alert_radius),
                       "alert_angle_deg": math.degrees(float(s.alert_angle))},
-            "hold": {"kp": list(self.hold_kp), "kd": list(self.hold_kd)},
         }
+        if self.controller is None:
+            out["hold"] = {"kp": list(self.hold_kp), "kd": list(self.hold_kd)}
+        return out
 
 
 def set_precision(dtype: str) -> None:
@@ -98,9 +123,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
     t.check_keys({"experiment", "initial", "scene", "hold"})
     e = t.table("experiment")
     e.check_keys(_EXP_KEYS)
-    kind = e.string("kind")
-    if kind != "free_swing":
-        raise e.error("kind", '"free_swing"', kind)
+    kind = e.string("kind", choices=KINDS)
     dtype = e.string("dtype", "float64", choices={"float32", "float64"})
     set_precision(dtype)
     mref = e.string("model")
@@ -114,14 +137,38 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise
     dt = e.number("dt_s", DEFAULT_DT, positive=True)
     duration = e.number("duration_s", 1.2, positive=True)
-    release = e.number("release_s", 0.0, nonneg=True)
+    controller, cpath = None, ""
+    if kind == "tailored":
+        if "release_s" in e:
+            raise e.error("release_s", "no release_s for a tailored run (the controller file "
+                          "sets it)", e.data["release_s"])
+        cref = e.string("controller")
+        cpath = str(path.parent / cref) if not Path(cref).is_absolute() else cref
+        if not Path(cpath).exists():
+            raise e.error("controller", "an existing controller file (path relative to this "
+                          "file)", cref)
+        controller = load_tailored(cpath, model)
+        release = controller.release
+    else:
+        if "controller" in e:
+            raise e.error("controller", 'no controller for kind = "free_swing"', e.data[
+                "controller"])
+        release = e.number("release_s", 0.0, nonneg=True)
     if duration < 5 * dt:
         raise e.error("duration_s", f"at least 5 steps of dt_s = {dt}", duration)
-    ini = t.table("initial")
+    base = t
+    if "start_from" in e:  # take [initial] and [scene] from another experiment file
+        sref = e.string("start_from")
+        spath = path.parent / sref
+        if not spath.exists():
+            raise e.error("start_from", "an existing experiment file (relative to this file)",
+                          sref)
+        base = read_toml(spath)
+    ini = (t if "initial" in t else base).table("initial")
     ini.check_keys({"pose_deg", "velocity_deg_s"})
     q0 = np.radians(ini.numbers("pose_deg", length=model.n))
     qd0 = np.radians(ini.numbers("velocity_deg_s", (0.0,) * model.n, length=model.n))
-    sc_t = t.table("scene")
+    sc_t = (t if "scene" in t else base).table("scene")
     scene = scene_from_table(sc_t)
     p0 = np.asarray(palm(model, jnp.asarray(q0)))
     rear = np.asarray(scene.rear_bar)
@@ -131,19 +178,28 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
                          "(within grasp_radius), or omit it to place the bar there",
                          rear.tolist())
-    h = t.table("hold", {})
-    h.check_keys({"kp", "kd"})
-    kp = h.numbers("kp", (3000.0, 3000.0), length=2)
-    kd = h.numbers("kd", (15.0, 15.0), length=2)
+    if controller is not None:
+        if "hold" in t:
+            raise t.error("hold", "no [hold] for a tailored run (the controller file sets it)",
+                          "a table")
+        kp, kd = controller.hold_kp, controller.hold_kd
+    else:
+        h = t.table("hold", {})
+        h.check_keys({"kp", "kd"})
+        kp = h.numbers("kp", (3000.0, 3000.0), length=2)
+        kd = h.numbers("kd", (15.0, 15.0), length=2)
     name = e.string("name", path.stem)
-    return FreeSwingConfig(source=str(path), name=name, model_path=str(mpath), model=model,
-                           scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,
-                           release=release, dtype=dtype, hold_kp=kp, hold_kd=kd, raw=t.data)
+    return FreeSwingConfig(source=str(path), kind=kind, name=name, model_path=str(mpath),
+                           model=model, scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,
+                           release=release, dtype=dtype, hold_kp=kp, hold_kd=kd, raw=t.data,
+                           controller=controller, controller_path=cpath)
 
 
-def free_swing_trajectory(cfg: FreeSwingConfig) -> Trajectory:
+def experiment_trajectory(cfg: FreeSwingConfig) -> Trajectory:
+    """Simulate ``cfg``: its start, hold phase and (for tailored runs) controller."""
+    controller, params = cfg.controller_params()
     return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, duration=cfg.duration,
-                    hold=cfg.hold())
+                    hold=cfg.hold(), controller=controller, params=params)
 
 
 THESIS_FREE_SWING = {
@@ -188,21 +244,26 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
         "units": {"energy": "J", "height": "m (COM above the holding bar)", "distance": "m",
                   "time": "s"},
         **{k: (bool(v) if k == "grasped" else v) for k, v in feats.items()},
-        "thesis": THESIS_FREE_SWING.get(model.name, {}),
+        "thesis": THESIS_FREE_SWING.get(model.name, {}) if cfg.kind == "free_swing" else {},
         "dt_s": cfg.dt, "n_steps": int(traj.t.shape[0] - 1),
     }
     save_npz(out / "trajectory.npz", t=traj.t, q=traj.q, qd=traj.qd, tau=traj.tau,
              work=traj.work, kinetic_J=e["kinetic"], potential_J=e["potential"],
              com_height_m=e["com_height"], palm_distance_m=dist, phase=phases)
     write_json(out / "summary.json", summary)
-    atomic_write_text(out / "config.toml", to_toml(cfg.resolved("model.toml"),
-                                                   header=f"resolved from {cfg.source}"))
+    atomic_write_text(out / "config.toml", to_toml(
+        cfg.resolved("model.toml", "controller.toml" if cfg.controller else None),
+        header=f"resolved from {cfg.source}"))
+    if cfg.controller is not None:
+        atomic_write_text(out / "controller.toml", to_toml(
+            cfg.controller.resolved(), header=f"resolved from {cfg.controller_path}"))
     atomic_write_text(out / "model.toml", to_toml(model_to_dict(model),
                                                   header=f"resolved from {cfg.model_path}"))
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
                          dist, weight_N=float(model.total_mass * model.gravity), title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
-                         reference=_reference_marks(model.name))
+                         reference=_reference_marks(model.name) if cfg.kind == "free_swing"
+                         else None)
     idx = np.linspace(0, traj.t.shape[0] - 1, 13).round().astype(int)
     frames = []
     for i in idx:
@@ -216,7 +277,14 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
     return summary
 
 
-def run_free_swing(cfg: FreeSwingConfig, out: str | Path) -> dict:
-    """Run §8.1's free swing for ``cfg`` and write its run directory; returns the summary."""
-    traj = free_swing_trajectory(cfg)
-    return write_run(Path(out), cfg, traj, title=f"free swing: {cfg.model.name}")
+def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
+    """Run ``cfg`` and write its run directory; returns the summary."""
+    traj = experiment_trajectory(cfg)
+    what = "free swing" if cfg.kind == "free_swing" else "tailored control"
+    return write_run(Path(out), cfg, traj, title=f"{what}: {cfg.name} ({cfg.model.name})")
+
+
+ExperimentConfig = FreeSwingConfig
+load_experiment = load_free_swing
+run_free_swing = run_experiment
+free_swing_trajectory = experiment_trajectory

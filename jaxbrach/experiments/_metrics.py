@@ -13,7 +13,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..dynamics._dynamics import com_height, energy
-from ..dynamics._kinematics import palm
+from ..dynamics._kinematics import absolute_angles, palm
 from ..model._model import Model
 from ..model._scene import Scene
 from ..sim._integrate import Trajectory
@@ -53,28 +53,36 @@ def swing_features(model: Model, scene: Scene, traj: Trajectory,
     """Table 8.1-style figures of a swing (differentiable; see module docstring).
 
     ``com_upswing_max`` is the highest COM *after its lowest point*: the thesis's
-    "highest potential energy after release" (its start is higher still).
+    "highest potential energy after release" (its start is higher still). Only samples
+    from ``release`` up to the grasp (palm within ``scene.grasp_radius``) count.
+    ``trunk_at_closest_deg`` is the trunk's angle from the vertical at the closest
+    approach (at the grasp, if there is one).
     """
     t = traj.t
     e = energy_series(model, traj)
     d = palm_distance_series(model, scene, traj)
-    free = t >= release
+    idx = jnp.arange(t.shape[0])
+    caught = (t >= release) & (d < scene.grasp_radius)
+    grasped = jnp.any(caught)
+    i_g = jnp.argmax(caught)
+    # the swing ends at the grasp: later samples (hanging from two bars) are not scored
+    free = (t >= release) & (~grasped | (idx <= i_g))
     i_ke = _argext(e["kinetic"], free, True)
     i_lo = _argext(e["com_height"], free, False)
-    i_hi = _argext(e["com_height"], free & (jnp.arange(t.shape[0]) > i_lo), True)
+    i_hi = _argext(e["com_height"], free & (idx > i_lo), True)
     i_d = _argext(d, free, False)
     t_ke, ke = _refine(t, e["kinetic"], i_ke)
     t_lo, lo = _refine(t, e["com_height"], i_lo)
     t_hi, hi = _refine(t, e["com_height"], i_hi)
     t_d, dmin = _refine(t, d, i_d)
-    grasped = jnp.any(free & (d < scene.grasp_radius))
-    i_g = jnp.argmax(free & (d < scene.grasp_radius))
+    trunk = jax.vmap(lambda q: absolute_angles(model, q)[model.trunk_link])(traj.q)
     return {
         "peak_kinetic_J": ke, "peak_kinetic_time_s": t_ke,
         "com_start_m": e["com_height"][0],
         "com_min_m": lo, "com_min_time_s": t_lo,
         "com_upswing_max_m": hi, "com_upswing_max_time_s": t_hi,
         "closest_approach_m": dmin, "closest_approach_time_s": t_d,
+        "trunk_at_closest_deg": jnp.degrees(trunk[i_d]),
         "grasped": grasped, "grasp_time_s": jnp.where(grasped, t[i_g], jnp.nan),
         "total_mass_kg": jnp.sum(model.mass),
         "failed_at_s": traj.failed_at,
