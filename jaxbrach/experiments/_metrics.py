@@ -19,15 +19,23 @@ from ..model._scene import Scene
 from ..sim._integrate import Trajectory
 
 
-def _refine(t: Array, y: Array, i: Array) -> tuple[Array, Array]:
-    """Parabolic refinement of the extremum of ``y`` at sample ``i``: (time s, value)."""
-    i = jnp.clip(i, 1, y.shape[0] - 2)
-    y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+def _refine(t: Array, y: Array, i: Array, mask: Array) -> tuple[Array, Array]:
+    """Parabolic refinement of the extremum of ``y`` at sample ``i``: (time s, value).
+
+    Only an interior extremum (both neighbours inside ``mask``) is refined; one at the
+    edge of the window (the start, the grasp, the end of the run) is the sample itself.
+    """
+    n = y.shape[0]
+    j = jnp.clip(i, 1, n - 2)
+    inner = (i >= 1) & (i <= n - 2) & mask[j - 1] & mask[j + 1]
+    y0, y1, y2 = y[j - 1], y[j], y[j + 1]
     den = y0 - 2 * y1 + y2
-    safe = jnp.where(jnp.abs(den) > 1e-12, den, 1.0)
-    off = jnp.where(jnp.abs(den) > 1e-12, jnp.clip(0.5 * (y0 - y2) / safe, -0.5, 0.5), 0.0)
+    use = inner & (jnp.abs(den) > 1e-12)
+    safe = jnp.where(use, den, 1.0)
+    off = jnp.where(use, jnp.clip(0.5 * (y0 - y2) / safe, -0.5, 0.5), 0.0)
     dt = t[1] - t[0]
-    return t[i] + off * dt, y1 - 0.25 * (y0 - y2) * off
+    return (jnp.where(inner, t[j] + off * dt, t[i]),
+            jnp.where(inner, y1 - 0.25 * (y0 - y2) * off, y[i]))
 
 
 def _argext(y: Array, mask: Array, largest: bool) -> Array:
@@ -71,10 +79,10 @@ def swing_features(model: Model, scene: Scene, traj: Trajectory,
     i_lo = _argext(e["com_height"], free, False)
     i_hi = _argext(e["com_height"], free & (idx > i_lo), True)
     i_d = _argext(d, free, False)
-    t_ke, ke = _refine(t, e["kinetic"], i_ke)
-    t_lo, lo = _refine(t, e["com_height"], i_lo)
-    t_hi, hi = _refine(t, e["com_height"], i_hi)
-    t_d, dmin = _refine(t, d, i_d)
+    t_ke, ke = _refine(t, e["kinetic"], i_ke, free)
+    t_lo, lo = _refine(t, e["com_height"], i_lo, free)
+    t_hi, hi = _refine(t, e["com_height"], i_hi, free & (idx > i_lo))
+    t_d, dmin = _refine(t, d, i_d, free)
     trunk = jax.vmap(lambda q: absolute_angles(model, q)[model.trunk_link])(traj.q)
     return {
         "peak_kinetic_J": ke, "peak_kinetic_time_s": t_ke,
