@@ -264,7 +264,10 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
                          reference=_reference_marks(model.name) if cfg.kind == "free_swing"
                          else None)
-    idx = np.linspace(0, traj.t.shape[0] - 1, 13).round().astype(int)
+    t_np = np.asarray(traj.t)
+    t_last = float(feats["grasp_time_s"]) if feats["grasped"] else t_np[-1]
+    last = int(np.searchsorted(t_np, t_last - 1e-12))
+    idx = np.linspace(0, last, 9).round().astype(int)  # up to the grasp
     frames = []
     for i in idx:
         fr = link_frames(model, traj.q[i])

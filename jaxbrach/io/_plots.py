@@ -69,8 +69,10 @@ def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, 
     k = max(len(frames) - 1, 1)
     for j, seg in enumerate(frames):
         c = cmap(j / k)
+        ends = j in (0, len(frames) - 1)  # the start and end postures stand out (Fig. 8.1b)
         for s in seg:
-            ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=2, alpha=0.85, solid_capstyle="round")
+            ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=3.2 if ends else 1.6,
+                    alpha=1.0 if ends else 0.6, solid_capstyle="round")
     colors = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
     for label, p in bars.items():
         p = np.asarray(p)
