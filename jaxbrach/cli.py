@@ -90,7 +90,8 @@ def cmd_export_mjcf(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jaxbrach", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
+                                "physics and control of brachiation (Zhang 2006).")
     sub = p.add_subparsers(dest="command", required=True)
     fs = sub.add_parser("free-swing", help="thesis §8.1: release the grasping hand, no torque")
     fs.add_argument("config", nargs="?", default="nine_link",
