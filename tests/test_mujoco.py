@@ -4,15 +4,16 @@ MuJoCo builds M, V and G by its own recursive algorithms (composite rigid body,
 RNE), so agreement checks eq. 3.1 of the thesis (§3.3) and the §3.2 model
 geometry of both implementations, and the RK4 of §3.3 step by step.
 
-Achieved (float64, this machine): M and qfrc_bias to ~1e-16 relative, one RK4
-step to ~1e-15 rad, 1.2 s trajectories to ~1e-15 rad (3-link) and <= ~7e-12 rad
+Achieved (float64, this machine, DEFAULT_DT = 5 ms): M and qfrc_bias to ~1e-15
+relative, one RK4 step to ~2e-15 rad (qd ~6e-13 rad/s from 20 rad/s starts with
+saturated torques), 1.2 s trajectories to ~2e-15 rad (3-link) and ~7e-12 rad
 (9-link). Both engines run the same classical RK4 on the same ODE, so the only
 difference is floating-point rounding (different summation orders); that 1e-16
 seed is amplified by the flow's sensitivity to initial conditions, which is why
 the trajectory tolerance is looser than the one-step one, and why the random
 torques are kept to a few percent of the limits: at ~20 % of the limits the
-light 9-link feet spin at ~700 rad/s (1.4 rad per step) and the two
-integrators, still agreeing to 1e-13 after 0.2 s, separate chaotically by t = 1 s.
+light 9-link feet spin at ~700 rad/s and the two integrators (measured at
+dt = 2 ms), still agreeing to 1e-13 after 0.2 s, separate chaotically by t = 1 s.
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ mujoco = pytest.importorskip("mujoco")
 
 MODELS = ["three_link", "nine_link"]
 DURATION = 1.2        # s (thesis free-swing length)
-TRAJ_TOL = 1e-10      # rad, 1.2 s trajectories (achieved <= ~7e-12)
-STEP_TOL = 1e-12      # rad and rad/s, one RK4 step (achieved ~1e-15)
-MATRIX_RTOL = 1e-12   # relative, M and V + G (achieved ~1e-16)
+TRAJ_TOL = 1e-10      # rad, 1.2 s trajectories (achieved ~7e-12)
+STEP_TOL = 1e-12      # rad (and rad/s per rad/s of qd), one RK4 step (achieved ~2e-15)
+MATRIX_RTOL = 1e-12   # relative, M and V + G (achieved ~1e-15)
 
 
 @pytest.fixture(scope="module", params=MODELS)
