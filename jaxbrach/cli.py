@@ -31,8 +31,11 @@ def _experiment_path(ref: str, prefix: str) -> Path:
 
 def _run(args, prefix: str, what: str) -> int:
     from .experiments import load_experiment, run_experiment
+    from .experiments._free_swing import peek_dtype, set_precision
 
-    cfg = load_experiment(_experiment_path(args.config, prefix))
+    path = _experiment_path(args.config, prefix)
+    set_precision(peek_dtype(path))  # before any array is made
+    cfg = load_experiment(path)
     if cfg.kind != prefix:
         from ._errors import ConfigError
 

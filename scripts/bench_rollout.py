@@ -15,7 +15,7 @@ shared machine's noise falls on all of them alike:
   checked to contain no f64 value after compilation);
 * SPD solve study (batch 1024, after the main rounds): the same rollout with
   ``jnp.linalg.solve`` (LU) monkeypatched in for the unrolled Cholesky
-  ``jaxbrach.dynamics._dynamics.cholesky_solve``, timed interleaved with the
+  ``jaxbrach.dynamics._dynamics.tree_cholesky_solve``, timed interleaved with the
   Cholesky version in a *subprocess* with a timeout: in jaxlib 0.10.2 on this
   2-core machine the batched LAPACK ``getrf`` custom call inside ``lax.scan``
   intermittently deadlocks the XLA CPU thread pool (all threads parked in
@@ -140,10 +140,10 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, solve=None
     def one(q):
         return jaxbrach.simulate(m, q, n_steps=n_steps)
 
-    original = dyn.cholesky_solve
+    original = dyn.tree_cholesky_solve
     jax.clear_caches()  # no inner jaxpr traced with the other solve may be reused
     if solve is not None:
-        dyn.cholesky_solve = solve
+        dyn.tree_cholesky_solve = lambda H, b, parents: solve(H, b)
     try:
         jaxpr = str(jax.make_jaxpr(jax.vmap(one))(x))
         t = time.perf_counter()
@@ -151,7 +151,7 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, solve=None
         result = jax.block_until_ready(compiled(x))
         first = time.perf_counter() - t
     finally:
-        dyn.cholesky_solve = original
+        dyn.tree_cholesky_solve = original
         jax.clear_caches()
     if dtype == jnp.float32:  # (the jaxpr has weak-typed f64 literals; XLA folds them)
         assert "f64" not in compiled.as_text(), "the float32 rollout computes in float64"
@@ -416,7 +416,7 @@ Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big}
 
 ## SPD solve: unrolled Cholesky vs `jnp.linalg.solve` (batch {solve_batch})
 
-`jaxbrach.dynamics._dynamics.cholesky_solve` monkeypatched to `jnp.linalg.solve` (LU with
+`jaxbrach.dynamics._dynamics.tree_cholesky_solve` monkeypatched to `jnp.linalg.solve` (LU with
 pivoting, a batched LAPACK `getrf` + 2 `trsm` custom calls per dynamics evaluation) while
 tracing; both timed interleaved, {rounds} rounds, in a fresh subprocess per dtype (median
 rollouts/s). A subprocess that does not finish in {SOLVE_TIMEOUT_S} s is killed and counted

@@ -118,3 +118,24 @@ def test_vmap_and_grad_through_dynamics(rng):
     fd = [(ke_after(m.mass.at[i].add(eps)) - ke_after(m.mass.at[i].add(-eps))) / (2 * eps)
           for i in range(m.n)]
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-8)
+
+
+def test_tree_sparse_cholesky_matches_dense_solve(rng):
+    from jaxbrach.dynamics._dynamics import _H, _abs_terms
+    from jaxbrach.dynamics._linalg import cholesky_solve, tree_cholesky_solve
+
+    for model in MODELS.values():
+        for _ in range(10):
+            q = jnp.asarray(rng.uniform(-3, 3, model.n))
+            phi, C, _ = _abs_terms(model, q)
+            H = _H(model, phi, C)
+            b = jnp.asarray(rng.normal(size=model.n))
+            x = np.linalg.solve(np.asarray(H), np.asarray(b))
+            np.testing.assert_allclose(tree_cholesky_solve(H, b, model.parents), x, rtol=1e-10,
+                                       atol=1e-12)
+            np.testing.assert_allclose(cholesky_solve(H, b), x, rtol=1e-10, atol=1e-12)
+    # links not in parent-first order: the general path gives the same answer
+    H = jnp.asarray([[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]])
+    b = jnp.asarray([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(tree_cholesky_solve(H, b, (1, -1, 0)),
+                               np.linalg.solve(np.asarray(H), np.asarray(b)), rtol=1e-12)

@@ -100,3 +100,18 @@ def test_cli_user_error_is_one_line_not_traceback(tmp_path, capsys):
     assert f"{cfg}: experiment.dt_s: expected a finite number" in err
     assert "Traceback" not in err
     assert main(["free-swing", "no_such_model"]) == 2
+
+
+def test_float32_experiment_loads_as_float32_without_touching_global_config(tmp_path):
+    import jax
+
+    from jaxbrach.experiments import load_experiment
+
+    cfg = tmp_path / "f32.toml"
+    cfg.write_text('[experiment]\nkind = "free_swing"\nmodel = "three_link"\ndtype = "float32"\n'
+                   '[initial]\npose_deg = [-35.0, 35.0, -145.0]\n[scene]\ntarget_bar = [0.6, 0.0]\n')
+    c = load_experiment(cfg)
+    assert jax.config.jax_enable_x64  # the session's float64 is left alone
+    assert c.model.mass.dtype == jnp.float32 and c.scene.target_bar.dtype == jnp.float32
+    tr = jb.simulate(c.model, c.q0, duration=0.1)
+    assert tr.q.dtype == jnp.float32

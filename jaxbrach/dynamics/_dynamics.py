@@ -12,8 +12,9 @@ so that, in absolute coordinates, the Coriolis/centrifugal vector is
 ``h_k = sum_l C[k, l] sin(phi_k - phi_l) phi'_l^2`` and gravity is
 ``g_k = g (B^T m)_k sin(phi_k)``. Joint coordinates follow by the chain rule:
 ``M = A^T H A``, ``V = A^T h``, ``G = A^T g``. Forward dynamics solves in absolute
-coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled Cholesky
-(``H`` is SPD), then ``q'' = A^{-1} phi''`` — no inverse is formed.
+coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-sparse
+Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
+``q'' = A^{-1} phi''`` — no inverse is formed.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import cholesky_solve
+from ._linalg import tree_cholesky_solve
 
 
 def _A(model: Model, dtype) -> Array:
@@ -97,7 +98,7 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     f = tau if q_ext is None else tau + q_ext
     rhs = _children_difference(model, f) - h - g
     H = C * jnp.cos(diff) + jnp.diag(model.inertia)
-    return _parent_difference(model, cholesky_solve(H, rhs))
+    return _parent_difference(model, tree_cholesky_solve(H, rhs, model.parents))
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:

@@ -112,8 +112,18 @@ class FreeSwingConfig:
 
 
 def set_precision(dtype: str) -> None:
-    """Switch JAX's float64 on or off; call before creating any arrays."""
+    """Switch JAX's float64 on or off; call before creating any arrays (the CLI does,
+    from the experiment's ``dtype``; the loader never changes global config)."""
     jax.config.update("jax_enable_x64", dtype == "float64")
+
+
+def peek_dtype(path: str | Path) -> str:
+    """The ``experiment.dtype`` of a config file (``"float64"`` if absent or invalid)."""
+    try:
+        v = read_toml(path).data.get("experiment", {}).get("dtype", "float64")
+    except Exception:
+        return "float64"
+    return v if v in ("float32", "float64") else "float64"
 
 
 def load_free_swing(path: str | Path) -> FreeSwingConfig:
@@ -125,12 +135,14 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
     e.check_keys(_EXP_KEYS)
     kind = e.string("kind", choices=KINDS)
     dtype = e.string("dtype", "float64", choices={"float32", "float64"})
-    set_precision(dtype)
+    if dtype == "float64" and not jax.config.jax_enable_x64:
+        raise e.error("dtype", '"float32", or float64 enabled before loading '
+                      '(jax.config.update("jax_enable_x64", True); the CLI does it)', dtype)
     mref = e.string("model")
     cand = (path.parent / mref) if mref.endswith(".toml") else Path(mref)
     try:
         mpath = resolve_model_path(cand if cand.exists() else mref)
-        model = load_model(mpath)
+        model = load_model(mpath).astype(jnp.float32 if dtype == "float32" else jnp.float64)
     except ConfigError as exc:
         if exc.field == "<model>" or exc.field == "<file>":
             raise e.error("model", "a shipped model name or an existing model file", mref) from None
@@ -178,6 +190,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
                          "(within grasp_radius), or omit it to place the bar there",
                          rear.tolist())
+    scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x, model.mass.dtype), scene)
     if controller is not None:
         if "hold" in t:
             raise t.error("hold", "no [hold] for a tailored run (the controller file sets it)",
