@@ -109,7 +109,8 @@ def test_float32_experiment_loads_as_float32_without_touching_global_config(tmp_
 
     cfg = tmp_path / "f32.toml"
     cfg.write_text('[experiment]\nkind = "free_swing"\nmodel = "three_link"\ndtype = "float32"\n'
-                   '[initial]\npose_deg = [-35.0, 35.0, -145.0]\n[scene]\ntarget_bar = [0.6, 0.0]\n')
+                   '[initial]\npose_deg = [-35.0, 35.0, -145.0]\n'
+                   '[scene]\ntarget_bar = [0.6, 0.0]\n')
     c = load_experiment(cfg)
     assert jax.config.jax_enable_x64  # the session's float64 is left alone
     assert c.model.mass.dtype == jnp.float32 and c.scene.target_bar.dtype == jnp.float32
