@@ -81,7 +81,8 @@ target_bar = [0.65, 0.0]
     assert s["grasped"] is False and s["units"]["energy"] == "J"
     assert s["com_min_m"] <= s["com_start_m"]
     data = np.load(out / "trajectory.npz")
-    assert data["q"].shape == (61, 3) and data["phase"].shape == (61,)
+    n = int(round(0.3 / jb.DEFAULT_DT)) + 1
+    assert data["q"].shape == (n, 3) and data["phase"].shape == (n,)
     # the resolved config runs again and gives the same figures
     out2 = tmp_path / "run2"
     assert main(["free-swing", str(out / "config.toml"), "--out", str(out2)]) == 0

@@ -34,7 +34,7 @@ from ..dynamics._dynamics import forward_dynamics
 from ..dynamics._forces import HoldingBar, holding_generalised_force
 from ..model._model import Model
 
-DEFAULT_DT = 0.005  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
+DEFAULT_DT = 0.0025  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
 
 Controller = Callable[[Array, Array, Array, object], Array]
 
