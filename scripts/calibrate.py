@@ -17,7 +17,7 @@ What is fitted (per model; bounds and nominal values in ``NINE`` / ``THREE`` bel
 
 Every bounded parameter is a sigmoid of an unbounded one (optimistix has no bounds).
 The residuals are ``(jaxbrach figure - thesis figure) / tolerance`` from
-``jaxbrach.experiments.swing_features`` on ``jaxbrach.simulate`` at ``DEFAULT_DT`` in
+``jaxbrach.experiments.swing_features`` on ``jaxbrach.simulate`` at ``DT`` = 5 ms in
 float64 (tolerances: 5 % on energies, 0.02 m on heights and distances, 0.03 s on
 times), plus hinge guards that are zero inside the feasible region (arm reach, mass
 band, no grasp, well separated extrema so a figure cannot jump to another local
@@ -84,6 +84,9 @@ DEG = math.pi / 180
 TOL_ENERGY_REL, TOL_LENGTH, TOL_TIME = 0.05, 0.02, 0.03
 MASS_BAND = (5.5, 7.5)  # kg, lar gibbon (Hylobates lar) adult body mass
 DURATION = 1.0          # s, see THESIS_WINDOW_NOTE
+# s, the RK4 step of the fit, pinned in the written configs (dt_s): jaxbrach.DEFAULT_DT when
+# the models were calibrated and the thesis's 5-ms frame. Every fit is re-checked at DT/2.
+DT = 0.005
 THESIS_WINDOW_NOTE = (
     "The thesis's runs appear to be 1 s long: every time it reports is a multiple of 5 ms "
     "and the last one, 0.995 s (the 9-link's highest COM), is the 200th 5-ms frame. Its "
@@ -278,7 +281,7 @@ class Problem:
         return jnp.zeros(0)
 
     # residuals
-    def evaluate(self, v, dt=DEFAULT_DT, duration=DURATION):
+    def evaluate(self, v, dt=DT, duration=DURATION):
         model, q0, scene, guards = self.build(v)
         traj = simulate(model, q0, dt=dt, duration=duration)
         f = swing_features(model, scene, traj)
@@ -287,7 +290,7 @@ class Problem:
                   "dist": palm_distance_series(model, scene, traj)}
         return model, q0, scene, guards, f, series, traj
 
-    def residuals(self, z, dt=DEFAULT_DT, duration=DURATION):
+    def residuals(self, z, dt=DT, duration=DURATION):
         v = self.value(z)
         model, _, _, guards, f, series, _ = self.evaluate(v, dt, duration)
         r = [self.weights.get(k, 1.0) * (f[k] - t) / tolerance(k, t)
@@ -490,7 +493,7 @@ def least_squares(prob: Problem, max_steps: int):
     return run
 
 
-def figures(prob: Problem, v, dt=DEFAULT_DT):
+def figures(prob: Problem, v, dt=DT):
     _, _, _, _, f, _, _ = prob.evaluate(jnp.asarray(v), dt)
     return {k: float(x) for k, x in f.items()}
 
@@ -498,7 +501,7 @@ def figures(prob: Problem, v, dt=DEFAULT_DT):
 def robustness(prob: Problem, v) -> dict:
     """Figure shifts (in tolerances) at dt/2 and with every pose angle +0.05 deg."""
     base = figures(prob, v)
-    half = figures(prob, v, DEFAULT_DT / 2)
+    half = figures(prob, v, DT / 2)
     vp = np.array(v, dtype=float)
     for i, p in enumerate(prob.params):
         if p.unit == "deg":
@@ -667,7 +670,7 @@ def experiment_toml(prob: Problem, v, model_ref: str) -> str:
         f'model = "{model_ref}"',
         f"duration_s = {DURATION}  # s; the thesis's run length as inferred in "
         "results/calibration.md (its times are 5-ms frames, the last at 0.995 s)",
-        f"dt_s = {DEFAULT_DT}  # s; jaxbrach.DEFAULT_DT at calibration time",
+        f"dt_s = {DT}  # s; pinned: the step of the calibration (scripts/calibrate.py DT)",
         "release_s = 0.0",
         'dtype = "float64"',
         "",
@@ -838,7 +841,8 @@ def report(results: dict, checks: dict, argv: list[str], wall: float, quick: boo
            f"{jax.__version__}, optimistix {getattr(optx, '__version__', '?')}.",
            "", "## Method", "",
            "Least squares in `optimistix.LevenbergMarquardt` (forward-mode Jacobians through "
-           f"the RK4 rollout, `jaxbrach.simulate` at dt = {DEFAULT_DT} s, float64). Residuals: "
+           f"the RK4 rollout, `jaxbrach.simulate` at dt = {DT} s, pinned in the configs as "
+           f"`dt_s`; jaxbrach.DEFAULT_DT is now {DEFAULT_DT} s; float64). Residuals: "
            "(jaxbrach figure - thesis figure) / tolerance for every thesis figure, from "
            "`jaxbrach.experiments.swing_features`; hinge guards that vanish inside the "
            "feasible region (rear-arm reach, total-mass band, no grasp, every timed extremum "
