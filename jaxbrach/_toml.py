@@ -29,6 +29,23 @@ def read_toml(path: str | Path) -> Table:
     return Table(data, str(path), "")
 
 
+def read_json(path: str | Path, what: str) -> Table:
+    """Parse a JSON object file (``what``: e.g. "control-point file") into a :class:`Table`;
+    a missing file, bad syntax or a non-object names the file."""
+    import json
+
+    src = str(path)
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(src, "<file>", f"an existing {what}") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(src, "<syntax>", f"valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(src, "<file>", f"a JSON object ({what})", type(data).__name__)
+    return Table(data, src, "")
+
+
 class Table:
     """A TOML table plus where it came from (file and dotted prefix)."""
 

@@ -126,3 +126,16 @@ def test_state_inheritance_continues_the_run_exactly(tmp_path):
     np.testing.assert_allclose(cont.q, src.q[k:], atol=1e-9)
     with pytest.raises(ValueError, match="within the run"):
         state_at(src, 2.0)
+
+
+def test_bad_state_file_names_field(tmp_path):
+    p = tmp_path / "s.json"
+    save_state(p, NINE, 0.1, np.zeros(9), np.zeros(9))
+    data = json.loads(p.read_text())
+    data["q_rad"] = [0.0] * 8
+    p.write_text(json.dumps(data))
+    with pytest.raises(jb.ConfigError, match=f"{p}: q_rad: expected a list of 9 numbers"):
+        load_state(p, NINE)
+    p.write_text("[1, 2]")
+    with pytest.raises(jb.ConfigError, match=f"{p}: <file>: expected a JSON object"):
+        load_state(p, NINE)

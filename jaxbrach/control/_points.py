@@ -26,7 +26,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-from pathlib import Path
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -34,6 +33,7 @@ import numpy as np
 from jax import Array
 
 from .._errors import ConfigError
+from .._toml import read_json
 from ..model._model import Model
 from ._bspline import basis, basis_matrix, degree
 
@@ -147,26 +147,17 @@ def save_control_points(path, cp: ControlPoints, model: Model, provenance: dict 
 
 def load_control_points(path, model: Model) -> tuple[ControlPoints, dict]:
     """Read and validate a control-point file for ``model``; returns (set, provenance)."""
-    src = str(path)
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(src, "<file>", "an existing control-point file") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(src, "<syntax>", f"valid JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ConfigError(src, "format", f'"{FORMAT}"', data.get("format") if isinstance(
-            data, dict) else type(data).__name__)
+    t = read_json(path, "control-point file")
+    data, src = t.data, t.source
+    if data.get("format") != FORMAT:
+        raise t.error("format", f'"{FORMAT}"', data.get("format"))
     if data.get("version") != VERSION:
-        raise ConfigError(src, "version", str(VERSION), data.get("version"))
+        raise t.error("version", str(VERSION), data.get("version"))
     if data.get("model") != model.name:
-        raise ConfigError(src, "model", f"{model.name!r} (the model it is played on)",
-                          data.get("model"))
-    iv = data.get("interval_s")
-    if (not isinstance(iv, list) or len(iv) != 2 or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in iv) or not iv[1] > iv[0]):
-        raise ConfigError(src, "interval_s", "[t0, t1] in s with t0 < t1", iv)
+        raise t.error("model", f"{model.name!r} (the model it is played on)", data.get("model"))
+    iv = t.numbers("interval_s", length=2)
+    if not iv[1] > iv[0]:
+        raise t.error("interval_s", "[t0, t1] in s with t0 < t1", list(iv))
     joints = data.get("joints")
     if not isinstance(joints, list) or not joints:
         raise ConfigError(src, "joints", "a non-empty list of joint names", joints)

@@ -8,12 +8,10 @@ from. A directory of them is the "kinematic database".
 from __future__ import annotations
 
 import json
-import math
-from pathlib import Path
 
 import numpy as np
 
-from .._errors import ConfigError
+from .._toml import read_json
 from ..model._model import Model
 from ..sim._integrate import Trajectory
 
@@ -42,26 +40,11 @@ def save_state(path, model: Model, t: float, q, qd, source: dict | None = None) 
 
 def load_state(path, model: Model) -> tuple[float, np.ndarray, np.ndarray]:
     """(t, q, qd) from a state file, validated against ``model``."""
-    src = str(path)
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(src, "<file>", "an existing state file") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(src, "<syntax>", f"valid JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != STATE_FORMAT:
-        raise ConfigError(src, "format", f'"{STATE_FORMAT}"')
-    if data.get("model") != model.name:
-        raise ConfigError(src, "model", repr(model.name), data.get("model"))
-    out = []
-    for key in ("q_rad", "qd_rad_s"):
-        v = data.get(key)
-        if not (isinstance(v, list) and len(v) == model.n and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in v)):
-            raise ConfigError(src, key, f"{model.n} finite numbers", v)
-        out.append(np.asarray(v, float))
-    t = data.get("t_s")
-    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
-        raise ConfigError(src, "t_s", "a finite time in s", t)
-    return float(t), out[0], out[1]
+    t = read_json(path, "state file")
+    if t.data.get("format") != STATE_FORMAT:
+        raise t.error("format", f'"{STATE_FORMAT}"', t.data.get("format"))
+    if t.data.get("model") != model.name:
+        raise t.error("model", repr(model.name), t.data.get("model"))
+    q = np.asarray(t.numbers("q_rad", length=model.n))
+    qd = np.asarray(t.numbers("qd_rad_s", length=model.n))
+    return t.number("t_s"), q, qd
