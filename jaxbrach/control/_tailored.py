@@ -38,6 +38,7 @@ from ..dynamics._kinematics import (
     center_of_mass,
     center_of_mass_velocity,
     link_frames,
+    palm,
 )
 from ..model._model import Model
 from ..sim._sensors import Phase, holding_arm_angle, swing_phase
@@ -70,8 +71,6 @@ def _wrap_near(target: Array, current: Array) -> Array:
 
 def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array) -> Array:
     """() int32 row of :data:`PHASES` for this state (see module docstring)."""
-    from ..dynamics._kinematics import palm
-
     d = jnp.linalg.norm(palm(model, q) - p.target)
     alert = (d < p.alert_radius) | (holding_arm_angle(model, q) >= p.alert_angle)
     swing = swing_phase(model, center_of_mass(model, q), center_of_mass_velocity(model, q, qd))

@@ -303,4 +303,3 @@ def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
 ExperimentConfig = FreeSwingConfig
 load_experiment = load_free_swing
 run_free_swing = run_experiment
-free_swing_trajectory = experiment_trajectory

@@ -140,7 +140,7 @@ def model_from_table(t: Table) -> Model:
                  shoulder_link=sens["shoulder_link"])
 
 
-def model_to_dict(model: Model, comments: dict[str, str] | None = None) -> dict:
+def model_to_dict(model: Model) -> dict:
     """The TOML-ready table of ``model`` (inverse of :func:`model_from_table`)."""
     import numpy as np
 
