@@ -1,0 +1,1 @@
+"""Heuristic control-point search (thesis §5.2): the greedy parallel-prior adjustor."""
