@@ -5,8 +5,12 @@ trials run as one vmapped batch).
 The search scales the PD gains of each control group of Table 4.1 (HAC, TKC, GAC, LLC;
 for the 3-link TKC and LAC), the damping of all of them, and sets the SFD desired
 velocities of the trunk and the grasping arm. Every candidate is scored on the same
-ruler: a grasp (palm within the grasp radius) first, then the trunk's angle from the
-vertical at the grasp (the thesis's posture requirement), then the closest approach.
+ruler: a grasp with margin (closest approach within ``MARGIN`` of the grasp radius) first,
+then the trunk's angle from the vertical at the grasp (the thesis's posture requirement)
+plus ``PER_CM`` degrees per centimetre of closest approach. The best ``N_CHECK`` are
+re-run at dt/2 and with the starting pose moved by ±``POSE_JITTER_DEG`` on every joint;
+the first that grasps in all of these is kept, so the shipped gains do not sit on a knife
+edge.
 The best candidate is written as the controller file (structure and rules unchanged,
 numbers replaced), with a header naming this script and the seed.
 
@@ -21,8 +25,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import re
 import sys
 import time
+from pathlib import Path
 
 import jax
 
@@ -34,7 +40,7 @@ import numpy as np  # noqa: E402
 import jaxbrach as jb  # noqa: E402
 from jaxbrach.control._tailored import PHASES, tailored_controller  # noqa: E402
 from jaxbrach.experiments import load_experiment, swing_features  # noqa: E402
-from jaxbrach.io import atomic_write_text, to_toml  # noqa: E402
+from jaxbrach.io import atomic_write_text  # noqa: E402
 
 GROUPS = {"three_link": {"TKC": ["TK"], "LAC": ["LA"]},
           "nine_link": {"HAC": ["RUA"], "TKC": ["TRK"], "GAC": ["LUA", "LLA"],
@@ -42,17 +48,67 @@ GROUPS = {"three_link": {"TKC": ["TK"], "LAC": ["LA"]},
 SCALE = (0.3, 3.0)          # range of each group's gain multiplier (log-uniform)
 DAMP = (0.5, 2.0)           # extra multiplier on every kd (log-uniform)
 SFD_VEL = (-240.0, 240.0)   # deg/s, SFD desired velocity of the trunk and grasping arm
+MARGIN = 0.85               # a grasp counts when the closest approach < MARGIN x grasp radius
+PER_CM = 2.0                # deg of trunk angle traded for 1 cm of closest approach
+N_CHECK = 32                # candidates re-run for robustness
+POSE_JITTER_DEG = 0.2
+# HLD (hold-arm control, thesis §4.3.2, Table 4.5): the desired angles of TKC and GAC are
+# "experimental values" in the thesis, so they are searched too, with the release time;
+# a candidate must do what the HLD posture control is for: pull the COM up while both
+# hands hold (by at least PULL_UP_M above its start, thesis Fig. 8.10: -0.45 -> -0.41 m).
+HLD_ANGLES_DEG = {"TRK": (-60.0, 0.0), "LUA": (-180.0, -60.0), "LLA": (-150.0, -20.0)}
+RELEASE_S = (0.2, 0.6)
+PULL_UP_M = 0.02
 
 
-def sample(rng, n: int, groups) -> dict[str, np.ndarray]:
+def sample(rng, n: int, groups, hld: dict | None) -> dict[str, np.ndarray]:
+    """Candidate draws; ``hld`` (joint -> configured HLD angle, deg, plus "release")
+    adds the HLD angles and the release time. Candidate 0 is the controller as configured."""
     lo, hi = np.log(SCALE)
     out = {g: np.exp(rng.uniform(lo, hi, n)) for g in groups}
     out["damping"] = np.exp(rng.uniform(*np.log(DAMP), n))
     out["v_trunk"] = rng.uniform(*SFD_VEL, n)
     out["v_arm"] = rng.uniform(*SFD_VEL, n)
-    for k in out:  # candidate 0 is the controller as configured
+    for k in out:
         out[k][0] = 0.0 if k.startswith("v_") else 1.0
+    if hld:
+        for jn, (a, b) in HLD_ANGLES_DEG.items():
+            out[f"hld_{jn}"] = rng.uniform(a, b, n)
+            out[f"hld_{jn}"][0] = hld[jn]
+        out["release"] = rng.uniform(*RELEASE_S, n)
+        out["release"][0] = hld["release"]
     return out
+
+
+_ENTRY = re.compile(r"^(?P<joint>\w+)\s*=\s*\{(?P<body>[^}]*)\}(?P<rest>.*)$")
+_SECTION = re.compile(r"^\[phases\.(?P<phase>\w+)\]")
+
+
+def rewrite_gains(text: str, p, names: list[str]) -> str:
+    """The controller file with every inline joint entry's kp, kd and velocity_deg_s
+    replaced by the values in ``p`` (comments and rules kept); with an HLD phase also its
+    searched desired angles and ``release_s``."""
+    out, phase = [], None
+    for line in text.splitlines():
+        if p.release > 0 and re.match(r"^release_s\s*=", line):
+            line = re.sub(r"^release_s\s*=\s*[-+0-9.eE]+", f"release_s = {float(p.release):.4g}",
+                          line)
+        m = _SECTION.match(line)
+        if m:
+            phase = m["phase"]
+        elif line.startswith("["):
+            phase = None
+        e = _ENTRY.match(line) if phase else None
+        if e:
+            r, j = PHASES.index(jb.Phase[phase]), names.index(e["joint"])
+            angle = re.search(r"angle_deg\s*=\s*(\"[^\"]*\"|[-+0-9.eE]+)", e["body"])[1]
+            if phase == "HLD" and e["joint"] in HLD_ANGLES_DEG:
+                angle = f"{math.degrees(float(p.angle[r, j])):.4g}"
+            line = (f"{e['joint']} = {{ angle_deg = {angle}, kp = {float(p.kp[r, j]):.4g}, "
+                    f"kd = {float(p.kd[r, j]):.4g}, velocity_deg_s = "
+                    f"{math.degrees(float(p.velocity[r, j])):.4g} }}{e['rest']}")
+        out.append(line)
+    return "\n".join(out)
 
 
 def main(argv=None) -> int:
@@ -69,8 +125,16 @@ def main(argv=None) -> int:
     names = list(m.names)
     trunk = names[m.trunk_link]
     arm = names[m.parents[m.grasp_link]] if m.name == "nine_link" else names[m.grasp_link]
-    cand = sample(np.random.default_rng(args.seed), args.n, groups)
+    hrow = PHASES.index(jb.Phase.HLD)
+    hld = None
+    if tc.release > 0:
+        hld = {jn: math.degrees(float(base.angle[hrow, names.index(jn)]))
+               for jn in HLD_ANGLES_DEG}
+        hld["release"] = tc.release
+    cand = sample(np.random.default_rng(args.seed), args.n, groups, hld)
     sfd = PHASES.index(jb.Phase.SFD)
+    sbd = PHASES.index(jb.Phase.SBD)
+    sbd_defaulted = "[phases.SBD]" not in Path(cfg.controller_path).read_text()
 
     def candidate(c):
         gain = jnp.ones(m.n)
@@ -79,45 +143,68 @@ def main(argv=None) -> int:
                 gain = gain.at[names.index(jn)].set(c[g])
         vel = base.velocity.at[sfd, names.index(trunk)].add(jnp.radians(c["v_trunk"]))
         vel = vel.at[sfd, names.index(arm)].add(jnp.radians(c["v_arm"]))
+        if sbd_defaulted:  # the loader copies SFD into SBD
+            vel = vel.at[sbd].set(vel[sfd])
+        ang, release = base.angle, base.release
+        if hld:
+            for jn in HLD_ANGLES_DEG:
+                ang = ang.at[hrow, names.index(jn)].set(jnp.radians(c[f"hld_{jn}"]))
+            release = jnp.asarray(c["release"], base.release.dtype)
         return dataclasses.replace(base, kp=base.kp * gain, kd=base.kd * gain * c["damping"],
-                                   velocity=vel)
+                                   velocity=vel, angle=ang, release=release)
 
-    def score(c):
+    def score(c, dq0, refine: int):
         p = candidate(c)
-        tr = jb.simulate(m, cfg.q0, cfg.qd0, dt=cfg.dt, duration=cfg.duration,
-                         controller=tailored_controller, params=(m, p), hold=cfg.hold())
-        f = swing_features(m, cfg.scene, tr, cfg.release)
-        return f["closest_approach_m"], f["trunk_at_closest_deg"], f["grasped"], tr.ok
+        hold = cfg.hold()
+        if hold is not None:
+            hold = dataclasses.replace(hold, release=p.release)
+        tr = jb.simulate(m, cfg.q0 + dq0, cfg.qd0, dt=cfg.dt / refine,
+                         n_steps=refine * int(round(cfg.duration / cfg.dt)),
+                         controller=tailored_controller, params=(m, p), hold=hold)
+        f = swing_features(m, cfg.scene, tr, p.release)
+        h = jb.com_height  # the HLD pull-up: highest COM while holding, above the start
+        y = jax.vmap(lambda q: h(m, q))(tr.q)
+        pull = jnp.max(jnp.where(tr.t < p.release, y, -jnp.inf)) - y[0]
+        pulls = (pull >= PULL_UP_M) | (p.release <= 0)
+        return f["closest_approach_m"], f["trunk_at_closest_deg"], f["grasped"] & pulls, tr.ok
+
+    def run(cs, dq0, refine=1):
+        out = jax.jit(jax.vmap(lambda c: score(c, dq0, refine)))(
+            {k: jnp.asarray(v) for k, v in cs.items()})
+        return tuple(np.asarray(x) for x in out)
 
     t0 = time.perf_counter()
-    d, trunk_deg, grasped, ok = jax.jit(jax.vmap(score))(
-        {k: jnp.asarray(v) for k, v in cand.items()})
+    d, trunk_deg, grasped, ok = run(cand, jnp.zeros(m.n))
     wall = time.perf_counter() - t0
-    d, trunk_deg, grasped, ok = (np.asarray(x) for x in (d, trunk_deg, grasped, ok))
-    good = ok & grasped.astype(bool)
-    key = np.where(good, np.abs(trunk_deg), 1e3 + np.where(ok, d, 1e3))
-    best = int(np.argmin(key))
-    print(f"{args.n} candidates in {wall:.1f} s; {int(good.sum())} grasp; configured one: "
-          f"closest {d[0]:.3f} m, grasped {bool(grasped[0])}")
+    radius = float(cfg.scene.grasp_radius)
+    good = ok & grasped.astype(bool) & (d < MARGIN * radius)
+    key = np.where(good, np.abs(trunk_deg) + PER_CM * 100 * d, 1e3 + np.where(ok, d, 1e3))
+    order = np.argsort(key)[:N_CHECK]
+    sub = {k: v[order] for k, v in cand.items()}
+    jit = math.radians(POSE_JITTER_DEG) * jnp.ones(m.n)
+    checks = [run(sub, jnp.zeros(m.n), 2), run(sub, jit), run(sub, -jit)]
+    robust = good[order].copy()
+    for dd, _, gg, oo in checks:
+        robust &= oo & gg.astype(bool)
+    best = int(order[np.argmax(robust)]) if robust.any() else int(order[0])
+    print(f"{args.n} candidates in {wall:.1f} s; {int(good.sum())} grasp with margin; "
+          f"{int(robust.sum())} of the best {len(order)} also at dt/2 and pose "
+          f"±{POSE_JITTER_DEG} deg; configured one: closest {d[0]:.3f} m, grasped "
+          f"{bool(grasped[0])}")
+    good[best] &= bool(robust.any())
     print(f"best #{best}: closest {d[best]:.4f} m, trunk {trunk_deg[best]:.1f} deg from vertical, "
           f"grasped {bool(grasped[best])}; " + ", ".join(
               f"{k}={v[best]:.3g}" for k, v in cand.items()))
     if args.write and good[best]:
         p = candidate({k: jnp.asarray(v[best]) for k, v in cand.items()})
-        res = tc.resolved()
-        for r, ph in enumerate(PHASES):
-            if ph.name not in res["phases"]:
-                continue
-            for jn, e in res["phases"][ph.name].items():
-                j = names.index(jn)
-                e["kp"] = round(float(p.kp[r, j]), 4)
-                e["kd"] = round(float(p.kd[r, j]), 4)
-                e["velocity_deg_s"] = round(math.degrees(float(p.velocity[r, j])), 3)
-        header = (f"tailored controller for {m.name}, gains tuned by\n"
-                  f"  python scripts/tune_tailored.py {args.experiment} --n {args.n} "
-                  f"--seed {args.seed} --write\n"
-                  f"from {tc.source}; phases/rules as in thesis §4.2-4.3; angles in degrees")
-        atomic_write_text(cfg.controller_path, to_toml(res, header=header))
+        text = Path(cfg.controller_path).read_text()
+        header = (f"# Gains tuned by `python scripts/tune_tailored.py {args.experiment} --n "
+                  f"{args.n} --seed {args.seed} --write`\n# (rules and desired angles as "
+                  f"written by hand; the script replaced kp, kd and velocity_deg_s).\n")
+        text = header + "\n".join(line for line in text.splitlines()
+                                   if not line.startswith("# Gains tuned by `python")
+                                   and not line.startswith("# (rules and desired angles"))
+        atomic_write_text(cfg.controller_path, rewrite_gains(text, p, names) + "\n")
         print(f"wrote {cfg.controller_path}")
     return 0 if good[best] else 1
 

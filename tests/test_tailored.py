@@ -2,6 +2,7 @@
 and config errors."""
 
 import math
+import re
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -87,19 +88,20 @@ def test_phase_grp_by_alert_angle_and_hld_before_release():
     assert int(tailored_phase(THREE, p_hold, 0.2, q, jnp.zeros(3))) == ROW[Phase.HLD]
 
 
-@pytest.mark.parametrize("old,new,field", [
-    ('TK = { angle_deg = 0.0, kp = 50.0', 'XX = { angle_deg = 0.0, kp = 50.0', r"phases\.SFD\.XX"),
-    ('kp = 50.0, kd = 6.0, velocity_deg_s = 0.0 }', 'kd = 6.0, velocity_deg_s = 0.0 }',
+@pytest.mark.parametrize("pattern,new,field", [
+    (r"^TK = \{ angle_deg = 0\.0", "XX = { angle_deg = 0.0", r"phases\.SFD\.XX"),
+    (r"kp = [-0-9.e]+, (kd = [-0-9.e]+, velocity_deg_s = [-0-9.e]+ \})", r"\1",
      r"phases\.SFD\.TK\.kp"),
-    ('kp = 50.0, kd = 6.0, velocity_deg_s = 0.0 }', 'kp = "big", kd = 6.0 }',
-     r"phases\.SFD\.TK\.kp"),
-    ('LA = { angle_deg = 180.0', 'LA = { angle_deg = "sideways"', r"phases\.SFU\.LA\.angle_deg"),
-    ('kind = "tailored"', 'kind = "magic"', r"controller\.kind"),
+    (r"kp = [-0-9.e]+, kd", 'kp = "big", kd', r"phases\.SFD\.TK\.kp"),
+    (r"LA = \{ angle_deg = 180\.0", 'LA = { angle_deg = "sideways"', r"phases\.SFU\.LA\.angle_deg"),
+    (r'kind = "tailored"', 'kind = "magic"', r"controller\.kind"),
 ])
-def test_bad_controller_config_names_field(tmp_path, old, new, field):
+def test_bad_controller_config_names_field(tmp_path, pattern, new, field):
+    """Each edit hits the first match in the shipped file (the SFD row of TK comes first)."""
     text = Path("configs/controllers/three_link_tailored.toml").read_text()
-    assert old in text
+    bad, count = re.subn(pattern, new, text, count=1, flags=re.M)
+    assert count == 1
     p = tmp_path / "c.toml"
-    p.write_text(text.replace(old, new, 1))
+    p.write_text(bad)
     with pytest.raises(jb.ConfigError, match=f"{p}: {field}"):
         load_tailored(p, THREE)
