@@ -1,0 +1,304 @@
+"""Heuristic-control objectives (thesis §5.1-5.6): terms by hand, sign convention, staging by
+Greville abscissa, fast == plain evaluator, surrogate limit and gradient, config errors."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxbrach import ConfigError
+from jaxbrach.dynamics import palm
+from jaxbrach.search import _objectives as ob
+from jaxbrach.search._problem import greville_abscissae, load_problem, phase_columns
+from jaxbrach.sim import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+START3 = ROOT / "configs/experiments/free_swing_three_link.toml"
+CTRL3 = ROOT / "configs/controllers/three_link_tailored.toml"
+
+# a short 3-link problem: T = 0.4 s (80 steps of 5 ms), 6 points; xi = [0, h/3, h, 2h, 8h/3, 3h]
+# with h = T/3 puts points 0-2 in SFD (< 0.15 s), 3 in SFU (< 0.3 s), 4-5 in GRP
+SHORT = f"""
+[search]
+start_from = "{START3}"
+controller = "{CTRL3}"
+duration_s = 0.4
+n_points = 6
+[phases]
+SFD_end_s = 0.15
+SFU_end_s = 0.30
+[surrogate]
+temperature_m = 0.005
+gesture_eps_rad = 0.01
+[greedy]
+step_Nm = {{ TK = 1.6, LA = 1.2 }}
+max_moves = 5
+max_rounds = 20
+[phc.SFD]
+energy = 1.5
+gesture = 2.0
+[phc.SFU]
+energy = 0.5
+gesture = 3.0
+[phc.GRP]
+distance = 40.0
+gesture = 1.5
+[fhc]
+distance = 50.0
+gesture = 0.5
+[pfhc.SFD]
+distance = 30.0
+gesture = 2.5
+[pfhc.SFU]
+distance = 30.0
+gesture = 1.0
+[pfhc.GRP]
+distance = 30.0
+gesture = 1.0
+"""
+
+
+def write(tmp_path, text, name="search.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def short_path(tmp_path_factory):
+    return write(tmp_path_factory.mktemp("search"), SHORT)
+
+
+@pytest.fixture(scope="module")
+def problems(short_path):
+    return {s: load_problem(short_path, s) for s in ("phc", "fhc", "pfhc")}
+
+
+# ------------------------------------------------------------------ geometry by hand
+
+def hand_points(model, q):
+    """Shoulder, palm and link COMs of the 3-link (RA from the bar; TK and LA at the shoulder)."""
+    a, b, c = (float(x) for x in q)
+    L, cm = np.asarray(model.length), np.asarray(model.com)
+
+    def u(phi):
+        return np.array([math.sin(phi), -math.cos(phi)])
+    sh = L[0] * u(a)
+    return {"shoulder": sh, "palm": sh + L[2] * u(a + b + c),
+            "coms": [cm[0] * u(a), sh + cm[1] * u(a + b), sh + cm[2] * u(a + b + c)]}
+
+
+def hand_kinetic_rigid(model, q, omega):
+    """K of the body turning rigidly about the bar at ``omega``: 1/2 w^2 sum(I + m r^2)."""
+    m, inertia = np.asarray(model.mass), np.asarray(model.inertia)
+    r = hand_points(model, q)["coms"]
+    return 0.5 * omega ** 2 * sum(inertia[i] + m[i] * r[i] @ r[i] for i in range(3))
+
+
+def hand_potential(model, q):
+    m, coms = np.asarray(model.mass), hand_points(model, q)["coms"]
+    return float(model.gravity) * sum(m[i] * c[1] for i, c in enumerate(coms))
+
+
+def hand_gesture(problem, phase, q):
+    """Eq. 5.1 over TK and LA with eqs 4.2-4.7's desired angles (no wrap needed here)."""
+    a, b, c = (float(x) for x in q)
+    if phase == "SFD":                      # TK = LA = 0
+        return abs(b) + abs(c)
+    if phase == "SFU":                      # TK vertical (-theta_ra), LA at 180 deg
+        return abs(-a - b) + abs(math.pi - c)
+    pts = hand_points(problem.model, q)     # GRP: TK vertical, LA pointing at the target
+    d = np.asarray(problem.scene.target_bar) - pts["shoulder"]
+    la = math.atan2(d[0], -d[1]) - (a + b)
+    return abs(-a - b) + abs(la - c)
+
+
+def constructed_trajectory(problem, omega=1.3):
+    """A Trajectory on the problem's grid with q moving linearly and the velocity of a rigid
+    turn about the bar (not a solution of the dynamics: the terms only read the samples)."""
+    n = problem.n_steps + 1
+    t = np.arange(n) * problem.dt
+    s = t / t[-1]
+    q = np.stack([-0.9 + 1.6 * s, 0.4 - 0.5 * s, 0.3 + 1.2 * s], axis=1)
+    qd = np.tile([omega, 0.0, 0.0], (n, 1))
+    z = jnp.zeros((n, 3))
+    return Trajectory(t=jnp.asarray(t), q=jnp.asarray(q), qd=jnp.asarray(qd), tau=z,
+                      work=jnp.zeros(n), failed_at=jnp.asarray(jnp.inf))
+
+
+def test_terms_by_hand(problems):
+    pr = problems["phc"]
+    model = pr.model
+    q = jnp.array([0.35, -0.6, 1.1])
+    np.testing.assert_allclose(float(ob.palm_distance(pr, q)), np.linalg.norm(
+        hand_points(model, q)["palm"] - np.asarray(pr.scene.target_bar)), rtol=1e-12)
+    sfd, sfu = pr.stage("SFD"), pr.stage("SFU")
+    qd = jnp.array([2.0, 0.0, 0.0])
+    np.testing.assert_allclose(float(ob.energy_term(pr, sfd, q, qd)),
+                               hand_kinetic_rigid(model, q, 2.0), rtol=1e-12)
+    np.testing.assert_allclose(float(ob.energy_term(pr, sfu, q, qd)), hand_potential(model, q),
+                               rtol=1e-12)
+    for phase, row in (("SFD", 1), ("SFU", 2), ("GRP", 5)):
+        np.testing.assert_allclose(float(ob.gesture(pr, row, q)), hand_gesture(pr, phase, q),
+                                   rtol=1e-12)
+
+
+def test_stage_costs_on_a_constructed_trajectory(problems):
+    omega = 1.3
+    for strategy, pr in problems.items():
+        tr = constructed_trajectory(pr, omega)
+        q = np.asarray(tr.q)
+        d = np.array([np.linalg.norm(hand_points(pr.model, x)["palm"]
+                                     - np.asarray(pr.scene.target_bar)) for x in q])
+        i0, i1 = pr.phase_ends[1][2], pr.n_steps          # GRP window: SFU end .. T
+        i_d = i0 + int(np.argmin(d[i0:i1 + 1]))
+        for st in pr.stages:
+            if st.energy_kind == "kinetic":
+                E = hand_kinetic_rigid(pr.model, q[st.i_end], omega)
+            else:
+                E = hand_potential(pr.model, q[st.i_end])
+            i_g = i_d if st.name in ("GRP", "ALL") else st.i_end
+            G = hand_gesture(pr, st.gesture_phase, q[i_g])
+            want = -st.w_energy * E + st.w_gesture * G + st.w_distance * d[i_d]
+            got = float(ob.stage_cost(pr, st, tr))
+            np.testing.assert_allclose(got, want, rtol=1e-12, err_msg=f"{strategy} {st.name}")
+            terms = ob.stage_terms(pr, st, tr)
+            np.testing.assert_allclose(float(terms["distance_m"]), d[i_d], rtol=1e-12)
+            np.testing.assert_allclose(float(terms["distance_time_s"]), i_d * pr.dt, atol=1e-12)
+            assert float(terms["cost"]) == got
+            # a blow-up before the stage's last sample costs inf, one after it does not
+            early = dataclasses.replace(tr, failed_at=jnp.asarray(st.i_stop * pr.dt))
+            assert float(ob.stage_cost(pr, st, early)) == math.inf
+            if st.i_stop < pr.n_steps:
+                late = dataclasses.replace(tr, failed_at=jnp.asarray(pr.duration))
+                assert float(ob.stage_cost(pr, st, late)) == got
+
+
+def test_sign_convention(problems):
+    """Greater-is-better terms (energy) enter negatively, lower-is-better ones positively."""
+    pr = problems["phc"]
+    tr = constructed_trajectory(pr, 1.0)
+    sfd, grp = pr.stage("SFD"), pr.stage("GRP")
+    assert sfd.w_energy > 0 and grp.w_distance > 0 and sfd.w_gesture > 0
+    faster = dataclasses.replace(tr, qd=tr.qd * 2.0)            # 4x the kinetic energy
+    k1 = hand_kinetic_rigid(pr.model, tr.q[sfd.i_end], 1.0)
+    drop = float(ob.stage_cost(pr, sfd, tr)) - float(ob.stage_cost(pr, sfd, faster))
+    np.testing.assert_allclose(drop, sfd.w_energy * 3 * k1, rtol=1e-12)  # more K: lower cost
+    terms = ob.stage_terms(pr, grp, tr)
+    np.testing.assert_allclose(float(terms["cost"]), grp.w_distance * float(terms["distance_m"])
+                               + grp.w_gesture * float(terms["gesture_rad"]), rtol=1e-12)
+    far = dataclasses.replace(pr, scene=dataclasses.replace(
+        pr.scene, target_bar=pr.scene.target_bar + jnp.array([0.5, 0.0])))
+    assert float(ob.stage_terms(far, grp, tr)["distance_m"]) > float(terms["distance_m"])
+
+
+def test_columns_by_greville_abscissa(problems):
+    # n = 6 on [0, 1]: knots 0,0,0,0,1/3,2/3,1,1,1,1 -> xi_j = mean of knots j+1..j+3
+    xi = greville_abscissae(6, 0.0, 1.0)
+    np.testing.assert_allclose(xi, [0, 1 / 9, 1 / 3, 2 / 3, 8 / 9, 1], atol=1e-15)
+    assert phase_columns(6, 1.0, {"SFD": 0.3, "SFU": 0.7}) == {
+        "SFD": (0, 2), "SFU": (2, 4), "GRP": (4, 6)}
+    # spans are half open: an abscissa on a phase end belongs to the next phase
+    assert phase_columns(6, 1.0, {"SFD": 1 / 3, "SFU": 0.7})["SFU"] == (2, 4)
+    assert phase_columns(6, 1.0, {"SFD": 0.34, "SFU": 0.7})["SFD"] == (0, 3)
+    # the short problem (module docstring of SHORT)
+    pr = problems["pfhc"]
+    assert [s.columns for s in pr.stages] == [(0, 3), (3, 4), (4, 6)]
+    assert problems["fhc"].stages[0].columns == (0, 6)
+    # PHC SFD/SFU rollouts stop at their phase end, the PFHC ones (final D) run to T
+    assert [s.i_stop for s in problems["phc"].stages] == [30, 60, 80]
+    assert [s.i_stop for s in pr.stages] == [80, 80, 80]
+    assert pr.support_start_step(4) == math.floor(0.4 / 3 / pr.dt) - 1
+
+
+def test_fast_evaluator_matches_plain(problems, rng):
+    for pr, name in ((problems["phc"], "SFD"), (problems["pfhc"], "SFU"),
+                     (problems["fhc"], "ALL")):
+        st = pr.stage(name)
+        fast, plain = ob.make_evaluator(pr, st), ob.make_evaluator(pr, st, fast=False)
+        base = rng.normal(0.0, 4.0, pr.shape)
+        for col in (0, 3, 5, 2):   # back to an earlier column: the cached prefix is renewed
+            cands = np.repeat(base[None], 3, axis=0)
+            cands[:, :, col] += rng.normal(0.0, 3.0, (3, 2))
+            a, b = fast(cands, col), plain(cands, col)
+            assert a.shape == (3,) and np.all(np.isfinite(a))
+            np.testing.assert_allclose(a, b, rtol=1e-9, err_msg=f"{name} column {col}")
+            base[0, col] += 1.0    # the next call has a different base
+        np.testing.assert_allclose(a[0], float(ob.stage_cost(pr, st, ob.rollout(pr, cands[0]))),
+                                   rtol=1e-9)
+        cands = np.repeat(base[None], 3, axis=0)
+        cands[2, 1, 4] += 1.0
+        cands[0, 1, 4] = np.nan    # a candidate whose torque is not a number blows up
+        a, b = fast(cands, 4), plain(cands, 4)
+        assert a[0] == b[0] == math.inf and np.isfinite(a[1:]).all()
+        np.testing.assert_allclose(a[1:], b[1:], rtol=1e-9)
+    with pytest.raises(ValueError, match="candidates: expected shape"):
+        fast(np.zeros((3, 2, 5)), 0)
+
+
+def test_surrogate_tends_to_exact_and_has_a_finite_gradient(problems, rng):
+    points = rng.normal(0.0, 5.0, problems["phc"].shape)
+    for pr, name in ((problems["fhc"], "ALL"), (problems["pfhc"], "SFD")):
+        st = pr.stage(name)
+        exact = float(ob.stage_cost(pr, st, ob.rollout(pr, points)))
+        cold = dataclasses.replace(pr, temperature=1e-9, gesture_eps=1e-9)
+        np.testing.assert_allclose(float(ob.surrogate_cost(cold, st, points)), exact, rtol=1e-7)
+        warm = float(ob.surrogate_cost(pr, st, points))
+        assert warm != exact and abs(warm - exact) < 0.05 * abs(exact)
+    pr = problems["fhc"]   # soft closest approach and soft-argmin-weighted gesture
+    g = jax.jit(jax.grad(ob.surrogate_cost, argnums=2), static_argnums=(0, 1))(
+        pr, pr.stage("ALL"), points)
+    assert g.shape == pr.shape and np.all(np.isfinite(g)) and np.any(g != 0)
+
+
+def test_nine_link_reach_gesture_gradient_finite():
+    """The GRP row's two-link reach: the exact value, and a finite gradient, in and out of
+    reach (the clipped inverse kinematics alone gives NaN out of reach)."""
+    pr = load_problem(ROOT / "configs/search/nine_link.toml", "fhc")
+    far = pr.q0                                           # the start: the target out of reach
+    near = dataclasses.replace(pr, gesture_params=dataclasses.replace(
+        pr.gesture_params, target=palm(pr.model, far) + jnp.array([-0.05, 0.03])))
+    for p in (pr, near):
+        exact = float(ob.gesture(p, 5, far))
+        np.testing.assert_allclose(float(ob.gesture(p, 5, far, 1e-12)), exact, atol=1e-9)
+        g = jax.jit(jax.grad(lambda q, p=p: ob.gesture(p, 5, q, 0.01)))(far)
+        assert np.all(np.isfinite(g))
+
+
+def test_shipped_configs_load():
+    nine = {s: load_problem(ROOT / "configs/search/nine_link.toml", s)
+            for s in ("phc", "fhc", "pfhc")}
+    assert [s.columns for s in nine["phc"].stages] == [(0, 6), (6, 9), (9, 12)]
+    assert [s.equation for s in nine["pfhc"].stages] == ["5.9", "5.10", "5.11"]
+    kw = nine["phc"].greedy_kwargs(nine["phc"].stage("GRP"))
+    assert kw["columns"] == (9, 12) and len(kw["step"]) == 8 and kw["upper"][1] == 40.0
+    three = load_problem(ROOT / "configs/search/three_link.toml", "phc")
+    assert [s.equation for s in three.stages] == ["5.2", "5.3", "5.4"]
+    with pytest.raises(ConfigError, match=r"three_link.toml: fhc: expected a \[fhc\] table"):
+        load_problem(ROOT / "configs/search/three_link.toml", "fhc")
+
+
+@pytest.mark.parametrize("old, new, strategy, match", [
+    (None, None, "ga", r"strategy: expected one of \['fhc', 'pfhc', 'phc'\], got 'ga'"),
+    ("[phc.SFU]\nenergy = 0.5\n", "[phc.SFU]\n", "phc", r"phc\.SFU\.energy: expected the energy "
+     r"weight of eq\. 5\.3"),
+    ("[fhc]\ndistance = 50.0", "[fhc]\ndistance = -50.0", "fhc",
+     r"fhc\.distance: expected a non-negative number"),
+    ("SFU_end_s = 0.30", "SFU_end_s = 0.10", "phc", r"phases\.SFU_end_s: expected a time after "
+     r"SFD_end_s"),
+    ("SFU_end_s = 0.30", "SFU_end_s = 0.50", "phc", r"phases\.SFU_end_s: expected a time before"),
+    ("n_points = 6", "n_points = 2", "phc", r"search\.n_points: expected enough control points"),
+    ("TK = 1.6, ", "", "pfhc", r"greedy\.step_Nm\.TK: expected a step"),
+    ("[pfhc.GRP]\n", "[pfhc.GRP]\nenergy_kind = \"heat\"\n", "pfhc", r"pfhc\.GRP\.energy_kind"),
+])
+def test_bad_configs_name_the_field(tmp_path, old, new, strategy, match):
+    text = SHORT if old is None else SHORT.replace(old, new)
+    assert old is None or text != SHORT
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError, match=match) as err:
+        load_problem(path, strategy)
+    assert str(path) in str(err.value)
