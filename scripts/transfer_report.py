@@ -24,12 +24,13 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jaxbrach as jb  # noqa: E402
-from jaxbrach.control import fit_control_points, open_loop  # noqa: E402
+from jaxbrach.control import curve_torque, fit_control_points, open_loop  # noqa: E402
 from jaxbrach.experiments import experiment_trajectory, load_experiment, swing_features  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ["tailored_three_link", "tailored_nine_link", "tailored_nine_link_hold_arm"]
+TRACK_RAD = 0.05  # rad: the replay "tracks" the source while every joint is this close
 
 
 def transfer(name: str, ns):
@@ -43,12 +44,18 @@ def transfer(name: str, ns):
     rows = []
     for n in ns:
         cp = fit_control_points(src.t, src.tau[:, joints], n, (0.0, t_end), joints, m.name)
+        tau_src = np.asarray(src.tau[: k_end + 1])
+        tau_fit = np.asarray(jax.vmap(lambda t: curve_torque(cp, m.n, t))(src.t[: k_end + 1]))
+        fit_err = float(np.sqrt(np.mean((tau_fit - tau_src) ** 2)) /
+                        np.sqrt(np.mean(tau_src ** 2)))
         rep = jb.simulate(m, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=k_end, controller=open_loop,
                           params=cp, hold=cfg.hold())
         fr = swing_features(m, cfg.scene, rep, cfg.release)
-        err = float(np.max(np.abs(np.asarray(rep.q) - np.asarray(src.q[: k_end + 1]))))
-        rows.append((n, err, float(fr["closest_approach_m"]), bool(fr["grasped"]),
-                     bool(rep.ok)))
+        e_t = np.max(np.abs(np.asarray(rep.q) - np.asarray(src.q[: k_end + 1])), axis=1)
+        above = np.nonzero(e_t > TRACK_RAD)[0]
+        tracked = float(rep.t[above[0]]) if above.size else float(rep.t[-1])
+        rows.append((n, fit_err, float(e_t.max()), tracked, float(fr["closest_approach_m"]),
+                     bool(fr["grasped"]), bool(rep.ok)))
     return cfg, f, t_end, rows
 
 
@@ -65,12 +72,31 @@ def main(argv=None) -> int:
         lines += [f"## {name}", "",
                   f"Source: closest approach {float(f['closest_approach_m']):.4f} m, grasped "
                   f"{bool(f['grasped'])}, t_end = {t_end:.3f} s, dt = {cfg.dt} s.", "",
-                  "| control points per joint | max joint-angle error [rad] | closest approach "
-                  "[m] | grasped |", "|---|---|---|---|"]
-        for n, err, d, g, ok in rows:
-            lines.append(f"| {n} | {err:.4f}{'' if ok else ' (blew up)'} | {d:.4f} | "
-                         f"{'yes' if g else 'no'} |")
+                  "| control points per joint | torque fit error (RMS / RMS) | max joint-angle "
+                  "error [rad] | tracks within "
+                  f"{TRACK_RAD} rad until [s] | closest approach [m] | minus the source's [m] "
+                  "| grasped |", "|---|---|---|---|---|---|---|"]
+        d0 = float(f["closest_approach_m"])
+        for n, fe, err, tr, d, g, ok in rows:
+            blew = "" if ok else " (blew up)"
+            lines.append(f"| {n} | {fe:.3f} | {err:.3f}{blew} | {tr:.3f} | {d:.4f} "
+                         f"| {d - d0:+.4f} | {'yes' if g else 'no'} |")
         lines.append("")
+    lines += [
+        "## Reading the table", "",
+        "The fit error is the torque misfit over the interval (the spline cannot follow the "
+        "PD law's jumps at phase switches and its fast transients: a light forearm under "
+        "kd of about 0.3 N m s/rad has a time constant of about 10 ms). Played open loop "
+        "the misfit is not corrected by any feedback, so the joint angles leave the "
+        f"{TRACK_RAD}-rad band within the first steps and the largest error is of the order "
+        "of a radian even with 64 points per joint: the transferred points reproduce the "
+        "*outcome* of the 9-link normal run (a grasp, closest approach within about 1 cm of "
+        "the source's) for 8 to 48 points, not its trajectory. The hold-arm run does not "
+        "transfer: during HLD the palm is tied to the rear bar by the stiff holding-bar "
+        "spring, and the replayed posture torques, unopposed by the PD feedback that "
+        "balanced them, throw the links round after release. This is why the searches "
+        "start from the transferred points and then search, as in thesis §7.1, rather "
+        "than replay them.", ""]
     atomic_write_text(ROOT / "results" / "transfer.md", "\n".join(lines))
     print("\n".join(lines))
     return 0

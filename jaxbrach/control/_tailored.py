@@ -96,7 +96,11 @@ def _geometric_angles(model: Model, p: TailoredParams, q: Array) -> dict[str, Ar
         l1, l2 = model.length[u], model.length[g]
         r = jnp.linalg.norm(d[u])
         c2 = jnp.clip((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
-        bend = p.elbow * jnp.arccos(c2)                   # relative angle of g to u
+        # out of reach (|c2| = 1) the arm is straight or folded; the double where keeps
+        # arccos's infinite slope there out of the gradient (no NaN in grad)
+        inside = jnp.abs(c2) < 1.0 - 1e-12
+        bend = p.elbow * jnp.where(inside, jnp.arccos(jnp.where(inside, c2, 0.0)),
+                                   jnp.where(c2 > 0, 0.0, jnp.pi))  # relative angle g to u
         offset = jnp.arctan2(l2 * jnp.sin(bend), l1 + l2 * jnp.cos(bend))
         upper_abs = heading[u] - offset
         reach = reach.at[u].set(upper_abs - phi_parent[u]).at[g].set(bend)
