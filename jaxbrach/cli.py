@@ -92,6 +92,38 @@ def cmd_export_mjcf(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from .experiments._free_swing import set_precision
+    from .search._compare import compare, search_config_path
+
+    path = search_config_path(args.config)
+    set_precision("float64")  # searches and their physics run in float64
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+        f"compare_{path.stem}" + ("_quick" if args.quick else ""))
+    res = compare(path, out, quick=args.quick, resume=args.resume,
+                  progress=not args.no_progress)
+    print(f"compare {path.stem}: {len(res['rows'])} methods in {res['wall_time_s']:.0f} s")
+    print((out / "table.md").read_text())
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .experiments._free_swing import set_precision
+    from .search._compare import search_config_path
+    from .search._sweep import parse_grid, sweep
+
+    path = search_config_path(args.config)
+    grid = parse_grid(args.grid)
+    set_precision("float64")
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+        f"sweep_{path.stem}_{args.strategy}" + ("_quick" if args.quick else ""))
+    sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy)
+    print((out / "table.md").read_text())
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -107,6 +139,27 @@ def build_parser() -> argparse.ArgumentParser:
                     "nine_link_hold_arm (default: nine_link)")
     tl.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
     tl.set_defaults(func=cmd_tailored)
+    cp = sub.add_parser("compare", help="thesis Table 8.1: free swing, tailored, PHC/FHC/PFHC "
+                        "greedy search and the gradient baselines side by side")
+    cp.add_argument("config", nargs="?", default="nine_link",
+                    help="search config (.toml) or model name (default: nine_link)")
+    cp.add_argument("--quick", action="store_true", help="small budgets (a few minutes)")
+    cp.add_argument("--resume", action="store_true",
+                    help="skip finished methods and continue an interrupted search")
+    cp.add_argument("--out", help="run directory (default: results/runs/compare_<config>)")
+    cp.add_argument("--no-progress", action="store_true", help="no progress lines")
+    cp.set_defaults(func=cmd_compare)
+    sw = sub.add_parser("sweep", help="objective weights over a grid, each point optimised "
+                        "(gradient runs vmapped over the grid)")
+    sw.add_argument("config", nargs="?", default="nine_link",
+                    help="search config (.toml) or model name (default: nine_link)")
+    sw.add_argument("--strategy", default="fhc", choices=["phc", "fhc", "pfhc"])
+    sw.add_argument("--grid", nargs="+", default=["distance=30,100,300", "gesture=0.3,1,3"],
+                    help="two terms with comma-separated weights (default: %(default)s)")
+    sw.add_argument("--quick", action="store_true", help="small budgets")
+    sw.add_argument("--no-greedy", action="store_true", help="gradient runs only")
+    sw.add_argument("--out", help="run directory (default: results/runs/sweep_<config>_<s>)")
+    sw.set_defaults(func=cmd_sweep)
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
     ex.add_argument("model", help="model name or model .toml")
     ex.add_argument("--out", help="output .xml (default: stdout)")
@@ -124,8 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, SimulationError) as exc:
         print(f"jaxbrach: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("jaxbrach: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"jaxbrach: interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 130
 
 

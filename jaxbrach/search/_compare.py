@@ -1,0 +1,333 @@
+"""``jaxbrach compare``: every controller of thesis Chapter 8 on one model, side by side
+in the shape of Table 8.1 (§8.1–8.3).
+
+Methods, in order: the free swing (§8.1); tailored control (§8.2, the shipped tailored
+experiment); for every strategy the search config defines (9-link: PHC, FHC, PFHC;
+3-link: PHC) the greedy search of §5.2 from zero torque (as §8.3), the gradient baseline
+from zero torque with ``optimistix.BFGS`` and with ``jaxopt.LBFGSB``, and the greedy
+search and LBFGSB from the tailored run's torques transferred onto the same control
+points (§7.1). Every search is scored by the same ruler: its strategy's exact stage
+costs (``_objectives``), the features of its rollout over ``[0, T]`` and the rollouts it
+used.
+
+Run directory::
+
+    table.md, table.csv      Table 8.1 shape, with the thesis's numbers and claims
+    objective_vs_rollouts.png
+    search.toml, settings.json   the search config as run and the budgets
+    <method>/                summary.json, energy_distance.png, strobe.png,
+                             control_points.json, result.json (+ the free swing's files)
+    checkpoints/             greedy state while a search runs (for --resume)
+
+Long runs lose nothing: SIGINT/SIGTERM stop the current search after its current
+decision, write its best control points so far and exit; ``resume=True`` skips finished
+methods and continues the interrupted greedy search from its checkpoint (the search is
+deterministic, so it ends where an uninterrupted run ends).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import ConfigError
+from ..control._points import fit_control_points, save_control_points
+from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
+from ..experiments._metrics import swing_features
+from ..io._files import atomic_write_text, write_json
+from ._greedy import stop_on_signals
+from ._objectives import rollout
+from ._problem import STRATEGIES, SearchProblem, load_problem
+from ._run import RunResult, run_gradient, run_greedy
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: Table 8.1 rows: (model, method key) -> (thesis row, E_k [J], E_p [m])
+THESIS_TABLE = {
+    ("three_link", "free_swing"): ("FreeSwing", 24.7, -0.89),
+    ("three_link", "tailored"): ("Tailored", 39.3, -0.81),
+    ("three_link", "phc"): ("Heuristic", 27.9, -0.71),
+    ("nine_link", "free_swing"): ("FreeSwing", 19.6, -0.63),
+    ("nine_link", "tailored"): ("Tailored Normal", 28.0, -0.47),
+    ("nine_link", "phc"): ("Heuristic PHC", 70.2, -0.43),
+    ("nine_link", "fhc"): ("Heuristic FHC", 24.1, -0.51),
+    ("nine_link", "pfhc"): ("Heuristic PFHC", 24.8, -0.48),
+}
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Search budgets: greedy rounds per stage, gradient steps per stage."""
+
+    max_rounds: int | None   # None: the config's max_rounds
+    max_steps: int
+
+    @staticmethod
+    def of(quick: bool) -> Budget:
+        return Budget(max_rounds=2, max_steps=10) if quick else Budget(None, 60)
+
+
+class _Progress:
+    """One status line per method on stderr (rewritten with \\r on a terminal)."""
+
+    def __init__(self, label: str, enabled: bool):
+        self.label, self.enabled = label, enabled
+        self.tty = sys.stderr.isatty()
+        self.t0, self.last = time.monotonic(), 0.0
+
+    def __call__(self, state, info: dict) -> None:
+        now = time.monotonic()
+        if not self.enabled or now - self.last < (0.1 if self.tty else 5.0):
+            return
+        self.last = now
+        if state is not None:  # greedy
+            text = (f"{self.label}: stage {info.get('stage')} round {info['round']} "
+                    f"cost {state.cost:.5g} rollouts {state.rollouts}")
+        else:
+            text = (f"{self.label}: stage {info.get('stage')} step {info['iteration']} "
+                    f"cost {info['cost']:.5g} evaluations {info['evaluations']}")
+        text += f"  {now - self.t0:.0f} s"
+        sys.stderr.write(("\r" + text.ljust(100)) if self.tty else text + "\n")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            sys.stderr.write("\n")
+
+
+def search_config_path(ref: str) -> Path:
+    """A search config path, or a model name resolved to configs/search/<name>.toml."""
+    p = Path(ref)
+    if p.suffix == ".toml":
+        return p
+    cand = ROOT / "configs" / "search" / f"{ref}.toml"
+    if cand.exists():
+        return cand
+    known = sorted(f.stem for f in (ROOT / "configs" / "search").glob("*.toml"))
+    raise ConfigError(ref, "<config>", f"a search .toml file or a model name, one of {known}")
+
+
+def strategies_in(path: Path) -> list[str]:
+    import tomllib
+
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    return [s for s in STRATEGIES if s in data]
+
+
+def tailored_points(problem: SearchProblem, tailored_path: Path) -> tuple[np.ndarray, dict]:
+    """The tailored run's torques fitted onto the problem's control points (§7.1)."""
+    cfg = load_experiment(tailored_path)
+    traj = experiment_trajectory(cfg)
+    cp = fit_control_points(traj.t, traj.tau[:, list(problem.joints)], problem.n_points,
+                            (0.0, problem.duration), problem.joints, problem.model.name)
+    lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
+    pts = np.clip(np.asarray(cp.points, float), -lim[:, None], lim[:, None])
+    return pts, {"made_by": "control-point transfer of the tailored run (thesis §7.1)",
+                 "config": str(tailored_path)}
+
+
+def _features(problem: SearchProblem, traj) -> dict:
+    f = swing_features(problem.model, problem.scene, traj, 0.0)
+    return {k: (bool(v) if k == "grasped" else float(v)) for k, v in f.items()}
+
+
+def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
+                  provenance: dict) -> dict:
+    d = out / label
+    traj = rollout(problem, res.points)
+    summary = write_run(d, problem.experiment, traj,
+                        title=f"{label} ({problem.model.name})")
+    save_control_points(d / "control_points.json", problem.control_points(res.points),
+                        problem.model, provenance={**provenance, "method": label})
+    rec = {**res.to_json(), "label": label, "features": _features(problem, traj),
+           "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
+           "final_cost": res.final_cost}
+    write_json(d / "result.json", rec)
+    del summary
+    return rec
+
+
+def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume: bool = False,
+            progress: bool = True, budget: Budget | None = None) -> dict:
+    """Run every method (module docstring) and write the run directory; returns the rows.
+    ``budget`` overrides the quick/full budgets (tests use a tiny one)."""
+    path = search_config_path(str(config))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    strategies = strategies_in(path)
+    if not strategies:
+        raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}",
+                          "none")
+    problems = {s: load_problem(path, s) for s in strategies}
+    p0 = problems[strategies[0]]
+    model = p0.model.name
+    budget = budget or Budget.of(quick)
+    atomic_write_text(out / "search.toml", path.read_text())
+    write_json(out / "settings.json", {"config": str(path), "quick": quick,
+                                       "greedy_max_rounds": budget.max_rounds or
+                                       p0.greedy.max_rounds,
+                                       "gradient_max_steps": budget.max_steps})
+    rows: list[dict] = []
+    t_all = time.perf_counter()
+
+    # free swing and tailored control: run as experiments
+    exp_dir = ROOT / "configs" / "experiments"
+    tailored_path = exp_dir / f"tailored_{model}.toml"
+    for key, cfg in (("free_swing", p0.experiment), ("tailored", load_experiment(tailored_path))):
+        t = time.perf_counter()
+        traj = experiment_trajectory(cfg)
+        write_run(out / key, cfg, traj, title=f"{key} ({model})")
+        f = swing_features(cfg.model, cfg.scene, traj, cfg.release)
+        rows.append({"label": key, "key": key, "strategy": "-", "method": key,
+                     "features": {k: (bool(v) if k == "grasped" else float(v))
+                                  for k, v in f.items()},
+                     "final_cost": float("nan"), "rollouts": 1,
+                     "wall_time_s": time.perf_counter() - t, "history": []})
+
+    x_tail, prov_tail = tailored_points(p0, tailored_path)
+    runs = []
+    for s in strategies:
+        runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),
+                 (f"{s}_lbfgsb", s, "lbfgsb", "zeros"),
+                 (f"{s}_greedy_tailored", s, "greedy", "tailored"),
+                 (f"{s}_lbfgsb_tailored", s, "lbfgsb", "tailored")]
+    with stop_on_signals() as stop:
+        for label, s, method, start in runs:
+            prob = problems[s]
+            rec_path = out / label / "result.json"
+            if resume and rec_path.exists():
+                rec = json.loads(rec_path.read_text())
+            else:
+                x0 = prob.initial_points() if start == "zeros" else x_tail
+                prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
+                        "config": str(path), "start": start,
+                        **({"start_from": prov_tail} if start == "tailored" else {})}
+                bar = _Progress(label, progress)
+                if method == "greedy":
+                    res = run_greedy(prob, x0, max_rounds=budget.max_rounds,
+                                     checkpoint_path=out / "checkpoints" / f"{label}.json",
+                                     resume=resume, should_stop=stop, progress=bar)
+                else:
+                    res = run_gradient(prob, x0, method=method, max_steps=budget.max_steps,
+                                       should_stop=stop, progress=bar)
+                bar.close()
+                if res.interrupted:
+                    save_control_points(out / label / "best_so_far.json",
+                                        prob.control_points(res.points), prob.model,
+                                        provenance={**prov, "interrupted": True})
+                    raise KeyboardInterrupt(
+                        f"{label} interrupted; best control points so far in "
+                        f"{out / label / 'best_so_far.json'}; rerun with --resume")
+                rec = _write_method(out, prob, label, res, prov)
+            hist, off = [], 0
+            for st in rec["stages"]:
+                hist += [(off + r, c) for r, c in st["history"]]
+                off += st["rollouts"]
+            rows.append({"label": label, "key": s, "strategy": s, "method": method,
+                         "start": start, "features": rec["features"],
+                         "final_cost": rec["final_cost"], "rollouts": rec["rollouts"],
+                         "wall_time_s": rec["wall_time_s"], "history": hist,
+                         "stage_costs": {st["name"]: st["cost"] for st in rec["stages"]}})
+            f = rec["features"]
+            print(f"{label}: closest {f['closest_approach_m']:.4f} m, grasped {f['grasped']}, "
+                  f"final objective {rec['final_cost']:.4g}, {rec['rollouts']} rollouts, "
+                  f"{rec['wall_time_s']:.1f} s", flush=True)
+    wall = time.perf_counter() - t_all
+    write_tables(out, model, rows, p0, wall, quick)
+    plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
+    return {"rows": rows, "wall_time_s": wall}
+
+
+def claims(model: str, rows: list[dict], radius: float) -> list[tuple[str, bool | None, str]]:
+    """The thesis's §8.3 claims about the greedy searches from zero torque."""
+    by = {r["label"]: r for r in rows}
+
+    def ca(label):
+        return by[label]["features"]["closest_approach_m"] if label in by else math.nan
+
+    out = []
+    if model == "nine_link":
+        out.append(("9-link PHC fails to grasp (closest approach above 0.04 m, §8.3.2)",
+                    ca("phc_greedy") > 0.04, f"{ca('phc_greedy'):.4f} m"))
+        for s in ("fhc", "pfhc"):
+            out.append((f"9-link {s.upper()} grasps (closest approach below 0.04 m)",
+                        ca(f"{s}_greedy") < 0.04, f"{ca(f'{s}_greedy'):.4f} m"))
+    else:
+        out.append(("3-link PHC grasps (§8.3.1)", ca("phc_greedy") < radius,
+                    f"{ca('phc_greedy'):.4f} m"))
+    return out
+
+
+def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wall: float,
+                 quick: bool) -> None:
+    head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
+            "point [m]", "closest approach [m]", "grasped", "final objective", "rollouts",
+            "wall time [s]", "thesis row", "thesis E_k [J]", "thesis E_p [m]"]
+    radius = float(p0.scene.grasp_radius)
+    body = []
+    for r in rows:
+        f = r["features"]
+        th = THESIS_TABLE.get((model, r["key"]))
+        thesis = ([th[0], f"{th[1]:.1f}", f"{th[2]:.2f}"] if th and
+                  (r["method"] in ("greedy", "free_swing", "tailored"))
+                  and r.get("start", "zeros") == "zeros" else ["", "", ""])
+        body.append([r["label"], r["strategy"], r.get("start", "-"),
+                     f"{f['peak_kinetic_J']:.1f}", f"{f['com_upswing_max_m']:.3f}",
+                     f"{f['closest_approach_m']:.4f}", "yes" if f["grasped"] else "no",
+                     "-" if not np.isfinite(r["final_cost"]) else f"{r['final_cost']:.4g}",
+                     str(r["rollouts"]), f"{r['wall_time_s']:.1f}"] + thesis)
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows([head] + body)
+    atomic_write_text(out / "table.csv", buf.getvalue())
+    md = [f"# jaxbrach compare: {model}{' (quick)' if quick else ''}", "",
+          f"Search config `{p0.source}`; control interval [0, {p0.duration}] s with "
+          f"{p0.n_points} control points per actuated joint, dt {p0.dt} s. Every search is "
+          "scored on its strategy's exact objective (final objective: the exact cost of its "
+          "last stage; lower is better). Rollouts: greedy candidates evaluated (batched); "
+          "gradient function+gradient evaluations. Features from the rollout over "
+          f"[0, T]; grasped = palm within {radius} m of the target. Whole run {wall:.0f} s.",
+          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(b) + " |" for b in body]
+    md += ["", "## The thesis's claims (§8.3), checked, not tuned for", "",
+           "| claim | holds | measured |", "|---|---|---|"]
+    for c, ok, m in claims(model, rows, radius):
+        md.append(f"| {c} | {'yes' if ok else '**no**'} | {m} |")
+    md += ["", "![objective against rollouts](objective_vs_rollouts.png)", ""]
+    atomic_write_text(out / "table.md", "\n".join(md))
+
+
+def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..io._plots import _save
+
+    fig, axes = plt.subplots(1, len(strategies), figsize=(5.2 * len(strategies), 4),
+                             squeeze=False)
+    for ax, s in zip(axes[0], strategies):
+        for r in rows:
+            if r["strategy"] != s or not r["history"]:
+                continue
+            h = np.asarray(r["history"], float)
+            ok = np.isfinite(h[:, 1])
+            ax.plot(h[ok, 0], h[ok, 1], label=r["label"].removeprefix(f"{s}_"),
+                    drawstyle="steps-post")
+        ax.set_title(f"{model} {s.upper()}")
+        ax.set_xlabel("rollouts (greedy) / evaluations (gradient)")
+        ax.set_ylabel("exact objective of the current stage")
+        ax.set_xscale("symlog", linthresh=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,234 @@
+"""Gradient-based baseline on the greedy search's own objectives (issue: heuristic vs
+gradient on the same ruler).
+
+The variables are the same control points the greedy search adjusts (thesis §5.2): the
+columns of one stage, every other column frozen at its current value, so PHC and PFHC
+are staged exactly as the greedy search stages them (earlier phases frozen, later ones
+still at their starting values). The optimiser sees the *smooth surrogate* of the stage
+cost (softmin closest approach, smoothed ``|x|``; ``_objectives``); what is reported and
+compared is the *exact* stage cost of the same rollout, carried along as auxiliary output,
+and the result is the evaluated point with the lowest exact cost (the optimisers' own
+iterate can be worse in the exact ruler when surrogate and exact disagree).
+
+Two optimisers:
+
+* ``"bfgs"`` — ``optimistix.BFGS`` on unbounded ``z`` with
+  ``points = lower + (upper - lower) * sigmoid(z)``, so every iterate is inside the torque
+  limits (optimistix has no bounds);
+* ``"lbfgsb"`` — ``jaxopt.LBFGSB`` on the points themselves with the torque limits as
+  box bounds.
+
+Both run step by step from Python (one jitted step per iteration) so a history of
+``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts
+plot and a run can stop between steps. One function evaluation is one rollout with its
+reverse-mode gradient (roughly three rollouts of work).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jaxopt
+import numpy as np
+import optimistix as optx
+from jax import Array
+
+from ..control._tailored import PHASES
+from ..dynamics._dynamics import energy
+from ._objectives import BLOWUP_SPEED, gesture, palm_distance, rollout
+from ._problem import SearchProblem, Stage
+
+GESTURE_ROWS = ("SFD", "SFU", "GRP")
+PHASE_ROW = {p.name: i for i, p in enumerate(PHASES)}
+
+METHODS = ("bfgs", "lbfgsb")
+
+
+@dataclasses.dataclass
+class GradientResult:
+    """Outcome of one staged gradient run (one stage)."""
+
+    points: np.ndarray            # (J, n) N m, the evaluated point with the lowest exact cost
+    cost: float                   # its exact cost
+    start_cost: float             # exact cost of the starting points
+    evaluations: int              # function (+ gradient) evaluations
+    iterations: int
+    history: list[tuple[int, float]]  # (evaluations so far, best exact cost so far)
+    wall_time_s: float
+    converged: bool
+    method: str
+
+
+class StageParams(eqx.Module):
+    """A stage as traced numbers, so one compiled objective serves every stage of every
+    strategy (and a vmapped batch of weights, for the sweep)."""
+
+    w: Array            # (3,) w_E [1/J], w_G [1/rad], w_D [1/m]
+    kinetic: Array      # () 1.0: E is the kinetic energy, 0.0: the potential energy
+    row: Array          # (3,) one-hot over GESTURE_ROWS: the desired-angle row of G
+    at_closest: Array   # () 1.0: G at the closest approach, 0.0: at the phase end
+    i_end: Array        # () int, sample of the phase end
+    win: Array          # (2,) int, first and last sample of the closest-approach window
+    i_stop: Array       # () int, last sample the stage needs
+
+
+def stage_params(stage: Stage, weights: tuple[float, float, float] | None = None,
+                 dtype=jnp.float64) -> StageParams:
+    """``stage`` as :class:`StageParams`; ``weights`` (w_E, w_G, w_D) replace its own."""
+    w = weights if weights is not None else (stage.w_energy, stage.w_gesture, stage.w_distance)
+    return StageParams(
+        w=jnp.asarray(w, dtype), kinetic=jnp.asarray(stage.energy_kind == "kinetic", dtype),
+        row=jnp.asarray([stage.gesture_phase == r for r in GESTURE_ROWS], dtype),
+        at_closest=jnp.asarray(stage.gesture_at == "closest_approach", dtype),
+        i_end=jnp.asarray(stage.i_end), win=jnp.asarray(stage.window),
+        i_stop=jnp.asarray(stage.i_stop))
+
+
+def staged_costs(problem: SearchProblem, sp: StageParams, points) -> tuple[Array, Array]:
+    """``(surrogate, exact)`` cost of ``points`` (J, n) for the stage ``sp``, from one
+    rollout over ``[0, T]``. The exact cost equals ``_objectives.stage_cost``; the
+    surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
+    smooth ``|x|``)."""
+    traj = rollout(problem, points)
+    dtype = traj.q.dtype
+    idx = jnp.arange(traj.t.shape[0])
+    rows = [PHASE_ROW[r] for r in GESTURE_ROWS]
+    q_end, qd_end = traj.q[sp.i_end], traj.qd[sp.i_end]
+    ke, pe = energy(problem.model, q_end, qd_end)
+    E = sp.kinetic * ke + (1 - sp.kinetic) * pe
+    d = jax.vmap(lambda q: palm_distance(problem, q))(traj.q)
+    inwin = (idx >= sp.win[0]) & (idx <= sp.win[1])
+    d_in = jnp.where(inwin, d, jnp.inf)
+    j = jnp.argmin(d_in)
+    D = d_in[j]
+    q_g = jnp.where(sp.at_closest > 0, traj.q[j], q_end)
+    G = sum(sp.row[k] * gesture(problem, r, q_g) for k, r in enumerate(rows))
+    exact = -sp.w[0] * E + sp.w[1] * G + sp.w[2] * D
+    # smooth: softmin over the window, G weighted alike, smooth |x|
+    eps = problem.gesture_eps
+    logits = jnp.where(inwin, -(d - jax.lax.stop_gradient(D)) / problem.temperature, -jnp.inf)
+    wts = jax.nn.softmax(logits)
+    D_s = jnp.sum(jnp.where(inwin, wts * d, 0.0))
+
+    def g_smooth(q):
+        return sum(sp.row[k] * gesture(problem, r, q, eps) for k, r in enumerate(rows))
+
+    G_close = jnp.sum(jnp.where(inwin, wts * jax.vmap(g_smooth)(traj.q), 0.0))
+    G_s = jnp.where(sp.at_closest > 0, G_close, g_smooth(q_end))
+    smooth = -sp.w[0] * E + sp.w[1] * G_s + sp.w[2] * D_s
+    upto = idx <= sp.i_stop
+    finite = jnp.all(jnp.where(upto[:, None], jnp.isfinite(traj.q) & jnp.isfinite(traj.qd),
+                               True))
+    spin = jnp.any(jnp.where(upto[:, None], jnp.abs(traj.qd) > BLOWUP_SPEED, False))
+    bad = (traj.failed_at <= (sp.i_stop + 0.5) * problem.dt) | spin | ~finite
+    inf = jnp.asarray(jnp.inf, dtype)
+    return (jnp.where(bad | ~jnp.isfinite(smooth), inf, smooth),
+            jnp.where(bad | ~jnp.isfinite(exact), inf, exact))
+
+
+def _check(method: str, x0, columns) -> None:
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
+    a, b = columns
+    if not 0 <= a < b <= x0.shape[1]:
+        raise ValueError(f"columns: expected 0 <= start < stop <= {x0.shape[1]}, got {columns}")
+
+
+@functools.cache
+def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
+    """Jitted ``(init, step, done)`` of ``method`` for ``problem``: compiled once and
+    shared by every stage, start and weight (they are traced arguments)."""
+    lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
+    lo = -lim[:, None] * jnp.ones((1, problem.n_points))
+    hi = -lo
+
+    if method == "bfgs":
+        def full(z, base, mask):
+            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z), base)
+
+        def fn(z, args):
+            base, mask, sp = args
+            return staged_costs(problem, sp, full(z, base, mask))
+
+        solver = optx.BFGS(rtol=rtol, atol=atol)
+        dtype = lo.dtype
+        fs = jax.ShapeDtypeStruct((), dtype)
+
+        def init(x, base, mask, sp):
+            frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
+            z = jnp.log(frac) - jnp.log1p(-frac)
+            return z, solver.init(fn, z, (base, mask, sp), {}, fs, fs, frozenset())
+
+        def step(z, state, base, mask, sp):
+            z1, state, aux = solver.step(fn, z, (base, mask, sp), {}, state, frozenset())
+            done, _ = solver.terminate(fn, z1, (base, mask, sp), {}, state, frozenset())
+            return z1, state, aux, full(z, base, mask), done
+
+        return eqx.filter_jit(init), eqx.filter_jit(step), full
+
+    def fun(x, base, mask, sp):
+        return staged_costs(problem, sp, jnp.where(mask, x, base))
+
+    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
+
+    def init(x, base, mask, sp):
+        return x, solver.init_state(x, (lo, hi), base, mask, sp)
+
+    def step(x, state, base, mask, sp):
+        x1, state = solver.update(x, state, (lo, hi), base, mask, sp)
+        # the aux of the accepted iterate x1 (its exact cost)
+        return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
+
+    return jax.jit(init), jax.jit(step), None
+
+
+def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "lbfgsb",
+                    max_steps: int = 100, rtol: float = 1e-6, atol: float = 1e-6,
+                    weights: tuple[float, float, float] | None = None,
+                    should_stop: Callable[[], bool] | None = None,
+                    progress: Callable[[dict], None] | None = None) -> GradientResult:
+    """Minimise the surrogate of ``stage`` over ``x0[:, stage.columns]`` (other columns
+    frozen at ``x0``), within the torque limits; report the exact cost (module doc)."""
+    x0 = np.asarray(x0, float)
+    _check(method, x0, stage.columns)
+    a, b = stage.columns
+    dtype = problem.model.mass.dtype
+    lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
+    x0 = np.clip(x0, -lim[:, None], lim[:, None])
+    mask = np.zeros(x0.shape, bool)
+    mask[:, a:b] = True
+    base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
+    sp = stage_params(stage, weights, dtype)
+    init, step, _ = _compiled(problem, method, rtol, atol)
+    t_start = time.perf_counter()
+    _, start_exact = jax.jit(lambda p: staged_costs(problem, sp, p))(base)
+    start_exact = float(start_exact)
+    best = [start_exact, x0.copy()]
+    history = [(0, start_exact)]
+    y, state = init(base, base, mask_j, sp)
+    evals, iters, converged = 0, 0, False
+    for iters in range(1, max_steps + 1):
+        y, state, aux, evaluated, done = step(y, state, base, mask_j, sp)
+        evals = int(state.num_fun_eval) if method == "lbfgsb" else evals + 1
+        exact = float(aux)
+        if np.isfinite(exact) and exact < best[0]:
+            best = [exact, np.asarray(evaluated)]
+        history.append((evals, best[0]))
+        if progress is not None:
+            progress({"method": method, "iteration": iters, "evaluations": evals,
+                      "cost": best[0]})
+        if bool(done):
+            converged = True
+            break
+        if should_stop is not None and should_stop():
+            break
+    return GradientResult(points=best[1], cost=best[0], start_cost=start_exact,
+                          evaluations=evals, iterations=iters, history=history,
+                          wall_time_s=time.perf_counter() - t_start, converged=converged,
+                          method=method)

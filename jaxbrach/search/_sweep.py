@@ -1,0 +1,187 @@
+"""``jaxbrach sweep``: objective weights over a grid, each grid point optimised
+(thesis §5.7: "the relation between the energy term and the gesture term in the objective
+function is very sensitive" — this maps it).
+
+Two terms' weights (e.g. the collision weight w_D against the gesture weight w_G) take
+every combination of the given values. A weight given for a term replaces that term's
+weight in every stage of the strategy that uses the term (weight > 0 in the config); the
+other weights stay as configured. Each grid point is optimised twice from zero torque:
+
+* the gradient baseline (``jaxopt.LBFGSB``, torque limits as bounds) — all grid points at
+  once: one ``vmap`` of the optimiser step over the weights, one compilation;
+* the greedy search of §5.2, one grid point after the other.
+
+Reported per point and method: closest approach, the gesture error G at that moment
+(rad, eq. 5.1), grasped, and the exact objective of the last stage. Output: ``table.md``,
+``table.csv`` and ``tradeoff.png`` (closest approach against gesture error).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ConfigError
+from ..io._files import atomic_write_text, write_json
+from ._gradient import _compiled, stage_params, staged_costs
+from ._objectives import rollout, stage_terms
+from ._problem import TERMS, SearchProblem, load_problem
+from ._run import run_greedy
+
+_INDEX = {"energy": 0, "gesture": 1, "distance": 2}
+
+
+def parse_grid(specs: list[str], source: str = "--grid") -> dict[str, list[float]]:
+    """``["distance=10,100", "gesture=0.3,1"]`` -> ``{"distance": [10, 100], ...}``."""
+    grid: dict[str, list[float]] = {}
+    for spec in specs:
+        name, _, values = spec.partition("=")
+        if name not in TERMS:
+            raise ConfigError(source, name or spec, f"a term name, one of {list(TERMS)}", spec)
+        try:
+            vals = [float(v) for v in values.split(",") if v.strip()]
+        except ValueError:
+            raise ConfigError(source, name, "comma-separated numbers", values) from None
+        if not vals or any(v < 0 for v in vals):
+            raise ConfigError(source, name, "one or more weights >= 0", values)
+        grid[name] = vals
+    if len(grid) != 2:
+        raise ConfigError(source, "<grid>", "exactly two terms, e.g. distance=10,100 "
+                          "gesture=0.3,1", list(grid))
+    return grid
+
+
+def _weights(stage, point: dict[str, float]) -> tuple[float, float, float]:
+    w = [stage.w_energy, stage.w_gesture, stage.w_distance]
+    for name, v in point.items():
+        if w[_INDEX[name]] > 0:
+            w[_INDEX[name]] = v
+    return tuple(w)
+
+
+def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int):
+    """LBFGSB over every grid point at once, stage after stage; (G, J, n) points."""
+    init, step, _ = _compiled(problem, "lbfgsb", 1e-6, 1e-6)
+    G = len(points)
+    dtype = problem.model.mass.dtype
+    x = jnp.zeros((G,) + problem.shape, dtype)
+    vinit = jax.jit(jax.vmap(init, in_axes=(0, 0, None, 0)))
+    vstep = jax.jit(jax.vmap(step, in_axes=(0, 0, 0, None, 0)))
+    vcost = jax.jit(jax.vmap(lambda sp, p: staged_costs(problem, sp, p)[1]))
+    for stage in problem.stages:
+        a, b = stage.columns
+        mask = jnp.zeros(problem.shape, bool).at[:, a:b].set(True)
+        sps = jax.tree.map(lambda *xs: jnp.stack(xs),
+                           *[stage_params(stage, _weights(stage, pt), dtype) for pt in points])
+        best_c = np.asarray(vcost(sps, x))
+        best_x = np.asarray(x)
+        y, state = vinit(x, x, mask, sps)
+        for _ in range(max_steps):
+            y, state, aux, evaluated, _done = vstep(y, state, x, mask, sps)
+            c = np.asarray(aux)
+            better = np.isfinite(c) & (c < best_c)
+            best_c = np.where(better, c, best_c)
+            best_x = np.where(better[:, None, None], np.asarray(evaluated), best_x)
+        x = jnp.asarray(best_x)
+    return np.asarray(x)
+
+
+def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
+          strategy: str = "fhc", quick: bool = False, greedy: bool = True) -> list[dict]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = load_problem(config, strategy)
+    names = list(grid)
+    points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
+    max_steps = 10 if quick else 60
+    max_rounds = 1 if quick else None
+    t0 = time.perf_counter()
+    xg = _vmapped_gradient(base, points, max_steps)
+    t_grad = time.perf_counter() - t0
+    rows = []
+    last = base.stages[-1]
+    for i, pt in enumerate(points):
+        runs = [("lbfgsb (vmapped)", xg[i], t_grad / len(points))]
+        if greedy:
+            prob = _with_weights(base, pt)
+            t = time.perf_counter()
+            r = run_greedy(prob, prob.initial_points(), max_rounds=max_rounds)
+            runs.append(("greedy", r.points, time.perf_counter() - t))
+        for method, pts, wall in runs:
+            prob = _with_weights(base, pt)
+            terms = stage_terms(prob, prob.stages[-1], rollout(prob, pts))
+            d = float(terms["distance_m"])
+            rows.append({**pt, "method": method, "closest_m": d,
+                         "gesture_rad": float(terms["gesture_rad"]),
+                         "grasped": d < float(base.scene.grasp_radius),
+                         "cost": float(terms["cost"]), "wall_s": wall})
+        print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
+            f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
+            flush=True)
+    _write(out, rows, names, base, strategy, last.name, quick)
+    write_json(out / "sweep.json", {"config": str(config), "strategy": strategy,
+                                    "grid": grid, "quick": quick, "rows": rows})
+    return rows
+
+
+def _with_weights(problem: SearchProblem, point: dict[str, float]) -> SearchProblem:
+    import dataclasses
+
+    stages = tuple(dataclasses.replace(s, **{f"w_{k}": w for k, w in zip(
+        ("energy", "gesture", "distance"), _weights(s, point))}) for s in problem.stages)
+    return dataclasses.replace(problem, stages=stages)
+
+
+def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None:
+    head = names + ["method", "closest approach [m]", "gesture error G [rad]", "grasped",
+                    f"exact objective ({stage_name})", "wall time [s]"]
+    body = [[f"{r[n]:g}" for n in names] + [r["method"], f"{r['closest_m']:.4f}",
+                                             f"{r['gesture_rad']:.3f}",
+                                             "yes" if r["grasped"] else "no",
+                                             f"{r['cost']:.4g}", f"{r['wall_s']:.1f}"]
+            for r in rows]
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows([head] + body)
+    atomic_write_text(out / "table.csv", buf.getvalue())
+    md = [f"# jaxbrach sweep: {problem.model.name} {strategy.upper()}"
+          f"{' (quick)' if quick else ''}", "",
+          f"Search config `{problem.source}`. Weights of {', '.join(names)} replaced in "
+          "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
+          f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
+          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(b) + " |" for b in body]
+    md += ["", "![trade-off](tradeoff.png)", ""]
+    atomic_write_text(out / "table.md", "\n".join(md))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..io._plots import _save
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    for method, marker in (("lbfgsb (vmapped)", "o"), ("greedy", "s")):
+        rs = [r for r in rows if r["method"] == method]
+        if not rs:
+            continue
+        ax.scatter([r["closest_m"] for r in rs], [r["gesture_rad"] for r in rs],
+                   marker=marker, label=method)
+        for r in rs:
+            ax.annotate(", ".join(f"{r[n]:g}" for n in names),
+                        (r["closest_m"], r["gesture_rad"]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 3))
+    ax.axvline(float(problem.scene.grasp_radius), ls=":", color="k", label="grasp radius")
+    ax.set_xlabel("closest approach [m]")
+    ax.set_ylabel("gesture error G at the closest approach [rad]")
+    ax.set_title(f"{problem.model.name} {strategy.upper()}: weights ({', '.join(names)})")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    _save(fig, out / "tradeoff.png")

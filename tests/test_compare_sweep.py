@@ -1,0 +1,88 @@
+"""`compare` and `sweep` end to end on the 3-link model with tiny budgets (well-formed
+tables and plots), interrupted greedy runs resume to the uninterrupted result, and bad
+grids are rejected naming the field."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from jaxbrach import ConfigError
+from jaxbrach.cli import main
+from jaxbrach.search._compare import Budget, compare
+from jaxbrach.search._problem import load_problem
+from jaxbrach.search._run import run_greedy
+from jaxbrach.search._sweep import parse_grid, sweep
+
+CFG = "configs/search/three_link.toml"
+_P = load_problem(CFG, "phc")
+LIMITS = np.asarray([[float(_P.model.torque_limit[j])] for j in _P.joints])
+
+
+def test_compare_writes_table_and_plots(tmp_path):
+    res = compare(CFG, tmp_path, budget=Budget(max_rounds=1, max_steps=2), progress=False)
+    labels = [r["label"] for r in res["rows"]]
+    assert labels == ["free_swing", "tailored", "phc_greedy", "phc_bfgs", "phc_lbfgsb",
+                      "phc_greedy_tailored", "phc_lbfgsb_tailored"]
+    rows = list(csv.reader((tmp_path / "table.csv").read_text().splitlines()))
+    assert len(rows) == 1 + len(labels) and all(len(r) == len(rows[0]) for r in rows)
+    md = (tmp_path / "table.md").read_text()
+    assert "| phc_greedy |" in md and "3-link PHC grasps" in md
+    for name in ["objective_vs_rollouts.png", "search.toml", "settings.json"]:
+        assert (tmp_path / name).stat().st_size > 0
+    for lab in labels[2:]:
+        rec = json.loads((tmp_path / lab / "result.json").read_text())
+        pts = np.asarray(rec["points"])
+        assert pts.shape == (2, 12)
+        assert np.all(np.abs(pts) <= LIMITS + 1e-9)  # within the torque limits
+        assert (tmp_path / lab / "strobe.png").exists()
+        assert (tmp_path / lab / "control_points.json").exists()
+    # every search lowers (or keeps) its exact objective from its start
+    for lab in labels[2:]:
+        rec = json.loads((tmp_path / lab / "result.json").read_text())
+        for st in rec["stages"]:
+            assert st["cost"] <= st["start_cost"] + 1e-12
+
+
+def test_greedy_run_resumes_to_the_same_points(tmp_path):
+    p = load_problem(CFG, "phc")
+    full = run_greedy(p, p.initial_points(), max_rounds=1)
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        return calls["n"] == 7  # inside the first stage
+
+    ck = tmp_path / "ck.json"
+    part = run_greedy(p, p.initial_points(), max_rounds=1, checkpoint_path=ck,
+                      should_stop=stop)
+    assert part.interrupted and ck.exists()
+    again = run_greedy(p, p.initial_points(), max_rounds=1, checkpoint_path=ck, resume=True)
+    assert not again.interrupted
+    np.testing.assert_array_equal(again.points, full.points)
+    assert [s.cost for s in again.stages] == [s.cost for s in full.stages]
+    assert again.rollouts == full.rollouts
+
+
+def test_sweep_writes_table_and_tradeoff(tmp_path):
+    grid = parse_grid(["distance=30,100", "gesture=1"])
+    rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, greedy=False)
+    assert len(rows) == 2 and {r["distance"] for r in rows} == {30.0, 100.0}
+    assert all(np.isfinite(r["closest_m"]) for r in rows)
+    assert (tmp_path / "tradeoff.png").stat().st_size > 0
+    assert len(list(csv.reader((tmp_path / "table.csv").read_text().splitlines()))) == 3
+
+
+@pytest.mark.parametrize("spec,field", [(["speed=1,2", "gesture=1"], "speed"),
+                                        (["distance=a,b", "gesture=1"], "distance"),
+                                        (["distance=-1", "gesture=1"], "distance"),
+                                        (["distance=1"], "<grid>")])
+def test_bad_grid_names_the_field(spec, field):
+    with pytest.raises(ConfigError, match=f"--grid: {field}"):
+        parse_grid(spec)
+
+
+def test_cli_sweep_bad_grid_exits_2(capsys):
+    assert main(["sweep", "three_link", "--grid", "speed=1", "gesture=1"]) == 2
+    assert "--grid: speed" in capsys.readouterr().err
