@@ -13,8 +13,8 @@ iterate can be worse in the exact ruler when surrogate and exact disagree).
 Two optimisers:
 
 * ``"bfgs"`` — ``optimistix.BFGS`` on unbounded ``z`` with
-  ``points = lower + (upper - lower) * sigmoid(z)``, so every iterate is inside the torque
-  limits (optimistix has no bounds);
+  ``points = lower + (upper - lower) * sigmoid(z / Z_SCALE)``, so every iterate is inside
+  the torque limits (optimistix has no bounds);
 * ``"lbfgsb"`` — ``jaxopt.LBFGSB`` on the points themselves with the torque limits as
   box bounds.
 
@@ -27,7 +27,6 @@ reverse-mode gradient (roughly three rollouts of work).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from collections.abc import Callable
 
@@ -45,6 +44,12 @@ from ._objectives import BLOWUP_SPEED, gesture, palm_distance, rollout
 from ._problem import SearchProblem, Stage
 
 GESTURE_ROWS = ("SFD", "SFU", "GRP")
+#: BFGS works on z with points = lower + (upper - lower) sigmoid(z / Z_SCALE): a fixed
+#: preconditioner so that BFGS's first step (along -grad, unit step) moves the control
+#: points by a fraction of a N m rather than to the torque limits. Chosen on the 9-link
+#: FHC stage from zero torque (exact cost 34.13), best after 40 BFGS steps for
+#: Z_SCALE = 1, 30, 300, 1000, 3000: 24.96, 14.83, 1.31, 9.90, 28.45.
+Z_SCALE = 300.0
 PHASE_ROW = {p.name: i for i, p in enumerate(PHASES)}
 
 METHODS = ("bfgs", "lbfgsb")
@@ -140,17 +145,33 @@ def _check(method: str, x0, columns) -> None:
         raise ValueError(f"columns: expected 0 <= start < stop <= {x0.shape[1]}, got {columns}")
 
 
-@functools.cache
+def _physics_key(problem: SearchProblem) -> tuple:
+    """What the compiled objective depends on besides the stage (which is traced): the
+    same config file gives the same key for every strategy."""
+    return (problem.source, problem.dt, problem.n_steps, problem.n_points, problem.duration,
+            problem.temperature, problem.gesture_eps, problem.joints)
+
+
+_CACHE: dict = {}
+
+
 def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
-    """Jitted ``(init, step, done)`` of ``method`` for ``problem``: compiled once and
-    shared by every stage, start and weight (they are traced arguments)."""
+    """Jitted ``(init, step, full)`` of ``method`` for ``problem``: compiled once and shared
+    by every stage, strategy, start and weight of one config (they are traced arguments)."""
+    key = (_physics_key(problem), method, rtol, atol)
+    if key not in _CACHE:
+        _CACHE[key] = _build(problem, method, rtol, atol)
+    return _CACHE[key]
+
+
+def _build(problem: SearchProblem, method: str, rtol: float, atol: float):
     lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     lo = -lim[:, None] * jnp.ones((1, problem.n_points))
     hi = -lo
 
     if method == "bfgs":
         def full(z, base, mask):
-            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z), base)
+            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z / Z_SCALE), base)
 
         def fn(z, args):
             base, mask, sp = args
@@ -162,7 +183,7 @@ def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
 
         def init(x, base, mask, sp):
             frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
-            z = jnp.log(frac) - jnp.log1p(-frac)
+            z = Z_SCALE * (jnp.log(frac) - jnp.log1p(-frac))
             return z, solver.init(fn, z, (base, mask, sp), {}, fs, fs, frozenset())
 
         def step(z, state, base, mask, sp):
