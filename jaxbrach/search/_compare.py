@@ -132,12 +132,30 @@ def tailored_points(problem: SearchProblem, tailored_path: Path) -> tuple[np.nda
     lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     pts = np.clip(np.asarray(cp.points, float), -lim[:, None], lim[:, None])
     return pts, {"made_by": "control-point transfer of the tailored run (thesis §7.1)",
-                 "config": str(tailored_path)}
+                 "config": _rel(tailored_path)}
 
 
 def _features(problem: SearchProblem, traj) -> dict:
     f = swing_features(problem.model, problem.scene, traj, 0.0)
     return {k: (bool(v) if k == "grasped" else float(v)) for k, v in f.items()}
+
+
+HISTORY_POINTS = 300
+
+
+def _thin(history: list) -> list:
+    """Every k-th entry (first and last kept) so at most ``HISTORY_POINTS`` remain."""
+    if len(history) <= HISTORY_POINTS:
+        return history
+    idx = np.unique(np.linspace(0, len(history) - 1, HISTORY_POINTS).round().astype(int))
+    return [history[i] for i in idx]
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
 
 
 def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
@@ -148,7 +166,10 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
                         title=f"{label} ({problem.model.name})")
     save_control_points(d / "control_points.json", problem.control_points(res.points),
                         problem.model, provenance={**provenance, "method": label})
-    rec = {**res.to_json(), "label": label, "features": _features(problem, traj),
+    rec = res.to_json()
+    for st in rec["stages"]:  # the history is for plotting: at most HISTORY_POINTS entries
+        st["history"] = _thin(st["history"])
+    rec = {**rec, "label": label, "features": _features(problem, traj),
            "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
            "final_cost": res.final_cost}
     write_json(d / "result.json", rec)
@@ -172,7 +193,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     model = p0.model.name
     budget = budget or Budget.of(quick)
     atomic_write_text(out / "search.toml", path.read_text())
-    write_json(out / "settings.json", {"config": str(path), "quick": quick,
+    write_json(out / "settings.json", {"config": _rel(path), "quick": quick,
                                        "greedy_max_rounds": budget.max_rounds or
                                        p0.greedy.max_rounds,
                                        "gradient_max_steps": budget.max_steps})
@@ -209,7 +230,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             else:
                 x0 = prob.initial_points() if start == "zeros" else x_tail
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
-                        "config": str(path), "start": start,
+                        "config": _rel(path), "start": start,
                         **({"start_from": prov_tail} if start == "tailored" else {})}
                 bar = _Progress(label, progress)
                 if method == "greedy":
@@ -228,6 +249,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                         f"{label} interrupted; best control points so far in "
                         f"{out / label / 'best_so_far.json'}; rerun with --resume")
                 rec = _write_method(out, prob, label, res, prov)
+                (out / "checkpoints" / f"{label}.json").unlink(missing_ok=True)
             hist, off = [], 0
             for st in rec["stages"]:
                 hist += [(off + r, c) for r, c in st["history"]]
@@ -289,7 +311,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
     csv.writer(buf, lineterminator="\n").writerows([head] + body)
     atomic_write_text(out / "table.csv", buf.getvalue())
     md = [f"# jaxbrach compare: {model}{' (quick)' if quick else ''}", "",
-          f"Search config `{p0.source}`; control interval [0, {p0.duration}] s with "
+          f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
           f"{p0.n_points} control points per actuated joint, dt {p0.dt} s. Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
           "last stage; lower is better). Rollouts: greedy candidates evaluated (batched); "
