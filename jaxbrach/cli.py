@@ -124,6 +124,12 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_edit(args) -> int:
+    from .edit._editor import run_editor
+
+    return run_editor(args.control_points, args.experiment, args.log, args.out, keys=args.keys)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -165,6 +171,17 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", help="output .xml (default: stdout)")
     ex.add_argument("--dt", type=float, default=None, help="timestep in s (default: DEFAULT_DT)")
     ex.set_defaults(func=cmd_export_mjcf)
+    ed = sub.add_parser("edit", help="thesis §6: interactive control, edit control points by "
+                        "key while the swing replays")
+    ed.add_argument("control_points", help="control-point file (.json) to start from")
+    ed.add_argument("--experiment", help="experiment config (default: the shipped "
+                    "free_swing_<model>.toml of the file's model)")
+    ed.add_argument("--log", help="edit log (default: <file>.edits.json); an existing one is "
+                    "replayed and continued")
+    ed.add_argument("--out", help="where s saves the points (default: <file>.edited.json)")
+    ed.add_argument("--keys", help="send these keys (one character each) without a window, "
+                    "e.g. 'aa]zs', then exit")
+    ed.set_defaults(func=cmd_edit)
     return p
 
 

@@ -1,0 +1,32 @@
+"""Interactive control (thesis Chapter 6): an edit session over a control-point set,
+its edit log and replay, and the matplotlib editor (``jaxbrach edit``).
+
+The editor (:class:`Editor`, :func:`open_editor`) is imported on first use, so that
+``import jaxbrach.edit`` does not load matplotlib.
+"""
+
+from ._session import (
+    LOG_FORMAT,
+    LOG_VERSION,
+    SPEEDS,
+    STEPS_PER_LIMIT,
+    EditSession,
+    control_point_span,
+    control_point_times,
+    load_log,
+    points_hash,
+    replay,
+    save_log,
+)
+
+__all__ = ["LOG_FORMAT", "LOG_VERSION", "SPEEDS", "STEPS_PER_LIMIT", "EditSession", "Editor",
+           "control_point_span", "control_point_times", "load_log", "open_editor",
+           "points_hash", "replay", "save_log"]
+
+
+def __getattr__(name):
+    if name in ("Editor", "open_editor"):
+        from . import _editor
+
+        return getattr(_editor, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
