@@ -30,6 +30,7 @@ import numpy as np
 
 from .._errors import ConfigError
 from ..io._files import atomic_write_text, write_json
+from ._compare import _rel
 from ._gradient import _compiled, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
 from ._problem import TERMS, SearchProblem, load_problem
@@ -126,7 +127,7 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
             f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
             flush=True)
     _write(out, rows, names, base, strategy, last.name, quick)
-    write_json(out / "sweep.json", {"config": str(config), "strategy": strategy,
+    write_json(out / "sweep.json", {"config": _rel(Path(config)), "strategy": strategy,
                                     "grid": grid, "quick": quick, "rows": rows})
     return rows
 
@@ -152,7 +153,7 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
     atomic_write_text(out / "table.csv", buf.getvalue())
     md = [f"# jaxbrach sweep: {problem.model.name} {strategy.upper()}"
           f"{' (quick)' if quick else ''}", "",
-          f"Search config `{problem.source}`. Weights of {', '.join(names)} replaced in "
+          f"Search config `{_rel(problem.source)}`. Weights of {', '.join(names)} replaced in "
           "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
           f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
           "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
