@@ -213,7 +213,7 @@ def fmt_rate(x: float) -> str:
     return f"{x:,.0f}" if x >= 100 else f"{x:.1f}"
 
 
-SOLVE_TIMEOUT_S = 240
+SOLVE_TIMEOUT_S = 120  # s; a finishing attempt takes under a minute (5 rounds at batch 1024)
 SOLVE_ATTEMPTS = 3
 
 

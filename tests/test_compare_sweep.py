@@ -20,6 +20,7 @@ _P = load_problem(CFG, "phc")
 LIMITS = np.asarray([[float(_P.model.torque_limit[j])] for j in _P.joints])
 
 
+@pytest.mark.slow  # ~1-2.5 min: compiles both gradient optimisers; .ci/run runs slow tests
 def test_compare_writes_table_and_plots(tmp_path):
     res = compare(CFG, tmp_path, budget=Budget(max_rounds=1, max_steps=2), progress=False)
     labels = [r["label"] for r in res["rows"]]
@@ -65,6 +66,7 @@ def test_greedy_run_resumes_to_the_same_points(tmp_path):
     assert again.rollouts == full.rollouts
 
 
+@pytest.mark.slow  # ~1 min: compiles the vmapped optimiser
 def test_sweep_writes_table_and_tradeoff(tmp_path):
     grid = parse_grid(["distance=30,100", "gesture=1"])
     rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, greedy=False)
