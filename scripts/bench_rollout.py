@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import resource
 import statistics
 import sys
@@ -66,6 +65,7 @@ from mujoco import rollout as mj_rollout  # noqa: E402
 import jaxbrach  # noqa: E402
 import jaxbrach.dynamics._dynamics as dyn  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
+from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,21 +76,7 @@ MIN_CALL_S = 0.3  # each timed sample repeats small batches up to about this lon
 
 
 def machine_info() -> dict:
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import jaxlib
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "platform": platform.platform(), "jax": jax.__version__,
-            "jaxlib": jaxlib.__version__, "mujoco": mujoco.__version__,
-            "numpy": np.__version__, "jax_backend": jax.default_backend()}
+    return _machine_info(mujoco=mujoco.__version__)
 
 
 def load_pose() -> np.ndarray:

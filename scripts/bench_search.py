@@ -52,10 +52,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -68,6 +66,7 @@ import numpy as np  # noqa: E402
 
 from jaxbrach.experiments import swing_features  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
+from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 from jaxbrach.search._gradient import _compiled, stage_params, staged_costs  # noqa: E402
 from jaxbrach.search._greedy import GreedySettings, greedy_search  # noqa: E402
 from jaxbrach.search._objectives import make_evaluator, rollout  # noqa: E402
@@ -86,21 +85,7 @@ CALL_REPS = 20  # single evaluator calls per variant and round in the call study
 
 
 def machine_info() -> dict:
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import jaxlib
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "platform": platform.platform(), "jax": jax.__version__,
-            "jaxlib": jaxlib.__version__, "numpy": np.__version__,
-            "jax_backend": jax.default_backend()}
+    return _machine_info()
 
 
 def stop_after(n: int | None):
