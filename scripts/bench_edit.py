@@ -29,9 +29,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -50,6 +48,7 @@ from jaxbrach.control import make_control_points, open_loop  # noqa: E402
 from jaxbrach.edit import Editor, EditSession  # noqa: E402
 from jaxbrach.experiments import load_experiment  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
+from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
@@ -58,21 +57,9 @@ TARGET_S = 0.050
 
 
 def machine_info() -> dict:
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import jaxlib
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": sys.version.split()[0],
-            "platform": platform.platform(), "jax": jax.__version__,
-            "jaxlib": jaxlib.__version__, "numpy": np.__version__,
-            "matplotlib": matplotlib.__version__, "backend": jax.default_backend()}
+    info = _machine_info(matplotlib=matplotlib.__version__)
+    info["backend"] = info["jax_backend"]
+    return info
 
 
 def timed(fn) -> float:
