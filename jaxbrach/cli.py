@@ -130,6 +130,34 @@ def cmd_edit(args) -> int:
     return run_editor(args.control_points, args.experiment, args.log, args.out, keys=args.keys)
 
 
+def cmd_integrate(args) -> int:
+    import time
+
+    from .experiments._free_swing import set_precision
+    from .integrate._config import recipe_path
+
+    path = recipe_path(args.config)
+    set_precision("float64")  # searches and their physics run in float64
+    from .integrate import load_recipe, run_recipe, write_integrate_run
+
+    t0 = time.perf_counter()
+    cfg = load_recipe(path)
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+        cfg.name + ("_quick" if args.quick else ""))
+    res = run_recipe(cfg, quick=args.quick, progress=lambda m: print(f"  {m}", flush=True))
+    s = write_integrate_run(out, res, wall_time_s=time.perf_counter() - t0)
+    r = s["recipe"]
+    print(f"integrate {cfg.name}: {r['code']} ({r['kind']}, {r['first']} then {r['second']}; "
+          f"Table 7.1: {r['verdict']}){' [quick]' if args.quick else ''}")
+    print(f"  peak kinetic energy {s['peak_kinetic_J']:.2f} J, highest COM after the lowest "
+          f"point {s['com_upswing_max_m']:.3f} m, closest approach "
+          f"{s['closest_approach_m']:.4f} m at {s['closest_approach_time_s']:.3f} s")
+    print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
+                                          else ""))
+    print(f"wrote {out} ({s['wall_time_s']:.0f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -182,6 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     ed.add_argument("--keys", help="send these keys (one character each) without a window, "
                     "e.g. 'aa]zs', then exit")
     ed.set_defaults(func=cmd_edit)
+    ig = sub.add_parser("integrate", help="thesis Chapter 7: integrative control, a Table 7.1 "
+                        "recipe (e.g. TISC) over intervals")
+    ig.add_argument("config", help="recipe (.toml) or a shipped name in configs/integrate, "
+                    "e.g. nine_link_tisc")
+    ig.add_argument("--quick", action="store_true", help="tiny search budgets (seconds)")
+    ig.add_argument("--out", help="run directory (default: results/runs/<recipe name>)")
+    ig.set_defaults(func=cmd_integrate)
     return p
 
 
