@@ -289,6 +289,34 @@ def claims(model: str, rows: list[dict], radius: float) -> list[tuple[str, bool 
     return out
 
 
+def _diagnosis(model: str, rows: list[dict], checked, radius: float) -> list[str]:
+    """Measured reasons for a claim that does not hold (what the run directory shows)."""
+    by = {r["label"]: r for r in rows}
+    out = []
+    for claim, ok, _ in checked:
+        if ok:
+            continue
+        s = "phc"  # every claim is about a greedy search from zero torque
+        for key in ("PHC", "FHC", "PFHC"):
+            if f" {key} " in f" {claim} ":
+                s = key.lower()
+        run, free = by.get(f"{s}_greedy"), by.get("free_swing")
+        if run is None or free is None:
+            continue
+        f, g = run["features"], free["features"]
+        text = (f"**Why \"{claim}\" does not hold here.** The {s.upper()} greedy run's closest "
+                f"approach is {f['closest_approach_m']:.4f} m (grasp radius {radius} m); its "
+                f"peak kinetic energy is {f['peak_kinetic_J']:.1f} J against the free swing's "
+                f"{g['peak_kinetic_J']:.1f} J.")
+        if f["peak_kinetic_J"] > 3 * g["peak_kinetic_J"]:
+            text += (" The energy term of the configured weights (PHC SFD/SFU: -w_E E, no "
+                     "upper bound) pays for spinning links more than the gesture term charges "
+                     "for them, the exertion thesis §5.3.2 warns of; the thesis's weights are "
+                     "not given (§5.2). `jaxbrach sweep` maps the weight dependence.")
+        out += ["", text]
+    return out
+
+
 def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wall: float,
                  quick: bool) -> None:
     head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
@@ -321,8 +349,10 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
     md += ["| " + " | ".join(b) + " |" for b in body]
     md += ["", "## The thesis's claims (§8.3), checked, not tuned for", "",
            "| claim | holds | measured |", "|---|---|---|"]
-    for c, ok, m in claims(model, rows, radius):
+    checked = claims(model, rows, radius)
+    for c, ok, m in checked:
         md.append(f"| {c} | {'yes' if ok else '**no**'} | {m} |")
+    md += _diagnosis(model, rows, checked, radius)
     md += ["", "![objective against rollouts](objective_vs_rollouts.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))
 
