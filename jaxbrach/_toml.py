@@ -135,3 +135,18 @@ class Table:
         if not isinstance(v, list) or not v or not all(isinstance(x, dict) for x in v):
             raise self.error(key, "a non-empty array of tables ([[...]])", v)
         return [Table(x, self.source, f"{self.path(key)}[{i}]") for i, x in enumerate(v)]
+
+
+def resolve_config(ref: str, folder: Path, *, prefix: str = "", field: str, expected: str
+                   ) -> Path:
+    """``ref`` itself if it names a ``.toml`` file, else the shipped
+    ``folder/<prefix><ref>.toml``; an unknown name raises :class:`ConfigError` with
+    ``field``, ``expected`` and the shipped names."""
+    p = Path(ref)
+    if p.suffix == ".toml":
+        return p
+    cand = folder / f"{prefix}{ref}.toml"
+    if cand.exists():
+        return cand
+    known = sorted(f.stem.removeprefix(prefix) for f in folder.glob(f"{prefix}*.toml"))
+    raise ConfigError(ref, field, f"{expected}, one of {known}")

@@ -16,17 +16,11 @@ EXPERIMENTS = ROOT / "configs" / "experiments"
 
 def _experiment_path(ref: str, prefix: str) -> Path:
     """An experiment config path, or a model name resolved to ``<prefix>_<name>.toml``."""
-    p = Path(ref)
-    if p.suffix == ".toml":
-        return p
-    cand = EXPERIMENTS / f"{prefix}_{ref}.toml"
-    if cand.exists():
-        return cand
-    from ._errors import ConfigError
+    from ._toml import resolve_config
 
-    known = sorted(f.stem.removeprefix(prefix + "_") for f in EXPERIMENTS.glob(f"{prefix}_*.toml"))
-    raise ConfigError(ref, "<experiment>", f"an experiment .toml file or a model name with a "
-                      f"shipped {prefix} config, one of {known}")
+    return resolve_config(ref, EXPERIMENTS, prefix=f"{prefix}_", field="<experiment>",
+                          expected="an experiment .toml file or a model name with a shipped "
+                          f"{prefix} config")
 
 
 def _run(args, prefix: str, what: str) -> int:

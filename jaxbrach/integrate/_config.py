@@ -51,8 +51,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._errors import ConfigError
-from .._toml import Table, read_toml
+from .._toml import Table, read_toml, resolve_config
 from ..control._points import load_control_points
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
@@ -458,12 +457,5 @@ SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "integrate"
 
 def recipe_path(ref: str) -> Path:
     """A recipe path, or a shipped name resolved to ``configs/integrate/<name>.toml``."""
-    p = Path(ref)
-    if p.suffix == ".toml":
-        return p
-    cand = SHIPPED / f"{ref}.toml"
-    if cand.exists():
-        return cand
-    known = sorted(f.stem for f in SHIPPED.glob("*.toml"))
-    raise ConfigError(ref, "<recipe>", f"a recipe .toml file or a shipped recipe name, one of "
-                      f"{known}")
+    return resolve_config(ref, SHIPPED, field="<recipe>",
+                          expected="a recipe .toml file or a shipped recipe name")

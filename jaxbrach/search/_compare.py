@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import ConfigError
+from .._toml import resolve_config
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
 from ..experiments._metrics import swing_features
@@ -105,14 +106,8 @@ class _Progress:
 
 def search_config_path(ref: str) -> Path:
     """A search config path, or a model name resolved to configs/search/<name>.toml."""
-    p = Path(ref)
-    if p.suffix == ".toml":
-        return p
-    cand = ROOT / "configs" / "search" / f"{ref}.toml"
-    if cand.exists():
-        return cand
-    known = sorted(f.stem for f in (ROOT / "configs" / "search").glob("*.toml"))
-    raise ConfigError(ref, "<config>", f"a search .toml file or a model name, one of {known}")
+    return resolve_config(ref, ROOT / "configs" / "search", field="<config>",
+                          expected="a search .toml file or a model name")
 
 
 def strategies_in(path: Path) -> list[str]:
@@ -162,8 +157,8 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
                   provenance: dict) -> dict:
     d = out / label
     traj = rollout(problem, res.points)
-    summary = write_run(d, problem.experiment, traj,
-                        title=f"{label} ({problem.model.name})")
+    write_run(d, problem.experiment, traj,
+              title=f"{label} ({problem.model.name})")
     save_control_points(d / "control_points.json", problem.control_points(res.points),
                         problem.model, provenance={**provenance, "method": label})
     rec = res.to_json()
@@ -173,7 +168,6 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
            "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
            "final_cost": res.final_cost}
     write_json(d / "result.json", rec)
-    del summary
     return rec
 
 

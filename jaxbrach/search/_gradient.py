@@ -164,6 +164,14 @@ def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
     return _CACHE[key]
 
 
+def _exact_cost(problem: SearchProblem):
+    """Jitted ``(sp, points) -> exact cost``, compiled once per config like the steps."""
+    key = (_physics_key(problem), "exact")
+    if key not in _CACHE:
+        _CACHE[key] = jax.jit(lambda sp, p: staged_costs(problem, sp, p)[1])
+    return _CACHE[key]
+
+
 def _build(problem: SearchProblem, method: str, rtol: float, atol: float):
     lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     lo = -lim[:, None] * jnp.ones((1, problem.n_points))
@@ -228,8 +236,7 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     sp = stage_params(stage, weights, dtype)
     init, step, _ = _compiled(problem, method, rtol, atol)
     t_start = time.perf_counter()
-    _, start_exact = jax.jit(lambda p: staged_costs(problem, sp, p))(base)
-    start_exact = float(start_exact)
+    start_exact = float(_exact_cost(problem)(sp, base))
     best = [start_exact, x0.copy()]
     history = [(0, start_exact)]
     y, state = init(base, base, mask_j, sp)

@@ -19,7 +19,6 @@ import json
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from ..io._files import write_json
@@ -30,7 +29,7 @@ from ._greedy import (
     state_from_json,
     state_to_json,
 )
-from ._objectives import make_evaluator, rollout, stage_cost
+from ._objectives import make_evaluator
 from ._problem import SearchProblem
 
 RUN_FORMAT = "jaxbrach-search-run"
@@ -83,10 +82,6 @@ class RunResult:
                   for s in d["stages"]]
         return cls(method=d["method"], strategy=d["strategy"], points=np.asarray(d["points"]),
                    stages=stages, interrupted=d.get("interrupted", False))
-
-
-def _exact_fn(problem: SearchProblem, stage):
-    return jax.jit(lambda p: stage_cost(problem, stage, rollout(problem, p, stage.i_stop)))
 
 
 def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds: int | None = None,
@@ -161,9 +156,3 @@ def run_gradient(problem: SearchProblem, x0, *, method: str = "lbfgsb", max_step
         if should_stop is not None and should_stop():
             return RunResult(method, problem.strategy, x, stages, interrupted=True)
     return RunResult(method, problem.strategy, x, stages)
-
-
-def exact_costs(problem: SearchProblem, points) -> dict[str, float]:
-    """Exact cost of every stage of the strategy for ``points`` (J, n)."""
-    return {s.name: float(_exact_fn(problem, s)(np.asarray(points, float)))
-            for s in problem.stages}
