@@ -46,6 +46,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from matplotlib.transforms import BboxBase
 
 from .._errors import ConfigError
 from ..sim._sensors import Phase
@@ -56,6 +57,24 @@ _EXPERIMENTS = _ROOT / "configs" / "experiments"
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 HELP = ("keys: a/z raise/lower   [ ] joint   < > point   - + speed\n"
         "      b backup   r restore   i repetition   s save")
+
+
+class _Inset(BboxBase):
+    """``bbox`` less ``px`` pixels plus ``pt`` points on each side, following it (resize,
+    dpi). The blitted artists are clipped to their axes' ``_Inset(ax.bbox, fig, 1.5)``:
+    the animation restores an axes' background over its bbox truncated to whole pixels
+    but Agg clips drawing to the bbox rounded, so whatever an artist draws in the last
+    pixel column (right) or row (top) is never erased -- a stale line at the panel edge
+    (the old repetition shading, alpha piling up frame after frame)."""
+
+    def __init__(self, bbox, fig, px: float, pt: float = 0.0):
+        super().__init__()
+        self._bbox, self._fig, self._px, self._pt = bbox, fig, float(px), float(pt)
+        self.set_children(bbox)
+
+    def get_points(self):
+        d = self._px + self._pt * self._fig.dpi / 72.0
+        return self._bbox.get_points() + np.array([[d, d], [-d, -d]])
 
 
 def _link_color(model, i: int) -> str:
@@ -163,7 +182,7 @@ class Editor:
                               solid_capstyle="round", zorder=3)[0] for i in range(model.n)]
         self.palm_dot = ax.plot([], [], "o", ms=4, color="k", zorder=4)[0]
         from matplotlib.patches import Rectangle
-        from matplotlib.transforms import blended_transform_factory
+        from matplotlib.transforms import BboxTransformTo, blended_transform_factory
 
         bottom = gs[1].subgridspec(nrow, ncol, hspace=0.55, wspace=0.18)
         self.tax, self.curves, self.marks, self.sel_mark, self.cursors = [], [], [], [], []
@@ -177,9 +196,9 @@ class Editor:
             span = Rectangle((0.0, 0.0), 1.0, 1.0, color="gold", alpha=0.2, lw=0,
                              transform=blended_transform_factory(a.transData, a.transAxes))
             self.spans.append(a.add_patch(span))
-            self.frames.append(a.add_patch(Rectangle((0.004, 0.008), 0.992, 0.984, fill=False,
-                                                     ec="tab:red", lw=2.5,
-                                                     transform=a.transAxes)))
+            self.frames.append(a.add_patch(Rectangle(  # inside the clip (below), line and all
+                (0.0, 0.0), 1.0, 1.0, fill=False, ec="tab:red", lw=2.5,
+                transform=BboxTransformTo(_Inset(a.bbox, fig, 1.5, 1.5)))))
             self.curves.append(a.plot([], [], "-", color="tab:blue", lw=1.4)[0])
             self.marks.append(a.plot([], [], "s", ms=4, color="tab:blue", mfc="white")[0])
             self.sel_mark.append(a.plot([], [], "s", ms=10, color="tab:red", mfc="none",
@@ -192,6 +211,9 @@ class Editor:
             if r // ncol == nrow - 1:
                 a.set_xlabel("time [s]", fontsize=8)
             self.tax.append(a)
+        for art in self.frame_artists():  # see _Inset
+            if art.axes is not self.ax_info:
+                art.set_clip_box(_Inset(art.axes.bbox, fig, 1.5))
 
     # --- drawing ---
     def redraw(self) -> None:
