@@ -152,6 +152,35 @@ def cmd_integrate(args) -> int:
     return 0
 
 
+def cmd_interactive(args) -> int:
+    from .edit._run import interactive_path
+    from .experiments._free_swing import set_precision
+
+    path = interactive_path(args.config)
+    set_precision("float64")
+    from .edit._run import load_interactive, run_interactive
+
+    cfg = load_interactive(path)
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    s = run_interactive(cfg, out)
+    e = s["edits"]
+    print(f"interactive {cfg.name}: {e['raise_lower']} point edits in {e['ops']} ops "
+          f"({e['backups']} backups) replayed from {s['edit_log']}")
+    for st in s["stages"]:
+        note = f": {st['note']}" if st["note"] else ""
+        print(f"  stage {st['stage']} (after {st['after_ops']} ops{note}): "
+              f"peak E_k {st['peak_kinetic_J']:.1f} J, COM after lowest "
+              f"{st['com_upswing_max_m']:.3f} m, closest {st['closest_approach_m']:.4f} m"
+              + (", grasped" if st["grasped"] else "") + (", over-head" if st["over_head"] else ""))
+    print(f"  peak kinetic energy {s['peak_kinetic_J']:.2f} J, highest COM after the lowest "
+          f"point {s['com_upswing_max_m']:.3f} m, closest approach "
+          f"{s['closest_approach_m']:.4f} m at {s['closest_approach_time_s']:.3f} s")
+    print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
+                                          else "") + f"; arm over the head: {s['over_head']}")
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -204,6 +233,12 @@ def build_parser() -> argparse.ArgumentParser:
     ed.add_argument("--keys", help="send these keys (one character each) without a window, "
                     "e.g. 'aa]zs', then exit")
     ed.set_defaults(func=cmd_edit)
+    it = sub.add_parser("interactive", help="thesis §8.4: interactive control alone, a start "
+                        "control-point file plus its edit log, replayed and simulated")
+    it.add_argument("config", help="interactive config (.toml) or a shipped name "
+                    "(configs/interactive/<name>.toml)")
+    it.add_argument("--out", help="run directory (default: results/runs/<config name>)")
+    it.set_defaults(func=cmd_interactive)
     ig = sub.add_parser("integrate", help="thesis Chapter 7: integrative control, a Table 7.1 "
                         "recipe (e.g. TISC) over intervals")
     ig.add_argument("config", help="recipe (.toml) or a shipped name in configs/integrate, "

@@ -45,6 +45,7 @@ Edit log (JSON, ``"format": "jaxbrach-edit-log"``, ``"version": 1``)::
               {"op": "set_step", "joint": "TRK", "step_Nm": 0.5},
               {"op": "backup"}, {"op": "restore", "backup": 0},
               {"op": "set_repetition", "t_a": 0.2, "t_b": 0.6}],
+      # any op may carry "note": "<free text>" (e.g. what a backup's stage did)
       "output": "cp.edited.json"                   # optional: where the result was saved
     }
 
@@ -151,8 +152,7 @@ class _EditState:
 
     def apply(self, op: dict, t: Table) -> None:
         """Validate and perform ``op`` (whose fields ``t`` reads); append it to the log."""
-        kind = t.string("op", choices=set(OPS))
-        t.check_keys({"op"} | _OP_FIELDS[kind])
+        kind = _op_kind(t)
         if kind == "select":
             self.row, self.point = self._joint(t), self._point(t)
             self.message = f"selected {self.joints[self.row]} point {self.point}"
@@ -193,6 +193,15 @@ class _EditState:
             self.repetition = (a, b)
             self.message = f"repetition interval [{a:.3f}, {b:.3f}] s"
         self.ops.append(op)
+
+
+def _op_kind(t: Table) -> str:
+    """The op's name, its fields checked (every op may carry a free-text ``note``)."""
+    kind = t.string("op", choices=set(OPS))
+    t.check_keys({"op", "note"} | _OP_FIELDS[kind])
+    if "note" in t:
+        t.string("note")
+    return kind
 
 
 def _check_log(data: dict, source: str) -> dict:
@@ -291,8 +300,7 @@ def load_log(path) -> dict:
     t = read_json(path, "edit log")
     data = _check_log(t.data, t.source)
     for tab in _op_tables(data, t.source):  # op names and fields, before any replay
-        kind = tab.string("op", choices=set(OPS))
-        tab.check_keys({"op"} | _OP_FIELDS[kind])
+        _op_kind(tab)
     return data
 
 
@@ -523,9 +531,10 @@ class EditSession:
     def set_step(self, joint, step_Nm: float) -> None:
         self._do({"op": "set_step", "joint": self._name(joint), "step_Nm": float(step_Nm)})
 
-    def backup(self) -> int:
-        """Push a copy of the points; returns its index."""
-        self._do({"op": "backup"})
+    def backup(self, note: str | None = None) -> int:
+        """Push a copy of the points; returns its index. ``note``: what this stage of the
+        work did, kept in the log (e.g. "trunk pumps energy in SFD")."""
+        self._do({"op": "backup"} if note is None else {"op": "backup", "note": str(note)})
         return len(self.state.backups) - 1
 
     def restore(self, index: int = -1) -> None:
@@ -577,6 +586,18 @@ class EditSession:
         self._dirty = False
         self.failed_at = float(traj.failed_at)
         return traj
+
+    def run_points(self, points) -> Trajectory:
+        """The run under other (J, n) points, N m (e.g. an earlier stage of the work),
+        on the same compiled rollout; the session's points and run are unchanged."""
+        pts = np.asarray(points, np.float64)
+        if pts.shape != self.state.points.shape:
+            raise ValueError(f"points: expected shape {self.state.points.shape}, got "
+                             f"{pts.shape}")
+        self.compile()
+        args = list(self._args())
+        args[-1] = self.start_cp.with_points(pts)
+        return self._compiled(*args)[0]
 
     @property
     def stale(self) -> bool:

@@ -60,34 +60,66 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     _save(fig, path)
 
 
+_BAR_COLORS = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
+
+
+def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
+    """Stick figures (start and end postures bold, Fig. 8.1b) and bars on ``ax``."""
+    cmap = plt.get_cmap("viridis")
+    k = max(len(frames) - 1, 1)
+    for j, seg in enumerate(frames):
+        c = cmap(j / k)
+        ends = j in (0, len(frames) - 1)
+        for s in seg:
+            ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=3.2 if ends else 1.6,
+                    alpha=1.0 if ends else 0.6, solid_capstyle="round")
+    for label, p in bars.items():
+        p = np.asarray(p)
+        if np.all(np.isfinite(p)):
+            ax.plot(*p, "o", color=_BAR_COLORS.get(label, "k"), ms=9, label=label)
+    if grasp_radius is not None and "target bar" in bars:
+        ax.add_patch(plt.Circle(bars["target bar"], grasp_radius, fill=False, ls=":", color="r"))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (forward) [m]")
+    ax.set_ylabel("y (up) [m]")
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(loc="lower left", fontsize=8)
+    return cmap
+
+
 def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, title="",
                 grasp_radius=None, times=None) -> None:
     """Stick figures over time. ``frames`` is a list of (n, 2, 2) arrays of link
     segments ``[proximal, distal]`` in m; ``bars`` maps a label to a (2,) position."""
     fig, ax = plt.subplots(figsize=(7, 6))
-    cmap = plt.get_cmap("viridis")
-    k = max(len(frames) - 1, 1)
-    for j, seg in enumerate(frames):
-        c = cmap(j / k)
-        ends = j in (0, len(frames) - 1)  # the start and end postures stand out (Fig. 8.1b)
-        for s in seg:
-            ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=3.2 if ends else 1.6,
-                    alpha=1.0 if ends else 0.6, solid_capstyle="round")
-    colors = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
-    for label, p in bars.items():
-        p = np.asarray(p)
-        if np.all(np.isfinite(p)):
-            ax.plot(*p, "o", color=colors.get(label, "k"), ms=9, label=label)
-    if grasp_radius is not None and "target bar" in bars:
-        ax.add_patch(plt.Circle(bars["target bar"], grasp_radius, fill=False, ls=":", color="r"))
+    cmap = _draw_strobe(ax, frames, bars, grasp_radius)
     if times is not None and len(times) > 1:
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(times[0], times[-1]))
         fig.colorbar(sm, ax=ax, label="time [s]")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (forward) [m]")
-    ax.set_ylabel("y (up) [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower left", fontsize=8)
     if title:
         ax.set_title(title)
+    _save(fig, path)
+
+
+def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
+                       bars: dict[str, np.ndarray], *, title="", grasp_radius=None) -> None:
+    """One strobe per stage of a piece of work (thesis Figs 8.25-8.26), side by side on
+    shared axes: ``panels`` is a list of (caption, frames as in :func:`plot_strobe`),
+    each from the start to the grasp or the end of the run (dark to light)."""
+    n = max(len(panels), 1)
+    ncol = min(n, 3)
+    nrow = -(-n // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.3 * nrow), sharex=True,
+                             sharey=True, squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= len(panels):
+            ax.set_visible(False)
+            continue
+        caption, frames = panels[k]
+        _draw_strobe(ax, frames, bars, grasp_radius, legend=k == 0)
+        ax.set_title(caption, fontsize=9)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     _save(fig, path)

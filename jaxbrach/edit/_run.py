@@ -1,0 +1,287 @@
+"""Interactive control on its own (thesis §8.4): ``jaxbrach interactive <config>``.
+
+A run of interactive control is a starting control-point file plus the edit log an
+animator made from it (:mod:`jaxbrach.edit._session`); nothing else decides a torque.
+The config names them and the experiment they were edited on::
+
+    [interactive]
+    experiment = "../experiments/free_swing_nine_link.toml"  # pose, bars, holding bar
+    start_points = "nine_link_zero.json"    # control-point file (all zero: the free swing)
+    edit_log = "nine_link_over_head.edits.json"
+    dt_s = 0.0025          # optional, default the experiment's
+    duration_s = 1.0       # optional, default the experiment's; must equal the log's
+    table81 = "9-Link Interactive Over-Head"   # optional: the thesis Table 8.1 row
+    description = "..."    # optional
+
+Paths are relative to the config. The log must have been made from exactly the start
+file's points (``start.points_sha256``) over the same run length (``duration_s``).
+``jaxbrach edit <config>`` opens the same session in the editor to continue the log.
+
+The run directory (``write_run``'s files: ``summary.json``, ``energy_distance.png``,
+``strobe.png``, ``trajectory.npz``, ``config.toml``, ``model.toml``) adds
+``points/start.json`` and ``points/edited.json``, ``edit_log.json`` (a copy),
+``stages.png`` (a strobe after every backup of the log and at its end: the stages of
+thesis Figs 8.25-8.26) and in the summary the edit counts, each stage's outcome and the
+path of the grasping arm (:func:`arm_path`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from .._errors import ConfigError
+from .._toml import Table, read_toml, resolve_config
+from ..control._points import ControlPoints, load_control_points, save_control_points
+from ..dynamics._kinematics import link_frames
+from ..experiments._free_swing import ExperimentConfig, load_experiment, write_run
+from ..experiments._metrics import swing_features
+from ..sim._integrate import Trajectory
+from ._session import EditSession, load_log, replay_state
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "configs" / "interactive"
+TOL_S = 1e-9
+
+
+@dataclasses.dataclass(frozen=True)
+class InteractiveConfig:
+    """A validated interactive-control run (module docstring)."""
+
+    name: str
+    source: str
+    experiment: ExperimentConfig
+    experiment_path: str
+    start_path: str
+    log_path: str
+    log: dict
+    dt: float
+    duration: float
+    table81: str = ""
+    description: str = ""
+
+    @property
+    def model(self):
+        return self.experiment.model
+
+    @property
+    def scene(self):
+        return self.experiment.scene
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def resolved(self) -> dict:
+        """The config as run: defaults filled in, paths relative to the project root."""
+        d = {"experiment": rel(self.experiment_path), "start_points": rel(self.start_path),
+             "edit_log": rel(self.log_path), "dt_s": self.dt, "duration_s": self.duration,
+             "n_edits": len(self.log["ops"])}
+        if self.table81:
+            d["table81"] = self.table81
+        if self.description:
+            d["description"] = self.description
+        return {"interactive": d}
+
+
+def rel(path) -> str:
+    """``path`` relative to the project root if it lies inside it (run files stay portable)."""
+    p = Path(path).resolve()
+    try:
+        return str(p.relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
+def interactive_path(ref: str) -> Path:
+    """A config path, or a shipped name resolved to ``configs/interactive/<name>.toml``."""
+    return resolve_config(ref, SHIPPED, field="<config>",
+                          expected="an interactive-control .toml file or a shipped name")
+
+
+def _file(t, key: str, path: Path, what: str) -> str:
+    ref = t.string(key)
+    p = Path(ref) if Path(ref).is_absolute() else path.parent / ref
+    if not p.exists():
+        raise t.error(key, f"an existing {what} (path relative to this file)", ref)
+    return str(p.resolve())
+
+
+def load_interactive(path) -> InteractiveConfig:
+    """Read and validate an interactive-control config (module docstring); the edit log
+    is checked against the start file here, before anything runs."""
+    path = Path(path)
+    top = read_toml(path)
+    top.check_keys({"interactive"})
+    t = top.table("interactive")
+    t.check_keys({"experiment", "start_points", "edit_log", "dt_s", "duration_s", "table81",
+                  "description"})
+    exp_path = _file(t, "experiment", path, "experiment config")
+    exp = load_experiment(exp_path)
+    start = _file(t, "start_points", path, "control-point file")
+    log_path = _file(t, "edit_log", path, "edit log (JSON)")
+    dt = t.number("dt_s", exp.dt, positive=True)
+    duration = t.number("duration_s", exp.duration, positive=True)
+    n = int(round(duration / dt))
+    if n < 2 or abs(n * dt - duration) > TOL_S:
+        raise t.error("duration_s", f"a whole number (at least 2) of dt_s = {dt} s steps",
+                      duration)
+    log = load_log(log_path)
+    if abs(float(log["duration_s"]) - duration) > TOL_S:
+        raise ConfigError(log_path, "duration_s", f"{duration} s, the run length of "
+                          f"{path} (the log was made on a run of another length)",
+                          log["duration_s"])
+    cp, _ = load_control_points(start, exp.model)
+    replay_state(log, cp, log_path)  # a log made from other points fails here, by field
+    return InteractiveConfig(
+        name=path.stem, source=str(path.resolve()), experiment=exp, experiment_path=exp_path,
+        start_path=start, log_path=log_path, log=log, dt=dt, duration=duration,
+        table81=t.string("table81", ""), description=t.string("description", ""))
+
+
+def start_points(cfg: InteractiveConfig) -> ControlPoints:
+    return load_control_points(cfg.start_path, cfg.model)[0]
+
+
+def open_interactive_session(cfg: InteractiveConfig, *, continue_log: bool = True
+                             ) -> EditSession:
+    """The config's edit session: its start points on its run (experiment, dt, duration),
+    the log replayed (``continue_log``) so that new edits extend it."""
+    e = cfg.experiment
+    return EditSession(cfg.model, start_points(cfg), q0=e.q0, qd0=e.qd0, dt=cfg.dt,
+                       n_steps=cfg.n_steps, hold=e.hold(), scene=e.scene, release=e.release,
+                       source=cfg.start_path, log=cfg.log if continue_log else None,
+                       log_source=cfg.log_path)
+
+
+def _arm_root(model) -> int:
+    """The first link of the grasping arm: the grasp link's ancestor on the trunk."""
+    i = model.grasp_link
+    while model.parents[i] not in (model.trunk_link, -1):
+        i = model.parents[i]
+    return i
+
+
+def arm_path(model, traj: Trajectory, release: float, t_end: float) -> dict:
+    """Where the grasping arm went between ``release`` and ``t_end`` (s): the palm's
+    lowest height above the shoulder (m) and the range of the shoulder-to-palm direction
+    (deg from +x, anticlockwise, unwrapped from its start). ``over_head`` is True when
+    the palm never dropped below the shoulder and its direction passed straight up
+    (90 deg): the arm went up and over, not down and forward (thesis §8.4.2)."""
+    root = _arm_root(model)
+    t = np.asarray(traj.t)
+    fr = jax.device_get(jax.vmap(lambda q: link_frames(model, q))(traj.q))
+    rel_ = np.asarray(fr["distal"])[:, model.grasp_link] - np.asarray(fr["proximal"])[:, root]
+    sel = (t >= release - TOL_S) & (t <= t_end + TOL_S)
+    ang = np.degrees(np.unwrap(np.arctan2(rel_[sel, 1], rel_[sel, 0])))
+    lo, hi = float(ang.min()), float(ang.max())
+    above = float(rel_[sel, 1].min())
+    crossed = np.floor((hi - 90.0) / 360.0) >= np.ceil((lo - 90.0) / 360.0)  # 90 + 360 k
+    return {"palm_above_shoulder_min_m": above, "arm_direction_deg": [lo, hi],
+            "over_head": bool(above > 0.0 and bool(crossed))}
+
+
+def _features(cfg: InteractiveConfig, traj: Trajectory) -> dict:
+    f = {k: v.item() for k, v in jax.jit(swing_features)(
+        cfg.model, cfg.scene, traj, cfg.experiment.release).items()}
+    f["grasped"] = bool(f["grasped"])
+    t_end = f["grasp_time_s"] if f["grasped"] else float(traj.t[-1])
+    return {**f, **arm_path(cfg.model, traj, cfg.experiment.release, t_end)}
+
+
+def stages(cfg: InteractiveConfig) -> list[dict]:
+    """The work in stages: the points after every ``backup`` of the log and at its end,
+    each with the op count so far and the backup's note."""
+    cp = start_points(cfg)
+    state = replay_state({**cfg.log, "ops": []}, cp, cfg.log_path)
+    out = []
+    for i, op in enumerate(cfg.log["ops"]):
+        state.apply(op, Table(op, cfg.log_path, f"ops[{i}]"))
+        if op["op"] == "backup":
+            out.append({"after_ops": i + 1, "note": op.get("note", ""),
+                        "points": state.points.copy()})
+    if not out or out[-1]["after_ops"] != len(cfg.log["ops"]):
+        out.append({"after_ops": len(cfg.log["ops"]), "note": "final",
+                    "points": state.points.copy()})
+    return out
+
+
+def _edit_counts(log: dict) -> dict:
+    per: dict[str, int] = {}
+    for op in log["ops"]:
+        if op["op"] in ("raise", "lower"):
+            per[op["joint"]] = per.get(op["joint"], 0) + 1
+    return {"ops": len(log["ops"]), "raise_lower": sum(per.values()), "per_joint": per,
+            "backups": sum(op["op"] == "backup" for op in log["ops"]),
+            "restores": sum(op["op"] == "restore" for op in log["ops"])}
+
+
+def _strobe_frames(model, traj: Trajectory, t_last: float, n: int = 9):
+    t = np.asarray(traj.t)
+    last = int(np.searchsorted(t, t_last - 1e-12))
+    idx = np.linspace(0, last, n).round().astype(int)
+    fr = jax.device_get(jax.vmap(lambda q: link_frames(model, q))(traj.q[idx]))
+    return [np.stack([fr["proximal"][k], fr["distal"][k]], axis=1) for k in range(len(idx))]
+
+
+def run_interactive(cfg: InteractiveConfig, out) -> dict:
+    """Replay the log, simulate every stage and the result, write the run directory
+    (module docstring); returns the summary."""
+    from ..io._files import atomic_write_text, to_toml, write_json
+    from ..io._plots import plot_strobe_stages
+
+    out = Path(out)
+    session = open_interactive_session(cfg)
+    traj = session.trajectory
+    exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="interactive", dt=cfg.dt,
+                              duration=cfg.duration, controller=None, source=cfg.source)
+    title = f"interactive control: {cfg.name} ({cfg.model.name})"
+    summary = write_run(out, exp, traj, title=title)
+    summary.update(_features(cfg, traj))
+    atomic_write_text(out / "config.toml", to_toml(cfg.resolved(),
+                                                   header=f"resolved from {rel(cfg.source)}"))
+    model, scene = cfg.model, cfg.scene
+    start = session.start_cp
+    save_control_points(out / "points/start.json", start, model,
+                        {"made_by": "jaxbrach interactive (the starting set)",
+                         "file": rel(cfg.start_path)})
+    save_control_points(out / "points/edited.json", session.control_points, model,
+                        {"made_by": "jaxbrach interactive (the edit log replayed)",
+                         "start": rel(cfg.start_path), "edit_log": rel(cfg.log_path)})
+    atomic_write_text(out / "edit_log.json", json.dumps(cfg.log, indent=2) + "\n")
+    st_rows, panels = [], []
+    for k, st in enumerate(stages(cfg)):
+        tr = session.run_points(st["points"])
+        f = _features(cfg, tr)
+        st_rows.append({"stage": k + 1, "after_ops": st["after_ops"], "note": st["note"],
+                        **{key: f[key] for key in ("peak_kinetic_J", "com_upswing_max_m",
+                                                   "closest_approach_m", "grasped",
+                                                   "grasp_time_s", "over_head")}})
+        t_last = f["grasp_time_s"] if f["grasped"] else float(tr.t[-1])
+        label = f"({chr(ord('a') + k)}) {st['note'] or 'stage ' + str(k + 1)}"
+        outcome = (f"grasp at {f['grasp_time_s']:.3f} s" if f["grasped"]
+                   else f"miss, closest {f['closest_approach_m']:.3f} m")
+        panels.append((f"{label}\n{st['after_ops']} ops; {outcome}",
+                       _strobe_frames(model, tr, t_last)))
+    plot_strobe_stages(out / "stages.png", panels,
+                       {"holding bar": np.asarray(model.anchor),
+                        "rear bar": np.asarray(scene.rear_bar),
+                        "target bar": np.asarray(scene.target_bar)},
+                       grasp_radius=float(scene.grasp_radius), title=title)
+    summary.update({
+        "kind": "interactive", "config": rel(cfg.source), "table81": cfg.table81,
+        "description": cfg.description, "start_points": rel(cfg.start_path),
+        "edit_log": rel(cfg.log_path), "edits": _edit_counts(cfg.log), "stages": st_rows,
+        "duration_s": cfg.duration,
+        "control_point_files": ["points/start.json", "points/edited.json"],
+    })
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def load_or_name(ref: str) -> InteractiveConfig:
+    return load_interactive(interactive_path(ref))
