@@ -5,9 +5,11 @@
 A plan (JSON) names the interactive config the log is for, the target control points in
 whole key presses per joint (``targets_steps``: joint -> one integer per control point,
 in units of that joint's step; default step = torque_limit / 25, the editor's ``a``/``z``)
-and the order of the work (``stages``: each a list of joints and a note). For each stage
-the script selects every point of those joints that differs from the start and presses
-raise or lower until it reaches its target, then makes a backup carrying the note -- the
+and the order of the work (``stages``: each a list of joints, optionally a range of
+``points`` [first, last], and a note); optional ``steps_Nm`` sets the animator's own step
+per joint first (``set_step`` ops). For each stage the script selects every point of
+those joints (in the range) that is not yet at its target and presses raise or lower
+until it is, then makes a backup carrying the note -- the
 ops the editor's keys would log (``EditSession.select/raise_point/lower_point/backup``).
 The result is written to the config's ``edit_log`` (atomically) and checked: replaying
 it from the start file gives ``targets_steps x step`` (to 1e-9 N m: n presses of a step
@@ -20,7 +22,6 @@ there); the log is only the record of the edits, not of how they were chosen.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -43,7 +44,7 @@ def main() -> int:
     set_precision("float64")
     try:
         plan = read_json(args.plan, "edit plan")
-        plan.check_keys({"config", "found_by", "targets_steps", "stages"})
+        plan.check_keys({"config", "found_by", "targets_steps", "stages", "steps_Nm"})
         cfg_path = (args.plan.parent / plan.string("config")).resolve()
         # the config names the log this script writes: load it without the log
         from jaxbrach.edit._run import InteractiveConfig, _file, load_experiment
@@ -63,6 +64,12 @@ def main() -> int:
         if set(targets.keys()) - set(names):
             raise targets.error("<keys>", f"joints of the start set {names}",
                                 sorted(targets.keys()))
+        if "steps_Nm" in plan:  # the animator's own step sizes, set first (set_step ops)
+            st_t = plan.table("steps_Nm")
+            for j in st_t.keys():
+                if j not in names:
+                    raise st_t.error(j, f"a joint of the start set {names}", j)
+                session.set_step(j, st_t.number(j, positive=True))
         steps = session.steps
         want = session.points.copy()
         for j in targets.keys():
@@ -73,13 +80,14 @@ def main() -> int:
             want[names.index(j)] = want[names.index(j)] + np.asarray(row) * steps[j]
         done: set[str] = set()
         for i, st in enumerate(plan.tables("stages")):
-            st.check_keys({"joints", "note"})
+            st.check_keys({"joints", "note", "points"})
             joints = st.data.get("joints")
             if not isinstance(joints, list) or not set(joints) <= set(names):
                 raise st.error("joints", f"a list of joints of {names}", joints)
+            lo, hi = (int(x) for x in st.numbers("points", [0, want.shape[1] - 1], length=2))
             for j in joints:
                 r = names.index(j)
-                for k in range(want.shape[1]):
+                for k in range(lo, hi + 1):
                     n = int(round((want[r, k] - session.points[r, k]) / steps[j]))
                     if n:
                         session.select(j, k)
@@ -89,9 +97,9 @@ def main() -> int:
             session.backup(note=st.string("note"))
             print(f"stage {i + 1}: {st.string('note')} ({len(session.ops)} ops so far)")
         left = set(targets.keys()) - done
-        if left:
-            raise plan.error("stages", f"stages that cover every joint of targets_steps "
-                             f"(missing {sorted(left)})")
+        if left or not np.allclose(session.points, want, rtol=0, atol=1e-9):
+            raise plan.error("stages", f"stages that cover every point of targets_steps "
+                             f"(joints not covered: {sorted(left)})")
         log = session.log()
         got = np.asarray(replay(log, start_points(cfg), str(log_path)).points)
         if np.abs(got - want).max() > 1e-9:  # repeated presses round differently: ~1e-15
