@@ -34,6 +34,11 @@ def _row(name: str, s: dict) -> dict:
             "peak_kinetic_J": s["peak_kinetic_J"], "com_upswing_max_m": s["com_upswing_max_m"],
             "closest_approach_m": s["closest_approach_m"], "grasped": s["grasped"],
             "grasp_time_s": s["grasp_time_s"], "over_head": s["over_head"],
+            "palm_above_shoulder_min_m": s["palm_above_shoulder_min_m"],
+            "fastest_joint": f"{s['fastest_joint']['joint']} "
+                             f"{s['fastest_joint']['rad_s']:.1f} rad/s",
+            "beyond_range_deg": "; ".join(f"{k} {v:.1f}" for k, v in
+                                          s["beyond_range_deg"].items()) or "none",
             "table81": s.get("table81", ""), "thesis_E_k_J": th[0], "thesis_E_p_m": th[1]}
 
 
@@ -58,21 +63,27 @@ def write_table(names: list[str]) -> str:
         " (each a zero start control-point file plus an edit log; run directories beside "
         "this file). peak E_k and the highest COM after the lowest point are counted from "
         "the release to the grasp; closest approach is the first sample within the 0.04 m "
-        "grasp radius when there is a grasp. Edits = raise/lower key presses in the log.",
+        "grasp radius when there is a grasp. Edits = raise/lower key presses in the log. The "
+        "fastest joint and the excursions beyond the model's joint ranges (which the dynamics "
+        "report but do not enforce) are also counted from the release to the grasp; the "
+        "energy plots run on to 1 s, past the grasp, where the palm is not held and the "
+        "open-loop torques go on.",
         "",
         "**Who made the edits:** no animator. This machine has no display; every log's key "
         "presses were chosen by a scripted search standing in for one (each config says "
         "which), then written as a staged log through the editor's API by "
         "`scripts/stage_edit_log.py`.", "",
         "| run | model | edits | peak E_k (J) | COM after lowest (m) | closest (m) | grasped "
-        "| arm over the head | Table 8.1 row | thesis E_k (J) | thesis E_p (m) |",
-        "|---|---|---:|---:|---:|---:|---|---|---|---:|---:|"]
+        "| arm over the head (palm above shoulder, min) | fastest joint | beyond range (deg) "
+        "| Table 8.1 row | thesis E_k (J) | thesis E_p (m) |",
+        "|---|---|---:|---:|---:|---:|---|---|---|---|---|---:|---:|"]
     for r in rows:
         g = f"yes ({r['grasp_time_s']:.3f} s)" if r["grasped"] else "no"
         lines.append(
             f"| {r['run']} | {r['model']} | {r['edits']} | {r['peak_kinetic_J']:.1f} | "
             f"{r['com_upswing_max_m']:.3f} | {r['closest_approach_m']:.4f} | {g} | "
-            f"{'yes' if r['over_head'] else 'no'} | {r['table81']} | "
+            f"{'yes' if r['over_head'] else 'no'} ({r['palm_above_shoulder_min_m']:+.3f} m) | "
+            f"{r['fastest_joint']} | {r['beyond_range_deg']} | {r['table81']} | "
             f"{_fmt(r['thesis_E_k_J'], '.1f')} | {_fmt(r['thesis_E_p_m'], '.2f')} |")
     lines += ["", "## Stages of each log (the points after every backup, thesis Fig. 8.25)", "",
               "| run | stage | note | ops | peak E_k (J) | COM after lowest (m) | closest (m) "

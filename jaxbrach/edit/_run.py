@@ -22,7 +22,8 @@ The run directory (``write_run``'s files: ``summary.json``, ``energy_distance.pn
 ``points/start.json`` and ``points/edited.json``, ``edit_log.json`` (a copy),
 ``stages.png`` (a strobe after every backup of the log and at its end: the stages of
 thesis Figs 8.25-8.26) and in the summary the edit counts, each stage's outcome and the
-path of the grasping arm (:func:`arm_path`).
+path of the grasping arm (:func:`arm_path`), the fastest joint and any joint beyond its
+range (:func:`joint_report`), all from the release to the grasp.
 """
 
 from __future__ import annotations
@@ -185,12 +186,28 @@ def arm_path(model, traj: Trajectory, release: float, t_end: float) -> dict:
             "over_head": bool(above > 0.0 and bool(crossed))}
 
 
+def joint_report(model, traj: Trajectory, release: float, t_end: float) -> dict:
+    """Between ``release`` and ``t_end`` (s): the fastest joint (rad/s) and the worst
+    excursion beyond each joint's angle range (deg; the dynamics do not enforce ranges)."""
+    t = np.asarray(traj.t)
+    sel = (t >= release - TOL_S) & (t <= t_end + TOL_S)
+    q, qd = np.asarray(traj.q)[sel], np.abs(np.asarray(traj.qd)[sel])
+    lo, hi = np.asarray(model.angle_lower), np.asarray(model.angle_upper)
+    out = np.degrees(np.maximum(q - hi, 0) + np.maximum(lo - q, 0)).max(axis=0)
+    j = int(np.argmax(qd.max(axis=0)))
+    return {"fastest_joint": {"joint": model.names[j], "rad_s": float(qd[:, j].max())},
+            "beyond_range_deg": {model.names[i]: round(float(out[i]), 2)
+                                 for i in range(model.n) if out[i] > 0}}
+
+
 def _features(cfg: InteractiveConfig, traj: Trajectory) -> dict:
     f = {k: v.item() for k, v in jax.jit(swing_features)(
         cfg.model, cfg.scene, traj, cfg.experiment.release).items()}
     f["grasped"] = bool(f["grasped"])
     t_end = f["grasp_time_s"] if f["grasped"] else float(traj.t[-1])
-    return {**f, **arm_path(cfg.model, traj, cfg.experiment.release, t_end)}
+    rel_ = cfg.experiment.release
+    return {**f, **arm_path(cfg.model, traj, rel_, t_end),
+            **joint_report(cfg.model, traj, rel_, t_end)}
 
 
 def stages(cfg: InteractiveConfig) -> list[dict]:
