@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-
 from jaxbrach import ConfigError
 from jaxbrach.cli import main
 from jaxbrach.control import load_control_points, make_control_points, save_control_points
@@ -148,3 +147,15 @@ def test_shipped_interactive_runs_grasp(name, tmp_path):
     session = open_interactive_session(cfg)
     assert np.array_equal(session.points, np.asarray(
         load_control_points(tmp_path / name / "points/edited.json", cfg.model)[0].points))
+    # not an artefact of the step: the same points grasp at dt / 2 (open loop, so a
+    # sensitive run would drift)
+    e = cfg.experiment
+    half = EditSession(cfg.model, session.control_points, q0=e.q0, qd0=e.qd0, dt=cfg.dt / 2,
+                       n_steps=2 * cfg.n_steps, hold=e.hold(), scene=e.scene,
+                       release=e.release)
+    d = np.asarray(half.series["palm_distance"])
+    assert d.min() < cfg.scene.grasp_radius
+    if "over_head" in name:
+        i = int(np.argmax(d < cfg.scene.grasp_radius))
+        assert arm_path(cfg.model, half.trajectory, e.release, float(half.series["t"][i]))[
+            "over_head"]
