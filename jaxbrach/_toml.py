@@ -150,3 +150,14 @@ def resolve_config(ref: str, folder: Path, *, prefix: str = "", field: str, expe
         return cand
     known = sorted(f.stem.removeprefix(prefix) for f in folder.glob(f"{prefix}*.toml"))
     raise ConfigError(ref, field, f"{expected}, one of {known}")
+
+
+def existing_file(t: Table, key: str, config: str | Path, what: str) -> str:
+    """The absolute path of the file that field ``key`` of ``t`` names, relative to the
+    ``config`` file it was read from; a missing file raises :class:`ConfigError` naming the
+    field and ``what`` was expected (e.g. "control-point file")."""
+    ref = t.string(key)
+    p = Path(ref) if Path(ref).is_absolute() else Path(config).parent / ref
+    if not p.exists():
+        raise t.error(key, f"an existing {what} (path relative to this file)", ref)
+    return str(p.resolve())

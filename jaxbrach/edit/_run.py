@@ -36,7 +36,7 @@ import jax
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import Table, read_toml, resolve_config
+from .._toml import Table, existing_file, read_toml, resolve_config
 from ..control._points import ControlPoints, load_control_points, save_control_points
 from ..dynamics._kinematics import link_frames
 from ..experiments._free_swing import ExperimentConfig, load_experiment, write_run
@@ -104,12 +104,7 @@ def interactive_path(ref: str) -> Path:
                           expected="an interactive-control .toml file or a shipped name")
 
 
-def _file(t, key: str, path: Path, what: str) -> str:
-    ref = t.string(key)
-    p = Path(ref) if Path(ref).is_absolute() else path.parent / ref
-    if not p.exists():
-        raise t.error(key, f"an existing {what} (path relative to this file)", ref)
-    return str(p.resolve())
+_file = existing_file
 
 
 def load_interactive(path) -> InteractiveConfig:

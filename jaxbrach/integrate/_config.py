@@ -51,7 +51,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._toml import Table, read_toml, resolve_config
+from .._toml import Table, existing_file, read_toml, resolve_config
 from ..control._points import load_control_points
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
@@ -206,17 +206,7 @@ class IntegrateConfig:
         return out
 
 
-def _resolve(path: Path, ref: str) -> Path:
-    p = Path(ref)
-    return p if p.is_absolute() else path.parent / p
-
-
-def _file(t: Table, key: str, path: Path, what: str) -> str:
-    ref = t.string(key)
-    p = _resolve(path, ref)
-    if not p.exists():
-        raise t.error(key, f"an existing {what} (path relative to this file)", ref)
-    return str(p.resolve())
+_file = existing_file
 
 
 def _code(r: Table) -> Recipe:
