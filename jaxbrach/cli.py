@@ -224,7 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export_mjcf)
     ed = sub.add_parser("edit", help="thesis §6: interactive control, edit control points by "
                         "key while the swing replays")
-    ed.add_argument("control_points", help="control-point file (.json) to start from")
+    ed.add_argument("control_points", help="control-point file (.json) to start from, or an "
+                    "interactive config (configs/interactive/*.toml: its start points, run "
+                    "and edit log, continued)")
     ed.add_argument("--experiment", help="experiment config (default: the shipped "
                     "free_swing_<model>.toml of the file's model)")
     ed.add_argument("--log", help="edit log (default: <file>.edits.json); an existing one is "

@@ -58,7 +58,7 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "editor_window"
 TOOLS = ("Xvfb", "xdotool")
 SCREEN = (1440, 960)  # the editor's 13.5 x 8.6 in figure at 100 dpi plus toolbar fits
-TITLE = "^Figure 1$"  # the window title matplotlib gives the first figure
+TITLE = "^jaxbrach edit - "  # the editor's window title: "jaxbrach edit - <file name>"
 # (xdotool keysym, the character ``jaxbrach edit --keys`` takes for it)
 KEYS = [("bracketright", "]"), ("a", "a"), ("a", "a"), ("a", "a"), ("z", "z"),
         ("period", "."), ("a", "a"), ("b", "b"), ("a", "a"), ("r", "r"), ("i", "i"),

@@ -1,13 +1,17 @@
 """Interactive control (thesis Ch. 6): edit session, edit log and replay, the editor by keys."""
 
 import copy
+import io
 import json
+import math
+import time
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.backend_bases import KeyEvent  # noqa: E402
@@ -30,6 +34,7 @@ from jaxbrach.edit import (  # noqa: E402
     replay,
     save_log,
 )
+from jaxbrach.edit._editor import STALL_S, _MonoText  # noqa: E402
 from jaxbrach.experiments import load_experiment  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,9 +187,128 @@ def test_animated_editor_and_second_figure(editor):
     try:
         assert ed.anim is not None
         arts = ed._on_frame(0)
-        assert ed.links[0] in arts and ed.info in arts
+        assert ed.stick in arts and ed.info in arts
         ed.handle_key("a")
         ed.fig.canvas.draw()
+    finally:
+        ed.close()
+
+
+def _frame(ed, wall_s):
+    """One animation frame ``wall_s`` of wall clock after the previous one."""
+    ed._last_wall = time.perf_counter() - wall_s
+    return ed._on_frame()
+
+
+def test_layered_frames_match_a_full_draw(editor):
+    """Frames and keys redraw only layers and boxes: the boxes they blit cover every
+    pixel they changed, and what they leave in the canvas is what a full draw of the
+    same state gives, pixel for pixel (no stale pixels)."""
+    ed = Editor(editor.session, animate=True)
+    try:
+        c = ed.fig.canvas
+        screen = np.asarray(c.buffer_rgba()).copy()  # what a window shows: the full draw,
+        H, W = screen.shape[:2]
+
+        def blit(bbox=None):  # then what is blitted, whole pixels out (as TkAgg does)
+            (x0, y0), (x1, y1) = bbox.get_points()
+            r0, r1 = max(H - math.ceil(y1), 0), min(H - math.floor(y0), H)
+            c0, c1 = max(math.floor(x0), 0), min(math.ceil(x1), W)
+            screen[r0:r1, c0:c1] = np.asarray(c.buffer_rgba())[r0:r1, c0:c1]
+
+        c.blit = blit
+        ed.session.set_speed(1.0)
+        n0 = ed.n_frames
+        for _ in range(5):
+            _frame(ed, 0.037)
+        assert ed.n_frames == n0 + 5
+        for k in "a]i>z":
+            ed.handle_key(k)
+            _frame(ed, 0.021)
+        _frame(ed, 0.013)
+        shown = np.asarray(c.buffer_rgba()).copy()
+        np.testing.assert_array_equal(screen, shown)  # every change was blitted
+        del c.blit
+        c.draw()
+        np.testing.assert_array_equal(np.asarray(c.buffer_rgba()), shown)
+        n1 = ed.n_frames
+        ed._last_wall = None  # no time passed: the same sample, nothing drawn
+        ed._on_frame()
+        assert ed.n_frames == n1
+        buf = io.BytesIO()  # savefig puts the animated artists in the file, once
+        ed.fig.savefig(buf, format="png", dpi=ed.fig.dpi)
+        buf.seek(0)
+        saved = (plt.imread(buf) * 255).round().astype(np.uint8)
+        x0, y0, x1, y1 = ed.info.drawn_extent
+        H = shown.shape[0]
+        np.testing.assert_array_equal(saved[H - y1:H - y0, x0:x1], shown[H - y1:H - y0, x0:x1])
+        # elsewhere only z-order: on screen the animated layer lies on top (the repetition
+        # shading over the limit lines, the stick figure over the bars)
+        assert np.mean(np.any(saved != shown, axis=2)) < 0.01
+    finally:
+        ed.close()
+
+
+def test_playback_runs_at_wall_clock_times_speed(editor):
+    ed = Editor(editor.session, animate=True)
+    try:
+        s = ed.session
+        s.set_speed(0.5)
+        a, b = s.repetition
+        ed.playback_time = a
+        _frame(ed, 0.3)  # a slow frame still plays its whole wall-clock time
+        assert ed.playback_time == pytest.approx(a + 0.15, abs=2e-3) or b - a < 0.15
+        t = ed.playback_time
+        _frame(ed, 30.0)  # a stall plays as STALL_S
+        want = t + 0.5 * STALL_S
+        assert ed.playback_time == pytest.approx(want, abs=2e-3) or want > b
+        ed.handle_key("-")  # a key restarts the clock: its time is not played
+        assert time.perf_counter() - ed._last_wall < 0.05
+    finally:
+        s.set_speed(1.0)
+        ed.close()
+
+
+def test_mono_text_draws_as_text():
+    s = "KE   12.34 J   PE  -5.67 J\n  RLA   -48.0   TRK    4.1\nxyz 0123456789 m"
+    ink, boxes = [], []
+    for mono in (False, True):
+        fig = plt.figure(figsize=(3.0, 0.8), dpi=100)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_axis_off()
+        kw = {"va": "top", "ha": "left", "family": "monospace", "fontsize": 8.6,
+              "transform": ax.transAxes}
+        t = ax.add_artist(_MonoText(0.05, 0.9, s, **kw)) if mono else ax.text(0.05, 0.9, s, **kw)
+        fig.canvas.draw()
+        a = 255 - np.asarray(fig.canvas.buffer_rgba())[..., 0].astype(int)
+        ys, xs = np.nonzero(a > 64)
+        ink.append(a.sum())
+        boxes.append(np.array([xs.min(), ys.min(), xs.max(), ys.max()]))
+        if mono:
+            x0, y0, x1, y1 = t.drawn_extent  # display pixels, y up
+            H = fig.canvas.get_width_height()[1]
+            assert x0 <= xs.min() and xs.max() < x1 and H - y1 <= ys.min() and ys.max() < H - y0
+            with matplotlib.rc_context({"svg.fonttype": "none"}):  # other renderers: Text
+                out = io.StringIO()
+                fig.savefig(out, format="svg")
+            assert "0123456789" in out.getvalue() and t.drawn_extent is None
+        plt.close(fig)
+    assert np.all(np.abs(boxes[0] - boxes[1]) <= 2), boxes
+    assert abs(ink[1] / ink[0] - 1.0) < 0.05
+
+
+def test_end_points_inside_the_torque_panels(editor):
+    ed = Editor(editor.session, animate=False)
+    try:
+        ed.fig.canvas.draw()
+        tk = editor.session.point_times
+        half = 0.5 * (ed.sel_mark[0].get_markersize() + ed.sel_mark[0].get_markeredgewidth())
+        half_px = half * ed.fig.dpi / 72.0
+        for ax in ed.tax:
+            x0, x1 = ax.get_xlim()
+            assert x0 < tk[0] and tk[-1] < x1
+            px = ax.transData.transform([(tk[0], 0.0), (tk[-1], 0.0)])[:, 0]
+            assert px[0] - half_px > ax.bbox.x0 + 1.5 and px[1] + half_px < ax.bbox.x1 - 1.5
     finally:
         ed.close()
 
@@ -343,3 +467,20 @@ def test_cli_edit(cp_file, tmp_path, capsys):
     assert err.count("\n") == 0 and "start.json: model: expected 'nine_link'" in err
     assert main(args + ["--out", str(cp_file), "--keys", "a"]) == 2  # never overwrite the start
     assert "--out" in capsys.readouterr().err
+
+
+def test_fast_text_falls_back_when_matplotlib_internals_change(editor, monkeypatch):
+    """The editor's glyph-cached text reads matplotlib internals (Text._get_layout); if
+    that breaks (here: the baseline lookup raises as a changed signature would), the
+    figure still draws, with plain matplotlib text from then on."""
+    from jaxbrach.edit import _editor
+
+    def broken(self, *a, **k):
+        raise TypeError("_get_layout() changed")
+
+    monkeypatch.setattr(_editor._MonoText, "_baselines", broken)
+    monkeypatch.setattr(_editor._MonoText, "disabled", False)
+    editor.fig.canvas.draw()  # no exception
+    assert _editor._MonoText.disabled
+    texts = [t for t in editor.fig.findobj(_editor._MonoText) if t.get_text()]
+    assert texts and all(t.drawn_extent is None for t in texts)  # drawn the plain way

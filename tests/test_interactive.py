@@ -17,6 +17,7 @@ from jaxbrach.edit._run import (
     load_interactive,
     open_interactive_session,
     run_interactive,
+    start_points,
 )
 from jaxbrach.experiments import load_experiment
 
@@ -159,3 +160,17 @@ def test_shipped_interactive_runs_grasp(name, tmp_path):
         i = int(np.argmax(d < cfg.scene.grasp_radius))
         assert arm_path(cfg.model, half.trajectory, e.release, float(half.series["t"][i]))[
             "over_head"]
+
+
+def test_edit_opens_an_interactive_config_and_continues_its_log(tmp_path):
+    path = _config(tmp_path)
+    n0 = len(json.loads((tmp_path / "log.json").read_text())["ops"])
+    out = tmp_path / "more.json"
+    assert main(["edit", str(path), "--out", str(out), "--keys", "]as"]) == 0
+    log = json.loads((tmp_path / "log.json").read_text())  # the config's log, continued
+    assert len(log["ops"]) == n0 + 2 and log["ops"][-1]["op"] == "raise"
+    cfg = load_interactive(path)  # still consistent with its start file
+    edited, _ = load_control_points(out, cfg.model)
+    assert np.array_equal(np.asarray(edited.points),
+                          np.asarray(replay(cfg.log, start_points(cfg)).points))
+    assert main(["edit", str(path), "--experiment", str(EXP3), "--keys", ""]) == 2

@@ -4,8 +4,13 @@ One matplotlib figure in three parts, as in thesis Fig. 6.3:
 
 * **motion** (right): the stick figure (trunk blue, upper arms/legs red, lower green)
   and the three bars (holding bar at the model anchor, rear bar, target bar with its
-  grasp radius), animated by a ``FuncAnimation`` looping over the repetition interval
-  at the playback speed (wall-clock time x speed, so the rate holds at any frame rate);
+  grasp radius), animated (``fps`` frames a second, by a canvas timer) looping over the
+  repetition interval at the playback speed: each frame advances the playback by the
+  wall-clock time since the previous frame x speed, so the speed holds at any frame
+  rate down to 2 a second. Time the editor is not animating is not played: the clock
+  restarts after a key (re-simulation and redraw) and after a full figure draw, and a
+  longer gap between two frames than :data:`STALL_S` (the event loop held up: a window
+  drag, a stalled machine) counts as :data:`STALL_S`;
 * **information** (left): the state, redrawn every frame -- phase, kinetic and
   potential energy (J), the palm distance sensor and the closest approach so far (m,
   from the release on), the joint angles (deg); below it the controller (open-loop
@@ -16,8 +21,20 @@ One matplotlib figure in three parts, as in thesis Fig. 6.3:
   selected point a large square, the ``±torque_limit`` bounds, a time cursor and the
   repetition interval shaded.
 
-The animation blits: each frame redraws only the artists that change (stick figure,
-state text, curves, cursors), so an edit needs no full figure draw.
+Drawing is layered so that a frame costs little (it ran at 2-4 frames a second when
+every frame redrew every changing artist and blitted ten panels): a full figure draw
+(start, resize, pan/zoom) leaves the animated artists out and keeps each panel's
+background; a key redraws the torque panels' curves, points, selection and shading onto
+their backgrounds once and keeps that as the panels' frame background, and the status
+text; a frame restores the backgrounds and draws only the stick figure (one line
+collection), the state text and the time cursors (one collection), and blits only the
+boxes that changed (the figure's old and new box, the text's, a strip round each
+cursor), merged into a few (:data:`BLIT_OVERHEAD_PX`); a frame whose sample did not
+change (slow playback) draws nothing. The two text panels are monospace :class:`_MonoText`, which
+Agg draws from cached glyph bitmaps (matplotlib 3.11 renders text glyph by glyph in
+Python, ~0.3 ms a glyph, ~100 ms for the state panel). The timer's interval is trimmed
+each frame towards ``1 / fps`` between frame starts (backends wait the interval after
+the callback).
 
 Keys (thesis §6.3 plus backup/restore, repetition and save):
 
@@ -45,8 +62,11 @@ import math
 import time
 from pathlib import Path
 
+import matplotlib as mpl
 import numpy as np
-from matplotlib.transforms import BboxBase
+from matplotlib.collections import LineCollection
+from matplotlib.text import Text
+from matplotlib.transforms import Bbox, BboxBase, IdentityTransform, ScaledTranslation
 
 from .._errors import ConfigError
 from ..sim._sensors import Phase
@@ -57,6 +77,10 @@ _EXPERIMENTS = _ROOT / "configs" / "experiments"
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 HELP = ("keys: a/z raise/lower   [ ] joint   < > point   - + speed\n"
         "      b backup   r restore   i repetition   s save")
+STALL_S = 0.5  # a longer gap between two frames is played as this long (module docstring)
+BLIT_OVERHEAD_PX = 150_000  # what one blit costs beyond its pixels (TkAgg: Tk scans the
+# whole image's alpha on every put, ~2.4 ms here, as much as ~180k pixels blitted)
+X_MARGIN = 0.04  # torque panels: time axis margin (fraction of the run), for the end points
 
 
 class _Inset(BboxBase):
@@ -77,6 +101,177 @@ class _Inset(BboxBase):
         return self._bbox.get_points() + np.array([[d, d], [-d, -d]])
 
 
+_GLYPHS: dict = {}  # (font, dpi, rendering settings) -> advance, glyph bitmaps, layouts
+
+
+class _MonoText(Text):
+    """Multi-line monospace text that the Agg renderer draws from cached glyph bitmaps.
+
+    Each character is rendered once (by Agg's own ``draw_text``, at a quarter-pixel
+    horizontal phase) and kept as a coverage bitmap; a draw pastes the characters of
+    every line into one bitmap at ``column x advance`` and draws it with one
+    ``draw_text_image`` -- the call Agg text drawing ends in, so colour, alpha and clip
+    are applied as for any text. Baselines come from :class:`~matplotlib.text.Text`'s
+    layout of the same number of lines (rounded to whole pixels; every line gets the
+    font's line height, so lines do not shift as their characters change). Only
+    ``ha="left"``, ``va="top"``, no rotation, math, TeX, path effects or box; anything
+    else, and every other renderer (PDF, SVG, ...), draws as a plain Text.
+    ``drawn_extent``: the display-pixel box ``(x0, y0, x1, y1)`` of the last fast draw
+    (None if there was none), for blitting just the text.
+    """
+
+    PHASES = 4
+    disabled = False  # set if the fast path ever fails (see draw)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.drawn_extent: tuple[int, int, int, int] | None = None
+
+    def _fast(self, renderer) -> bool:
+        return (hasattr(getattr(renderer, "_renderer", None), "draw_text_image")
+                and hasattr(renderer, "buffer_rgba") and self.get_rotation() == 0
+                and not self.get_usetex() and self.get_ha() == "left"
+                and self.get_va() == "top" and not self.get_path_effects()
+                and self.get_bbox_patch() is None and "$" not in self.get_text())
+
+    def _font(self, renderer) -> dict:
+        prop = self._fontproperties
+        key = (hash(prop), renderer.dpi, bool(self._antialiased),
+               mpl.rcParams["text.hinting"], mpl.rcParams["text.hinting_factor"])
+        f = _GLYPHS.get(key)
+        if f is None:
+            w1 = renderer.get_text_width_height_descent("0", prop, False)[0]
+            w = renderer.get_text_width_height_descent("0" * 101, prop, False)[0]
+            _, h, _ = renderer.get_text_width_height_descent("lp", prop, False)
+            f = _GLYPHS[key] = {"adv": (w - w1) / 100.0, "em": h, "glyphs": {},
+                                "layouts": {}}
+        return f
+
+    def _glyph(self, f: dict, ch: str, phase: int, dpi: float):
+        """(coverage, dx, dy) of ``ch``: its bitmap's top-left corner from the pen
+        position on the baseline, pixels (y down); None for a blank character."""
+        key = (ch, phase)
+        if key not in f["glyphs"]:
+            from matplotlib.backends.backend_agg import RendererAgg
+
+            pad = int(math.ceil(2 * f["em"])) + 4
+            r = RendererAgg(2 * pad, 2 * pad, dpi)
+            gc = r.new_gc()
+            gc.set_foreground("k")
+            gc.set_antialiased(self._antialiased)
+            r.draw_text(gc, pad + phase / self.PHASES, pad, ch, self._fontproperties, 0)
+            gc.restore()
+            a = np.asarray(r.buffer_rgba())[..., 3]
+            ys, xs = np.nonzero(a)
+            g = None
+            if len(ys):
+                y0, x0 = int(ys.min()), int(xs.min())
+                g = (np.ascontiguousarray(a[y0:ys.max() + 1, x0:xs.max() + 1]), x0 - pad,
+                     y0 - pad)
+            f["glyphs"][key] = g
+        return f["glyphs"][key]
+
+    def _baselines(self, f: dict, n: int, renderer) -> list:
+        """Offsets (x, y) of the ``n`` lines' baselines from the text position, display
+        pixels: Text's own layout of ``n`` lines of one digit."""
+        key = (n, self._linespacing)
+        if key not in f["layouts"]:
+            t = Text(0, 0, "\n".join(["0"] * n), fontproperties=self._fontproperties,
+                     linespacing=self._linespacing, va="top", ha="left")
+            t.set_figure(self.get_figure(root=True))
+            f["layouts"][key] = [xy for _line, _wad, xy in t._get_layout(renderer)[1]]
+        return f["layouts"][key]
+
+    def draw(self, renderer):
+        self.drawn_extent = None
+        if _MonoText.disabled or not self._fast(renderer):
+            return super().draw(renderer)
+        try:
+            return self._draw_fast(renderer)
+        except (AttributeError, TypeError, ValueError, IndexError, KeyError):
+            # the matplotlib internals used here (Text._get_layout, the Agg renderer's
+            # draw_text_image) changed: plain text from now on, slower but right
+            _MonoText.disabled = True
+            self.drawn_extent = None
+            return super().draw(renderer)
+
+    def _draw_fast(self, renderer):
+        self._renderer = renderer
+        if not self.get_visible() or self.get_text() == "":
+            return
+        x, y = self.get_transform().transform(self.get_unitless_position())
+        if not (np.isfinite(x) and np.isfinite(y)):
+            return
+        f = self._font(renderer)
+        lines = self.get_text().split("\n")
+        H, P, glyphs, dpi = renderer.height, self.PHASES, f["glyphs"], renderer.dpi
+        cols = {}  # x offset of the line -> column -> (pixel, phase)
+        placed = []
+        for (ox, oy), line in zip(self._baselines(f, len(lines), renderer), lines,
+                                  strict=True):
+            by = round(H - (y + oy))  # baseline, rows from the top
+            col = cols.get(ox)
+            if col is None or len(col) < len(line):
+                col = cols[ox] = []
+                for j in range(max(len(ln) for ln in lines)):
+                    px = x + ox + j * f["adv"]
+                    ix = math.floor(px)
+                    ph = round((px - ix) * P)
+                    col.append((ix + 1, 0) if ph == P else (ix, ph))
+            for ch, (ix, ph) in zip(line, col):
+                if ch != " ":
+                    g = glyphs[(ch, ph)] if (ch, ph) in glyphs else self._glyph(f, ch, ph, dpi)
+                    if g is not None:
+                        placed.append((g[0], ix + g[1], by + g[2]))
+        if not placed:
+            return
+        xs = np.array([(gx, gy, gx + a.shape[1], gy + a.shape[0]) for a, gx, gy in placed])
+        X0, Y0 = xs[:, :2].min(axis=0)
+        X1, Y1 = xs[:, 2:].max(axis=0)
+        X0, Y0, X1, Y1 = int(X0), int(Y0), int(X1), int(Y1)
+        Z = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+        for a, gx, gy in placed:
+            sub = Z[gy - Y0:gy - Y0 + a.shape[0], gx - X0:gx - X0 + a.shape[1]]
+            np.maximum(sub, a, out=sub)  # neighbours' antialiased edges may touch
+        renderer.open_group("text", self.get_gid())
+        gc = renderer.new_gc()
+        gc.set_foreground(mpl.colors.to_rgba(self.get_color()), isRGBA=True)
+        gc.set_alpha(self.get_alpha())
+        gc.set_url(self._url)
+        gc.set_antialiased(self._antialiased)
+        self._set_gc_clip(gc)
+        renderer._renderer.draw_text_image(Z, X0, Y1, 0, gc)  # y: the bitmap's bottom row
+        gc.restore()
+        renderer.close_group("text")
+        self.drawn_extent = (X0, int(H) - Y1, X1, int(H) - Y0)
+
+
+class _Cursors(LineCollection):
+    """The time cursor of every torque panel as one artist (one draw a frame, not one a
+    panel): a vertical line at time ``t`` across each panel's inset box, placed in
+    display pixels at draw time (so at any size and dpi). ``xs``: the lines' pixel x
+    at the last draw (None for a panel whose view does not show ``t``)."""
+
+    def __init__(self, panels: list, fig, **kwargs):
+        super().__init__([], transform=IdentityTransform(), **kwargs)
+        self.panels, self.t, self.xs = panels, 0.0, [None] * len(panels)
+        self._boxes = [_Inset(ax.bbox, fig, 1.5) for ax in panels]
+
+    def draw(self, renderer):
+        segs, self.xs = [], []
+        for ax, box in zip(self.panels, self._boxes, strict=True):
+            x = float(ax.transData.transform((self.t, 0.0))[0])
+            (x0, y0), (x1, y1) = box.get_points()
+            if np.isfinite(x) and x0 <= x <= x1:
+                x = math.floor(x) + 0.5  # on a pixel column, crisp as a snapped line
+                segs.append([(x, y0), (x, y1)])
+                self.xs.append(x)
+            else:
+                self.xs.append(None)
+        self.set_segments(segs)
+        super().draw(renderer)
+
+
 def _link_color(model, i: int) -> str:
     name = model.names[i]
     if i == model.trunk_link:
@@ -86,13 +281,54 @@ def _link_color(model, i: int) -> str:
     return "tab:red"
 
 
+def _union(a, b):
+    if a is None:
+        return b
+    if b is None:
+        return a
+    return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+
+
+def _merge(boxes: list, overhead_px: float) -> list:
+    """Fewer, larger boxes: merge two while their union adds under ``overhead_px``
+    pixels to theirs (a blit's fixed cost, in pixels' worth; TkAgg's is large)."""
+    bs = [tuple(b.extents) for b in boxes if b is not None]
+    while len(bs) > 1:
+        best = None
+        for i, (a0, a1, a2, a3) in enumerate(bs):
+            aa = (a2 - a0) * (a3 - a1)
+            for j in range(i + 1, len(bs)):
+                b0, b1, b2, b3 = bs[j]
+                extra = ((max(a2, b2) - min(a0, b0)) * (max(a3, b3) - min(a1, b1))
+                         - aa - (b2 - b0) * (b3 - b1))
+                if extra < overhead_px and (best is None or extra < best[0]):
+                    best = (extra, i, j)
+        if best is None:
+            break
+        _, i, j = best
+        u = _union(bs[i], bs[j])
+        bs = [b for k, b in enumerate(bs) if k != i and k != j] + [u]
+    return [Bbox([b[:2], b[2:]]) for b in bs]
+
+
+def _clip_to(ext, bbox):
+    """``ext`` (x0, y0, x1, y1) within ``bbox`` as a Bbox (None if empty)."""
+    if ext is None:
+        return None
+    (bx0, by0), (bx1, by1) = bbox.get_points()
+    x0, y0 = max(ext[0], bx0), max(ext[1], by0)
+    x1, y1 = min(ext[2], bx1), min(ext[3], by1)
+    return Bbox([[x0, y0], [x1, y1]]) if x1 > x0 and y1 > y0 else None
+
+
 class Editor:
     """The interactive-control figure over an :class:`EditSession` (module docstring).
 
     ``out_path`` / ``log_path``: where ``s`` writes the control points and the edit log.
-    ``animate``: run a ``FuncAnimation`` (``fps`` frames per second, blitted); without it
-    (headless use) keys and ``advance`` only update the artists: render with
-    ``fig.canvas.draw()`` or ``fig.savefig``.
+    ``animate``: play the motion (``fps`` frames per second, layered blitting; ``anim``
+    is the canvas timer, ``n_frames`` counts the frames drawn); without it (headless
+    use) keys and ``advance`` only update the artists: render with ``fig.canvas.draw()``
+    or ``fig.savefig``.
     """
 
     def __init__(self, session: EditSession, *, out_path=None, log_path=None,
@@ -119,22 +355,37 @@ class Editor:
         self._last_wall = None
         self.fig = plt.figure(figsize=(13.5, 8.6))
         mgr = self.fig.canvas.manager
+        if mgr is not None:
+            name = Path(session.source).name if session.source else "control points"
+            mgr.set_window_title(f"jaxbrach edit - {name}")
         hid = getattr(mgr, "key_press_handler_id", None) if mgr is not None else None
         if hid is not None:
             self.fig.canvas.mpl_disconnect(hid)
-        self.anim = None
-        self._status_bg = None
+        self.anim = None  # the playback timer (with the animation)
+        self.n_frames = 0
+        self._bg = None  # panel -> background without the animated artists (full draw)
+        self._bg_key = None  # torque panels' backgrounds with their key layer drawn
+        self._views = None  # the panels' view limits the backgrounds were drawn for
+        self._layer = 0  # bumped by every redraw (the key layer changed)
+        self._shown = None  # (series, sample, layer) on screen
+        self._ext: dict = {}  # part -> display box it occupies on screen (to erase)
+        self._motion_xy = None
+        self._interval_s = 1.0 / self.fps
+        self._t_tick = None
         self._build()
         self._key_cid = self.fig.canvas.mpl_connect("key_press_event", self._on_key)
         self.redraw()
         if animate:
-            from matplotlib.animation import FuncAnimation
-
-            self.status.set_animated(True)
-            self.fig.canvas.mpl_connect("draw_event", self._on_draw)
-            self.anim = FuncAnimation(self.fig, self._on_frame, interval=1000.0 / self.fps,
-                                      blit=True, cache_frame_data=False)
-            self.fig.canvas.draw()  # starts the animation (its first draw_event)
+            for a in self._animated():
+                a.set_animated(True)  # left out of full draws; drawn by the layers
+            c = self.fig.canvas
+            c.mpl_connect("draw_event", self._on_draw)
+            c.mpl_connect("resize_event", self._on_resize)
+            c.mpl_connect("close_event", lambda _e: self.anim.stop())
+            self.anim = c.new_timer(interval=1000.0 / self.fps)
+            self.anim.add_callback(self._tick)
+            c.draw()  # the backgrounds and the first frame
+            self.anim.start()
 
     # --- layout ---
     def _build(self) -> None:
@@ -150,9 +401,13 @@ class Editor:
         txt = {"va": "top", "ha": "left", "family": "monospace", "fontsize": 8.6}
         self.ax_info.set_axis_off()
         self.ax_status.set_axis_off()
-        self.info = self.ax_info.text(0.0, 1.0, "", transform=self.ax_info.transAxes, **txt)
-        self.status = self.ax_status.text(0.0, 1.0, "", transform=self.ax_status.transAxes,
-                                          **txt)
+        # 3 pt in from the panel's corner: the first column's and line's glyphs clear
+        # the clip (below)
+        inset = ScaledTranslation(3 / 72, -3 / 72, fig.dpi_scale_trans)
+        self.info = self.ax_info.add_artist(
+            _MonoText(0.0, 1.0, "", transform=self.ax_info.transAxes + inset, **txt))
+        self.status = self.ax_status.add_artist(
+            _MonoText(0.0, 1.0, "", transform=self.ax_status.transAxes + inset, **txt))
         ax = self.ax_motion = fig.add_subplot(top[1])
         bars = {"holding bar": np.asarray(model.anchor),
                 "rear bar": np.asarray(self.scene.rear_bar),
@@ -178,15 +433,18 @@ class Editor:
 
         ax.add_patch(plt.Circle(bars["target bar"], float(self.scene.grasp_radius), fill=False,
                                 ls=":", color="r"))
-        self.links = [ax.plot([], [], "-", lw=4, color=_link_color(model, i),
-                              solid_capstyle="round", zorder=3)[0] for i in range(model.n)]
+        self.stick = ax.add_collection(LineCollection(  # one segment a link
+            np.zeros((model.n, 2, 2)), colors=[_link_color(model, i) for i in range(model.n)],
+            linewidths=4, capstyle="round", zorder=3), autolim=False)
         self.palm_dot = ax.plot([], [], "o", ms=4, color="k", zorder=4)[0]
         from matplotlib.patches import Rectangle
         from matplotlib.transforms import BboxTransformTo, blended_transform_factory
 
         bottom = gs[1].subgridspec(nrow, ncol, hspace=0.55, wspace=0.18)
-        self.tax, self.curves, self.marks, self.sel_mark, self.cursors = [], [], [], [], []
+        self.tax, self.curves, self.marks, self.sel_mark = [], [], [], []
         self.spans, self.frames = [], []
+        t0, t1 = self._t_curve[0], self._t_curve[-1]
+        margin = X_MARGIN * (t1 - t0)  # the end points' markers inside the panel
         for r, name in enumerate(s.joint_names):
             a = fig.add_subplot(bottom[r // ncol, r % ncol])
             lim = s.limits[name]
@@ -203,24 +461,26 @@ class Editor:
             self.marks.append(a.plot([], [], "s", ms=4, color="tab:blue", mfc="white")[0])
             self.sel_mark.append(a.plot([], [], "s", ms=10, color="tab:red", mfc="none",
                                         mew=2)[0])
-            self.cursors.append(a.axvline(0.0, color="k", lw=0.8))
-            a.set_xlim(self._t_curve[0], self._t_curve[-1])
+            a.set_xlim(t0 - margin, t1 + margin)
             a.set_ylim(-1.15 * lim, 1.15 * lim)
             a.tick_params(labelsize=7)
             a.set_title(f"{name} torque [N m]", fontsize=8.5, pad=2)
             if r // ncol == nrow - 1:
                 a.set_xlabel("time [s]", fontsize=8)
             self.tax.append(a)
-        for art in self.frame_artists():  # see _Inset
-            if art.axes is not self.ax_info:
-                art.set_clip_box(_Inset(art.axes.bbox, fig, 1.5))
+        self.cursors = fig.add_artist(_Cursors(self.tax, fig, colors="k", linewidths=0.8))
+        for art in self._animated():  # see _Inset
+            if art is self.cursors:
+                continue  # inside the insets by construction
+            art.set_clip_on(True)
+            art.set_clip_box(_Inset(art.axes.bbox, fig, 1.5))
 
     # --- drawing ---
     def redraw(self) -> None:
         """Update the torque panel, selection, repetition shading, motion and info for the
-        current points and run (after every key). Everything that changes is an artist
-        the animation redraws each frame (blitting), so an edit needs no full redraw;
-        without the animation nothing is rendered here (call ``fig.canvas.draw()``)."""
+        current points and run (after every key). With the animation the torque panels'
+        key layer, the status text and a frame are drawn and blitted at once; without
+        it nothing is rendered here (call ``fig.canvas.draw()``)."""
         s = self.session
         P = s.state.points
         ta, tb = s.repetition
@@ -237,23 +497,140 @@ class Editor:
             self.spans[r].set_x(ta)
             self.spans[r].set_width(tb - ta)
         self.status.set_text(self.status_text())
-        self._blit_status()
+        self._layer += 1
         self.draw_motion()
+        if self._layers_ok():
+            self._draw_key_layer()
+            box = self._draw_status()
+            self._show_frame(blit=True, whole_torque=True, extra=[box])
 
-    def _blit_status(self) -> None:
-        """With the animation: redraw just the status panel (it is not part of the
-        animation's frames, being fixed between keys)."""
-        if self.anim is None or self._status_bg is None:
+    def frame_artists(self) -> list:
+        """The artists that change every frame: stick figure, state text, time cursors."""
+        return [self.stick, self.palm_dot, self.info, self.cursors]
+
+    def key_artists(self, r: int | None = None) -> list:
+        """The torque panels' artists that change only with a key (of panel ``r``, or
+        all): repetition shading, selection frame, curve, points, selected point."""
+        rs = range(len(self.tax)) if r is None else [r]
+        return [a for i in rs for a in (self.spans[i], self.frames[i], self.curves[i],
+                                        self.marks[i], self.sel_mark[i])]
+
+    def _animated(self) -> list:
+        return [*self.frame_artists(), *self.key_artists(), self.status]
+
+    def _panels(self) -> list:
+        return [self.ax_motion, self.ax_info, self.ax_status, *self.tax]
+
+    def _view_state(self) -> tuple:
+        return tuple(tuple(ax.viewLim.bounds) for ax in (self.ax_motion, *self.tax))
+
+    def _layers_ok(self) -> bool:
+        """Animating, with backgrounds for the current views (a pan or zoom changes a
+        view: then ask for a full draw, which makes new ones)."""
+        if self.anim is None or self._bg is None:
+            return False
+        if self._view_state() != self._views:
+            self._bg = None
+            self.fig.canvas.draw_idle()
+            return False
+        return True
+
+    def _on_draw(self, event) -> None:
+        """After a full draw (which leaves the animated artists out): keep the panels'
+        backgrounds and draw the layers (the draw's own blit shows them)."""
+        c = self.fig.canvas
+        if c.is_saving():  # savefig: axes draw their animated artists when saving, a
+            if self.cursors.get_visible():  # figure does not; the caches stay
+                self.cursors.draw(event.renderer)
+            return
+        self._bg = {ax: c.copy_from_bbox(ax.bbox) for ax in self._panels()}
+        self._views = self._view_state()
+        self._ext = {}
+        self._draw_key_layer()
+        self._draw_status()
+        self.draw_motion()
+        self._show_frame(blit=False)
+        self._last_wall = None  # the full draw was a stall: not played
+
+    def _on_resize(self, _event) -> None:
+        self._bg = None  # stale until the full draw that follows
+
+    def _draw_key_layer(self) -> None:
+        c = self.fig.canvas
+        self._bg_key = []
+        for r, ax in enumerate(self.tax):
+            c.restore_region(self._bg[ax])
+            for a in self.key_artists(r):
+                ax.draw_artist(a)
+            self._bg_key.append(c.copy_from_bbox(ax.bbox))
+
+    def _draw_status(self):
+        """Draw the status text on its background; returns the box to blit."""
+        c, ax = self.fig.canvas, self.ax_status
+        c.restore_region(self._bg[ax])
+        ax.draw_artist(self.status)
+        return self._dirty("status", self.status.drawn_extent, ax)
+
+    def _dirty(self, part: str, ext, ax):
+        """The box to blit for ``part`` now at display box ``ext`` (None: unknown, the
+        whole panel): where it was plus where it is, within ``ax``."""
+        if ext is None:
+            ext = tuple(ax.bbox.extents)
+        box = _clip_to(_union(self._ext.get(part), ext), ax.bbox)
+        self._ext[part] = ext
+        return box
+
+    def _figure_extent(self):
+        if self._motion_xy is None:
+            return None
+        p = self.ax_motion.transData.transform(self._motion_xy)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            return None
+        ms = max([*self.stick.get_linewidth(), self.palm_dot.get_markersize()])
+        pad = ms * self.fig.dpi / 72.0 + 2.0
+        return (lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad)
+
+    def _cursor_boxes(self, r: int, blit_all: bool) -> list:
+        """Boxes to blit for panel ``r``'s cursor: a strip where it was and one where it
+        is (one if they are close), or the whole panel."""
+        ax = self.tax[r]
+        x = self.cursors.xs[r]
+        pad = max(self.cursors.get_linewidth()) * self.fig.dpi / 72.0 + 2.0
+        y0, y1 = ax.bbox.y0, ax.bbox.y1
+        new = None if x is None else (x - pad, y0, x + pad, y1)
+        old = self._ext.get(("cursor", r))
+        self._ext[("cursor", r)] = new
+        if blit_all or old is None or new is None:
+            return [ax.bbox]
+        if abs(old[0] - new[0]) < 8 * pad:
+            return [_clip_to(_union(old, new), ax.bbox)]
+        return [_clip_to(old, ax.bbox), _clip_to(new, ax.bbox)]
+
+    def _show_frame(self, blit: bool = True, whole_torque: bool = False,
+                    extra: tuple = ()) -> None:
+        """Restore the backgrounds, draw the frame artists, blit what changed (all the
+        torque panels with ``whole_torque``, and the ``extra`` boxes) in few blits."""
+        if self._bg is None:
             return
         c = self.fig.canvas
-        c.restore_region(self._status_bg)
-        self.ax_status.draw_artist(self.status)
-        c.blit(self.ax_status.bbox)
-
-    def _on_draw(self, _event) -> None:
-        # after a full draw (which leaves the animated status out): cache its background
-        self._status_bg = self.fig.canvas.copy_from_bbox(self.ax_status.bbox)
-        self.ax_status.draw_artist(self.status)
+        c.restore_region(self._bg[self.ax_motion])
+        for a in (self.stick, self.palm_dot):
+            self.ax_motion.draw_artist(a)
+        boxes = [*extra, self._dirty("motion", self._figure_extent(), self.ax_motion)]
+        c.restore_region(self._bg[self.ax_info])
+        self.ax_info.draw_artist(self.info)
+        boxes.append(self._dirty("info", self.info.drawn_extent, self.ax_info))
+        for r in range(len(self.tax)):
+            c.restore_region(self._bg_key[r])
+        self.fig.draw_artist(self.cursors)
+        for r in range(len(self.tax)):
+            boxes += self._cursor_boxes(r, whole_torque)
+        if blit:
+            for b in _merge(boxes, BLIT_OVERHEAD_PX):
+                c.blit(b)
+        self._shown = (id(self.session.series), self._index(), self._layer)
+        self.n_frames += 1
 
     def _index(self) -> int:
         ser = self.session.series
@@ -261,24 +638,19 @@ class Editor:
         return min(max(i, 0), ser["t"].shape[0] - 1)
 
     def draw_motion(self) -> list:
-        """Draw the sample at ``playback_time``: stick figure, cursors, state text."""
+        """Update the sample at ``playback_time``: stick figure, cursors, state text
+        (returns :meth:`frame_artists`; the animation draws them)."""
         ser = self.session.series
         i = self._index()
         prox, dist = ser["proximal"][i], ser["distal"][i]
-        for j, ln in enumerate(self.links):
-            ln.set_data([prox[j, 0], dist[j, 0]], [prox[j, 1], dist[j, 1]])
+        self.stick.set_segments(np.stack([prox, dist], axis=1))
         g = self.model.grasp_link
         self.palm_dot.set_data([dist[g, 0]], [dist[g, 1]])
+        self._motion_xy = np.concatenate([prox, dist])
         t = float(ser["t"][i])
-        for c in self.cursors:
-            c.set_xdata([t, t])
+        self.cursors.t = t
         self.info.set_text(self.info_text(i))
         return self.frame_artists()
-
-    def frame_artists(self) -> list:
-        """Every artist that changes (what the animation blits each frame)."""
-        return [*self.links, self.palm_dot, self.info, *self.spans, *self.frames,
-                *self.curves, *self.marks, *self.sel_mark, *self.cursors]
 
     def info_text(self, i: int | None = None) -> str:
         """The state panel at sample ``i`` (default: the playback time): time, phase,
@@ -326,12 +698,39 @@ class Editor:
         self.playback_time = t
         return t
 
-    def _on_frame(self, _frame):
+    def _on_frame(self, _frame=None) -> list:
+        """One animation frame: advance the playback by the wall-clock time since the
+        last frame (module docstring), draw and blit it if its sample changed."""
         now = time.perf_counter()
-        wall = 0.0 if self._last_wall is None else min(now - self._last_wall, 0.1)
+        wall = 0.0 if self._last_wall is None else min(now - self._last_wall, STALL_S)
         self._last_wall = now
         self.advance(wall)
-        return self.draw_motion()
+        if self.anim is None:
+            return self.draw_motion()
+        if (id(self.session.series), self._index(), self._layer) != self._shown \
+                and self._layers_ok():
+            self.draw_motion()
+            self._show_frame()
+        return self.frame_artists()
+
+    def _tick(self) -> None:
+        start = time.perf_counter()
+        self._on_frame()
+        self._pace(start)
+
+    def _pace(self, start: float) -> None:
+        """Trim the timer's interval so that frames start ``1 / fps`` apart: Tk and GTK
+        wait the interval after the frame's callback, Qt from its start; the measured
+        period from frame start to frame start corrects either."""
+        prev, self._t_tick = self._t_tick, start
+        if prev is None or self.anim is None or start - prev > STALL_S:
+            return
+        target = 1.0 / self.fps
+        self._interval_s = min(max(self._interval_s + 0.3 * (target - (start - prev)),
+                                   0.001), target)
+        ms = max(1, round(1000.0 * self._interval_s))
+        if abs(ms - self.anim.interval) >= 2:
+            self.anim.interval = ms
 
     # --- keys ---
     def _on_key(self, event) -> None:
@@ -370,6 +769,8 @@ class Editor:
         if not ta <= self.playback_time <= tb:
             self.playback_time = ta
         self.redraw()
+        if self._last_wall is not None:
+            self._last_wall = time.perf_counter()  # re-simulating and redrawing: not played
         return True
 
     def repetition_presets(self) -> list[tuple[float, float]]:
@@ -404,8 +805,8 @@ class Editor:
     def close(self) -> None:
         import matplotlib.pyplot as plt
 
-        if self.anim is not None and self.anim.event_source is not None:
-            self.anim.event_source.stop()
+        if self.anim is not None:
+            self.anim.stop()
         plt.close(self.fig)
 
 
@@ -449,7 +850,20 @@ def open_session(cp_path, experiment=None, log_path=None) -> EditSession:
 def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
                 animate: bool = True) -> Editor:
     """:func:`open_session` plus the figure; ``s`` saves to ``out_path`` / ``log_path``
-    (defaults: :func:`default_paths`)."""
+    (defaults: :func:`default_paths`). ``cp_path`` may instead be an interactive-control
+    config (``.toml``, :mod:`jaxbrach.edit._run`): its start points on its run, its log
+    continued, ``s`` saving to that log (default) and ``<config>.edited.json``."""
+    if Path(cp_path).suffix == ".toml":
+        from ._run import load_interactive, open_interactive_session
+
+        if experiment is not None:
+            raise ConfigError(str(cp_path), "--experiment", "no --experiment with an "
+                              "interactive config (it names its own)", str(experiment))
+        cfg = load_interactive(cp_path)
+        log_path = Path(log_path) if log_path else Path(cfg.log_path)
+        out_path = Path(out_path) if out_path else Path(cp_path).with_suffix(".edited.json")
+        return Editor(open_interactive_session(cfg), out_path=out_path, log_path=log_path,
+                      animate=animate)
     d_out, d_log = default_paths(cp_path)
     out_path = Path(out_path) if out_path else d_out
     log_path = Path(log_path) if log_path else d_log
