@@ -96,7 +96,13 @@ def test_table_names_and_convention():
 
 # ------------------------------------------------------------------ every recipe runs
 
-@pytest.mark.parametrize("name", THREE)
+# two recipes (a series and a pseudo-parallel one) in the default suite, the rest with
+# the slow tests (CI runs both): the default suite stays well under 10 minutes
+_DEFAULT_RECIPES = {"three_link_itsc", "three_link_tipp"}
+
+
+@pytest.mark.parametrize("name", [n if n in _DEFAULT_RECIPES else pytest.param(
+    n, marks=pytest.mark.slow) for n in THREE])
 def test_recipe_quick_run_directory(name, tmp_path):
     res = _run(name)
     cfg = res.config
