@@ -293,7 +293,3 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
     })
     write_json(out / "summary.json", summary)
     return summary
-
-
-def load_or_name(ref: str) -> InteractiveConfig:
-    return load_interactive(interactive_path(ref))
