@@ -39,7 +39,13 @@ from .._errors import ConfigError
 from .._toml import Table, existing_file, read_toml, resolve_config
 from ..control._points import ControlPoints, load_control_points, save_control_points
 from ..dynamics._kinematics import link_frames
-from ..experiments._free_swing import ExperimentConfig, load_experiment, write_run
+from ..experiments._free_swing import (
+    ExperimentConfig,
+    load_experiment,
+    scene_bars,
+    strobe_frames,
+    write_run,
+)
 from ..experiments._metrics import swing_features
 from ..sim._integrate import Trajectory
 from ._session import EditSession, load_log, replay_state
@@ -232,14 +238,6 @@ def _edit_counts(log: dict) -> dict:
             "restores": sum(op["op"] == "restore" for op in log["ops"])}
 
 
-def _strobe_frames(model, traj: Trajectory, t_last: float, n: int = 9):
-    t = np.asarray(traj.t)
-    last = int(np.searchsorted(t, t_last - 1e-12))
-    idx = np.linspace(0, last, n).round().astype(int)
-    fr = jax.device_get(jax.vmap(lambda q: link_frames(model, q))(traj.q[idx]))
-    return [np.stack([fr["proximal"][k], fr["distal"][k]], axis=1) for k in range(len(idx))]
-
-
 def run_interactive(cfg: InteractiveConfig, out) -> dict:
     """Replay the log, simulate every stage and the result, write the run directory
     (module docstring); returns the summary."""
@@ -278,11 +276,8 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
         outcome = (f"grasp at {f['grasp_time_s']:.3f} s" if f["grasped"]
                    else f"miss, closest {f['closest_approach_m']:.3f} m")
         panels.append((f"{label}\n{st['after_ops']} ops; {outcome}",
-                       _strobe_frames(model, tr, t_last)))
-    plot_strobe_stages(out / "stages.png", panels,
-                       {"holding bar": np.asarray(model.anchor),
-                        "rear bar": np.asarray(scene.rear_bar),
-                        "target bar": np.asarray(scene.target_bar)},
+                       strobe_frames(model, tr, t_last)[0]))
+    plot_strobe_stages(out / "stages.png", panels, scene_bars(model, scene),
                        grasp_radius=float(scene.grasp_radius), title=title)
     summary.update({
         "kind": "interactive", "config": rel(cfg.source), "table81": cfg.table81,

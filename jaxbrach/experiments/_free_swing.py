@@ -277,20 +277,28 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
                          reference=_reference_marks(model.name) if cfg.kind == "free_swing"
                          else None)
-    t_np = np.asarray(traj.t)
-    t_last = float(feats["grasp_time_s"]) if feats["grasped"] else t_np[-1]
-    last = int(np.searchsorted(t_np, t_last - 1e-12))
-    idx = np.linspace(0, last, 9).round().astype(int)  # up to the grasp
-    frames = []
-    for i in idx:
-        fr = link_frames(model, traj.q[i])
-        frames.append(np.stack([np.asarray(fr["proximal"]), np.asarray(fr["distal"])], axis=1))
-    plot_strobe(out / "strobe.png", frames,
-                {"holding bar": np.asarray(model.anchor), "rear bar": np.asarray(scene.rear_bar),
-                 "target bar": np.asarray(scene.target_bar)},
-                title=title, grasp_radius=float(scene.grasp_radius),
-                times=np.asarray(traj.t)[idx])
+    t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
+    frames, times = strobe_frames(model, traj, t_last)
+    plot_strobe(out / "strobe.png", frames, scene_bars(model, scene), title=title,
+                grasp_radius=float(scene.grasp_radius), times=times)
     return summary
+
+
+def strobe_frames(model, traj: Trajectory, t_last: float, n: int = 9):
+    """``n`` postures evenly spaced from the start to ``t_last`` (s; e.g. the grasp): a
+    list of (links, 2, 2) m segments ``[proximal, distal]`` and their (n,) times, s."""
+    t = np.asarray(traj.t)
+    last = int(np.searchsorted(t, t_last - 1e-12))
+    idx = np.linspace(0, last, n).round().astype(int)
+    fr = jax.device_get(jax.vmap(lambda q: link_frames(model, q))(traj.q[idx]))
+    return [np.stack([fr["proximal"][k], fr["distal"][k]], axis=1)
+            for k in range(len(idx))], t[idx]
+
+
+def scene_bars(model, scene) -> dict[str, np.ndarray]:
+    """The three bars by label, (2,) m each, as the strobes draw them."""
+    return {"holding bar": np.asarray(model.anchor), "rear bar": np.asarray(scene.rear_bar),
+            "target bar": np.asarray(scene.target_bar)}
 
 
 def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
