@@ -181,6 +181,42 @@ def cmd_interactive(args) -> int:
     return 0
 
 
+def _progress_printer():
+    """A progress callback printing ``[elapsed] message`` lines, greedy rounds at most every
+    5 s."""
+    import time
+
+    t0, last = time.monotonic(), [0.0]
+
+    def show(msg: str) -> None:
+        now = time.monotonic()
+        if (" round " in msg or " step " in msg) and now - last[0] < 5.0:
+            return
+        last[0] = now
+        print(f"  [{now - t0:6.1f} s] {msg}", flush=True)
+    return show
+
+
+def cmd_brachiate(args) -> int:
+    from .experiments._free_swing import set_precision
+    from .ladder._config import ladder_path
+
+    path = ladder_path(args.config)
+    set_precision("float64")  # searches and their physics run in float64
+    from .ladder import brachiate, load_ladder
+
+    cfg = load_ladder(path)
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+        f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
+    print(f"brachiate {cfg.name}: {len(cfg.bars)} bars, {cfg.n_swings} swings, model "
+          f"{cfg.model.name}{' [quick]' if args.quick else ''} -> {out}", flush=True)
+    tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
+                      animate=not args.no_animation, progress=_progress_printer())
+    print((out / "swings.md").read_text())
+    print(f"wrote {out}")
+    return 0 if tr.completed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -248,6 +284,17 @@ def build_parser() -> argparse.ArgumentParser:
     ig.add_argument("--quick", action="store_true", help="tiny search budgets (seconds)")
     ig.add_argument("--out", help="run directory (default: results/runs/<recipe name>)")
     ig.set_defaults(func=cmd_integrate)
+    br = sub.add_parser("brachiate", help="locomotion along a ladder of bars: swing after "
+                        "swing, each caught and handed over (configs/ladders)")
+    br.add_argument("config", help="ladder config (.toml) or a shipped name in configs/ladders,"
+                    " e.g. nine_link_regular")
+    br.add_argument("--quick", action="store_true", help="small search budgets (the config's "
+                    "[quick] table)")
+    br.add_argument("--resume", action="store_true", help="continue the traverse checkpointed "
+                    "in the run directory")
+    br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
+    br.add_argument("--out", help="run directory (default: results/runs/brachiate_<name>)")
+    br.set_defaults(func=cmd_brachiate)
     return p
 
 

@@ -27,6 +27,7 @@ reverse-mode gradient (roughly three rollouts of work).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import time
 from collections.abc import Callable
 
@@ -147,9 +148,15 @@ def _check(method: str, x0, columns) -> None:
 
 def _physics_key(problem: SearchProblem) -> tuple:
     """What the compiled objective depends on besides the stage (which is traced): the
-    same config file gives the same key for every strategy."""
+    same config file gives the same key for every strategy. The start state, model, scene,
+    gestures and holding bar are constants of the compiled program, so their values are
+    part of the key (a problem re-targeted at another start, e.g. a later swing of a
+    ladder, must not reuse another start's program)."""
+    leaves = jax.tree_util.tree_leaves((problem.q0, problem.qd0, problem.model, problem.scene,
+                                        problem.gesture_params, problem.hold))
+    digest = hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()
     return (problem.source, problem.dt, problem.n_steps, problem.n_points, problem.duration,
-            problem.temperature, problem.gesture_eps, problem.joints)
+            problem.temperature, problem.gesture_eps, problem.joints, digest)
 
 
 _CACHE: dict = {}

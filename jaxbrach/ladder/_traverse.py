@@ -1,0 +1,428 @@
+"""Brachiation along a ladder: swing after swing, each caught and handed over.
+
+Swing ``k`` (1-based) hangs from the pivot the catch of swing ``k - 1`` made (bars[0] for
+swing 1) and aims at ``bars[k]``; its rear bar is the previous pivot, held by the old hand
+with the holding-bar force (eqs 4.8-4.9) until the plan's release (the hand-over, HLD).
+Its control is searched from its own start state (kinematic-data inheritance, §7.1) with
+its plan's strategy on the same model, controller and search config as the thesis's
+single swing — the catch's mirror map (``_reroot``) makes the re-rooted body the shipped
+model again — and played from the start:
+
+* ``tailored`` — the tailored PD control of Chapter 4 (its phase machine reads the state);
+* ``phc`` / ``fhc`` / ``pfhc`` — the §5.2 greedy search on that objective's stages;
+* ``lbfgsb`` / ``bfgs`` — the gradient baseline on the plan's ``objective``.
+
+The swing ends at the first sample whose palm is within the grasp radius of its target
+bar (after the release): :func:`~jaxbrach.ladder.catch` stops the palm there and hands
+the state to the next swing. A swing that never gets there ends the traverse; the
+result says which swing and why.
+
+Every finished swing is written to the checkpoint (``checkpoint.json``) at once, so an
+interrupted traverse keeps it and ``resume`` continues with the next swing (each swing is
+deterministic, so a resumed traverse ends where an uninterrupted one ends).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ConfigError
+from ..control._points import ControlPoints, fit_control_points, open_loop
+from ..control._tailored import tailored_controller
+from ..control._tailored_config import load_tailored
+from ..dynamics._dynamics import energy
+from ..dynamics._forces import HoldingBar
+from ..dynamics._kinematics import link_frames, palm
+from ..search._greedy import GreedySettings, greedy_search
+from ..search._problem import SearchProblem, load_problem
+from ..sim._integrate import Trajectory, simulate
+from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
+from ._reroot import Catch, catch
+
+CHECKPOINT_FORMAT = "jaxbrach-traverse"
+
+
+@dataclass
+class SwingResult:
+    """One swing: where it started, what controlled it, how it ended."""
+
+    index: int                    # 1-based
+    plan: SwingPlan
+    anchor: np.ndarray            # (2,) m, the pivot it hangs from
+    rear_bar: np.ndarray          # (2,) m, the bar the old hand holds until release
+    target: np.ndarray            # (2,) m
+    q0: np.ndarray
+    qd0: np.ndarray
+    release: float                # s
+    points: np.ndarray | None     # (J, n) N m played open loop, None for tailored
+    traj: Trajectory              # up to and including the catch sample (or the whole run)
+    grasped: bool
+    grasp_time: float             # s (nan if missed)
+    closest: float                # m, closest approach to the target
+    closest_time: float           # s
+    closest_offset: np.ndarray    # (2,) m, palm minus target at the closest approach
+    peak_kinetic: float           # J, up to the catch
+    fastest_joint: tuple[str, float]  # (name, rad/s) up to the catch
+    catch: Catch | None
+    rollouts: int
+    wall_time: float              # s
+    search: dict = field(default_factory=dict)
+    why: str = ""
+
+    def row(self) -> dict:
+        c = self.catch
+        return {"swing": self.index, "from_bar": self.index - 1, "to_bar": self.index,
+                "strategy": self.plan.strategy, "init": self.plan.init
+                if self.plan.strategy != "tailored" else "-",
+                "closest_m": self.closest, "closest_time_s": self.closest_time,
+                "grasped": self.grasped, "grasp_time_s": self.grasp_time,
+                "peak_kinetic_J": self.peak_kinetic,
+                "catch_kinetic_before_J": c.kinetic_before if c else float("nan"),
+                "catch_energy_lost_J": c.energy_lost if c else float("nan"),
+                "catch_momentum_error": (c.momentum_after - c.momentum_before) if c
+                else float("nan"),
+                "catch_offset_m": float(np.linalg.norm(c.anchor - self.target)) if c
+                else float("nan"),
+                "fastest_joint": self.fastest_joint[0],
+                "fastest_joint_rad_s": self.fastest_joint[1],
+                "rollouts": self.rollouts, "wall_time_s": self.wall_time, "why": self.why}
+
+
+@dataclass
+class Traverse:
+    config: LadderConfig
+    swings: list[SwingResult]
+    quick: bool
+    wall_time: float = 0.0
+
+    @property
+    def completed(self) -> bool:
+        return len(self.swings) == self.config.n_swings and all(s.grasped for s in self.swings)
+
+    @property
+    def failure(self) -> SwingResult | None:
+        return next((s for s in self.swings if not s.grasped), None)
+
+
+# ------------------------------------------------------------ one swing
+
+def swing_scene(cfg: LadderConfig, k: int, anchor, rear):
+    """(model, scene) of swing ``k`` hanging from ``anchor`` with the rear hand at ``rear``."""
+    dtype = cfg.model.mass.dtype
+    model = cfg.model.replace(anchor=jnp.asarray(anchor, dtype))
+    scene = dataclasses.replace(cfg.scene, target_bar=jnp.asarray(cfg.bars[k], dtype),
+                                rear_bar=jnp.asarray(rear, dtype))
+    return model, scene
+
+
+def _hold(plan: SwingPlan, scene, release: float) -> HoldingBar | None:
+    if release <= 0:
+        return None
+    if not np.all(np.isfinite(np.asarray(scene.rear_bar))):
+        raise ConfigError(plan.field, "release_s", "0 for a start whose rear hand holds no "
+                          "bar (a pose start)", release)
+    dtype = scene.target_bar.dtype
+    return HoldingBar(bar=scene.rear_bar, kp=jnp.asarray(plan.hold_kp, dtype),
+                      kd=jnp.asarray(plan.hold_kd, dtype), release=jnp.asarray(release, dtype))
+
+
+_PROBLEMS: dict = {}
+
+
+def _base_problem(plan: SwingPlan, model) -> SearchProblem:
+    key = (plan.search, plan.objective)
+    if key not in _PROBLEMS:
+        p = load_problem(plan.search, plan.objective)
+        if p.model.name != model.name:
+            raise ConfigError(plan.field, "search", f"a search config for model "
+                              f"{model.name!r}", f"{plan.search} (model {p.model.name!r})")
+        _PROBLEMS[key] = p
+    return _PROBLEMS[key]
+
+
+def swing_problem(plan: SwingPlan, model, scene, q0, qd0, hold, dt: float,
+                  max_moves: int | None) -> SearchProblem:
+    """The plan's search problem re-targeted at this swing's start, scene and timing."""
+    from ..integrate._search import interval_problem
+
+    base = _base_problem(plan, model)
+    ends = dict((n, t) for n, t, _ in base.phase_ends)
+    sfd = plan.sfd_end if plan.sfd_end is not None else ends["SFD"]
+    sfu = plan.sfu_end if plan.sfu_end is not None else ends["SFU"]
+    T = plan.duration
+    if not sfd < sfu < T:
+        raise ConfigError(plan.field, "SFU_end_s", f"phase ends SFD < SFU < duration_s = {T} "
+                          "(the search config's ends apply where the plan sets none)",
+                          [sfd, sfu])
+    base = dataclasses.replace(base, phase_ends=(("SFD", sfd, 0), ("SFU", sfu, 0),
+                                                 ("GRP", T, 0)))
+    gest = load_tailored(base.controller_path, model).params(model, scene)
+    prob = interval_problem(base, q0, qd0, 0.0, T, dt=dt, n_points=base.n_points, hold=hold,
+                            model=model, scene=scene, max_moves=max_moves,
+                            source=plan.field, field=plan.field)
+    return dataclasses.replace(prob, gesture_params=gest)
+
+
+def _tailored_params(plan: SwingPlan, model, scene, release: float):
+    p = load_tailored(plan.controller, model).params(model, scene)
+    return model, dataclasses.replace(p, release=jnp.asarray(release, p.release.dtype))
+
+
+def _greedy(prob: SearchProblem, x0, budget: dict, progress, label: str):
+    from ..integrate._search import _cost_fn
+    from ..search._gradient import stage_params
+
+    dtype = prob.model.mass.dtype
+    cost = _cost_fn(prob)
+    x = np.asarray(x0, float)
+    info, rollouts = [], 0
+    for stage in prob.stages:
+        sp = stage_params(stage, dtype=dtype)
+
+        def evaluate(c, column, _sp=sp):
+            return np.asarray(cost(jnp.asarray(c, dtype), _sp))
+
+        kw = prob.greedy_kwargs(stage)
+        if budget.get("max_rounds") is not None:
+            kw["max_rounds"] = budget["max_rounds"]
+
+        def prog(state, d, _s=stage.name):
+            if progress is not None:
+                progress(f"{label} stage {_s} round {d['round']}: objective {state.cost:.5g}, "
+                         f"{state.rollouts} rollouts")
+
+        st = greedy_search(evaluate, x, GreedySettings(**kw), mode="sequential",
+                           progress=prog)
+        x = np.asarray(st.points, float)
+        rollouts += int(st.rollouts)
+        info.append({"stage": stage.name, "start_cost": float(st.history[0][1]),
+                     "cost": float(st.cost), "rollouts": int(st.rollouts),
+                     "accepted_moves": len(st.accepted), "converged": bool(st.converged)})
+    return x, rollouts, info
+
+
+def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, label: str):
+    from ..search._gradient import gradient_search
+
+    x = np.asarray(x0, float)
+    info, evals = [], 0
+    for stage in prob.stages:
+        def prog(d, _s=stage.name):
+            if progress is not None:
+                progress(f"{label} stage {_s} step {d['iteration']}: objective "
+                         f"{d['cost']:.5g}, {d['evaluations']} evaluations")
+
+        r = gradient_search(prob, stage, x, method=method, max_steps=budget["max_steps"],
+                            progress=prog)
+        x = r.points
+        evals += r.evaluations
+        info.append({"stage": stage.name, "start_cost": r.start_cost, "cost": r.cost,
+                     "evaluations": r.evaluations, "converged": r.converged})
+    return x, evals, info
+
+
+def _first_grasp(model, scene, traj: Trajectory, release: float):
+    """(index of the first sample inside the grasp radius after the release or None,
+    distances (T,))."""
+    p = jax.vmap(lambda q: palm(model, q))(traj.q)
+    d = np.linalg.norm(np.asarray(p) - np.asarray(scene.target_bar), axis=1)
+    t = np.asarray(traj.t)
+    ok = (d < float(scene.grasp_radius)) & (t >= release - 1e-12)
+    if float(traj.failed_at) != float("inf"):
+        ok &= t < float(traj.failed_at)
+    idx = np.nonzero(ok)[0]
+    return (int(idx[0]) if len(idx) else None), d, np.asarray(p)
+
+
+def _cut(traj: Trajectory, i: int) -> Trajectory:
+    return Trajectory(t=traj.t[:i + 1], q=traj.q[:i + 1], qd=traj.qd[:i + 1],
+                      tau=traj.tau[:i + 1], work=traj.work[:i + 1], failed_at=traj.failed_at)
+
+
+def _diagnose(model, scene, traj, d, palm_xy, release) -> str:
+    t = np.asarray(traj.t)
+    if float(traj.failed_at) != float("inf"):
+        return f"the state became non-finite at {float(traj.failed_at):.3f} s"
+    after = t >= release - 1e-12
+    j = int(np.argmin(np.where(after, d, np.inf)))
+    off = palm_xy[j] - np.asarray(scene.target_bar)
+    side = []
+    side.append(f"{abs(off[0]):.3f} m {'short of' if off[0] < 0 else 'beyond'} the bar")
+    side.append(f"{abs(off[1]):.3f} m {'below' if off[1] < 0 else 'above'} it")
+    qd = np.abs(np.asarray(traj.qd))
+    fast = np.unravel_index(int(np.argmax(qd)), qd.shape)
+    return (f"the palm came closest at {t[j]:.3f} s, {d[j]:.3f} m from bar (grasp radius "
+            f"{float(scene.grasp_radius):.3f} m): {', '.join(side)}; fastest joint "
+            f"{model.names[fast[1]]} {qd[fast]:.1f} rad/s")
+
+
+def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | None, *,
+              quick: bool = False, progress=None) -> SwingResult:
+    """Swing ``k`` from ``start = (anchor, rear, q0, qd0)`` (module docstring)."""
+    plan = cfg.plans[k - 1]
+    anchor, rear, q0, qd0 = start
+    model, scene = swing_scene(cfg, k, anchor, rear)
+    dtype = model.mass.dtype
+    q0j, qd0j = jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype)
+    release = plan.release
+    hold = _hold(plan, scene, release)
+    budget = plan.budget(quick, cfg.quick)
+    label = f"swing {k}/{cfg.n_swings} ({plan.strategy})"
+    t0 = time.perf_counter()
+    T, dt = plan.duration, cfg.dt
+    n_steps = int(round(T / dt))
+    points, rollouts, info = None, 1, []
+    if plan.strategy != "tailored":
+        prob = swing_problem(plan, model, scene, q0j, qd0j, hold, dt, budget["max_moves"])
+        if plan.init == "zeros":
+            x0 = prob.initial_points()
+        elif plan.init == "previous" and previous is not None:
+            x0 = np.asarray(previous, float)
+        else:  # tailored, or "previous" after a tailored swing: its transfer
+            ref = simulate(model, q0j, qd0j, dt=dt, n_steps=n_steps,
+                           controller=tailored_controller,
+                           params=_tailored_params(plan, model, scene, release), hold=hold)
+            cp = fit_control_points(ref.t, np.asarray(ref.tau)[:, list(prob.joints)],
+                                    prob.n_points, (0.0, T), prob.joints, model.name)
+            x0 = np.asarray(cp.points, float)
+            rollouts += 1
+        lim = np.asarray([float(model.torque_limit[j]) for j in prob.joints])
+        x0 = np.clip(x0, -lim[:, None], lim[:, None])
+        if plan.strategy in GREEDY:
+            points, r, info = _greedy(prob, x0, budget, progress, label)
+        else:
+            assert plan.strategy in GRADIENT
+            points, r, info = _gradient(prob, plan.strategy, x0, budget, progress, label)
+        rollouts += r
+    res = finish_swing(cfg, k, start, points, rollouts=rollouts, search={"stages": info})
+    res.wall_time = time.perf_counter() - t0
+    return res
+
+
+def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
+    """The rollout of swing ``k`` from ``start`` under its control: ``points`` (J, n) N m
+    played open loop, or its plan's tailored control when ``points`` is None."""
+    plan = cfg.plans[k - 1]
+    anchor, rear, q0, qd0 = start
+    model, scene = swing_scene(cfg, k, anchor, rear)
+    dtype = model.mass.dtype
+    q0j, qd0j = jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype)
+    hold = _hold(plan, scene, plan.release)
+    n_steps = int(round(plan.duration / cfg.dt))
+    if points is None:
+        return simulate(model, q0j, qd0j, dt=cfg.dt, n_steps=n_steps,
+                        controller=tailored_controller,
+                        params=_tailored_params(plan, model, scene, plan.release), hold=hold)
+    joints = tuple(j for j in range(model.n) if model.actuated[j])
+    cp = ControlPoints(points=jnp.asarray(points, dtype), t0=jnp.asarray(0.0, dtype),
+                       t1=jnp.asarray(plan.duration, dtype), joints=joints,
+                       model_name=model.name)
+    return simulate(model, q0j, qd0j, dt=cfg.dt, n_steps=n_steps, controller=open_loop,
+                    params=cp, hold=hold)
+
+
+def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: int = 1,
+                 wall_time: float = 0.0, search: dict | None = None) -> SwingResult:
+    """Play swing ``k``'s control (:func:`play_swing`), find its grasp, catch the bar."""
+    plan = cfg.plans[k - 1]
+    anchor, rear, q0, qd0 = start
+    model, scene = swing_scene(cfg, k, anchor, rear)
+    release = plan.release
+    traj = play_swing(cfg, k, start, points)
+    i, d, palm_xy = _first_grasp(model, scene, traj, release)
+    t = np.asarray(traj.t)
+    after = t >= release - 1e-12
+    j = int(np.argmin(np.where(after, d, np.inf)))
+    grasped = i is not None
+    if grasped:
+        traj = _cut(traj, i)
+        j = int(np.argmin(d[:i + 1]))
+    ke = np.asarray(jax.vmap(lambda a, b: energy(model, a, b)[0])(traj.q, traj.qd))
+    qd_abs = np.abs(np.asarray(traj.qd))
+    fi = np.unravel_index(int(np.argmax(qd_abs)), qd_abs.shape)
+    c = catch(model, traj.q[-1], traj.qd[-1]) if grasped else None
+    res = SwingResult(
+        index=k, plan=plan, anchor=np.asarray(anchor, float), rear_bar=np.asarray(rear, float),
+        target=np.asarray(cfg.bars[k], float), q0=np.asarray(q0, float),
+        qd0=np.asarray(qd0, float), release=release,
+        points=None if points is None else np.asarray(points, float), traj=traj,
+        grasped=grasped, grasp_time=float(t[i]) if grasped else float("nan"),
+        closest=float(d[j]), closest_time=float(t[j]),
+        closest_offset=palm_xy[j] - np.asarray(cfg.bars[k], float),
+        peak_kinetic=float(ke.max()), fastest_joint=(model.names[fi[1]], float(qd_abs[fi])),
+        catch=c, rollouts=rollouts, wall_time=wall_time, search=search or {})
+    if not grasped:
+        res.why = _diagnose(model, scene, traj, d, palm_xy, release)
+    return res
+
+
+def next_start(res: SwingResult) -> tuple:
+    """``(anchor, rear, q0, qd0)`` of the swing after a caught one: the catch's state, the
+    old pivot as the rear bar."""
+    c = res.catch
+    return c.anchor, res.anchor, c.q, c.qd
+
+
+def first_start(cfg: LadderConfig) -> tuple:
+    return (np.asarray(cfg.model.anchor, float), np.asarray(cfg.scene.rear_bar, float),
+            np.asarray(cfg.q0, float), np.asarray(cfg.qd0, float))
+
+
+# ------------------------------------------------------------ world frames
+
+def world_segments(model, traj: Trajectory) -> np.ndarray:
+    """(T, n, 2, 2) m, every link's [proximal, distal] in the world at every sample."""
+    fr = jax.vmap(lambda q: link_frames(model, q))(traj.q)
+    return np.stack([np.asarray(fr["proximal"]), np.asarray(fr["distal"])], axis=2)
+
+
+def swing_model(cfg: LadderConfig, res: SwingResult):
+    return swing_scene(cfg, res.index, res.anchor, res.rear_bar)
+
+
+# ------------------------------------------------------------ the traverse
+
+def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | None = None,
+                 done: list[SwingResult] | None = None, progress=None,
+                 on_swing=None) -> Traverse:
+    """Every swing of ``cfg`` in order, stopping at the first miss (module docstring).
+
+    ``done`` are swings finished earlier (a resumed run); ``on_swing(traverse)`` is called
+    after every swing (e.g. to checkpoint).
+    """
+    t0 = time.perf_counter()
+    swings = list(done or [])
+    tr = Traverse(cfg, swings, quick)
+    if swings and not swings[-1].grasped:
+        return tr
+    start = next_start(swings[-1]) if swings else first_start(cfg)
+    previous = swings[-1].points if swings else None
+    for k in range(len(swings) + 1, cfg.n_swings + 1):
+        if progress is not None:
+            progress(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} "
+                     f"({cfg.plans[k - 1].strategy}, init {cfg.plans[k - 1].init})")
+        res = run_swing(cfg, k, start, previous, quick=quick, progress=progress)
+        swings.append(res)
+        tr.wall_time = time.perf_counter() - t0
+        if on_swing is not None:
+            on_swing(tr)
+        if progress is not None:
+            if res.grasped:
+                progress(f"swing {k}: caught bar {k} at {res.grasp_time:.3f} s "
+                         f"(closest {res.closest:.4f} m, {res.catch.energy_lost:.2f} J lost "
+                         f"at the catch), {res.wall_time:.1f} s")
+            else:
+                progress(f"swing {k}: missed bar {k}: {res.why}")
+        if not res.grasped:
+            break
+        start = next_start(res)
+        previous = res.points
+    tr.wall_time = time.perf_counter() - t0
+    return tr

@@ -1,0 +1,265 @@
+"""Ladders: re-rooting, the catch, the hand-over, configs and a short traverse (float64)."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+import jaxbrach as jb  # noqa: E402
+import jaxbrach.ladder  # noqa: E402
+from jaxbrach._errors import ConfigError  # noqa: E402
+from jaxbrach.cli import main  # noqa: E402
+from jaxbrach.dynamics import link_frames, palm, palm_velocity, point_jacobian  # noqa: E402
+from jaxbrach.ladder import (  # noqa: E402
+    angular_momentum,
+    catch,
+    kinetic_energy,
+    load_ladder,
+    map_state,
+    mirror_map,
+    permuted,
+    reroot,
+)
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+MODELS = ["nine_link", "three_link"]
+DYNAMIC_FIELDS = ("mass", "length", "com", "inertia", "attach")
+
+
+@pytest.fixture(scope="module", params=MODELS)
+def model(request):
+    return jb.load_model(request.param).astype(jnp.float64)
+
+
+def test_rerooted_tree_is_the_mirrored_model(model):
+    rr = reroot(model, model.grasp_link, "distal")
+    perm = mirror_map(rr, model)
+    mirrored = permuted(rr.model, perm)
+    for f in DYNAMIC_FIELDS:
+        np.testing.assert_allclose(getattr(mirrored, f), getattr(model, f), rtol=0,
+                                   atol=1e-15, err_msg=f)
+    assert mirrored.parents == model.parents and mirrored.actuated == model.actuated
+    assert (mirrored.grasp_link, mirrored.trunk_link, mirrored.shoulder_link) == (
+        model.grasp_link, model.trunk_link, model.shoulder_link)
+    # the holding arm is the old grasping arm (LA / LLA+LUA), the new grasping arm the old
+    # holding arm, named by the left/right swap
+    names = [rr.model.names[p] for p in perm]
+    assert names[0] == model.names[model.grasp_link]
+    assert names[model.grasp_link] == model.names[0]
+    # each physical joint keeps its own torque limit: the new pivot is passive, the joint
+    # between the new root and its child is the old grasp link's joint (the elbow/shoulder)
+    assert float(rr.model.torque_limit[0]) == 0.0 and not rr.model.actuated[0]
+    g = model.grasp_link
+    assert float(rr.model.torque_limit[1]) == float(model.torque_limit[g])
+
+
+def test_reroot_twice_is_the_original(model):
+    rr = reroot(model, model.grasp_link, "distal")
+    back = reroot(rr.model, rr.model.grasp_link, "distal")
+    order = [rr.order[k] for k in back.order]
+    assert order == list(range(model.n)) and not any(
+        a ^ b for a, b in zip([rr.flipped[k] for k in back.order], back.flipped, strict=True))
+    for f in (*DYNAMIC_FIELDS, "torque_limit"):
+        np.testing.assert_allclose(getattr(back.model, f), getattr(model, f), atol=1e-15)
+
+
+def _batch(model, n, seed):
+    rng = np.random.default_rng(seed)
+    return (jnp.asarray(rng.uniform(-1.5, 1.5, (n, model.n))),
+            jnp.asarray(rng.uniform(-4.0, 4.0, (n, model.n))))
+
+
+def test_transition_agrees_between_roots(model):
+    """Link ends, kinetic energy (pivot moving with the palm) and potential energy of the
+    same motion described from either root agree to 1e-12."""
+    rr = reroot(model, model.grasp_link, "distal")
+    flip = np.asarray(rr.flipped)
+    order = np.asarray(rr.order)
+
+    @jax.jit
+    @jax.vmap
+    def both(q, qd):
+        anchor, qn, qdn, v = map_state(model, rr, q, qd)
+        new = rr.model.replace(anchor=anchor)
+        fo, fn = link_frames(model, q), link_frames(new, qn)
+        prox = jnp.where(flip[:, None], fo["distal"][order], fo["proximal"][order])
+        dist = jnp.where(flip[:, None], fo["proximal"][order], fo["distal"][order])
+        ends = jnp.max(jnp.abs(jnp.stack([fn["proximal"] - prox, fn["distal"] - dist])))
+        return (ends, jnp.max(jnp.abs(palm(new, qn) - model.anchor)),
+                kinetic_energy(model, q, qd), jb.energy(model, q, qd)[0],
+                kinetic_energy(new, qn, qdn, v), jb.energy(new, qn, qdn)[1],
+                jb.energy(model, q, qd)[1])
+
+    ends, pivot, ke_old, ke_ref, ke_new, pe_new, pe_old = both(*_batch(model, 8, 0))
+    assert float(ends.max()) < 1e-12 and float(pivot.max()) < 1e-12
+    np.testing.assert_allclose(ke_old, ke_ref, rtol=1e-12)
+    np.testing.assert_allclose(ke_new, ke_old, rtol=0, atol=1e-12 * max(1.0, float(
+        ke_old.max())))
+    np.testing.assert_allclose(pe_new, pe_old, atol=1e-12)
+
+
+def test_catch_keeps_angular_momentum_and_removes_energy(model):
+    qs, qds = _batch(model, 6, 1)
+    for q, qd in zip(qs, qds, strict=True):
+        c = catch(model, q, qd)
+        assert abs(c.momentum_after - c.momentum_before) < 1e-12 * max(
+            1.0, abs(c.momentum_before))
+        assert c.energy_lost >= -1e-12
+        np.testing.assert_allclose(c.anchor, palm(model, q), atol=1e-14)
+        np.testing.assert_allclose(c.palm_velocity, palm_velocity(model, q, qd), atol=1e-12)
+        # hanging from the new pivot, the old holding hand starts at the old bar
+        nxt = model.replace(anchor=jnp.asarray(c.anchor))
+        np.testing.assert_allclose(palm(nxt, jnp.asarray(c.q)), model.anchor, atol=1e-12)
+
+
+def test_catch_matches_the_constrained_impulse_of_the_floating_tree(model):
+    """Independent check: the catch as an impulse on the old tree with its pivot freed
+    (floating coordinates x = (pivot position, q)): M_f dx' = J^T lam, J x'+ = 0 solved as
+    a KKT system; its link angular velocities equal the catch's."""
+    rr = reroot(model, model.grasp_link, "distal")
+    perm = mirror_map(rr, model)
+    A = jnp.asarray(np.asarray(jb.model.topology(model.parents)[0]))
+    newA = jnp.asarray(np.asarray(jb.model.topology(rr.model.parents)[0]))
+    back = np.argsort(np.asarray(rr.order))
+    inv = np.argsort(np.asarray(perm))
+
+    @jax.jit
+    def kkt(q, qd):
+        x_dot = jnp.concatenate([jnp.zeros(2), qd])
+        Mf = jax.hessian(lambda v: kinetic_energy(model, q, v[2:], v[:2]))(x_dot)
+        Jp = jnp.concatenate([jnp.eye(2), point_jacobian(model, q, model.grasp_link,
+                                                           model.length[model.grasp_link])],
+                             axis=1)
+        K = jnp.block([[Mf, -Jp.T], [Jp, jnp.zeros((2, 2))]])
+        sol = jnp.linalg.solve(K, jnp.concatenate([Mf @ x_dot, jnp.zeros(2)]))
+        return A @ sol[2:2 + model.n]
+
+    qs, qds = _batch(model, 3, 2)
+    for q, qd in zip(qs, qds, strict=True):
+        c = catch(model, q, qd)
+        phid_new = newA @ jnp.asarray(c.qd)[inv]
+        np.testing.assert_allclose(phid_new[back], kkt(q, qd), atol=1e-10)
+
+
+def test_angular_momentum_is_about_a_world_point(model):
+    q, qd = (x[0] for x in _batch(model, 1, 3))
+    # about the pivot of a tree at rest in translation = the conjugate momentum of q[0]
+    p0 = jax.grad(lambda v: kinetic_energy(model, q, v))(qd)[0]
+    np.testing.assert_allclose(angular_momentum(model, q, qd, model.anchor), p0, rtol=1e-12)
+
+
+# ------------------------------------------------------------ configs
+
+LADDER = """
+[ladder]
+start = "{start}"
+bars = [[0.0, 0.0], [1.167722, 0.0], [2.335444, 0.0]]
+[plan]
+strategy = "tailored"
+controller = "{controller}"
+release_s = 0.1
+duration_s = 1.8
+"""
+
+
+def _write(tmp_path, text, name="l.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture
+def ladder_text():
+    return LADDER.format(start=ROOT / "configs/experiments/free_swing_three_link.toml",
+                         controller=ROOT / "configs/controllers/three_link_tailored.toml")
+
+
+@pytest.mark.parametrize("change, field", [
+    (("bars = [[0.0, 0.0], [1.167722, 0.0], [2.335444, 0.0]]", "bars = [[0.0, 0.0]]"),
+     "ladder.bars"),
+    (("[2.335444, 0.0]]", "[2.335444, \"up\"]]"), "ladder.bars[2]"),
+    (("[1.167722, 0.0], [2.335444", "[0.01, 0.0], [2.335444"), "ladder.bars[1]"),
+    (('strategy = "tailored"', 'strategy = "greedy"'), "plan.strategy"),
+    (('strategy = "tailored"', 'strategy = "fhc"'), "plan.search"),
+    (("release_s = 0.1", "release_s = -1"), "plan.release_s"),
+    (("duration_s = 1.8", "duration_s = 1e9"), "plan.duration_s"),
+    (("[plan]", "[plan]\nspeed = 3"), "plan.speed"),
+])
+def test_bad_ladder_configs_name_file_and_field(tmp_path, ladder_text, change, field):
+    p = _write(tmp_path, ladder_text.replace(*change))
+    with pytest.raises(ConfigError) as e:
+        load_ladder(p)
+    assert e.value.field == field and str(p) in str(e.value)
+
+
+def test_bad_swing_tables(tmp_path, ladder_text):
+    p = _write(tmp_path, ladder_text + "[[swing]]\nindex = 5\n")
+    with pytest.raises(ConfigError, match="swing"):
+        load_ladder(p)
+    p = _write(tmp_path, ladder_text + '[[swing]]\nindex = 1\ninit = "previous"\n'
+               f'strategy = "fhc"\nsearch = "{ROOT}/configs/search/three_link.toml"\n',
+               "m.toml")
+    with pytest.raises(ConfigError, match="init"):
+        load_ladder(p)
+
+
+def test_brachiate_cli_bad_config_exits_2(tmp_path, capsys, ladder_text):
+    p = _write(tmp_path, ladder_text.replace("release_s = 0.1", 'release_s = "soon"'))
+    assert main(["brachiate", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "plan.release_s" in err and str(p) in err and "Traceback" not in err
+
+
+def test_shipped_ladders_load():
+    for name in ("nine_link_regular", "nine_link_irregular", "three_link_regular"):
+        cfg = load_ladder(jb.ladder.ladder_path(name))
+        assert len(cfg.bars) == 10 and cfg.n_swings == 9
+    irr = load_ladder(jb.ladder.ladder_path("nine_link_irregular")).bars
+    gaps = np.diff(irr[:, 0])
+    assert np.all(np.abs(gaps / 1.045512 - 1) <= 0.2) and np.all(np.abs(irr[:, 1]) <= 0.1)
+
+
+# ------------------------------------------------------------ a short traverse
+
+def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
+    """Two 3-link tailored swings; the traverse stops cleanly, an interrupted run resumes to
+    the same end, and the run directory holds what the README promises."""
+    from jaxbrach.ladder import brachiate
+
+    cfg = load_ladder(_write(tmp_path, ladder_text))
+    out = tmp_path / "run"
+    tr, s = brachiate(cfg, out, animate=False)
+    assert [w.grasped for w in tr.swings] == [True, True] and s["completed"]
+    for w in tr.swings:
+        assert w.catch.energy_lost >= 0
+        assert abs(w.catch.momentum_after - w.catch.momentum_before) < 1e-10
+    for f in ("swings.md", "swings.csv", "summary.json", "trajectory.npz", "strobe.png",
+              "energy.png", "config.toml", "checkpoint.json"):
+        assert (out / f).exists(), f
+    npz = np.load(out / "trajectory.npz")
+    assert npz["segments"].shape[1:] == (3, 2, 2) and len(npz["catch_times_s"]) == 2
+    assert np.all(np.diff(npz["t"]) > 0)
+    # the world picture is continuous across the catch (the body does not jump)
+    jumps = np.abs(np.diff(npz["segments"], axis=0)).max()
+    assert jumps < 0.1
+    # keep only swing 1 in the checkpoint (as after a Ctrl-C), resume: the same end
+    ck = json.loads((out / "checkpoint.json").read_text())
+    ck["swings"] = ck["swings"][:1]
+    (out / "checkpoint.json").write_text(json.dumps(ck))
+    tr2, _ = brachiate(cfg, out, resume=True, animate=False)
+    assert len(tr2.swings) == 2
+    np.testing.assert_array_equal(np.asarray(tr2.swings[-1].traj.q),
+                                  np.asarray(tr.swings[-1].traj.q))
+    # a new run into a checkpointed directory must say --resume; a changed config refuses
+    with pytest.raises(ConfigError, match="--resume"):
+        brachiate(cfg, out, animate=False)
+    cfg2 = load_ladder(_write(tmp_path, ladder_text.replace("duration_s = 1.8",
+                                                            "duration_s = 1.7"), "c2.toml"))
+    with pytest.raises(ConfigError, match="digest"):
+        brachiate(cfg2, out, resume=True, animate=False)
