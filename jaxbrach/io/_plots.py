@@ -63,6 +63,22 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
 _BAR_COLORS = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
 
 
+def draw_bars(ax, positions, labels=None, *, grasp_radius=None, ms=9) -> list:
+    """Bars as filled circles on ``ax``: ``positions`` (B, 2) m, coloured by their
+    ``labels`` (holding bar black, rear bar grey, target bar red; unlabelled bars black),
+    non-finite positions skipped; a dotted circle of ``grasp_radius`` m around the target
+    bar. The look of every strobe and animation. Returns the bars' Line2D artists."""
+    labels = list(labels) if labels is not None else [None] * len(positions)
+    out = []
+    for label, p in zip(labels, positions, strict=True):
+        p = np.asarray(p, dtype=float)
+        if np.all(np.isfinite(p)):
+            out += ax.plot(*p, "o", color=_BAR_COLORS.get(label, "k"), ms=ms, label=label)
+        if grasp_radius is not None and label == "target bar":
+            ax.add_patch(plt.Circle(p, grasp_radius, fill=False, ls=":", color="r"))
+    return out
+
+
 def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
     """Stick figures (start and end postures bold, Fig. 8.1b) and bars on ``ax``."""
     cmap = plt.get_cmap("viridis")
@@ -73,12 +89,7 @@ def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
         for s in seg:
             ax.plot(s[:, 0], s[:, 1], "-", color=c, lw=3.2 if ends else 1.6,
                     alpha=1.0 if ends else 0.6, solid_capstyle="round")
-    for label, p in bars.items():
-        p = np.asarray(p)
-        if np.all(np.isfinite(p)):
-            ax.plot(*p, "o", color=_BAR_COLORS.get(label, "k"), ms=9, label=label)
-    if grasp_radius is not None and "target bar" in bars:
-        ax.add_patch(plt.Circle(bars["target bar"], grasp_radius, fill=False, ls=":", color="r"))
+    draw_bars(ax, list(bars.values()), list(bars), grasp_radius=grasp_radius)
     ax.set_aspect("equal")
     ax.set_xlabel("x (forward) [m]")
     ax.set_ylabel("y (up) [m]")
