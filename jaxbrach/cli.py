@@ -181,6 +181,24 @@ def cmd_interactive(args) -> int:
     return 0
 
 
+def cmd_animate(args) -> int:
+    from ._errors import ConfigError
+    from .experiments._free_swing import set_precision
+
+    if args.fps <= 0:
+        raise ConfigError("command line", "--fps", "a positive number of frames per second",
+                          args.fps)
+    if not (args.speed > 0 and args.speed < float("inf")):
+        raise ConfigError("command line", "--speed", "a positive playback speed factor",
+                          args.speed)
+    set_precision("float64")  # before the model is loaded
+    from .experiments._animation import animate_run
+
+    animate_run(args.run_dir, args.out, method=args.method, fps=args.fps, speed=args.speed,
+                mp4=not args.no_mp4)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -248,6 +266,19 @@ def build_parser() -> argparse.ArgumentParser:
     ig.add_argument("--quick", action="store_true", help="tiny search budgets (seconds)")
     ig.add_argument("--out", help="run directory (default: results/runs/<recipe name>)")
     ig.set_defaults(func=cmd_integrate)
+    an = sub.add_parser("animate", help="stick-figure animation (GIF, and MP4 when ffmpeg is "
+                        "installed) of a run directory, or of each run of a compare directory")
+    an.add_argument("run_dir", help="a run directory any command wrote (free-swing, tailored, "
+                    "interactive, integrate, a compare method, brachiate), or a compare "
+                    "directory: every method's run is animated")
+    an.add_argument("--out", help="the GIF to write (default: <run>/animation.gif; the MP4 "
+                    "beside it)")
+    an.add_argument("--method", help="one run of a compare directory (its sub-directory name)")
+    an.add_argument("--fps", type=int, default=25, help="frames per second (default: 25)")
+    an.add_argument("--speed", type=float, default=1.0,
+                    help="playback speed, 0.5 = half speed (default: 1, real time)")
+    an.add_argument("--no-mp4", action="store_true", help="GIF only, even if ffmpeg exists")
+    an.set_defaults(func=cmd_animate)
     return p
 
 
