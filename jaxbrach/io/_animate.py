@@ -71,14 +71,14 @@ def camera(segments, bars, *, window_m: float = 3.0, follow_above_m: float = 4.5
     return np.stack([c - window_m / 2, c + window_m / 2], axis=1), ylim
 
 
-def _still_background(fig, ax):
+def _still_layer(fig, ax):
     """Render ``fig`` once, show that picture in place of ``ax`` and the figure's texts,
-    and return a bare axes over the same data area for what moves (a frame then draws
-    one image and a few artists instead of every tick label)."""
+    and return an empty axes over the same data area for what moves: a frame then draws
+    one image and the moving artists instead of every tick label."""
     fig.canvas.draw()
     still = np.asarray(fig.canvas.buffer_rgba()).copy()
     top = fig.add_axes(ax.get_position(), xlim=ax.get_xlim(), ylim=ax.get_ylim())
-    top.set_axis_off()
+    top.patch.set_visible(False)
     for artist in [ax, *fig.texts]:
         artist.set_visible(False)
     fig.figimage(still, origin="upper", zorder=-1)
@@ -153,20 +153,32 @@ def animate(path: str | Path, segments, t, bars, *, bar_labels: Sequence[str] | 
     with plt.rc_context(_FLAT):
         ax = fig.add_axes((60 / width_px, bottom_px / h_px, (width_px - 70) / width_px,
                            (h_px - top_px - bottom_px) / h_px))
-        draw_bars(ax, bars, bar_labels, grasp_radius=grasp_radius, ms=8)
-        if bar_labels is not None:
-            ax.legend(loc="lower left", fontsize=7, frameon=False)
+        follow = np.ptp(xlim, axis=0).max() > 0
         ax.set_xlim(*xlim[0])
         ax.set_ylim(*ylim)
         ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("x (forward) [m]", fontsize=8)
         ax.set_ylabel("y (up) [m]", fontsize=8)
         ax.tick_params(labelsize=7)
         if title:
             fig.text(0.5, 1 - 8 / h_px, title, ha="center", va="top", fontsize=9)
-        top = ax
-        if np.ptp(xlim, axis=0).max() == 0:  # fixed view: draw the still parts once
-            top = _still_background(fig, ax)
+
+        def scene(a) -> None:  # bars, their legend and the x label: still or moving
+            a.set_xlabel("x (forward) [m]", fontsize=8)
+            draw_bars(a, bars, bar_labels, grasp_radius=grasp_radius, ms=8)
+            if bar_labels is not None:
+                a.legend(loc="lower left", fontsize=7, frameon=False)
+
+        if follow:  # the x axis and the bars move with the camera
+            ax.tick_params(axis="x", bottom=False, labelbottom=False)
+            top = _still_layer(fig, ax)
+            top.set_frame_on(False)
+            top.yaxis.set_visible(False)
+            top.tick_params(labelsize=7)
+            scene(top)
+        else:
+            scene(ax)
+            top = _still_layer(fig, ax)
+            top.set_axis_off()
         (body,) = top.plot([], [], "-o", color=BODY_COLOR, lw=3, ms=3.5,
                            solid_capstyle="round")
         (hand,) = top.plot([], [], "o", color=PALM_COLOR, ms=6)
@@ -185,8 +197,8 @@ def animate(path: str | Path, segments, t, bars, *, bar_labels: Sequence[str] | 
             label = _mark_label(marks, tf[k])
             speed_txt = f" (x{speed:g})" if speed != 1 else ""
             caption.set_text(f"t = {tf[k]:.3f} s{speed_txt}" + (f"   {label}" if label else ""))
-            if top is ax:
-                ax.set_xlim(*xlim[k])
+            if follow:
+                top.set_xlim(*xlim[k])
 
         if on_start is not None:
             on_start(len(tf), len(tf) / fps)
