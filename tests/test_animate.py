@@ -172,6 +172,7 @@ def test_compare_directory_animates_each_method_or_one(run_dir, tmp_path, capsys
     assert "add --method" in capsys.readouterr().err
     assert main(["animate", str(cmp), "--method", "tailored", "--fps", "10", "--no-mp4",
                  "--out", str(tmp_path / "x.gif")]) == 0
+    assert f'rendering "tailored (three_link)" from {cmp / "tailored"}' in capsys.readouterr().out
     assert main(["animate", str(cmp), "--method", "phc"]) == 2
     assert "--method: expected one of its run directories ['free_swing', 'tailored']" in \
         capsys.readouterr().err

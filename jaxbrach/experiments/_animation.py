@@ -290,12 +290,12 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, *, method: s
         say(f"animating the {len(runs)} runs of {run_dir}: {', '.join(n for n, _ in runs)}")
     written: list[Path] = []
     for name, run, target in targets:
-        sc = load_animation_data(run, name if len(runs) > 1 else None, say)
+        sc = load_animation_data(run, name if run != Path(run_dir) else None, say)
 
         def started(n_frames: int, playback_s: float, run=run, sc=sc) -> None:
             sim = sc.t[-1] - sc.t[0]
-            say(f"rendering {run}: {n_frames} frames at {fps} fps, {sim:.2f} s of motion "
-                f"played in {playback_s:.2f} s")
+            say(f'rendering "{sc.title}" from {run}: {n_frames} frames at {fps} fps, '
+                f"{sim:.2f} s of motion played in {playback_s:.2f} s")
 
         paths = animate(target, sc.segments, sc.t, sc.bars, bar_labels=sc.bar_labels,
                         marks=sc.marks, catches=sc.catches, title=sc.title, fps=fps,
