@@ -84,6 +84,17 @@ def test_grasped_run_ends_at_the_grasp(run_dir, tmp_path, capsys):
     assert "0.23 s of motion" in capsys.readouterr().out
 
 
+def test_blown_up_run_ends_at_its_last_finite_sample(run_dir, tmp_path):
+    run = tmp_path / "blown"
+    shutil.copytree(run_dir, run)
+    with np.load(run / "trajectory.npz") as z:
+        data = dict(z)
+    data["q"][50:] = np.nan  # t[49] = 0.245 s is the last finite sample
+    np.savez(run / "trajectory.npz", **data)
+    assert main(["animate", str(run), "--fps", "20", "--no-mp4"]) == 0
+    assert _frames(run / "animation.gif") == round(0.245 * 20)
+
+
 def _ladder(n_bars=10, duration=10.0, dt=0.005):
     """A made-up traverse: a 3-link stick figure hanging from bar k during second k."""
     bars = np.stack([np.arange(n_bars) * 1.0, np.zeros(n_bars)], axis=1)

@@ -232,6 +232,11 @@ def load_animation_data(run: str | Path, name: str | None = None,
     seg = np.stack([fr["proximal"], fr["distal"]], axis=2)
     palm = np.asarray(fr["distal"][:, model.grasp_link])
     marks, catches = [], []
+    bad = ~np.all(np.isfinite(seg), axis=(1, 2, 3))
+    if bad.any():  # the run blew up (summary failed_at_s): show it up to the last good sample
+        i = max(int(np.argmax(bad)), 2)
+        marks.append((float(t[i - 1]), f"non-finite state after {t[i - 1]:.3f} s"))
+        t, seg, palm = t[:i], seg[:i], palm[:i]
     if cfg.release > 0:
         marks.append((float(cfg.release), f"release at {cfg.release:.3f} s"))
     for k, iv in enumerate(summary.get("intervals") or []):

@@ -62,7 +62,9 @@ def camera(segments, bars, *, window_m: float = 3.0, follow_above_m: float = 4.5
     ylim = (float(np.nanmin(ally) - MARGIN_M), float(np.nanmax(ally) + MARGIN_M))
     if x1 - x0 <= follow_above_m:
         return np.tile([x0, x1], (len(pts), 1)), ylim
-    c = np.nanmean(pts[..., 0], axis=1)
+    fin = np.isfinite(pts[..., 0])
+    c = np.where(fin, pts[..., 0], 0.0).sum(axis=1) / np.maximum(fin.sum(axis=1), 1)
+    c = np.where(fin.any(axis=1), c, (x0 + x1) / 2)
     k = max(1, int(smooth))
     if k > 1:  # centred moving average, edges padded with the end values
         cp = np.pad(c, (k // 2, k - 1 - k // 2), mode="edge")
