@@ -269,13 +269,14 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
 
 
 def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]:
-    try:
-        from ..io._animate import animate_segments
-    except ImportError:  # the animator ships with `jaxbrach animate`
-        return []
+    from ..io._animate import animate
+
     marks = [(float(t), f"catch {k + 1}") for k, t in enumerate(ser["catch_times_s"])]
-    paths = animate_segments(out / "animation.gif", ser["segments"], ser["t"], ser["bars"],
-                             marks=marks, title=title, mp4=mp4)
+    if progress is not None:
+        progress(f"animation: {ser['t'][-1]:.1f} s of traverse")
+    paths = animate(out / "animation.gif", ser["segments"], ser["t"], ser["bars"],
+                    marks=marks, catches=[float(t) for t in ser["catch_times_s"]],
+                    title=title, mp4=mp4)
     return [str(Path(p).name) for p in paths]
 
 
