@@ -235,6 +235,41 @@ def cmd_animate(args) -> int:
     return 0
 
 
+def cmd_gait(args) -> int:
+    import dataclasses
+
+    from ._errors import ConfigError
+    from .experiments._free_swing import set_precision
+    from .ladder._config import ladder_path
+
+    path = ladder_path(args.config)
+    set_precision("float64")
+    from .ladder import load_ladder, run_traverse
+    from .ladder._gait import find_gait, write_gait
+
+    cfg = load_ladder(path)
+    if not 1 <= args.from_swing <= cfg.n_swings:
+        raise ConfigError("command line", "--from-swing", f"a swing in 1..{cfg.n_swings}",
+                          args.from_swing)
+    if not 1 <= args.swings <= 1000:
+        raise ConfigError("command line", "--swings", "1..1000 open-loop swings", args.swings)
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / f"gait_{cfg.name}"
+    show = _progress_printer()
+    k = args.from_swing
+    short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])
+    tr = run_traverse(short, quick=args.quick, progress=show)
+    if not tr.completed:
+        f = tr.failure
+        raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
+                          f"{f.index} missed: {f.why})", k)
+    res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
+                    progress=show)
+    write_gait(out, cfg, res, source_swing=k)
+    print((out / "gait.md").read_text())
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
@@ -313,6 +348,19 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
     br.add_argument("--out", help="run directory (default: results/runs/brachiate_<name>)")
     br.set_defaults(func=cmd_brachiate)
+    ga = sub.add_parser("gait", help="a periodic gait on a regular ladder: one swing whose "
+                        "catch hands over its own start (Levenberg-Marquardt), its return-map "
+                        "multipliers and an open-loop run")
+    ga.add_argument("config", help="regular ladder config (.toml) or a shipped name, e.g. "
+                    "nine_link_regular")
+    ga.add_argument("--from-swing", type=int, default=5, help="start from this swing of the "
+                    "ladder's own traverse (default: %(default)s)")
+    ga.add_argument("--swings", type=int, default=20, help="open-loop swings to play "
+                    "(default: %(default)s)")
+    ga.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt steps")
+    ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
+    ga.add_argument("--out", help="output directory (default: results/runs/gait_<name>)")
+    ga.set_defaults(func=cmd_gait)
     an = sub.add_parser("animate", help="stick-figure animation (GIF, and MP4 when ffmpeg is "
                         "installed) of a run directory, or of each run of a compare directory")
     an.add_argument("run_dir", help="a run directory any command wrote (free-swing, tailored, "

@@ -245,9 +245,18 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
     npz = np.load(out / "trajectory.npz")
     assert npz["segments"].shape[1:] == (3, 2, 2) and len(npz["catch_times_s"]) == 2
     assert np.all(np.diff(npz["t"]) > 0)
-    # the world picture is continuous across the catch (the body does not jump)
-    jumps = np.abs(np.diff(npz["segments"], axis=0)).max()
-    assert jumps < 0.1
+    # within a swing the picture moves smoothly; at a catch the body is the same set of
+    # segments seen from the new root (links renamed by the mirror map, reversed ones with
+    # their ends swapped), so it does not jump
+    same = npz["swing"][1:] == npz["swing"][:-1]
+    assert np.abs(np.diff(npz["segments"], axis=0))[same].max() < 0.3  # < 60 m/s x dt
+    from jaxbrach.ladder._traverse import swing_model, world_segments
+
+    for a, b in zip(tr.swings[:-1], tr.swings[1:], strict=True):
+        end = world_segments(swing_model(cfg, a)[0], a.traj)[-1]
+        start = world_segments(swing_model(cfg, b)[0], b.traj)[0]
+        key = sorted(tuple(np.round(np.sort(s, axis=0).ravel(), 9)) for s in end)
+        assert key == sorted(tuple(np.round(np.sort(s, axis=0).ravel(), 9)) for s in start)
     # keep only swing 1 in the checkpoint (as after a Ctrl-C), resume: the same end
     ck = json.loads((out / "checkpoint.json").read_text())
     ck["swings"] = ck["swings"][:1]
@@ -263,3 +272,80 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
                                                             "duration_s = 1.7"), "c2.toml"))
     with pytest.raises(ConfigError, match="digest"):
         brachiate(cfg2, out, resume=True, animate=False)
+
+
+@pytest.mark.slow
+def test_batched_traverse_matches_the_python_traverse():
+    """ladder._batch.traverse_tailored (one traced function, vmappable) gives the swings of
+    the Python traverse: same grasp samples, closest approaches and catch losses."""
+    import dataclasses
+
+    from jaxbrach.control._tailored_config import load_tailored
+    from jaxbrach.ladder._batch import traverse_tailored
+    from jaxbrach.ladder._traverse import run_traverse
+
+    cfg = load_ladder(jb.ladder.ladder_path("three_link_regular"))
+    cfg = dataclasses.replace(cfg, bars=cfg.bars[:4], plans=cfg.plans[:3])
+    tr = run_traverse(cfg)
+    plan = cfg.plans[0]
+    p = load_tailored(plan.controller, cfg.model).params(cfg.model, cfg.scene)
+    p = dataclasses.replace(p, release=jnp.asarray(plan.release))
+    out = traverse_tailored(cfg.model, p, cfg.bars, cfg.q0, cfg.qd0, cfg.scene.rear_bar,
+                            n_steps=int(round(plan.duration / cfg.dt)), dt=cfg.dt,
+                            hold_kp=plan.hold_kp, hold_kd=plan.hold_kd,
+                            grasp_radius=float(cfg.scene.grasp_radius))
+    assert [s.grasped for s in tr.swings] == list(np.asarray(out["caught"]))
+    np.testing.assert_allclose(out["grasp_time_s"], [s.grasp_time for s in tr.swings],
+                               atol=1e-12)
+    np.testing.assert_allclose(out["closest_m"], [s.closest for s in tr.swings], atol=1e-9)
+    np.testing.assert_allclose(out["energy_lost_J"], [s.catch.energy_lost for s in tr.swings],
+                               atol=1e-8)
+
+
+# ------------------------------------------------------------ the periodic gait
+
+def _tiny_gait():
+    from jaxbrach.ladder._gait import GaitProblem
+
+    m = jb.load_model("three_link").astype(jnp.float64)
+    return GaitProblem(model=m, step=np.array([1.167722, 0.0]), joints=(1, 2), n_points=5,
+                       seg_hold=2, steps_hold=10, seg_free=3, steps_free=10,
+                       hold_kp=(3000.0, 3000.0), hold_kd=(15.0, 15.0), grasp_radius=0.04)
+
+
+def test_gait_segments_chain_into_the_single_shot():
+    """Nodes placed on the single-shot rollout close every segment gap: the multiple-
+    shooting residual's continuity part is the single shot's own, to rounding."""
+    from jaxbrach.ladder._gait import node_times, residual, swing_to
+
+    gp = _tiny_gait()
+    rng = np.random.default_rng(4)
+    points = jnp.asarray(rng.uniform(-5, 5, (2, 5)))
+    q0 = jnp.asarray([-0.9, 0.6, -1.8])
+    qd0 = jnp.asarray([0.3, -0.2, 0.5])
+    r, tc = 0.2, 0.8
+    _, _, hold, free = swing_to(gp, points, q0, qd0, r, tc, tc)
+    ia = np.arange(gp.seg_hold) * gp.steps_hold
+    ib = np.arange(gp.seg_free) * gp.steps_free
+    X = np.concatenate([np.concatenate([np.asarray(hold.q)[ia], np.asarray(free.q)[ib]]),
+                        np.concatenate([np.asarray(hold.qd)[ia], np.asarray(free.qd)[ib]])],
+                       axis=1)
+    np.testing.assert_allclose(np.asarray(node_times(gp, r, tc)),
+                               np.concatenate([np.asarray(hold.t)[ia], np.asarray(free.t)[ib]]),
+                               atol=1e-12)
+    z = gp.pack(points, X, r, tc)
+    R = np.asarray(residual(z, gp))
+    assert np.abs(R[2 + 2 * gp.n:]).max() < 1e-9
+    # the catch-miss part is the single shot's palm at T_c minus the next bar
+    qT, _, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
+    np.testing.assert_allclose(R[:2], np.asarray(palm(gp.model, qT)) - gp.step, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_gait_three_link_is_periodic(tmp_path):
+    """jaxbrach gait on the shipped 3-link ladder: the periodicity residual below 1e-9 and
+    the first open-loop swing caught at the bar."""
+    assert main(["gait", "three_link_regular", "--out", str(tmp_path), "--swings", "2"]) == 0
+    g = json.loads((tmp_path / "gait.json").read_text())
+    assert g["residual"]["state_norm"] < 1e-9 and g["residual"]["catch_miss_m"] < 1e-9
+    assert g["open_loop"][0]["caught"] and g["open_loop"][0]["closest_m"] < 1e-8

@@ -129,7 +129,7 @@ class LadderConfig:
         h = hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode())
         files = {self.start_ref} | {p.search for p in self.plans} | \
             {p.controller for p in self.plans}
-        for f in sorted(files):
+        for f in sorted(x for x in files if x):
             if Path(f).is_file():
                 h.update(Path(f).read_bytes())
         return h.hexdigest()
@@ -187,7 +187,7 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
     if sfd is not None and sfu is not None and not sfd < sfu < v["duration_s"]:
         raise t.error("SFU_end_s", f"SFD_end_s < SFU_end_s < duration_s = {v['duration_s']}",
                       [sfd, sfu])
-    return SwingPlan(strategy=v["strategy"], objective=v["objective"], search=v.get("search", ""),
+    return SwingPlan(strategy=v["strategy"], objective=v["objective"], search=v.get("search") or "",
                      controller=v["controller"], init=v["init"], duration=v["duration_s"],
                      sfd_end=sfd, sfu_end=sfu, release=v["release_s"],
                      hold_kp=tuple(v["hold_kp"]), hold_kd=tuple(v["hold_kd"]),

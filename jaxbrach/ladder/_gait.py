@@ -31,6 +31,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -47,14 +48,22 @@ from ._reroot import catch_state, wrap_into
 
 @dataclass(frozen=True, eq=False)
 class GaitProblem:
-    """A regular ladder's swing, its discretisation and the scaling of the residual."""
+    """A regular ladder's swing, its multiple-shooting discretisation and residual scaling.
+
+    The hold part ``[0, r]`` is cut into ``seg_hold`` segments of ``steps_hold`` RK4 steps,
+    the free part ``[r, T_c]`` into ``seg_free`` segments of ``steps_free`` steps; the state
+    at the start of every segment is an unknown (multiple shooting), so the open loop is
+    never integrated over more than one segment from a guessed state.
+    """
 
     model: Model              # anchor at the origin (the bar the swing hangs from)
     step: np.ndarray          # (2,) m, s = b_{k+1} - b_k
     joints: tuple[int, ...]   # actuated joints, one row of points each
     n_points: int
-    n_hold: int               # RK4 steps of the holding part [0, r]
-    n_free: int               # RK4 steps of [r, T_c]
+    seg_hold: int
+    steps_hold: int
+    seg_free: int
+    steps_free: int
     hold_kp: tuple[float, float]
     hold_kd: tuple[float, float]
     grasp_radius: float       # m
@@ -64,15 +73,34 @@ class GaitProblem:
     def n(self) -> int:
         return self.model.n
 
-    def pack(self, points, q0, qd0, release, t_catch) -> jnp.ndarray:
-        return jnp.concatenate([jnp.ravel(jnp.asarray(points)), jnp.asarray(q0),
-                                jnp.asarray(qd0), jnp.asarray([release, t_catch])])
+    @property
+    def nodes(self) -> int:
+        return self.seg_hold + self.seg_free
 
-    def unpack(self, z):
+    @property
+    def n_hold(self) -> int:
+        return self.seg_hold * self.steps_hold
+
+    @property
+    def n_free(self) -> int:
+        return self.seg_free * self.steps_free
+
+    def pack(self, points, nodes, release, t_catch) -> jnp.ndarray:
+        """``z``: points (J, n), node states (nodes, 2 n), r, T_c; node 0 is the start."""
+        return jnp.concatenate([jnp.ravel(jnp.asarray(points)), jnp.ravel(jnp.asarray(nodes)),
+                                jnp.asarray([release, t_catch])])
+
+    def unpack_nodes(self, z):
         J, n = len(self.joints), self.n_points
         k = J * n
-        return (z[:k].reshape(J, n), z[k:k + self.n], z[k + self.n:k + 2 * self.n],
-                z[k + 2 * self.n], z[k + 2 * self.n + 1])
+        m = self.nodes * 2 * self.n
+        return z[:k].reshape(J, n), z[k:k + m].reshape(self.nodes, 2 * self.n), z[k + m], \
+            z[k + m + 1]
+
+    def unpack(self, z):
+        """(points, q0, qd0, r, T_c)."""
+        points, X, r, tc = self.unpack_nodes(z)
+        return points, X[0, :self.n], X[0, self.n:], r, tc
 
 
 def _cp(gp: GaitProblem, points, t_catch) -> ControlPoints:
@@ -82,41 +110,85 @@ def _cp(gp: GaitProblem, points, t_catch) -> ControlPoints:
                          model_name=gp.model.name)
 
 
-def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end, *, target_offset=None):
-    """(q, qd) at ``t_end`` (s) of the swing from ``(q0, qd0)``: the control points live on
-    ``[0, t_catch]``, the old hand holds its bar (where its palm starts) until ``release``."""
+def _hold(gp: GaitProblem, q0) -> HoldingBar:
+    dtype = gp.model.mass.dtype
+    return HoldingBar(bar=palm(gp.model, q0), kp=jnp.asarray(gp.hold_kp, dtype),
+                      kd=jnp.asarray(gp.hold_kd, dtype), release=jnp.asarray(1e9, dtype))
+
+
+def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
+    """(q, qd, hold part, free part) at ``t_end`` (s) of the swing from ``(q0, qd0)`` in one
+    shot: the control points live on ``[0, t_catch]``, the old hand holds its bar (where
+    its palm starts) until ``release``."""
     m = gp.model
     dtype = m.mass.dtype
     cp = _cp(gp, points, t_catch)
-    hold = HoldingBar(bar=palm(m, q0), kp=jnp.asarray(gp.hold_kp, dtype),
-                      kd=jnp.asarray(gp.hold_kd, dtype), release=jnp.asarray(1e9, dtype))
-    a = _simulate(m, q0, qd0, release / gp.n_hold, cp, hold, jnp.asarray(0.0, dtype),
+    a = _simulate(m, q0, qd0, release / gp.n_hold, cp, _hold(gp, q0), jnp.asarray(0.0, dtype),
                   n_steps=gp.n_hold, controller=open_loop)
     b = _simulate(m, a.q[-1], a.qd[-1], (t_end - release) / gp.n_free, cp, None, release,
                   n_steps=gp.n_free, controller=open_loop)
     return b.q[-1], b.qd[-1], a, b
 
 
+def node_times(gp: GaitProblem, release, t_catch):
+    """(nodes,) s, the start time of every segment."""
+    ta = release / gp.seg_hold * jnp.arange(gp.seg_hold)
+    tb = release + (t_catch - release) / gp.seg_free * jnp.arange(gp.seg_free)
+    return jnp.concatenate([ta, tb])
+
+
+def _segment_ends(gp: GaitProblem, points, X, r, tc):
+    """(nodes, 2 n) the state at the end of every segment started from its node."""
+    m, n = gp.model, gp.n
+    cp = _cp(gp, points, tc)
+    hold = _hold(gp, X[0, :n])
+    t0 = node_times(gp, r, tc)
+
+    def run(x, t, dt, h, steps):
+        tr = _simulate(m, x[:n], x[n:], dt, cp, h, t, n_steps=steps, controller=open_loop)
+        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
+
+    ha = gp.seg_hold
+    ea = jax.vmap(lambda x, t: run(x, t, r / gp.n_hold, hold, gp.steps_hold))(X[:ha], t0[:ha])
+    eb = jax.vmap(lambda x, t: run(x, t, (tc - r) / gp.n_free, None, gp.steps_free))(
+        X[ha:], t0[ha:])
+    return jnp.concatenate([ea, eb])
+
+
+def _state_gap(gp, a, b):
+    n = gp.n
+    return jnp.concatenate([wrap_into(a[..., :n] - b[..., :n], -jnp.pi, jnp.pi),
+                            gp.velocity_scale * (a[..., n:] - b[..., n:])], axis=-1)
+
+
 def residual(z, gp: GaitProblem):
-    """(2 + 2 n,) the scaled periodicity residual (module docstring)."""
-    points, q0, qd0, r, tc = gp.unpack(z)
-    m = gp.model
-    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
+    """The scaled residual: catch miss (2, m), periodicity (2 n: rad, scaled rad/s) and the
+    continuity of the segments ((nodes - 1) x 2 n)."""
+    points, X, r, tc = gp.unpack_nodes(z)
+    m, n = gp.model, gp.n
+    E = _segment_ends(gp, points, X, r, tc)
+    qT, qdT = E[-1, :n], E[-1, n:]
     d = palm(m, qT) - jnp.asarray(gp.step, qT.dtype)
     _, q1, qd1, _, _ = catch_state(m, qT, qdT)
-    dq = wrap_into(q1 - q0, -jnp.pi, jnp.pi)
-    return jnp.concatenate([d, dq, gp.velocity_scale * (qd1 - qd0)])
+    per = _state_gap(gp, jnp.concatenate([q1, qd1]), X[0])
+    cont = _state_gap(gp, E[:-1], X[1:])
+    return jnp.concatenate([d, per, jnp.ravel(cont)])
 
 
 def state_residual(z, gp: GaitProblem) -> dict:
-    """Unscaled pieces of the residual: catch miss (m), angle (rad), velocity (rad/s)."""
-    R = np.asarray(residual(z, gp))
-    n = gp.n
+    """Unscaled pieces of the residual: catch miss (m), periodicity of the angles (rad) and
+    velocities (rad/s), their norm, and the largest gap between segments."""
+    R = np.asarray(residual(jnp.asarray(z), gp))
+    n, s = gp.n, gp.velocity_scale
+    per = R[2:2 + 2 * n]
+    cont = R[2 + 2 * n:].reshape(-1, 2 * n) if gp.nodes > 1 else np.zeros((0, 2 * n))
+    if len(cont):
+        cont = np.concatenate([cont[:, :n], cont[:, n:] / s], axis=1)
     return {"catch_miss_m": float(np.linalg.norm(R[:2])),
-            "angles_rad": float(np.linalg.norm(R[2:2 + n])),
-            "velocities_rad_s": float(np.linalg.norm(R[2 + n:]) / gp.velocity_scale),
-            "state_norm": float(np.linalg.norm(np.concatenate(
-                [R[2:2 + n], R[2 + n:] / gp.velocity_scale])))}
+            "angles_rad": float(np.linalg.norm(per[:n])),
+            "velocities_rad_s": float(np.linalg.norm(per[n:]) / s),
+            "state_norm": float(np.linalg.norm(np.concatenate([per[:n], per[n:] / s]))),
+            "segment_gap": float(np.abs(cont).max()) if len(cont) else 0.0}
 
 
 # ------------------------------------------------------------ the return map
@@ -215,42 +287,50 @@ class GaitResult:
         return self.problem.unpack(jnp.asarray(self.z))
 
 
-def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 200, rtol: float = 1e-12,
-               atol: float = 1e-12, progress=None, chunk: int = 10) -> tuple[np.ndarray, int,
-                                                                             list[float]]:
-    """Levenberg-Marquardt on :func:`residual` from ``z0``; ``(z, steps, history of |R|)``.
-
-    Runs in chunks of ``chunk`` steps (one compiled solve, warm-started) so progress can be
-    shown; stops when ``|R|`` stops falling or ``max_steps`` is spent."""
+def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13,
+               atol: float = 1e-13, progress=None) -> tuple[np.ndarray, int, list[float]]:
+    """``optimistix.LevenbergMarquardt`` on :func:`residual` from ``z0``, one compiled step
+    at a time (progress per step); ``(z, steps, history of |R|)``."""
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    fn = jax.jit(lambda z: residual(z, gp))
 
-    @jax.jit
-    def run(z):
-        sol = optx.least_squares(lambda y, _: residual(y, gp), solver, z, max_steps=chunk,
-                                 throw=False)
-        return sol.value, sol.stats["num_steps"]
+    def fn(y, _):
+        return residual(y, gp), None
 
     z = jnp.asarray(z0)
-    hist = [float(jnp.linalg.norm(fn(z)))]
+    f_struct = jax.ShapeDtypeStruct(jax.eval_shape(lambda y: residual(y, gp), z).shape, z.dtype)
+    opts = {"jac": "fwd"}
+    init = eqx.filter_jit(lambda y: solver.init(fn, y, None, opts, f_struct, None,
+                                                 frozenset()))
+
+    @eqx.filter_jit
+    def step(y, state):
+        y1, state1, _ = solver.step(fn, y, None, opts, state, frozenset())
+        done, _ = solver.terminate(fn, y1, None, opts, state1, frozenset())
+        return y1, state1, done
+
+    norm = jax.jit(lambda y: jnp.linalg.norm(residual(y, gp)))
+    state = init(z)
+    best = (float(norm(z)), z)
+    hist = [best[0]]
     steps = 0
-    while steps < max_steps:
-        z1, k = run(z)
-        steps += int(k)
-        r1 = float(jnp.linalg.norm(fn(z1)))
-        if np.isfinite(r1) and r1 <= hist[-1]:
-            z = z1
-        hist.append(min(r1, hist[-1]) if np.isfinite(r1) else hist[-1])
+    for steps in range(1, max_steps + 1):
+        z, state, done = step(z, state)
+        r = float(norm(z))
+        if np.isfinite(r) and r < best[0]:
+            best = (r, z)
+        hist.append(best[0])
         if progress is not None:
-            progress(f"gait: Levenberg-Marquardt step {steps}: |R| = {hist[-1]:.3e}")
-        if hist[-1] < 1e-13 or hist[-1] > 0.999 * hist[-2] or int(k) < chunk:
+            progress(f"gait: Levenberg-Marquardt step {steps}: |R| = {best[0]:.3e}")
+        if bool(done) or best[0] < 1e-12:
             break
-    return np.asarray(z), steps, hist
+    return np.asarray(best[1]), steps, hist
 
 
-def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None = None):
+def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None = None,
+                    segment_s: float = 0.1):
     """A :class:`GaitProblem` and starting guess ``z0`` from a caught swing ``res`` of a
-    traverse of ``cfg`` (a regular ladder): its start state, release and (tailored) applied
+    traverse of ``cfg`` (a regular ladder): its start state and states at the segment
+    starts (segments of about ``segment_s`` s), its release and its (tailored) applied
     torque fitted onto control points over ``[0, T_c]``, ``T_c`` its closest approach."""
     from ..control._points import fit_control_points
     from ._traverse import play_swing, swing_model
@@ -275,12 +355,21 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
     cp = fit_control_points(t, np.asarray(traj.tau)[:, list(joints)], n_points, (0.0, tc),
                             joints, model.name)
     m0 = model.replace(anchor=jnp.zeros(2, model.mass.dtype))
-    n_hold = max(1, int(round(plan.release / dt)))
-    gp = GaitProblem(model=m0, step=step, joints=joints, n_points=n_points, n_hold=n_hold,
-                     n_free=max(1, int(round((tc - plan.release) / dt))),
+    r = plan.release
+    seg_hold = max(1, int(round(r / segment_s)))
+    seg_free = max(1, int(round((tc - r) / segment_s)))
+    gp = GaitProblem(model=m0, step=step, joints=joints, n_points=n_points,
+                     seg_hold=seg_hold, steps_hold=max(1, int(round(r / seg_hold / dt))),
+                     seg_free=seg_free,
+                     steps_free=max(1, int(round((tc - r) / seg_free / dt))),
                      hold_kp=plan.hold_kp, hold_kd=plan.hold_kd,
                      grasp_radius=float(scene.grasp_radius))
-    z0 = gp.pack(cp.points, res.q0, res.qd0, plan.release, tc)
+    # node states: the tailored run's samples nearest to the segment starts (the tailored
+    # run's own pivot is the origin of the gait's frame: positions are relative to it)
+    tn = np.asarray(node_times(gp, r, tc))
+    idx = np.abs(t[None, :] - tn[:, None]).argmin(axis=1)
+    X = np.concatenate([np.asarray(traj.q)[idx], np.asarray(traj.qd)[idx]], axis=1)
+    z0 = gp.pack(cp.points, X, r, tc)
     return gp, z0
 
 
@@ -317,3 +406,106 @@ def gait_energy(gp: GaitProblem, z) -> dict:
 
 __all__ = ["GaitProblem", "GaitResult", "find_gait", "gait_from_swing", "multipliers",
            "residual", "return_map", "run_open_loop", "solve_gait", "state_residual"]
+
+
+# ------------------------------------------------------------ jaxbrach gait
+
+def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
+    """``gait.md``, ``gait.json`` (the unknowns and figures), ``points.json``, ``strobe.png``
+    (one swing of the gait) and ``multipliers.png`` (eigenvalues and the unit circle)."""
+    from pathlib import Path
+
+    from ..control._points import save_control_points
+    from ..io._files import atomic_write_text, write_json
+    from ..io._plots import _save, plt
+    from ._run import _rel
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    gp = res.problem
+    points, q0, qd0, r, tc = res.unpacked()
+    lam = res.multipliers
+    en = gait_energy(gp, res.z)
+    caught = [s for s in res.open_loop if s["caught"]]
+    fell = next((s for s in res.open_loop if not s["caught"]), None)
+    summary = {
+        "config": _rel(cfg.source), "from_swing": source_swing, "model": gp.model.name,
+        "step_m": np.asarray(gp.step).tolist(), "release_s": float(r), "catch_time_s": float(tc),
+        "n_points": gp.n_points, "steps": res.steps, "wall_time_s": res.wall_time_s,
+        "residual_start": res.residual_start, "residual": res.residual,
+        "multipliers_abs": np.abs(lam).tolist(),
+        "multipliers": [[float(x.real), float(x.imag)] for x in lam],
+        "stable": res.stable, "open_loop": res.open_loop,
+        "open_loop_swings_caught": len(caught),
+        "open_loop_falls_at": fell["swing"] if fell else None, **en,
+        "q0_deg": np.degrees(np.asarray(q0)).tolist(),
+        "qd0_deg_s": np.degrees(np.asarray(qd0)).tolist(), "z": np.asarray(res.z).tolist()}
+    write_json(out / "gait.json", summary)
+    cp = _cp(gp, points, tc)
+    save_control_points(out / "points.json", cp, gp.model,
+                        {"made_by": "jaxbrach gait (Levenberg-Marquardt on the periodicity "
+                         "residual)", "config": _rel(cfg.source)})
+    lines = [
+        f"# Periodic gait: {cfg.name}", "",
+        f"Generated by `jaxbrach gait {_rel(cfg.source)}` — do not edit. One swing whose "
+        f"catch hands over its own start: control points ({len(gp.joints)} joints x "
+        f"{gp.n_points}) played open loop over [0, T_c], start angles and velocities, release "
+        "time and catch time, found by Levenberg-Marquardt (optimistix) on the periodicity "
+        f"residual from swing {source_swing} of the ladder's tailored traverse "
+        "(jaxbrach/ladder/_gait.py).", "",
+        "| | start | found |", "|---|---:|---:|",
+        *(f"| {k} | {res.residual_start[k]:.3e} | {res.residual[k]:.3e} |"
+          for k in ("catch_miss_m", "angles_rad", "velocities_rad_s", "state_norm")),
+        f"| Levenberg-Marquardt steps | | {res.steps} |",
+        f"| wall time, compile included [s] | | {res.wall_time_s:.0f} |", "",
+        f"Release {float(r):.4f} s, catch {float(tc):.4f} s; kinetic energy at the start "
+        f"{en['kinetic_start_J']:.2f} J, before the catch {en['kinetic_before_catch_J']:.2f} J, "
+        f"after it {en['kinetic_after_catch_J']:.2f} J (the catch removes "
+        f"{en['kinetic_before_catch_J'] - en['kinetic_after_catch_J']:.2f} J every swing).", "",
+        "## Multipliers of the return map", "",
+        "Eigenvalues of the Jacobian (`jax.jacfwd`) of one open-loop swing's map of the state "
+        "(angles, velocities, pivot offset) with the catch at the palm's closest approach. "
+        f"Largest |lambda| = {np.abs(lam).max():.4g}: " + (
+            "all inside the unit circle, so small errors die out swing by swing."
+            if res.stable else "outside the unit circle, so played open loop the gait does "
+            "not correct small errors by itself; feedback (or a re-solve per swing) is "
+            "needed."), "",
+        "| # | |lambda| | lambda |", "|---:|---:|---|",
+        *(f"| {i + 1} | {abs(x):.4g} | {x.real:.4g} {x.imag:+.4g}i |" for i, x in
+          enumerate(lam)), "",
+        f"## {len(res.open_loop)} swings open loop", "",
+        "The gait's control points played swing after swing from its found start; a swing "
+        f"catches at the palm's closest approach if it is within {gp.grasp_radius} m.", "",
+        "| swing | closest approach [m] | at [s] | caught | pivot offset [m] | state error |",
+        "|---:|---:|---:|---|---:|---:|",
+        *(f"| {s['swing']} | {s['closest_m']:.3e} | {s['closest_time_s']:.4f} | "
+          f"{'yes' if s['caught'] else '**no**'} | {s.get('offset_m', float('nan')):.3e} | "
+          f"{s.get('state_error', float('nan')):.3e} |" for s in res.open_loop), "",
+        (f"**Falls off at swing {fell['swing']}** (closest approach {fell['closest_m']:.3f} m)."
+         if fell else f"**All {len(res.open_loop)} swings caught** open loop."), ""]
+    atomic_write_text(out / "gait.md", "\n".join(lines))
+    fig, ax = plt.subplots(figsize=(4.5, 4.5))
+    th = np.linspace(0, 2 * np.pi, 200)
+    ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+    ax.plot(lam.real, lam.imag, "o", color="tab:red")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re lambda")
+    ax.set_ylabel("Im lambda")
+    ax.grid(alpha=0.3)
+    ax.set_title(f"return-map multipliers (max |lambda| {np.abs(lam).max():.3g})", fontsize=9)
+    _save(fig, out / "multipliers.png")
+    _, _, a, b = swing_to(gp, points, q0, qd0, r, tc, tc)
+    from ..dynamics._kinematics import link_frames
+    from ..io._plots import plot_strobe
+
+    qs = np.concatenate([np.asarray(a.q), np.asarray(b.q)[1:]])
+    idx = np.linspace(0, len(qs) - 1, 11).round().astype(int)
+    fr = jax.vmap(lambda q: link_frames(gp.model, q))(jnp.asarray(qs[idx]))
+    frames = [np.stack([np.asarray(fr["proximal"][k]), np.asarray(fr["distal"][k])], 1)
+              for k in range(len(idx))]
+    step = np.asarray(gp.step)
+    plot_strobe(out / "strobe.png", frames, {"holding bar": np.zeros(2),
+                                             "rear bar": -step, "target bar": step},
+                title=f"periodic gait, one swing ({float(tc):.3f} s)",
+                grasp_radius=gp.grasp_radius, times=np.linspace(0, float(tc), len(idx)))
+    return summary
