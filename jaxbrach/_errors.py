@@ -9,11 +9,27 @@ class ConfigError(ValueError):
     """
 
     def __init__(self, source: str, field: str, expected: str, got: object = None):
-        self.source, self.field, self.expected = source, field, expected
-        msg = f"{source}: {field}: expected {expected}"
+        self.source, self.field, self.expected, self.got = source, field, expected, got
+        msg = f"{source}: {field}: expected {_one_line(expected)}"
         if got is not None:
-            msg += f", got {got!r}"
+            msg += f", got {_short(repr(got))}"
         super().__init__(msg)
+
+
+_MAX_GOT = 120  # characters of a bad value quoted in a message
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _short(text: str) -> str:
+    """``text`` on one line, cut to about ``_MAX_GOT`` characters (a 400-digit number or a
+    whole table is quoted by its start and its length)."""
+    text = _one_line(text)
+    if len(text) <= _MAX_GOT:
+        return text
+    return f"{text[:_MAX_GOT - 40]}... ({len(text)} characters)"
 
 
 class SimulationError(RuntimeError):

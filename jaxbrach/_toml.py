@@ -16,34 +16,99 @@ from ._errors import ConfigError
 _MISSING = object()
 
 
-def read_toml(path: str | Path) -> Table:
-    """Parse a TOML file into a :class:`Table`; syntax errors name the file."""
-    path = Path(path)
+MAX_FILE_BYTES = 64 * 2**20  # a config, control-point file, edit log or checkpoint
+
+
+def read_text(path: str | Path, what: str = "config file") -> str:
+    """The text of the file ``path`` (``what``: e.g. "TOML file"), the one place where
+    jaxbrach reads a file it is given: a missing path, a directory, an unreadable or
+    over-large file, or bytes that are not UTF-8 raise :class:`ConfigError` naming the
+    file (field ``<file>``)."""
+    src = str(path)
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            data = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(str(path), "<syntax>", f"valid TOML ({exc})") from None
+        raise ConfigError(src, "<file>", f"an existing {what}", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(src, "<file>", f"{_a(what)} (a file)", "a directory") from None
+    except PermissionError:
+        raise ConfigError(src, "<file>", f"a readable {what}", "permission denied") from None
+    except OSError as exc:
+        raise ConfigError(src, "<file>", f"a readable {what}",
+                          exc.strerror or type(exc).__name__) from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(src, "<file>", f"{_a(what)} of at most {MAX_FILE_BYTES // 2**20} MiB",
+                          "a larger file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(src, "<file>", f"a UTF-8 text {what}",
+                          f"byte 0x{data[exc.start]:02x} at offset {exc.start} (a binary "
+                          "file?)") from None
+
+
+def _a(what: str) -> str:
+    return f"{'an' if what[:1] in 'aeiou' else 'a'} {what}"
+
+
+def _syntax_error(src: str, lang: str, exc: Exception) -> ConfigError:
+    # ValueError: an integer of over 4300 digits; RecursionError: nesting too deep
+    reason = "nesting too deep" if isinstance(exc, RecursionError) else str(exc)
+    return ConfigError(src, "<syntax>", f"valid {lang} ({reason})")
+
+
+def read_toml(path: str | Path) -> Table:
+    """Parse a TOML file into a :class:`Table`; unreadable files and syntax errors name
+    the file."""
+    text = read_text(path, "TOML file")
+    try:
+        data = tomllib.loads(text)
+    except (ValueError, RecursionError) as exc:  # TOMLDecodeError is a ValueError
+        raise _syntax_error(str(path), "TOML", exc) from None
     return Table(data, str(path), "")
 
 
 def read_json(path: str | Path, what: str) -> Table:
     """Parse a JSON object file (``what``: e.g. "control-point file") into a :class:`Table`;
-    a missing file, bad syntax or a non-object names the file."""
+    an unreadable file, bad syntax or a non-object names the file."""
     import json
 
     src = str(path)
+    text = read_text(path, what)
     try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise ConfigError(src, "<file>", f"an existing {what}") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(src, "<syntax>", f"valid JSON ({exc})") from None
+        data = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise _syntax_error(src, "JSON", exc) from None
     if not isinstance(data, dict):
         raise ConfigError(src, "<file>", f"a JSON object ({what})", type(data).__name__)
     return Table(data, src, "")
+
+
+def finite(v: Any) -> float | None:
+    """``v`` as a float if it is a finite real number (not a bool), else None; an integer
+    too large for a float (``1`` and 400 zeros) is not finite."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _range(positive: bool, nonneg: bool, lo, hi, unit: str) -> str:
+    u = f" {unit}" if unit else ""
+    if lo is not None and hi is not None:
+        kind = "a positive number" if positive or lo > 0 else "a number"
+        return f"{kind} in [{lo:g}, {hi:g}]{u}"
+    kind = "a positive number" if positive else "a non-negative number" if nonneg \
+        else "a number"
+    if lo is not None:
+        kind += f" >= {lo:g}"
+    if hi is not None:
+        kind += f" up to {hi:g}"
+    return kind + u
 
 
 class Table:
@@ -78,25 +143,28 @@ class Table:
         return default
 
     def number(self, key: str, default: Any = _MISSING, *, positive: bool = False,
-               nonneg: bool = False, lo: float | None = None, hi: float | None = None) -> float:
+               nonneg: bool = False, lo: float | None = None, hi: float | None = None,
+               unit: str = "") -> float:
+        """A finite number, optionally > 0 (``positive``), >= 0 (``nonneg``) and within
+        ``[lo, hi]``; ``unit`` only words the error."""
         v = self._get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        x = finite(v)
+        if x is None:
             raise self.error(key, "a finite number", v)
-        v = float(v)
-        if positive and not v > 0:
-            raise self.error(key, "a positive number", v)
-        if nonneg and v < 0:
-            raise self.error(key, "a non-negative number", v)
-        if lo is not None and v < lo or hi is not None and v > hi:
-            raise self.error(key, f"a number in [{lo}, {hi}]", v)
-        return v
+        if (positive and not x > 0 or nonneg and x < 0 or lo is not None and x < lo
+                or hi is not None and x > hi):
+            raise self.error(key, _range(positive, nonneg, lo, hi, unit), x)
+        return x
 
-    def integer(self, key: str, default: Any = _MISSING, *, lo: int | None = None) -> int:
+    def integer(self, key: str, default: Any = _MISSING, *, lo: int | None = None,
+                hi: int | None = None) -> int:
         v = self._get(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.error(key, "an integer", v)
-        if lo is not None and v < lo:
-            raise self.error(key, f"an integer >= {lo}", v)
+        if lo is not None and v < lo or hi is not None and v > hi:
+            what = (f"an integer in [{lo}, {hi}]" if lo is not None and hi is not None
+                    else f"an integer >= {lo}" if lo is not None else f"an integer <= {hi}")
+            raise self.error(key, what, v)
         return v
 
     def string(self, key: str, default: Any = _MISSING, *, choices=None) -> str:
@@ -113,16 +181,20 @@ class Table:
             raise self.error(key, "true or false", v)
         return v
 
-    def numbers(self, key: str, default: Any = _MISSING, *, length: int | None = None
+    def numbers(self, key: str, default: Any = _MISSING, *, length: int | None = None,
+                lo: float | None = None, hi: float | None = None, unit: str = ""
                 ) -> tuple[float, ...]:
+        """A list of finite numbers (``length`` of them if given), each within
+        ``[lo, hi]`` if given."""
         v = self._get(key, default)
-        ok = isinstance(v, list | tuple) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in v)
-        if not ok or (length is not None and len(v) != length):
+        xs = [finite(x) for x in v] if isinstance(v, list | tuple) else None
+        if xs is None or None in xs or (length is not None and len(xs) != length):
             what = f"a list of {length} numbers" if length else "a list of numbers"
             raise self.error(key, what, v)
-        return tuple(float(x) for x in v)
+        if any(lo is not None and x < lo or hi is not None and x > hi for x in xs):
+            raise self.error(key, f"a list of numbers, each {_range(False, False, lo, hi, unit)}",
+                             v)
+        return tuple(xs)
 
     def table(self, key: str, default: Any = _MISSING) -> Table:
         v = self._get(key, default)
@@ -154,10 +226,17 @@ def resolve_config(ref: str, folder: Path, *, prefix: str = "", field: str, expe
 
 def existing_file(t: Table, key: str, config: str | Path, what: str) -> str:
     """The absolute path of the file that field ``key`` of ``t`` names, relative to the
-    ``config`` file it was read from; a missing file raises :class:`ConfigError` naming the
-    field and ``what`` was expected (e.g. "control-point file")."""
+    ``config`` file it was read from; a missing, unreadable or non-text file raises
+    :class:`ConfigError` naming the field and ``what`` was expected (e.g.
+    "control-point file")."""
     ref = t.string(key)
     p = Path(ref) if Path(ref).is_absolute() else Path(config).parent / ref
     if not p.exists():
         raise t.error(key, f"an existing {what} (path relative to this file)", ref)
+    try:
+        read_text(p, what)  # small files: read once more here so that the field is named
+    except ConfigError as exc:
+        raise t.error(key, f"{exc.expected} (path relative to this file)",
+                      f"{ref}: {exc.got}") from None
     return str(p.resolve())
+

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -33,7 +32,7 @@ import numpy as np
 from jax import Array
 
 from .._errors import ConfigError
-from .._toml import read_json
+from .._toml import finite, read_json
 from ..model._model import Model
 from ._bspline import basis, basis_matrix, degree
 
@@ -159,14 +158,13 @@ def load_control_points(path, model: Model) -> tuple[ControlPoints, dict]:
     if not iv[1] > iv[0]:
         raise t.error("interval_s", "[t0, t1] in s with t0 < t1", list(iv))
     joints = data.get("joints")
-    if not isinstance(joints, list) or not joints:
-        raise ConfigError(src, "joints", "a non-empty list of joint names", joints)
+    if not isinstance(joints, list) or not joints or not all(isinstance(j, str) for j in joints):
+        raise ConfigError(src, "joints", "a non-empty list of joint names (strings)", joints)
     idx = _joint_indices(model, joints, "joints", src)
     pts = data.get("points")
     ok = (isinstance(pts, list) and len(pts) == len(joints) and all(
-        isinstance(r, list) and len(r) == len(pts[0]) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-            for x in r) for r in pts))
+        isinstance(r, list) and len(r) == len(pts[0]) and all(finite(x) is not None for x in r)
+        for r in pts))
     if not ok:
         raise ConfigError(src, "points", f"{len(joints)} rows (one per joint) of the same "
                           "number of finite numbers (N m)", pts)
@@ -175,7 +173,11 @@ def load_control_points(path, model: Model) -> tuple[ControlPoints, dict]:
     except ValueError:
         raise ConfigError(src, "points", "at least 2 control points per joint",
                           len(pts[0])) from None
+    prov = data.get("provenance", {})
+    if not isinstance(prov, dict):
+        raise t.error("provenance", "a JSON object (where the points came from)", prov)
     dtype = model.mass.dtype
+    pts = [[finite(x) for x in r] for r in pts]
     cp = ControlPoints(points=jnp.asarray(pts, dtype), t0=jnp.asarray(iv[0], dtype),
                        t1=jnp.asarray(iv[1], dtype), joints=tuple(idx), model_name=model.name)
-    return cp, dict(data.get("provenance") or {})
+    return cp, dict(prov)
