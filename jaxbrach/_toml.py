@@ -240,3 +240,31 @@ def existing_file(t: Table, key: str, config: str | Path, what: str) -> str:
                       f"{ref}: {exc.got}") from None
     return str(p.resolve())
 
+
+#: refused run lengths: more RK4 steps than this, or a trajectory larger than this
+MAX_STEPS = 200_000
+MAX_RUN_BYTES = 256 * 2**20
+MAX_DT = 0.1  # s, the largest step a config may ask for (the shipped runs use 2.5-5 ms)
+_ARRAYS_PER_LINK = 8  # q, qd, tau and the link frames a run directory stores per sample
+
+
+def check_run_length(t: Table, key: str, duration: float, dt: float, n_links: int, *,
+                     dt_key: str | None = None) -> int:
+    """The number of RK4 steps of a run of ``duration`` s at ``dt`` s, refused with
+    :class:`ConfigError` if it exceeds :data:`MAX_STEPS` or its trajectory
+    :data:`MAX_RUN_BYTES`. The error names field ``key`` of ``t`` (the run length), or
+    ``dt_key`` when the run length alone would fit at the default step (the step is
+    what is too small)."""
+    steps = duration / dt
+    nbytes = (steps + 1) * (n_links * _ARRAYS_PER_LINK + 8) * 8
+    if steps <= MAX_STEPS and nbytes <= MAX_RUN_BYTES:
+        return int(round(steps))
+    limit = int(min(MAX_STEPS, MAX_RUN_BYTES / ((n_links * _ARRAYS_PER_LINK + 8) * 8) - 1))
+    what = (f"(run-length limit: {MAX_STEPS} RK4 steps and {MAX_RUN_BYTES // 2**20} MiB of "
+            f"trajectory, {limit} steps for {n_links} links)")
+    from .sim._integrate import DEFAULT_DT
+
+    if dt_key is not None and duration <= limit * DEFAULT_DT:
+        raise t.error(dt_key, f"a step of at least {duration / limit:.3g} s for {key} = "
+                      f"{duration:g} s {what}", dt)
+    raise t.error(key, f"at most {limit * dt:.6g} s at dt = {dt:g} s {what}", duration)

@@ -20,7 +20,9 @@ Phases SFD, SFU and GRP are required, HLD when ``release_s > 0``; SBD defaults t
 SFD table and SBU to the SFU table (the same intent: extend going down, contract going
 up, thesis §3.1.3–3.1.4). ``angle_deg`` is a number or a rule: ``"trunk_vertical"``,
 ``"point_at_target"``, ``"reach_target"`` (see ``_tailored``). ``velocity_deg_s``
-defaults to 0.
+defaults to 0. Bounds: ``release_s`` up to 1000 s, ``angle_deg`` within +-720,
+``velocity_deg_s`` within +-36000, ``0 <= kp <= 1e6`` N m/rad, ``0 <= kd <= 1e5`` N m s/rad,
+hold gains as in an experiment's ``[hold]``.
 """
 
 from __future__ import annotations
@@ -95,9 +97,11 @@ def _joint_entry(t: Table) -> dict:
     if isinstance(a, str):
         angle = t.string("angle_deg", choices=set(RULES) - {"fixed"})
     else:
-        angle = math.radians(t.number("angle_deg"))
-    return {"angle": angle, "kp": t.number("kp", nonneg=True), "kd": t.number("kd", nonneg=True),
-            "velocity": math.radians(t.number("velocity_deg_s", 0.0))}
+        angle = math.radians(t.number("angle_deg", lo=-720.0, hi=720.0, unit="deg"))
+    return {"angle": angle, "kp": t.number("kp", nonneg=True, hi=1e6, unit="N m/rad"),
+            "kd": t.number("kd", nonneg=True, hi=1e5, unit="N m s/rad"),
+            "velocity": math.radians(t.number("velocity_deg_s", 0.0, lo=-36000.0, hi=36000.0,
+                                              unit="deg/s"))}
 
 
 def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
@@ -110,14 +114,14 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
     mname = c.string("model")
     if mname != model.name:
         raise c.error("model", f"the experiment's model {model.name!r}", mname)
-    release = c.number("release_s", 0.0, nonneg=True)
+    release = c.number("release_s", 0.0, nonneg=True, hi=1000.0, unit="s")
     elbow = c.integer("elbow", -1)
     if elbow not in (-1, 1):
         raise c.error("elbow", "-1 or 1", elbow)
     h = t.table("hold", {})
     h.check_keys({"kp", "kd"})
-    hold_kp = h.numbers("kp", (3000.0, 3000.0), length=2)
-    hold_kd = h.numbers("kd", (15.0, 15.0), length=2)
+    hold_kp = h.numbers("kp", (3000.0, 3000.0), length=2, lo=0.0, hi=1e7, unit="N/m")
+    hold_kd = h.numbers("kd", (15.0, 15.0), length=2, lo=0.0, hi=1e5, unit="N s/m")
     ph = t.table("phases")
     ph.check_keys(set(_NAMES))
     actuated = [nm for nm, a in zip(model.names, model.actuated) if a]

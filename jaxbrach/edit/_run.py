@@ -36,7 +36,7 @@ import jax
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import Table, existing_file, read_toml, resolve_config
+from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, resolve_config
 from ..control._points import ControlPoints, load_control_points, save_control_points
 from ..dynamics._kinematics import link_frames
 from ..experiments._free_swing import (
@@ -126,9 +126,10 @@ def load_interactive(path) -> InteractiveConfig:
     exp = load_experiment(exp_path)
     start = _file(t, "start_points", path, "control-point file")
     log_path = _file(t, "edit_log", path, "edit log (JSON)")
-    dt = t.number("dt_s", exp.dt, positive=True)
-    duration = t.number("duration_s", exp.duration, positive=True)
-    n = int(round(duration / dt))
+    dt = t.number("dt_s", exp.dt, positive=True, hi=MAX_DT, unit="s")
+    duration = t.number("duration_s", exp.duration, positive=True, unit="s")
+    n = check_run_length(t, "duration_s", duration, dt, exp.model.n,
+                         dt_key="dt_s" if "dt_s" in t else None)
     if n < 2 or abs(n * dt - duration) > TOL_S:
         raise t.error("duration_s", f"a whole number (at least 2) of dt_s = {dt} s steps",
                       duration)

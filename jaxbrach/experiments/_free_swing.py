@@ -22,6 +22,10 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     [hold]                     # holding-bar PD of eq. 4.9 while t < release_s
     kp = [3000.0, 3000.0]      # N/m
     kd = [15.0, 15.0]          # N s/m (a light palm: a much larger kd is stiff for RK4)
+
+Bounds: ``dt_s`` up to 0.1 s; a run of at most ``jaxbrach._toml.MAX_STEPS`` steps (and
+``MAX_RUN_BYTES`` of trajectory); pose within +-720 deg, velocities within +-36000 deg/s;
+hold gains ``0 <= kp <= 1e7`` N/m, ``0 <= kd <= 1e5`` N s/m.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import read_toml
+from .._toml import MAX_DT, check_run_length, existing_file, read_toml
 from ..control._tailored import tailored_controller
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..dynamics._forces import HoldingBar
@@ -144,21 +148,22 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         mpath = resolve_model_path(cand if cand.exists() else mref)
         model = load_model(mpath).astype(jnp.float32 if dtype == "float32" else jnp.float64)
     except ConfigError as exc:
-        if exc.field == "<model>" or exc.field == "<file>":
+        if exc.field == "<model>":
             raise e.error("model", "a shipped model name or an existing model file", mref) from None
+        if exc.field == "<file>":
+            raise e.error("model", f"{exc.expected} (a shipped model name or a path relative "
+                          "to this file)", f"{mref}: {exc.got}") from None
         raise
-    dt = e.number("dt_s", DEFAULT_DT, positive=True)
-    duration = e.number("duration_s", 1.2, positive=True)
+    dt = e.number("dt_s", DEFAULT_DT, positive=True, hi=MAX_DT, unit="s")
+    duration = e.number("duration_s", 1.2, positive=True, unit="s")
+    check_run_length(e, "duration_s", duration, dt, model.n,
+                     dt_key="dt_s" if "dt_s" in e else None)
     controller, cpath = None, ""
     if kind == "tailored":
         if "release_s" in e:
             raise e.error("release_s", "no release_s for a tailored run (the controller file "
                           "sets it)", e.data["release_s"])
-        cref = e.string("controller")
-        cpath = str(path.parent / cref) if not Path(cref).is_absolute() else cref
-        if not Path(cpath).exists():
-            raise e.error("controller", "an existing controller file (path relative to this "
-                          "file)", cref)
+        cpath = existing_file(e, "controller", path, "controller file")
         controller = load_tailored(cpath, model)
         release = controller.release
     else:
@@ -170,16 +175,12 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise e.error("duration_s", f"at least 5 steps of dt_s = {dt}", duration)
     base = t
     if "start_from" in e:  # take [initial] and [scene] from another experiment file
-        sref = e.string("start_from")
-        spath = path.parent / sref
-        if not spath.exists():
-            raise e.error("start_from", "an existing experiment file (relative to this file)",
-                          sref)
-        base = read_toml(spath)
+        base = read_toml(existing_file(e, "start_from", path, "experiment file"))
     ini = (t if "initial" in t else base).table("initial")
     ini.check_keys({"pose_deg", "velocity_deg_s"})
-    q0 = np.radians(ini.numbers("pose_deg", length=model.n))
-    qd0 = np.radians(ini.numbers("velocity_deg_s", (0.0,) * model.n, length=model.n))
+    q0 = np.radians(ini.numbers("pose_deg", length=model.n, lo=-720.0, hi=720.0, unit="deg"))
+    qd0 = np.radians(ini.numbers("velocity_deg_s", (0.0,) * model.n, length=model.n,
+                                 lo=-36000.0, hi=36000.0, unit="deg/s"))
     sc_t = (t if "scene" in t else base).table("scene")
     scene = scene_from_table(sc_t)
     p0 = np.asarray(palm(model, jnp.asarray(q0)))
@@ -199,8 +200,8 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
     else:
         h = t.table("hold", {})
         h.check_keys({"kp", "kd"})
-        kp = h.numbers("kp", (3000.0, 3000.0), length=2)
-        kd = h.numbers("kd", (15.0, 15.0), length=2)
+        kp = h.numbers("kp", (3000.0, 3000.0), length=2, lo=0.0, hi=1e7, unit="N/m")
+        kd = h.numbers("kd", (15.0, 15.0), length=2, lo=0.0, hi=1e5, unit="N s/m")
     name = e.string("name", path.stem)
     return FreeSwingConfig(source=str(path), kind=kind, name=name, model_path=str(mpath),
                            model=model, scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,

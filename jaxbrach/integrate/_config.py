@@ -51,12 +51,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._toml import Table, existing_file, read_toml, resolve_config
+from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, resolve_config
 from ..control._points import load_control_points
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..model._model import Model
-from ..search._problem import STRATEGIES
+from ..search._problem import MAX_ITER, STRATEGIES
 from ._table import VERDICTS, Recipe, decode, encode, refusal
 
 CONTROLS = ("tailored", "interactive", "heuristic")
@@ -310,21 +310,22 @@ def recipe_from_table(t: Table, path: str | Path) -> IntegrateConfig:
     start = _file(r, "start_from", path, "experiment file")
     exp = load_experiment(start)
     model = exp.model
-    dt = r.number("dt_s", exp.dt, positive=True)
+    dt = r.number("dt_s", exp.dt, positive=True, hi=MAX_DT, unit="s")
     n_default = r.integer("n_points", 12, lo=2)
     search = _file(r, "search", path, "search config") if "search" in r else None
     q = t.table("quick", {})
     q.check_keys({"max_rounds", "max_moves"})
-    quick_rounds = q.integer("max_rounds", 1, lo=1)
-    quick_moves = q.integer("max_moves", 1, lo=1)
+    quick_rounds = q.integer("max_rounds", 1, lo=1, hi=MAX_ITER)
+    quick_moves = q.integer("max_moves", 1, lo=1, hi=MAX_ITER)
     actuated = [nm for nm, a in zip(model.names, model.actuated, strict=True) if a]
 
     ivs, t0 = [], 0.0
     for k, iv in enumerate(t.tables("interval")):
-        t1 = iv.number("t_end_s")
+        t1 = iv.number("t_end_s", unit="s")
         if not t1 > t0:
             raise iv.error("t_end_s", f"a time after the interval's start {t0} s (interval "
                            "times increasing)", t1)
+        check_run_length(iv, "t_end_s", t1, dt, model.n)
         n_steps = int(round((t1 - t0) / dt))
         if abs(n_steps * dt - (t1 - t0)) > TOL_S or n_steps < 2:
             raise iv.error("t_end_s", f"a time on the dt_s = {dt} s grid, at least 2 steps "
@@ -395,9 +396,13 @@ def recipe_from_table(t: Table, path: str | Path) -> IntegrateConfig:
         if kw.get("controller_path"):
             kw["controller"] = load_tailored(kw["controller_path"], model)
         if "max_rounds" in iv:
-            kw["max_rounds"] = iv.integer("max_rounds", lo=1)
+            kw["max_rounds"] = iv.integer("max_rounds", lo=1, hi=MAX_ITER)
         if "max_moves" in iv:
-            kw["max_moves"] = iv.integer("max_moves", lo=1)
+            kw["max_moves"] = iv.integer("max_moves", lo=1, hi=MAX_ITER)
+        n_pts = kw["points"].n_points if kw.get("points") else kw.get("n_points", 0)
+        if n_pts > n_steps + 1:  # (a tailored interval has no points)
+            raise iv.error("n_points", f"at most one control point per sample of the interval "
+                           f"({n_steps + 1} samples of dt_s = {dt} s)", n_pts)
         ivs.append(IntervalSpec(index=k, t0=t0, t1=t1, n_steps=n_steps, control=control, **kw))
         t0 = t1
     _check_code(r, rec, ivs)

@@ -1,4 +1,32 @@
-"""Load and validate a link-tree model from TOML (format: configs/models/README.md)."""
+"""Load and validate a link-tree model from TOML (configs/models/*.toml).
+
+Format (SI units; angles in degrees)::
+
+    name = "three_link"
+    gravity = 9.81               # m/s^2, default 9.81
+    anchor = [0.0, 0.0]          # m, the holding bar (root pivot), default the origin
+    [sensors]                    # link names: grasping palm, trunk, holding arm
+    grasp_link = "LA"
+    trunk_link = "TK"
+    shoulder_link = "RA"
+    [[links]]                    # one per link; exactly one without 'parent' (the root)
+    name = "TK"
+    parent = "RA"                # omitted on the root link
+    attach = 1.0                 # fraction along the parent (not on the root)
+    length = 0.92                # m
+    mass = 6.43                  # kg
+    com = 0.5                    # fraction of the length from the proximal joint
+    radius = 0.08                # m, uniform solid cylinder; or inertia = ... kg m^2
+    actuated = true
+    torque_limit = 40.0          # N m, actuated joints (0 or absent on passive ones)
+    angle_limits_deg = [-150.0, 150.0]   # reported, not enforced; default +-360
+
+Every number must be finite and within the physically plausible bounds of
+:data:`BOUNDS` (a wrong value is a typo, not a creature): gravity 0-100 m/s^2,
+anchor within 1000 m of the origin, link length 1 mm-100 m, mass 0.1 g-10 t, inertia
+1e-10-1e4 kg m^2, radius up to 10 m, torque limit up to 1e5 N m, at most
+:data:`MAX_LINKS` links.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +45,19 @@ _TOP_KEYS = {"name", "description", "gravity", "anchor", "sensors", "links"}
 _LINK_KEYS = {"name", "parent", "attach", "length", "mass", "com", "inertia", "radius",
               "actuated", "angle_limits_deg", "torque_limit"}
 _SENSOR_KEYS = {"grasp_link", "trunk_link", "shoulder_link"}
+
+#: (lower, upper) bounds of the model's numbers; lower None: any positive value
+BOUNDS = {"gravity": (None, 100.0, "m/s^2"), "anchor": (-1e3, 1e3, "m"),
+          "length": (1e-3, 100.0, "m"), "mass": (1e-4, 1e4, "kg"),
+          "inertia": (1e-10, 1e4, "kg m^2"), "radius": (None, 10.0, "m"),
+          "torque_limit": (None, 1e5, "N m")}
+MAX_LINKS = 32  # the dynamics are unrolled per link: compile time grows with n^3
+
+
+def _bounded(t: Table, key: str, default=None) -> float:
+    lo, hi, unit = BOUNDS[key]
+    kw = {} if default is None else {"default": default}
+    return t.number(key, **kw, positive=lo is None, lo=lo, hi=hi, unit=unit)
 
 
 def resolve_model_path(name_or_path: str | Path) -> Path:
@@ -45,9 +86,12 @@ def model_from_table(t: Table) -> Model:
     """Validate a parsed model table and build the :class:`Model` pytree."""
     t.check_keys(_TOP_KEYS)
     name = t.string("name")
-    gravity = t.number("gravity", 9.81, positive=True)
-    anchor = t.numbers("anchor", (0.0, 0.0), length=2)
+    gravity = _bounded(t, "gravity", 9.81)
+    lo, hi, unit = BOUNDS["anchor"]
+    anchor = t.numbers("anchor", (0.0, 0.0), length=2, lo=lo, hi=hi, unit=unit)
     links = t.tables("links")
+    if len(links) > MAX_LINKS:
+        raise t.error("links", f"at most {MAX_LINKS} links", f"{len(links)} links")
 
     names: list[str] = []
     for lk in links:
@@ -87,17 +131,17 @@ def model_from_table(t: Table) -> Model:
         k: [] for k in ("mass", "length", "com", "inertia", "attach", "tau", "lo", "hi")}
     actuated: list[bool] = []
     for i, lk in enumerate(links):
-        length = lk.number("length", positive=True)
-        mass = lk.number("mass", positive=True)
+        length = _bounded(lk, "length")
+        mass = _bounded(lk, "mass")
         com = lk.number("com", lo=0.0, hi=1.0)
         if ("inertia" in lk) == ("radius" in lk):
             raise lk.error("inertia", "exactly one of 'inertia' (kg m^2 about the COM) or "
                            "'radius' (m, uniform solid cylinder)", "both" if "inertia" in lk
                            else "neither")
         if "inertia" in lk:
-            inertia = lk.number("inertia", positive=True)
+            inertia = _bounded(lk, "inertia")
         else:
-            r = lk.number("radius", positive=True)
+            r = _bounded(lk, "radius")
             inertia = mass * (3 * r * r + length * length) / 12.0
         if parents[i] < 0:
             if "attach" in lk:
@@ -108,7 +152,7 @@ def model_from_table(t: Table) -> Model:
             attach = lk.number("attach", lo=0.0, hi=1.0)
         act = lk.boolean("actuated")
         if act:
-            tau = lk.number("torque_limit", positive=True)
+            tau = _bounded(lk, "torque_limit")
         elif "torque_limit" in lk and lk.number("torque_limit", nonneg=True) != 0.0:
             raise lk.error("torque_limit", "0 or no 'torque_limit' on a passive joint",
                            lk.data["torque_limit"])

@@ -3,7 +3,8 @@
 The holding bar is the model's anchor (the origin by default). The rear bar is
 where the grasping palm holds at the start (HLD); the target bar is ahead, at
 ``+x``. Distances in m; the alert angle is stored in radians (configs give
-degrees, field ``alert_angle_deg``).
+degrees, field ``alert_angle_deg``). Bounds: bars within 1000 m of the origin, grasp
+radius up to 10 m, alert radius up to 100 m.
 """
 
 from __future__ import annotations
@@ -36,10 +37,11 @@ _KEYS = {"target_bar", "rear_bar", "grasp_radius", "alert_radius", "alert_angle_
 def scene_from_table(t: Table) -> Scene:
     """Build a :class:`Scene` from a ``[scene]`` table (see configs/experiments/)."""
     t.check_keys(_KEYS)
-    target = t.numbers("target_bar", length=2)
-    rear = t.numbers("rear_bar", length=2) if "rear_bar" in t else (math.nan, math.nan)
-    grasp = t.number("grasp_radius", 0.04, positive=True)
-    alert = t.number("alert_radius", 0.25, positive=True)
+    target = t.numbers("target_bar", length=2, lo=-1e3, hi=1e3, unit="m")
+    rear = (t.numbers("rear_bar", length=2, lo=-1e3, hi=1e3, unit="m") if "rear_bar" in t
+            else (math.nan, math.nan))
+    grasp = t.number("grasp_radius", 0.04, positive=True, hi=10.0, unit="m")
+    alert = t.number("alert_radius", 0.25, positive=True, hi=100.0, unit="m")
     if alert < grasp:
         raise t.error("alert_radius", f"a radius >= grasp_radius ({grasp})", alert)
     angle = t.number("alert_angle_deg", 45.0, lo=-180.0, hi=180.0)

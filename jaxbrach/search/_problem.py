@@ -48,8 +48,13 @@ Greville abscissa ``xi_j = (u_{j+1} + ... + u_{j+k}) / k`` (``u`` the clamped kn
 vector, ``k`` the degree): the point of the interval the control point "sits over",
 where the torque curve follows it most closely. Spans are half open ``[start, end)``
 except the last, ``[start, T]``. Each phase must own at least one point, else
-``n_points`` is too small. A PHC/PFHC stage adjusts its phase's columns; FHC adjusts
-all of them.
+``n_points`` is too small, and at most one per rollout sample (the transfer of a
+recorded torque fits one point per sample at most). A PHC/PFHC stage adjusts its
+phase's columns; FHC adjusts all of them.
+
+Bounds: weights ``0 <= w <= 1e9``; ``temperature_m`` up to 1 m and ``gesture_eps_rad`` up
+to 1 rad; ``max_moves`` and ``max_rounds`` up to 1e6; the rollout of ``duration_s`` within
+the shared run-length limit (``jaxbrach._toml.check_run_length``).
 """
 
 from __future__ import annotations
@@ -62,7 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import Table, read_toml
+from .._toml import Table, check_run_length, existing_file, read_toml
 from ..control._bspline import degree, knots
 from ..control._points import ControlPoints
 from ..control._tailored import PHASES, TailoredParams
@@ -73,6 +78,8 @@ from ..model._model import Model
 from ..model._scene import Scene
 
 PHASE_NAMES = ("SFD", "SFU", "GRP")
+MAX_WEIGHT = 1e9  # larger weights make costs overflow, not searches better
+MAX_ITER = 10**6  # max_moves, max_rounds
 #: stages of each strategy, in the order the search runs them (§5.3, §5.4.1, §5.5, §5.6)
 STRATEGIES = {"phc": ("SFD", "SFU", "GRP"), "fhc": ("ALL",), "pfhc": ("SFD", "SFU", "GRP")}
 TERMS = ("energy", "gesture", "distance")
@@ -227,11 +234,6 @@ def phase_columns(n_points: int, duration: float, ends: dict[str, float]
     return out
 
 
-def _resolve(path: Path, ref: str) -> Path:
-    p = Path(ref)
-    return p if p.is_absolute() else path.parent / p
-
-
 def _stage_table(t: Table, strategy: str, name: str, three: bool) -> dict:
     t.check_keys(set(TERMS) | {"energy_kind", "description"})
     required = ("energy", "gesture") if strategy == "phc" and name in ("SFD", "SFU") \
@@ -242,7 +244,7 @@ def _stage_table(t: Table, strategy: str, name: str, three: bool) -> dict:
         if term in required and term not in t:
             raise t.error(term, f"the {term} weight of eq. {eq} (a number >= 0)",
                           "nothing (missing)")
-        w[term] = t.number(term, 0.0, nonneg=True)
+        w[term] = t.number(term, 0.0, nonneg=True, hi=MAX_WEIGHT)
     if not any(w.values()):
         raise t.error("gesture", "at least one positive weight", 0.0)
     kind = t.string("energy_kind", "kinetic" if name == "SFD" else "potential",
@@ -263,24 +265,19 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
                       f"{configured or 'no strategy'})", "nothing (missing)")
     s = t.table("search")
     s.check_keys({"start_from", "controller", "duration_s", "n_points", "description"})
-    sref = s.string("start_from")
-    spath = _resolve(path, sref)
-    if not spath.exists():
-        raise s.error("start_from", "an existing experiment file (relative to this file)", sref)
-    exp = load_experiment(spath)
+    exp = load_experiment(existing_file(s, "start_from", path, "experiment file"))
     model, scene = exp.model, exp.scene
-    cref = s.string("controller")
-    cpath = _resolve(path, cref)
-    if not cpath.exists():
-        raise s.error("controller", "an existing tailored-controller file (relative to this "
-                      "file)", cref)
+    cpath = existing_file(s, "controller", path, "tailored-controller file")
     gesture_params = load_tailored(cpath, model).params(model, scene)
     dt = exp.dt
-    duration = s.number("duration_s", positive=True)
-    n_steps = int(round(duration / dt))
+    duration = s.number("duration_s", positive=True, unit="s")
+    n_steps = check_run_length(s, "duration_s", duration, dt, model.n)
     if n_steps < 3:
         raise s.error("duration_s", f"at least 3 steps of the start's dt = {dt} s", duration)
     n_points = s.integer("n_points", lo=2)
+    if n_points > n_steps + 1:
+        raise s.error("n_points", f"at most one control point per rollout sample "
+                      f"({n_steps + 1} samples of dt = {dt} s over duration_s)", n_points)
 
     ph = t.table("phases")
     ph.check_keys({"SFD_end_s", "SFU_end_s", "description"})
@@ -307,8 +304,8 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
 
     sg = t.table("surrogate", {})
     sg.check_keys({"temperature_m", "gesture_eps_rad", "description"})
-    temperature = sg.number("temperature_m", 0.005, positive=True)
-    eps = sg.number("gesture_eps_rad", 0.01, positive=True)
+    temperature = sg.number("temperature_m", 0.005, positive=True, hi=1.0, unit="m")
+    eps = sg.number("gesture_eps_rad", 0.01, positive=True, hi=1.0, unit="rad")
 
     joints = tuple(i for i, a in enumerate(model.actuated) if a)
     g = t.table("greedy")
@@ -325,8 +322,8 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
         if v > limits[j]:
             raise st.error(nm, f"a step no larger than the torque limit {limits[j]} N m", v)
         step.append(v)
-    greedy = GreedyConfig(step=tuple(step), max_moves=g.integer("max_moves", lo=1),
-                          max_rounds=g.integer("max_rounds", lo=1))
+    greedy = GreedyConfig(step=tuple(step), max_moves=g.integer("max_moves", lo=1, hi=MAX_ITER),
+                          max_rounds=g.integer("max_rounds", lo=1, hi=MAX_ITER))
 
     three = model.n == 3
     strat = t.table(strategy)

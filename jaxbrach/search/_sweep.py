@@ -33,7 +33,7 @@ from ..io._files import atomic_write_text, write_json
 from ._compare import _rel
 from ._gradient import _compiled, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
-from ._problem import TERMS, SearchProblem, load_problem
+from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem
 from ._run import run_greedy
 
 _INDEX = {"energy": 0, "gesture": 1, "distance": 2}
@@ -50,8 +50,9 @@ def parse_grid(specs: list[str], source: str = "--grid") -> dict[str, list[float
             vals = [float(v) for v in values.split(",") if v.strip()]
         except ValueError:
             raise ConfigError(source, name, "comma-separated numbers", values) from None
-        if not vals or any(v < 0 for v in vals):
-            raise ConfigError(source, name, "one or more weights >= 0", values)
+        if not vals or not all(0 <= v <= MAX_WEIGHT for v in vals):  # (nan fails too)
+            raise ConfigError(source, name, f"one or more weights in [0, {MAX_WEIGHT:g}]",
+                              values)
         grid[name] = vals
     if len(grid) != 2:
         raise ConfigError(source, "<grid>", "exactly two terms, e.g. distance=10,100 "
