@@ -1,7 +1,9 @@
 """Command-line interface: ``jaxbrach <command> ...`` (also ``python -m jaxbrach``).
 
-User errors (a bad config, a missing file) print one line naming the file and
-field and exit with status 2; they never end in a traceback.
+User errors (a bad config, a missing file, an output place that cannot be written)
+print one line naming the file and field and exit with status 2, before any work where
+they can be seen then; they never end in a traceback. Ctrl-C exits 130, SIGTERM 143,
+each with a line saying so.
 """
 
 from __future__ import annotations
@@ -12,6 +14,20 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "configs" / "experiments"
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (``--dt -1``, ``nan`` and ``inf`` are refused
+    with argparse's one-line usage error)."""
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite positive number, got {text!r}")
+    return v
 
 
 def _experiment_path(ref: str, prefix: str) -> Path:
@@ -36,6 +52,9 @@ def _run(args, prefix: str, what: str) -> int:
         raise ConfigError(cfg.source, "experiment.kind", f'"{prefix}" for `jaxbrach {what}`',
                           cfg.kind)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    from .io import prepare_output_dir
+
+    prepare_output_dir(out)  # before the run, not after it
     summary = run_experiment(cfg, out)
     th = summary["thesis"]
     print(f"{what} {cfg.name}, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
@@ -75,6 +94,10 @@ def cmd_export_mjcf(args) -> int:
     from .model import load_model
 
     model = load_model(args.model)
+    if args.out:
+        from .io import check_output_file
+
+        check_output_file(args.out)
     text = export_mjcf(model, dt=args.dt)
     if args.out:
         from .io import atomic_write_text
@@ -138,6 +161,9 @@ def cmd_integrate(args) -> int:
     cfg = load_recipe(path)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         cfg.name + ("_quick" if args.quick else ""))
+    from .io import prepare_output_dir
+
+    prepare_output_dir(out)
     res = run_recipe(cfg, quick=args.quick, progress=lambda m: print(f"  {m}", flush=True))
     s = write_integrate_run(out, res, wall_time_s=time.perf_counter() - t0)
     r = s["recipe"]
@@ -162,6 +188,9 @@ def cmd_interactive(args) -> int:
 
     cfg = load_interactive(path)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    from .io import prepare_output_dir
+
+    prepare_output_dir(out)
     s = run_interactive(cfg, out)
     e = s["edits"]
     print(f"interactive {cfg.name}: {e['raise_lower']} point edits in {e['ops']} ops "
@@ -220,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
     ex.add_argument("model", help="model name or model .toml")
     ex.add_argument("--out", help="output .xml (default: stdout)")
-    ex.add_argument("--dt", type=float, default=None, help="timestep in s (default: DEFAULT_DT)")
+    ex.add_argument("--dt", type=positive_float, default=None,
+                    help="timestep in s (default: DEFAULT_DT)")
     ex.set_defaults(func=cmd_export_mjcf)
     ed = sub.add_parser("edit", help="thesis §6: interactive control, edit control points by "
                         "key while the swing replays")
@@ -251,18 +281,42 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived (outside a search, which stops cleanly on it by itself)."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    import signal
+    import threading
+
     from ._errors import ConfigError, SimulationError
 
+    old = None  # SIGTERM before (or between) searches: a message and 143, not silence
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGTERM, _on_sigterm) or signal.SIG_DFL
     try:
         return args.func(args)
     except (ConfigError, SimulationError) as exc:
         print(f"jaxbrach: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a failure of the system, not of a config: still one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"jaxbrach: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as exc:
         print(f"jaxbrach: interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         return 130
+    except Terminated:
+        print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

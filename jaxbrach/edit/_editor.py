@@ -862,6 +862,7 @@ def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
         cfg = load_interactive(cp_path)
         log_path = Path(log_path) if log_path else Path(cfg.log_path)
         out_path = Path(out_path) if out_path else Path(cp_path).with_suffix(".edited.json")
+        _check_outputs(out_path, log_path)
         return Editor(open_interactive_session(cfg), out_path=out_path, log_path=log_path,
                       animate=animate)
     d_out, d_log = default_paths(cp_path)
@@ -871,7 +872,16 @@ def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
         raise ConfigError(str(out_path), "--out", "a file other than the starting "
                           "control-point file (the edit log refers to it)")
     session = open_session(cp_path, experiment, log_path)
+    _check_outputs(out_path, log_path)
     return Editor(session, out_path=out_path, log_path=log_path, animate=animate)
+
+
+def _check_outputs(out_path: Path, log_path: Path) -> None:
+    """Where ``s`` saves must be writable: refused now, not after the editing."""
+    from ..io._files import check_output_file
+
+    check_output_file(out_path, "--out")
+    check_output_file(log_path, "--log")
 
 
 def run_editor(cp_path, experiment=None, log_path=None, out_path=None,

@@ -1,10 +1,18 @@
-"""Atomic file output and a small TOML writer for resolved configs."""
+"""Atomic file output, checks of an output place before a run, and a small TOML writer
+for resolved configs.
+
+An atomic write goes to ``.<name>.XXXXXXXX.jaxbrach.tmp`` beside its target and is
+renamed over it; a process killed mid-write (SIGKILL) leaves that temporary behind, and
+:func:`prepare_output_dir` (every command calls it on its run directory before the run)
+deletes such orphans.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -18,6 +26,85 @@ def _umask() -> int:
 
 
 _MODE = 0o666 & ~_umask()  # what open() would give a new file (mkstemp makes it 0600)
+TMP_SUFFIX = ".jaxbrach.tmp"
+_ORPHAN = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}" + re.escape(TMP_SUFFIX) + "$")
+
+
+def remove_orphans(directory: str | Path, name: str | None = None, *,
+                   recursive: bool = True) -> list[Path]:
+    """Delete the temporaries that interrupted atomic writes left in ``directory`` (and
+    its subdirectories), only those of file ``name`` if given; returns them."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    found = []
+    walk = os.walk(directory) if recursive else [(directory, [], os.listdir(directory))]
+    for root, _dirs, files in walk:
+        for f in files:
+            m = _ORPHAN.match(f)
+            p = Path(root) / f
+            if m and (name is None or m["name"] == name) and p.is_file():
+                p.unlink(missing_ok=True)
+                found.append(p)
+    return found
+
+
+def _writable_base(path: Path, field: str, what: str) -> None:
+    """The nearest existing ancestor of ``path`` must be a writable directory."""
+    from .._errors import ConfigError
+
+    base = path.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ConfigError(str(path), field, f"a path for {what} inside a directory",
+                          f"{base} is a file")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ConfigError(str(path), field, f"a writable place for {what}",
+                          f"{base} is not writable")
+
+
+def check_output_dir(path: str | Path, field: str = "--out") -> Path:
+    """Refuse (:class:`~jaxbrach.ConfigError` naming ``field``) a run directory that
+    cannot be written, before any work: an existing non-directory, a directory without
+    write permission, or a new path under a file or an unwritable directory. Creates
+    nothing."""
+    from .._errors import ConfigError
+
+    path = Path(path)
+    if path.exists() or path.is_symlink():
+        if not path.is_dir():
+            raise ConfigError(str(path), field, "a directory for the run (new or existing)",
+                              "an existing file")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ConfigError(str(path), field, "a writable directory for the run",
+                              "a directory without write permission")
+        return path
+    _writable_base(path, field, "the run directory")
+    return path
+
+
+def prepare_output_dir(path: str | Path, field: str = "--out") -> Path:
+    """:func:`check_output_dir`, then create the directory and delete the orphaned
+    temporaries of interrupted writes in it (module docstring)."""
+    path = check_output_dir(path, field)
+    path.mkdir(parents=True, exist_ok=True)
+    remove_orphans(path)
+    return path
+
+
+def check_output_file(path: str | Path, field: str = "--out") -> Path:
+    """Refuse (:class:`~jaxbrach.ConfigError`) an output file that cannot be written
+    (a directory, or a place without write permission), before any work; deletes the
+    orphaned temporaries of earlier interrupted writes of this file."""
+    from .._errors import ConfigError
+
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(str(path), field, "a file to write", "a directory")
+    _writable_base(path, field, "the file")
+    remove_orphans(path.parent, path.name, recursive=False)
+    return path
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -25,7 +112,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     the usual permissions of a new file (``0666 & ~umask``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TMP_SUFFIX)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)

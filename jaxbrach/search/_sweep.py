@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from ..io._files import atomic_write_text, write_json
+from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._compare import _rel
 from ._gradient import _compiled, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
@@ -97,9 +97,8 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
           strategy: str = "fhc", quick: bool = False, greedy: bool = True) -> list[dict]:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     base = load_problem(config, strategy)
+    out = prepare_output_dir(out)  # after the config is known good, before the work
     names = list(grid)
     points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
     max_steps = 10 if quick else 60
