@@ -117,8 +117,8 @@ def cmd_compare(args) -> int:
     set_precision("float64")  # searches and their physics run in float64
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"compare_{path.stem}" + ("_quick" if args.quick else ""))
-    res = compare(path, out, quick=args.quick, resume=args.resume,
-                  progress=not args.no_progress)
+    res = compare(path, out, quick=args.quick, resume=args.resume or args.force_resume,
+                  force_resume=args.force_resume, progress=not args.no_progress)
     print(f"compare {path.stem}: {len(res['rows'])} methods in {res['wall_time_s']:.0f} s")
     print((out / "table.md").read_text())
     print(f"wrote {out}")
@@ -231,7 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="search config (.toml) or model name (default: nine_link)")
     cp.add_argument("--quick", action="store_true", help="small budgets (a few minutes)")
     cp.add_argument("--resume", action="store_true",
-                    help="skip finished methods and continue an interrupted search")
+                    help="skip finished methods and continue an interrupted search; refused "
+                    "if the config, its input files or the budget changed since the run "
+                    "started")
+    cp.add_argument("--force-resume", action="store_true",
+                    help="--resume even though the config or its input files changed (the "
+                    "finished methods keep their old results; implies --resume)")
     cp.add_argument("--out", help="run directory (default: results/runs/compare_<config>)")
     cp.add_argument("--no-progress", action="store_true", help="no progress lines")
     cp.set_defaults(func=cmd_compare)

@@ -22,14 +22,19 @@ Run directory::
 Long runs lose nothing: SIGINT/SIGTERM stop the current search after its current
 decision, write its best control points so far and exit; ``resume=True`` skips finished
 methods and continues the interrupted greedy search from its checkpoint (the search is
-deterministic, so it ends where an uninterrupted run ends).
+deterministic, so it ends where an uninterrupted run ends). A resume is refused, before
+any work, when the search config differs from the run's ``search.toml`` (the first
+changed field is named), when a file it depends on changed (``settings.json`` records
+their sha256), when the budget differs (``--quick``), and when a checkpoint or a finished
+method's ``result.json`` is truncated or foreign; ``force_resume=True`` accepts a changed
+config or input file (not a changed budget).
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
-import json
 import math
 import sys
 import time
@@ -39,15 +44,15 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import resolve_config
+from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
 from ..experiments._metrics import swing_features
-from ..io._files import atomic_write_text, write_json
+from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._greedy import stop_on_signals
 from ._objectives import rollout
 from ._problem import STRATEGIES, SearchProblem, load_problem
-from ._run import RunResult, run_gradient, run_greedy
+from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -111,11 +116,100 @@ def search_config_path(ref: str) -> Path:
 
 
 def strategies_in(path: Path) -> list[str]:
-    import tomllib
-
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
+    data = read_toml(path).data
     return [s for s in STRATEGIES if s in data]
+
+
+def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:
+    """sha256 of every file the results depend on: the search config and the experiments,
+    models and controllers it and the tailored run load (relative path -> hex digest)."""
+    files = [problem.source, problem.controller_path]
+    for cfg in (problem.experiment, tailored):
+        files += [cfg.source, cfg.model_path, cfg.controller_path]
+        sref = cfg.raw.get("experiment", {}).get("start_from")
+        if isinstance(sref, str):
+            files.append(str(Path(cfg.source).parent / sref))
+    out = {}
+    for f in files:
+        if f and _rel(Path(f)) not in out:
+            out[_rel(Path(f))] = hashlib.sha256(Path(f).read_bytes()).hexdigest()
+    return out
+
+
+def _diff(old, new, prefix: str = "") -> list[tuple[str, object, object]]:
+    """(dotted field, old, new) of every difference between two parsed TOML tables."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if k not in old or k not in new:
+                out.append((key, old.get(k, "nothing"), new.get(k, "nothing")))
+            else:
+                out += _diff(old[k], new[k], key)
+        return out
+    return [] if old == new else [(prefix, old, new)]
+
+
+_BUDGET_KEYS = ("quick", "greedy_max_rounds", "gradient_max_steps")
+
+
+def check_resume(out: Path, path: Path, settings: dict, *, force: bool = False) -> None:
+    """Refuse to resume the run in ``out`` with a changed search config, input file
+    (unless ``force``) or budget; module docstring."""
+    old_cfg = out / "search.toml"
+    if not old_cfg.exists():
+        return  # nothing was started here: a fresh run
+    hint = f"as in the run being resumed ({old_cfg}); --force-resume resumes anyway"
+    if not force:
+        diffs = _diff(read_toml(old_cfg).data, read_toml(path).data)
+        if diffs:
+            key, a, b = diffs[0]
+            more = f"; also changed: {[d[0] for d in diffs[1:]]}" if diffs[1:] else ""
+            raise ConfigError(str(path), key, f"{a!r} {hint}{more}", b)
+    sfile = out / "settings.json"
+    if not sfile.exists():
+        return
+    old = read_json(sfile, "settings file")
+    for key in _BUDGET_KEYS:
+        if key in old and old.data[key] != settings[key]:
+            flag = ("; resume with --quick" if old.data.get("quick") else
+                    "; resume without --quick") if key == "quick" else ""
+            raise ConfigError(str(sfile), key, f"{old.data[key]!r}, the budget the run "
+                              f"started with{flag}", settings[key])
+    if force:
+        return
+    before = old.data.get("inputs", {})
+    for f, h in settings["inputs"].items():
+        if isinstance(before, dict) and f in before and before[f] != h:
+            raise ConfigError(f, "<contents>", f"the contents the run in {out} started with "
+                              f"(sha256 {str(before[f])[:12]}...; --force-resume resumes "
+                              "anyway)", f"a changed file (sha256 {h[:12]}...)")
+
+
+def _load_result(path: Path) -> dict:
+    """A finished method's ``result.json``, with the fields compare reads checked."""
+    t = read_json(path, "method result")
+
+    def value(tab, key):  # write_json stores inf as "inf"/"-inf" and NaN as null
+        v = tab.data.get(key, "missing")
+        if v is not None and v not in ("inf", "-inf"):
+            tab.number(key)
+
+    value(t, "final_cost")
+    t.number("wall_time_s", nonneg=True)
+    t.integer("rollouts", lo=0)
+    f = t.table("features")
+    for key in ("peak_kinetic_J", "com_upswing_max_m", "closest_approach_m"):
+        value(f, key)
+    f.boolean("grasped")
+    for st in t.tables("stages"):
+        st.string("name")
+        value(st, "cost")
+        st.integer("rollouts", lo=0)
+        h = st.data.get("history")
+        if not (isinstance(h, list) and all(isinstance(x, list) and len(x) == 2 for x in h)):
+            raise st.error("history", "a list of [rollouts, cost] pairs", h)
+    return t.data
 
 
 def tailored_points(problem: SearchProblem, tailored_path: Path) -> tuple[np.ndarray, dict]:
@@ -172,12 +266,12 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
 
 
 def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume: bool = False,
-            progress: bool = True, budget: Budget | None = None) -> dict:
+            force_resume: bool = False, progress: bool = True, budget: Budget | None = None
+            ) -> dict:
     """Run every method (module docstring) and write the run directory; returns the rows.
-    ``budget`` overrides the quick/full budgets (tests use a tiny one)."""
+    ``budget`` overrides the quick/full budgets (tests use a tiny one). Every config and
+    the output place are checked before any work."""
     path = search_config_path(str(config))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     strategies = strategies_in(path)
     if not strategies:
         raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}",
@@ -186,18 +280,34 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     p0 = problems[strategies[0]]
     model = p0.model.name
     budget = budget or Budget.of(quick)
-    atomic_write_text(out / "search.toml", path.read_text())
-    write_json(out / "settings.json", {"config": _rel(path), "quick": quick,
-                                       "greedy_max_rounds": budget.max_rounds or
-                                       p0.greedy.max_rounds,
-                                       "gradient_max_steps": budget.max_steps})
+    tailored_path = ROOT / "configs" / "experiments" / f"tailored_{model}.toml"
+    tailored = load_experiment(tailored_path)
+    settings = {"config": _rel(path), "quick": quick,
+                "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
+                "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored)}
+    runs = []
+    for s in strategies:
+        runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),
+                 (f"{s}_lbfgsb", s, "lbfgsb", "zeros"),
+                 (f"{s}_greedy_tailored", s, "greedy", "tailored"),
+                 (f"{s}_lbfgsb_tailored", s, "lbfgsb", "tailored")]
+    out = Path(out)
+    if resume:  # every check before any work
+        check_resume(out, path, settings, force=force_resume)
+        for label, s, method, _ in runs:
+            if (out / label / "result.json").exists():
+                _load_result(out / label / "result.json")
+            elif method == "greedy" and (out / "checkpoints" / f"{label}.json").exists():
+                load_checkpoint(out / "checkpoints" / f"{label}.json", problems[s],
+                                budget.max_rounds)
+    prepare_output_dir(out)
+    atomic_write_text(out / "search.toml", read_text(path))
+    write_json(out / "settings.json", settings)
     rows: list[dict] = []
     t_all = time.perf_counter()
 
     # free swing and tailored control: run as experiments
-    exp_dir = ROOT / "configs" / "experiments"
-    tailored_path = exp_dir / f"tailored_{model}.toml"
-    for key, cfg in (("free_swing", p0.experiment), ("tailored", load_experiment(tailored_path))):
+    for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
         t = time.perf_counter()
         traj = experiment_trajectory(cfg)
         write_run(out / key, cfg, traj, title=f"{key} ({model})")
@@ -209,18 +319,12 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                      "wall_time_s": time.perf_counter() - t, "history": []})
 
     x_tail, prov_tail = tailored_points(p0, tailored_path)
-    runs = []
-    for s in strategies:
-        runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),
-                 (f"{s}_lbfgsb", s, "lbfgsb", "zeros"),
-                 (f"{s}_greedy_tailored", s, "greedy", "tailored"),
-                 (f"{s}_lbfgsb_tailored", s, "lbfgsb", "tailored")]
     with stop_on_signals() as stop:
         for label, s, method, start in runs:
             prob = problems[s]
             rec_path = out / label / "result.json"
             if resume and rec_path.exists():
-                rec = json.loads(rec_path.read_text())
+                rec = _load_result(rec_path)
             else:
                 x0 = prob.initial_points() if start == "zeros" else x_tail
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
@@ -244,6 +348,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                         f"{out / label / 'best_so_far.json'}; rerun with --resume")
                 rec = _write_method(out, prob, label, res, prov)
                 (out / "checkpoints" / f"{label}.json").unlink(missing_ok=True)
+                (out / label / "best_so_far.json").unlink(missing_ok=True)  # now stale
             hist, off = [], 0
             for st in rec["stages"]:
                 hist += [(off + r, c) for r, c in st["history"]]

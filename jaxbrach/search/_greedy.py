@@ -269,13 +269,18 @@ def state_to_json(state: SearchState) -> dict:
             "wall_time_s": float(state.wall_time_s), "settings": state.settings}
 
 
-def state_from_json(d: dict, source: str = "greedy search state") -> SearchState:
-    """Inverse of :func:`state_to_json`; a malformed dict raises ValueError naming the field."""
+def state_from_json(d: dict, source: str = "greedy search state", prefix: str = ""
+                    ) -> SearchState:
+    """Inverse of :func:`state_to_json`; a malformed dict raises
+    :class:`~jaxbrach.ConfigError` (a ValueError) naming ``source`` and the field (under
+    ``prefix``, e.g. ``"state"`` inside a checkpoint)."""
+    from .._errors import ConfigError
     from .._toml import Table
 
     if not isinstance(d, dict):
-        raise ValueError(f"{source}: expected a JSON object, got {type(d).__name__}")
-    t = Table(d, source, "")
+        raise ConfigError(source, prefix or "<file>", "a JSON object (a greedy search state)",
+                          type(d).__name__)
+    t = Table(d, source, prefix)
     if d.get("format") != STATE_FORMAT:
         raise t.error("format", f'"{STATE_FORMAT}"', d.get("format"))
     if d.get("version") != STATE_VERSION:

@@ -15,16 +15,18 @@ where an uninterrupted run ends (the greedy search is deterministic).
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from .._toml import finite, read_json
 from ..io._files import write_json
 from ._gradient import gradient_search
 from ._greedy import (
     GreedySettings,
+    SearchState,
+    _check_resume,
     greedy_search,
     state_from_json,
     state_to_json,
@@ -84,18 +86,67 @@ class RunResult:
                    stages=stages, interrupted=d.get("interrupted", False))
 
 
+def _settings(problem: SearchProblem, stage, max_rounds: int | None) -> GreedySettings:
+    kw = problem.greedy_kwargs(stage)
+    if max_rounds is not None:
+        kw["max_rounds"] = max_rounds
+    return GreedySettings(**kw)
+
+
+def load_checkpoint(path: str | Path, problem: SearchProblem, max_rounds: int | None = None
+                    ) -> tuple[list[StageResult], np.ndarray, SearchState | None]:
+    """The finished stages, points and interrupted stage's state that :func:`run_greedy`
+    checkpointed at ``path``, checked against ``problem`` and the budget ``max_rounds``:
+    a truncated, foreign or mismatched file raises :class:`~jaxbrach.ConfigError` naming
+    the file and the field."""
+    hint = " (a checkpoint of this search; delete the file to restart the search)"
+    t = read_json(path, "search checkpoint")
+    t.check_keys({"run", "state"})
+    run = t.table("run")
+    for key, want in (("format", RUN_FORMAT), ("method", "greedy"),
+                      ("strategy", problem.strategy)):
+        if run.data.get(key) != want:
+            raise run.error(key, f'"{want}"{hint}', run.data.get(key))
+    pts = run.data.get("points")
+    J, n = problem.shape
+    if not (isinstance(pts, list) and len(pts) == J and all(
+            isinstance(r, list) and len(r) == n and all(finite(v) is not None for v in r)
+            for r in pts)):
+        raise run.error("points", f"{J} rows of {n} finite numbers (N m){hint}", pts)
+    try:
+        done = RunResult.from_json(run.data).stages
+    except (KeyError, TypeError, ValueError) as exc:
+        raise run.error("stages", f"records of finished stages{hint}", str(exc)) from None
+    if len(done) > len(problem.stages):
+        raise run.error("stages", f"at most {len(problem.stages)} stages{hint}", len(done))
+    for k, (st, ps) in enumerate(zip(done, problem.stages, strict=False)):
+        if st.name != ps.name or tuple(st.columns) != ps.columns:
+            raise run.error(f"stages[{k}]", f"stage {ps.name} over columns {ps.columns}{hint}",
+                            f"{st.name} over {st.columns}")
+    x = np.asarray(pts, float)
+    state = None
+    if t.data.get("state") is not None:
+        if len(done) == len(problem.stages):
+            raise t.error("state", f"null after the last stage{hint}", "a search state")
+        state = state_from_json(t.data["state"], str(path), "state")
+        try:
+            _check_resume(state, x, _settings(problem, problem.stages[len(done)], max_rounds))
+        except ValueError as exc:
+            raise t.error("state", f"a state of this search with these settings and budget "
+                          f"(same --quick){hint}", str(exc)) from None
+    return done, x, state
+
+
 def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds: int | None = None,
                checkpoint_path: str | Path | None = None, resume: bool = False,
                should_stop=None, progress=None, every_s: float = 10.0) -> RunResult:
-    """The §5.2 greedy search over every stage of ``problem.strategy``."""
+    """The §5.2 greedy search over every stage of ``problem.strategy``; ``resume``
+    continues from ``checkpoint_path`` if it exists (:func:`load_checkpoint`)."""
     x = np.asarray(x0, float).copy()
     done: list[StageResult] = []
     partial = None
     if resume and checkpoint_path is not None and Path(checkpoint_path).exists():
-        rec = json.loads(Path(checkpoint_path).read_text())
-        done = RunResult.from_json(rec["run"]).stages
-        x = np.asarray(rec["run"]["points"], float)
-        partial = state_from_json(rec["state"]) if rec.get("state") else None
+        done, x, partial = load_checkpoint(checkpoint_path, problem, max_rounds)
 
     def save(stages, points, state=None):
         if checkpoint_path is None:
@@ -108,10 +159,7 @@ def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds:
     for k, stage in enumerate(problem.stages):
         if k < len(done):
             continue
-        kw = problem.greedy_kwargs(stage)
-        if max_rounds is not None:
-            kw["max_rounds"] = max_rounds
-        settings = GreedySettings(**kw)
+        settings = _settings(problem, stage, max_rounds)
         evaluate = make_evaluator(problem, stage, fast=True)
 
         def checkpoint(state, _stages=list(done), _x=x):
