@@ -237,6 +237,9 @@ def cmd_brachiate(args) -> int:
     cfg = load_ladder(path)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
+    from .io import check_output_dir
+
+    check_output_dir(out)  # before the traverse, not after it
     print(f"brachiate {cfg.name}: {len(cfg.bars)} bars, {cfg.n_swings} swings, model "
           f"{cfg.model.name}{' [quick]' if args.quick else ''} -> {out}", flush=True)
     tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
@@ -283,6 +286,9 @@ def cmd_gait(args) -> int:
     if not 1 <= args.swings <= 1000:
         raise ConfigError("command line", "--swings", "1..1000 open-loop swings", args.swings)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / f"gait_{cfg.name}"
+    from .io import prepare_output_dir
+
+    prepare_output_dir(out)  # before the solve, not after it
     show = _progress_printer()
     k = args.from_swing
     short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])

@@ -4,8 +4,8 @@ included), and the periodic gait -> results/ladders/.
 Each ladder runs as ``python -m jaxbrach brachiate <name> --out results/ladders/<name>``
 in its own process, so its wall time includes start-up and every compilation; the
 process's CPU time over its wall time (cpu/wall) says whether it had the machine's cores.
-The gait runs as ``python -m jaxbrach gait nine_link_regular --out results/ladders/gait``
-(and the 3-link's) and its ``gait.md`` is copied to ``results/ladders/gait.md``.
+The gait runs as ``python -m jaxbrach gait three_link_regular --out
+results/ladders/gait_three_link`` and its ``gait.md`` is copied to ``results/ladders/gait.md``.
 Writes ``results/ladders/bench.md`` with the machine, its load and one row per run, and
 the per-swing tables under it.
 
@@ -32,7 +32,8 @@ from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info  # noqa: E402
 
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
-GAITS = (("three_link_regular", "gait_three_link"), ("nine_link_regular", "gait_nine_link"))
+# the 9-link gait is not among them: see results/ladders/gait.md ("9-link") for why
+GAITS = (("three_link_regular", "gait_three_link"),)
 GOAL_S = 600.0  # a 10-bar 9-link traverse under 10 minutes
 
 
@@ -101,7 +102,7 @@ def main() -> int:
     lines += [f"- {k}: {v}" for k, v in m.items()]
     lines += ["", "## Runs", "",
               "| run | swings caught | completed | wall s (compile included) | cpu/wall | "
-              "peak RSS MB | load at start | goal (9-link < 600 s) |",
+              "largest process so far, peak RSS MB | load at start | goal (9-link < 600 s) |",
               "|---|---:|---|---:|---:|---:|---|---|"]
     for r in rows + gaits:
         s = r.get("summary", {})

@@ -257,6 +257,29 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
         start = world_segments(swing_model(cfg, b)[0], b.traj)[0]
         key = sorted(tuple(np.round(np.sort(s, axis=0).ravel(), 9)) for s in end)
         assert key == sorted(tuple(np.round(np.sort(s, axis=0).ravel(), 9)) for s in start)
+    # Ctrl-C during swing 2: swing 1 is kept (checkpoint, table), and --resume ends where
+    # the uninterrupted run ended
+    import jaxbrach.ladder._traverse as T
+
+    real = T.run_swing
+
+    def interrupted(cfg_, k, *a, **kw):
+        if k == 2:
+            raise KeyboardInterrupt
+        return real(cfg_, k, *a, **kw)
+
+    out2 = tmp_path / "run2"
+    T.run_swing = interrupted
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            brachiate(cfg, out2, animate=False)
+    finally:
+        T.run_swing = real
+    assert len(json.loads((out2 / "checkpoint.json").read_text())["swings"]) == 1
+    assert "Interrupted after 1 of 2 swings" in (out2 / "swings.md").read_text()
+    tr3, _ = brachiate(cfg, out2, resume=True, animate=False)
+    np.testing.assert_array_equal(np.asarray(tr3.swings[-1].traj.q),
+                                  np.asarray(tr.swings[-1].traj.q))
     # keep only swing 1 in the checkpoint (as after a Ctrl-C), resume: the same end
     ck = json.loads((out / "checkpoint.json").read_text())
     ck["swings"] = ck["swings"][:1]

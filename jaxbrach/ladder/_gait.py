@@ -278,6 +278,7 @@ class GaitResult:
     multipliers: np.ndarray
     open_loop: list[dict]
     history: list[float]
+    n_swings: int = 20        # open-loop swings asked for (the run stops at the first miss)
 
     @property
     def stable(self) -> bool:
@@ -390,7 +391,7 @@ def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=No
     ol = run_open_loop(gp, jnp.asarray(z), n_swings)
     return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,
                       steps=steps, wall_time_s=time.perf_counter() - t0, multipliers=lam,
-                      open_loop=ol, history=hist)
+                      open_loop=ol, history=hist, n_swings=n_swings)
 
 
 def gait_energy(gp: GaitProblem, z) -> dict:
@@ -469,11 +470,15 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
             "all inside the unit circle, so small errors die out swing by swing."
             if res.stable else "outside the unit circle, so played open loop the gait does "
             "not correct small errors by itself; feedback (or a re-solve per swing) is "
-            "needed."), "",
+            "needed.") + (
+            " One multiplier is 1 (to 1e-9): an offset of the pivot across the palm's path "
+            "at the catch moves neither the catch time nor the next swing, so it stays as it "
+            "is — neutral, like gripping a bar a little to one side."
+            if np.any(np.abs(lam - 1.0) < 1e-9) else ""), "",
         "| # | |lambda| | lambda |", "|---:|---:|---|",
         *(f"| {i + 1} | {abs(x):.4g} | {x.real:.4g} {x.imag:+.4g}i |" for i, x in
           enumerate(lam)), "",
-        f"## {len(res.open_loop)} swings open loop", "",
+        f"## {res.n_swings} swings open loop", "",
         "The gait's control points played swing after swing from its found start; a swing "
         f"catches at the palm's closest approach if it is within {gp.grasp_radius} m.", "",
         "| swing | closest approach [m] | at [s] | caught | pivot offset [m] | state error |",

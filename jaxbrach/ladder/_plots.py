@@ -59,8 +59,8 @@ def plot_traverse_energy(path, ser: dict, catches: list, *, title: str = "") -> 
     for k, (tc, c) in enumerate(zip(ser["catch_times_s"], catches, strict=False)):
         for a in ax:
             a.axvline(tc, color="grey", ls="--", lw=0.7)
-        ax[0].annotate(f"catch {k + 1}\n-{c.energy_lost:.1f} J", (tc, ax[0].get_ylim()[1]),
-                       textcoords="offset points", xytext=(2, -22), fontsize=7)
+        ax[0].annotate(f"catch {k + 1}\n-{c.energy_lost:.1f} J", (tc, ax[0].get_ylim()[0]),
+                       textcoords="offset points", xytext=(2, 3), fontsize=7)
     for a in ax:
         a.grid(alpha=0.3)
     if title:

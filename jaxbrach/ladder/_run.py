@@ -293,7 +293,9 @@ def brachiate(cfg: LadderConfig, out: str | Path, *, quick: bool = False, resume
     elif not resume and ck.exists():
         raise ConfigError(str(out), "--out", "a new run directory, or --resume to continue "
                           "the traverse checkpointed there", "a directory with a checkpoint")
-    out.mkdir(parents=True, exist_ok=True)
+    from ..io import prepare_output_dir
+
+    prepare_output_dir(out)
     try:
         tr = run_traverse(cfg, quick=quick, done=done, progress=progress,
                           on_swing=lambda t: write_checkpoint(ck, t))
