@@ -91,12 +91,15 @@ def test_transition_agrees_between_roots(model):
         prox = jnp.where(flip[:, None], fo["distal"][order], fo["proximal"][order])
         dist = jnp.where(flip[:, None], fo["proximal"][order], fo["distal"][order])
         ends = jnp.max(jnp.abs(jnp.stack([fn["proximal"] - prox, fn["distal"] - dist])))
+        # about the fixed pivot, the angular momentum is the momentum conjugate to q[0]
+        p0 = jax.grad(lambda v: kinetic_energy(model, q, v))(qd)[0]
         return (ends, jnp.max(jnp.abs(palm(new, qn) - model.anchor)),
                 kinetic_energy(model, q, qd), jb.energy(model, q, qd)[0],
                 kinetic_energy(new, qn, qdn, v), jb.energy(new, qn, qdn)[1],
-                jb.energy(model, q, qd)[1])
+                jb.energy(model, q, qd)[1], angular_momentum(model, q, qd, model.anchor), p0)
 
-    ends, pivot, ke_old, ke_ref, ke_new, pe_new, pe_old = both(*_batch(model, 8, 0))
+    ends, pivot, ke_old, ke_ref, ke_new, pe_new, pe_old, L, p0 = both(*_batch(model, 8, 0))
+    np.testing.assert_allclose(L, p0, rtol=1e-12)
     assert float(ends.max()) < 1e-12 and float(pivot.max()) < 1e-12
     np.testing.assert_allclose(ke_old, ke_ref, rtol=1e-12)
     np.testing.assert_allclose(ke_new, ke_old, rtol=0, atol=1e-12 * max(1.0, float(
@@ -145,13 +148,6 @@ def test_catch_matches_the_constrained_impulse_of_the_floating_tree(model):
         c = catch(model, q, qd)
         phid_new = newA @ jnp.asarray(c.qd)[inv]
         np.testing.assert_allclose(phid_new[back], kkt(q, qd), atol=1e-10)
-
-
-def test_angular_momentum_is_about_a_world_point(model):
-    q, qd = (x[0] for x in _batch(model, 1, 3))
-    # about the pivot of a tree at rest in translation = the conjugate momentum of q[0]
-    p0 = jax.grad(lambda v: kinetic_energy(model, q, v))(qd)[0]
-    np.testing.assert_allclose(angular_momentum(model, q, qd, model.anchor), p0, rtol=1e-12)
 
 
 # ------------------------------------------------------------ configs
@@ -336,6 +332,7 @@ def _tiny_gait():
                        hold_kp=(3000.0, 3000.0), hold_kd=(15.0, 15.0), grasp_radius=0.04)
 
 
+@pytest.mark.slow
 def test_gait_segments_chain_into_the_single_shot():
     """Nodes placed on the single-shot rollout close every segment gap: the multiple-
     shooting residual's continuity part is the single shot's own, to rounding."""
