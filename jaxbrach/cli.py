@@ -297,8 +297,11 @@ def cmd_gait(args) -> int:
         f = tr.failure
         raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
                           f"{f.index} missed: {f.why})", k)
+    if not 4 <= args.points <= 100:
+        raise ConfigError("command line", "--points", "4..100 control points per joint",
+                          args.points)
     res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
-                    progress=show)
+                    progress=show, n_points=args.points, segment_s=args.segment)
     write_gait(out, cfg, res, source_swing=k)
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
@@ -399,6 +402,10 @@ def build_parser() -> argparse.ArgumentParser:
     ga.add_argument("--swings", type=int, default=20, help="open-loop swings to play "
                     "(default: %(default)s)")
     ga.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt steps")
+    ga.add_argument("--points", type=int, default=12, help="control points per joint "
+                    "(default: %(default)s)")
+    ga.add_argument("--segment", type=positive_float, default=0.1, help="multiple-shooting "
+                    "segment length in s (default: %(default)s)")
     ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
     ga.add_argument("--out", help="output directory (default: results/runs/gait_<name>)")
     ga.set_defaults(func=cmd_gait)

@@ -369,3 +369,25 @@ def test_gait_three_link_is_periodic(tmp_path):
     g = json.loads((tmp_path / "gait.json").read_text())
     assert g["residual"]["state_norm"] < 1e-9 and g["residual"]["catch_miss_m"] < 1e-9
     assert g["open_loop"][0]["caught"] and g["open_loop"][0]["closest_m"] < 1e-8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("strategy", ["phc", "lbfgsb"])
+def test_searched_swing(tmp_path, ladder_text, strategy):
+    """A swing whose control points are searched (greedy PHC / gradient LBFGSB, quick
+    budgets, from the tailored transfer) runs, plays its points, and reports its search."""
+    from jaxbrach.ladder import brachiate
+
+    text = ladder_text.replace('strategy = "tailored"', f'strategy = "{strategy}"\n'
+                               f'search = "{ROOT}/configs/search/three_link.toml"\n'
+                               'objective = "phc"\ninit = "tailored"')
+    text = text.replace("[[1.167722, 0.0], [2.335444, 0.0]]", "[[1.167722, 0.0]]")
+    text = text.replace("bars = [[0.0, 0.0], [1.167722, 0.0], [2.335444, 0.0]]",
+                        "bars = [[0.0, 0.0], [1.167722, 0.0]]")
+    cfg = load_ladder(_write(tmp_path, text))
+    tr, s = brachiate(cfg, tmp_path / "run", quick=True, animate=False)
+    sw = tr.swings[0]
+    assert sw.points is not None and sw.points.shape == (2, 12) and sw.rollouts > 2
+    assert [st["stage"] for st in sw.search["stages"]] == ["SFD", "SFU", "GRP"]
+    assert (tmp_path / "run" / "points" / "swing_01.json").exists()
+    assert np.isfinite(sw.closest) and (sw.grasped or sw.why)

@@ -129,9 +129,10 @@ def _cost_fn(problem: SearchProblem):
     return lambda c, sp: f(c, sp, *args)
 
 
-def run_search(problem: SearchProblem, x0=None, *, max_rounds: int | None = None
-               ) -> tuple[np.ndarray, dict]:
-    """The §5.2 greedy search over every stage of ``problem``; ``(points (J, n), info)``."""
+def run_search(problem: SearchProblem, x0=None, *, max_rounds: int | None = None,
+               progress=None) -> tuple[np.ndarray, dict]:
+    """The §5.2 greedy search over every stage of ``problem``; ``(points (J, n), info)``.
+    ``progress(stage_name, state, info)`` is called after every decision."""
     dtype = problem.model.mass.dtype
     cost = _cost_fn(problem)
     x = problem.initial_points() if x0 is None else np.asarray(x0, float).copy()
@@ -147,7 +148,9 @@ def run_search(problem: SearchProblem, x0=None, *, max_rounds: int | None = None
         kw = problem.greedy_kwargs(stage)
         if max_rounds is not None:
             kw["max_rounds"] = max_rounds
-        st = greedy_search(evaluate, x, GreedySettings(**kw), mode="sequential")
+        prog = None if progress is None else (
+            lambda state, d, _n=stage.name: progress(_n, state, d))
+        st = greedy_search(evaluate, x, GreedySettings(**kw), mode="sequential", progress=prog)
         x = np.asarray(st.points, float)
         rollouts += int(st.rollouts)
         stages.append({"stage": stage.name, "equation": stage.equation,

@@ -375,11 +375,11 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
 
 
 def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=None,
-              n_points: int | None = None) -> GaitResult:
+              n_points: int | None = None, segment_s: float = 0.1) -> GaitResult:
     """Find a periodic gait near the caught swing ``res`` (:func:`gait_from_swing`), its
     multipliers and its open-loop run."""
     t0 = time.perf_counter()
-    gp, z0 = gait_from_swing(cfg, res, n_points=n_points)
+    gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s)
     r0 = state_residual(z0, gp)
     z, steps, hist = solve_gait(gp, z0, max_steps=max_steps, progress=progress)
     r1 = state_residual(jnp.asarray(z), gp)

@@ -40,7 +40,6 @@ from ..control._tailored_config import load_tailored
 from ..dynamics._dynamics import energy
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
-from ..search._greedy import GreedySettings, greedy_search
 from ..search._problem import SearchProblem, load_problem
 from ..sim._integrate import Trajectory, simulate
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
@@ -176,36 +175,15 @@ def _tailored_params(plan: SwingPlan, model, scene, release: float):
 
 
 def _greedy(prob: SearchProblem, x0, budget: dict, progress, label: str):
-    from ..integrate._search import _cost_fn
-    from ..search._gradient import stage_params
+    from ..integrate._search import run_search
 
-    dtype = prob.model.mass.dtype
-    cost = _cost_fn(prob)
-    x = np.asarray(x0, float)
-    info, rollouts = [], 0
-    for stage in prob.stages:
-        sp = stage_params(stage, dtype=dtype)
+    def prog(stage, state, d):
+        if progress is not None:
+            progress(f"{label} stage {stage} round {d['round']}: objective {state.cost:.5g}, "
+                     f"{state.rollouts} rollouts")
 
-        def evaluate(c, column, _sp=sp):
-            return np.asarray(cost(jnp.asarray(c, dtype), _sp))
-
-        kw = prob.greedy_kwargs(stage)
-        if budget.get("max_rounds") is not None:
-            kw["max_rounds"] = budget["max_rounds"]
-
-        def prog(state, d, _s=stage.name):
-            if progress is not None:
-                progress(f"{label} stage {_s} round {d['round']}: objective {state.cost:.5g}, "
-                         f"{state.rollouts} rollouts")
-
-        st = greedy_search(evaluate, x, GreedySettings(**kw), mode="sequential",
-                           progress=prog)
-        x = np.asarray(st.points, float)
-        rollouts += int(st.rollouts)
-        info.append({"stage": stage.name, "start_cost": float(st.history[0][1]),
-                     "cost": float(st.cost), "rollouts": int(st.rollouts),
-                     "accepted_moves": len(st.accepted), "converged": bool(st.converged)})
-    return x, rollouts, info
+    x, info = run_search(prob, x0, max_rounds=budget.get("max_rounds"), progress=prog)
+    return x, info["rollouts"], info["stages"]
 
 
 def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, label: str):
