@@ -21,31 +21,35 @@ from jaxbrach.control import (
 )
 
 NINE = jb.load_model("nine_link")
+# the basis compiled (as every rollout uses it): op by op, each new n costs ~60 small
+# compilations; test_curves_identical_under_jit_and_vmap checks jit against op by op
+jit_basis = jax.jit(basis, static_argnums=1)
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 6, 9])
 def test_partition_of_unity_and_clamped_ends(n, rng):
     ts = np.concatenate([[0.2, 1.4], rng.uniform(0.2, 1.4, 50)])
-    B = jax.vmap(lambda t: basis(t, n, 0.2, 1.4))(jnp.asarray(ts))
+    B = jax.jit(jax.vmap(lambda t: basis(t, n, 0.2, 1.4)))(jnp.asarray(ts))
     np.testing.assert_allclose(B.sum(axis=1), 1.0, atol=1e-14)
     assert bool(jnp.all(B >= -1e-15))
     P = jnp.asarray(rng.normal(size=(3, n)))
-    np.testing.assert_allclose(P @ basis(0.2, n, 0.2, 1.4), P[:, 0], atol=1e-14)
-    np.testing.assert_allclose(P @ basis(1.4, n, 0.2, 1.4), P[:, -1], atol=1e-14)
-    np.testing.assert_allclose(P @ basis(5.0, n, 0.2, 1.4), P[:, -1], atol=1e-14)  # held after
+    np.testing.assert_allclose(P @ jit_basis(0.2, n, 0.2, 1.4), P[:, 0], atol=1e-14)
+    np.testing.assert_allclose(P @ jit_basis(1.4, n, 0.2, 1.4), P[:, -1], atol=1e-14)
+    np.testing.assert_allclose(P @ jit_basis(5.0, n, 0.2, 1.4), P[:, -1], atol=1e-14)  # held
 
 
 @pytest.mark.parametrize("n", [4, 7])
 def test_curve_derivative_matches_finite_differences(n, rng):
     P = jnp.asarray(rng.normal(size=n))
-    f = lambda t: P @ basis(t, n, 0.0, 1.0)  # noqa: E731
+    f = jax.jit(lambda t: P @ basis(t, n, 0.0, 1.0))
+    df = jax.jit(jax.grad(f))
     for t in rng.uniform(0.02, 0.98, 10):
         eps = 1e-6
         fd = (f(t + eps) - f(t - eps)) / (2 * eps)
-        np.testing.assert_allclose(jax.grad(f)(t), fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(df(t), fd, rtol=1e-6, atol=1e-7)
     # derivative with respect to the control points is the basis itself
-    np.testing.assert_allclose(jax.grad(lambda p: p @ basis(0.37, n, 0.0, 1.0))(P),
-                               basis(0.37, n, 0.0, 1.0), atol=1e-15)
+    np.testing.assert_allclose(jax.jit(jax.grad(lambda p: p @ basis(0.37, n, 0.0, 1.0)))(P),
+                               jit_basis(0.37, n, 0.0, 1.0), atol=1e-15)
 
 
 def test_curves_identical_under_jit_and_vmap(rng):
@@ -63,9 +67,14 @@ def test_curves_identical_under_jit_and_vmap(rng):
     assert bool(jnp.all(plain[:, [0, 4, 5, 6, 7, 8]] == 0.0))  # only the chosen joints
 
 
+# The two 9-link rollouts below play two joints' five points over 400 steps: one
+# compilation serves both (each new shape of points or number of steps recompiles).
+N_STEPS = 400
+
+
 def test_played_points_are_saturated_at_torque_limits():
-    cp = make_control_points(NINE, ["TRK"], 4, (0.0, 0.1), value=1e4)
-    tr = jb.simulate(NINE, jnp.zeros(NINE.n), duration=0.02, controller=open_loop, params=cp)
+    cp = make_control_points(NINE, ["TRK", "LUA"], 5, (0.0, 0.1), value=1e4)
+    tr = jb.simulate(NINE, jnp.zeros(NINE.n), n_steps=N_STEPS, controller=open_loop, params=cp)
     assert float(tr.tau[0, 2]) == float(NINE.torque_limit[2])
 
 
@@ -74,7 +83,7 @@ def test_transfer_recovers_a_spline_exactly(rng):
     cp = make_control_points(NINE, ["RUA", "LUL"], 7, (0.1, 0.9)).with_points(
         rng.normal(0, 3, (2, 7)))
     ts = jnp.linspace(0.0, 1.0, 401)
-    tau = jax.vmap(lambda t: open_loop(t, jnp.zeros(9), jnp.zeros(9), cp))(ts)[:, [1, 7]]
+    tau = jax.jit(jax.vmap(lambda t: open_loop(t, jnp.zeros(9), jnp.zeros(9), cp)))(ts)[:, [1, 7]]
     back = fit_control_points(ts, tau, 7, (0.1, 0.9), cp.joints)
     np.testing.assert_allclose(back.points, cp.points, atol=1e-10)
 
@@ -116,14 +125,17 @@ def test_state_inheritance_continues_the_run_exactly(tmp_path):
     cp = make_control_points(NINE, ["TRK", "LUA"], 5, (0.0, 1.0)).with_points(
         jnp.array([[1.0, -2.0, 0.5, 1.0, 0.0], [0.0, 1.0, 2.0, -1.0, 0.5]]))
     q0 = jnp.radians(jnp.array([-35.0, 0, 35, -130, -30, 0, 0, 0, 0]))
-    src = jb.simulate(NINE, q0, duration=1.0, controller=open_loop, params=cp)
+    src = jb.simulate(NINE, q0, n_steps=N_STEPS, controller=open_loop, params=cp)  # 1.0 s
     t, q, qd = state_at(src, 0.4)
     save_state(tmp_path / "s.json", NINE, t, q, qd, {"run": "test"})
     t, q, qd = load_state(tmp_path / "s.json", NINE)
-    cont = jb.simulate(NINE, q, qd, t0=t, duration=0.6, controller=open_loop, params=cp)
+    # the same number of steps (one compilation): the continuation runs on to 1.4 s and
+    # its first 0.6 s are compared
+    cont = jb.simulate(NINE, q, qd, t0=t, n_steps=N_STEPS, controller=open_loop, params=cp)
     k = int(round(t / jb.DEFAULT_DT))
-    np.testing.assert_allclose(cont.t, src.t[k:], atol=1e-12)
-    np.testing.assert_allclose(cont.q, src.q[k:], atol=1e-9)
+    n = N_STEPS + 1 - k
+    np.testing.assert_allclose(cont.t[:n], src.t[k:], atol=1e-12)
+    np.testing.assert_allclose(cont.q[:n], src.q[k:], atol=1e-9)
     with pytest.raises(ValueError, match="within the run"):
         state_at(src, 2.0)
 

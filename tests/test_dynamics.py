@@ -40,13 +40,18 @@ def lagrangian_terms(model, q, qd):
     return M, V, G
 
 
+# the reference compiled once per model (op by op it takes ~1 s per state for the 9-link)
+LAGRANGIAN = {name: jax.jit(lambda q, qd, m=m: lagrangian_terms(m, q, qd))
+              for name, m in MODELS.items()}
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_mass_matrix_bias_gravity_match_lagrangian_autodiff(name, rng):
     model = MODELS[name]
     for _ in range(20):
         q = jnp.asarray(rng.uniform(-np.pi, np.pi, model.n))
         qd = jnp.asarray(rng.normal(0, 3, model.n))
-        M_ref, V_ref, G_ref = lagrangian_terms(model, q, qd)
+        M_ref, V_ref, G_ref = LAGRANGIAN[name](q, qd)
         scale = float(jnp.max(jnp.abs(M_ref)))
         np.testing.assert_allclose(jb.mass_matrix(model, q), M_ref, rtol=0, atol=1e-12 * scale)
         np.testing.assert_allclose(jb.bias_forces(model, q, qd), V_ref, rtol=1e-10,
@@ -62,7 +67,7 @@ def test_forward_dynamics_solves_equation_of_motion(name, rng):
         qd = jnp.asarray(rng.normal(0, 3, model.n))
         tau = jnp.asarray(rng.normal(0, 5, model.n))
         qdd = jb.forward_dynamics(model, q, qd, tau)
-        M, V, G = lagrangian_terms(model, q, qd)
+        M, V, G = LAGRANGIAN[name](q, qd)
         np.testing.assert_allclose(M @ qdd + V + G, tau, rtol=1e-9, atol=1e-9)
 
 
@@ -113,7 +118,7 @@ def test_vmap_and_grad_through_dynamics(rng):
         mm = m.replace(mass=mass)
         return jb.energy(mm, qs[0], jb.forward_dynamics(mm, qs[0], qds[0], tau))[0]
 
-    g = jax.grad(ke_after)(m.mass)
+    g = jax.jit(jax.grad(ke_after))(m.mass)  # compiled: ~1.5x faster than op by op
     eps = 1e-6
     fd = [(ke_after(m.mass.at[i].add(eps)) - ke_after(m.mass.at[i].add(-eps))) / (2 * eps)
           for i in range(m.n)]
