@@ -155,17 +155,20 @@ def _rk4_reference(p, x0, tau_fn, dt, n_steps):
     return np.stack(xs)
 
 
+def _tau_ref(t, x):
+    return 4.0 * (0.8 * math.sin(2.0 * t) - x[1]) - 0.3 * x[3]
+
+
+def _controller(t, q, qd, params):
+    """_tau_ref for jaxbrach; at module level, so both cases share one compiled rollout."""
+    return jnp.stack([0.0 * t, 4.0 * (0.8 * jnp.sin(2.0 * t) - q[1]) - 0.3 * qd[1]])
+
+
 def test_trajectory_matches_book(case):
     """5 s with a time- and state-dependent elbow torque (a PD around a sine target)."""
     p, model = case
     dt, n_steps = 0.005, 1000
-
-    def tau_ref(t, x):
-        return 4.0 * (0.8 * math.sin(2.0 * t) - x[1]) - 0.3 * x[3]
-
-    def controller(t, q, qd, params):
-        return jnp.stack([0.0 * t, 4.0 * (0.8 * jnp.sin(2.0 * t) - q[1]) - 0.3 * qd[1]])
-
+    tau_ref, controller = _tau_ref, _controller
     x0 = np.array([0.4, -0.7, 0.5, 1.0])
     ref = _rk4_reference(p, x0, tau_ref, dt, n_steps)
     tr = jaxbrach.simulate(model, x0[:2], x0[2:], dt=dt, n_steps=n_steps,

@@ -32,6 +32,7 @@ DURATION = 1.2        # s (thesis free-swing length)
 TRAJ_TOL = 1e-10      # rad, 1.2 s trajectories (achieved ~7e-12)
 STEP_TOL = 1e-12      # rad (and rad/s per rad/s of qd), one RK4 step (achieved ~2e-15)
 MATRIX_RTOL = 1e-12   # relative, M and V + G (achieved ~1e-15)
+N_STEPS = int(round(DURATION / jaxbrach.DEFAULT_DT))
 
 
 @pytest.fixture(scope="module", params=MODELS)
@@ -160,7 +161,10 @@ def test_off_axis_inertia_has_no_effect(pair, rng):
 
 
 def test_one_rk4_step_matches(pair, rng):
-    """One step from hard states (fast spin, torques up to 1.5x the limits: both saturate)."""
+    """One step from hard states (fast spin, torques up to 1.5x the limits: both saturate).
+
+    jaxbrach's first step is taken from a rollout as long as test_trajectories_match's
+    (one compilation serves both; the steps after the first are not looked at)."""
     model, mj = pair
     data = mujoco.MjData(mj)
     n = model.n
@@ -168,7 +172,7 @@ def test_one_rk4_step_matches(pair, rng):
     for _ in range(10):
         q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-20, 20, n)
         tau = rng.uniform(-1.5, 1.5, n) * lim
-        tr = jaxbrach.simulate(model, q, qd, n_steps=1, controller=_constant,
+        tr = jaxbrach.simulate(model, q, qd, n_steps=N_STEPS, controller=_constant,
                                params=jnp.asarray(tau))
         _set_state(mj, data, q, qd, _ctrl(model, tau))
         mujoco.mj_step(mj, data)
@@ -193,7 +197,7 @@ def test_trajectories_match(pair, rng):
     plus the thesis free-swing start (§8.1) for the 9-link model."""
     model, mj = pair
     n, dt = model.n, jaxbrach.DEFAULT_DT
-    n_steps = int(round(DURATION / dt))
+    n_steps = N_STEPS
     lim = np.asarray(model.torque_limit)
     cases = []
     for _ in range(3):
