@@ -4,6 +4,7 @@ grids are rejected naming the field."""
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,7 +47,20 @@ def test_compare_writes_table_and_plots(tmp_path):
             assert st["cost"] <= st["start_cost"] + 1e-12
 
 
-def test_greedy_run_resumes_to_the_same_points(tmp_path):
+def _quadratic_evaluator(problem, stage, fast=True):
+    """Stands in for make_evaluator: a quadratic bowl per stage (no physics, no compiling);
+    the greedy search and run_greedy's stages, checkpoints and resume are the real ones."""
+    target = np.random.default_rng(sum(map(ord, stage.name))).uniform(-20, 20, problem.shape)
+    return lambda c, column: np.sum((np.asarray(c) - target) ** 2, axis=(1, 2))
+
+
+@pytest.mark.parametrize("physics", [
+    False,
+    # ~40 s: compiles the 3-link evaluators of all three stages three times
+    pytest.param(True, marks=pytest.mark.slow)], ids=["quadratic", "physics"])
+def test_greedy_run_resumes_to_the_same_points(tmp_path, monkeypatch, physics):
+    if not physics:
+        monkeypatch.setattr("jaxbrach.search._run.make_evaluator", _quadratic_evaluator)
     p = load_problem(CFG, "phc")
     full = run_greedy(p, p.initial_points(), max_rounds=1)
     calls = {"n": 0}
@@ -64,6 +78,8 @@ def test_greedy_run_resumes_to_the_same_points(tmp_path):
     np.testing.assert_array_equal(again.points, full.points)
     assert [s.cost for s in again.stages] == [s.cost for s in full.stages]
     assert again.rollouts == full.rollouts
+    assert [s.name for s in again.stages] == ["SFD", "SFU", "GRP"]
+    assert not np.array_equal(full.points, p.initial_points())  # the search moved points
 
 
 @pytest.mark.slow  # ~1 min: compiles the vmapped optimiser
@@ -88,3 +104,19 @@ def test_bad_grid_names_the_field(spec, field):
 def test_cli_sweep_bad_grid_exits_2(capsys):
     assert main(["sweep", "three_link", "--grid", "speed=1", "gesture=1"]) == 2
     assert "--grid: speed" in capsys.readouterr().err
+
+
+def test_cli_compare_bad_config_exits_2(tmp_path, capsys):
+    """`jaxbrach compare` on an unknown config or a bad field: one line, exit 2 (a run is
+    tested by test_compare_writes_table_and_plots, with the slow tests)."""
+    assert main(["compare", "no_such_config", "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_config" in err and err.count("\n") == 1
+    bad = tmp_path / "bad.toml"
+    configs = Path(CFG).resolve().parents[1]
+    text = Path(CFG).read_text().replace('"../', f'"{configs}/')
+    assert text.count("distance = 100.0") == 1  # the GRP stage's weight (eq. 5.4)
+    bad.write_text(text.replace("distance = 100.0", "distance = -100.0"))
+    assert main(["compare", str(bad), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: phc.GRP.distance" in err and err.count("\n") == 1
