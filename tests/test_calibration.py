@@ -70,17 +70,23 @@ KNOWN_MISS = {("nine_link", "com_upswing_max_m"):
               "-0.63 m (results/calibration.md, Notes)"}
 
 
-def _cases():
+def _cases(slow=()):
+    """Every (model, figure); those of the models in ``slow`` marked slow."""
     out = []
     for name, figs in THESIS.items():
         for key in figs:
             marks = ([pytest.mark.xfail(strict=True, reason=KNOWN_MISS[(name, key)])]
                      if (name, key) in KNOWN_MISS else [])
+            if name in slow:
+                marks.append(pytest.mark.slow)
             out.append(pytest.param(name, key, marks=marks, id=f"{name}-{key}"))
     return out
 
 
 CASES = _cases()
+# at dt/2 the 3-link in the default suite, the 9-link (a rollout and figures of their own,
+# ~8 s) with the slow tests
+HALF_STEP_CASES = _cases(slow=("nine_link",))
 
 
 @pytest.mark.parametrize("name,key", CASES)
@@ -91,7 +97,7 @@ def test_thesis_figure_reproduced(name, key):
         f"{name} {key}: jaxbrach {f[key]:.4f}, thesis {want} +- {tolerance(key, want):.3g}")
 
 
-@pytest.mark.parametrize("name,key", CASES)
+@pytest.mark.parametrize("name,key", HALF_STEP_CASES)
 def test_thesis_figure_holds_at_half_step(name, key):
     """Not an accident of the step: the same figures at dt/2."""
     _, f = run(name, 0.5)

@@ -4,6 +4,10 @@ combine controllers as documented, and refuse what the thesis refuses.
 Every shipped 3-link recipe (all nine runnable codes) runs in quick mode and writes its
 run directory; the three 9-link recipes (the thesis's §8.5.2 experiments) are loaded
 and validated here and run in quick mode only under ``-m slow`` (about a minute each).
+The default suite runs one recipe (ITSC) end to end; the others, and the checks that
+need a recipe of their own (THSC's search replay, TIRP's mask), are slow tests
+(``.ci/run`` runs them after the default suite). Real-parallel control is checked by hand
+in the default suite.
 """
 
 import json
@@ -96,9 +100,9 @@ def test_table_names_and_convention():
 
 # ------------------------------------------------------------------ every recipe runs
 
-# two recipes (a series and a pseudo-parallel one) in the default suite, the rest with
-# the slow tests (CI runs both): the default suite stays well under 10 minutes
-_DEFAULT_RECIPES = {"three_link_itsc", "three_link_tipp"}
+# one recipe (series: interactive then tailored) in the default suite, the rest with the
+# slow tests (CI runs both): each quick run costs 10-20 s, mostly compiling its rollouts
+_DEFAULT_RECIPES = {"three_link_itsc"}
 
 
 @pytest.mark.parametrize("name", [n if n in _DEFAULT_RECIPES else pytest.param(
@@ -174,7 +178,9 @@ def test_join_three_pieces():
     q0 = jnp.asarray([-0.9, 0.5, -1.8])
     parts, start = [], (0.0, q0, jnp.zeros(3))
     for _ in range(3):
-        tr = jb.simulate(m, start[1], start[2], dt=0.01, n_steps=10, t0=start[0])
+        # every run is 30 steps (one compilation); each piece keeps its first 10
+        tr = jb.simulate(m, start[1], start[2], dt=0.01, n_steps=30, t0=start[0])
+        tr = jax.tree_util.tree_map(lambda x: x[:11] if x.ndim else x, tr)
         parts.append(tr)
         start = (float(tr.t[-1]), tr.q[-1], tr.qd[-1])
     whole = jb.simulate(m, q0, dt=0.01, n_steps=30)
@@ -183,6 +189,7 @@ def test_join_three_pieces():
     np.testing.assert_array_equal(np.asarray(joined.q), np.asarray(whole.q))
 
 
+@pytest.mark.slow  # ~15 s: runs the THSC recipe (a search) of its own
 def test_searched_points_replay_the_search(tmp_path):
     """A heuristic interval searched in local time [0, T] from the inherited state and
     replayed in absolute time [t0, t1] gives the search's own rollout."""
@@ -241,6 +248,7 @@ def test_real_parallel_mask_and_offset_by_hand(rng):
                                tau_t + np.asarray(curve_torque(off, m.n, t)), atol=1e-12)
 
 
+@pytest.mark.slow  # ~10 s: runs the TIRP recipe of its own
 def test_tirp_recipe_uses_the_mask():
     res = _run("three_link_tirp")
     seg = res.segments[0]

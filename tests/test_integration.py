@@ -11,6 +11,9 @@ from jaxbrach.sim._integrate import _simulate
 
 CONFIGS = {name: load_free_swing(f"configs/experiments/free_swing_{name}.toml")
            for name in ("three_link", "nine_link")}
+# one model of each check in the default suite, the other with the slow tests (each
+# rollout length compiles anew: ~2-4 s a model and length)
+SLOW = pytest.mark.slow
 
 
 def total_energy(model, traj):
@@ -18,7 +21,7 @@ def total_energy(model, traj):
     return np.asarray(ke + pe)
 
 
-@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("name", [pytest.param("three_link", marks=SLOW), "nine_link"])
 def test_free_swing_conserves_energy_at_default_dt(name):
     """Drift over 1.2 s at DEFAULT_DT below 1e-4 of the peak kinetic energy."""
     cfg = CONFIGS[name]
@@ -29,7 +32,7 @@ def test_free_swing_conserves_energy_at_default_dt(name):
     assert np.max(np.abs(e - e[0])) < 1e-4 * ke_peak
 
 
-@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("name", ["three_link", pytest.param("nine_link", marks=SLOW)])
 def test_rk4_is_fourth_order(name):
     """Halving dt divides the final-state error by ~16 (RK4), against a dt/8 reference.
 
@@ -139,8 +142,9 @@ def test_gradient_through_rollout_matches_finite_differences():
         return jb.com_height(cfg.model.replace(length=cfg.model.length * scale), tr.q[-1])
 
     s = jnp.ones(cfg.model.n)
-    g = jax.grad(final_height)(s)
+    g = jax.jit(jax.grad(final_height))(s)
+    height = jax.jit(final_height)  # one compilation for the 2n evaluations
     eps = 1e-6
-    fd = np.array([(final_height(s.at[i].add(eps)) - final_height(s.at[i].add(-eps))) / (2 * eps)
+    fd = np.array([(height(s.at[i].add(eps)) - height(s.at[i].add(-eps))) / (2 * eps)
                    for i in range(cfg.model.n)])
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-8)

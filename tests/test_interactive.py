@@ -25,8 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 EXP3 = ROOT / "configs" / "experiments" / "free_swing_three_link.toml"
 
 
-def _config(tmp_path: Path, *, duration=0.6, dt=0.005, ops=True, extra="") -> Path:
-    """A 3-link interactive run in tmp_path: zero start points and a staged log."""
+def _config(tmp_path: Path, *, duration=1.0, dt=0.005, ops=True, extra="") -> Path:
+    """A 3-link interactive run in tmp_path: zero start points and a staged log (1 s at 5 ms
+    with six points per joint, as test_edit's editor: the rollout is compiled already)."""
     cfg = load_experiment(EXP3)
     cp = make_control_points(cfg.model, ["TK", "LA"], 6, (0.0, duration))
     save_control_points(tmp_path / "start.json", cp, cfg.model, {"made_by": "tests"})
@@ -86,7 +87,7 @@ def test_bad_configs_name_the_field(tmp_path):
     text = path.read_text()
     cases = [
         (text.replace('edit_log = "log.json"', 'edit_log = "nope.json"'), "edit_log"),
-        (text.replace("duration_s = 0.6", "duration_s = 0.6013"), "duration_s"),
+        (text.replace("duration_s = 1.0", "duration_s = 1.0013"), "duration_s"),
         (text + "bogus = 1\n", "bogus"),
     ]
     for body, field in cases:
@@ -98,7 +99,7 @@ def test_bad_configs_name_the_field(tmp_path):
     load_interactive(path)
     # a log made on another run length, or from other points
     log = json.loads((tmp_path / "log.json").read_text())
-    (tmp_path / "log.json").write_text(json.dumps({**log, "duration_s": 0.7}))
+    (tmp_path / "log.json").write_text(json.dumps({**log, "duration_s": 1.3}))
     with pytest.raises(ConfigError, match="duration_s"):
         load_interactive(path)
     (tmp_path / "log.json").write_text(json.dumps(

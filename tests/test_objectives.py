@@ -1,5 +1,9 @@
 """Heuristic-control objectives (thesis §5.1-5.6): terms by hand, sign convention, staging by
-Greville abscissa, fast == plain evaluator, surrogate limit and gradient, config errors."""
+Greville abscissa, fast == plain evaluator, surrogate limit and gradient, config errors.
+
+The problems are compiled per (problem, stage): the default suite checks one stage of the
+evaluators and the surrogate's limit; the other stages and the surrogate's gradient are
+slow tests (.ci/run runs them after the default suite)."""
 
 import dataclasses
 import math
@@ -215,32 +219,38 @@ def test_columns_by_greville_abscissa(problems):
     assert pr.support_start_step(4) == math.floor(0.4 / 3 / pr.dt) - 1
 
 
-def test_fast_evaluator_matches_plain(problems, rng):
-    for pr, name in ((problems["phc"], "SFD"), (problems["pfhc"], "SFU"),
-                     (problems["fhc"], "ALL")):
-        st = pr.stage(name)
-        fast, plain = ob.make_evaluator(pr, st), ob.make_evaluator(pr, st, fast=False)
-        base = rng.normal(0.0, 4.0, pr.shape)
-        for col in (0, 3, 5, 2):   # back to an earlier column: the cached prefix is renewed
-            cands = np.repeat(base[None], 3, axis=0)
-            cands[:, :, col] += rng.normal(0.0, 3.0, (3, 2))
-            a, b = fast(cands, col), plain(cands, col)
-            assert a.shape == (3,) and np.all(np.isfinite(a))
-            np.testing.assert_allclose(a, b, rtol=1e-9, err_msg=f"{name} column {col}")
-            base[0, col] += 1.0    # the next call has a different base
-        np.testing.assert_allclose(a[0], float(ob.stage_cost(pr, st, ob.rollout(pr, cands[0]))),
-                                   rtol=1e-9)
+@pytest.mark.parametrize("strategy,name", [
+    # the whole-interval stage (distance and the gesture at the closest approach) in the
+    # default suite; the other two (~7 s each: two evaluators compiled) with the slow tests
+    ("fhc", "ALL"),
+    pytest.param("phc", "SFD", marks=pytest.mark.slow),
+    pytest.param("pfhc", "SFU", marks=pytest.mark.slow),
+])
+def test_fast_evaluator_matches_plain(problems, rng, strategy, name):
+    pr = problems[strategy]
+    st = pr.stage(name)
+    fast, plain = ob.make_evaluator(pr, st), ob.make_evaluator(pr, st, fast=False)
+    base = rng.normal(0.0, 4.0, pr.shape)
+    for col in (0, 3, 5, 2):   # back to an earlier column: the cached prefix is renewed
         cands = np.repeat(base[None], 3, axis=0)
-        cands[2, 1, 4] += 1.0
-        cands[0, 1, 4] = np.nan    # a candidate whose torque is not a number blows up
-        a, b = fast(cands, 4), plain(cands, 4)
-        assert a[0] == b[0] == math.inf and np.isfinite(a[1:]).all()
-        np.testing.assert_allclose(a[1:], b[1:], rtol=1e-9)
+        cands[:, :, col] += rng.normal(0.0, 3.0, (3, 2))
+        a, b = fast(cands, col), plain(cands, col)
+        assert a.shape == (3,) and np.all(np.isfinite(a))
+        np.testing.assert_allclose(a, b, rtol=1e-9, err_msg=f"{name} column {col}")
+        base[0, col] += 1.0    # the next call has a different base
+    np.testing.assert_allclose(a[0], float(ob.stage_cost(pr, st, ob.rollout(pr, cands[0]))),
+                               rtol=1e-9)
+    cands = np.repeat(base[None], 3, axis=0)
+    cands[2, 1, 4] += 1.0
+    cands[0, 1, 4] = np.nan    # a candidate whose torque is not a number blows up
+    a, b = fast(cands, 4), plain(cands, 4)
+    assert a[0] == b[0] == math.inf and np.isfinite(a[1:]).all()
+    np.testing.assert_allclose(a[1:], b[1:], rtol=1e-9)
     with pytest.raises(ValueError, match="candidates: expected shape"):
         fast(np.zeros((3, 2, 5)), 0)
 
 
-def test_surrogate_tends_to_exact_and_has_a_finite_gradient(problems, rng):
+def test_surrogate_tends_to_exact(problems, rng):
     points = rng.normal(0.0, 5.0, problems["phc"].shape)
     for pr, name in ((problems["fhc"], "ALL"), (problems["pfhc"], "SFD")):
         st = pr.stage(name)
@@ -249,6 +259,11 @@ def test_surrogate_tends_to_exact_and_has_a_finite_gradient(problems, rng):
         np.testing.assert_allclose(float(ob.surrogate_cost(cold, st, points)), exact, rtol=1e-7)
         warm = float(ob.surrogate_cost(pr, st, points))
         assert warm != exact and abs(warm - exact) < 0.05 * abs(exact)
+
+
+@pytest.mark.slow  # ~10 s: compiles the gradient of a rollout (test_integration checks one)
+def test_surrogate_has_a_finite_gradient(problems, rng):
+    points = rng.normal(0.0, 5.0, problems["phc"].shape)
     pr = problems["fhc"]   # soft closest approach and soft-argmin-weighted gesture
     g = jax.jit(jax.grad(ob.surrogate_cost, argnums=2), static_argnums=(0, 1))(
         pr, pr.stage("ALL"), points)

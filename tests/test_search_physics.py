@@ -8,7 +8,9 @@ bit-identical control points (candidates are ``v + k * step`` in every mode), an
 interrupted, saved, loaded and resumed must end where an uninterrupted run ends.
 
 Kept small (GRP's three columns, one round, K = 4: 6 decisions) so the module runs in
-seconds; the evaluators are compiled once per module.
+seconds; the evaluators are compiled once per module. The plain evaluator (a compilation
+of its own) is only used by the slow tests; tests/test_objectives.py checks fast against
+plain in the default suite.
 """
 
 from dataclasses import replace
@@ -29,6 +31,7 @@ from jaxbrach.search._problem import load_problem
 ROOT = Path(__file__).resolve().parents[1]
 MODES = ("sequential", "batched")
 KINDS = ("fast", "plain")
+PLAIN_IS_SLOW = pytest.mark.slow  # ~7 s: compiles the plain evaluator
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +65,7 @@ def test_setup_is_a_real_search(grp, runs):
     problem, settings, _ = grp
     start, stop = settings.columns
     assert (start, stop) == problem.stage("GRP").columns and stop - start >= 2
-    st = runs("sequential", "plain")
+    st = runs("sequential", "fast")
     assert st.done and st.decisions == problem.shape[0] * (stop - start)
     # the search moved points, lowered the cost, and left the frozen columns alone
     assert len(st.accepted) >= 2 and np.isfinite(st.cost)
@@ -72,7 +75,7 @@ def test_setup_is_a_real_search(grp, runs):
     assert not st.points[:, frozen].any() and st.points[:, start:stop].any()
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", ["fast", pytest.param("plain", marks=PLAIN_IS_SLOW)])
 def test_batched_equals_sequential(runs, kind):
     seq, bat = runs("sequential", kind), runs("batched", kind)
     np.testing.assert_array_equal(bat.points, seq.points)
@@ -85,6 +88,7 @@ def test_batched_equals_sequential(runs, kind):
     assert bat.rollouts == (bat.decisions + 1) * 2 * 4  # every call is one batch of 2K
 
 
+@PLAIN_IS_SLOW
 @pytest.mark.parametrize("mode", MODES)
 def test_fast_equals_plain(runs, mode):
     fast, plain = runs(mode, "fast"), runs(mode, "plain")
