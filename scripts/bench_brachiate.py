@@ -4,8 +4,8 @@ included), and the periodic gait -> results/ladders/.
 Each ladder runs as ``python -m jaxbrach brachiate <name> --out results/ladders/<name>``
 in its own process, so its wall time includes start-up and every compilation; the
 process's CPU time over its wall time (cpu/wall) says whether it had the machine's cores.
-The gait runs as ``python -m jaxbrach gait three_link_regular --out
-results/ladders/gait_three_link`` and its ``gait.md`` is copied to ``results/ladders/gait.md``.
+The gaits run as ``python -m jaxbrach gait <ladder> --out results/ladders/gait_<model>``
+(arguments in ``GAITS``) and their ``gait.md`` are joined into ``results/ladders/gait.md``.
 Writes ``results/ladders/bench.md`` with the machine, its load and one row per run, and
 the per-swing tables under it.
 
@@ -32,8 +32,10 @@ from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info  # noqa: E402
 
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
-# the 9-link gait is not among them: see results/ladders/gait.md ("9-link") for why
-GAITS = (("three_link_regular", "gait_three_link"),)
+# (ladder, folder, extra arguments of `jaxbrach gait`)
+GAITS = (("three_link_regular", "gait_three_link", []),
+         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
+                                                  "--max-steps", "120"]))
 GOAL_S = 600.0  # a 10-bar 9-link traverse under 10 minutes
 
 
@@ -80,15 +82,15 @@ def main() -> int:
               flush=True)
     gaits = []
     if not a.no_gait:
-        for name, folder in GAITS:
+        for name, folder, extra in GAITS:
             print(f"gait {name} ...", flush=True)
-            r = timed(py + ["gait", name, "--out", str(out / folder)])
+            r = timed(py + ["gait", name, "--out", str(out / folder), *extra])
             r["name"] = f"gait {name}"
             gaits.append(r)
             print(f"  {r['wall_s']:.0f} s wall, rc {r['rc']}", flush=True)
     # results/ladders/gait.md: the gait runs' own reports (run here, or earlier by
     # `jaxbrach gait <ladder> --out results/ladders/<folder>` with --no-gait)
-    parts = [(out / f / "gait.md").read_text() for _, f in GAITS
+    parts = [(out / f / "gait.md").read_text() for _, f, _ in GAITS
              if (out / f / "gait.md").exists()]
     if parts:
         atomic_write_text(out / "gait.md", "\n\n".join(parts))
