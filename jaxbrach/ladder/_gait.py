@@ -14,7 +14,12 @@ catch is a smooth function of ``r`` and ``T_c`` too. Its residual
 
 with ``(q+, qd+)`` the state :func:`~jaxbrach.ladder.catch_state` hands over (the catch
 at the palm, re-rooted and mirrored), is driven to zero by Levenberg-Marquardt
-(``optimistix.LevenbergMarquardt``, Jacobians by forward-mode autodiff).
+(``optimistix.LevenbergMarquardt``, Jacobians by forward-mode autodiff). The swing is
+solved by multiple shooting: both parts are cut into segments of about 0.05-0.1 s whose
+start states are unknowns too, and the residual adds the gaps between consecutive
+segments. Played open loop from a guessed state the swing diverges within a fraction of
+a second (single shooting from the tailored run's transferred torques missed the bar by
+1.2-1.4 m and no Levenberg-Marquardt step was accepted); over one segment it does not.
 
 Stability. Played open loop, the gait's swing map is the *return map* ``x -> x+`` of the
 state ``x = (q0, qd0, o)`` with ``o`` the offset of the pivot from its bar (m): the palm
