@@ -576,6 +576,9 @@ def test_read_only_places_are_refused_for_another_user():
         secret = base / "secret.toml"
         secret.write_text("x = 1")
         secret.chmod(0o600)
+        mpl = base / "mpl"  # matplotlib's cache: writable for nobody, or it warns on stderr
+        mpl.mkdir()
+        mpl.chmod(0o777)
         for argv, file, field in ((["free-swing", "three_link", "--out", ro / "run"],
                                    ro / "run", "--out"),
                                   (["export-mjcf", "three_link", "--out", ro / "m.xml"],
@@ -584,7 +587,8 @@ def test_read_only_places_are_refused_for_another_user():
             r = subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup",
                                 "--clear-groups", sys.executable, "-m", "jaxbrach",
                                 *map(str, argv)], cwd=ROOT, capture_output=True, text=True,
-                               env={**os.environ, "HOME": str(base)}, timeout=300)
+                               env={**os.environ, "HOME": str(base),
+                                    "MPLCONFIGDIR": str(mpl)}, timeout=300)
             assert_error(r.returncode, r.stderr, file, field)
     finally:
         shutil.rmtree(base)
