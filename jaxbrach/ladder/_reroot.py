@@ -40,9 +40,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..dynamics._dynamics import mass_matrix
+from ..dynamics._dynamics import _parent_difference, mass_matrix
 from ..dynamics._kinematics import (
     absolute_angles,
+    ancestor_matrix,
     com_coefficients,
     link_frames,
     point_position,
@@ -222,31 +223,19 @@ def permuted(model: Model, perm, names=None, **static) -> Model:
 
 # ------------------------------------------------------------ states and the catch
 
-def _relative(model: Model, phi: Array) -> Array:
-    par = np.asarray(model.parents)
-    has = par >= 0
-    return phi - jnp.where(has, phi[np.where(has, par, 0)], 0.0)
-
-
 def com_velocities(model: Model, q: Array, qd: Array, anchor_velocity=None) -> Array:
     """(n, 2) m/s, every link's COM velocity; the pivot moves at ``anchor_velocity``."""
-    A = jnp.asarray(np.asarray(_ancestor(model)), q.dtype)
+    A = jnp.asarray(ancestor_matrix(model), q.dtype)
     phi, phid = A @ q, A @ qd
     v = com_coefficients(model) @ (unit_perp(phi) * phid[:, None])
     return v if anchor_velocity is None else v + anchor_velocity
-
-
-def _ancestor(model):
-    from ..model._model import topology
-
-    return topology(model.parents)[0]
 
 
 def kinetic_energy(model: Model, q: Array, qd: Array, anchor_velocity=None) -> Array:
     """() J, kinetic energy of the tree whose pivot moves at ``anchor_velocity`` (2,) m/s
     (the floating tree; ``None``: a fixed pivot, as :func:`jaxbrach.energy`)."""
     v = com_velocities(model, q, qd, anchor_velocity)
-    phid = jnp.asarray(np.asarray(_ancestor(model)), q.dtype) @ qd
+    phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
     return 0.5 * jnp.sum(model.mass * jnp.sum(v * v, axis=1)) + 0.5 * model.inertia @ (
         phid * phid)
 
@@ -256,7 +245,7 @@ def angular_momentum(model: Model, q: Array, qd: Array, point, anchor_velocity=N
     (anticlockwise positive)."""
     r = link_frames(model, q)["com"] - jnp.asarray(point, q.dtype)
     v = com_velocities(model, q, qd, anchor_velocity)
-    phid = jnp.asarray(np.asarray(_ancestor(model)), q.dtype) @ qd
+    phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
     return jnp.sum(model.mass * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0])) + model.inertia @ phid
 
 
@@ -265,7 +254,7 @@ def map_state(model: Model, rr: Rerooted, q: Array, qd: Array):
     ``(anchor (2,), q' (n,), qd' (n,), anchor_velocity (2,))`` — the new pivot's position
     and velocity are those of the point the tree is re-rooted at."""
     phi = absolute_angles(model, q)
-    phid = jnp.asarray(np.asarray(_ancestor(model)), q.dtype) @ qd
+    phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
     order = np.asarray(rr.order)
     flip = jnp.asarray(rr.flipped, q.dtype)
     new = rr.model
@@ -275,7 +264,7 @@ def map_state(model: Model, rr: Rerooted, q: Array, qd: Array):
     s = model.length[root_old] if rr.flipped[0] else 0.0
     anchor = point_position(model, q, root_old, s)
     v = point_velocity(model, q, qd, root_old, s)
-    return anchor, _relative(new, phi_n), _relative(new, phid_n), v
+    return anchor, _parent_difference(new, phi_n), _parent_difference(new, phid_n), v
 
 
 def catch_velocity(new: Model, q: Array, qd: Array, anchor_velocity: Array) -> Array:
