@@ -1,10 +1,50 @@
 """Physics tests run in float64 (switched on here, never inside the library)."""
 
+import ctypes
+import gc
+
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+# Compiled programs accumulate over a session (~1.5 MB each; the default suite compiles
+# ~1500, most of them small op-by-op programs that later modules reuse). Clearing JAX's
+# caches after every module halves the peak memory but costs ~20 % more time in
+# recompilation, so they are cleared after a module only once the process is larger than
+# this (the default suite then peaks below 2 GB), and the freed memory is handed back.
+CLEAR_CACHES_ABOVE_MB = 1500
+
+
+def _rss_mb():
+    """Resident memory of this process in MB (None where /proc is not available)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _trim_heap():
+    """Return freed heap pages to the system (glibc; elsewhere nothing)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _bounded_compilation_caches():
+    yield
+    rss = _rss_mb()
+    if rss is not None and rss > CLEAR_CACHES_ABOVE_MB:
+        jax.clear_caches()
+        gc.collect()
+        _trim_heap()
 
 
 @pytest.fixture
