@@ -45,6 +45,8 @@ PARAMS = {
     "asymmetric": (0.7, 1.9, 0.83, 1.21, 0.31, 0.77, 0.045, 0.23, 9.81),
 }
 TORQUE_LIMIT = 50.0  # N m, large enough that no test torque saturates
+# compiled once for both cases (op by op every primitive compiles per shape)
+forward_dynamics = jax.jit(jaxbrach.forward_dynamics)
 FD_TOL = 1e-10       # relative to each sample's largest acceleration (achieved ~1e-14)
 TRAJ_TOL = 1e-9      # rad over 5 s (achieved ~2e-15)
 
@@ -103,11 +105,11 @@ def test_sign_convention(case):
     both; a positive elbow torque accelerates th2 positively in both."""
     p, model = case
     ref = book_acrobot(p, 0.3, 0.0, 0.0, 0.0, 0.0)
-    ours = np.asarray(jaxbrach.forward_dynamics(model, jnp.asarray([0.3, 0.0]),
+    ours = np.asarray(forward_dynamics(model, jnp.asarray([0.3, 0.0]),
                                                 jnp.zeros(2), jnp.zeros(2)))
     assert ref[0] < 0 and ours[0] < 0
     ref = book_acrobot(p, 0.0, 0.0, 0.0, 0.0, 1.0)
-    ours = np.asarray(jaxbrach.forward_dynamics(model, jnp.zeros(2), jnp.zeros(2),
+    ours = np.asarray(forward_dynamics(model, jnp.zeros(2), jnp.zeros(2),
                                                 jnp.asarray([0.0, 1.0])))
     assert ref[1] > 0 and ours[1] > 0
     # the tip of link 1 at th1 > 0 is to the right of and below the bar in jaxbrach
@@ -128,8 +130,7 @@ def test_forward_dynamics_matches_book(case, rng):
     q = jnp.asarray(np.stack([th1, th2], -1))
     qd = jnp.asarray(np.stack([dth1, dth2], -1))
     taus = jnp.asarray(np.stack([np.zeros(k), tau], -1))
-    ours = np.asarray(jax.vmap(lambda a, b, c: jaxbrach.forward_dynamics(model, a, b, c))(
-        q, qd, taus))
+    ours = np.asarray(jax.vmap(forward_dynamics, in_axes=(None, 0, 0, 0))(model, q, qd, taus))
     scale = np.abs(ref).max(axis=1, keepdims=True)
     err = np.abs(ours - ref) / scale
     assert err.max() < FD_TOL, err.max()

@@ -62,7 +62,7 @@ def test_curves_identical_under_jit_and_vmap(rng):
     # identical up to rounding: XLA may fuse and reorder the same sums (measured: 1 ulp)
     np.testing.assert_allclose(jnp.stack([jitted(t, q, q, cp) for t in ts]), plain,
                                rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(jax.vmap(lambda t: open_loop(t, q, q, cp))(ts), plain,
+    np.testing.assert_allclose(jax.jit(jax.vmap(lambda t: open_loop(t, q, q, cp)))(ts), plain,
                                rtol=1e-14, atol=1e-15)
     assert bool(jnp.all(plain[:, [0, 4, 5, 6, 7, 8]] == 0.0))  # only the chosen joints
 

@@ -100,19 +100,29 @@ def test_external_force_is_jacobian_transpose(rng):
     q = jnp.asarray(rng.uniform(-2, 2, m.n))
     f = jnp.asarray([3.0, -2.0])
     link, s = m.grasp_link, m.length[m.grasp_link]
-    J = jax.jacfwd(lambda q: jb.point_position(m, q, link, s))(q)
+    J = jax.jit(jax.jacfwd(lambda q: jb.point_position(m, q, link, s)))(q)
     np.testing.assert_allclose(jb.external_force(m, q, link, s, f), J.T @ f, atol=1e-12)
     np.testing.assert_allclose(jb.point_jacobian(m, q, link, s), J, atol=1e-12)
 
 
-def test_vmap_and_grad_through_dynamics(rng):
+def test_vmap_through_dynamics(rng):
     m = MODELS["nine_link"]
     qs = jnp.asarray(rng.uniform(-1, 1, (5, m.n)))
     qds = jnp.asarray(rng.normal(0, 1, (5, m.n)))
     tau = jnp.zeros(m.n)
-    batched = jax.vmap(lambda q, qd: jb.forward_dynamics(m, q, qd, tau))(qs, qds)
+    batched = jax.jit(jax.vmap(lambda q, qd: jb.forward_dynamics(m, q, qd, tau)))(qs, qds)
     looped = jnp.stack([jb.forward_dynamics(m, q, qd, tau) for q, qd in zip(qs, qds)])
     np.testing.assert_allclose(batched, looped, atol=1e-12)
+
+
+# ~6 s (compiles the gradient); tests/test_integration.py differentiates a whole rollout,
+# dynamics included, in the default suite
+@pytest.mark.slow
+def test_grad_through_dynamics(rng):
+    m = MODELS["nine_link"]
+    qs = jnp.asarray(rng.uniform(-1, 1, (5, m.n)))
+    qds = jnp.asarray(rng.normal(0, 1, (5, m.n)))
+    tau = jnp.zeros(m.n)
 
     def ke_after(mass):
         mm = m.replace(mass=mass)
