@@ -69,6 +69,7 @@ def test_work_energy_identity_with_torques_and_hold_force():
     np.testing.assert_allclose(e - e[0], np.asarray(tr.work), rtol=0, atol=2e-5)
 
 
+@SLOW  # a 9-link rollout of its own; the work-energy test above runs the hold force
 def test_hold_force_keeps_palm_on_the_bar():
     """With the default holding-bar gains and no joint torque (the body sags on its
     joints), the palm stays within the grasp radius of the rear bar for 1 s."""
@@ -121,15 +122,16 @@ def test_torques_are_masked_and_clipped():
 
 def test_vmap_matches_loop_and_jit_does_not_retrace(rng):
     cfg = CONFIGS["nine_link"]
+    n = 200  # 0.5 s; the shipped free swing's number of steps: the loop's rollout is compiled
     q0s = jnp.asarray(cfg.q0) + 0.05 * jnp.asarray(rng.normal(size=(4, cfg.model.n)))
-    run = jax.vmap(lambda q0: jb.simulate(cfg.model, q0, duration=0.2).q[-1])
+    run = jax.vmap(lambda q0: jb.simulate(cfg.model, q0, n_steps=n).q[-1])
     batched = run(q0s)
-    looped = jnp.stack([jb.simulate(cfg.model, q0, duration=0.2).q[-1] for q0 in q0s])
+    looped = jnp.stack([jb.simulate(cfg.model, q0, n_steps=n).q[-1] for q0 in q0s])
     np.testing.assert_allclose(batched, looped, atol=1e-10)
     before = _simulate._cache_size()
     for q0 in q0s[:2]:
-        jb.simulate(cfg.model, q0, duration=0.2)
-    jb.simulate(cfg.model.replace(mass=cfg.model.mass * 1.1), cfg.q0, duration=0.2)
+        jb.simulate(cfg.model, q0, n_steps=n)
+    jb.simulate(cfg.model.replace(mass=cfg.model.mass * 1.1), cfg.q0, n_steps=n)
     assert _simulate._cache_size() == before
 
 

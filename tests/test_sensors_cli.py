@@ -60,12 +60,14 @@ def test_phase_sequence_hld_swing_grp_grasped():
 
 
 def test_free_swing_cli_writes_run_directory(tmp_path, capsys):
+    # 200 steps, as the shipped 3-link free swing (1 s at 5 ms): its compiled rollout and
+    # figures are reused (each new length compiles the rollout and ~80 small programs)
     cfg = tmp_path / "fs.toml"
     cfg.write_text("""
 [experiment]
 kind = "free_swing"
 model = "three_link"
-duration_s = 0.3
+duration_s = 0.5
 dtype = "float64"
 [initial]
 pose_deg = [-35.0, 35.0, -145.0]
@@ -81,7 +83,7 @@ target_bar = [0.65, 0.0]
     assert s["grasped"] is False and s["units"]["energy"] == "J"
     assert s["com_min_m"] <= s["com_start_m"]
     data = np.load(out / "trajectory.npz")
-    n = int(round(0.3 / jb.DEFAULT_DT)) + 1
+    n = int(round(0.5 / jb.DEFAULT_DT)) + 1
     assert data["q"].shape == (n, 3) and data["phase"].shape == (n,)
     # the resolved config runs again and gives the same figures
     out2 = tmp_path / "run2"
