@@ -84,9 +84,8 @@ def _cases(slow=()):
 
 
 CASES = _cases()
-# at dt/2 the 3-link in the default suite, the 9-link (a rollout and figures of their own,
-# ~8 s) with the slow tests
-HALF_STEP_CASES = _cases(slow=("nine_link",))
+# at dt/2 (a rollout and figures of their own per model, 5-8 s) with the slow tests
+HALF_STEP_CASES = _cases(slow=tuple(THESIS))
 
 
 @pytest.mark.parametrize("name,key", CASES)

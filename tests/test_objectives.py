@@ -1,9 +1,9 @@
 """Heuristic-control objectives (thesis §5.1-5.6): terms by hand, sign convention, staging by
 Greville abscissa, fast == plain evaluator, surrogate limit and gradient, config errors.
 
-The problems are compiled per (problem, stage): the default suite checks one stage of the
-evaluators and the surrogate's limit; the other stages and the surrogate's gradient are
-slow tests (.ci/run runs them after the default suite)."""
+Evaluators compile per (problem, stage), gradients per function: the default suite checks
+one stage of the evaluators; the other stages, the surrogate (it only feeds the gradient
+baselines) and the gradients are slow tests (.ci/run runs them after the default suite)."""
 
 import dataclasses
 import math
@@ -250,6 +250,7 @@ def test_fast_evaluator_matches_plain(problems, rng, strategy, name):
         fast(np.zeros((3, 2, 5)), 0)
 
 
+@pytest.mark.slow  # the surrogate only feeds the gradient baselines (slow tests too)
 def test_surrogate_tends_to_exact(problems, rng):
     points = rng.normal(0.0, 5.0, problems["phc"].shape)
     for pr, name in ((problems["fhc"], "ALL"), (problems["pfhc"], "SFD")):
@@ -270,16 +271,31 @@ def test_surrogate_has_a_finite_gradient(problems, rng):
     assert g.shape == pr.shape and np.all(np.isfinite(g)) and np.any(g != 0)
 
 
-def test_nine_link_reach_gesture_gradient_finite():
-    """The GRP row's two-link reach: the exact value, and a finite gradient, in and out of
-    reach (the clipped inverse kinematics alone gives NaN out of reach)."""
+def _reach_problems():
+    """The 9-link FHC problem at its start (the target out of reach) and with the target
+    moved within reach of the arm."""
     pr = load_problem(ROOT / "configs/search/nine_link.toml", "fhc")
     far = pr.q0                                           # the start: the target out of reach
     near = dataclasses.replace(pr, gesture_params=dataclasses.replace(
         pr.gesture_params, target=palm(pr.model, far) + jnp.array([-0.05, 0.03])))
-    for p in (pr, near):
+    return far, (pr, near)
+
+
+def test_nine_link_reach_gesture_exact():
+    """The GRP row's two-link reach: the smoothed gesture tends to the exact value, in and
+    out of reach."""
+    far, problems = _reach_problems()
+    for p in problems:
         exact = float(ob.gesture(p, 5, far))
         np.testing.assert_allclose(float(ob.gesture(p, 5, far, 1e-12)), exact, atol=1e-9)
+
+
+@pytest.mark.slow  # ~5 s: two gradients compiled; they feed the gradient baselines only
+def test_nine_link_reach_gesture_gradient_finite():
+    """A finite gradient in and out of reach (the clipped inverse kinematics alone gives
+    NaN out of reach)."""
+    far, problems = _reach_problems()
+    for p in problems:
         g = jax.jit(jax.grad(lambda q, p=p: ob.gesture(p, 5, q, 0.01)))(far)
         assert np.all(np.isfinite(g))
 
