@@ -227,7 +227,8 @@ def test_real_parallel_mask_and_offset_by_hand(rng):
     qd = jnp.asarray(rng.normal(0, 1.0, m.n))
     t = 0.537
     tau_t = np.asarray(jax.jit(tailored)(t, q, qd, tp, m))
-    tau_p = np.asarray(curve_torque(cp, m.n, t))
+    curves = jax.jit(curve_torque, static_argnums=1)  # compiled, as inside a rollout
+    tau_p = np.asarray(curves(cp, m.n, t))
     p = real_parallel(m, tp, cp, "mask", [m.index(j) for j in pd])
     controller = jax.jit(real_parallel_controller)
     tau = np.asarray(controller(t, q, qd, p))
@@ -245,7 +246,7 @@ def test_real_parallel_mask_and_offset_by_hand(rng):
                         t1=cp.t1, joints=full, model_name=m.name)
     po = real_parallel(m, tp, off, "offset")
     np.testing.assert_allclose(np.asarray(controller(t, q, qd, po)),
-                               tau_t + np.asarray(curve_torque(off, m.n, t)), atol=1e-12)
+                               tau_t + np.asarray(curves(off, m.n, t)), atol=1e-12)
 
 
 @pytest.mark.slow  # ~10 s: runs the TIRP recipe of its own
