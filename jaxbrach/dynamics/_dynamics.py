@@ -25,7 +25,8 @@ from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import tree_cholesky_solve
+from ._linalg import tree_ancestors, tree_cholesky_solve, tree_cholesky_solve_entries
+from ._trig import computed_once, sincos
 
 
 def _A(model: Model, dtype) -> Array:
@@ -42,7 +43,19 @@ def _abs_terms(model: Model, q: Array):
 
 
 def _H(model: Model, phi: Array, C: Array) -> Array:
-    return C * jnp.cos(phi[:, None] - phi[None, :]) + jnp.diag(model.inertia)
+    c, s = sincos(phi)
+    return _H_cs(model, c, s, C)
+
+
+def _H_cs(model: Model, c: Array, s: Array, C: Array) -> Array:
+    # cos(phi_k - phi_l) = c_k c_l + s_k s_l
+    return C * (c[:, None] * c[None, :] + s[:, None] * s[None, :]) + jnp.diag(model.inertia)
+
+
+def _h_cs(c: Array, s: Array, C: Array, phid: Array) -> Array:
+    # sum_l C[k, l] sin(phi_k - phi_l) w_l = s_k (C (c w))_k - c_k (C (s w))_k, w = phid^2
+    w = phid * phid
+    return s * (C @ (c * w)) - c * (C @ (s * w))
 
 
 def mass_matrix(model: Model, q: Array) -> Array:
@@ -56,9 +69,8 @@ def bias_forces(model: Model, q: Array, qd: Array) -> Array:
     """(n,) N m, the centrifugal and Coriolis vector V(q, q')."""
     phi, C, _ = _abs_terms(model, q)
     A = _A(model, q.dtype)
-    phid = A @ qd
-    h = (C * jnp.sin(phi[:, None] - phi[None, :])) @ (phid * phid)
-    return A.T @ h
+    c, s = sincos(phi)
+    return A.T @ _h_cs(c, s, C, A @ qd)
 
 
 def gravity_forces(model: Model, q: Array) -> Array:
@@ -88,17 +100,49 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     ``tau`` (n,) N m are joint torques (as given: mask passive joints yourself, or
     use the simulator, which does); ``q_ext`` (n,) generalised external forces,
     e.g. from :func:`external_force`.
+
+    The same equations as :func:`mass_matrix`, :func:`bias_forces` and
+    :func:`gravity_forces`, written per link for the rollout's inner loop:
+
+    * every quantity is a loose per-link value (shape ``()``, or ``(batch,)`` under
+      ``vmap``) rather than a slice of an ``(n, n)`` matrix, and only the ancestor
+      pairs of the tree (the nonzeros of ``C``) are formed;
+    * one :func:`sincos` of the ``n`` absolute angles, and the angle-addition formulas
+      for the pairs, ``cos(phi_k - phi_l) = c_k c_l + s_k s_l`` and
+      ``sin(phi_k - phi_l) = s_k c_l - c_k s_l`` (2n trig evaluations instead of 2n^2);
+    * the tree-sparse Cholesky of ``_linalg`` on those entries.
+
+    Measured reasons in results/bench/rollout.md ("formulation").
     """
-    phi, C, w = _abs_terms(model, q)
-    A = _A(model, q.dtype)
-    phid = A @ qd
-    diff = phi[:, None] - phi[None, :]
-    h = (C * jnp.sin(diff)) @ (phid * phid)
-    g = model.gravity * w * jnp.sin(phi)
+    n, par = model.n, model.parents
+    anc = tree_ancestors(par)
+    B = com_coefficients(model)
+    C = B.T @ (model.mass[:, None] * B)
+    w = B.T @ model.mass
     f = tau if q_ext is None else tau + q_ext
-    rhs = _children_difference(model, f) - h - g
-    H = C * jnp.cos(diff) + jnp.diag(model.inertia)
-    return _parent_difference(model, tree_cholesky_solve(H, rhs, model.parents))
+    phi, phid = [None] * n, [None] * n
+    for i in range(n):  # absolute angles and rates, root first (phi = A q)
+        phi[i] = q[i] if par[i] < 0 else phi[par[i]] + q[i]
+        phid[i] = qd[i] if par[i] < 0 else phid[par[i]] + qd[i]
+    c, s = computed_once(*sincos(jnp.stack(phi)))
+    c, s = [c[i] for i in range(n)], [s[i] for i in range(n)]
+    pairs = [(k, l) for k in range(n) for l in anc[k]]  # l a strict ancestor of k
+    H = {(k, k): C[k, k] + model.inertia[k] for k in range(n)}
+    for k, l in pairs:
+        H[k, l] = C[k, l] * (c[k] * c[l] + s[k] * s[l])
+    # right-hand side in absolute coordinates: A^{-T} f - h - g, with
+    # h_k = sum_l C[k, l] sin(phi_k - phi_l) phid_l^2 over the relatives l of k
+    rhs = [f[k] - model.gravity * w[k] * s[k] for k in range(n)]
+    for k in range(n):
+        if par[k] >= 0:
+            rhs[par[k]] = rhs[par[k]] - f[k]
+    for k, l in pairs:
+        sin_kl = s[k] * c[l] - c[k] * s[l]
+        cs = C[k, l] * sin_kl
+        rhs[k] = rhs[k] - cs * (phid[l] * phid[l])
+        rhs[l] = rhs[l] + cs * (phid[k] * phid[k])
+    x = tree_cholesky_solve_entries(H, rhs, par)
+    return jnp.stack([x[i] if par[i] < 0 else x[i] - x[par[i]] for i in range(n)])
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:

@@ -59,17 +59,33 @@ def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:
     n = len(parents)
     if any(p >= i for i, p in enumerate(parents)):
         return cholesky_solve(H, b)
-    anc = []  # strict ancestors of each link, nearest first
-    for i in range(n):
+    anc = tree_ancestors(parents)
+    entries = {(i, j): H[i, j] for i in range(n) for j in [i, *anc[i]]}
+    return jnp.stack(tree_cholesky_solve_entries(entries, [b[i] for i in range(n)], parents))
+
+
+def tree_ancestors(parents: tuple[int, ...]) -> list[list[int]]:
+    """Strict ancestors of each link, nearest first."""
+    anc = []
+    for i in range(len(parents)):
         a, p = [], parents[i]
         while p >= 0:
             a.append(p)
             p = parents[p]
         anc.append(a)
-    L = {(i, i): H[i, i] for i in range(n)}
-    for i in range(n):
-        for j in anc[i]:
-            L[i, j] = H[i, j]
+    return anc
+
+
+def tree_cholesky_solve_entries(H: dict, b: list, parents: tuple[int, ...]) -> list:
+    """:func:`tree_cholesky_solve` on loose entries: ``H[i, j]`` for ``j`` = ``i`` and each
+    strict ancestor of ``i`` (parent-first order required), ``b`` a list of ``n`` values;
+    returns the list of ``n`` solution values. Every entry may carry the same batch shape:
+    written on loose per-entry arrays, a vmapped solve works on contiguous batch vectors
+    (no strided slicing of an ``(batch, n, n)`` array; measured in scripts/bench_rollout.py).
+    """
+    n = len(parents)
+    anc = tree_ancestors(parents)
+    L = dict(H)
     for k in reversed(range(n)):  # leaves first: column k only feeds its ancestors
         L[k, k] = jnp.sqrt(L[k, k])
         for i in anc[k]:
@@ -78,7 +94,7 @@ def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:
             for j in anc[k][idx:]:  # i and its ancestors, all on k's root path
                 L[i, j] = L[i, j] - L[k, i] * L[k, j]
     # H = L^T L with L lower triangular in this order: solve L^T y = b, then L x = y
-    y = [b[i] for i in range(n)]
+    y = list(b)
     for i in reversed(range(n)):
         y[i] = y[i] / L[i, i]
         for j in anc[i]:
@@ -89,4 +105,4 @@ def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:
         for j in anc[i]:
             s = s - L[i, j] * x[j]
         x[i] = s / L[i, i]
-    return jnp.stack(x)
+    return x
