@@ -15,6 +15,10 @@ so that, in absolute coordinates, the Coriolis/centrifugal vector is
 coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-sparse
 Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
 ``q'' = A^{-1} phi''`` — no inverse is formed.
+
+All trigonometry is one :func:`~._trig.sincos` of the ``n`` absolute angles; the angle
+differences follow by angle addition. :func:`forward_dynamics`, the rollout's inner
+loop, writes the same equations per link (see its docstring for why).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import tree_ancestors, tree_cholesky_solve, tree_cholesky_solve_entries
+from ._linalg import root_first, tree_ancestors, tree_cholesky_solve_entries
 from ._trig import computed_once, sincos
 
 
@@ -48,8 +52,10 @@ def _H(model: Model, phi: Array, C: Array) -> Array:
 
 
 def _H_cs(model: Model, c: Array, s: Array, C: Array) -> Array:
-    # cos(phi_k - phi_l) = c_k c_l + s_k s_l
-    return C * (c[:, None] * c[None, :] + s[:, None] * s[None, :]) + jnp.diag(model.inertia)
+    # cos(phi_k - phi_l) = c_k c_l + s_k s_l, and exactly 1 on the diagonal
+    cos_kl = jnp.where(np.eye(len(c), dtype=bool), 1.0,
+                       c[:, None] * c[None, :] + s[:, None] * s[None, :])
+    return C * cos_kl + jnp.diag(model.inertia)
 
 
 def _h_cs(c: Array, s: Array, C: Array, phid: Array) -> Array:
@@ -121,26 +127,25 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     w = B.T @ model.mass
     f = tau if q_ext is None else tau + q_ext
     phi, phid = [None] * n, [None] * n
-    for i in range(n):  # absolute angles and rates, root first (phi = A q)
+    for i in root_first(par):  # absolute angles and rates (phi = A q)
         phi[i] = q[i] if par[i] < 0 else phi[par[i]] + q[i]
         phid[i] = qd[i] if par[i] < 0 else phid[par[i]] + qd[i]
     c, s = computed_once(*sincos(jnp.stack(phi)))
     c, s = [c[i] for i in range(n)], [s[i] for i in range(n)]
-    pairs = [(k, l) for k in range(n) for l in anc[k]]  # l a strict ancestor of k
+    pairs = [(k, j) for k in range(n) for j in anc[k]]  # j a strict ancestor of k
     H = {(k, k): C[k, k] + model.inertia[k] for k in range(n)}
-    for k, l in pairs:
-        H[k, l] = C[k, l] * (c[k] * c[l] + s[k] * s[l])
+    for k, j in pairs:
+        H[k, j] = C[k, j] * (c[k] * c[j] + s[k] * s[j])
     # right-hand side in absolute coordinates: A^{-T} f - h - g, with
-    # h_k = sum_l C[k, l] sin(phi_k - phi_l) phid_l^2 over the relatives l of k
+    # h_k = sum_j C[k, j] sin(phi_k - phi_j) phid_j^2 over the relatives j of k
     rhs = [f[k] - model.gravity * w[k] * s[k] for k in range(n)]
     for k in range(n):
         if par[k] >= 0:
             rhs[par[k]] = rhs[par[k]] - f[k]
-    for k, l in pairs:
-        sin_kl = s[k] * c[l] - c[k] * s[l]
-        cs = C[k, l] * sin_kl
-        rhs[k] = rhs[k] - cs * (phid[l] * phid[l])
-        rhs[l] = rhs[l] + cs * (phid[k] * phid[k])
+    for k, j in pairs:
+        cs = C[k, j] * (s[k] * c[j] - c[k] * s[j])  # C[k, j] sin(phi_k - phi_j)
+        rhs[k] = rhs[k] - cs * (phid[j] * phid[j])
+        rhs[j] = rhs[j] + cs * (phid[k] * phid[k])
     x = tree_cholesky_solve_entries(H, rhs, par)
     return jnp.stack([x[i] if par[i] < 0 else x[i] - x[par[i]] for i in range(n)])
 

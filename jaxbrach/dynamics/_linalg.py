@@ -76,17 +76,29 @@ def tree_ancestors(parents: tuple[int, ...]) -> list[list[int]]:
     return anc
 
 
+def root_first(parents: tuple[int, ...]) -> list[int]:
+    """The links ordered so that every parent comes before its children (index order
+    where it already is so)."""
+    order, placed = [], set()
+    while len(order) < len(parents):
+        for i, p in enumerate(parents):
+            if i not in placed and (p < 0 or p in placed):
+                order.append(i)
+                placed.add(i)
+    return order
+
+
 def tree_cholesky_solve_entries(H: dict, b: list, parents: tuple[int, ...]) -> list:
     """:func:`tree_cholesky_solve` on loose entries: ``H[i, j]`` for ``j`` = ``i`` and each
-    strict ancestor of ``i`` (parent-first order required), ``b`` a list of ``n`` values;
-    returns the list of ``n`` solution values. Every entry may carry the same batch shape:
-    written on loose per-entry arrays, a vmapped solve works on contiguous batch vectors
-    (no strided slicing of an ``(batch, n, n)`` array; measured in scripts/bench_rollout.py).
+    strict ancestor of ``i``, ``b`` a list of ``n`` values; returns the list of ``n``
+    solution values (any link order: the sweeps follow :func:`root_first`). Every entry
+    may carry the same batch shape: on loose per-entry arrays a vmapped solve works on
+    whole batch vectors, not on strided slices of a ``(batch, n, n)`` array.
     """
-    n = len(parents)
+    order = root_first(parents)
     anc = tree_ancestors(parents)
     L = dict(H)
-    for k in reversed(range(n)):  # leaves first: column k only feeds its ancestors
+    for k in reversed(order):  # leaves first: column k only feeds its ancestors
         L[k, k] = jnp.sqrt(L[k, k])
         for i in anc[k]:
             L[k, i] = L[k, i] / L[k, k]
@@ -95,12 +107,12 @@ def tree_cholesky_solve_entries(H: dict, b: list, parents: tuple[int, ...]) -> l
                 L[i, j] = L[i, j] - L[k, i] * L[k, j]
     # H = L^T L with L lower triangular in this order: solve L^T y = b, then L x = y
     y = list(b)
-    for i in reversed(range(n)):
+    for i in reversed(order):
         y[i] = y[i] / L[i, i]
         for j in anc[i]:
             y[j] = y[j] - L[i, j] * y[i]
-    x = [None] * n
-    for i in range(n):
+    x = [None] * len(order)
+    for i in order:
         s = y[i]
         for j in anc[i]:
             s = s - L[i, j] * x[j]
