@@ -110,10 +110,10 @@ def computed_once(*xs: Array) -> tuple[Array, ...]:
     fusion, and a division by a loop-invariant 1 is rewritten as a multiply. So each
     value is divided by ``x * 0 + 1``, which is exactly 1 for finite ``x`` (NaN for
     non-finite ``x``, which stays non-finite either way) and which XLA cannot fold.
-    Measured on the 9-link RK4 rollout, batch 1024 float64 (``compile().as_text()``):
-    the sin/cos polynomial went from 30 copies per dynamics evaluation to 2, the
-    elementwise work per rollout and stage from ~4,100 to ~2,070 ops, and the
-    rollout ran ~2.5x faster.
+    Measured on the 9-link RK4 rollout (batch 1024, float64, ``compile().as_text()``):
+    without it XLA made 30 copies of the polynomial per dynamics evaluation, with it 2
+    (one kernel for cos, one for sin); the speed-up is in results/bench/rollout.md
+    ("f64 no once" against "jax f64").
     """
     return tuple(x / (x * 0.0 + 1.0) for x in xs)
 
