@@ -46,43 +46,78 @@ def _abs_terms(model: Model, q: Array):
     return phi, C, w
 
 
-def _H(model: Model, phi: Array, C: Array) -> Array:
-    c, s = sincos(phi)
-    return _H_cs(model, c, s, C)
+def _link_terms(model: Model, q: Array, qd: Array | None = None):
+    """The equations of motion in absolute coordinates, one loose value per link or pair.
+
+    Returns ``(H, h, g)``: ``H`` a dict of the nonzero lower entries of the inertia
+    matrix, ``H[k, k]`` and ``H[k, j]`` for every strict ancestor ``j`` of ``k`` (the
+    zeros of ``C`` are never formed); ``h``, ``g`` lists of the n Coriolis/centrifugal and
+    gravity terms (``h`` is ``None`` without ``qd``). Each value has shape ``()``, or
+    ``(batch,)`` under ``vmap``: kept loose rather than stacked into ``(n, n)`` matrices,
+    the rollout's inner loop is elementwise work on whole batch vectors, which XLA
+    vectorises (results/bench/rollout.md, "formulation").
+
+    All trigonometry is one :func:`sincos` of the n absolute angles, computed once
+    (:func:`computed_once`); the pairs follow by angle addition,
+    ``cos(phi_k - phi_j) = c_k c_j + s_k s_j``, ``sin(phi_k - phi_j) = s_k c_j - c_k s_j``
+    (2n trig evaluations instead of 2n^2).
+    """
+    n, par = model.n, model.parents
+    anc = tree_ancestors(par)
+    B = com_coefficients(model)
+    C = B.T @ (model.mass[:, None] * B)
+    w = B.T @ model.mass
+    phi, phid = [None] * n, [None] * n
+    for i in root_first(par):  # absolute angles and rates (phi = A q)
+        phi[i] = q[i] if par[i] < 0 else phi[par[i]] + q[i]
+        if qd is not None:
+            phid[i] = qd[i] if par[i] < 0 else phid[par[i]] + qd[i]
+    c, s = computed_once(*sincos(jnp.stack(phi)))
+    c, s = [c[i] for i in range(n)], [s[i] for i in range(n)]
+    pairs = [(k, j) for k in range(n) for j in anc[k]]  # j a strict ancestor of k
+    H = {(k, k): C[k, k] + model.inertia[k] for k in range(n)}
+    for k, j in pairs:
+        H[k, j] = C[k, j] * (c[k] * c[j] + s[k] * s[j])
+    g = [model.gravity * w[k] * s[k] for k in range(n)]
+    if qd is None:
+        return H, None, g
+    # h_k = sum_j C[k, j] sin(phi_k - phi_j) phid_j^2 over the relatives j of k (j != k)
+    h = [jnp.zeros_like(c[k]) for k in range(n)]
+    for k, j in pairs:
+        cs = C[k, j] * (s[k] * c[j] - c[k] * s[j])  # C[k, j] sin(phi_k - phi_j)
+        h[k] = h[k] + cs * (phid[j] * phid[j])
+        h[j] = h[j] - cs * (phid[k] * phid[k])
+    return H, h, g
 
 
-def _H_cs(model: Model, c: Array, s: Array, C: Array) -> Array:
-    # cos(phi_k - phi_l) = c_k c_l + s_k s_l, and exactly 1 on the diagonal
-    cos_kl = jnp.where(np.eye(len(c), dtype=bool), 1.0,
-                       c[:, None] * c[None, :] + s[:, None] * s[None, :])
-    return C * cos_kl + jnp.diag(model.inertia)
+def _dense(H: dict, n: int) -> Array:
+    """The symmetric (n, n) matrix of the lower entries ``H`` (zeros elsewhere)."""
+    zero = jnp.zeros_like(H[0, 0])
+    return jnp.stack([jnp.stack([H.get((i, j), H.get((j, i), zero)) for j in range(n)])
+                      for i in range(n)])
 
 
-def _h_cs(c: Array, s: Array, C: Array, phid: Array) -> Array:
-    # sum_l C[k, l] sin(phi_k - phi_l) w_l = s_k (C (c w))_k - c_k (C (s w))_k, w = phid^2
-    w = phid * phid
-    return s * (C @ (c * w)) - c * (C @ (s * w))
+def _H(model: Model, q: Array) -> Array:
+    """(n, n) kg m^2, the inertia matrix in absolute coordinates."""
+    return _dense(_link_terms(model, q)[0], model.n)
 
 
 def mass_matrix(model: Model, q: Array) -> Array:
     """(n, n) kg m^2, the joint-space inertia matrix M(q); symmetric positive definite."""
-    phi, C, _ = _abs_terms(model, q)
     A = _A(model, q.dtype)
-    return A.T @ _H(model, phi, C) @ A
+    return A.T @ _H(model, q) @ A
 
 
 def bias_forces(model: Model, q: Array, qd: Array) -> Array:
     """(n,) N m, the centrifugal and Coriolis vector V(q, q')."""
-    phi, C, _ = _abs_terms(model, q)
-    A = _A(model, q.dtype)
-    c, s = sincos(phi)
-    return A.T @ _h_cs(c, s, C, A @ qd)
+    _, h, _ = _link_terms(model, q, qd)
+    return _A(model, q.dtype).T @ jnp.stack(h)
 
 
 def gravity_forces(model: Model, q: Array) -> Array:
     """(n,) N m, the gravity vector G(q) (= dU/dq)."""
-    phi, _, w = _abs_terms(model, q)
-    return _A(model, q.dtype).T @ (model.gravity * w * jnp.sin(phi))
+    _, _, g = _link_terms(model, q)
+    return _A(model, q.dtype).T @ jnp.stack(g)
 
 
 def _parent_difference(model: Model, x: Array) -> Array:
@@ -107,54 +142,26 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     use the simulator, which does); ``q_ext`` (n,) generalised external forces,
     e.g. from :func:`external_force`.
 
-    The same equations as :func:`mass_matrix`, :func:`bias_forces` and
-    :func:`gravity_forces`, written per link for the rollout's inner loop:
-
-    * every quantity is a loose per-link value (shape ``()``, or ``(batch,)`` under
-      ``vmap``) rather than a slice of an ``(n, n)`` matrix, and only the ancestor
-      pairs of the tree (the nonzeros of ``C``) are formed;
-    * one :func:`sincos` of the ``n`` absolute angles, and the angle-addition formulas
-      for the pairs, ``cos(phi_k - phi_l) = c_k c_l + s_k s_l`` and
-      ``sin(phi_k - phi_l) = s_k c_l - c_k s_l`` (2n trig evaluations instead of 2n^2);
-    * the tree-sparse Cholesky of ``_linalg`` on those entries.
-
-    Measured reasons in results/bench/rollout.md ("formulation").
+    Solved in absolute coordinates, ``H phi'' = A^{-T} f - h - g``, with the tree-sparse
+    Cholesky of ``_linalg`` on the loose entries of :func:`_link_terms`, then
+    ``q'' = A^{-1} phi''``.
     """
-    n, par = model.n, model.parents
-    anc = tree_ancestors(par)
-    B = com_coefficients(model)
-    C = B.T @ (model.mass[:, None] * B)
-    w = B.T @ model.mass
+    par = model.parents
+    H, h, g = _link_terms(model, q, qd)
     f = tau if q_ext is None else tau + q_ext
-    phi, phid = [None] * n, [None] * n
-    for i in root_first(par):  # absolute angles and rates (phi = A q)
-        phi[i] = q[i] if par[i] < 0 else phi[par[i]] + q[i]
-        phid[i] = qd[i] if par[i] < 0 else phid[par[i]] + qd[i]
-    c, s = computed_once(*sincos(jnp.stack(phi)))
-    c, s = [c[i] for i in range(n)], [s[i] for i in range(n)]
-    pairs = [(k, j) for k in range(n) for j in anc[k]]  # j a strict ancestor of k
-    H = {(k, k): C[k, k] + model.inertia[k] for k in range(n)}
-    for k, j in pairs:
-        H[k, j] = C[k, j] * (c[k] * c[j] + s[k] * s[j])
-    # right-hand side in absolute coordinates: A^{-T} f - h - g, with
-    # h_k = sum_j C[k, j] sin(phi_k - phi_j) phid_j^2 over the relatives j of k
-    rhs = [f[k] - model.gravity * w[k] * s[k] for k in range(n)]
-    for k in range(n):
+    rhs = [f[k] - h[k] - g[k] for k in range(model.n)]  # A^{-T} f - h - g
+    for k in range(model.n):
         if par[k] >= 0:
             rhs[par[k]] = rhs[par[k]] - f[k]
-    for k, j in pairs:
-        cs = C[k, j] * (s[k] * c[j] - c[k] * s[j])  # C[k, j] sin(phi_k - phi_j)
-        rhs[k] = rhs[k] - cs * (phid[j] * phid[j])
-        rhs[j] = rhs[j] + cs * (phid[k] * phid[k])
     x = tree_cholesky_solve_entries(H, rhs, par)
-    return jnp.stack([x[i] if par[i] < 0 else x[i] - x[par[i]] for i in range(n)])
+    return jnp.stack([x[i] if par[i] < 0 else x[i] - x[par[i]] for i in range(model.n)])
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
     """(kinetic J, potential J); potential is zero at the level ``y = 0`` (the holding bar)."""
-    phi, C, w = _abs_terms(model, q)
+    phi, _, w = _abs_terms(model, q)
     phid = _A(model, q.dtype) @ qd
-    ke = 0.5 * phid @ (_H(model, phi, C) @ phid)
+    ke = 0.5 * phid @ (_H(model, q) @ phid)
     y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-jnp.cos(phi))
     return ke, model.gravity * y_com
 
