@@ -136,14 +136,13 @@ def test_grad_through_dynamics(rng):
 
 
 def test_tree_sparse_cholesky_matches_dense_solve(rng):
-    from jaxbrach.dynamics._dynamics import _H, _abs_terms
+    from jaxbrach.dynamics._dynamics import _H
     from jaxbrach.dynamics._linalg import cholesky_solve, tree_cholesky_solve
 
     for model in MODELS.values():
         for _ in range(10):
             q = jnp.asarray(rng.uniform(-3, 3, model.n))
-            phi, C, _ = _abs_terms(model, q)
-            H = _H(model, phi, C)
+            H = _H(model, q)
             b = jnp.asarray(rng.normal(size=model.n))
             x = np.linalg.solve(np.asarray(H), np.asarray(b))
             np.testing.assert_allclose(tree_cholesky_solve(H, b, model.parents), x, rtol=1e-10,
