@@ -68,7 +68,7 @@ import operator
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -356,23 +356,22 @@ def load_search_state(path: str | Path) -> SearchState:
 # ---------------------------------------------------------------------------- search
 
 
-def _costs(evaluate: Evaluate, candidates: np.ndarray, column: int) -> np.ndarray:
-    """Call the evaluator, check the shape, map every non-finite cost to +inf."""
-    out = np.asarray(evaluate(candidates, column), dtype=float)
-    if out.shape != (candidates.shape[0],):
-        raise ValueError(f"evaluate: expected costs of shape ({candidates.shape[0]},), got "
-                         f"{out.shape}")
+def _clean(costs, n: int) -> np.ndarray:
+    """Check a reply's shape, map every non-finite cost to +inf."""
+    out = np.asarray(costs, dtype=float)
+    if out.shape != (n,):
+        raise ValueError(f"evaluate: expected costs of shape ({n},), got {out.shape}")
     return np.where(np.isfinite(out), out, np.inf)
 
 
-def _walk(values: np.ndarray, ok: np.ndarray, cost_at: Callable[[int], float], best: float,
-          tol: float) -> tuple[int, float, int]:
-    """One direction of a decision: (moves accepted, best cost, candidates evaluated)."""
+def _walk(values: np.ndarray, ok: np.ndarray, cost_at, best: float, tol: float):
+    """One direction of a decision (a generator; ``cost_at(k)`` is one too):
+    returns (moves accepted, best cost, candidates evaluated)."""
     taken = evaluated = 0
     for k in range(len(values)):
         if not ok[k]:
             break
-        c = cost_at(k)
+        c = yield from cost_at(k)
         evaluated += 1
         if not improves(c, best, tol):
             break
@@ -380,41 +379,50 @@ def _walk(values: np.ndarray, ok: np.ndarray, cost_at: Callable[[int], float], b
     return taken, best, evaluated
 
 
-def _decide(evaluate: Evaluate, points: np.ndarray, cost: float, row: int, col: int,
-            s: GreedySettings, batched: bool) -> tuple[int, float, float, int, int]:
-    """One (row, col) decision: (signed steps, new value, new cost, needed, evaluated)."""
+def _decide(points: np.ndarray, cost: float, row: int, col: int, s: GreedySettings,
+            batched: bool):
+    """One (row, col) decision as a generator of requests ``(candidates, col)``; returns
+    (signed steps, new value, new cost, needed, evaluated)."""
     v0, step, k_max = float(points[row, col]), s.step[row], s.max_moves
     ks = np.arange(1, k_max + 1, dtype=float)
     up, down = v0 + ks * step, v0 - ks * step
     lo, hi = s.lower[row], s.upper[row]
     up_ok, down_ok = (up >= lo) & (up <= hi), (down >= lo) & (down <= hi)
+    calls = [0]
     if batched:
         cand = np.repeat(points[None], 2 * k_max, axis=0)
         cand[:k_max, row, col] = np.where(up_ok, up, v0)
         cand[k_max:, row, col] = np.where(down_ok, down, v0)
-        costs = _costs(evaluate, cand, col)
-        up_cost, down_cost = (lambda k: costs[k]), (lambda k: costs[k_max + k])
-        actual = 2 * k_max
-    else:
-        calls = [0]
+        costs = _clean((yield cand, col), 2 * k_max)
+        calls[0] = 2 * k_max
 
-        def one(value: float) -> float:
+        def up_cost(k):
+            return float(costs[k])
+            yield  # a generator that asks for nothing
+
+        def down_cost(k):
+            return float(costs[k_max + k])
+            yield
+    else:
+        def one(value: float):
             cand = points[None].copy()
             cand[0, row, col] = value
             calls[0] += 1
-            return float(_costs(evaluate, cand, col)[0])
+            return float(_clean((yield cand, col), 1)[0])
 
-        up_cost, down_cost = (lambda k: one(up[k])), (lambda k: one(down[k]))
-    taken, best, needed = _walk(up, up_ok, up_cost, cost, s.tol)
+        def up_cost(k):
+            return (yield from one(up[k]))
+
+        def down_cost(k):
+            return (yield from one(down[k]))
+    taken, best, needed = yield from _walk(up, up_ok, up_cost, cost, s.tol)
     if taken:
         steps, value = taken, up[taken - 1]
     else:
-        taken, best, more = _walk(down, down_ok, down_cost, cost, s.tol)
+        taken, best, more = yield from _walk(down, down_ok, down_cost, cost, s.tol)
         needed += more
         steps, value = -taken, (down[taken - 1] if taken else v0)
-    if not batched:
-        actual = calls[0]
-    return steps, float(value), float(best), needed, actual
+    return steps, float(value), float(best), needed, calls[0]
 
 
 def _check_resume(state: SearchState, x0: np.ndarray, s: GreedySettings) -> SearchState:
@@ -441,21 +449,7 @@ def _check_resume(state: SearchState, x0: np.ndarray, s: GreedySettings) -> Sear
     return st
 
 
-def greedy_search(evaluate: Evaluate, x0, settings: GreedySettings, *,
-                  mode: str = "batched", state: SearchState | None = None,
-                  checkpoint: Callable[[SearchState], None] | None = None,
-                  should_stop: Callable[[], bool] | None = None,
-                  progress: Callable[[SearchState, dict], None] | None = None) -> SearchState:
-    """Run the §5.2 greedy search from ``x0`` ((J, n) control points, N m).
-
-    ``state`` resumes a saved run (same settings and x0); the result is identical to an
-    uninterrupted run (except wall time). After every decision: ``should_stop()`` is
-    checked (True: return with ``interrupted=True``, resumable), then
-    ``progress(state, info)`` and ``checkpoint(state)`` are called with the live state,
-    updated in place (serialise it, don't keep it). ``info`` holds the decision's
-    ``round``, ``col``, ``row``, ``steps`` (signed moves) and ``evaluated`` (sequential
-    count). See the module docstring for the rule, the modes and rollout counting.
-    """
+def _checked_start(x0, settings: GreedySettings, mode: str) -> np.ndarray:
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {MODES}, got {mode!r}")
     if not isinstance(settings, GreedySettings):
@@ -473,24 +467,51 @@ def greedy_search(evaluate: Evaluate, x0, settings: GreedySettings, *,
     adjusted = x0[:, start:stop]
     if ((adjusted < lo) | (adjusted > hi)).any():
         raise ValueError("x0: the adjusted columns must lie within [lower, upper]")
-    batched = mode == "batched"
-    t0 = time.perf_counter()
+    return x0
 
+
+#: what a search generator yields: ``(candidates (B, J, n), column)``; it is sent back
+#: the ``(B,)`` costs of the candidates.
+Request = tuple[np.ndarray, int]
+
+
+def greedy_steps(x0, settings: GreedySettings, *, mode: str = "batched",
+                 state: SearchState | None = None,
+                 checkpoint: Callable[[SearchState], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None,
+                 progress: Callable[[SearchState, dict], None] | None = None
+                 ) -> Generator[Request, np.ndarray, SearchState]:
+    """The §5.2 search as a generator: it yields every evaluation it needs as a request
+    ``(candidates (B, J, n), column)``, is sent back the ``(B,)`` costs, and returns the
+    final :class:`SearchState` (``StopIteration.value``). Arguments as
+    :func:`greedy_search`, which is this generator driven by one evaluator; a lockstep
+    driver (``_lockstep``) advances many of them together, answering all their requests
+    in one batched call, so each search's decisions are those it makes alone.
+    Arguments are checked when the generator is created (a ValueError)."""
+    x0 = _checked_start(x0, settings, mode)
+    if state is not None:
+        state = _check_resume(state, x0, settings)
+    return _steps(x0, settings, mode == "batched", state, checkpoint, should_stop, progress)
+
+
+def _steps(x0, s: GreedySettings, batched: bool, state, checkpoint, should_stop, progress):
+    start, stop = s.columns
+    t0 = time.perf_counter()
     if state is None:
         st = SearchState(points=x0, cost=math.inf, position=(start, 0),
                          settings=s.to_json())
         k2 = 2 * s.max_moves if batched else 1
-        st.cost = float(_costs(evaluate, np.repeat(x0[None], k2, axis=0), start)[0])
+        st.cost = float(_clean((yield np.repeat(x0[None], k2, axis=0), start), k2)[0])
         st.rollouts, st.rollouts_needed = k2, 1
         st.history.append((1, st.cost))
     else:
-        st = _check_resume(state, x0, s)
+        st = state
     wall0 = st.wall_time_s
 
     while not st.done:
         col, row = st.position
-        steps, value, best, needed, actual = _decide(evaluate, st.points, st.cost, row, col,
-                                                     s, batched)
+        steps, value, best, needed, actual = yield from _decide(st.points, st.cost, row, col,
+                                                                s, batched)
         info = {"round": st.round, "col": col, "row": row, "steps": steps,
                 "evaluated": needed}
         st.decisions += 1
@@ -521,6 +542,38 @@ def greedy_search(evaluate: Evaluate, x0, settings: GreedySettings, *,
         if st.interrupted:
             break
     return st
+
+
+def drive(search: Generator[Request, np.ndarray, Any], evaluate: Evaluate):
+    """Run one search generator to its end, answering each request with
+    ``evaluate(candidates, column)``; returns the generator's return value."""
+    try:
+        request = next(search)
+        while True:
+            cand, col = request
+            request = search.send(_clean(evaluate(cand, col), cand.shape[0]))
+    except StopIteration as stop:
+        return stop.value
+
+
+def greedy_search(evaluate: Evaluate, x0, settings: GreedySettings, *,
+                  mode: str = "batched", state: SearchState | None = None,
+                  checkpoint: Callable[[SearchState], None] | None = None,
+                  should_stop: Callable[[], bool] | None = None,
+                  progress: Callable[[SearchState, dict], None] | None = None) -> SearchState:
+    """Run the §5.2 greedy search from ``x0`` ((J, n) control points, N m).
+
+    ``state`` resumes a saved run (same settings and x0); the result is identical to an
+    uninterrupted run (except wall time). After every decision: ``should_stop()`` is
+    checked (True: return with ``interrupted=True``, resumable), then
+    ``progress(state, info)`` and ``checkpoint(state)`` are called with the live state,
+    updated in place (serialise it, don't keep it). ``info`` holds the decision's
+    ``round``, ``col``, ``row``, ``steps`` (signed moves) and ``evaluated`` (sequential
+    count). See the module docstring for the rule, the modes and rollout counting.
+    (:func:`greedy_steps` driven by ``evaluate``.)
+    """
+    return drive(greedy_steps(x0, settings, mode=mode, state=state, checkpoint=checkpoint,
+                              should_stop=should_stop, progress=progress), evaluate)
 
 
 # ---------------------------------------------------------------------------- helpers
