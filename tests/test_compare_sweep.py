@@ -12,6 +12,7 @@ import pytest
 from jaxbrach import ConfigError
 from jaxbrach.cli import main
 from jaxbrach.search._compare import Budget, compare
+from jaxbrach.search._lockstep import CallRows
 from jaxbrach.search._problem import load_problem
 from jaxbrach.search._run import run_greedy
 from jaxbrach.search._sweep import parse_grid, sweep
@@ -48,7 +49,7 @@ def test_compare_writes_table_and_plots(tmp_path):
 
 
 def _quadratic_evaluator(problem, stage, fast=True):
-    """Stands in for make_evaluator: a quadratic bowl per stage (no physics, no compiling);
+    """Stands in for the physics rows (``_run.stage_rows``): a quadratic bowl per stage (no physics, no compiling);
     the greedy search and run_greedy's stages, checkpoints and resume are the real ones."""
     target = np.random.default_rng(sum(map(ord, stage.name))).uniform(-20, 20, problem.shape)
     return lambda c, column: np.sum((np.asarray(c) - target) ** 2, axis=(1, 2))
@@ -60,7 +61,8 @@ def _quadratic_evaluator(problem, stage, fast=True):
     pytest.param(True, marks=pytest.mark.slow)], ids=["quadratic", "physics"])
 def test_greedy_run_resumes_to_the_same_points(tmp_path, monkeypatch, physics):
     if not physics:
-        monkeypatch.setattr("jaxbrach.search._run.make_evaluator", _quadratic_evaluator)
+        monkeypatch.setattr("jaxbrach.search._run.stage_rows",
+                            lambda p, st: CallRows(_quadratic_evaluator(p, st)))
     p = load_problem(CFG, "phc")
     full = run_greedy(p, p.initial_points(), max_rounds=1)
     calls = {"n": 0}

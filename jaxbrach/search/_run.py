@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Generator
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +28,11 @@ from ._greedy import (
     GreedySettings,
     SearchState,
     _check_resume,
-    greedy_search,
+    greedy_steps,
     state_from_json,
     state_to_json,
 )
-from ._objectives import make_evaluator
+from ._lockstep import StageRows, run_lockstep, tagged
 from ._problem import SearchProblem
 
 RUN_FORMAT = "jaxbrach-search-run"
@@ -137,11 +138,19 @@ def load_checkpoint(path: str | Path, problem: SearchProblem, max_rounds: int | 
     return done, x, state
 
 
-def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds: int | None = None,
-               checkpoint_path: str | Path | None = None, resume: bool = False,
-               should_stop=None, progress=None, every_s: float = 10.0) -> RunResult:
-    """The §5.2 greedy search over every stage of ``problem.strategy``; ``resume``
-    continues from ``checkpoint_path`` if it exists (:func:`load_checkpoint`)."""
+def stage_rows(problem: SearchProblem, stage):
+    """What a greedy stage's candidates are evaluated with: the shared physics engine of
+    ``_lockstep`` (exact stage cost, stage as data)."""
+    return StageRows(problem, stage)
+
+
+def greedy_run_steps(problem: SearchProblem, x0, *, mode: str = "batched",
+                     max_rounds: int | None = None, checkpoint_path: str | Path | None = None,
+                     resume: bool = False, should_stop=None, progress=None,
+                     every_s: float = 10.0) -> Generator:
+    """:func:`run_greedy` as a generator of requests ``(rows, candidates, column)`` for
+    ``_lockstep.run_lockstep``; returns the :class:`RunResult`. The checkpoint is read
+    and checked when the generator starts."""
     x = np.asarray(x0, float).copy()
     done: list[StageResult] = []
     partial = None
@@ -160,7 +169,7 @@ def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds:
         if k < len(done):
             continue
         settings = _settings(problem, stage, max_rounds)
-        evaluate = make_evaluator(problem, stage, fast=True)
+        rows = stage_rows(problem, stage)
 
         def checkpoint(state, _stages=list(done), _x=x):
             now = time.monotonic()
@@ -168,11 +177,13 @@ def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds:
                 last_write[0] = now
                 save(_stages, _x, state)
 
-        state = greedy_search(evaluate, x, settings, mode=mode, state=partial,
+        search = greedy_steps(x, settings, mode=mode, state=partial,
                               checkpoint=checkpoint if checkpoint_path else None,
                               should_stop=should_stop,
                               progress=(lambda s, info, _n=stage.name:
-                                        progress(s, {**info, "stage": _n})) if progress else None)
+                                        progress(s, {**info, "stage": _n})) if progress
+                              else None)
+        state = yield from tagged(rows, search)
         partial = None
         if state.interrupted:
             save(done, x, state)
@@ -185,6 +196,18 @@ def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds:
         x = np.asarray(state.points, float)
         save(done, x)
     return RunResult("greedy", problem.strategy, x, done)
+
+
+def run_greedy(problem: SearchProblem, x0, *, mode: str = "batched", max_rounds: int | None = None,
+               checkpoint_path: str | Path | None = None, resume: bool = False,
+               should_stop=None, progress=None, every_s: float = 10.0) -> RunResult:
+    """The §5.2 greedy search over every stage of ``problem.strategy``; ``resume``
+    continues from ``checkpoint_path`` if it exists (:func:`load_checkpoint`). The
+    lockstep driver with this one search (:func:`greedy_run_steps`)."""
+    run = greedy_run_steps(problem, x0, mode=mode, max_rounds=max_rounds,
+                           checkpoint_path=checkpoint_path, resume=resume,
+                           should_stop=should_stop, progress=progress, every_s=every_s)
+    return run_lockstep({"run": run})["run"]
 
 
 def run_gradient(problem: SearchProblem, x0, *, method: str = "lbfgsb", max_steps: int = 100,

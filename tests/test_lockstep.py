@@ -1,0 +1,140 @@
+"""Greedy searches in lockstep decide exactly what they decide alone (issue 11 §3)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from jaxbrach.search._greedy import GreedySettings, greedy_search, greedy_steps
+from jaxbrach.search._lockstep import PhysicsEngine, StageRows, run_lockstep, tagged
+from jaxbrach.search._problem import load_problem
+from jaxbrach.search._run import greedy_run_steps, run_greedy
+
+CFG = "configs/search/three_link.toml"
+
+
+def settings(J=3, n=5, **kw):
+    base = dict(step=[0.25] * J, lower=[-3.0] * J, upper=[3.0] * J, columns=(0, n),
+                max_moves=3, max_rounds=50)
+    base.update(kw)
+    return GreedySettings(**base)
+
+
+class Batched:
+    """One engine answering every request of a round in one vectorised call, with noise of
+    ~1e-14 that depends on the row's position in the whole batch (as padding and batch
+    composition may change rounding): the improvement margin must make it irrelevant."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def evaluate(self, requests):
+        self.calls += 1
+        allc = np.concatenate([c for _, c, _ in requests])
+        pos = np.arange(len(allc))
+        noise = 1e-14 * np.cos(pos * 1.7 + len(allc))
+        out, k = [], 0
+        for rows, c, _ in requests:
+            out.append(rows.f(c) + noise[k:k + len(c)])
+            k += len(c)
+        return out
+
+
+@dataclasses.dataclass(eq=False)
+class Objective:
+    f: object
+    engine: object
+
+
+def quadratic(target):
+    return lambda c: np.sum((c - target) ** 2, axis=(1, 2))
+
+
+def wavy(seed):
+    rng = np.random.default_rng(seed)
+    a, ph = rng.uniform(0.5, 3.0, (3, 5)), rng.uniform(0, 2 * np.pi, (3, 5))
+    return lambda c: np.floor(4 * (np.sum(np.sin(a * c + ph), axis=(1, 2))
+                                   + 0.05 * np.sum(c ** 2, axis=(1, 2)))) / 4
+
+
+@pytest.mark.parametrize("mode", ["batched", "sequential"])
+def test_lockstep_equals_alone_two_objectives(mode):
+    rng = np.random.default_rng(3)
+    objectives = {"quad": quadratic(rng.uniform(-2, 2, (3, 5))), "wavy0": wavy(0),
+                  "wavy1": wavy(1)}
+    cols = {"quad": (0, 5), "wavy0": (1, 4), "wavy1": (0, 5)}
+    x0 = np.zeros((3, 5))
+    engine = Batched()
+
+    def search(name):
+        return tagged(Objective(objectives[name], engine),
+                      greedy_steps(x0, settings(columns=cols[name]), mode=mode))
+
+    together = run_lockstep({n: search(n) for n in objectives})
+    per = 6 if mode == "batched" else 1  # rows per request
+    # one call per round, as many rounds as the longest search has requests
+    assert engine.calls == max(st.rollouts // per for st in together.values())
+    for name in objectives:
+        alone = greedy_search(lambda c, col, f=objectives[name]: f(c), x0,
+                              settings(columns=cols[name]), mode=mode)
+        st = together[name]
+        assert st.done and st.decisions > 5
+        np.testing.assert_array_equal(st.points, alone.points)
+        assert st.accepted == alone.accepted
+        assert (st.rollouts, st.rollouts_needed) == (alone.rollouts, alone.rollouts_needed)
+        np.testing.assert_allclose([c for _, c in st.history], [c for _, c in alone.history],
+                                   rtol=1e-12)
+
+
+def test_lockstep_stops_and_reports():
+    engine = Batched()
+    seen = []
+    gens = {n: tagged(Objective(quadratic(np.full((3, 5), k + 1.0)), engine),
+                      greedy_steps(np.zeros((3, 5)), settings(max_rounds=1)))
+            for k, n in enumerate("ab")}
+    out = run_lockstep(gens, progress=seen.append)
+    assert set(out) == {"a", "b"} and all(st.done for st in out.values())
+    assert seen and seen[0]["live"] == ["a", "b"] and seen[0]["rows"] == 12
+    assert [r["round"] for r in seen] == list(range(1, len(seen) + 1))
+
+
+@pytest.mark.slow  # ~30-60 s: compiles the 3-link physics rows once
+def test_physics_lockstep_equals_alone():
+    """Three 3-link searches of different objectives (PHC SFD: energy and gesture; PHC GRP
+    with two weightings: distance and gesture) from different starts, in one batched
+    physics call per round, against each alone (the same engine, one search per call)."""
+    p = load_problem(CFG, "phc")
+    engine = PhysicsEngine(p, buckets=(32,))
+    sfd, grp = p.stage("SFD"), p.stage("GRP")
+    grp2 = dataclasses.replace(grp, w_distance=3 * grp.w_distance, w_gesture=0.5)
+    rng = np.random.default_rng(0)
+    lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
+    starts = {"sfd": p.initial_points(), "grp": np.clip(rng.normal(0, 2, p.shape), -lim, lim),
+              "grp2": p.initial_points()}
+    stages = {"sfd": sfd, "grp": grp, "grp2": grp2}
+
+    def search(name):
+        st = stages[name]
+        kw = p.greedy_kwargs(st)
+        kw["max_rounds"] = 1
+        return tagged(StageRows(p, st, engine=engine),
+                      greedy_steps(starts[name], GreedySettings(**kw)))
+
+    together = run_lockstep({n: search(n) for n in stages})
+    calls = engine.calls
+    assert calls < sum(st.decisions for st in together.values())
+    for name in stages:
+        alone = run_lockstep({name: search(name)})[name]
+        st = together[name]
+        assert st.decisions > 5 and st.accepted
+        np.testing.assert_array_equal(st.points, alone.points)
+        assert st.accepted == alone.accepted
+        assert (st.rollouts, st.rollouts_needed) == (alone.rollouts, alone.rollouts_needed)
+        np.testing.assert_allclose([c for _, c in st.history], [c for _, c in alone.history],
+                                   rtol=1e-12)
+    # a staged run (three stages) in lockstep with another equals run_greedy alone
+    runs = run_lockstep({"a": greedy_run_steps(p, p.initial_points(), max_rounds=1),
+                         "b": greedy_run_steps(p, starts["grp"], max_rounds=1)})
+    alone = run_greedy(p, p.initial_points(), max_rounds=1)
+    np.testing.assert_array_equal(runs["a"].points, alone.points)
+    assert runs["a"].rollouts == alone.rollouts
