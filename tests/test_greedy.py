@@ -23,7 +23,7 @@ from jaxbrach.search._greedy import (
     stop_on_signals,
 )
 
-MODES = ["sequential", "batched"]
+MODES = ["sequential", "batched", "paired"]
 
 
 def settings(J=3, n=5, **kw):
@@ -75,7 +75,7 @@ class Checked:
     def __call__(self, cand, column):
         K, (start, stop) = self.s.max_moves, self.s.columns
         assert cand.dtype == np.float64 and cand.shape[1:] == self.current.shape
-        assert len(cand) == (2 * K if self.mode == "batched" else 1)
+        assert len(cand) == {"batched": 2 * K, "paired": 2, "sequential": 1}[self.mode]
         assert start <= column < stop
         diff = cand != self.current[None]
         others = np.arange(self.current.shape[1]) != column
@@ -121,7 +121,8 @@ def test_hand_derived_quadratic(mode):
     assert np.array_equal(st.points, target)
     assert st.cost == 0.0 and st.done and st.converged and not st.interrupted
     assert (st.round, st.decisions, st.rollouts_needed) == (3, 18, 39)
-    assert st.rollouts == (39 if mode == "sequential" else 2 * 2 * 19)
+    # paired: 2 per call; a decision that moves asks again (2 more) per further step
+    assert st.rollouts == {"sequential": 39, "batched": 2 * 2 * 19, "paired": 48}[mode]
     assert st.accepted == [(1, 0, 0, 2), (1, 0, 1, -2), (1, 1, 1, 1), (1, 2, 0, -1),
                            (2, 0, 0, 1)]
     assert [r for r, _ in st.history] == [1, 3, 6, 8, 10, 13, 15] + list(range(17, 41, 2))
@@ -142,6 +143,10 @@ def test_batched_equals_sequential(objective, columns, seed):
     x0 = np.random.default_rng(100 + seed).uniform(-1, 1, (3, 5)).round(1)
     f = objective(seed)
     seq, bat = run(f, x0, s, "sequential"), run(f, x0, s, "batched")
+    pair = run(f, x0, s, "paired")
+    assert np.array_equal(seq.points, pair.points) and seq.accepted == pair.accepted
+    assert seq.rollouts_needed == pair.rollouts_needed
+    assert seq.rollouts_needed <= pair.rollouts < bat.rollouts
     assert np.array_equal(seq.points, bat.points)
     assert seq.accepted == bat.accepted and len(seq.accepted) >= columns[1] - columns[0]
     assert (seq.round, seq.decisions, seq.rollouts_needed) == (
@@ -185,7 +190,7 @@ def test_zero_margin_would_flip_decisions():
     # The plateau noise is what the margin is for: with tol = 0 the modes part ways.
     x0 = np.random.default_rng(100).uniform(-1, 1, (3, 5)).round(1)
     s = settings(tol=0.0)
-    seq, bat = (greedy_search(plateaus(0), x0, s, mode=m) for m in MODES)
+    seq, bat = (greedy_search(plateaus(0), x0, s, mode=m) for m in ("sequential", "batched"))
     assert not np.array_equal(seq.points, bat.points)
 
 

@@ -36,7 +36,6 @@ import csv
 import hashlib
 import io
 import math
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,10 +48,12 @@ from ..control._points import fit_control_points, save_control_points
 from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
 from ..experiments._metrics import swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
+from ._batch import gradient_runs, greedy_runs
 from ._greedy import stop_on_signals
 from ._objectives import rollout
 from ._problem import STRATEGIES, SearchProblem, load_problem
-from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
+from ._progress import Reporter
+from ._run import RunResult, load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -79,34 +80,6 @@ class Budget:
     @staticmethod
     def of(quick: bool) -> Budget:
         return Budget(max_rounds=2, max_steps=10) if quick else Budget(None, 60)
-
-
-class _Progress:
-    """One status line per method on stderr (rewritten with \\r on a terminal)."""
-
-    def __init__(self, label: str, enabled: bool):
-        self.label, self.enabled = label, enabled
-        self.tty = sys.stderr.isatty()
-        self.t0, self.last = time.monotonic(), 0.0
-
-    def __call__(self, state, info: dict) -> None:
-        now = time.monotonic()
-        if not self.enabled or now - self.last < (0.1 if self.tty else 5.0):
-            return
-        self.last = now
-        if state is not None:  # greedy
-            text = (f"{self.label}: stage {info.get('stage')} round {info['round']} "
-                    f"cost {state.cost:.5g} rollouts {state.rollouts}")
-        else:
-            text = (f"{self.label}: stage {info.get('stage')} step {info['iteration']} "
-                    f"cost {info['cost']:.5g} evaluations {info['evaluations']}")
-        text += f"  {now - self.t0:.0f} s"
-        sys.stderr.write(("\r" + text.ljust(100)) if self.tty else text + "\n")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled and self.tty:
-            sys.stderr.write("\n")
 
 
 def search_config_path(ref: str) -> Path:
@@ -306,8 +279,10 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     rows: list[dict] = []
     t_all = time.perf_counter()
 
+    reporter = Reporter(progress).__enter__()  # progress lines (and heartbeat) from here
     # free swing and tailored control: run as experiments
     for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
+        reporter.phase(f"{key}: rollout and figures")
         t = time.perf_counter()
         traj = experiment_trajectory(cfg)
         write_run(out / key, cfg, traj, title=f"{key} ({model})")
@@ -319,33 +294,41 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                      "wall_time_s": time.perf_counter() - t, "history": []})
 
     x_tail, prov_tail = tailored_points(p0, tailored_path)
-    with stop_on_signals() as stop:
+    with stop_on_signals() as stop, reporter:
+        pending = [r for r in runs if not (resume and (out / r[0] / "result.json").exists())]
+        greedy_jobs, grad_jobs = {}, {}
+        for label, s, method, start in pending:
+            x0 = problems[s].initial_points() if start == "zeros" else x_tail
+            if method == "greedy":
+                greedy_jobs[label] = (problems[s], x0, dict(
+                    max_rounds=budget.max_rounds, resume=resume, should_stop=stop,
+                    checkpoint_path=out / "checkpoints" / f"{label}.json"))
+            else:
+                grad_jobs[label] = (problems[s], method, x0)
+        # every greedy run in lockstep, then the gradient runs batched per method
+        results = greedy_runs(greedy_jobs, reporter)
+        if not stop():
+            results.update(gradient_runs(grad_jobs, max_steps=budget.max_steps,
+                                         should_stop=stop, reporter=reporter))
+        reporter.phase("writing the methods' runs")
+        stopped = []
         for label, s, method, start in runs:
             prob = problems[s]
             rec_path = out / label / "result.json"
             if resume and rec_path.exists():
                 rec = _load_result(rec_path)
             else:
-                x0 = prob.initial_points() if start == "zeros" else x_tail
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
                         "config": _rel(path), "start": start,
                         **({"start_from": prov_tail} if start == "tailored" else {})}
-                bar = _Progress(label, progress)
-                if method == "greedy":
-                    res = run_greedy(prob, x0, max_rounds=budget.max_rounds,
-                                     checkpoint_path=out / "checkpoints" / f"{label}.json",
-                                     resume=resume, should_stop=stop, progress=bar)
-                else:
-                    res = run_gradient(prob, x0, method=method, max_steps=budget.max_steps,
-                                       should_stop=stop, progress=bar)
-                bar.close()
-                if res.interrupted:
-                    save_control_points(out / label / "best_so_far.json",
-                                        prob.control_points(res.points), prob.model,
-                                        provenance={**prov, "interrupted": True})
-                    raise KeyboardInterrupt(
-                        f"{label} interrupted; best control points so far in "
-                        f"{out / label / 'best_so_far.json'}; rerun with --resume")
+                res = results.get(label)
+                if res is None or res.interrupted:
+                    if res is not None:
+                        save_control_points(out / label / "best_so_far.json",
+                                            prob.control_points(res.points), prob.model,
+                                            provenance={**prov, "interrupted": True})
+                    stopped.append(label)
+                    continue
                 rec = _write_method(out, prob, label, res, prov)
                 (out / "checkpoints" / f"{label}.json").unlink(missing_ok=True)
                 (out / label / "best_so_far.json").unlink(missing_ok=True)  # now stale
@@ -362,6 +345,10 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             print(f"{label}: closest {f['closest_approach_m']:.4f} m, grasped {f['grasped']}, "
                   f"final objective {rec['final_cost']:.4g}, {rec['rollouts']} rollouts, "
                   f"{rec['wall_time_s']:.1f} s", flush=True)
+    if stopped:
+        raise KeyboardInterrupt(
+            f"interrupted: {', '.join(stopped)} unfinished (best control points so far in "
+            f"<method>/best_so_far.json where one exists); rerun with --resume")
     wall = time.perf_counter() - t_all
     write_tables(out, model, rows, p0, wall, quick)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)

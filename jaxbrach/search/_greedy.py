@@ -36,22 +36,33 @@ finite and ``c < best - tol * max(1, |best|)`` (``settings.tol``, default 1e-12)
 evaluation, so such noise cannot flip a decision unless two costs differ by about the
 margin itself, and exact ties (plateaus) are always rejected.
 
-Two implementations, same decisions
------------------------------------
+Three modes, same decisions
+---------------------------
 * ``mode="sequential"``: the thesis's loop, one ``evaluate`` call per candidate (B = 1),
   stopping as early as the rule allows.
 * ``mode="batched"``: one call per decision with B = 2K candidates, always: rows
   ``0..K-1`` are ``v + (k+1) s``, rows ``K..2K-1`` are ``v - (k+1) s``; out-of-bounds
   candidates are replaced by the current points and their costs ignored, so a jitted
   evaluator sees one shape. The sequential rule is then applied to the returned costs.
+* ``mode="paired"``: calls of B = 2: first ``v + s`` and ``v - s`` together, then, only
+  if the rule goes on in a direction, that direction's next two values. Most decisions
+  (no move) take one call of 2 rollouts instead of 2K; for searches in lockstep
+  (``_lockstep``), where many searches fill one batch, this is the mode that wastes
+  least work.
 
-The initial cost is one call on ``x0``: B = 1 in sequential mode; in batched mode a batch
-of 2K copies of ``x0`` (the same shape as every later call; the first cost is used).
+The initial cost is one call on ``x0``: B = 1 in sequential mode; in batched (paired)
+mode a batch of 2K (2) copies of ``x0`` (the same shape as every later call; the first
+cost is used).
+
+Every mode is a generator of evaluation requests (:func:`greedy_steps`): it yields the
+candidates it needs and is sent their costs. :func:`greedy_search` drives it with one
+evaluator; ``_lockstep.run_lockstep`` drives many searches together, answering all their
+requests of a round in one batched call.
 
 Counting rollouts
 -----------------
-``rollouts`` counts candidates actually evaluated (batched: 2K per call, padding
-included). ``rollouts_needed`` counts what the sequential rule evaluates (the initial
+``rollouts`` counts candidates actually evaluated (batched: 2K per call, paired: 2,
+padding included). ``rollouts_needed`` counts what the sequential rule evaluates (the initial
 point counts 1); in sequential mode the two agree. ``history`` holds
 ``(rollouts_needed, cost)``, starting with the initial point and then one entry after
 every decision, so the objective-vs-rollouts curve is the same in both modes and
@@ -77,7 +88,7 @@ import numpy as np
 
 STATE_FORMAT = "jaxbrach-greedy-state"
 STATE_VERSION = 1
-MODES = ("sequential", "batched")
+MODES = ("sequential", "batched", "paired")
 
 _STATE_KEYS = {"format", "version", "points", "cost", "round", "position",
                "accepted_in_round", "decisions", "rollouts", "rollouts_needed", "history",
@@ -380,7 +391,7 @@ def _walk(values: np.ndarray, ok: np.ndarray, cost_at, best: float, tol: float):
 
 
 def _decide(points: np.ndarray, cost: float, row: int, col: int, s: GreedySettings,
-            batched: bool):
+            mode: str):
     """One (row, col) decision as a generator of requests ``(candidates, col)``; returns
     (signed steps, new value, new cost, needed, evaluated)."""
     v0, step, k_max = float(points[row, col]), s.step[row], s.max_moves
@@ -389,7 +400,7 @@ def _decide(points: np.ndarray, cost: float, row: int, col: int, s: GreedySettin
     lo, hi = s.lower[row], s.upper[row]
     up_ok, down_ok = (up >= lo) & (up <= hi), (down >= lo) & (down <= hi)
     calls = [0]
-    if batched:
+    if mode == "batched":
         cand = np.repeat(points[None], 2 * k_max, axis=0)
         cand[:k_max, row, col] = np.where(up_ok, up, v0)
         cand[k_max:, row, col] = np.where(down_ok, down, v0)
@@ -403,6 +414,33 @@ def _decide(points: np.ndarray, cost: float, row: int, col: int, s: GreedySettin
         def down_cost(k):
             return float(costs[k_max + k])
             yield
+    elif mode == "paired":
+        known: dict[tuple[int, int], float] = {}
+        vals = (up, down)
+        oks = (up_ok, down_ok)
+
+        def ask(pairs):
+            cand = np.repeat(points[None], 2, axis=0)
+            for i, (d, k) in enumerate(pairs):
+                cand[i, row, col] = vals[d][k] if oks[d][k] else v0
+            costs = _clean((yield cand, col), 2)
+            calls[0] += 2
+            for i, pair in enumerate(pairs):
+                known.setdefault(pair, float(costs[i]))
+
+        def lookup(d, k):
+            if (d, k) not in known:
+                if not known:  # the first request: one step each way
+                    yield from ask([(0, 0), (1, 0)])
+                else:  # further along one direction: this step and the next
+                    yield from ask([(d, k), (d, min(k + 1, k_max - 1))])
+            return known[(d, k)]
+
+        def up_cost(k):
+            return (yield from lookup(0, k))
+
+        def down_cost(k):
+            return (yield from lookup(1, k))
     else:
         def one(value: float):
             cand = points[None].copy()
@@ -491,16 +529,16 @@ def greedy_steps(x0, settings: GreedySettings, *, mode: str = "batched",
     x0 = _checked_start(x0, settings, mode)
     if state is not None:
         state = _check_resume(state, x0, settings)
-    return _steps(x0, settings, mode == "batched", state, checkpoint, should_stop, progress)
+    return _steps(x0, settings, mode, state, checkpoint, should_stop, progress)
 
 
-def _steps(x0, s: GreedySettings, batched: bool, state, checkpoint, should_stop, progress):
+def _steps(x0, s: GreedySettings, mode: str, state, checkpoint, should_stop, progress):
     start, stop = s.columns
     t0 = time.perf_counter()
     if state is None:
         st = SearchState(points=x0, cost=math.inf, position=(start, 0),
                          settings=s.to_json())
-        k2 = 2 * s.max_moves if batched else 1
+        k2 = {"batched": 2 * s.max_moves, "paired": 2, "sequential": 1}[mode]
         st.cost = float(_clean((yield np.repeat(x0[None], k2, axis=0), start), k2)[0])
         st.rollouts, st.rollouts_needed = k2, 1
         st.history.append((1, st.cost))
@@ -511,7 +549,7 @@ def _steps(x0, s: GreedySettings, batched: bool, state, checkpoint, should_stop,
     while not st.done:
         col, row = st.position
         steps, value, best, needed, actual = yield from _decide(st.points, st.cost, row, col,
-                                                                s, batched)
+                                                                s, mode)
         info = {"round": st.round, "col": col, "row": row, "steps": steps,
                 "evaluated": needed}
         st.decisions += 1

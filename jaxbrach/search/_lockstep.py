@@ -257,7 +257,8 @@ def _row_fn(problem: SearchProblem):
                 jnp.abs(qd1) > BLOWUP_SPEED)
             return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown
 
-        _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, sp.i_stop.astype(s.dtype), body, carry)
+        i_stop = sp.i_stop.astype(s.dtype)
+        _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, i_stop, body, carry)
         ke, pe = energy(model, q_e, qd_e)
         E = jnp.where(sp.kinetic > 0, ke, pe)
         G = _gesture_at(problem, sp, jnp.where(sp.at_closest > 0, qbest, q_e))

@@ -1,0 +1,142 @@
+"""Many searches of one config at once: greedy runs in lockstep, gradient runs as one batch
+(issue 11 §3; used by ``compare`` and ``sweep``).
+
+* :func:`greedy_runs` — staged greedy runs (``_run.greedy_run_steps``) advanced together
+  by ``_lockstep.run_lockstep``: one batched physics call per round answers every live
+  run's candidates, and each run decides exactly what it decides alone.
+* :func:`gradient_runs` — staged gradient runs of one method (``_gradient``): the runs'
+  stage ``k`` optimised together by one ``vmap`` of the method's jitted step over the
+  runs (start points, frozen columns and stage weights are data), padded to the group's
+  size so the program compiles once. A row that converged is held: its record stops
+  there, as ``gradient_search`` alone stops. Rows of a vmapped optimiser agree with the
+  run alone to rounding (the line search's loops run until every row is done, finished
+  rows unchanged), not bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._gradient import _compiled, _exact_cost, stage_params
+from ._lockstep import run_lockstep
+from ._problem import SearchProblem
+from ._progress import LockstepStatus, Reporter
+from ._run import RunResult, StageResult, greedy_run_steps
+
+GRAD_RTOL = GRAD_ATOL = 1e-6  # gradient_search's defaults
+
+
+def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
+                reporter: Reporter | None = None) -> dict[str, RunResult]:
+    """``{label: (problem, x0, run_greedy keyword arguments)}`` -> ``{label: RunResult}``,
+    all in lockstep."""
+    reporter = reporter or Reporter(False)
+    status = LockstepStatus(reporter)
+    gens = {}
+    for label, (prob, x0, kw) in jobs.items():
+        gens[label] = greedy_run_steps(prob, x0, progress=status.search_progress(label), **kw)
+    if not gens:
+        return {}
+    reporter.phase(f"greedy lockstep: {len(gens)} searches ({', '.join(gens)})")
+    return run_lockstep(gens, progress=status)
+
+
+def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
+                  should_stop: Callable[[], bool] | None = None,
+                  reporter: Reporter | None = None) -> dict[str, RunResult]:
+    """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
+    (and one physics) are batched (module docstring)."""
+    reporter = reporter or Reporter(False)
+    groups: dict[tuple, list[str]] = {}
+    for label, (prob, method, _) in jobs.items():
+        groups.setdefault((method, id(_compiled(prob, method, GRAD_RTOL, GRAD_ATOL)[1])),
+                          []).append(label)
+    out: dict[str, RunResult] = {}
+    for (method, _), labels in groups.items():
+        out.update(_group(method, {lab: jobs[lab] for lab in labels}, max_steps, should_stop,
+                          reporter))
+        if should_stop is not None and should_stop():
+            break
+    return out
+
+
+def _group(method, jobs, max_steps, should_stop, reporter) -> dict[str, RunResult]:
+    labels = list(jobs)
+    probs = [jobs[lab][0] for lab in labels]
+    p0 = probs[0]
+    dtype = p0.model.mass.dtype
+    init, step, _ = _compiled(p0, method, GRAD_RTOL, GRAD_ATOL)
+    vinit = eqx.filter_jit(eqx.filter_vmap(init))
+    vstep = eqx.filter_jit(eqx.filter_vmap(step))
+    exact = _exact_cost(p0)
+    lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
+    x = {lab: np.clip(np.asarray(jobs[lab][2], float), -lim, lim) for lab in labels}
+    stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
+    size = len(labels)
+    n_stages = max(len(p.stages) for p in probs)
+    stopped = False
+    for k in range(n_stages):
+        active = [lab for lab, p in zip(labels, probs, strict=True) if k < len(p.stages)]
+        if not active or stopped:
+            break
+        reporter.phase(f"{method} batch: stage {k + 1}/{n_stages} of {len(active)} runs "
+                       f"({', '.join(active)})")
+        t0 = time.perf_counter()
+        rows = active + [active[0]] * (size - len(active))  # pad: one compiled size
+        pst = {lab: jobs[lab][0].stages[k] for lab in active}
+        base = np.stack([x[lab] for lab in rows])
+        mask = np.zeros(base.shape, bool)
+        for i, lab in enumerate(rows):
+            a, b = pst[lab].columns
+            mask[i, :, a:b] = True
+        sps = [stage_params(pst[lab], dtype=dtype) for lab in rows]
+        sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
+        start = {lab: float(exact(sps[i], jnp.asarray(base[i], dtype)))
+                 for i, lab in enumerate(active)}
+        best = {lab: [start[lab], x[lab].copy()] for lab in active}
+        hist = {lab: [(0, start[lab])] for lab in active}
+        evals = {lab: 0 for lab in active}
+        iters = {lab: 0 for lab in active}
+        conv = {lab: False for lab in active}
+        base_j, mask_j = jnp.asarray(base, dtype), jnp.asarray(mask)
+        y, state = vinit(base_j, base_j, mask_j, sp)
+        for it in range(1, max_steps + 1):
+            live = [lab for lab in active if not conv[lab]]
+            if not live:
+                break
+            y, state, aux, evaluated, done = vstep(y, state, base_j, mask_j, sp)
+            aux, done = np.asarray(aux), np.asarray(done)
+            nfe = np.asarray(state.num_fun_eval) if method == "lbfgsb" else None
+            ev_pts = None
+            for i, lab in enumerate(active):
+                if conv[lab]:
+                    continue
+                iters[lab] = it
+                evals[lab] = int(nfe[i]) if nfe is not None else evals[lab] + 1
+                c = float(aux[i])
+                if np.isfinite(c) and c < best[lab][0]:
+                    if ev_pts is None:
+                        ev_pts = np.asarray(evaluated)
+                    best[lab] = [c, ev_pts[i].copy()]
+                hist[lab].append((evals[lab], best[lab][0]))
+                if bool(done[i]):
+                    conv[lab] = True
+            reporter.status(f"{method} batch stage {k + 1}: step {it}/{max_steps} | " +
+                            " | ".join(f"{lab} {best[lab][0]:.4g}" for lab in active))
+            if should_stop is not None and should_stop():
+                stopped = True
+                break
+        wall = time.perf_counter() - t0
+        for lab in active:
+            st = pst[lab]
+            stages[lab].append(StageResult(st.name, st.columns, start[lab], best[lab][0],
+                                           evals[lab], hist[lab], wall, conv[lab]))
+            x[lab] = best[lab][1]
+    return {lab: RunResult(method, jobs[lab][0].strategy, x[lab], stages[lab],
+                           interrupted=stopped) for lab in labels}
