@@ -301,7 +301,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             x0 = problems[s].initial_points() if start == "zeros" else x_tail
             if method == "greedy":
                 greedy_jobs[label] = (problems[s], x0, dict(
-                    max_rounds=budget.max_rounds, resume=resume, should_stop=stop,
+                    max_rounds=budget.max_rounds, resume=resume, should_stop=stop, mode="paired",
                     checkpoint_path=out / "checkpoints" / f"{label}.json"))
             else:
                 grad_jobs[label] = (problems[s], method, x0)
@@ -428,7 +428,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
           f"{p0.n_points} control points per actuated joint, dt {p0.dt} s. Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
-          "last stage; lower is better). Rollouts: greedy candidates evaluated (batched); "
+          "last stage; lower is better). Rollouts: greedy candidates evaluated (paired mode); "
           "gradient function+gradient evaluations. Features from the rollout over "
           f"[0, T]; grasped = palm within {radius} m of the target. Whole run {wall:.0f} s.",
           "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

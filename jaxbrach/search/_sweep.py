@@ -9,7 +9,9 @@ other weights stay as configured. Each grid point is optimised twice from zero t
 
 * the gradient baseline (``jaxopt.LBFGSB``, torque limits as bounds) — all grid points at
   once: one ``vmap`` of the optimiser step over the weights, one compilation;
-* the greedy search of §5.2, one grid point after the other.
+* the greedy search of §5.2 — all grid points in lockstep (``_lockstep``: one batched
+  physics call per round answers every point's candidates; each point's search decides
+  exactly what it decides alone), in the paired mode.
 
 Reported per point and method: closest approach, the gesture error G at that moment
 (rad, eq. 5.1), grasped, and the exact objective of the last stage. Output: ``table.md``,
@@ -30,11 +32,12 @@ import numpy as np
 
 from .._errors import ConfigError
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
+from ._batch import greedy_runs
 from ._compare import _rel
 from ._gradient import _compiled, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
 from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem
-from ._run import run_greedy
+from ._progress import Reporter
 
 _INDEX = {"energy": 0, "gesture": 1, "distance": 2}
 
@@ -68,7 +71,8 @@ def _weights(stage, point: dict[str, float]) -> tuple[float, float, float]:
     return tuple(w)
 
 
-def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int):
+def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int,
+                      reporter: Reporter | None = None):
     """LBFGSB over every grid point at once, stage after stage; (G, J, n) points."""
     init, step, _ = _compiled(problem, "lbfgsb", 1e-6, 1e-6)
     G = len(points)
@@ -85,7 +89,10 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
         best_c = np.asarray(vcost(sps, x))
         best_x = np.asarray(x)
         y, state = vinit(x, x, mask, sps)
-        for _ in range(max_steps):
+        for it in range(max_steps):
+            if reporter is not None:
+                reporter.status(f"lbfgsb vmapped: stage {stage.name} step {it + 1}/{max_steps}, "
+                                f"best exact costs {np.array2string(best_c, precision=3)}")
             y, state, aux, evaluated, _done = vstep(y, state, x, mask, sps)
             c = np.asarray(aux)
             better = np.isfinite(c) & (c < best_c)
@@ -96,36 +103,44 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
 
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
-          strategy: str = "fhc", quick: bool = False, greedy: bool = True) -> list[dict]:
+          strategy: str = "fhc", quick: bool = False, greedy: bool = True,
+          progress: bool = True) -> list[dict]:
     base = load_problem(config, strategy)
     out = prepare_output_dir(out)  # after the config is known good, before the work
     names = list(grid)
     points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
     max_steps = 10 if quick else 60
     max_rounds = 1 if quick else None
-    t0 = time.perf_counter()
-    xg = _vmapped_gradient(base, points, max_steps)
-    t_grad = time.perf_counter() - t0
-    rows = []
-    last = base.stages[-1]
-    for i, pt in enumerate(points):
-        runs = [("lbfgsb (vmapped)", xg[i], t_grad / len(points))]
-        if greedy:
-            prob = _with_weights(base, pt)
-            t = time.perf_counter()
-            r = run_greedy(prob, prob.initial_points(), max_rounds=max_rounds)
-            runs.append(("greedy", r.points, time.perf_counter() - t))
-        for method, pts, wall in runs:
-            prob = _with_weights(base, pt)
-            terms = stage_terms(prob, prob.stages[-1], rollout(prob, pts))
-            d = float(terms["distance_m"])
-            rows.append({**pt, "method": method, "closest_m": d,
-                         "gesture_rad": float(terms["gesture_rad"]),
-                         "grasped": d < float(base.scene.grasp_radius),
-                         "cost": float(terms["cost"]), "wall_s": wall})
-        print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
-            f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
-            flush=True)
+    with Reporter(progress) as reporter:
+        reporter.phase(f"lbfgsb vmapped over {len(points)} grid points")
+        t0 = time.perf_counter()
+        xg = _vmapped_gradient(base, points, max_steps, reporter)
+        t_grad = time.perf_counter() - t0
+        greedy_res = {}
+        if greedy:  # every grid point's greedy search in lockstep
+            jobs = {f"point {i + 1}": (_with_weights(base, pt), base.initial_points(),
+                                       {"max_rounds": max_rounds, "mode": "paired"})
+                    for i, pt in enumerate(points)}
+            greedy_res = greedy_runs(jobs, reporter)
+        reporter.phase("scoring the grid points")
+        rows = []
+        last = base.stages[-1]
+        for i, pt in enumerate(points):
+            runs = [("lbfgsb (vmapped)", xg[i], t_grad)]
+            if greedy:
+                r = greedy_res[f"point {i + 1}"]
+                runs.append(("greedy", r.points, r.wall_time_s))
+            for method, pts, wall in runs:
+                prob = _with_weights(base, pt)
+                terms = stage_terms(prob, prob.stages[-1], rollout(prob, pts))
+                d = float(terms["distance_m"])
+                rows.append({**pt, "method": method, "closest_m": d,
+                             "gesture_rad": float(terms["gesture_rad"]),
+                             "grasped": d < float(base.scene.grasp_radius),
+                             "cost": float(terms["cost"]), "wall_s": wall})
+            print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
+                f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
+                flush=True)
     _write(out, rows, names, base, strategy, last.name, quick)
     write_json(out / "sweep.json", {"config": _rel(Path(config)), "strategy": strategy,
                                     "grid": grid, "quick": quick, "rows": rows})
