@@ -10,6 +10,13 @@ points (§7.1). Every search is scored by the same ruler: its strategy's exact s
 costs (``_objectives``), the features of its rollout over ``[0, T]`` and the rollouts it
 used.
 
+Execution (issue 11 §3): every greedy search runs in lockstep with the others
+(``_batch.greedy_runs``: one batched physics call per round answers all their candidates;
+each decides exactly what it decides alone, in the paired mode), then the gradient runs
+of each optimiser run as one vmapped batch (``_batch.gradient_runs``). A method's wall
+time is the span of its search inside its batch, so the wall times overlap. Progress
+lines go to stderr throughout (``_progress``: a heartbeat while a program compiles).
+
 Run directory::
 
     table.md, table.csv      Table 8.1 shape, with the thesis's numbers and claims
