@@ -111,7 +111,6 @@ class PhysicsEngine:
         self._rows = jax.jit(jax.vmap(_row_fn(problem)))
         self.calls = self.rows = self.padded = 0
         self.compiled: set[int] = set()
-        self.on_compile: Callable[[int], None] | None = None
 
     def prefix(self, sp: StageParams, points: np.ndarray, s: int):
         """The carry of a search's shared prefix up to step ``s`` (module docstring)."""
@@ -143,8 +142,6 @@ class PhysicsEngine:
             b = _bucket(hi - lo, self.buckets)
             idx = np.arange(lo, hi)
             idx = np.concatenate([idx, np.full(b - len(idx), hi - 1)])  # pad: repeat a row
-            if b not in self.compiled and self.on_compile is not None:
-                self.on_compile(b)
             res = self._rows(jax.tree.map(lambda x: jnp.asarray(x[idx]), sp_all),
                              jnp.asarray(s_all[idx]),
                              jax.tree.map(lambda x: jnp.asarray(x[idx]), carry_all),
