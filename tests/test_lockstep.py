@@ -57,7 +57,7 @@ def wavy(seed):
                                    + 0.05 * np.sum(c ** 2, axis=(1, 2)))) / 4
 
 
-@pytest.mark.parametrize("mode", ["batched", "sequential"])
+@pytest.mark.parametrize("mode", ["batched", "paired", "sequential"])
 def test_lockstep_equals_alone_two_objectives(mode):
     rng = np.random.default_rng(3)
     objectives = {"quad": quadratic(rng.uniform(-2, 2, (3, 5))), "wavy0": wavy(0),
@@ -71,7 +71,7 @@ def test_lockstep_equals_alone_two_objectives(mode):
                       greedy_steps(x0, settings(columns=cols[name]), mode=mode))
 
     together = run_lockstep({n: search(n) for n in objectives})
-    per = 6 if mode == "batched" else 1  # rows per request
+    per = {"batched": 6, "paired": 2, "sequential": 1}[mode]  # rows per request
     # one call per round, as many rounds as the longest search has requests
     assert engine.calls == max(st.rollouts // per for st in together.values())
     for name in objectives:
@@ -133,11 +133,17 @@ def test_physics_lockstep_equals_alone():
         np.testing.assert_allclose([c for _, c in st.history], [c for _, c in alone.history],
                                    rtol=1e-12)
     # a staged run (three stages) in lockstep with another equals run_greedy alone
-    runs = run_lockstep({"a": greedy_run_steps(p, p.initial_points(), max_rounds=1),
-                         "b": greedy_run_steps(p, starts["grp"], max_rounds=1)})
-    alone = run_greedy(p, p.initial_points(), max_rounds=1)
+    runs = run_lockstep({"a": greedy_run_steps(p, p.initial_points(), max_rounds=1,
+                                               mode="paired"),
+                         "b": greedy_run_steps(p, starts["grp"], max_rounds=1, mode="paired")})
+    alone = run_greedy(p, p.initial_points(), max_rounds=1, mode="paired")
     np.testing.assert_array_equal(runs["a"].points, alone.points)
     assert runs["a"].rollouts == alone.rollouts
+    assert [s.cost for s in runs["a"].stages] == pytest.approx(
+        [s.cost for s in alone.stages], rel=1e-12)
+    batched = run_greedy(p, p.initial_points(), max_rounds=1, mode="batched")
+    np.testing.assert_array_equal(batched.points, alone.points)  # modes: same decisions
+    assert batched.rollouts > alone.rollouts
 
 
 @pytest.mark.slow  # ~1-3 min: compiles LBFGSB alone and vmapped (3-link)
