@@ -49,8 +49,9 @@ def test_compare_writes_table_and_plots(tmp_path):
 
 
 def _quadratic_evaluator(problem, stage, fast=True):
-    """Stands in for the physics rows (``_run.stage_rows``): a quadratic bowl per stage (no physics, no compiling);
-    the greedy search and run_greedy's stages, checkpoints and resume are the real ones."""
+    """Stands in for the physics rows (``_run.stage_rows``): a quadratic bowl per stage
+    (no physics, no compiling); the greedy search and run_greedy's stages, checkpoints
+    and resume are the real ones."""
     target = np.random.default_rng(sum(map(ord, stage.name))).uniform(-20, 20, problem.shape)
     return lambda c, column: np.sum((np.asarray(c) - target) ** 2, axis=(1, 2))
 
@@ -122,3 +123,25 @@ def test_cli_compare_bad_config_exits_2(tmp_path, capsys):
     assert main(["compare", str(bad), "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err
     assert f"{bad}: phc.GRP.distance" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow  # ~20 s: the 3-link rollouts that score every grid point
+def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
+    """The sweep's greedy searches (one per grid point) run through the lockstep driver
+    and each ends where run_greedy alone ends (quadratic stand-in objective; the gradient
+    part stubbed)."""
+    monkeypatch.setattr("jaxbrach.search._run.stage_rows",
+                        lambda p, st: CallRows(_quadratic_evaluator(p, st)))
+    monkeypatch.setattr("jaxbrach.search._sweep._vmapped_gradient",
+                        lambda base, points, steps, reporter=None:
+                        np.zeros((len(points),) + base.shape))
+    grid = parse_grid(["distance=30,100", "gesture=1"])
+    rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, progress=False)
+    greedy = [r for r in rows if r["method"] == "greedy"]
+    assert len(greedy) == 2
+    p = load_problem(CFG, "phc")
+    alone = run_greedy(p, p.initial_points(), max_rounds=1)  # the stand-in ignores weights
+    from jaxbrach.search._objectives import rollout, stage_terms
+    d = float(stage_terms(p, p.stages[-1], rollout(p, alone.points))["distance_m"])
+    assert [r["closest_m"] for r in greedy] == pytest.approx([d, d], rel=1e-12)
+    assert len(json.loads((tmp_path / "sweep.json").read_text())["rows"]) == 4
