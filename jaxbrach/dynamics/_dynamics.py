@@ -55,7 +55,8 @@ def _link_terms(model: Model, q: Array, qd: Array | None = None):
     gravity terms (``h`` is ``None`` without ``qd``). Each value has shape ``()``, or
     ``(batch,)`` under ``vmap``: kept loose rather than stacked into ``(n, n)`` matrices,
     the rollout's inner loop is elementwise work on whole batch vectors, which XLA
-    vectorises (results/bench/rollout.md, "formulation").
+    vectorises (not timed on its own: results/bench/rollout.md, "formulation", times the
+    whole change, "prev f64" against "jax f64", and the trig tricks one by one).
 
     All trigonometry is one :func:`sincos` of the n absolute angles, computed once
     (:func:`computed_once`); the pairs follow by angle addition,

@@ -2,7 +2,8 @@
 
 A batched ``jnp.linalg.solve`` of many 9x9 systems on CPU runs one LAPACK call
 per matrix; an unrolled Cholesky written in array ops lets XLA fuse the whole
-batch into vector loops (measured in scripts/bench_rollout.py).
+batch into vector loops (measured by the LU study that scripts/bench_rollout.py ran
+before issue 11; see the git history of results/bench/rollout.md).
 """
 
 from __future__ import annotations
