@@ -131,8 +131,9 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
 
 def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
              n_steps: int | None = None, controller: Controller | None = None, params=None,
-             hold: HoldingBar | None = None, t0: float = 0.0) -> Trajectory:
-    """Integrate eq. 3.1 with fixed-step RK4 from ``(q0, qd0)``.
+             hold: HoldingBar | None = None, t0: float = 0.0, solver: str = "rk4",
+             rtol: float | None = None, atol: float | None = None) -> Trajectory:
+    """Integrate eq. 3.1 from ``(q0, qd0)`` with fixed-step RK4 (or an adaptive solver).
 
     Parameters
     ----------
@@ -141,6 +142,9 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
     dt : s, step. ``duration`` (s) or ``n_steps`` sets the length.
     controller, params : torque law ``controller(t, q, qd, params) -> (n,)`` N m.
     hold : optional holding-bar PD force on the palm (eqs 4.8–4.9).
+    solver : ``"rk4"`` (fixed step ``dt``), or ``"adaptive"``: diffrax's error-controlled
+        Dopri8 with local tolerances ``rtol``/``atol`` (default 1e-11, ``atol = rtol``),
+        sampled on the same grid (``jaxbrach.sim._adaptive``); for checks and accurate runs.
 
     Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
     """
@@ -158,6 +162,15 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
         if not duration > 0:
             raise ValueError(f"duration: expected a positive time in s, got {duration}")
         n_steps = int(round(duration / dt))
+    if solver == "adaptive":
+        from ._adaptive import DEFAULT_RTOL, simulate_adaptive
+        return simulate_adaptive(model, q0, qd0, dt=jnp.asarray(dt, dtype), n_steps=n_steps,
+                                 controller=controller, params=params, hold=hold, t0=t0,
+                                 rtol=DEFAULT_RTOL if rtol is None else rtol, atol=atol)
+    if solver != "rk4":
+        raise ValueError(f'solver: expected "rk4" or "adaptive", got {solver!r}')
+    if rtol is not None or atol is not None:
+        raise ValueError('rtol/atol: only for solver="adaptive" (RK4 has a fixed step dt)')
     return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
                      jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller)
 

@@ -1,0 +1,112 @@
+"""How accurate a run's integration is: one measure for every command, and a half-step check.
+
+**Work–energy residual.** Eq. 3.1 conserves ``E = E_K + E_P`` up to the work ``W`` done by
+the joint torques and the holding-bar force, which the integrator accumulates alongside
+the state (``Trajectory.work``). The residual
+
+    r = max_t |E(t) − E(0) − W(t)| / max_t E_K(t)
+
+over the samples a run reports (from the start up to the grasp, or the whole run if
+there is none) is the integration error relative to the swing's peak kinetic energy. It
+falls as dt⁴ with RK4 (``tests/test_integration.py``); it is an exact zero of the ODE, so
+it measures the integrator, not the physics. A run whose residual exceeds
+:data:`ENERGY_TOLERANCE` gets a warning in its printed and written summary: its step is
+too coarse for the speeds it reached (rerun with a smaller ``dt_s``, or check it with
+``simulate(..., solver="adaptive")``).
+
+:data:`ENERGY_TOLERANCE` = 1e-3 (0.1 % of the peak kinetic energy): the shipped runs at
+the default step stay 1–2 orders of magnitude below it, while a free swing from a random
+pose whose legs whip to ~300 rad/s exceeds it (it loses several per cent of its peak
+kinetic energy).
+
+**Half-step check.** :func:`half_step_check` compares a run's reported figures (grasp,
+closest approach, peak E_K, highest COM after the lowest point) with the same controls
+simulated again at half the step: a result that survives it is not an artefact of ``dt``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics._dynamics import energy
+from ..model._model import Model
+from ..sim._integrate import Trajectory
+
+ENERGY_TOLERANCE = 1e-3  # work-energy residual / peak kinetic energy (module docstring)
+
+
+@jax.jit
+def _residual_series(model: Model, traj: Trajectory):
+    ke, pe = jax.vmap(lambda q, qd: energy(model, q, qd))(traj.q, traj.qd)
+    e = ke + pe
+    return ke, jnp.abs(e - e[0] - traj.work)
+
+
+def work_energy_residual(model: Model, traj: Trajectory, t_end: float | None = None) -> dict:
+    """The run's integration error (module docstring) over ``t <= t_end`` (s; default the
+    whole run): ``{"work_energy_residual_J", "relative_to_peak_kinetic",
+    "tolerance", "within_tolerance"}`` (plain Python numbers, JSON-ready)."""
+    ke, r = (np.asarray(x, float) for x in _residual_series(model, traj))
+    t = np.asarray(traj.t)
+    keep = np.isfinite(r) & np.isfinite(ke)
+    if t_end is not None and math.isfinite(t_end):
+        keep &= t <= t_end + 1e-12
+    if not keep.any():
+        return {"work_energy_residual_J": None, "relative_to_peak_kinetic": None,
+                "tolerance": ENERGY_TOLERANCE, "within_tolerance": False}
+    res, peak = float(r[keep].max()), float(ke[keep].max())
+    rel = res / peak if peak > 0 else (0.0 if res == 0 else math.inf)
+    return {"work_energy_residual_J": res, "relative_to_peak_kinetic": rel,
+            "tolerance": ENERGY_TOLERANCE, "within_tolerance": bool(rel <= ENERGY_TOLERANCE)}
+
+
+def accuracy_warning(acc: dict, what: str = "this run") -> str | None:
+    """A one-line warning when ``acc`` (:func:`work_energy_residual`) exceeds the
+    tolerance, else None."""
+    rel = acc.get("relative_to_peak_kinetic")
+    if acc.get("within_tolerance"):
+        return None
+    shown = "non-finite" if rel is None else f"{rel:.2e}"
+    return (f"WARNING: {what}: work-energy residual {shown} of the peak kinetic energy "
+            f"exceeds the tolerance {acc['tolerance']:.0e}; the step is too coarse for its "
+            "speeds (use a smaller dt_s, or check with simulate(..., solver=\"adaptive\"))")
+
+
+def accuracy_line(acc: dict) -> str:
+    """``integration error 3.1e-06 of peak E_K (tolerance 1e-03)`` for printed summaries."""
+    rel = acc.get("relative_to_peak_kinetic")
+    shown = "non-finite" if rel is None else f"{rel:.2e}"
+    return f"integration error {shown} of peak E_K (tolerance {acc['tolerance']:.0e})"
+
+
+FIGURES = ("closest_approach_m", "peak_kinetic_J", "com_upswing_max_m")
+
+
+def half_step_check(features: dict, half: dict) -> dict:
+    """Compare a run's features with the same run at half the step (both dicts of
+    :func:`~jaxbrach.experiments._metrics.swing_features` values as plain numbers):
+    ``{"grasp_kept", "closest_approach_change_m", "peak_kinetic_change_J",
+    "com_upswing_max_change_m", "half_step": {...}}``."""
+    out: dict = {"grasp_kept": bool(features["grasped"]) == bool(half["grasped"])}
+    for k, name in (("closest_approach_m", "closest_approach_change_m"),
+                    ("peak_kinetic_J", "peak_kinetic_change_J"),
+                    ("com_upswing_max_m", "com_upswing_max_change_m")):
+        a, b = features.get(k), half.get(k)
+        out[name] = (abs(float(a) - float(b)) if a is not None and b is not None else None)
+    out["half_step"] = {k: half.get(k) for k in FIGURES + ("grasped", "grasp_time_s")}
+    return out
+
+
+def half_step_cell(check: dict | None) -> str:
+    """A table cell: ``kept, |Δ closest| 2.1e-05 m`` (``**lost**`` when the grasp flips)."""
+    if not check:
+        return "-"
+    d = check.get("closest_approach_change_m")
+    was = check["half_step"].get("grasped")
+    kept = ("grasp kept" if was else "miss kept") if check["grasp_kept"] else (
+        "**grasp gained**" if was else "**grasp lost**")
+    return f"{kept}, |Δ closest| {d:.1e} m" if d is not None else kept

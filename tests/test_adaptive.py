@@ -1,0 +1,126 @@
+"""The error-controlled integrator (diffrax Dopri8 behind ``simulate(solver="adaptive")``)
+and the work-energy residual every run reports (``experiments._accuracy``). float64."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxbrach as jb
+from jaxbrach.experiments import load_free_swing
+from jaxbrach.experiments._accuracy import (
+    ENERGY_TOLERANCE,
+    accuracy_warning,
+    half_step_check,
+    work_energy_residual,
+)
+
+NINE = load_free_swing("configs/experiments/free_swing_nine_link.toml")
+
+
+def random_poses(model, k, seed):
+    """``k`` poses uniform within the joint ranges (the holding link within +-pi)."""
+    lo, hi = np.asarray(model.angle_lower), np.asarray(model.angle_upper)
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    return np.random.default_rng(seed).uniform(lo, hi, size=(k, model.n))
+
+
+def drift(model, traj):
+    """max_t |E(t) - E(0) - W(t)| / max_t E_K, computed here from the energies."""
+    ke, pe = jax.vmap(lambda q, qd: jb.energy(model, q, qd))(traj.q, traj.qd)
+    e = np.asarray(ke + pe)
+    return float(np.max(np.abs(e - e[0] - np.asarray(traj.work))) / np.max(np.asarray(ke)))
+
+
+def test_adaptive_free_swing_drift_below_1e9_from_random_poses():
+    """The issue's goal: float64 energy drift below 1e-9 of the peak kinetic energy from
+    random poses, where the 9-link's legs whip past 60 rad/s; RK4 at the default step
+    drifts by orders of magnitude more on the same poses (so the check can fail)."""
+    m = NINE.model
+    for q0 in random_poses(m, 3, seed=12):
+        tr = jb.simulate(m, q0, duration=0.4, solver="adaptive").check()
+        assert np.asarray(tr.t).shape == (161,)  # the RK4 sample grid
+        ad = drift(m, tr)
+        rk = drift(m, jb.simulate(m, q0, duration=0.4).check())
+        assert ad < 1e-9, ad
+        assert rk > 100 * ad, (rk, ad)
+
+
+@pytest.mark.slow
+def test_adaptive_drift_over_a_whole_swing_both_models():
+    """The same over 1.2 s (a whole free swing), six poses of each model."""
+    for name in ("nine_link", "three_link"):
+        m = jb.load_model(name)
+        for q0 in random_poses(m, 6, seed=3):
+            assert drift(m, jb.simulate(m, q0, duration=1.2, solver="adaptive").check()) < 1e-9
+
+
+def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
+    """With torques and the holding-bar force released mid-run (a discontinuity the
+    adaptive solver steps onto exactly, RK4 rounds to its grid), both integrators reach
+    the same state: RK4 at 0.25 ms is accurate to ~1e-8 here."""
+    m = NINE.model
+    amp = jnp.linspace(2.0, 8.0, m.n)
+
+    def controller(t, q, qd, params):
+        return params * jnp.sin(7.0 * t + jnp.arange(m.n)) - 0.3 * qd
+
+    hold = jb.HoldingBar(bar=NINE.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
+                         kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.1))
+    kw = dict(duration=0.2, controller=controller, params=amp, hold=hold)
+    ad = jb.simulate(m, NINE.q0, dt=0.00025, solver="adaptive", **kw).check()
+    rk = jb.simulate(m, NINE.q0, dt=0.00025, **kw).check()
+    np.testing.assert_allclose(np.asarray(ad.t), np.asarray(rk.t), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(ad.q), np.asarray(rk.q), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(ad.work), np.asarray(rk.work), rtol=0, atol=1e-5)
+    assert float(jnp.max(jnp.abs(ad.work))) > 0.2  # the torques and the force did work
+    assert drift(m, ad) < 1e-9
+
+
+def test_adaptive_reports_a_failure_like_rk4():
+    """A solve that cannot go on (max_steps too small here) keeps its samples up to the
+    failure, freezes the state after it and reports the time, instead of raising."""
+    from jaxbrach.sim._adaptive import simulate_adaptive
+
+    m = NINE.model
+    q0 = jnp.asarray(NINE.q0)
+    tr = simulate_adaptive(m, q0, jnp.zeros_like(q0), dt=jnp.asarray(0.0025), n_steps=100,
+                           max_steps=20)
+    assert 0 < float(tr.failed_at) < 0.25 and not bool(tr.ok)
+    assert np.all(np.isfinite(np.asarray(tr.q)))
+    with pytest.raises(jb.SimulationError, match="non-finite|t ="):
+        tr.check()
+
+
+def test_solver_arguments_are_checked():
+    m = NINE.model
+    with pytest.raises(ValueError, match="solver"):
+        jb.simulate(m, NINE.q0, n_steps=5, solver="euler")
+    with pytest.raises(ValueError, match="rtol"):
+        jb.simulate(m, NINE.q0, n_steps=5, rtol=1e-6)
+    with pytest.raises(ValueError, match="rtol"):
+        jb.simulate(m, NINE.q0, n_steps=5, solver="adaptive", rtol=-1.0)
+
+
+def test_reported_residual_flags_a_coarse_step():
+    """The residual every run reports is the same number as the test's own drift, and
+    a whipping random-pose swing at the default step exceeds the tolerance and warns
+    (measured 3.7e-2), the shipped free swing does not."""
+    m = NINE.model
+    q0 = random_poses(m, 1, seed=12)[0]
+    coarse = jb.simulate(m, q0, duration=0.4)
+    acc = work_energy_residual(m, coarse)
+    assert acc["relative_to_peak_kinetic"] == pytest.approx(drift(m, coarse), rel=1e-9)
+    assert not acc["within_tolerance"] and acc["tolerance"] == ENERGY_TOLERANCE
+    assert "WARNING" in accuracy_warning(acc)
+    fine = work_energy_residual(m, jb.simulate(m, NINE.q0, duration=0.4))
+    assert fine["within_tolerance"] and accuracy_warning(fine) is None
+
+
+def test_half_step_check_says_when_the_grasp_flips():
+    a = {"grasped": True, "closest_approach_m": 0.01, "peak_kinetic_J": 20.0,
+         "com_upswing_max_m": -0.5}
+    same = half_step_check(a, {**a, "closest_approach_m": 0.011})
+    assert same["grasp_kept"] and same["closest_approach_change_m"] == pytest.approx(0.001)
+    flipped = half_step_check(a, {**a, "grasped": False})
+    assert not flipped["grasp_kept"]
