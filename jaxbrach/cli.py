@@ -77,9 +77,18 @@ def _run(args, prefix: str, what: str) -> int:
                                                  if summary["grasped"] else ""))
     if summary["failed_at_s"] != float("inf"):
         print(f"  WARNING: the state became non-finite at t = {summary['failed_at_s']} s")
+    _print_accuracy(summary)
     print(f"wrote {out}")
     return 0
 
+
+
+def _print_accuracy(summary: dict) -> None:
+    """The run's integration error, half-step check and warnings (``_accuracy``)."""
+    from .experiments._accuracy import summary_lines
+
+    for line in summary_lines(summary):
+        print(line)
 
 def cmd_free_swing(args) -> int:
     return _run(args, "free_swing", "free-swing")
@@ -174,6 +183,7 @@ def cmd_integrate(args) -> int:
           f"{s['closest_approach_m']:.4f} m at {s['closest_approach_time_s']:.3f} s")
     print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
                                           else ""))
+    _print_accuracy(s)
     print(f"wrote {out} ({s['wall_time_s']:.0f} s)")
     return 0
 
@@ -206,6 +216,7 @@ def cmd_interactive(args) -> int:
           f"{s['closest_approach_m']:.4f} m at {s['closest_approach_time_s']:.3f} s")
     print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
                                           else "") + f"; arm over the head: {s['over_head']}")
+    _print_accuracy(s)
     print(f"wrote {out}")
     return 0
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from .._errors import ConfigError
 from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, resolve_config
-from ..control._points import ControlPoints, load_control_points, save_control_points
+from ..control._points import ControlPoints, load_control_points, open_loop, save_control_points
 from ..dynamics._kinematics import link_frames
 from ..experiments._free_swing import (
     ExperimentConfig,
@@ -47,7 +47,7 @@ from ..experiments._free_swing import (
     write_run,
 )
 from ..experiments._metrics import swing_features
-from ..sim._integrate import Trajectory
+from ..sim._integrate import Trajectory, simulate
 from ._session import EditSession, load_log, replay_state
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -251,7 +251,10 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="interactive", dt=cfg.dt,
                               duration=cfg.duration, controller=None, source=cfg.source)
     title = f"interactive control: {cfg.name} ({cfg.model.name})"
-    summary = write_run(out, exp, traj, title=title)
+    half = simulate(session.model, session._q0, session._qd0, dt=session.dt / 2,
+                    n_steps=2 * session.n_steps, controller=open_loop,
+                    params=session.control_points, hold=session._hold)  # half-step check
+    summary = write_run(out, exp, traj, title=title, half_step=half)
     summary.update(_features(cfg, traj))
     atomic_write_text(out / "config.toml", to_toml(cfg.resolved(),
                                                    header=f"resolved from {rel(cfg.source)}"))

@@ -110,3 +110,71 @@ def half_step_cell(check: dict | None) -> str:
     kept = ("grasp kept" if was else "miss kept") if check["grasp_kept"] else (
         "**grasp gained**" if was else "**grasp lost**")
     return f"{kept}, |Δ closest| {d:.1e} m" if d is not None else kept
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """The printed lines of a run's ``integration``, ``half_step_check`` and
+    ``warnings`` (as ``write_run`` puts them in ``summary.json``), indented two spaces."""
+    out = []
+    acc = summary.get("integration")
+    if acc:
+        out.append(f"  {accuracy_line(acc)}, {acc.get('solver', 'rk4')} dt "
+                   f"{acc.get('dt_s')} s")
+    chk = summary.get("half_step_check")
+    if chk:
+        d = chk.get("peak_kinetic_change_J")
+        out.append(f"  at dt/2 ({chk['dt_s']} s): {half_step_cell(chk)}"
+                   + (f", |Δ peak E_K| {d:.2g} J" if d is not None else ""))
+    out += [f"  {w}" for w in summary.get("warnings", [])]
+    return out
+
+
+def half_step_rollout(problem, points) -> Trajectory:
+    """A search problem's open-loop rollout of ``points`` (J, n) N m over the same
+    ``[0, T]`` at half the problem's step (``search._objectives.rollout`` at dt / 2)."""
+    from ..control._points import open_loop
+    from ..sim._integrate import simulate
+
+    return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt / 2,
+                    n_steps=2 * problem.n_steps, controller=open_loop,
+                    params=problem.control_points(points), hold=problem.hold)
+
+
+def table_cells(rec: dict) -> list[str]:
+    """The two table cells of a result record holding ``integration`` and
+    ``half_step_check`` (as ``write_run`` makes them): the integration error relative to
+    peak E_K (``**...**`` beyond the tolerance) and the half-step verdict."""
+    acc = rec.get("integration")
+    if not acc:
+        return ["-", half_step_cell(rec.get("half_step_check"))]
+    rel = acc.get("relative_to_peak_kinetic")
+    cell = "non-finite" if rel is None else f"{rel:.1e}"
+    if not acc.get("within_tolerance"):
+        cell = f"**{cell}**"
+    return [cell, half_step_cell(rec.get("half_step_check"))]
+
+
+TABLE_HEAD = ["integration error (of peak E_k)", "dt/2: grasp, |Δ closest|"]
+TABLE_NOTE = ("Integration error: the work-energy residual max_t |E(t) - E(0) - W(t)| up "
+              f"to the grasp over the peak kinetic energy, in bold beyond {ENERGY_TOLERANCE:g} "
+              "(jaxbrach.experiments._accuracy); dt/2: the same controls simulated again at "
+              "half the step — whether the grasp (or the miss) is kept, and how far the "
+              "closest approach moves.")
+
+
+def run_accuracy(problem, points, traj: Trajectory) -> dict:
+    """``{"integration", "half_step_check"}`` of a search problem's rollout ``traj`` of
+    ``points`` (J, n): the residual up to the grasp and the half-step check (it simulates
+    the points again at dt / 2)."""
+    from ._metrics import swing_features
+
+    def feats(tr):
+        return {k: (bool(v) if k == "grasped" else float(v)) for k, v in swing_features(
+            problem.model, problem.scene, tr, 0.0).items()}
+
+    f = feats(traj)
+    t_g = f["grasp_time_s"] if f["grasped"] else None
+    return {"integration": {"solver": "rk4", "dt_s": float(problem.dt),
+                            **work_energy_residual(problem.model, traj, t_g)},
+            "half_step_check": {"dt_s": float(problem.dt) / 2, **half_step_check(
+                f, feats(half_step_rollout(problem, points)))}}

@@ -30,6 +30,7 @@ hold gains ``0 <= kp <= 1e7`` N/m, ``0 <= kd <= 1e5`` N s/m.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,7 @@ from ..model._model import Model
 from ..model._scene import Scene, scene_from_table
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import phase_sequence
+from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
 
 _EXP_KEYS = {"kind", "name", "model", "controller", "duration_s", "dt_s", "release_s", "dtype",
@@ -242,14 +244,27 @@ def _reference_marks(model_name: str) -> dict:
     return marks
 
 
-def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) -> dict:
-    """Write the run directory: trajectory.npz, summary.json, plots, resolved config."""
+def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
+              half_step: Trajectory | None = None) -> dict:
+    """Write the run directory: trajectory.npz, summary.json, plots, resolved config.
+
+    The run's integration error (``_accuracy.work_energy_residual``, up to the grasp) is
+    in ``summary["integration"]``, with a warning in ``summary["warnings"]`` beyond its
+    tolerance; ``half_step`` (the same controls simulated at ``dt / 2``) adds
+    ``summary["half_step_check"]``. The grasp rule (:data:`AFTER_GRASP`): the rollout
+    is cut at the grasp, so ``trajectory.npz`` and the plots end there (the grasp is
+    marked on each); ``summary["n_steps"]`` stays the number simulated."""
     from ..io._files import atomic_write_text, save_npz, to_toml, write_json
     from ..io._plots import plot_energy_distance, plot_strobe
 
     model, scene = cfg.model, cfg.scene
     out.mkdir(parents=True, exist_ok=True)
     feats = {k: v.item() for k, v in swing_features(model, scene, traj, cfg.release).items()}
+    grasp_t = float(feats["grasp_time_s"]) if feats["grasped"] else None
+    n_sim = int(traj.t.shape[0] - 1)
+    acc = {"solver": "rk4", "dt_s": cfg.dt, **work_energy_residual(model, traj, grasp_t)}
+    warn = accuracy_warning(acc, f"{cfg.name}")
+    traj = cut_at_grasp(traj, grasp_t)
     e = {k: np.asarray(v) for k, v in energy_series(model, traj).items()}
     dist = np.asarray(palm_distance_series(model, scene, traj))
     phases = np.asarray(phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release))
@@ -259,11 +274,21 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
                   "time": "s"},
         **{k: (bool(v) if k == "grasped" else v) for k, v in feats.items()},
         "thesis": THESIS_FREE_SWING.get(model.name, {}) if cfg.kind == "free_swing" else {},
-        "dt_s": cfg.dt, "n_steps": int(traj.t.shape[0] - 1),
+        "dt_s": cfg.dt, "n_steps": n_sim,
+        "after_grasp": AFTER_GRASP, "trajectory_end_s": float(traj.t[-1]),
+        "integration": acc,
     }
+    if half_step is not None:
+        hf = {k: v.item() for k, v in swing_features(model, scene, half_step,
+                                                     cfg.release).items()}
+        summary["half_step_check"] = {"dt_s": cfg.dt / 2, **half_step_check(feats, hf)}
+    if warn:
+        summary["warnings"] = [warn]
     save_npz(out / "trajectory.npz", t=traj.t, q=traj.q, qd=traj.qd, tau=traj.tau,
              work=traj.work, kinetic_J=e["kinetic"], potential_J=e["potential"],
-             com_height_m=e["com_height"], palm_distance_m=dist, phase=phases)
+             com_height_m=e["com_height"], palm_distance_m=dist, phase=phases,
+             after_grasp=np.asarray(AFTER_GRASP),
+             grasp_time_s=np.asarray(np.nan if grasp_t is None else grasp_t))
     write_json(out / "summary.json", summary)
     atomic_write_text(out / "config.toml", to_toml(
         cfg.resolved("model.toml", "controller.toml" if cfg.controller else None),
@@ -276,13 +301,31 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
                          dist, weight_N=float(model.total_mass * model.gravity), title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
-                         reference=_reference_marks(model.name) if cfg.kind == "free_swing"
+                         grasp_time=grasp_t, reference=_reference_marks(model.name) if cfg.kind == "free_swing"
                          else None)
     t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
     frames, times = strobe_frames(model, traj, t_last)
     plot_strobe(out / "strobe.png", frames, scene_bars(model, scene), title=title,
-                grasp_radius=float(scene.grasp_radius), times=times)
+                grasp_radius=float(scene.grasp_radius), times=times, grasp_time=grasp_t,
+                grasp_point=None if grasp_t is None else np.asarray(palm(model, traj.q[-1])))
     return summary
+
+
+#: What a run's saved trajectory and plots show after the grasp (``summary["after_grasp"]``
+#: and ``trajectory.npz["after_grasp"]``): nothing. The open-loop torques would go on
+#: playing with the palm free (a 9-link FHC run then climbs to ~100 J), which is no part
+#: of the swing; every figure of the run is taken up to the grasp (thesis §8.1).
+AFTER_GRASP = "cut at the grasp: samples after the first grasp are not kept"
+
+
+def cut_at_grasp(traj: Trajectory, grasp_time: float | None) -> Trajectory:
+    """``traj`` up to and including the sample of ``grasp_time`` (s; None: all of it)."""
+    if grasp_time is None:
+        return traj
+    n = int(np.searchsorted(np.asarray(traj.t), grasp_time + 1e-12, side="right"))
+    n = max(n, 2)
+    return Trajectory(t=traj.t[:n], q=traj.q[:n], qd=traj.qd[:n], tau=traj.tau[:n],
+                      work=traj.work[:n], failed_at=traj.failed_at)
 
 
 def strobe_frames(model, traj: Trajectory, t_last: float, n: int = 9):
@@ -302,11 +345,18 @@ def scene_bars(model, scene) -> dict[str, np.ndarray]:
             "target bar": np.asarray(scene.target_bar)}
 
 
+def half_step_trajectory(cfg: FreeSwingConfig) -> Trajectory:
+    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check)."""
+    return experiment_trajectory(dataclasses.replace(cfg, dt=cfg.dt / 2))
+
+
 def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
-    """Run ``cfg`` and write its run directory; returns the summary."""
+    """Run ``cfg`` (and again at half the step) and write its run directory; returns the
+    summary."""
     traj = experiment_trajectory(cfg)
     what = "free swing" if cfg.kind == "free_swing" else "tailored control"
-    return write_run(Path(out), cfg, traj, title=f"{what}: {cfg.name} ({cfg.model.name})")
+    return write_run(Path(out), cfg, traj, title=f"{what}: {cfg.name} ({cfg.model.name})",
+                     half_step=half_step_trajectory(cfg))
 
 
 ExperimentConfig = FreeSwingConfig

@@ -32,6 +32,7 @@ from ..experiments._free_swing import write_run
 from ..experiments._metrics import energy_series, palm_distance_series
 from ..io._files import atomic_write_text, to_toml, write_json
 from ._engine import IntegrateResult
+from ._halfstep import half_step_replay
 
 
 @jax.jit
@@ -69,7 +70,8 @@ def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="integrate", dt=cfg.dt,
                               release=result.release, controller=None, source=cfg.source)
     title = f"{rec.code} ({rec.kind} {rec.first} + {rec.second}): {cfg.name}"
-    summary = write_run(out, exp, result.traj, title=title)
+    summary = write_run(out, exp, result.traj, title=title,
+                        half_step=half_step_replay(result))
     atomic_write_text(out / "start.toml", to_toml(
         cfg.experiment.resolved("model.toml"), header=f"resolved from {cfg.start_path}"))
     atomic_write_text(out / "config.toml", to_toml(

@@ -24,10 +24,12 @@ def _save(fig, path: str | Path) -> None:
 
 
 def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, title="",
-                         grasp_radius=None, release=0.0, reference: dict | None = None) -> None:
+                         grasp_radius=None, release=0.0, reference: dict | None = None,
+                         grasp_time: float | None = None) -> None:
     """Three stacked panels: kinetic energy (J), COM height (m) with potential energy (J)
     on a twin axis (``weight_N`` = m g converts), and palm-to-target distance (m).
-    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks."""
+    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks;
+    ``grasp_time`` (s) draws the grasp on every panel (:func:`mark_grasp`)."""
     t = np.asarray(t)
     fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
     ax[0].plot(t, kinetic, color="tab:red")
@@ -55,9 +57,25 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
         ax[0].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
+    mark_grasp(ax, grasp_time)
     if title:
         ax[0].set_title(title)
     _save(fig, path)
+
+
+def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
+    """The grasp as a solid vertical line on every time axis in ``axes``, labelled once
+    (``grasp at 0.931 s``; the run's samples stop there); a miss says so in the first
+    axis' legend ("no grasp"). ``legend_ax`` (default the first axis) gets the entry."""
+    axes = list(np.ravel(axes))
+    lab = axes[0] if legend_ax is None else legend_ax
+    if grasp_time is None or not np.isfinite(grasp_time):
+        lab.plot([], [], " ", label="no grasp")
+    else:
+        for a in axes:
+            a.axvline(grasp_time, color="tab:purple", lw=1.4)
+        lab.plot([], [], color="tab:purple", lw=1.4, label=f"grasp at {grasp_time:.3f} s")
+    lab.legend(loc="upper right", fontsize=8)
 
 
 _BAR_COLORS = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
@@ -100,14 +118,24 @@ def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
 
 
 def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, title="",
-                grasp_radius=None, times=None) -> None:
+                grasp_radius=None, times=None, grasp_time: float | None = None,
+                grasp_point=None) -> None:
     """Stick figures over time. ``frames`` is a list of (n, 2, 2) arrays of link
-    segments ``[proximal, distal]`` in m; ``bars`` maps a label to a (2,) position."""
+    segments ``[proximal, distal]`` in m; ``bars`` maps a label to a (2,) position.
+    ``grasp_time`` (s): the last posture is the grasp, marked on the time colour bar
+    and by a star at ``grasp_point`` ((2,) m, the palm) if given."""
     fig, ax = plt.subplots(figsize=(7, 6))
     cmap = _draw_strobe(ax, frames, bars, grasp_radius)
+    if grasp_time is not None and np.isfinite(grasp_time) and grasp_point is not None:
+        ax.plot(*np.asarray(grasp_point, float), "*", color="tab:purple", ms=14,
+                label=f"palm at the grasp ({grasp_time:.3f} s)")
+        ax.legend(loc="lower left", fontsize=8)
     if times is not None and len(times) > 1:
         sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(times[0], times[-1]))
-        fig.colorbar(sm, ax=ax, label="time [s]")
+        cb = fig.colorbar(sm, ax=ax, label="time [s]" + (
+            "" if grasp_time is None else " (ends at the grasp)"))
+        if grasp_time is not None and np.isfinite(grasp_time):
+            cb.ax.axhline(grasp_time, color="tab:purple", lw=2)
     if title:
         ax.set_title(title)
     _save(fig, path)

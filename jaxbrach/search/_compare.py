@@ -46,7 +46,13 @@ import numpy as np
 from .._errors import ConfigError
 from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
-from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
+from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
+from ..experiments._free_swing import (
+    experiment_trajectory,
+    half_step_trajectory,
+    load_experiment,
+    write_run,
+)
 from ..experiments._metrics import swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._greedy import stop_on_signals
@@ -251,8 +257,8 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
                   provenance: dict) -> dict:
     d = out / label
     traj = rollout(problem, res.points)
-    write_run(d, problem.experiment, traj,
-              title=f"{label} ({problem.model.name})")
+    summ = write_run(d, problem.experiment, traj, title=f"{label} ({problem.model.name})",
+                     half_step=half_step_rollout(problem, res.points))
     save_control_points(d / "control_points.json", problem.control_points(res.points),
                         problem.model, provenance={**provenance, "method": label})
     rec = res.to_json()
@@ -260,7 +266,8 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
         st["history"] = _thin(st["history"])
     rec = {**rec, "label": label, "features": _features(problem, traj),
            "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
-           "final_cost": res.final_cost}
+           "final_cost": res.final_cost,
+           **{k: summ[k] for k in ("integration", "half_step_check", "warnings") if k in summ}}
     write_json(d / "result.json", rec)
     return rec
 
@@ -310,13 +317,15 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
         t = time.perf_counter()
         traj = experiment_trajectory(cfg)
-        write_run(out / key, cfg, traj, title=f"{key} ({model})")
+        summ = write_run(out / key, cfg, traj, title=f"{key} ({model})",
+                         half_step=half_step_trajectory(cfg))
         f = swing_features(cfg.model, cfg.scene, traj, cfg.release)
         rows.append({"label": key, "key": key, "strategy": "-", "method": key,
                      "features": {k: (bool(v) if k == "grasped" else float(v))
                                   for k, v in f.items()},
                      "final_cost": float("nan"), "rollouts": 1,
-                     "wall_time_s": time.perf_counter() - t, "history": []})
+                     "wall_time_s": time.perf_counter() - t, "history": [],
+                     **{k: summ[k] for k in ("integration", "half_step_check") if k in summ}})
 
     x_tail, prov_tail = tailored_points(p0, tailored_path)
     with stop_on_signals() as stop:
@@ -357,7 +366,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                          "start": start, "features": rec["features"],
                          "final_cost": rec["final_cost"], "rollouts": rec["rollouts"],
                          "wall_time_s": rec["wall_time_s"], "history": hist,
-                         "stage_costs": {st["name"]: st["cost"] for st in rec["stages"]}})
+                         "stage_costs": {st["name"]: st["cost"] for st in rec["stages"]},
+                         **{k: rec[k] for k in ("integration", "half_step_check") if k in rec}})
             f = rec["features"]
             print(f"{label}: closest {f['closest_approach_m']:.4f} m, grasped {f['grasped']}, "
                   f"final objective {rec['final_cost']:.4g}, {rec['rollouts']} rollouts, "
@@ -420,7 +430,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
                  quick: bool) -> None:
     head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
             "point [m]", "closest approach [m]", "grasped", "final objective", "rollouts",
-            "wall time [s]", "thesis row", "thesis E_k [J]", "thesis E_p [m]"]
+            "wall time [s]", "thesis row", "thesis E_k [J]", "thesis E_p [m]", *TABLE_HEAD]
     radius = float(p0.scene.grasp_radius)
     body = []
     for r in rows:
@@ -433,7 +443,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
                      f"{f['peak_kinetic_J']:.1f}", f"{f['com_upswing_max_m']:.3f}",
                      f"{f['closest_approach_m']:.4f}", "yes" if f["grasped"] else "no",
                      "-" if not np.isfinite(r["final_cost"]) else f"{r['final_cost']:.4g}",
-                     str(r["rollouts"]), f"{r['wall_time_s']:.1f}"] + thesis)
+                     str(r["rollouts"]), f"{r['wall_time_s']:.1f}"] + thesis + table_cells(r))
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows([head] + body)
     atomic_write_text(out / "table.csv", buf.getvalue())
@@ -444,7 +454,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           "last stage; lower is better). Rollouts: greedy candidates evaluated (batched); "
           "gradient function+gradient evaluations. Features from the rollout over "
           f"[0, T]; grasped = palm within {radius} m of the target. Whole run {wall:.0f} s.",
-          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+          "", TABLE_NOTE, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(b) + " |" for b in body]
     md += ["", "## The thesis's claims (§8.3), checked, not tuned for", "",
            "| claim | holds | measured |", "|---|---|---|"]

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
+from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._compare import _rel
 from ._gradient import _compiled, stage_params, staged_costs
@@ -117,12 +118,14 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
             runs.append(("greedy", r.points, time.perf_counter() - t))
         for method, pts, wall in runs:
             prob = _with_weights(base, pt)
-            terms = stage_terms(prob, prob.stages[-1], rollout(prob, pts))
+            traj = rollout(prob, pts)
+            terms = stage_terms(prob, prob.stages[-1], traj)
             d = float(terms["distance_m"])
             rows.append({**pt, "method": method, "closest_m": d,
                          "gesture_rad": float(terms["gesture_rad"]),
                          "grasped": d < float(base.scene.grasp_radius),
-                         "cost": float(terms["cost"]), "wall_s": wall})
+                         "cost": float(terms["cost"]), "wall_s": wall,
+                         **run_accuracy(prob, pts, traj)})
         print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
             f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
             flush=True)
@@ -142,12 +145,12 @@ def _with_weights(problem: SearchProblem, point: dict[str, float]) -> SearchProb
 
 def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None:
     head = names + ["method", "closest approach [m]", "gesture error G [rad]", "grasped",
-                    f"exact objective ({stage_name})", "wall time [s]"]
+                    f"exact objective ({stage_name})", "wall time [s]", *TABLE_HEAD]
     body = [[f"{r[n]:g}" for n in names] + [r["method"], f"{r['closest_m']:.4f}",
                                              f"{r['gesture_rad']:.3f}",
                                              "yes" if r["grasped"] else "no",
                                              f"{r['cost']:.4g}", f"{r['wall_s']:.1f}"]
-            for r in rows]
+            + table_cells(r) for r in rows]
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows([head] + body)
     atomic_write_text(out / "table.csv", buf.getvalue())
@@ -156,7 +159,7 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
           f"Search config `{_rel(problem.source)}`. Weights of {', '.join(names)} replaced in "
           "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
           f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
-          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+          "", TABLE_NOTE, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(b) + " |" for b in body]
     md += ["", "![trade-off](tradeoff.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))
