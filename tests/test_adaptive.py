@@ -77,6 +77,7 @@ def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
     assert drift(m, ad) < 1e-9
 
 
+@pytest.mark.slow  # its own compilation (max_steps is static)
 def test_adaptive_reports_a_failure_like_rk4():
     """A solve that cannot go on (max_steps too small here) keeps its samples up to the
     failure, freezes the state after it and reports the time, instead of raising."""
@@ -124,3 +125,39 @@ def test_half_step_check_says_when_the_grasp_flips():
     assert same["grasp_kept"] and same["closest_approach_change_m"] == pytest.approx(0.001)
     flipped = half_step_check(a, {**a, "grasped": False})
     assert not flipped["grasp_kept"]
+
+
+@pytest.mark.slow  # ~15 s: the run directory's plots (the free-swing CLI test is default)
+def test_run_directory_stops_at_the_grasp_and_reports_its_accuracy(tmp_path):
+    """write_run (every command's run directory): with the target bar where the palm
+    passes at 0.6 s, trajectory.npz ends at the grasp and says so, the summary carries
+    the integration error and the half-step check, and plots are written."""
+    import dataclasses
+    import json
+
+    import equinox as eqx
+
+    from jaxbrach.experiments._free_swing import (
+        AFTER_GRASP,
+        experiment_trajectory,
+        half_step_trajectory,
+        write_run,
+    )
+
+    cfg = load_free_swing("configs/experiments/free_swing_three_link.toml")
+    traj = experiment_trajectory(cfg)
+    i = 120  # t = 0.6 s at dt 5 ms
+    target = jb.palm(cfg.model, traj.q[i])
+    cfg = dataclasses.replace(cfg, scene=eqx.tree_at(lambda s: s.target_bar, cfg.scene, target))
+    s = write_run(tmp_path, cfg, traj, title="t", half_step=half_step_trajectory(cfg))
+    assert s["grasped"] and s["grasp_time_s"] <= 0.6 + 1e-12
+    assert s["n_steps"] == 200 and s["after_grasp"] == AFTER_GRASP
+    with np.load(tmp_path / "trajectory.npz") as z:
+        assert z["t"][-1] == pytest.approx(s["grasp_time_s"]) and z["q"].shape[0] <= i + 1
+        assert str(z["after_grasp"]) == AFTER_GRASP
+    acc = s["integration"]
+    assert acc["within_tolerance"] and 0 < acc["relative_to_peak_kinetic"] < 1e-3
+    chk = s["half_step_check"]
+    assert chk["dt_s"] == 0.0025 and chk["grasp_kept"]
+    assert json.loads((tmp_path / "summary.json").read_text())["integration"] == acc
+    assert (tmp_path / "energy_distance.png").stat().st_size > 0

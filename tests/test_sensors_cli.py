@@ -85,12 +85,18 @@ target_bar = [0.65, 0.0]
     data = np.load(out / "trajectory.npz")
     n = int(round(0.5 / jb.DEFAULT_DT)) + 1
     assert data["q"].shape == (n, 3) and data["phase"].shape == (n,)
+    # its integration error and the half-step check (experiments._accuracy), printed too
+    assert 0 < s["integration"]["relative_to_peak_kinetic"] < s["integration"]["tolerance"]
+    assert s["half_step_check"]["grasp_kept"] and "warnings" not in s
+    assert str(data["after_grasp"]).startswith("cut at the grasp")
     # the resolved config runs again and gives the same figures
     out2 = tmp_path / "run2"
     assert main(["free-swing", str(out / "config.toml"), "--out", str(out2)]) == 0
     s2 = json.loads((out2 / "summary.json").read_text())
     assert abs(s2["peak_kinetic_J"] - s["peak_kinetic_J"]) < 1e-9
-    assert "peak kinetic energy [J]" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "peak kinetic energy [J]" in printed and "integration error" in printed
+    assert "at dt/2" in printed
 
 
 def test_cli_user_error_is_one_line_not_traceback(tmp_path, capsys):

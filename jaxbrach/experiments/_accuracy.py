@@ -178,3 +178,16 @@ def run_accuracy(problem, points, traj: Trajectory) -> dict:
                             **work_energy_residual(problem.model, traj, t_g)},
             "half_step_check": {"dt_s": float(problem.dt) / 2, **half_step_check(
                 f, feats(half_step_rollout(problem, points)))}}
+
+
+def worst_of(records: list[dict], label: str = "swing") -> dict:
+    """Several runs' residuals (:func:`work_energy_residual`, e.g. a traverse's swings,
+    numbered from 1) in one record: the worst relative residual and which run it was."""
+    rels = [r.get("relative_to_peak_kinetic") for r in records]
+    finite = [(v, k) for k, v in enumerate(rels, 1) if v is not None]
+    worst, at = max(finite) if finite else (None, None)
+    return {"relative_to_peak_kinetic": worst, f"worst_{label}": at,
+            "tolerance": ENERGY_TOLERANCE,
+            "within_tolerance": bool(records) and all(r.get("within_tolerance")
+                                                      for r in records),
+            f"per_{label}": rels}

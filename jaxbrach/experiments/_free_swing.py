@@ -301,7 +301,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
                          dist, weight_N=float(model.total_mass * model.gravity), title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
-                         grasp_time=grasp_t, reference=_reference_marks(model.name) if cfg.kind == "free_swing"
+                         grasp_time=grasp_t,
+                         reference=_reference_marks(model.name) if cfg.kind == "free_swing"
                          else None)
     t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
     frames, times = strobe_frames(model, traj, t_last)

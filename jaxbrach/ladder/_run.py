@@ -35,6 +35,12 @@ import numpy as np
 from .._errors import ConfigError
 from ..dynamics._dynamics import com_height, energy
 from ..dynamics._kinematics import palm
+from ..experiments._accuracy import (
+    accuracy_line,
+    accuracy_warning,
+    work_energy_residual,
+    worst_of,
+)
 from ..io._files import atomic_write_text, save_npz, to_toml, write_json
 from ._config import LadderConfig
 from ._traverse import (
@@ -144,6 +150,15 @@ def traverse_series(tr: Traverse) -> dict[str, np.ndarray]:
     return out
 
 
+def traverse_accuracy(tr: Traverse) -> dict:
+    """``{"integration": ..., ["warnings": [...]]}``: every swing's work-energy residual
+    up to its catch (its own re-rooted model), the worst of them against the tolerance."""
+    accs = [work_energy_residual(swing_model(tr.config, s)[0], s.traj) for s in tr.swings]
+    rec = {"solver": "rk4", "dt_s": tr.config.dt, **worst_of(accs)}
+    warn = accuracy_warning(rec, f"swing {rec['worst_swing']}") if accs else None
+    return {"integration": rec, **({"warnings": [warn]} if warn else {})}
+
+
 def swing_rows(tr: Traverse) -> list[dict]:
     return [s.row() for s in tr.swings]
 
@@ -183,6 +198,11 @@ def write_tables(out: Path, tr: Traverse) -> None:
     else:
         lines.append(f"Interrupted after {len(tr.swings)} of {cfg.n_swings} swings "
                      "(`--resume` continues).")
+    acc = traverse_accuracy(tr)
+    if tr.swings:
+        lines += ["", accuracy_line(acc["integration"]) + " — the worst swing's "
+                  "work-energy residual up to its catch (jaxbrach.experiments._accuracy)"]
+    lines += acc.get("warnings", [])
     atomic_write_text(out / "swings.md", "\n".join(lines) + "\n")
     keys = list(rows[0]) if rows else ["swing"]
     csv = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
@@ -241,6 +261,7 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
                "energy_lost_at_catches_J": sum(s.catch.energy_lost for s in tr.swings
                                                if s.catch),
                "swings": swing_rows(tr)}
+    summary.update(traverse_accuracy(tr))
     write_json(out / "summary.json", summary)
     if not tr.swings:
         return summary
