@@ -16,6 +16,7 @@ from jaxbrach.experiments._accuracy import (
 )
 
 NINE = load_free_swing("configs/experiments/free_swing_nine_link.toml")
+THREE = load_free_swing("configs/experiments/free_swing_three_link.toml")
 
 
 def random_poses(model, k, seed):
@@ -58,18 +59,19 @@ def test_adaptive_drift_over_a_whole_swing_both_models():
 def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
     """With torques and the holding-bar force released mid-run (a discontinuity the
     adaptive solver steps onto exactly, RK4 rounds to its grid), both integrators reach
-    the same state: RK4 at 0.25 ms is accurate to ~1e-8 here."""
-    m = NINE.model
-    amp = jnp.linspace(2.0, 8.0, m.n)
+    the same state: RK4 at 0.25 ms is accurate to ~1e-8 here. (The 3-link model: its
+    programs compile in a fraction of the 9-link's time.)"""
+    m = THREE.model
+    amp = jnp.asarray([0.0, 6.0, 4.0])
 
     def controller(t, q, qd, params):
         return params * jnp.sin(7.0 * t + jnp.arange(m.n)) - 0.3 * qd
 
-    hold = jb.HoldingBar(bar=NINE.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
+    hold = jb.HoldingBar(bar=THREE.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
                          kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.1))
     kw = dict(duration=0.2, controller=controller, params=amp, hold=hold)
-    ad = jb.simulate(m, NINE.q0, dt=0.00025, solver="adaptive", **kw).check()
-    rk = jb.simulate(m, NINE.q0, dt=0.00025, **kw).check()
+    ad = jb.simulate(m, THREE.q0, dt=0.00025, solver="adaptive", **kw).check()
+    rk = jb.simulate(m, THREE.q0, dt=0.00025, **kw).check()
     np.testing.assert_allclose(np.asarray(ad.t), np.asarray(rk.t), rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.asarray(ad.q), np.asarray(rk.q), rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(ad.work), np.asarray(rk.work), rtol=0, atol=1e-5)

@@ -121,6 +121,10 @@ def test_recipe_quick_run_directory(name, tmp_path):
     assert summary["recipe"]["code"] == cfg.recipe.code and summary["quick"] is True
     assert len(summary["intervals"]) == len(cfg.intervals)
     assert s["closest_approach_m"] > 0 and np.isfinite(s["peak_kinetic_J"])
+    # its integration error and the recipe replayed at dt/2 (experiments._accuracy)
+    assert summary["integration"]["relative_to_peak_kinetic"] > 0
+    assert summary["half_step_check"]["dt_s"] == cfg.dt / 2
+    assert set(summary["half_step_check"]["half_step"]) >= {"grasped", "closest_approach_m"}
     t = np.asarray(res.traj.t)
     assert t[0] == 0.0 and abs(t[-1] - cfg.duration) < 1e-9
     assert np.allclose(np.diff(t), cfg.dt)

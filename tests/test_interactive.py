@@ -80,6 +80,8 @@ def test_run_directory_replays_the_log_and_scores_each_stage(tmp_path):
     assert s["stages"][-1]["peak_kinetic_J"] == pytest.approx(s["peak_kinetic_J"], rel=1e-12)
     assert s["stages"][0]["peak_kinetic_J"] != s["stages"][1]["peak_kinetic_J"]
     assert "resolved from" in (out / "config.toml").read_text()
+    assert s["integration"]["relative_to_peak_kinetic"] < s["integration"]["tolerance"]
+    assert s["half_step_check"]["dt_s"] == cfg.dt / 2
 
 
 def test_bad_configs_name_the_field(tmp_path):
