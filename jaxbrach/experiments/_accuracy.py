@@ -102,14 +102,19 @@ def half_step_check(features: dict, half: dict) -> dict:
 
 
 def half_step_cell(check: dict | None) -> str:
-    """A table cell: ``kept, |Δ closest| 2.1e-05 m`` (``**lost**`` when the grasp flips)."""
+    """A table cell: ``grasp kept; |Δ| 2.1e-05 m, 0.0031 J, 1.2e-04 m`` — whether the
+    grasp (or the miss) survives dt/2, and how far the closest approach, the peak E_K and
+    the highest COM after the lowest point move (``**grasp lost**``/``**grasp gained**``
+    when it flips)."""
     if not check:
         return "-"
-    d = check.get("closest_approach_change_m")
     was = check["half_step"].get("grasped")
     kept = ("grasp kept" if was else "miss kept") if check["grasp_kept"] else (
         "**grasp gained**" if was else "**grasp lost**")
-    return f"{kept}, |Δ closest| {d:.1e} m" if d is not None else kept
+    parts = [f"{v:.2g} {unit}" for v, unit in (
+        (check.get("closest_approach_change_m"), "m"), (check.get("peak_kinetic_change_J"), "J"),
+        (check.get("com_upswing_max_change_m"), "m")) if v is not None]
+    return f"{kept}; |Δ| {', '.join(parts)}" if parts else kept
 
 
 def summary_lines(summary: dict) -> list[str]:
@@ -122,9 +127,8 @@ def summary_lines(summary: dict) -> list[str]:
                    f"{acc.get('dt_s')} s")
     chk = summary.get("half_step_check")
     if chk:
-        d = chk.get("peak_kinetic_change_J")
-        out.append(f"  at dt/2 ({chk['dt_s']} s): {half_step_cell(chk)}"
-                   + (f", |Δ peak E_K| {d:.2g} J" if d is not None else ""))
+        out.append(f"  at dt/2 ({chk['dt_s']} s): {half_step_cell(chk)} (closest "
+                   "approach, peak E_K, highest COM after the lowest point)")
     out += [f"  {w}" for w in summary.get("warnings", [])]
     return out
 
@@ -154,12 +158,14 @@ def table_cells(rec: dict) -> list[str]:
     return [cell, half_step_cell(rec.get("half_step_check"))]
 
 
-TABLE_HEAD = ["integration error (of peak E_k)", "dt/2: grasp, |Δ closest|"]
+TABLE_HEAD = ["integration error (of peak E_k)",
+              "dt/2: grasp; |Δ| closest, peak E_k, highest COM after the lowest point"]
 TABLE_NOTE = ("Integration error: the work-energy residual max_t |E(t) - E(0) - W(t)| up "
               f"to the grasp over the peak kinetic energy, in bold beyond {ENERGY_TOLERANCE:g} "
               "(jaxbrach.experiments._accuracy); dt/2: the same controls simulated again at "
               "half the step — whether the grasp (or the miss) is kept, and how far the "
-              "closest approach moves.")
+              "closest approach, the peak kinetic energy and the highest COM after the "
+              "lowest point move.")
 
 
 def run_accuracy(problem, points, traj: Trajectory) -> dict:
