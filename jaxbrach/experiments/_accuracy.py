@@ -14,10 +14,13 @@ it measures the integrator, not the physics. A run whose residual exceeds
 too coarse for the speeds it reached (rerun with a smaller ``dt_s``, or check it with
 ``simulate(..., solver="adaptive")``).
 
-:data:`ENERGY_TOLERANCE` = 1e-3 (0.1 % of the peak kinetic energy): the shipped runs at
-the default step stay 1–2 orders of magnitude below it, while a free swing from a random
-pose whose legs whip to ~300 rad/s exceeds it (it loses several per cent of its peak
-kinetic energy).
+:data:`ENERGY_TOLERANCE` = 1e-3 (0.1 % of the peak kinetic energy): an error that moves
+the reported energies by less than their printed precision. Measured: the calibrated
+free swings stay far below it (9-link 1.1e-5, 3-link 1.5e-8, both at 5 ms); a 9-link free
+swing from a random pose whose legs whip past 100 rad/s exceeds it at the default step
+(up to ~1e-1: it loses a tenth of its peak kinetic energy); so does the shipped 9-link
+tailored run (1.2e-2 at 2.5 ms: its state-dependent phase switches make the torque
+discontinuous within RK4 steps), whose grasp moves from 1.075 s to 0.869 s at dt/2.
 
 **Half-step check.** :func:`half_step_check` compares a run's reported figures (grasp,
 closest approach, peak E_K, highest COM after the lowest point) with the same controls

@@ -11,8 +11,11 @@ What differs: an embedded Runge–Kutta pair (``Dopri8`` by default, ``Tsit5`` a
 component below ``atol + rtol |y|``. The holding-bar force switches off at exactly
 ``hold.release`` (RK4 rounds it to the nearest step boundary): the release is a jump time
 of the step-size controller (``ClipStepSizeController(jump_ts=...)``), so no step
-straddles the discontinuity. Discontinuities of a controller (phase switches of the
-tailored control) are found by step rejection.
+straddles the discontinuity. Discontinuities of a controller are found by step
+rejection: cheap for open-loop control points (smooth B-splines) and free swings, but a
+controller whose torque switches with the state (the tailored control's phase machine,
+``control._tailored``) can chatter on a switching surface and drive the step size down
+until ``max_steps`` — use RK4 at a small step there.
 
 A solve that fails (non-finite state, ``max_steps`` reached, step size underflow) keeps
 the samples before the failure, freezes the state at the last finite sample after it and
