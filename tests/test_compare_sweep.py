@@ -40,6 +40,8 @@ def test_compare_writes_table_and_plots(tmp_path):
         assert np.all(np.abs(pts) <= LIMITS + 1e-9)  # within the torque limits
         assert (tmp_path / lab / "strobe.png").exists()
         assert (tmp_path / lab / "control_points.json").exists()
+        assert rec["half_step_check"]["dt_s"] > 0 and "integration" in rec
+    assert "dt/2: grasp" in md and "integration error" in md
     # every search lowers (or keeps) its exact objective from its start
     for lab in labels[2:]:
         rec = json.loads((tmp_path / lab / "result.json").read_text())
@@ -90,6 +92,10 @@ def test_sweep_writes_table_and_tradeoff(tmp_path):
     assert all(np.isfinite(r["closest_m"]) for r in rows)
     assert (tmp_path / "tradeoff.png").stat().st_size > 0
     assert len(list(csv.reader((tmp_path / "table.csv").read_text().splitlines()))) == 3
+    # every result simulated again at dt/2, and its integration error (_accuracy)
+    assert all(r["half_step_check"]["dt_s"] > 0 and r["integration"]["tolerance"] > 0
+               for r in rows)
+    assert "dt/2: grasp" in (tmp_path / "table.md").read_text()
 
 
 @pytest.mark.parametrize("spec,field", [(["speed=1,2", "gesture=1"], "speed"),
