@@ -11,8 +11,8 @@ returns more samples). Per engine:
   (``experiments._accuracy.work_energy_residual``, W = 0 here);
 * wall time of one call = the ``POSES`` rollouts one after the other (jitted, compiled
   before timing), in rounds interleaved with every other engine (order rotated per
-  round); min and median; ratio to the reference engine ``rk4 dt`` (RK4 at the default
-  step) in the same round, by median; process cpu/wall of each call. A ratio is printed
+  round); min and median; ratios to the reference engine ``rk4 dt`` (RK4 at the default
+  step) by min and by median; process cpu/wall of each call. A ratio is printed
   **invalid** when the reference's median cpu/wall is below 0.8 (it did not get its core:
   one XLA CPU program runs the scan on one core).
 
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     load1 = os.getloadavg()
 
     ref = engines[0]
-    ref_med = statistics.median(ref.times)
+    ref_med, ref_min = statistics.median(ref.times), min(ref.times)
     ref_cpu = statistics.median(ref.cpu)
     valid = ref_cpu >= 0.8
     rows = []
@@ -119,7 +119,8 @@ def main(argv=None) -> int:
         drift = max(work_energy_residual(model, tr)["relative_to_peak_kinetic"]
                     for tr in e.trajs)
         med = statistics.median(e.times)
-        ratio = f"{med / ref_med:.2f}" if valid else f"invalid ({med / ref_med:.2f})"
+        ratio = " | ".join(f"{x:.2f}" if valid else f"invalid ({x:.2f})"
+                           for x in (min(e.times) / ref_min, med / ref_med))
         qd_max = max(float(np.abs(np.asarray(tr.qd)).max()) for tr in e.trajs)
         rows.append(f"| {e.name} | {drift:.2e} | {min(e.times) / n_poses * 1e3:.1f} | "
                     f"{med / n_poses * 1e3:.1f} | {ratio} | {statistics.median(e.cpu):.2f} | "
@@ -133,8 +134,9 @@ edit. Re-run it on a quiet machine: this run shared 2 cores with other jobs.
 Workload: the 9-link model, {duration} s free swings in float64 from {n_poses} random poses
 uniform within the joint ranges (seed {SEED}), at rest, no torque. Drift: max over the poses of
 max_t |E(t) − E(0) − W(t)| / max_t E_K. Wall time per rollout = one call (the {n_poses}
-rollouts in turn) / {n_poses}, over {rounds} rounds interleaved with every engine; ratio:
-median call against the reference `rk4 dt` (dt = {dt} s) by median, **invalid** when the
+rollouts in turn) / {n_poses}, over {rounds} rounds interleaved with every engine; ratios:
+against the reference `rk4 dt` (dt = {dt} s), fastest call to fastest call and median to
+median, **invalid** when the
 reference's median cpu/wall is below 0.8. First call includes compilation (the adaptive
 engines share one compiled program: rtol is an argument). `adaptive` is
 `simulate(..., solver="adaptive", rtol=r)`: diffrax Dopri8 with a PID controller,
@@ -144,9 +146,9 @@ Machine: {info['cpu']}, {info['cores']} cores; jax {info['jax']}; load average a
 {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f};
 reference cpu/wall {ref_cpu:.2f} ({'valid' if valid else 'ratios invalid'}).
 
-| engine | drift (of peak E_K) | min ms/rollout | median ms/rollout | median / rk4 dt \
-| cpu/wall | first call s | max abs qd rad/s |
-|---|---:|---:|---:|---:|---:|---:|---:|
+| engine | drift (of peak E_K) | min ms/rollout | median ms/rollout | min / rk4 dt min \
+| median / rk4 dt median | cpu/wall | first call s | max abs qd rad/s |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|
 {chr(10).join(rows)}
 """
     atomic_write_text(args.out, md)

@@ -238,6 +238,11 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
     for f in ("swings.md", "swings.csv", "summary.json", "trajectory.npz", "strobe.png",
               "energy.png", "config.toml", "checkpoint.json"):
         assert (out / f).exists(), f
+    # every swing's work-energy residual up to its catch, the worst against the tolerance
+    acc = s["integration"]
+    assert len(acc["per_swing"]) == 2 and acc["worst_swing"] in (1, 2)
+    assert 0 < acc["relative_to_peak_kinetic"] == max(acc["per_swing"])
+    assert "integration error" in (out / "swings.md").read_text()
     npz = np.load(out / "trajectory.npz")
     assert npz["segments"].shape[1:] == (3, 2, 2) and len(npz["catch_times_s"]) == 2
     assert np.all(np.diff(npz["t"]) > 0)
