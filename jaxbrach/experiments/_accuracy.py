@@ -16,7 +16,8 @@ too coarse for the speeds it reached (rerun with a smaller ``dt_s``, or check it
 
 :data:`ENERGY_TOLERANCE` = 1e-3 (0.1 % of the peak kinetic energy): an error that moves
 the reported energies by less than their printed precision. Measured: the calibrated
-free swings stay far below it (9-link 1.1e-5, 3-link 1.5e-8, both at 5 ms); a 9-link free
+free swings stay far below it (9-link 1.1e-5, 3-link 1.5e-8, both at 5 ms), as does the
+3-link tailored run (7.9e-5 at 2.5 ms; its grasp at dt/2 moves by 1.25 ms); a 9-link free
 swing from a random pose whose legs whip past 100 rad/s exceeds it at the default step
 (up to ~1e-1: it loses a tenth of its peak kinetic energy); so does the shipped 9-link
 tailored run (1.2e-2 at 2.5 ms: its state-dependent phase switches make the torque
