@@ -10,6 +10,7 @@ import jaxbrach as jb
 from jaxbrach.experiments import load_free_swing
 from jaxbrach.experiments._accuracy import (
     ENERGY_TOLERANCE,
+    TABLE_HEAD,
     accuracy_warning,
     half_step_cell,
     half_step_check,
@@ -128,8 +129,9 @@ def test_half_step_check_says_when_the_grasp_flips():
     assert same["grasp_kept"] and same["closest_approach_change_m"] == pytest.approx(0.001)
     flipped = half_step_check(a, {**a, "grasped": False})
     assert not flipped["grasp_kept"]
-    assert half_step_cell(same).startswith("grasp kept; |Δ| 0.001 m, 0 J, 0 m")
+    assert half_step_cell(same).startswith("grasp kept; Δ 0.001 m, 0 J, 0 m")
     assert half_step_cell(flipped).startswith("**grasp lost**")
+    assert "|" not in half_step_cell(flipped) + "".join(TABLE_HEAD)  # markdown table cells
 
 
 @pytest.mark.slow  # ~15 s: the run directory's plots (the free-swing CLI test is default)

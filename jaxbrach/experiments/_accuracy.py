@@ -106,7 +106,7 @@ def half_step_check(features: dict, half: dict) -> dict:
 
 
 def half_step_cell(check: dict | None) -> str:
-    """A table cell: ``grasp kept; |Δ| 2.1e-05 m, 0.0031 J, 1.2e-04 m`` — whether the
+    """A table cell: ``grasp kept; Δ 2.1e-05 m, 0.0031 J, 1.2e-04 m`` — whether the
     grasp (or the miss) survives dt/2, and how far the closest approach, the peak E_K and
     the highest COM after the lowest point move (``**grasp lost**``/``**grasp gained**``
     when it flips)."""
@@ -118,7 +118,7 @@ def half_step_cell(check: dict | None) -> str:
     parts = [f"{v:.2g} {unit}" for v, unit in (
         (check.get("closest_approach_change_m"), "m"), (check.get("peak_kinetic_change_J"), "J"),
         (check.get("com_upswing_max_change_m"), "m")) if v is not None]
-    return f"{kept}; |Δ| {', '.join(parts)}" if parts else kept
+    return f"{kept}; Δ {', '.join(parts)}" if parts else kept
 
 
 def summary_lines(summary: dict) -> list[str]:
@@ -163,13 +163,13 @@ def table_cells(rec: dict) -> list[str]:
 
 
 TABLE_HEAD = ["integration error (of peak E_k)",
-              "dt/2: grasp; |Δ| closest, peak E_k, highest COM after the lowest point"]
+              "dt/2: grasp; Δ closest, peak E_k, highest COM after the lowest point"]
 TABLE_NOTE = ("Integration error: the work-energy residual max_t |E(t) - E(0) - W(t)| up "
               f"to the grasp over the peak kinetic energy, in bold beyond {ENERGY_TOLERANCE:g} "
               "(jaxbrach.experiments._accuracy); dt/2: the same controls simulated again at "
-              "half the step — whether the grasp (or the miss) is kept, and how far the "
-              "closest approach, the peak kinetic energy and the highest COM after the "
-              "lowest point move.")
+              "half the step — whether the grasp (or the miss) is kept, and how far (Δ, "
+              "absolute) the closest approach, the peak kinetic energy and the highest COM "
+              "after the lowest point move.")
 
 
 def run_accuracy(problem, points, traj: Trajectory) -> dict:
