@@ -314,8 +314,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 
 #: What a run's saved trajectory and plots show after the grasp (``summary["after_grasp"]``
 #: and ``trajectory.npz["after_grasp"]``): nothing. The open-loop torques would go on
-#: playing with the palm free (a 9-link FHC run then climbs to ~100 J), which is no part
-#: of the swing; every figure of the run is taken up to the grasp (thesis §8.1).
+#: playing with the palm free (a 9-link FHC run was reported climbing to ~106 J by 1 s),
+#: which is no part of the swing; every figure of Table 8.1 is taken up to the grasp.
 AFTER_GRASP = "cut at the grasp: samples after the first grasp are not kept"
 
 
