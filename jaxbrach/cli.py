@@ -125,6 +125,24 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from .experiments._free_swing import set_precision
+    from .robustness import robustness
+
+    set_precision("float64")  # searches and their physics run in float64
+    name = Path(args.config).stem
+    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+        f"robustness_{name}" + ("_quick" if args.quick else ""))
+    methods = [m for m in (args.methods or "").split(",") if m] or None
+    res = robustness(args.config, out, args.perturb, methods=methods, quick=args.quick,
+                     margin=args.margin, resume=args.resume, progress=not args.no_progress)
+    print(f"robustness {name}: {len(res['methods'])} methods x {len(res['scenes'])} scenes "
+          f"in {res['wall_time_s']:.0f} s")
+    print((out / "table.md").read_text())
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from .experiments._free_swing import set_precision
     from .search._compare import search_config_path
@@ -338,6 +356,21 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", help="run directory (default: results/runs/compare_<config>)")
     cp.add_argument("--no-progress", action="store_true", help="no progress lines")
     cp.set_defaults(func=cmd_compare)
+    rb = sub.add_parser("robustness", help="every method on perturbed scenes: success table, "
+                        "rates and heat map")
+    rb.add_argument("config", help="search config or experiment (.toml), or a model name")
+    rb.add_argument("--perturb", nargs="+", required=True, metavar="NAME=V1,V2",
+                    help="target_x, target_y, rear_x, rear_y (m), pose / pose_<joint> (deg), "
+                    "mass / mass_<link> (%%), dt (s)")
+    rb.add_argument("--methods", help="comma-separated methods (default: free_swing, "
+                    "tailored, every strategy's greedy and lbfgsb)")
+    rb.add_argument("--margin", type=positive_float, help="required grasp margin, a fraction "
+                    "of the grasp radius (the searches require it too)")
+    rb.add_argument("--quick", action="store_true", help="small search budgets")
+    rb.add_argument("--resume", action="store_true", help="reuse finished cells of --out")
+    rb.add_argument("--out", help="run directory (default: results/runs/robustness_<config>)")
+    rb.add_argument("--no-progress", action="store_true", help="no progress lines")
+    rb.set_defaults(func=cmd_robustness)
     sw = sub.add_parser("sweep", help="objective weights over a grid, each point optimised "
                         "(gradient runs vmapped over the grid)")
     sw.add_argument("config", nargs="?", default="nine_link",

@@ -11,6 +11,13 @@ plus ``PER_CM`` degrees per centimetre of closest approach. The best ``N_CHECK``
 re-run at dt/2 and with the starting pose moved by ±``POSE_JITTER_DEG`` on every joint;
 the first that grasps in all of these is kept, so the shipped gains do not sit on a knife
 edge.
+With ``--target-x``/``--target-y`` every candidate is also run with the target bar moved
+by each of those offsets (m), and must grasp with margin on every scene; its key is then
+the worst over the scenes. ``--first-pass`` counts a grasp only before the swing first
+turns back (the holding joint's angular velocity first negative after it was positive),
+and ``--max-trunk-deg`` only with the trunk within that angle of the vertical at the grasp.
+``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
+up to ±DEG (uniform; SBD/SBU follow when the file leaves them to default).
 The best candidate is written as the controller file (structure and rules unchanged,
 numbers replaced), with a header naming this script and the seed.
 
@@ -18,6 +25,8 @@ Usage::
 
     python scripts/tune_tailored.py configs/experiments/tailored_nine_link.toml [--n 512]
         [--seed 0] [--write]     # --write replaces the experiment's controller file
+        [--target-x -0.1,-0.05,0.05,0.1] [--target-y 0.05] [--first-pass] [--max-trunk-deg 10]
+        [--angles 30]
 """
 
 from __future__ import annotations
@@ -51,6 +60,7 @@ SFD_VEL = (-240.0, 240.0)   # deg/s, SFD desired velocity of the trunk and grasp
 MARGIN = 0.85               # a grasp counts when the closest approach < MARGIN x grasp radius
 PER_CM = 2.0                # deg of trunk angle traded for 1 cm of closest approach
 N_CHECK = 32                # candidates re-run for robustness
+SCREEN = 512                # best candidates of the nominal scene run on the moved scenes
 POSE_JITTER_DEG = 0.2
 # HLD (hold-arm control, thesis §4.3.2, Table 4.5): the desired angles of TKC and GAC are
 # "experimental values" in the thesis, so they are searched too, with the release time;
@@ -84,7 +94,7 @@ _ENTRY = re.compile(r"^(?P<joint>\w+)\s*=\s*\{(?P<body>[^}]*)\}(?P<rest>.*)$")
 _SECTION = re.compile(r"^\[phases\.(?P<phase>\w+)\]")
 
 
-def rewrite_gains(text: str, p, names: list[str]) -> str:
+def rewrite_gains(text: str, p, names: list[str], angles: set = frozenset()) -> str:
     """The controller file with every inline joint entry's kp, kd and velocity_deg_s
     replaced by the values in ``p`` (comments and rules kept); with an HLD phase also its
     searched desired angles and ``release_s``."""
@@ -102,7 +112,7 @@ def rewrite_gains(text: str, p, names: list[str]) -> str:
         if e:
             r, j = PHASES.index(jb.Phase[phase]), names.index(e["joint"])
             angle = re.search(r"angle_deg\s*=\s*(\"[^\"]*\"|[-+0-9.eE]+)", e["body"])[1]
-            if phase == "HLD" and e["joint"] in HLD_ANGLES_DEG:
+            if (phase == "HLD" and e["joint"] in HLD_ANGLES_DEG) or (phase, e["joint"]) in angles:
                 angle = f"{math.degrees(float(p.angle[r, j])):.4g}"
             line = (f"{e['joint']} = {{ angle_deg = {angle}, kp = {float(p.kp[r, j]):.4g}, "
                     f"kd = {float(p.kd[r, j]):.4g}, velocity_deg_s = "
@@ -117,7 +127,17 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=512)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--target-x", default="", help="comma-separated target-bar x offsets, m")
+    ap.add_argument("--target-y", default="", help="comma-separated target-bar y offsets, m")
+    ap.add_argument("--first-pass", action="store_true")
+    ap.add_argument("--max-trunk-deg", type=float, default=None)
+    ap.add_argument("--angles", type=float, default=0.0,
+                    help="range (deg) of offsets of the fixed SFD/SFU desired angles")
     args = ap.parse_args(argv)
+    offsets = [(0.0, 0.0)]
+    for axis, text in ((0, args.target_x), (1, args.target_y)):
+        for v in filter(None, text.split(",")):
+            offsets.append((float(v), 0.0) if axis == 0 else (0.0, float(v)))
     cfg = load_experiment(args.experiment)
     m, tc = cfg.model, cfg.controller
     base = tc.params(m, cfg.scene)
@@ -131,7 +151,18 @@ def main(argv=None) -> int:
         hld = {jn: math.degrees(float(base.angle[hrow, names.index(jn)]))
                for jn in HLD_ANGLES_DEG}
         hld["release"] = tc.release
-    cand = sample(np.random.default_rng(args.seed), args.n, groups, hld)
+    rng = np.random.default_rng(args.seed)
+    cand = sample(rng, args.n, groups, hld)
+    moved = []  # (row, joint, key) of the searched desired angles
+    if args.angles:
+        for ph in ("SFD", "SFU"):
+            r = PHASES.index(jb.Phase[ph])
+            for j, rule in enumerate(base.rules[r]):
+                if rule == "fixed" and float(base.kp[r, j]) > 0:
+                    key_a = f"ang_{ph}_{names[j]}"
+                    cand[key_a] = rng.uniform(-args.angles, args.angles, args.n)
+                    cand[key_a][0] = 0.0
+                    moved.append((r, j, key_a))
     sfd = PHASES.index(jb.Phase.SFD)
     sbd = PHASES.index(jb.Phase.SBD)
     sbd_defaulted = "[phases.SBD]" not in Path(cfg.controller_path).read_text()
@@ -146,6 +177,10 @@ def main(argv=None) -> int:
         if sbd_defaulted:  # the loader copies SFD into SBD
             vel = vel.at[sbd].set(vel[sfd])
         ang, release = base.angle, base.release
+        for r, j, key_a in moved:
+            ang = ang.at[r, j].add(jnp.radians(c[key_a]))
+            if sbd_defaulted and r in (sfd, sfd + 1):  # SBD/SBU copy SFD/SFU
+                ang = ang.at[r + 2, j].add(jnp.radians(c[key_a]))
         if hld:
             for jn in HLD_ANGLES_DEG:
                 ang = ang.at[hrow, names.index(jn)].set(jnp.radians(c[f"hld_{jn}"]))
@@ -153,32 +188,69 @@ def main(argv=None) -> int:
         return dataclasses.replace(base, kp=base.kp * gain, kd=base.kd * gain * c["damping"],
                                    velocity=vel, angle=ang, release=release)
 
-    def score(c, dq0, refine: int):
+    def score(c, dq0, refine: int, shift=(0.0, 0.0)):
         p = candidate(c)
+        scene = dataclasses.replace(cfg.scene, target_bar=cfg.scene.target_bar + jnp.asarray(
+            shift, cfg.scene.target_bar.dtype))
+        p = dataclasses.replace(p, target=scene.target_bar)
         hold = cfg.hold()
         if hold is not None:
             hold = dataclasses.replace(hold, release=p.release)
         tr = jb.simulate(m, cfg.q0 + dq0, cfg.qd0, dt=cfg.dt / refine,
                          n_steps=refine * int(round(cfg.duration / cfg.dt)),
                          controller=tailored_controller, params=(m, p), hold=hold)
-        f = swing_features(m, cfg.scene, tr, p.release)
+        f = swing_features(m, scene, tr, p.release)
         h = jb.com_height  # the HLD pull-up: highest COM while holding, above the start
         y = jax.vmap(lambda q: h(m, q))(tr.q)
         pull = jnp.max(jnp.where(tr.t < p.release, y, -jnp.inf)) - y[0]
         pulls = (pull >= PULL_UP_M) | (p.release <= 0)
-        return f["closest_approach_m"], f["trunk_at_closest_deg"], f["grasped"] & pulls, tr.ok
+        # the first pass ends when the swing first turns back: the COM's horizontal
+        # velocity negative after it was positive (jaxbrach.robustness.measure alike)
+        vx = jax.vmap(lambda q, qd: jb.center_of_mass_velocity(m, q, qd)[0])(tr.q, tr.qd)
+        after = tr.t > p.release
+        on = jnp.cumsum(after & (vx > 0)) > 0
+        back = on & (vx < 0)
+        t_back = jnp.where(jnp.any(back), tr.t[jnp.argmax(back)], jnp.inf)
+        first = (f["grasp_time_s"] < t_back) if args.first_pass else True
+        upright = (True if args.max_trunk_deg is None
+                   else jnp.abs(f["trunk_at_closest_deg"]) <= args.max_trunk_deg)
+        return (f["closest_approach_m"], f["trunk_at_closest_deg"],
+                f["grasped"] & pulls & first & upright, tr.ok)
 
-    def run(cs, dq0, refine=1):
-        out = jax.jit(jax.vmap(lambda c: score(c, dq0, refine)))(
-            {k: jnp.asarray(v) for k, v in cs.items()})
+    batched = jax.jit(jax.vmap(score, in_axes=(0, None, None, None)), static_argnums=2)
+
+    def run(cs, dq0, refine=1, shift=(0.0, 0.0)):  # compiled once per refine
+        out = batched({k: jnp.asarray(v) for k, v in cs.items()}, dq0, refine,
+                      jnp.asarray(shift))
         return tuple(np.asarray(x) for x in out)
 
-    t0 = time.perf_counter()
-    d, trunk_deg, grasped, ok = run(cand, jnp.zeros(m.n))
-    wall = time.perf_counter() - t0
     radius = float(cfg.scene.grasp_radius)
-    good = ok & grasped.astype(bool) & (d < MARGIN * radius)
-    key = np.where(good, np.abs(trunk_deg) + PER_CM * 100 * d, 1e3 + np.where(ok, d, 1e3))
+    t0 = time.perf_counter()
+
+    def judge(out):
+        d_s, trunk_s, grasped_s, ok_s = out
+        good_s = ok_s & grasped_s.astype(bool) & (d_s < MARGIN * radius)
+        return good_s, np.where(good_s, np.abs(trunk_s) + PER_CM * 100 * d_s,
+                                1e3 + np.where(ok_s, d_s, 1e3))
+
+    d, trunk_deg, grasped, ok = run(cand, jnp.zeros(m.n))
+    good, key = judge((d, trunk_deg, grasped, ok))
+    print(f"  nominal scene: {int(good.sum())} of {args.n} grasp with margin", flush=True)
+    if len(offsets) > 1:  # the best SCREEN of the nominal scene on every moved scene too
+        top = np.argsort(key)[:SCREEN]
+        sub = {k: v[top] for k, v in cand.items()}
+        for shift in offsets[1:]:
+            good_s, key_s = judge(run(sub, jnp.zeros(m.n), 1, shift))
+            good[top] &= good_s
+            key[top] = np.maximum(key[top], key_s)
+            print(f"  target moved by {shift} m: {int(good_s.sum())} of the best {len(top)} "
+                  f"grasp with margin ({int(good[top].sum())} on every scene so far)",
+                  flush=True)
+        rest = np.ones(args.n, bool)
+        rest[top] = False
+        good &= ~rest  # not checked on the moved scenes: not kept
+        key = np.where(good, key, np.maximum(key, 1e3))
+    wall = time.perf_counter() - t0
     order = np.argsort(key)[:N_CHECK]
     sub = {k: v[order] for k, v in cand.items()}
     jit = math.radians(POSE_JITTER_DEG) * jnp.ones(m.n)
@@ -198,13 +270,20 @@ def main(argv=None) -> int:
     if args.write and good[best]:
         p = candidate({k: jnp.asarray(v[best]) for k, v in cand.items()})
         text = Path(cfg.controller_path).read_text()
+        extra = "".join(f" --{k.replace('_', '-')} {v}" for k, v in
+                        (("target_x", args.target_x), ("target_y", args.target_y),
+                         ("max_trunk_deg", args.max_trunk_deg), ("angles", args.angles or None))
+                        if v not in ("", None))
+        extra += " --first-pass" if args.first_pass else ""
+        extra = extra.replace("--target-x -", "--target-x=-")
         header = (f"# Gains tuned by `python scripts/tune_tailored.py {args.experiment} --n "
-                  f"{args.n} --seed {args.seed} --write`\n# (rules and desired angles as "
+                  f"{args.n} --seed {args.seed}{extra} --write`\n# (rules and desired angles as "
                   f"written by hand; the script replaced kp, kd and velocity_deg_s).\n")
         text = header + "\n".join(line for line in text.splitlines()
                                    if not line.startswith("# Gains tuned by `python")
                                    and not line.startswith("# (rules and desired angles"))
-        atomic_write_text(cfg.controller_path, rewrite_gains(text, p, names) + "\n")
+        searched = {(PHASES[r].name, names[j]) for r, j, _ in moved}
+        atomic_write_text(cfg.controller_path, rewrite_gains(text, p, names, searched) + "\n")
         print(f"wrote {cfg.controller_path}")
     return 0 if good[best] else 1
 

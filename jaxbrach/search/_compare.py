@@ -1,8 +1,9 @@
 """``jaxbrach compare``: every controller of thesis Chapter 8 on one model, side by side
 in the shape of Table 8.1 (§8.1–8.3).
 
-Methods, in order: the free swing (§8.1); tailored control (§8.2, the shipped tailored
-experiment); for every strategy the search config defines (9-link: PHC, FHC, PFHC;
+Methods, in order: the free swing (§8.1); tailored control (§8.2: ``[search] tailored``,
+or the shipped tailored controller played from the search's start; every row runs on the
+scene of the search config, :func:`tailored_experiment`); for every strategy the search config defines (9-link: PHC, FHC, PFHC;
 3-link: PHC) the greedy search of §5.2 from zero torque (as §8.3), the gradient baseline
 from zero torque with ``optimistix.BFGS`` and with ``jaxopt.LBFGSB``, and the greedy
 search and LBFGSB from the tailored run's torques transferred onto the same control
@@ -33,6 +34,7 @@ config or input file (not a changed budget).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import io
 import math
@@ -46,7 +48,12 @@ import numpy as np
 from .._errors import ConfigError
 from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
-from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
+from ..experiments._free_swing import (
+    FreeSwingConfig,
+    experiment_trajectory,
+    load_experiment,
+    write_run,
+)
 from ..experiments._metrics import swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._greedy import stop_on_signals
@@ -212,16 +219,55 @@ def _load_result(path: Path) -> dict:
     return t.data
 
 
-def tailored_points(problem: SearchProblem, tailored_path: Path) -> tuple[np.ndarray, dict]:
-    """The tailored run's torques fitted onto the problem's control points (§7.1)."""
-    cfg = load_experiment(tailored_path)
+def tailored_points(problem: SearchProblem, tailored) -> tuple[np.ndarray, dict]:
+    """The tailored run's torques fitted onto the problem's control points (§7.1);
+    ``tailored`` an experiment (:func:`tailored_experiment`) or its file."""
+    cfg = tailored if isinstance(tailored, FreeSwingConfig) else load_experiment(tailored)
     traj = experiment_trajectory(cfg)
     cp = fit_control_points(traj.t, traj.tau[:, list(problem.joints)], problem.n_points,
                             (0.0, problem.duration), problem.joints, problem.model.name)
     lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     pts = np.clip(np.asarray(cp.points, float), -lim[:, None], lim[:, None])
     return pts, {"made_by": "control-point transfer of the tailored run (thesis §7.1)",
-                 "config": _rel(tailored_path)}
+                 "config": _rel(Path(cfg.source))}
+
+
+def _same_start(a: FreeSwingConfig, b: FreeSwingConfig) -> str:
+    """"" if ``a`` and ``b`` start alike on the same scene, else the first difference."""
+    sa, sb = a.scene, b.scene
+    for name in ("target_bar", "rear_bar", "grasp_radius", "alert_radius", "alert_angle"):
+        x, y = np.asarray(getattr(sa, name)), np.asarray(getattr(sb, name))
+        if x.shape != y.shape or not np.allclose(x, y, rtol=0, atol=1e-9):
+            return f"scene.{name} {np.round(x, 6).tolist()} (search: {np.round(y, 6).tolist()})"
+    for name in ("q0", "qd0"):
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if not np.allclose(x, y, rtol=0, atol=1e-9):
+            return f"initial pose/velocity {np.round(np.degrees(x), 4).tolist()} deg"
+    if a.model.name != b.model.name:
+        return f"model {a.model.name}"
+    return ""
+
+
+def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
+    """The experiment of compare's ``tailored`` row, on the search config's scene.
+
+    ``[search] tailored`` given: that experiment, refused (:class:`ConfigError`) unless it
+    starts on the search's scene with its pose and model. Otherwise the shipped
+    ``configs/experiments/tailored_<model>.toml`` (its controller, duration and dt) played
+    from the search's start: its model, pose, velocities and scene (bars, radii).
+    """
+    start = problem.experiment
+    if problem.tailored_path:
+        cfg = load_experiment(problem.tailored_path)
+        diff = _same_start(cfg, start)
+        if diff:
+            raise ConfigError(problem.source, "search.tailored", f"a tailored experiment on "
+                              f"the scene and start of search.start_from ({start.source})",
+                              f"{cfg.source}: {diff}")
+        return cfg
+    cfg = load_experiment(ROOT / "configs" / "experiments" / f"tailored_{start.model.name}.toml")
+    return dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
+                               scene=start.scene, q0=start.q0, qd0=start.qd0)
 
 
 def _features(problem: SearchProblem, traj) -> dict:
@@ -280,8 +326,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     p0 = problems[strategies[0]]
     model = p0.model.name
     budget = budget or Budget.of(quick)
-    tailored_path = ROOT / "configs" / "experiments" / f"tailored_{model}.toml"
-    tailored = load_experiment(tailored_path)
+    tailored = tailored_experiment(p0)  # on the search's scene (issue 13)
     settings = {"config": _rel(path), "quick": quick,
                 "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
                 "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored)}
@@ -318,7 +363,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                      "final_cost": float("nan"), "rollouts": 1,
                      "wall_time_s": time.perf_counter() - t, "history": []})
 
-    x_tail, prov_tail = tailored_points(p0, tailored_path)
+    x_tail, prov_tail = tailored_points(p0, tailored)
     with stop_on_signals() as stop:
         for label, s, method, start in runs:
             prob = problems[s]

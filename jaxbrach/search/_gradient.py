@@ -41,7 +41,7 @@ from jax import Array
 
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
-from ._objectives import BLOWUP_SPEED, gesture, palm_distance, rollout
+from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
 from ._problem import SearchProblem, Stage
 
 GESTURE_ROWS = ("SFD", "SFU", "GRP")
@@ -116,6 +116,10 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points) -> tuple[Array
     q_g = jnp.where(sp.at_closest > 0, traj.q[j], q_end)
     G = sum(sp.row[k] * gesture(problem, r, q_g) for k, r in enumerate(rows))
     exact = -sp.w[0] * E + sp.w[1] * G + sp.w[2] * D
+    use_margin = bool(problem.grasp_margin and problem.margin_weight)
+    if use_margin:  # the grasp-margin term of stages with a distance weight (_objectives)
+        exact = exact + jnp.where(sp.w[2] > 0, problem.margin_weight * margin_term(problem, D),
+                                  0.0)
     # smooth: softmin over the window, G weighted alike, smooth |x|
     eps = problem.gesture_eps
     logits = jnp.where(inwin, -(d - jax.lax.stop_gradient(D)) / problem.temperature, -jnp.inf)
@@ -128,6 +132,9 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points) -> tuple[Array
     G_close = jnp.sum(jnp.where(inwin, wts * jax.vmap(g_smooth)(traj.q), 0.0))
     G_s = jnp.where(sp.at_closest > 0, G_close, g_smooth(q_end))
     smooth = -sp.w[0] * E + sp.w[1] * G_s + sp.w[2] * D_s
+    if use_margin:
+        smooth = smooth + jnp.where(sp.w[2] > 0, problem.margin_weight * margin_term(
+            problem, D_s, smooth=True), 0.0)
     upto = idx <= sp.i_stop
     finite = jnp.all(jnp.where(upto[:, None], jnp.isfinite(traj.q) & jnp.isfinite(traj.qd),
                                True))
@@ -156,7 +163,8 @@ def _physics_key(problem: SearchProblem) -> tuple:
                                         problem.gesture_params, problem.hold))
     digest = hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()
     return (problem.source, problem.dt, problem.n_steps, problem.n_points, problem.duration,
-            problem.temperature, problem.gesture_eps, problem.joints, digest)
+            problem.temperature, problem.gesture_eps, problem.joints, problem.grasp_margin,
+            problem.margin_weight, digest)
 
 
 _CACHE: dict = {}

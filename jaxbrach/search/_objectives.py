@@ -14,6 +14,9 @@ Terms (§5.1), measured on a rollout of the control points:
   the control of J_h is zero"), and its angle *is* the swing, which the objective must
   not pull back.
 * collision ``D(t)`` (m): palm-to-target distance, the collision sensor ``C_la``.
+* grasp margin (optional, ``[search] grasp_margin = f``): ``w_M max(0, D - f R)`` on every
+  stage with a distance weight, so a search is paid for bringing the palm within ``f`` of
+  the grasp radius ``R`` and not just inside it (``_problem``).
 
 One sign convention. The thesis mixes "greater is better" objectives
 ``M = K_e E - K_g G`` (eqs 5.2, 5.3, 5.5, 5.6) and "lower is better" ones
@@ -148,8 +151,19 @@ def gesture(problem: SearchProblem, row: int, q: Array, eps: float | None = None
     return jnp.sum(jnp.sqrt(err * err + eps * eps) - eps)
 
 
-def _combine(problem: SearchProblem, stage: Stage, E, G, D) -> Array:
+def margin_term(problem: SearchProblem, D, smooth: bool = False) -> Array:
+    """() m, the grasp-margin shortfall ``max(0, D - f R)`` (``_problem``: grasp margin);
+    ``smooth``: ``tau softplus((D - f R) / tau)``, tau the surrogate temperature."""
+    excess = D - problem.margin_radius
+    if smooth:
+        return problem.temperature * jax.nn.softplus(excess / problem.temperature)
+    return jnp.maximum(excess, 0.0)
+
+
+def _combine(problem: SearchProblem, stage: Stage, E, G, D, smooth: bool = False) -> Array:
     cost = jnp.zeros((), problem.model.mass.dtype)
+    if problem.grasp_margin and stage.w_distance and problem.margin_weight:
+        cost = cost + problem.margin_weight * margin_term(problem, D, smooth)
     if stage.w_energy:
         cost = cost - stage.w_energy * E
     if stage.w_gesture:
@@ -257,7 +271,7 @@ def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
         G = w @ jax.vmap(lambda q: gesture(problem, row, q, eps))(qs)
     else:
         G = gesture(problem, row, q_end, eps)
-    cost = _combine(problem, stage, E, G, D)
+    cost = _combine(problem, stage, E, G, D, smooth=True)
     bad = _bad_until(problem, stage, traj)
     return jnp.where(bad | ~jnp.isfinite(cost), jnp.inf, cost)
 
@@ -386,4 +400,5 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
 
 
 __all__ = ["BLOWUP_SPEED", "desired_row", "energy_term", "gesture", "make_evaluator",
+           "margin_term",
            "palm_distance", "rollout", "stage_cost", "stage_terms", "surrogate_cost"]

@@ -14,6 +14,13 @@ Config (``configs/search/nine_link.toml``; times in s, torques in N m)::
     controller = "../controllers/nine_link_tailored.toml"    # desired gestures
     duration_s = 1.0       # control interval [0, T]; the rollout ends at T
     n_points = 12          # control points per actuated joint (>= 4 for a cubic)
+    tailored = "../experiments/tailored_nine_link.toml"  # optional: compare's tailored row
+                           # (its scene and start must be start_from's); default: the
+                           # shipped tailored_<model>.toml played from start_from's start
+    grasp_margin = 0.75    # optional: the palm must come within this fraction of the
+                           # grasp radius (0 < f <= 1); default: no margin term
+    margin_weight = 1000.0 # 1/m, weight of the margin term (default 10 x the largest
+                           # distance weight of the file, or 1000)
 
     [phases]               # phase end times; GRP ends at duration_s
     SFD_end_s = 0.50
@@ -51,6 +58,11 @@ except the last, ``[start, T]``. Each phase must own at least one point, else
 ``n_points`` is too small, and at most one per rollout sample (the transfer of a
 recorded torque fits one point per sample at most). A PHC/PFHC stage adjusts its
 phase's columns; FHC adjusts all of them.
+
+Grasp margin. With ``grasp_margin = f`` every stage that measures D (GRP, FHC, PFHC) adds
+``w_M max(0, D - f R)`` (R the scene's grasp radius; smooth for gradients:
+``tau softplus((D - f R) / tau)``, tau the surrogate temperature), the requirement the
+tailored tuner makes of a candidate (scripts/tune_tailored.py ``MARGIN``).
 
 Bounds: weights ``0 <= w <= 1e9``; ``temperature_m`` up to 1 m and ``gesture_eps_rad`` up
 to 1 rad; ``max_moves`` and ``max_rounds`` up to 1e6; the rollout of ``duration_s`` within
@@ -160,6 +172,15 @@ class SearchProblem:
     temperature: float            # m
     gesture_eps: float            # rad
     greedy: GreedyConfig
+    tailored_path: str = ""       # [search] tailored, "" if not given
+    grasp_margin: float = 0.0     # f of the margin term, 0 = none
+    margin_weight: float = 0.0    # w_M, 1/m
+
+    @property
+    def margin_radius(self):
+        """() m, f R: the distance the margin term requires (R if no margin)."""
+        f = self.grasp_margin or 1.0
+        return f * self.scene.grasp_radius
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -264,7 +285,8 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
         raise t.error(strategy, f"a [{strategy}] table of stage weights (this file configures "
                       f"{configured or 'no strategy'})", "nothing (missing)")
     s = t.table("search")
-    s.check_keys({"start_from", "controller", "duration_s", "n_points", "description"})
+    s.check_keys({"start_from", "controller", "duration_s", "n_points", "description",
+                  "tailored", "grasp_margin", "margin_weight"})
     exp = load_experiment(existing_file(s, "start_from", path, "experiment file"))
     model, scene = exp.model, exp.scene
     cpath = existing_file(s, "controller", path, "tailored-controller file")
@@ -354,6 +376,17 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
             gesture_at=at, t_end=t_end, i_end=i_end, window=grp_window,
             i_stop=n_steps if needs_d else i_end))
 
+    tailored = (str(existing_file(s, "tailored", path, "tailored experiment file"))
+                if "tailored" in s else "")
+    margin = s.number("grasp_margin", 0.0, positive=True, hi=1.0) if "grasp_margin" in s \
+        else 0.0
+    w_top = max([st.w_distance for st in stages] + [0.0])
+    if "margin_weight" in s and not margin:
+        raise s.error("margin_weight", "no margin_weight without grasp_margin (the weight of "
+                      "the grasp-margin term)", s.data["margin_weight"])
+    w_margin = s.number("margin_weight", 10 * w_top if w_top else 1000.0, nonneg=True,
+                        hi=MAX_WEIGHT) if margin else 0.0
+
     dtype = model.mass.dtype
     return SearchProblem(
         source=src, strategy=strategy, experiment=exp, controller_path=str(cpath), model=model,
@@ -361,7 +394,8 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
         duration=duration, n_steps=n_steps, hold=exp.hold(), gesture_params=gesture_params,
         n_points=n_points, joints=joints,
         phase_ends=(("SFD", e_sfd, i_sfd), ("SFU", e_sfu, i_sfu), ("GRP", duration, n_steps)),
-        stages=tuple(stages), temperature=temperature, gesture_eps=eps, greedy=greedy)
+        stages=tuple(stages), temperature=temperature, gesture_eps=eps, greedy=greedy,
+        tailored_path=tailored, grasp_margin=margin, margin_weight=w_margin)
 
 
 def load_problem(path: str | Path, strategy: str) -> SearchProblem:

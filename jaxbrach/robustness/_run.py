@@ -1,0 +1,445 @@
+"""``jaxbrach robustness``: every chosen method on every perturbed scene (issue 13).
+
+A method is a row of ``jaxbrach compare`` (``free_swing``, ``tailored``,
+``<strategy>_<greedy|bfgs|lbfgsb>`` from zero torque, ``<strategy>_greedy_tailored`` /
+``<strategy>_lbfgsb_tailored`` from the tailored run's torques on the same scene) or, given
+an experiment config, that experiment. Every search also gets a ``<method>_plan`` row: the
+control points it found on the nominal scene played unchanged on every scene (how far an
+open-loop plan carries). Scenes: the nominal one and one per perturbation value
+(``_perturb``), each written as config copies under ``scenes/<label>/``.
+
+Batched where the method allows it: the free swings, the tailored runs and the replayed
+plans of all scenes are one ``vmap``-ed rollout per time step (scenes, starts and models are
+pytrees); searches run scene by scene with the budget of ``compare`` (``--quick``: 2 greedy
+rounds per stage, 10 gradient steps).
+
+Measured per method x scene: grasped (palm within the grasp radius R after the release),
+the grasp time, the closest approach over the whole rollout (not stopped at the grasp, so a
+miss shows by how much and a grasp how deep), the margin achieved = closest / R, the peak
+kinetic energy up to the grasp, the trunk's angle from the vertical at the grasp, and
+whether the grasp came on the first pass (before the swing first turns back: the COM's
+horizontal velocity negative after it was positive).
+Success = grasped with margin <= f, f the required margin (``--margin``, else the search
+config's ``grasp_margin``, else 1). With ``--margin f`` the search copies require it too
+(``[search] grasp_margin``).
+
+Run directory::
+
+    table.md, table.csv      success table (method x scene) and every measurement
+    rates.csv                success rate per method
+    heatmap.png              margin achieved per method x scene, successes marked
+    results.json             every cell (written after each, reused by ``resume``)
+    settings.json            config, perturbations, methods, budget, margin
+    scenes/<label>/          experiment.toml, tailored.toml, model.toml, gestures.toml,
+                             controller.toml, search.toml: the configs each scene ran with
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ConfigError
+from .._toml import read_json, read_toml, resolve_config
+from ..control._points import open_loop
+from ..control._tailored_config import load_tailored
+from ..dynamics._kinematics import center_of_mass_velocity
+from ..experiments._free_swing import FreeSwingConfig, load_experiment
+from ..experiments._metrics import palm_distance_series, swing_features
+from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
+from ..model._load import model_to_dict
+from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
+from ..search._greedy import stop_on_signals
+from ..search._problem import STRATEGIES, load_problem
+from ..search._run import run_gradient, run_greedy
+from ..sim._integrate import _simulate
+from ._perturb import Perturbation, parse_perturbations, perturbed_start
+
+ROOT = Path(__file__).resolve().parents[2]
+SEARCHES = ("greedy", "bfgs", "lbfgsb", "greedy_tailored", "lbfgsb_tailored")
+DEFAULT_SEARCHES = ("greedy", "lbfgsb")
+
+
+# ---------------------------------------------------------------- batched rollouts
+
+def _stack(items):
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *items)
+
+
+def _unstack(tree, n: int):
+    return [jax.tree_util.tree_map(lambda x, i=i: x[i], tree) for i in range(n)]
+
+
+def batch_simulate(runs: list[tuple]) -> list:
+    """Trajectories of ``runs``, each ``(model, q0, qd0, dt, n_steps, controller, params,
+    hold)``: runs that share ``(dt, n_steps, controller)`` go through one ``vmap``-ed
+    rollout (their models, starts, params and holding bars stacked as pytrees)."""
+    out: list = [None] * len(runs)
+    groups: dict = {}
+    for i, r in enumerate(runs):
+        groups.setdefault((float(r[3]), int(r[4]), r[5]), []).append(i)
+    for (dt, n_steps, controller), idx in groups.items():
+        m0 = runs[idx[0]][0]
+        dtype = m0.mass.dtype
+        args = _stack([(runs[i][0], jnp.asarray(runs[i][1], dtype),
+                        jnp.asarray(runs[i][2], dtype), runs[i][6], runs[i][7]) for i in idx])
+
+        def one(m, q0, qd0, params, hold, _dt=dt, _n=n_steps, _c=controller, _d=dtype):
+            return _simulate(m, q0, qd0, jnp.asarray(_dt, _d), params, hold,
+                             jnp.asarray(0.0, _d), n_steps=_n, controller=_c)
+
+        trajs = jax.vmap(one)(*args)
+        for i, tr in zip(idx, _unstack(trajs, len(idx)), strict=True):
+            out[i] = tr
+    return out
+
+
+def experiment_run(cfg: FreeSwingConfig) -> tuple:
+    """``cfg`` as a :func:`batch_simulate` run."""
+    controller, params = cfg.controller_params()
+    return (cfg.model, cfg.q0, cfg.qd0, cfg.dt, int(round(cfg.duration / cfg.dt)), controller,
+            params, cfg.hold())
+
+
+def plan_run(problem, points) -> tuple:
+    """Control points ``points`` (J, n) played open loop on ``problem``'s start."""
+    return (problem.model, problem.q0, problem.qd0, problem.dt, problem.n_steps, open_loop,
+            problem.control_points(points), problem.hold)
+
+
+# ---------------------------------------------------------------- measurements
+
+def measure(model, scene, traj, release: float = 0.0) -> dict:
+    """The per-cell measurements of the module docstring (floats and bools)."""
+    f = swing_features(model, scene, traj, release)
+    t = np.asarray(traj.t)
+    d = np.asarray(palm_distance_series(model, scene, traj))
+    after = t >= release - 1e-12
+    dd = np.where(after & np.isfinite(d), d, np.inf)
+    i = int(np.argmin(dd))
+    vx = np.asarray(jax.vmap(lambda q, qd: center_of_mass_velocity(model, q, qd)[0])(
+        traj.q, traj.qd))
+    on = np.cumsum((t > release) & (vx > 0)) > 0
+    back = on & (vx < 0)
+    t_back = float(t[np.argmax(back)]) if back.any() else math.inf
+    radius = float(scene.grasp_radius)
+    grasped = bool(f["grasped"])
+    tg = float(f["grasp_time_s"])
+    return {"grasped": grasped, "grasp_time_s": tg if grasped else None,
+            "closest_m": float(dd[i]), "closest_time_s": float(t[i]),
+            "margin": float(dd[i]) / radius,
+            "peak_kinetic_J": float(f["peak_kinetic_J"]),
+            "trunk_deg": float(f["trunk_at_closest_deg"]),
+            "first_pass": bool(grasped and tg < t_back),
+            "ok": bool(np.isinf(float(traj.failed_at)))}
+
+
+# ---------------------------------------------------------------- scenes
+
+def _config_path(ref: str) -> Path:
+    p = Path(ref)
+    if p.suffix == ".toml":
+        if not p.exists():
+            raise ConfigError(ref, "<config>", "an existing search or experiment .toml file")
+        return p
+    return resolve_config(ref, ROOT / "configs" / "search", field="<config>",
+                          expected="a search config, an experiment .toml file or a model name")
+
+
+def write_scene(d: Path, p: Perturbation | None, *, search_path: Path | None, search_data,
+                start: FreeSwingConfig, tailored: FreeSwingConfig | None, gestures_path: str,
+                margin: float | None) -> dict:
+    """Write scene ``p``'s config copies into ``d`` (module docstring); returns their paths."""
+    d.mkdir(parents=True, exist_ok=True)
+    md = model_to_dict(start.model)
+    head = f"jaxbrach robustness: scene {p.label if p else 'nominal'}"
+    out = {}
+    exp, md2 = perturbed_start(start.resolved("model.toml"), md, start.model, p)
+    atomic_write_text(d / "model.toml", to_toml(md2 or md, header=f"{head} (of {start.model_path})"))
+    atomic_write_text(d / "experiment.toml", to_toml(exp, header=f"{head} (of {start.source})"))
+    out["experiment"] = d / "experiment.toml"
+    if tailored is not None:
+        atomic_write_text(d / "controller.toml", to_toml(
+            tailored.controller.resolved(), header=f"{head} (of {tailored.controller_path})"))
+        texp, _ = perturbed_start(tailored.resolved("model.toml", "controller.toml"), md,
+                                  tailored.model, p)
+        atomic_write_text(d / "tailored.toml", to_toml(texp, header=f"{head} (of "
+                                                       f"{tailored.source})"))
+        out["tailored"] = d / "tailored.toml"
+    if search_path is not None:
+        import copy
+
+        data = copy.deepcopy(search_data)
+        g = load_tailored(gestures_path, start.model)
+        atomic_write_text(d / "gestures.toml", to_toml(g.resolved(), header=f"{head} (of "
+                                                       f"{gestures_path})"))
+        s = data["search"]
+        s.update(start_from="experiment.toml", controller="gestures.toml",
+                 tailored="tailored.toml")
+        if margin is not None:
+            s["grasp_margin"] = margin
+        atomic_write_text(d / "search.toml", to_toml(data, header=f"{head} (of {search_path})"))
+        out["search"] = d / "search.toml"
+    return out
+
+
+# ---------------------------------------------------------------- the run
+
+def _methods(strategies: list[str], kind: str | None, methods: list[str] | None) -> list[str]:
+    if kind is not None:  # an experiment config: that experiment only
+        allowed = [kind]
+        default = allowed
+    else:
+        allowed = ["free_swing", "tailored"] + [f"{s}_{m}" for s in strategies for m in SEARCHES]
+        default = ["free_swing", "tailored"] + [f"{s}_{m}" for s in strategies
+                                                for m in DEFAULT_SEARCHES]
+    if not methods:
+        return default
+    for m in methods:
+        if m not in allowed:
+            raise ConfigError("--methods", m, f"one of {allowed}")
+    return list(dict.fromkeys(methods))
+
+
+def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
+               methods: list[str] | None = None, quick: bool = False,
+               margin: float | None = None, resume: bool = False, progress: bool = True,
+               budget: Budget | None = None) -> dict:
+    """Run every method on every scene and write the run directory (module docstring);
+    returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``. Every
+    input is checked before any work."""
+    path = _config_path(str(config))
+    data = read_toml(path).data
+    if margin is not None and not (isinstance(margin, float | int) and 0 < margin <= 1):
+        raise ConfigError("--margin", "<value>", "a fraction of the grasp radius in (0, 1]",
+                          margin)
+    if "search" in data:
+        strategies = strategies_in(path)
+        if not strategies:
+            raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}")
+        p0 = load_problem(path, strategies[0])
+        start, kind, search_path = p0.experiment, None, path
+        tailored = tailored_experiment(p0)
+        gestures = p0.controller_path
+        f_req = margin or p0.grasp_margin or 1.0
+    else:
+        start = load_experiment(path)
+        strategies, kind, search_path, gestures = [], start.kind, None, ""
+        tailored = start if start.kind == "tailored" else None
+        if margin is not None:
+            f_req = margin
+        else:
+            f_req = 1.0
+    chosen = _methods(strategies, kind, methods)
+    perts = parse_perturbations(list(perturb), start.model)
+    scenes: list[Perturbation | None] = [None] + perts
+    labels = ["nominal"] + [p.label for p in perts]
+    budget = budget or Budget.of(quick)
+    settings = {"config": str(path), "perturb": list(perturb), "methods": chosen,
+                "quick": quick, "greedy_max_rounds": budget.max_rounds,
+                "gradient_max_steps": budget.max_steps, "margin": margin,
+                "required_margin": f_req, "scenes": labels}
+    for p in perts:  # a perturbation the start cannot take (a rear bar out of reach) fails now
+        perturbed_start(start.resolved("model.toml"), model_to_dict(start.model), start.model, p)
+    out = prepare_output_dir(Path(out))
+    cells: dict = {}
+    rfile = out / "results.json"
+    if resume and rfile.exists():
+        old = read_json(rfile, "robustness results").data
+        if old.get("settings") != settings:
+            raise ConfigError(str(rfile), "settings", "the settings of this run to resume "
+                              "it (same config, --perturb, --methods, --quick, --margin)",
+                              old.get("settings"))
+        cells = old.get("cells", {})
+    write_json(out / "settings.json", settings)
+
+    # scene configs, then everything loaded (bad perturbations fail here, before any run)
+    paths = [write_scene(out / "scenes" / lab, p, search_path=search_path, search_data=data,
+                         start=start, tailored=tailored, gestures_path=gestures,
+                         margin=margin)
+             for lab, p in zip(labels, scenes, strict=True)]
+    starts = [load_experiment(ps["experiment"]) for ps in paths]
+    tails = [load_experiment(ps["tailored"]) if "tailored" in ps else None for ps in paths]
+    problems = {s: [load_problem(ps["search"], s) for ps in paths] for s in strategies}
+
+    def save():
+        write_json(rfile, {"settings": settings, "cells": cells})
+
+    def record(method, lab, rec):
+        cells.setdefault(method, {})[lab] = rec
+        if progress:
+            print(f"{method} on {lab}: grasped {rec['grasped']}, closest {rec['closest_m']:.4f} m "
+                  f"(margin {rec['margin']:.2f})", flush=True)
+        save()
+
+    t_all = time.perf_counter()
+    # batched: the free swings and the tailored runs of every scene
+    for method, cfgs in (("free_swing", starts), ("tailored", tails)):
+        if method not in chosen or all(lab in cells.get(method, {}) for lab in labels):
+            continue
+        t = time.perf_counter()
+        trajs = batch_simulate([experiment_run(c) for c in cfgs])
+        wall = time.perf_counter() - t
+        for lab, c, tr in zip(labels, cfgs, trajs, strict=True):
+            record(method, lab, {**measure(c.model, c.scene, tr, c.release),
+                                 "wall_time_s": wall / len(cfgs), "batched": True})
+    # searches scene by scene; their nominal points replayed on every scene (batched)
+    with stop_on_signals() as stop:
+        for method in chosen:
+            if method in ("free_swing", "tailored"):
+                continue
+            s, how = method.split("_", 1)
+            algo = how.split("_")[0]
+            for k, lab in enumerate(labels):
+                if lab in cells.get(method, {}):
+                    continue
+                prob = problems[s][k]
+                if how.endswith("_tailored"):
+                    x0, _ = tailored_points(prob, tailored_experiment(prob))
+                else:
+                    x0 = prob.initial_points()
+                t = time.perf_counter()
+                if algo == "greedy":
+                    res = run_greedy(prob, x0, max_rounds=budget.max_rounds, should_stop=stop)
+                else:
+                    res = run_gradient(prob, x0, method=algo, max_steps=budget.max_steps,
+                                       should_stop=stop)
+                if res.interrupted:
+                    raise KeyboardInterrupt(f"{method} on {lab} interrupted; finished cells in "
+                                            f"{rfile}; rerun with --resume")
+                wall = time.perf_counter() - t
+                tr = batch_simulate([plan_run(prob, res.points)])[0]
+                record(method, lab, {**measure(prob.model, prob.scene, tr),
+                                     "rollouts": res.rollouts, "wall_time_s": wall,
+                                     "final_cost": res.final_cost,
+                                     "points": np.asarray(res.points).tolist()})
+            plan = f"{method}_plan"
+            if not all(lab in cells.get(plan, {}) for lab in labels):
+                pts = np.asarray(cells[method]["nominal"]["points"])
+                probs = problems[s]
+                t = time.perf_counter()
+                trajs = batch_simulate([plan_run(p, pts) for p in probs])
+                wall = time.perf_counter() - t
+                for lab, p, tr in zip(labels, probs, trajs, strict=True):
+                    record(plan, lab, {**measure(p.model, p.scene, tr),
+                                       "wall_time_s": wall / len(probs), "batched": True})
+    wall = time.perf_counter() - t_all
+    rows = [m for m in cells if m in chosen or m.removesuffix("_plan") in chosen]
+    write_tables(out, cells, rows, labels, settings, str(start.model.name), wall)
+    plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req,
+                 title=f"{start.model.name}: margin achieved (closest approach / grasp radius)"
+                 f"{' (quick budget)' if quick else ''}; required <= {f_req:g}")
+    return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
+            "wall_time_s": wall}
+
+
+def success(rec: dict, f_req: float) -> bool:
+    return bool(rec["grasped"] and rec["margin"] <= f_req)
+
+
+def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], settings: dict,
+                 model: str, wall: float) -> None:
+    f_req = settings["required_margin"]
+    keys = ["grasped", "first_pass", "closest_m", "margin", "grasp_time_s", "peak_kinetic_J",
+            "trunk_deg", "rollouts", "wall_time_s"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["method", "scene", "success"] + keys)
+    for m in rows:
+        for lab in labels:
+            r = cells[m][lab]
+            w.writerow([m, lab, success(r, f_req)] + [
+                "" if r.get(k) is None else (f"{r[k]:.6g}" if isinstance(r[k], float)
+                                             else r[k]) for k in keys])
+    atomic_write_text(out / "table.csv", buf.getvalue())
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["method", "successes", "scenes", "success_rate", "grasped", "mean_margin",
+                "worst_margin"])
+    rates = {}
+    for m in rows:
+        rs = [cells[m][lab] for lab in labels]
+        n_ok = sum(success(r, f_req) for r in rs)
+        margins = [r["margin"] for r in rs]
+        rates[m] = (n_ok, len(rs), sum(r["grasped"] for r in rs), float(np.mean(margins)),
+                    float(np.max(margins)))
+        w.writerow([m, n_ok, len(rs), f"{n_ok / len(rs):.3f}", rates[m][2],
+                    f"{rates[m][3]:.4f}", f"{rates[m][4]:.4f}"])
+    atomic_write_text(out / "rates.csv", buf.getvalue())
+    budget = ("quick budget (greedy: 2 rounds per stage, gradient: 10 steps per stage)"
+              if settings["quick"] else f"budget: greedy {settings['greedy_max_rounds'] or 'the config'}"
+              f" rounds per stage, gradient {settings['gradient_max_steps']} steps per stage")
+    md = [f"# jaxbrach robustness: {model}", "",
+          f"Config `{_rel(settings['config'])}`; perturbations `{' '.join(settings['perturb'])}`"
+          f" (one at a time; `scenes/` holds each scene's configs); {budget}"
+          + (f"; searches require a grasp margin of {settings['margin']}"
+             if settings["margin"] else "") + f". Whole run {wall:.0f} s.", "",
+          "Cell: margin achieved = closest approach over the whole rollout / grasp radius "
+          "(below 1: the palm came inside the radius), then the grasp time (s) with * when "
+          "the grasp is on the first pass; **bold** = success (grasped with margin <= "
+          f"{f_req:g}). `<method>_plan`: the control points the search found on the nominal "
+          "scene, played unchanged on each scene.", "",
+          "| method | " + " | ".join(labels) + " | success rate |",
+          "|---|" + "---|" * (len(labels) + 1)]
+    for m in rows:
+        cs = []
+        for lab in labels:
+            r = cells[m][lab]
+            txt = f"{r['margin']:.2f}"
+            if r["grasped"]:
+                txt += f" ({r['grasp_time_s']:.2f} s{'*' if r['first_pass'] else ''})"
+            cs.append(f"**{txt}**" if success(r, f_req) else txt)
+        n_ok, n = rates[m][:2]
+        md.append(f"| {m} | " + " | ".join(cs) + f" | {n_ok}/{n} |")
+    md += ["", "Peak kinetic energy up to the grasp [J] and the trunk's angle from the "
+           "vertical at the grasp (closest approach if none) [deg]:", "",
+           "| method | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for m in rows:
+        md.append(f"| {m} | " + " | ".join(
+            f"{cells[m][lab]['peak_kinetic_J']:.1f} J, {cells[m][lab]['trunk_deg']:+.0f} deg"
+            for lab in labels) + " |")
+    md += ["", "![margin per method and scene](heatmap.png)", ""]
+    atomic_write_text(out / "table.md", "\n".join(md))
+
+
+def _rel(path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_req: float,
+                 title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+
+    from ..io._plots import _save
+
+    z = np.array([[cells[m][lab]["margin"] for lab in labels] for m in rows])
+    fig, ax = plt.subplots(figsize=(1.3 * len(labels) + 3, 0.42 * len(rows) + 1.6))
+    norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=3.0)
+    im = ax.imshow(np.clip(z, 0, 3), cmap="RdYlGn_r", norm=norm, aspect="auto")
+    for i, m in enumerate(rows):
+        for j, lab in enumerate(labels):
+            r = cells[m][lab]
+            ok = success(r, f_req)
+            ax.text(j, i, f"{r['margin']:.2f}{' ✓' if ok else ''}", ha="center", va="center",
+                    fontsize=8, fontweight="bold" if ok else "normal")
+    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set_title(title, fontsize=9)
+    cb = fig.colorbar(im, ax=ax, fraction=0.04)
+    cb.set_label("closest approach / grasp radius (clipped at 3)", fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)

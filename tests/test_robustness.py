@@ -1,0 +1,210 @@
+"""Issue 13: perturbed scenes, the robustness command, compare's rows on the search's
+scene, and the grasp-margin term of the searches."""
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxbrach as jb
+from jaxbrach import ConfigError
+from jaxbrach.cli import main
+from jaxbrach.experiments import load_experiment
+from jaxbrach.robustness import Perturbation, batch_simulate, parse_perturbations, perturbed_start
+from jaxbrach.robustness._run import experiment_run
+from jaxbrach.search._problem import load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+NINE = load_experiment(ROOT / "configs" / "experiments" / "free_swing_nine_link.toml")
+THREE = load_experiment(ROOT / "configs" / "experiments" / "free_swing_three_link.toml")
+
+
+@pytest.mark.parametrize("spec, field", [
+    ("target_q=0.1", "target_q"), ("target_x", "'target_x'"), ("target_x=abc", "target_x"),
+    ("target_x=0", "target_x"), ("target_x=5", "target_x"), ("pose_XYZ=2", "pose_XYZ"),
+    ("rear_x=0.05", "rear_x"), ("dt=-0.001", "dt"), ("mass=500", "mass"),
+    ("target_x=0.1,0.1", "target_x")])
+def test_bad_perturbation_is_one_line_exit_2(tmp_path, capsys, spec, field):
+    out = tmp_path / "run"
+    code = main(["robustness", "configs/experiments/free_swing_three_link.toml", "--perturb",
+                 spec, "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.count("\n") == 0 and err.startswith(f"jaxbrach: error: --perturb: {field}:")
+    assert not out.exists()  # refused before any work
+
+
+def test_bad_method_is_refused(tmp_path, capsys):
+    code = main(["robustness", "configs/experiments/free_swing_three_link.toml", "--perturb",
+                 "target_x=0.1", "--methods", "phc_greedy", "--out", str(tmp_path / "r")])
+    assert code == 2 and "--methods: phc_greedy: expected one of ['free_swing']" in \
+        capsys.readouterr().err
+
+
+def test_perturbed_starts():
+    m, res = NINE.model, NINE.resolved("model.toml")
+    from jaxbrach.model._load import model_to_dict
+
+    md = model_to_dict(m)
+    exp, _ = perturbed_start(res, md, m, Perturbation("target_x", -0.1))
+    assert exp["scene"]["target_bar"][0] == pytest.approx(res["scene"]["target_bar"][0] - 0.1)
+    assert res["scene"]["target_bar"][0] == pytest.approx(float(NINE.scene.target_bar[0]))
+    # the rear bar moves and the palm follows it (checked with the kinematics)
+    exp, _ = perturbed_start(res, md, m, Perturbation("rear_x", 0.05))
+    q = jnp.radians(jnp.asarray(exp["initial"]["pose_deg"]))
+    want = np.asarray(NINE.scene.rear_bar) + [0.05, 0.0]
+    np.testing.assert_allclose(np.asarray(jb.palm(m, q)), want, atol=1e-9)
+    assert exp["initial"]["pose_deg"][:3] == pytest.approx(res["initial"]["pose_deg"][:3])
+    # a pose change moves one joint; the rear bar is re-placed by the loader
+    exp, _ = perturbed_start(res, md, m, Perturbation("pose_TRK", 2.0))
+    d = np.asarray(exp["initial"]["pose_deg"]) - np.asarray(res["initial"]["pose_deg"])
+    assert d[m.index("TRK")] == pytest.approx(2.0) and np.count_nonzero(np.abs(d) > 1e-12) == 1
+    assert "rear_bar" not in exp["scene"]
+    _, md2 = perturbed_start(res, md, m, Perturbation("mass", -10.0))
+    for a, b in zip(md["links"], md2["links"], strict=True):
+        assert b["mass"] == pytest.approx(0.9 * a["mass"])
+        assert b["inertia"] == pytest.approx(0.9 * a["inertia"])
+    ps = parse_perturbations(["target_x=-0.1,0.05", "pose=1", "dt=0.0025"], m)
+    assert [p.label for p in ps] == ["target_x-0.1", "target_x+0.05", "pose+1deg", "dt=0.0025"]
+
+
+def test_batched_rollouts_equal_single_ones():
+    import dataclasses
+
+    moved = dataclasses.replace(THREE, scene=THREE.scene, q0=THREE.q0 + 0.01)
+    runs = [experiment_run(THREE), experiment_run(moved)]
+    trs = batch_simulate(runs)
+    for c, tr in zip((THREE, moved), trs, strict=True):
+        one = jb.simulate(c.model, c.q0, c.qd0, dt=c.dt, duration=c.duration)
+        np.testing.assert_allclose(np.asarray(tr.q), np.asarray(one.q), rtol=0, atol=1e-12)
+    assert not np.allclose(np.asarray(trs[0].q), np.asarray(trs[1].q))
+
+
+def test_robustness_free_swing_end_to_end(tmp_path):
+    out = tmp_path / "r"
+    code = main(["robustness", "configs/experiments/free_swing_three_link.toml", "--perturb",
+                 "target_x=-0.5", "mass=10", "--out", str(out), "--no-progress"])
+    assert code == 0
+    rows = list(csv.DictReader((out / "table.csv").read_text().splitlines()))
+    assert [r["scene"] for r in rows] == ["nominal", "target_x-0.5", "mass+10%"]
+    res = json.loads((out / "results.json").read_text())["cells"]["free_swing"]
+    # the free swing's passive path does not depend on the bar: its closest approach to the
+    # moved bar is a different number; the summary of the shipped free swing is the nominal
+    summary = json.loads((ROOT / "results/free_swing/three_link/summary.json").read_text())
+    assert res["nominal"]["closest_m"] <= summary["closest_approach_m"] + 1e-9
+    assert res["target_x-0.5"]["closest_m"] != pytest.approx(res["nominal"]["closest_m"])
+    assert not res["nominal"]["grasped"]
+    assert (out / "heatmap.png").stat().st_size > 0
+    cfg = load_experiment(out / "scenes" / "mass+10%" / "experiment.toml")
+    assert float(cfg.model.total_mass) == pytest.approx(1.1 * float(THREE.model.total_mass))
+    rates = list(csv.DictReader((out / "rates.csv").read_text().splitlines()))
+    assert rates[0]["method"] == "free_swing" and rates[0]["successes"] == "0"
+
+
+def _moved_configs(tmp_path, dx=-0.1):
+    """A copy of configs/ whose 3-link free swing (the search's start) has the target bar
+    moved by ``dx`` m."""
+    c = tmp_path / "configs"
+    shutil.copytree(ROOT / "configs", c)
+    f = c / "experiments" / "free_swing_three_link.toml"
+    x = float(THREE.scene.target_bar[0])
+    new = round(x + dx, 6)
+    text = f.read_text().replace(f"target_bar = [{x}, 0.0]", f"target_bar = [{new}, 0.0]")
+    assert f"[{new}, 0.0]" in text
+    f.write_text(text)
+    return c, new
+
+
+def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
+    """Every row of compare (free swing, tailored, every search and the tailored start of
+    the *_tailored searches) runs on the moved scene of the search config."""
+    from jaxbrach.search import _compare
+    from jaxbrach.search._run import RunResult, StageResult
+
+    c, x = _moved_configs(tmp_path)
+    seen = []
+
+    def fake(kind):
+        def run(prob, x0, **kw):
+            seen.append((kind, float(prob.scene.target_bar[0]), np.asarray(x0)))
+            st = StageResult("GRP", (0, prob.n_points), 0.0, 0.0, 1, [(1, 0.0)], 0.0, True)
+            return RunResult(kind, prob.strategy, np.asarray(x0), [st])
+        return run
+
+    monkeypatch.setattr(_compare, "run_greedy", fake("greedy"))
+    monkeypatch.setattr(_compare, "run_gradient", fake("gradient"))
+    out = tmp_path / "run"
+    _compare.compare(c / "search" / "three_link.toml", out, progress=False,
+                     budget=_compare.Budget(1, 1))
+    assert len(seen) == 5 and all(s[1] == pytest.approx(x) for s in seen)
+    for d in ["free_swing", "tailored", "phc_greedy", "phc_bfgs", "phc_lbfgsb",
+              "phc_greedy_tailored", "phc_lbfgsb_tailored"]:
+        cfg = (out / d / "config.toml").read_text()
+        assert f"target_bar = [{x}, 0.0]" in cfg, d
+    # the tailored row: the shipped controller on the moved bar, not the shipped scene's run
+    tail = json.loads((out / "tailored" / "summary.json").read_text())
+    shipped = json.loads((ROOT / "results/tailored/tailored_three_link/summary.json")
+                         .read_text())
+    assert tail["closest_approach_m"] != pytest.approx(shipped["closest_approach_m"])
+    # the tailored start of the *_tailored searches is the transfer of that moved run
+    p = load_problem(c / "search" / "three_link.toml", "phc")
+    x_moved, _ = _compare.tailored_points(p, _compare.tailored_experiment(p))
+    x_ship, _ = _compare.tailored_points(p, ROOT / "configs/experiments/tailored_three_link.toml")
+    starts = [s[2] for s in seen if np.any(s[2])]
+    assert len(starts) == 2 and all(np.allclose(s, x_moved) for s in starts)
+    assert not np.allclose(x_moved, x_ship)
+
+
+def test_compare_refuses_a_tailored_experiment_on_another_scene(tmp_path):
+    from jaxbrach.search._compare import compare
+
+    c, _ = _moved_configs(tmp_path)
+    f = c / "search" / "three_link.toml"
+    f.write_text(f.read_text().replace(
+        'n_points = 12', 'n_points = 12\ntailored = "../experiments/tailored_three_link.toml"',
+        1))
+    # the shipped tailored experiment takes its scene from the moved free swing: same scene
+    compare_check = load_problem(f, "phc")
+    assert compare_check.tailored_path.endswith("tailored_three_link.toml")
+    t = c / "experiments" / "tailored_three_link.toml"
+    t.write_text(t.read_text().replace('start_from = "free_swing_three_link.toml"',
+                                       'start_from = "' + str(ROOT / "configs" / "experiments"
+                                                            / "free_swing_three_link.toml")
+                                       + '"'))
+    with pytest.raises(ConfigError, match=r"search.tailored: expected a tailored experiment "
+                       r"on the scene .*scene.target_bar"):
+        compare(f, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_margin_term_adds_the_shortfall(tmp_path):
+    from jaxbrach.search._objectives import rollout, stage_cost, stage_terms
+
+    f = tmp_path / "three_link.toml"
+    text = (ROOT / "configs/search/three_link.toml").read_text().replace(
+        "../experiments/", str(ROOT / "configs/experiments") + "/").replace(
+        "../controllers/", str(ROOT / "configs/controllers") + "/")
+    f.write_text(text)
+    plain = load_problem(f, "phc")
+    f.write_text(text.replace("n_points = 12", "n_points = 12\ngrasp_margin = 0.75\n"
+                              "margin_weight = 500.0", 1))
+    strict = load_problem(f, "phc")
+    assert strict.grasp_margin == 0.75 and strict.margin_weight == 500.0
+    traj = rollout(plain, plain.initial_points())
+    for st_plain, st_strict in zip(plain.stages, strict.stages, strict=True):
+        a = float(stage_cost(plain, st_plain, traj))
+        b = float(stage_cost(strict, st_strict, traj))
+        if st_plain.w_distance:
+            d = float(stage_terms(plain, st_plain, traj)["distance_m"])
+            assert d > 0.03  # the free swing misses: the term is active
+            assert b - a == pytest.approx(500.0 * (d - 0.75 * 0.04), rel=1e-9)
+        else:
+            assert b == a
+    f.write_text(text.replace("n_points = 12", "n_points = 12\nmargin_weight = 5.0", 1))
+    with pytest.raises(ConfigError, match="search.margin_weight: expected no margin_weight "
+                       "without grasp_margin"):
+        load_problem(f, "phc")
