@@ -12,11 +12,14 @@ re-run at dt/2 and with the starting pose moved by ±``POSE_JITTER_DEG`` on ever
 the first that grasps in all of these is kept, so the shipped gains do not sit on a knife
 edge.
 With ``--target-x``/``--target-y`` every candidate is also run with the target bar moved
-by each of those offsets (m), and must grasp with margin on every scene; its key is then
-the worst over the scenes. ``--first-pass`` counts a grasp only before the swing first
+by each of those offsets (m); among those that grasp with margin on the nominal scene, the
+fewest failed moved scenes come first, then the worst key over the scenes grasped. ``--first-pass`` counts a grasp only before the swing first
 turns back (the holding joint's angular velocity first negative after it was positive),
 and ``--max-trunk-deg`` only with the trunk within that angle of the vertical at the grasp.
-``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
+``--refine K`` draws K more generations of candidates around the ``ELITE`` best (every
+scene counted; log-normal steps on the gain multipliers, normal on velocities and
+angles). ``--grp-gains`` gives the GRP row of each group its own extra gain multiplier (the arm
+that points at the bar can then be stiffer than the swing's). ``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
 up to ±DEG (uniform; SBD/SBU follow when the file leaves them to default).
 The best candidate is written as the controller file (structure and rules unchanged,
 numbers replaced), with a header naming this script and the seed.
@@ -26,7 +29,7 @@ Usage::
     python scripts/tune_tailored.py configs/experiments/tailored_nine_link.toml [--n 512]
         [--seed 0] [--write]     # --write replaces the experiment's controller file
         [--target-x -0.1,-0.05,0.05,0.1] [--target-y 0.05] [--first-pass] [--max-trunk-deg 10]
-        [--angles 30]
+        [--angles 30] [--grp-gains]
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ SFD_VEL = (-240.0, 240.0)   # deg/s, SFD desired velocity of the trunk and grasp
 MARGIN = 0.85               # a grasp counts when the closest approach < MARGIN x grasp radius
 PER_CM = 2.0                # deg of trunk angle traded for 1 cm of closest approach
 N_CHECK = 32                # candidates re-run for robustness
-SCREEN = 512                # best candidates of the nominal scene run on the moved scenes
+ELITE = 32                  # --refine: candidates the next generation is drawn around
 POSE_JITTER_DEG = 0.2
 # HLD (hold-arm control, thesis §4.3.2, Table 4.5): the desired angles of TKC and GAC are
 # "experimental values" in the thesis, so they are searched too, with the release time;
@@ -131,6 +134,8 @@ def main(argv=None) -> int:
     ap.add_argument("--target-y", default="", help="comma-separated target-bar y offsets, m")
     ap.add_argument("--first-pass", action="store_true")
     ap.add_argument("--max-trunk-deg", type=float, default=None)
+    ap.add_argument("--grp-gains", action="store_true")
+    ap.add_argument("--refine", type=int, default=0, help="generations drawn around the best")
     ap.add_argument("--angles", type=float, default=0.0,
                     help="range (deg) of offsets of the fixed SFD/SFU desired angles")
     args = ap.parse_args(argv)
@@ -153,6 +158,10 @@ def main(argv=None) -> int:
         hld["release"] = tc.release
     rng = np.random.default_rng(args.seed)
     cand = sample(rng, args.n, groups, hld)
+    if args.grp_gains:
+        for g in groups:
+            cand[f"grp_{g}"] = np.exp(rng.uniform(*np.log(SCALE), args.n))
+            cand[f"grp_{g}"][0] = 1.0
     moved = []  # (row, joint, key) of the searched desired angles
     if args.angles:
         for ph in ("SFD", "SFU"):
@@ -185,6 +194,12 @@ def main(argv=None) -> int:
             for jn in HLD_ANGLES_DEG:
                 ang = ang.at[hrow, names.index(jn)].set(jnp.radians(c[f"hld_{jn}"]))
             release = jnp.asarray(c["release"], base.release.dtype)
+        gain = jnp.broadcast_to(gain, base.kp.shape)
+        if args.grp_gains:
+            grow = PHASES.index(jb.Phase.GRP)
+            for g, joints in groups.items():
+                for jn in joints:
+                    gain = gain.at[grow, names.index(jn)].multiply(c[f"grp_{g}"])
         return dataclasses.replace(base, kp=base.kp * gain, kd=base.kd * gain * c["damping"],
                                    velocity=vel, angle=ang, release=release)
 
@@ -215,7 +230,8 @@ def main(argv=None) -> int:
         upright = (True if args.max_trunk_deg is None
                    else jnp.abs(f["trunk_at_closest_deg"]) <= args.max_trunk_deg)
         return (f["closest_approach_m"], f["trunk_at_closest_deg"],
-                f["grasped"] & pulls & first & upright, tr.ok)
+                f["grasped"] & pulls & first & upright, tr.ok,
+                jnp.stack([f["grasped"], f["grasped"] & first, f["grasped"] & upright]))
 
     batched = jax.jit(jax.vmap(score, in_axes=(0, None, None, None)), static_argnums=2)
 
@@ -228,45 +244,75 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
 
     def judge(out):
-        d_s, trunk_s, grasped_s, ok_s = out
+        d_s, trunk_s, grasped_s, ok_s, parts = out
+        print(f"    grasp {int(parts[:, 0].sum())}, on the first pass {int(parts[:, 1].sum())}, "
+              f"with the trunk in the limit {int(parts[:, 2].sum())}, with margin "
+              f"{int((parts[:, 0] & (d_s < MARGIN * radius)).sum())}", flush=True)
         good_s = ok_s & grasped_s.astype(bool) & (d_s < MARGIN * radius)
         return good_s, np.where(good_s, np.abs(trunk_s) + PER_CM * 100 * d_s,
                                 1e3 + np.where(ok_s, d_s, 1e3))
 
-    d, trunk_deg, grasped, ok = run(cand, jnp.zeros(m.n))
-    good, key = judge((d, trunk_deg, grasped, ok))
-    print(f"  nominal scene: {int(good.sum())} of {args.n} grasp with margin", flush=True)
-    if len(offsets) > 1:  # the best SCREEN of the nominal scene on every moved scene too
-        top = np.argsort(key)[:SCREEN]
-        sub = {k: v[top] for k, v in cand.items()}
-        for shift in offsets[1:]:
-            good_s, key_s = judge(run(sub, jnp.zeros(m.n), 1, shift))
-            good[top] &= good_s
-            key[top] = np.maximum(key[top], key_s)
-            print(f"  target moved by {shift} m: {int(good_s.sum())} of the best {len(top)} "
-                  f"grasp with margin ({int(good[top].sum())} on every scene so far)",
-                  flush=True)
-        rest = np.ones(args.n, bool)
-        rest[top] = False
-        good &= ~rest  # not checked on the moved scenes: not kept
-        key = np.where(good, key, np.maximum(key, 1e3))
+    def evaluate(cand):
+        d, trunk_deg, grasped, ok, parts = run(cand, jnp.zeros(m.n))
+        good, key = judge((d, trunk_deg, grasped, ok, parts))
+        print(f"  nominal scene: {int(good.sum())} of {args.n} grasp with margin", flush=True)
+        fails = np.zeros(args.n, int)
+        worst = np.where(good, key, 0.0)
+        for shift in offsets[1:]:  # every candidate on every moved scene
+            good_s, key_s = judge(run(cand, jnp.zeros(m.n), 1, shift))
+            fails += ~good_s
+            worst = np.maximum(worst, np.where(good_s, key_s, 0.0))
+            print(f"  target moved by {shift} m: {int(good_s.sum())} grasp with margin "
+                  f"({int((good & (fails == 0)).sum())} on every scene so far)", flush=True)
+        if len(offsets) > 1:
+            print(f"  failed moved scenes of the nominal-scene grasps: "
+                  f"{np.bincount(fails[good], minlength=len(offsets)).tolist()} (0, 1, ...)")
+        ranking = 1e3 * (fails + ~good) + worst  # every scene counts, for --refine
+        # the nominal scene's grasp with margin first, then the fewest failed moved scenes
+        key = np.where(good, 1e3 * fails + worst, 1e6 + key)
+        return d, trunk_deg, grasped, ok, good, key, fails, ranking
+
+    d, trunk_deg, grasped, ok, good, key, fails, ranking = evaluate(cand)
+    for gen in range(args.refine):  # resample around the ELITE best (every scene counted)
+        elite = np.argsort(ranking)[:ELITE]
+        parents = rng.choice(elite, args.n)
+        parents[0] = elite[0]
+        new = {}
+        for k, v in cand.items():
+            x = v[parents].copy()
+            if k.startswith(("v_", "ang_", "hld_")):
+                x = x + rng.normal(0.0, 10.0 if k.startswith("v_") else 3.0, args.n)
+            elif k == "release":
+                x = x + rng.normal(0.0, 0.02, args.n)
+            else:
+                x = x * np.exp(rng.normal(0.0, 0.15, args.n))
+            x[0] = v[parents[0]]
+            new[k] = x
+        cand = new
+        print(f"refinement {gen + 1}: around {ELITE} candidates failing "
+              f"{int(ranking[elite[0]] // 1e3)} to {int(ranking[elite[-1]] // 1e3)} scenes",
+              flush=True)
+        d, trunk_deg, grasped, ok, good, key, fails, ranking = evaluate(cand)
     wall = time.perf_counter() - t0
     order = np.argsort(key)[:N_CHECK]
     sub = {k: v[order] for k, v in cand.items()}
     jit = math.radians(POSE_JITTER_DEG) * jnp.ones(m.n)
     checks = [run(sub, jnp.zeros(m.n), 2), run(sub, jit), run(sub, -jit)]
     robust = good[order].copy()
-    for dd, _, gg, oo in checks:
+    for dd, _, gg, oo, _ in checks:
         robust &= oo & gg.astype(bool)
     best = int(order[np.argmax(robust)]) if robust.any() else int(order[0])
     print(f"{args.n} candidates in {wall:.1f} s; {int(good.sum())} grasp with margin; "
           f"{int(robust.sum())} of the best {len(order)} also at dt/2 and pose "
-          f"±{POSE_JITTER_DEG} deg; configured one: closest {d[0]:.3f} m, grasped "
+          f"±{POSE_JITTER_DEG} deg; candidate 0 (the configured one, or the best parent after "
+          f"--refine): closest {d[0]:.3f} m, grasped "
           f"{bool(grasped[0])}")
     good[best] &= bool(robust.any())
     print(f"best #{best}: closest {d[best]:.4f} m, trunk {trunk_deg[best]:.1f} deg from vertical, "
           f"grasped {bool(grasped[best])}; " + ", ".join(
               f"{k}={v[best]:.3g}" for k, v in cand.items()))
+    if len(offsets) > 1 or args.refine:
+        print(f"best #{best} fails {int(fails[best])} of the {len(offsets) - 1} moved scenes")
     if args.write and good[best]:
         p = candidate({k: jnp.asarray(v[best]) for k, v in cand.items()})
         text = Path(cfg.controller_path).read_text()
@@ -275,13 +321,17 @@ def main(argv=None) -> int:
                          ("max_trunk_deg", args.max_trunk_deg), ("angles", args.angles or None))
                         if v not in ("", None))
         extra += " --first-pass" if args.first_pass else ""
+        extra += " --grp-gains" if args.grp_gains else ""
+        extra += f" --refine {args.refine}" if args.refine else ""
         extra = extra.replace("--target-x -", "--target-x=-")
         header = (f"# Gains tuned by `python scripts/tune_tailored.py {args.experiment} --n "
-                  f"{args.n} --seed {args.seed}{extra} --write`\n# (rules and desired angles as "
-                  f"written by hand; the script replaced kp, kd and velocity_deg_s).\n")
+                  f"{args.n} --seed {args.seed}{extra} --write`\n# (rules "
+                  f"{'' if moved else 'and desired angles '}as written by hand; the script "
+                  f"replaced kp, kd{',' if moved else ' and'} velocity_deg_s"
+                  f"{' and the fixed SFD/SFU angles' if moved else ''}).\n")
         text = header + "\n".join(line for line in text.splitlines()
                                    if not line.startswith("# Gains tuned by `python")
-                                   and not line.startswith("# (rules and desired angles"))
+                                   and not line.startswith("# (rules "))
         searched = {(PHASES[r].name, names[j]) for r, j, _ in moved}
         atomic_write_text(cfg.controller_path, rewrite_gains(text, p, names, searched) + "\n")
         print(f"wrote {cfg.controller_path}")

@@ -84,6 +84,7 @@ def test_batched_rollouts_equal_single_ones():
     assert not np.allclose(np.asarray(trs[0].q), np.asarray(trs[1].q))
 
 
+@pytest.mark.slow  # ~30-90 s: the command end to end on three scenes
 def test_robustness_free_swing_end_to_end(tmp_path):
     out = tmp_path / "r"
     code = main(["robustness", "configs/experiments/free_swing_three_link.toml", "--perturb",
@@ -95,7 +96,7 @@ def test_robustness_free_swing_end_to_end(tmp_path):
     # the free swing's passive path does not depend on the bar: its closest approach to the
     # moved bar is a different number; the summary of the shipped free swing is the nominal
     summary = json.loads((ROOT / "results/free_swing/three_link/summary.json").read_text())
-    assert res["nominal"]["closest_m"] <= summary["closest_approach_m"] + 1e-9
+    assert res["nominal"]["closest_m"] == pytest.approx(summary["closest_approach_m"], abs=1e-4)
     assert res["target_x-0.5"]["closest_m"] != pytest.approx(res["nominal"]["closest_m"])
     assert not res["nominal"]["grasped"]
     assert (out / "heatmap.png").stat().st_size > 0
@@ -119,6 +120,54 @@ def _moved_configs(tmp_path, dx=-0.1):
     return c, new
 
 
+def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypatch):
+    """Unit check (no long rollouts): the scene every row of compare is simulated and
+    scored on, with the target bar of the search's start moved."""
+    from jaxbrach.search import _compare
+    from jaxbrach.search._run import RunResult, StageResult
+
+    c, x = _moved_configs(tmp_path)
+    used = []
+
+    def short(model, q0, qd0, dt):
+        return jb.simulate(model, q0, qd0, dt=dt, n_steps=4)
+
+    def traj(cfg):
+        used.append(("simulated " + cfg.kind, cfg.scene))
+        return short(cfg.model, cfg.q0, cfg.qd0, cfg.dt)
+
+    def roll(prob, points):
+        used.append(("rollout " + prob.strategy, prob.scene))
+        return short(prob.model, prob.q0, prob.qd0, prob.dt)
+
+    def transfer(prob, cfg):
+        used.append(("transferred " + cfg.kind, cfg.scene))
+        return np.ones(prob.shape), {"config": "x"}
+
+    def search(prob, x0, **kw):
+        used.append(("searched " + prob.strategy, prob.scene))
+        st = StageResult("GRP", (0, prob.n_points), 0.0, 0.0, 1, [(1, 0.0)], 0.0, True)
+        return RunResult("greedy", prob.strategy, np.asarray(x0), [st])
+
+    monkeypatch.setattr(_compare, "experiment_trajectory", traj)
+    monkeypatch.setattr(_compare, "rollout", roll)
+    monkeypatch.setattr(_compare, "write_run", lambda out, cfg, tr, title: used.append(
+        ("written " + cfg.kind, cfg.scene)))
+    monkeypatch.setattr(_compare, "tailored_points", transfer)
+    monkeypatch.setattr(_compare, "run_greedy", search)
+    monkeypatch.setattr(_compare, "run_gradient", search)
+    res = _compare.compare(c / "search" / "three_link.toml", tmp_path / "run", progress=False,
+                           budget=_compare.Budget(1, 1))
+    assert len(res["rows"]) == 7
+    kinds = {k for k, _ in used}
+    assert {"simulated free_swing", "simulated tailored", "written tailored",
+            "transferred tailored", "searched phc", "rollout phc"} <= kinds
+    for what, scene in used:
+        assert float(scene.target_bar[0]) == pytest.approx(x), what
+    assert float(THREE.scene.target_bar[0]) != pytest.approx(x)
+
+
+@pytest.mark.slow  # ~1-3 min: compare end to end (searches stubbed) on the moved scene
 def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
     """Every row of compare (free swing, tailored, every search and the tailored start of
     the *_tailored searches) runs on the moved scene of the search config."""

@@ -89,11 +89,12 @@ def test_phase_grp_by_alert_angle_and_hld_before_release():
 
 
 @pytest.mark.parametrize("pattern,new,field", [
-    (r"^TK = \{ angle_deg = 0\.0", "XX = { angle_deg = 0.0", r"phases\.SFD\.XX"),
+    (r"^TK = \{ angle_deg = [-0-9.e]+", "XX = { angle_deg = 0.0", r"phases\.SFD\.XX"),
     (r"kp = [-0-9.e]+, (kd = [-0-9.e]+, velocity_deg_s = [-0-9.e]+ \})", r"\1",
      r"phases\.SFD\.TK\.kp"),
     (r"kp = [-0-9.e]+, kd", 'kp = "big", kd', r"phases\.SFD\.TK\.kp"),
-    (r"LA = \{ angle_deg = 180\.0", 'LA = { angle_deg = "sideways"', r"phases\.SFU\.LA\.angle_deg"),
+    (r"LA = \{ angle_deg = [-0-9.e]+,", 'LA = { angle_deg = "sideways",',
+     r"phases\.SFD\.LA\.angle_deg"),
     (r'kind = "tailored"', 'kind = "magic"', r"controller\.kind"),
 ])
 def test_bad_controller_config_names_field(tmp_path, pattern, new, field):

@@ -242,7 +242,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     scenes: list[Perturbation | None] = [None] + perts
     labels = ["nominal"] + [p.label for p in perts]
     budget = budget or Budget.of(quick)
-    settings = {"config": str(path), "perturb": list(perturb), "methods": chosen,
+    settings = {"config": _rel(path), "perturb": list(perturb), "methods": chosen,
                 "quick": quick, "greedy_max_rounds": budget.max_rounds,
                 "gradient_max_steps": budget.max_steps, "margin": margin,
                 "required_margin": f_req, "scenes": labels}
@@ -253,11 +253,13 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     rfile = out / "results.json"
     if resume and rfile.exists():
         old = read_json(rfile, "robustness results").data
-        if old.get("settings") != settings:
+        same = {k: v for k, v in settings.items() if k != "methods"}
+        was = {k: v for k, v in (old.get("settings") or {}).items() if k != "methods"}
+        if was != same:
             raise ConfigError(str(rfile), "settings", "the settings of this run to resume "
-                              "it (same config, --perturb, --methods, --quick, --margin)",
-                              old.get("settings"))
-        cells = old.get("cells", {})
+                              "it (same config, --perturb, --quick, --margin)", was)
+        cells = {m: c for m, c in old.get("cells", {}).items()
+                 if m in chosen or m.removesuffix("_plan") in chosen}
     write_json(out / "settings.json", settings)
 
     # scene configs, then everything loaded (bad perturbations fail here, before any run)

@@ -262,8 +262,8 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
         diff = _same_start(cfg, start)
         if diff:
             raise ConfigError(problem.source, "search.tailored", f"a tailored experiment on "
-                              f"the scene and start of search.start_from ({start.source})",
-                              f"{cfg.source}: {diff}")
+                              f"the scene and start of search.start_from ({start.source}); "
+                              f"{Path(cfg.source).name} has {diff}", Path(cfg.source).name)
         return cfg
     cfg = load_experiment(ROOT / "configs" / "experiments" / f"tailored_{start.model.name}.toml")
     return dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
