@@ -26,9 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "robustness"
 PERTURB = ["target_x=-0.1,-0.05,0.05,0.1", "target_y=0.05"]
 # the machine was shared by six jobs: the search rows are the few that fitted in the time
-NINE = ["free_swing", "tailored", "fhc_greedy", "pfhc_greedy"]
+NINE = ["free_swing", "tailored", "fhc_greedy"]
 NINE_MARGIN = ["free_swing", "tailored", "fhc_greedy"]
-THREE = ["free_swing", "tailored", "phc_greedy", "phc_lbfgsb"]
+THREE = ["free_swing", "tailored", "phc_greedy"]
 #: run name -> (search config, required margin or None, methods)
 RUNS = {
     "nine_link": ("configs/search/nine_link.toml", None, NINE),
