@@ -29,12 +29,13 @@ PERTURB = ["target_x=-0.1,-0.05,0.05,0.1", "target_y=0.05"]
 NINE = ["free_swing", "tailored", "fhc_greedy"]
 NINE_MARGIN = ["free_swing", "tailored", "fhc_greedy"]
 THREE = ["free_swing", "tailored", "phc_greedy"]
+THREE_MARGIN = ["free_swing", "tailored"]  # no time was left for the searches requiring 0.75
 #: run name -> (search config, required margin or None, methods)
 RUNS = {
     "nine_link": ("configs/search/nine_link.toml", None, NINE),
     "nine_link_margin_0.75": ("configs/search/nine_link.toml", 0.75, NINE_MARGIN),
     "three_link": ("configs/search/three_link.toml", None, THREE),
-    "three_link_margin_0.75": ("configs/search/three_link.toml", 0.75, THREE),
+    "three_link_margin_0.75": ("configs/search/three_link.toml", 0.75, THREE_MARGIN),
 }
 
 
