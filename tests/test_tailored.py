@@ -23,13 +23,16 @@ SCENE = Scene(target_bar=jnp.array([0.7, 0.0]), rear_bar=jnp.array([-0.7, 0.0]),
 ROW = {p: i for i, p in enumerate(PHASES)}
 
 
-def params(name, model):
-    return load_tailored(f"configs/controllers/{name}_tailored.toml", model).params(model, SCENE)
+def params(name, model, suffix=""):
+    return load_tailored(f"configs/controllers/{name}_tailored{suffix}.toml", model).params(
+        model, SCENE)
 
 
 def test_three_link_pd_laws_by_hand():
-    """Eqs 4.2-4.7 evaluated by hand on one state per phase."""
-    p = params("three_link", THREE)
+    """Eqs 4.2-4.7 evaluated by hand on one state per phase (the desired angles of the
+    thesis's laws as written by hand: three_link_tailored_v1.toml; the re-tuned
+    three_link_tailored.toml moves the fixed ones)."""
+    p = params("three_link", THREE, "_v1")
     kp_tk, kd_tk = float(p.kp[ROW[Phase.SFU], 1]), float(p.kd[ROW[Phase.SFU], 1])
     kp_la, kd_la = float(p.kp[ROW[Phase.SFU], 2]), float(p.kd[ROW[Phase.SFU], 2])
     q = jnp.array([0.3, -0.1, 0.8])
