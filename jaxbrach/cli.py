@@ -311,6 +311,12 @@ def cmd_gait(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="jaxbrach", description="jaxbrach: differentiable "
                                 "physics and control of brachiation (Zhang 2006).")
+    p.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="split batched work over N CPU devices, one core each (default: "
+                   "$JAXBRACH_DEVICES, else the number of cores)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="no persistent compilation cache (default: on, in $JAXBRACH_CACHE, "
+                   "else $XDG_CACHE_HOME/jaxbrach/jax or ~/.cache/jaxbrach/jax)")
     sub = p.add_subparsers(dest="command", required=True)
     fs = sub.add_parser("free-swing", help="thesis §8.1: release the grasping hand, no torque")
     fs.add_argument("config", nargs="?", default="nine_link",
@@ -439,7 +445,14 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     from ._errors import ConfigError, SimulationError
+    from ._startup import configure, parse_devices
 
+    try:  # before JAX starts (see _startup)
+        configure(None if args.devices is None else
+                  parse_devices(str(args.devices), "command line", "--devices"), args.no_cache)
+    except ConfigError as exc:
+        print(f"jaxbrach: error: {exc}", file=sys.stderr)
+        return 2
     old = None  # SIGTERM before (or between) searches: a message and 143, not silence
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _on_sigterm) or signal.SIG_DFL

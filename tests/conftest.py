@@ -2,10 +2,18 @@
 
 import ctypes
 import gc
+import os
 
-import jax
-import numpy as np
-import pytest
+# The CLI (``cli.main``, which tests call in-process) would otherwise switch on the
+# persistent compilation cache in the user's home and split the CPU into host devices
+# when it is the first to start JAX: tests keep neither (tests/test_devices.py runs both
+# in subprocesses with their own settings).
+os.environ.setdefault("JAXBRACH_CACHE", "off")
+os.environ.setdefault("JAXBRACH_DEVICES", "1")
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

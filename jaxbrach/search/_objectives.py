@@ -63,6 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .._devices import shard_batch
 from ..control._points import open_loop
 from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
@@ -284,7 +285,8 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     All candidates must differ from each other only in control-point column ``column``
     (the greedy protocol: one point adjusted by several steps). Non-finite or blown-up
     rollouts cost ``+inf``. The batch is vmapped under one jit, compiled once per batch
-    size B (keep B constant in a search).
+    size B (keep B constant in a search), and split over the devices
+    (``_devices.shard_batch``).
 
     ``fast=False`` rolls every candidate out from t = 0 and applies :func:`stage_cost`.
     ``fast=True`` uses that the column's B-spline basis is zero before its first knot:
@@ -303,8 +305,8 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
         raise ValueError(f"stage: {stage.name} needs {stage.i_stop} steps, the problem has "
                          f"{problem.n_steps}")
     if not fast:
-        plain = jax.jit(jax.vmap(lambda p: stage_cost(problem, stage,
-                                                      rollout(problem, p, stage.i_stop))))
+        plain = shard_batch(jax.vmap(lambda p: stage_cost(problem, stage,
+                                                          rollout(problem, p, stage.i_stop))))
 
         def evaluate_plain(candidates, column: int) -> np.ndarray:
             c, _ = _as_candidates(problem, candidates, column)
@@ -312,7 +314,7 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
         return evaluate_plain
 
     base_fn = jax.jit(lambda p: rollout(problem, p, stage.i_stop))
-    batch_fn = jax.jit(_fast_costs(problem, stage))
+    batch_fn = shard_batch(_fast_costs(problem, stage), (None, None, None, None, 0))
     cache: dict = {}
 
     def evaluate(candidates, column: int) -> np.ndarray:
