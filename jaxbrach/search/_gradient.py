@@ -96,12 +96,15 @@ def stage_params(stage: Stage, weights: tuple[float, float, float] | None = None
         i_stop=jnp.asarray(stage.i_stop))
 
 
-def staged_costs(problem: SearchProblem, sp: StageParams, points) -> tuple[Array, Array]:
+def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool = True
+                 ) -> tuple[Array, Array]:
     """``(surrogate, exact)`` cost of ``points`` (J, n) for the stage ``sp``, from one
     rollout over ``[0, T]``. The exact cost equals ``_objectives.stage_cost``; the
     surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
-    smooth ``|x|``)."""
-    traj = rollout(problem, points)
+    smooth ``|x|``). ``remat``: the rollout's steps are rematerialised under a gradient
+    (``simulate``): the same gradient with a quarter of the memory of storing every RK4
+    stage (a vmapped ``value_and_grad`` over 1024 candidates; scripts/bench_memory.py)."""
+    traj = rollout(problem, points, remat=remat)
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
     rows = [PHASE_ROW[r] for r in GESTURE_ROWS]

@@ -228,13 +228,15 @@ def stage_cost(problem: SearchProblem, stage: Stage, traj: Trajectory) -> Array:
 
 # ---------------------------------------------------------------- rollouts
 
-def rollout(problem: SearchProblem, points, n_steps: int | None = None) -> Trajectory:
+def rollout(problem: SearchProblem, points, n_steps: int | None = None, *,
+            remat: bool = False) -> Trajectory:
     """Play ``points`` (J, n) N m open loop from the problem's start over ``[0, T]``
-    (or ``n_steps`` steps): the trajectory for reporting."""
+    (or ``n_steps`` steps): the trajectory for reporting. ``remat``: rematerialise the
+    steps under a gradient (``simulate``), as every objective differentiated here does."""
     return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt,
                     n_steps=problem.n_steps if n_steps is None else n_steps,
                     controller=open_loop, params=problem.control_points(points),
-                    hold=problem.hold)
+                    hold=problem.hold, remat=remat)
 
 
 def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
@@ -244,7 +246,7 @@ def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
     over); differentiable w.r.t. ``points`` through a full scan rollout to the stage's
     last sample. ``inf`` (zero gradient) where the rollout blew up.
     """
-    traj = rollout(problem, points, stage.i_stop)
+    traj = rollout(problem, points, stage.i_stop, remat=True)
     q_end, qd_end = traj.q[stage.i_end], traj.qd[stage.i_end]
     E = energy_term(problem, stage, q_end, qd_end)
     row, eps = stage.gesture_row, problem.gesture_eps

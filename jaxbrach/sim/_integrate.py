@@ -97,8 +97,8 @@ def rk4_step(f, t, q, qd, dt, *args):
     return dq, dv, dw, tau
 
 
-@functools.partial(jax.jit, static_argnames=("n_steps", "controller"))
-def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
+@functools.partial(jax.jit, static_argnames=("n_steps", "controller", "remat"))
+def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller, remat=False):
     f = _vector_field(model, controller, params, hold)
     dtype = q0.dtype
 
@@ -117,6 +117,8 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
         q1, qd1, w1 = (jnp.where(keep, a, b) for a, b in ((q1, q), (qd1, qd), (w1, w)))
         return (q1, qd1, w1, failed_at), (q1, qd1, w1, tau)
 
+    if remat:  # reverse mode keeps only each step's carry and recomputes the step's inside
+        step = jax.checkpoint(step, prevent_cse=False)
     init = (q0, qd0, jnp.zeros((), dtype), jnp.asarray(jnp.inf, dtype))
     (qT, qdT, _, failed_at), (qs, qds, ws, taus) = jax.lax.scan(
         step, init, jnp.arange(n_steps, dtype=dtype))
@@ -131,7 +133,8 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
 
 def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
              n_steps: int | None = None, controller: Controller | None = None, params=None,
-             hold: HoldingBar | None = None, t0: float = 0.0) -> Trajectory:
+             hold: HoldingBar | None = None, t0: float = 0.0, remat: bool = False
+             ) -> Trajectory:
     """Integrate eq. 3.1 with fixed-step RK4 from ``(q0, qd0)``.
 
     Parameters
@@ -141,6 +144,10 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
     dt : s, step. ``duration`` (s) or ``n_steps`` sets the length.
     controller, params : torque law ``controller(t, q, qd, params) -> (n,)`` N m.
     hold : optional holding-bar PD force on the palm (eqs 4.8–4.9).
+    remat : rematerialise each step under reverse-mode differentiation
+        (``jax.checkpoint`` of the scan body): a gradient stores the (q, qd) of every
+        step instead of every intermediate of its four RK4 stages, and recomputes them on
+        the way back (same values, less memory, about one more rollout of work).
 
     Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
     """
@@ -159,7 +166,8 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
             raise ValueError(f"duration: expected a positive time in s, got {duration}")
         n_steps = int(round(duration / dt))
     return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
-                     jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller)
+                     jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller,
+                     remat=bool(remat))
 
 
 

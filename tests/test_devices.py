@@ -1,0 +1,119 @@
+"""Batched work split over several devices (``_devices.shard_batch``) gives the results
+of one device, and the CLI's start-up settings (host devices, compilation cache).
+
+The multi-device checks run in a subprocess with 2 forced host devices (the device count
+is fixed when JAX starts, and this process has started it with one)."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_CHILD = r"""
+import json, sys
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+import numpy as np
+import jaxbrach as jb
+from jaxbrach._devices import shard_batch
+from jaxbrach.search._objectives import _fast_costs, make_evaluator, rollout
+from jaxbrach.search._problem import load_problem
+
+assert len(jax.devices()) == 2, jax.devices()
+out = {}
+# rollouts: a batch of 5 start poses over 2 devices (padded to 6, padding dropped)
+m = jb.load_model("three_link")
+q0 = np.random.default_rng(1).uniform(-0.5, 0.5, (5, 3))
+sim = jax.vmap(lambda q: jb.simulate(m, q, n_steps=40).q)
+out["rollout_2"] = np.asarray(shard_batch(sim)(q0)).tolist()
+out["rollout_1"] = np.asarray(shard_batch(sim, n_devices=1)(q0)).tolist()
+out["rollout_sharding"] = str(shard_batch(sim)(q0[:4]).sharding)
+# a greedy decision's candidates: the evaluator of the search on 2 devices and on 1
+p = load_problem(sys.argv[1], "phc")
+st = p.stages[0]
+x = np.random.default_rng(2).normal(0, 1.0, p.shape)
+col = p.stage(st.name).columns[1] - 1
+c = np.repeat(x[None], 6, 0)
+c[:, :, col] += np.linspace(-2, 2, 6)[:, None]
+out["eval_2"] = np.asarray(make_evaluator(p, st)(c, col)).tolist()
+base = jax.jit(lambda q: rollout(p, q, st.i_stop))(np.where(np.arange(p.n_points) == col, 0, x))
+one = shard_batch(_fast_costs(p, st), (None,) * 4 + (0,), n_devices=1)
+out["eval_1"] = np.asarray(one(base.q, base.qd, base.failed_at,
+                               np.int32(min(p.support_start_step(col), st.i_stop)), c)).tolist()
+print(json.dumps(out))
+"""
+
+
+def test_two_host_devices_give_one_device_results():
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    r = subprocess.run([sys.executable, "-c", _CHILD, str(ROOT / "configs" / "search" /
+                                                         "three_link.toml")],
+                       capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    a, b = np.asarray(out["rollout_2"]), np.asarray(out["rollout_1"])
+    assert a.shape == (5, 41, 3)
+    np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-15)
+    assert "batch" in out["rollout_sharding"]  # really split over the mesh axis
+    e2, e1 = np.asarray(out["eval_2"]), np.asarray(out["eval_1"])
+    assert e2.shape == (6,) and np.all(np.isfinite(e1)) and np.ptp(e1) > 0
+    np.testing.assert_allclose(e2, e1, rtol=1e-15, atol=0)
+
+
+def test_shard_batch_checks_its_arguments():
+    from jaxbrach._devices import padded_size, shard_batch
+
+    assert padded_size(5, 2) == 6 and padded_size(6, 2) == 6 and padded_size(1, 4) == 4
+    f = shard_batch(lambda a, b: a + b, (0, None), n_devices=2)
+    with pytest.raises(ValueError, match="in_axes"):
+        f(np.ones(3))
+    g = shard_batch(lambda a, b: a + b, (0, 0), n_devices=2)
+    with pytest.raises(ValueError, match="one leading size"):
+        g(np.ones(3), np.ones(4))
+
+
+def test_startup_settings(tmp_path, monkeypatch):
+    """--devices and the cache directory: what the CLI sets before JAX starts."""
+    from jaxbrach._errors import ConfigError
+    from jaxbrach._startup import CACHE_ENV, parse_devices, resolve_cache
+
+    assert parse_devices("3", "command line", "--devices") == 3
+    with pytest.raises(ConfigError, match="--devices: expected a whole number"):
+        parse_devices("0", "command line", "--devices")
+    monkeypatch.setenv(CACHE_ENV, "off")
+    assert resolve_cache(False) is None
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "c"))
+    assert resolve_cache(False) == tmp_path / "c"
+    assert resolve_cache(True) is None
+    monkeypatch.delenv(CACHE_ENV)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert resolve_cache(False) == tmp_path / "jaxbrach" / "jax"
+
+
+def test_cli_sets_devices_and_cache_before_jax_starts(tmp_path):
+    """A fresh process: ``jaxbrach --devices 2`` gives two CPU devices and compiled
+    programs land in the cache directory; ``--devices 1 --no-cache`` one device, no files."""
+    code = ("import sys, jax\n"
+            "from jaxbrach.cli import main\n"
+            "rc = main(sys.argv[1:-1] + ['export-mjcf', 'three_link', '--out', sys.argv[-1]])\n"
+            "jax.jit(lambda x: x * 3.0 + 1.0)(jax.numpy.ones(7))\n"
+            "print(rc, len(jax.devices()))\n")
+    for n, flags in ((2, []), (1, ["--no-cache"])):
+        cache = tmp_path / f"cache{n}"
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "JAXBRACH_CACHE": str(cache)}
+        env.pop("XLA_FLAGS", None)
+        r = subprocess.run([sys.executable, "-c", code, "--devices", str(n), *flags,
+                            str(tmp_path / f"m{n}.xml")],
+                           capture_output=True, text=True, env=env, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert r.stdout.split()[-2:] == ["0", str(n)]
+        files = [f for f in cache.rglob("*") if f.is_file()] if cache.exists() else []
+        assert bool(files) == (not flags), files
