@@ -97,6 +97,8 @@ def shard_batch(fn: Callable, in_axes: int | None | Sequence[int | None] = 0, *,
         if len(sizes) != 1:
             raise ValueError(f"batched arguments: expected one leading size, got {sorted(sizes)}")
         b = sizes.pop()
+        if b == 1:  # nothing to split
+            return plain(*args)
         extra = padded_size(b, n) - b
         args = tuple(jax.tree.map(lambda x: _pad(x, extra), arg) if a == 0 else arg
                      for a, arg in zip(axes, args, strict=True))

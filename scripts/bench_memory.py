@@ -95,8 +95,8 @@ def main() -> None:
              "", "| B | remat | RSS before [MB] | peak RSS [MB] | peak - before [MB] | "
              "compile + 1st run [s] | 2nd run [s] | load avg |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['batch']} | {'yes' if r['remat'] else 'no'} | {r['base_mb']:.0f} | "
-                     f"{r['peak_mb']:.0f} | {r['peak_mb'] - r['base_mb']:.0f} | "
+        lines.append(f"| {r['batch']} | {'yes' if r['remat'] else 'no'} | "
+                     f"{r['base_mb']:.0f} | {r['peak_mb']:.0f} | {r['peak_mb'] - r['base_mb']:.0f} | "
                      f"{r['first_s']:.1f} | {r['second_s']:.2f} | {r['load']:.1f} |")
     lines.append("")
     for b in a.batch:

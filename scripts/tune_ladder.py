@@ -30,11 +30,16 @@ from pathlib import Path
 
 import jax
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from jaxbrach._startup import configure  # noqa: E402
+
+configure(None, False)  # like the CLI: every core a host device, the compilation cache
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from jaxbrach._devices import shard_batch  # noqa: E402
 from jaxbrach.control._tailored_config import load_tailored  # noqa: E402
 from jaxbrach.io import atomic_write_text, to_toml  # noqa: E402
 from jaxbrach.ladder import load_ladder  # noqa: E402
@@ -81,15 +86,12 @@ def main() -> int:
     def score(n_bars, dt, radius):
         n_steps = int(round(RUN_S / dt))
 
-        @jax.jit
-        def run(A, K, Z, R):
-            def one(x, k, z, r):
-                return traverse_tailored(model, params(x, k, z, r), cfg.bars[:n_bars], cfg.q0,
-                                         cfg.qd0, cfg.scene.rear_bar, n_steps=n_steps, dt=dt,
-                                         hold_kp=cfg.plans[0].hold_kp,
-                                         hold_kd=cfg.plans[0].hold_kd, grasp_radius=radius)
-            return jax.vmap(one)(A, K, Z, R)
-        return run
+        def one(x, k, z, r):
+            return traverse_tailored(model, params(x, k, z, r), cfg.bars[:n_bars], cfg.q0,
+                                     cfg.qd0, cfg.scene.rear_bar, n_steps=n_steps, dt=dt,
+                                     hold_kp=cfg.plans[0].hold_kp,
+                                     hold_kd=cfg.plans[0].hold_kd, grasp_radius=radius)
+        return shard_batch(jax.vmap(one))  # the candidates split over the devices
 
     radius = MARGIN * float(cfg.scene.grasp_radius)
     t0 = time.perf_counter()

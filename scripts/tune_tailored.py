@@ -32,12 +32,17 @@ from pathlib import Path
 
 import jax
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from jaxbrach._startup import configure  # noqa: E402
+
+configure(None, False)  # like the CLI: every core a host device, the compilation cache
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxbrach as jb  # noqa: E402
+from jaxbrach._devices import shard_batch  # noqa: E402
 from jaxbrach.control._tailored import PHASES, tailored_controller  # noqa: E402
 from jaxbrach.experiments import load_experiment, swing_features  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
@@ -169,7 +174,7 @@ def main(argv=None) -> int:
         return f["closest_approach_m"], f["trunk_at_closest_deg"], f["grasped"] & pulls, tr.ok
 
     def run(cs, dq0, refine=1):
-        out = jax.jit(jax.vmap(lambda c: score(c, dq0, refine)))(
+        out = shard_batch(jax.vmap(lambda c: score(c, dq0, refine)))(
             {k: jnp.asarray(v) for k, v in cs.items()})
         return tuple(np.asarray(x) for x in out)
 

@@ -117,3 +117,26 @@ def test_cli_sets_devices_and_cache_before_jax_starts(tmp_path):
         assert r.stdout.split()[-2:] == ["0", str(n)]
         files = [f for f in cache.rglob("*") if f.is_file()] if cache.exists() else []
         assert bool(files) == (not flags), files
+
+
+def test_rematerialised_steps_give_the_same_gradient():
+    """``simulate(remat=True)`` (each RK4 step recomputed on the way back) differentiates
+    to the gradient of the stored-steps rollout, w.r.t. the start and the model."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxbrach as jb
+
+    m = jb.load_model("three_link")
+    q0 = jnp.asarray([0.3, -0.4, 0.2])
+
+    def loss(q, mass, remat):
+        mm = m.replace(mass=mass)
+        tr = jb.simulate(mm, q, n_steps=60, dt=0.005, remat=remat)
+        return jnp.sum(tr.q[-1] ** 2) + jnp.sum(jb.energy(mm, tr.q[30], tr.qd[30])[0])
+
+    g0 = jax.jit(jax.value_and_grad(lambda q, w: loss(q, w, False), argnums=(0, 1)))(q0, m.mass)
+    g1 = jax.jit(jax.value_and_grad(lambda q, w: loss(q, w, True), argnums=(0, 1)))(q0, m.mass)
+    for a, b in zip(jax.tree.leaves(g0), jax.tree.leaves(g1), strict=True):
+        assert np.all(np.isfinite(a)) and np.any(a != 0)
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)

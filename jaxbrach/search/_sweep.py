@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._devices import padded_size, shard_batch
 from .._errors import ConfigError
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._compare import _rel
@@ -69,14 +70,18 @@ def _weights(stage, point: dict[str, float]) -> tuple[float, float, float]:
 
 
 def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int):
-    """LBFGSB over every grid point at once, stage after stage; (G, J, n) points."""
+    """LBFGSB over every grid point at once, stage after stage; (G, J, n) points. The
+    grid is split over the devices (``_devices.shard_batch``; padded with copies of its
+    last point, dropped at the end)."""
     init, step, _ = _compiled(problem, "lbfgsb", 1e-6, 1e-6)
+    n_grid = len(points)
+    points = points + [points[-1]] * (padded_size(n_grid) - n_grid)
     G = len(points)
     dtype = problem.model.mass.dtype
     x = jnp.zeros((G,) + problem.shape, dtype)
-    vinit = jax.jit(jax.vmap(init, in_axes=(0, 0, None, 0)))
-    vstep = jax.jit(jax.vmap(step, in_axes=(0, 0, 0, None, 0)))
-    vcost = jax.jit(jax.vmap(lambda sp, p: staged_costs(problem, sp, p)[1]))
+    vinit = shard_batch(jax.vmap(init, in_axes=(0, 0, None, 0)), (0, 0, None, 0))
+    vstep = shard_batch(jax.vmap(step, in_axes=(0, 0, 0, None, 0)), (0, 0, 0, None, 0))
+    vcost = shard_batch(jax.vmap(lambda sp, p: staged_costs(problem, sp, p)[1]))
     for stage in problem.stages:
         a, b = stage.columns
         mask = jnp.zeros(problem.shape, bool).at[:, a:b].set(True)
@@ -92,7 +97,7 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
             best_c = np.where(better, c, best_c)
             best_x = np.where(better[:, None, None], np.asarray(evaluated), best_x)
         x = jnp.asarray(best_x)
-    return np.asarray(x)
+    return np.asarray(x)[:n_grid]
 
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
