@@ -93,10 +93,12 @@ def main() -> None:
              "candidates, one process per row, CPU, one device. Peak RSS includes the "
              "imports and the compilation; 'before' is the RSS after loading the problem.",
              "", "| B | remat | RSS before [MB] | peak RSS [MB] | peak - before [MB] | "
-             "compile + 1st run [s] | 2nd run [s] | load avg |", "|---|---|---|---|---|---|---|---|"]
+             "compile + 1st run [s] | 2nd run [s] | load avg |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['batch']} | {'yes' if r['remat'] else 'no'} | "
-                     f"{r['base_mb']:.0f} | {r['peak_mb']:.0f} | {r['peak_mb'] - r['base_mb']:.0f} | "
+                     f"{r['base_mb']:.0f} | {r['peak_mb']:.0f} | "
+                     f"{r['peak_mb'] - r['base_mb']:.0f} | "
                      f"{r['first_s']:.1f} | {r['second_s']:.2f} | {r['load']:.1f} |")
     lines.append("")
     for b in a.batch:
