@@ -102,3 +102,19 @@ def configure(devices: int | None, no_cache: bool) -> dict:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return {"devices": devices, "cache": cache, "applied": True}
+
+
+def release_memory() -> None:
+    """Hand freed heap memory back to the system (glibc ``malloc_trim``; elsewhere only a
+    garbage collection). XLA's compiler frees most of what it allocates (100-600 MB for
+    a search's programs) but glibc keeps the pages in its arenas, so the resident size of
+    a run that compiles program after program climbs by each compilation's peak;
+    the searches call this between stages, before the next stage compiles."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

@@ -39,6 +39,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
+from .._startup import release_memory
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
 from ._objectives import BLOWUP_SPEED, gesture, palm_distance, rollout
@@ -244,6 +245,7 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     mask[:, a:b] = True
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, weights, dtype)
+    release_memory()  # earlier compilations' garbage, before this method's programs compile
     init, step, _ = _compiled(problem, method, rtol, atol)
     t_start = time.perf_counter()
     start_exact = float(_exact_cost(problem)(sp, base))

@@ -64,6 +64,7 @@ import numpy as np
 from jax import Array
 
 from .._devices import shard_batch
+from .._startup import release_memory
 from ..control._points import open_loop
 from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
@@ -306,6 +307,7 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     if stage.i_stop > problem.n_steps:
         raise ValueError(f"stage: {stage.name} needs {stage.i_stop} steps, the problem has "
                          f"{problem.n_steps}")
+    release_memory()  # the previous stage's compilation garbage, before this one compiles
     if not fast:
         plain = shard_batch(jax.vmap(lambda p: stage_cost(problem, stage,
                                                           rollout(problem, p, stage.i_stop))))
