@@ -252,6 +252,7 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     best = [start_exact, x0.copy()]
     history = [(0, start_exact)]
     y, state = init(base, base, mask_j, sp)
+    release_memory()  # init's compilation garbage, before the step compiles
     evals, iters, converged = 0, 0, False
     for iters in range(1, max_steps + 1):
         y, state, aux, evaluated, done = step(y, state, base, mask_j, sp)
