@@ -71,7 +71,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, nargs="+", default=[1, 1024])
     ap.add_argument("--config", default=str(ROOT / "configs" / "search" / "nine_link.toml"))
-    ap.add_argument("--child", nargs=2, metavar=("BATCH", "REMAT"), help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs=2, metavar=("BATCH", "REMAT"),
+                    help="run one case in this process and print its JSON line")
+    ap.add_argument("--rows", nargs="+", metavar="FILE",
+                    help="write the table from the JSON lines of earlier --child runs (cases "
+                    "run side by side) instead of running them one after the other")
     a = ap.parse_args()
     if a.child:
         print(json.dumps(child(a.config, int(a.child[0]), a.child[1] == "1")))
@@ -79,8 +83,11 @@ def main() -> None:
     import numpy as np
 
     rows = []
+    if a.rows:
+        rows = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in a.rows]
+        a.batch = sorted({r["batch"] for r in rows})
     env = {**os.environ, "PYTHONPATH": str(ROOT), "XLA_FLAGS": ""}
-    for b in a.batch:
+    for b in ([] if a.rows else a.batch):
         for remat in (False, True):
             r = subprocess.run([sys.executable, __file__, "--config", a.config, "--child",
                                 str(b), "1" if remat else "0"], capture_output=True, text=True,
