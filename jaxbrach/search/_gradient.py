@@ -103,8 +103,8 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     rollout over ``[0, T]``. The exact cost equals ``_objectives.stage_cost``; the
     surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
     smooth ``|x|``). ``remat``: the rollout's steps are rematerialised under a gradient
-    (``simulate``): the same gradient with a quarter of the memory of storing every RK4
-    stage (a vmapped ``value_and_grad`` over 1024 candidates; scripts/bench_memory.py)."""
+    (``simulate``): the same gradient without storing every RK4 stage of every step
+    (scripts/bench_memory.py measures a vmapped ``value_and_grad`` with and without)."""
     traj = rollout(problem, points, remat=remat)
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
