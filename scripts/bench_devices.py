@@ -8,7 +8,10 @@ times each. Cases: a greedy decision's candidates (9-link FHC evaluator, B = 10,
 free 9-link rollouts of 400 RK4 steps. Reported: min and median wall time, the speed-up
 min(ref) / min(N), and each side's cpu/wall; a speed-up whose sharded side did not get
 its cores (cpu/wall below 0.8 N) or whose reference did not get one (below 0.8) is
-printed as invalid. The machine's load average is printed beside.
+printed as invalid. The machine's load average is printed beside, and the largest
+difference between the two results (the devices' programs see batches of another width,
+which XLA may vectorise differently: a free 9-link rollout of 400 steps differed by
+1.2e-13 rad at B = 256, the candidates' costs not at all at B = 10).
 
     python scripts/bench_devices.py [--devices 2] [--repeats 7]
 """
@@ -77,13 +80,12 @@ def main() -> None:
     rows = []
     for name, f, axes, args in cases:
         one, many = shard_batch(f, axes, n_devices=1), shard_batch(f, axes, n_devices=n)
-        np.testing.assert_allclose(np.asarray(many(*args)), np.asarray(one(*args)),
-                                   rtol=1e-15, atol=1e-15)
+        diff = float(np.max(np.abs(np.asarray(many(*args)) - np.asarray(one(*args)))))
         r = {1: [], n: []}
         for _ in range(a.repeats):
             for k, g in ((1, one), (n, many)):
                 r[k].append(_time(g, args))
-        row = {"case": name, "load": os.getloadavg()[0]}
+        row = {"case": name, "load": os.getloadavg()[0], "diff": diff}
         for k in (1, n):
             w = sorted(t for t, _ in r[k])
             row[k] = (w[0], w[len(w) // 2], float(np.median([c / t for t, c in r[k]])))
@@ -94,14 +96,15 @@ def main() -> None:
         print(row, flush=True)
     lines = ["# One device against N host devices (scripts/bench_devices.py)", "",
              f"CPU, float64, {n} forced host devices in one process, {a.repeats} interleaved "
-             f"repeats; results equal to 1e-15 (checked). Wall times in s.", "",
+             f"repeats. Wall times in s; max |N devices - 1 device| of the results.", "",
              f"| case | 1 device min / median | cpu/wall | {n} devices min / median | "
-             "cpu/wall | speed-up | load avg |", "|---|---|---|---|---|---|---|"]
+             "cpu/wall | speed-up | max difference | load avg |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         sp = f"{r['speedup']:.2f}" + ("" if r["valid"] else " **invalid** (cores not got)")
         lines.append(f"| {r['case']} | {r[1][0]:.4f} / {r[1][1]:.4f} | {r[1][2]:.2f} | "
                      f"{r[n][0]:.4f} / {r[n][1]:.4f} | {r[n][2]:.2f} | {sp} | "
-                     f"{r['load']:.1f} |")
+                     f"{r['diff']:.1e} | {r['load']:.1f} |")
     lines += ["", "Re-run on a quiet machine: under load a speed-up is marked invalid when "
               "a side did not get its cores.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
