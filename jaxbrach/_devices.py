@@ -15,8 +15,10 @@ result. One device: the function is called as it is. The same code therefore use
   every process must call the function with the same inputs, and the result is gathered
   to every process).
 
-Each device computes its candidates with the same program as one device would, so
-results equal the single-device ones (tests/test_devices.py checks to rounding).
+Each device runs the single-device program on a narrower batch, so results equal the
+single-device ones to rounding: bitwise for the greedy search's candidate costs
+(tests/test_devices.py), while XLA may vectorise another batch width differently (a free
+9-link rollout of 400 steps at B = 256 differed by 1.2e-13 rad, scripts/bench_devices.py).
 """
 
 from __future__ import annotations
