@@ -103,8 +103,9 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     rollout over ``[0, T]``. The exact cost equals ``_objectives.stage_cost``; the
     surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
     smooth ``|x|``). ``remat``: the rollout's steps are rematerialised under a gradient
-    (``simulate``): the same gradient without storing every RK4 stage of every step
-    (scripts/bench_memory.py measures a vmapped ``value_and_grad`` with and without)."""
+    (``simulate``): the same gradient (to 2e-14 relative) without storing every RK4 stage
+    of every step; a vmapped ``value_and_grad`` over 1024 9-link candidates peaked at
+    1.4 GB instead of 4.1 GB (results/bench/memory.md)."""
     traj = rollout(problem, points, remat=remat)
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
