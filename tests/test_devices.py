@@ -51,6 +51,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow  # 106 s at load 4 (four evaluator/rollout compilations in a subprocess)
 def test_two_host_devices_give_one_device_results():
     env = {**os.environ, "PYTHONPATH": str(ROOT),
            "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
