@@ -44,6 +44,10 @@ from pathlib import Path
 
 import jax
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from jaxbrach._startup import configure  # noqa: E402
+
+configure(None, False)  # like the CLI: every core a host device, the compilation cache
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402

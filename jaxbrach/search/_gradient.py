@@ -39,6 +39,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
+from .._startup import release_memory
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
 from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
@@ -96,12 +97,16 @@ def stage_params(stage: Stage, weights: tuple[float, float, float] | None = None
         i_stop=jnp.asarray(stage.i_stop))
 
 
-def staged_costs(problem: SearchProblem, sp: StageParams, points) -> tuple[Array, Array]:
+def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool = True
+                 ) -> tuple[Array, Array]:
     """``(surrogate, exact)`` cost of ``points`` (J, n) for the stage ``sp``, from one
     rollout over ``[0, T]``. The exact cost equals ``_objectives.stage_cost``; the
     surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
-    smooth ``|x|``)."""
-    traj = rollout(problem, points)
+    smooth ``|x|``). ``remat``: the rollout's steps are rematerialised under a gradient
+    (``simulate``): the same gradient (to 2e-14 relative) without storing every RK4 stage
+    of every step; a vmapped ``value_and_grad`` over 1024 9-link candidates peaked at
+    1.4 GB instead of 4.1 GB (results/bench/memory.md)."""
+    traj = rollout(problem, points, remat=remat)
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
     rows = [PHASE_ROW[r] for r in GESTURE_ROWS]
@@ -249,12 +254,14 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     mask[:, a:b] = True
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, weights, dtype)
+    release_memory()  # earlier compilations' garbage, before this method's programs compile
     init, step, _ = _compiled(problem, method, rtol, atol)
     t_start = time.perf_counter()
     start_exact = float(_exact_cost(problem)(sp, base))
     best = [start_exact, x0.copy()]
     history = [(0, start_exact)]
     y, state = init(base, base, mask_j, sp)
+    release_memory()  # init's compilation garbage, before the step compiles
     evals, iters, converged = 0, 0, False
     for iters in range(1, max_steps + 1):
         y, state, aux, evaluated, done = step(y, state, base, mask_j, sp)

@@ -66,6 +66,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from .._devices import shard_batch
+from .._startup import release_memory
 from ..control._points import open_loop
 from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
@@ -241,13 +243,15 @@ def stage_cost(problem: SearchProblem, stage: Stage, traj: Trajectory) -> Array:
 
 # ---------------------------------------------------------------- rollouts
 
-def rollout(problem: SearchProblem, points, n_steps: int | None = None) -> Trajectory:
+def rollout(problem: SearchProblem, points, n_steps: int | None = None, *,
+            remat: bool = False) -> Trajectory:
     """Play ``points`` (J, n) N m open loop from the problem's start over ``[0, T]``
-    (or ``n_steps`` steps): the trajectory for reporting."""
+    (or ``n_steps`` steps): the trajectory for reporting. ``remat``: rematerialise the
+    steps under a gradient (``simulate``), as every objective differentiated here does."""
     return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt,
                     n_steps=problem.n_steps if n_steps is None else n_steps,
                     controller=open_loop, params=problem.control_points(points),
-                    hold=problem.hold)
+                    hold=problem.hold, remat=remat)
 
 
 def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
@@ -257,7 +261,7 @@ def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
     over); differentiable w.r.t. ``points`` through a full scan rollout to the stage's
     last sample. ``inf`` (zero gradient) where the rollout blew up.
     """
-    traj = rollout(problem, points, stage.i_stop)
+    traj = rollout(problem, points, stage.i_stop, remat=True)
     q_end, qd_end = traj.q[stage.i_end], traj.qd[stage.i_end]
     E = energy_term(problem, stage, q_end, qd_end)
     row, eps = stage.gesture_row, problem.gesture_eps
@@ -298,7 +302,8 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     All candidates must differ from each other only in control-point column ``column``
     (the greedy protocol: one point adjusted by several steps). Non-finite or blown-up
     rollouts cost ``+inf``. The batch is vmapped under one jit, compiled once per batch
-    size B (keep B constant in a search).
+    size B (keep B constant in a search), and split over the devices
+    (``_devices.shard_batch``).
 
     ``fast=False`` rolls every candidate out from t = 0 and applies :func:`stage_cost`.
     ``fast=True`` uses that the column's B-spline basis is zero before its first knot:
@@ -316,9 +321,10 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     if stage.i_stop > problem.n_steps:
         raise ValueError(f"stage: {stage.name} needs {stage.i_stop} steps, the problem has "
                          f"{problem.n_steps}")
+    release_memory()  # the previous stage's compilation garbage, before this one compiles
     if not fast:
-        plain = jax.jit(jax.vmap(lambda p: stage_cost(problem, stage,
-                                                      rollout(problem, p, stage.i_stop))))
+        plain = shard_batch(jax.vmap(lambda p: stage_cost(problem, stage,
+                                                          rollout(problem, p, stage.i_stop))))
 
         def evaluate_plain(candidates, column: int) -> np.ndarray:
             c, _ = _as_candidates(problem, candidates, column)
@@ -326,7 +332,7 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
         return evaluate_plain
 
     base_fn = jax.jit(lambda p: rollout(problem, p, stage.i_stop))
-    batch_fn = jax.jit(_fast_costs(problem, stage))
+    batch_fn = shard_batch(_fast_costs(problem, stage), (None, None, None, None, 0))
     cache: dict = {}
 
     def evaluate(candidates, column: int) -> np.ndarray:
