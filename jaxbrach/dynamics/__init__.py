@@ -9,7 +9,13 @@ from ._dynamics import (
     gravity_forces,
     mass_matrix,
 )
-from ._forces import HoldingBar, holding_force, holding_generalised_force
+from ._forces import (
+    HoldingBar,
+    JointLimits,
+    holding_force,
+    holding_generalised_force,
+    limit_torque,
+)
 from ._kinematics import (
     absolute_angles,
     center_of_mass,
@@ -23,7 +29,7 @@ from ._kinematics import (
     shoulder,
 )
 
-__all__ = ["HoldingBar", "absolute_angles", "bias_forces", "center_of_mass",
+__all__ = ["HoldingBar", "JointLimits", "limit_torque", "absolute_angles", "bias_forces", "center_of_mass",
            "center_of_mass_velocity", "com_height", "energy", "external_force",
            "forward_dynamics", "gravity_forces", "holding_force", "holding_generalised_force",
            "link_frames", "mass_matrix", "palm", "palm_velocity", "point_jacobian",

@@ -34,3 +34,43 @@ def holding_generalised_force(model: Model, hold: HoldingBar, holding, q: Array,
     f = jnp.asarray(holding, q.dtype) * holding_force(model, hold, q, qd)
     power = f @ palm_velocity(model, q, qd)
     return external_force(model, q, model.grasp_link, model.length[model.grasp_link], f), power
+
+
+class JointLimits(eqx.Module):
+    """Joint-range limits as a stiff, damped one-sided spring at each end of every joint's
+    range ``[model.angle_lower, model.angle_upper]`` (an extension: the thesis's joints are
+    unlimited, §3.2; off unless passed to :func:`jaxbrach.simulate`).
+
+    Beyond an end by ``p > 0`` rad, moving outwards at ``p'`` rad/s, the joint feels
+    ``k p + c min(p / depth, 1) p'`` N m back towards the range, clipped at zero so that it
+    only ever pushes (never pulls the joint outwards while it comes back fast). The
+    damping fades in over the first ``depth`` rad: the torque is then continuous in the
+    state, which keeps RK4 near its fourth order across a contact (a damper switched on
+    at ``p = 0`` costs it two orders). Inside the range the torque is exactly zero, so it
+    does no work there.
+    """
+
+    stiffness: Array  # () or (n,) N m/rad
+    damping: Array    # () or (n,) N m s/rad
+    depth: Array = eqx.field(default_factory=lambda: jnp.asarray(DAMPING_DEPTH))  # () rad
+
+
+DAMPING_DEPTH = 0.01  # rad (0.57 deg): penetration over which the limit damping fades in
+
+
+def limit_torque(model: Model, limits: JointLimits, q: Array, qd: Array) -> Array:
+    """(n,) N m, the generalised force of :class:`JointLimits` (one component per joint:
+    ``q`` are relative joint angles, so a joint torque is its own generalised force)."""
+    k, c, depth = limits.stiffness, limits.damping, limits.depth
+    over = jnp.maximum(q - model.angle_upper, 0.0)   # > 0 beyond the upper end
+    under = jnp.maximum(model.angle_lower - q, 0.0)  # > 0 beyond the lower end
+    push_down = jnp.maximum(k * over + c * jnp.minimum(over / depth, 1.0) * qd, 0.0)
+    push_up = jnp.maximum(k * under - c * jnp.minimum(under / depth, 1.0) * qd, 0.0)
+    return push_up - push_down
+
+
+def limit_generalised_force(model: Model, limits: JointLimits, q: Array, qd: Array
+                            ) -> tuple[Array, Array]:
+    """(n,) the limit torques of :func:`limit_torque` and their power (W)."""
+    tau = limit_torque(model, limits, q, qd)
+    return tau, tau @ qd

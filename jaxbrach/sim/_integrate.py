@@ -10,7 +10,10 @@ The holding-bar force (eqs 4.8–4.9) is switched per step: a step is held when
 its midpoint is before ``hold.release``, i.e. the release time is rounded to the
 nearest step boundary.
 
-The work done on the body (joint torques plus the holding-bar force) is
+Optional joint-range limits (``limits``, a one-sided spring-damper at each end of every
+joint's range, :class:`~jaxbrach.dynamics.JointLimits`) act as one more generalised force.
+
+The work done on the body (joint torques, the holding-bar force and any limit torques) is
 integrated alongside the state by the same RK4 stages, so the work–energy
 identity ``ΔE = W`` can be checked to integrator accuracy.
 
@@ -31,7 +34,12 @@ from jax import Array
 
 from .._errors import SimulationError
 from ..dynamics._dynamics import forward_dynamics
-from ..dynamics._forces import HoldingBar, holding_generalised_force
+from ..dynamics._forces import (
+    HoldingBar,
+    JointLimits,
+    holding_generalised_force,
+    limit_generalised_force,
+)
 from ..model._model import Model
 
 DEFAULT_DT = 0.0025  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
@@ -70,8 +78,9 @@ def applied_torque(model: Model, controller: Controller | None, params, t, q, qd
     return jnp.clip(tau, -model.torque_limit, model.torque_limit)
 
 
-def _vector_field(model, controller, params, hold):
-    """``f(t, q, qd, holding) -> (qd, qdd, power, tau)``; ``holding`` switches the palm force."""
+def _vector_field(model, controller, params, hold, limits=None):
+    """``f(t, q, qd, holding) -> (qd, qdd, power, tau)``; ``holding`` switches the palm force,
+    ``limits`` (optional :class:`JointLimits`) adds the joint-range springs."""
     def f(t, q, qd, holding):
         tau = applied_torque(model, controller, params, t, q, qd)
         power = tau @ qd
@@ -79,6 +88,9 @@ def _vector_field(model, controller, params, hold):
         if hold is not None:
             q_ext, p_ext = holding_generalised_force(model, hold, holding, q, qd)
             power = power + p_ext
+        if limits is not None:
+            q_lim, p_lim = limit_generalised_force(model, limits, q, qd)
+            q_ext, power = (q_lim if q_ext is None else q_ext + q_lim), power + p_lim
         return qd, forward_dynamics(model, q, qd, tau, q_ext), power, tau
     return f
 
@@ -98,8 +110,8 @@ def rk4_step(f, t, q, qd, dt, *args):
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller"))
-def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
-    f = _vector_field(model, controller, params, hold)
+def _simulate(model, q0, qd0, dt, params, hold, t0, limits=None, *, n_steps, controller):
+    f = _vector_field(model, controller, params, hold, limits)
     dtype = q0.dtype
 
     def step(carry, k):
@@ -131,7 +143,8 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller):
 
 def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
              n_steps: int | None = None, controller: Controller | None = None, params=None,
-             hold: HoldingBar | None = None, t0: float = 0.0) -> Trajectory:
+             hold: HoldingBar | None = None, t0: float = 0.0,
+             limits: JointLimits | None = None) -> Trajectory:
     """Integrate eq. 3.1 with fixed-step RK4 from ``(q0, qd0)``.
 
     Parameters
@@ -141,6 +154,8 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
     dt : s, step. ``duration`` (s) or ``n_steps`` sets the length.
     controller, params : torque law ``controller(t, q, qd, params) -> (n,)`` N m.
     hold : optional holding-bar PD force on the palm (eqs 4.8–4.9).
+    limits : optional joint-range springs (:class:`~jaxbrach.dynamics.JointLimits`; off by
+        default, as in the thesis); their work is part of ``Trajectory.work``.
 
     Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
     """
@@ -159,7 +174,7 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
             raise ValueError(f"duration: expected a positive time in s, got {duration}")
         n_steps = int(round(duration / dt))
     return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
-                     jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller)
+                     jnp.asarray(t0, dtype), limits, n_steps=int(n_steps), controller=controller)
 
 
 

@@ -1,0 +1,105 @@
+"""Joint-range limits (a stiff, damped one-sided spring at each range end, off by default):
+no torque and no work inside the range, the work-energy identity with them on, and joints
+kept near their ranges where unlimited joints swing far beyond. Float64 (conftest)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxbrach as jb
+from jaxbrach.dynamics import JointLimits, limit_torque
+from jaxbrach.experiments import load_free_swing
+
+CFG = load_free_swing("configs/experiments/free_swing_three_link.toml")
+MODEL = CFG.model
+LIMITS = JointLimits(stiffness=jnp.asarray(200.0), damping=jnp.asarray(2.0))
+
+
+def total_energy(model, traj):
+    ke, pe = jax.vmap(lambda q, qd: jb.energy(model, q, qd))(traj.q, traj.qd)
+    return np.asarray(ke + pe)
+
+
+def test_limit_torque_is_zero_inside_and_restoring_outside():
+    rng = np.random.default_rng(0)
+    lo, hi = np.asarray(MODEL.angle_lower), np.asarray(MODEL.angle_upper)
+    q_in = rng.uniform(lo, hi, size=(200, MODEL.n))
+    qd = rng.normal(0.0, 20.0, size=(200, MODEL.n))
+    tau_in = jax.vmap(lambda q, v: limit_torque(MODEL, LIMITS, q, v))(q_in, qd)
+    assert np.all(np.asarray(tau_in) == 0.0)
+    # beyond the upper end at rest: pushed back down by k * excess; beyond the lower: up
+    ex = 0.05
+    tau_hi = np.asarray(limit_torque(MODEL, LIMITS, jnp.asarray(hi + ex), jnp.zeros(MODEL.n)))
+    tau_lo = np.asarray(limit_torque(MODEL, LIMITS, jnp.asarray(lo - ex), jnp.zeros(MODEL.n)))
+    np.testing.assert_allclose(tau_hi, -200.0 * ex, rtol=1e-12)
+    np.testing.assert_allclose(tau_lo, 200.0 * ex, rtol=1e-12)
+    # one-sided: coming back fast, the damper never pulls the joint outwards
+    back = np.asarray(limit_torque(MODEL, LIMITS, jnp.asarray(hi + ex), -jnp.full(MODEL.n, 50.)))
+    assert np.all(back == 0.0)
+
+
+def test_limits_change_nothing_inside_the_range():
+    """The calibrated 3-link free swing stays inside every range for its first 0.9 s (its
+    unpowered arm passes its 270 deg end at 0.985 s): with the limits on it is the same
+    trajectory, bit for bit, and the limits do no work."""
+    off = jb.simulate(MODEL, CFG.q0, dt=CFG.dt, duration=0.9).check()
+    on = jb.simulate(MODEL, CFG.q0, dt=CFG.dt, duration=0.9, limits=LIMITS).check()
+    q = np.asarray(off.q)
+    assert np.all((q > np.asarray(MODEL.angle_lower)) & (q < np.asarray(MODEL.angle_upper)))
+    np.testing.assert_array_equal(np.asarray(on.q), q)
+    np.testing.assert_array_equal(np.asarray(on.work), np.asarray(off.work))
+
+
+def _narrow(model):
+    """The 3-link model with its trunk joint limited to [-10, 45] deg and its arm to
+    [-130, -80] deg (the start, 33 and -106 deg, inside), so that constant torques of
+    +30 and -20 N m drive both past their ends."""
+    return model.replace(angle_lower=jnp.radians(jnp.array([-180.0, -10.0, -130.0])),
+                         angle_upper=jnp.radians(jnp.array([180.0, 45.0, -80.0])))
+
+
+TAU = jnp.array([0.0, 30.0, -20.0])
+
+
+def _push(t, q, qd, params):
+    return params  # constant torques, N m
+
+
+def _excursion_deg(model, tr):
+    q = np.asarray(tr.q)
+    return np.degrees(np.max(np.maximum(q - np.asarray(model.angle_upper), 0)
+                             + np.maximum(np.asarray(model.angle_lower) - q, 0), axis=0))
+
+
+def test_work_energy_identity_with_limits_on():
+    """E(t) - E(0) equals the integrated work of the torques and the limit springs to
+    integrator accuracy: the residual is tiny and falls by more than 8x when dt halves
+    (the limit torque is continuous in the state, so RK4 keeps close to its order); the
+    limits do real work (the run hits them)."""
+    m = _narrow(MODEL)
+    resid = []
+    for dt in (0.0005, 0.00025):
+        tr = jb.simulate(m, CFG.q0, dt=dt, duration=1.0, controller=_push, params=TAU,
+                         limits=LIMITS).check()
+        e = total_energy(m, tr)
+        resid.append(float(np.max(np.abs(e - e[0] - np.asarray(tr.work)))))
+    ke = np.asarray(jax.vmap(lambda q, qd: jb.energy(m, q, qd)[0])(tr.q, tr.qd))
+    # the limits' own work: total work minus the (trapezoid) work of the applied torques
+    p_tau = np.sum(np.asarray(tr.tau) * np.asarray(tr.qd), axis=1)
+    w_tau = np.concatenate([[0.0], np.cumsum(0.5 * (p_tau[1:] + p_tau[:-1]) * 0.00025)])
+    assert np.max(np.abs(np.asarray(tr.work) - w_tau)) > 1.0  # the springs do work (J)
+    assert np.all(_excursion_deg(m, tr)[1:] > 1.0)  # both joints went past their ends
+    assert resid[1] < 1e-7 * ke.max(), (resid, ke.max())
+    assert resid[0] / resid[1] > 8.0, resid
+
+
+def test_limits_keep_joints_near_their_range():
+    """Constant torques spin the unlimited joints far past their ends (the arm goes round
+    and round); with the limits the excursions stay near the static deflection tau / k
+    (8.6 and 5.7 deg) plus what gravity and the swing's momentum add."""
+    m = _narrow(MODEL)
+    kw = dict(dt=0.0005, duration=1.0, controller=_push, params=TAU)
+    e_free = _excursion_deg(m, jb.simulate(m, CFG.q0, **kw).check())
+    e_lim = _excursion_deg(m, jb.simulate(m, CFG.q0, limits=LIMITS, **kw).check())
+    assert e_free[1] > 60.0 and e_free[2] > 60.0, e_free
+    assert e_lim[1] < 20.0 and e_lim[2] < 20.0, e_lim
