@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._defaults import DEFAULT_DT
+
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "configs" / "experiments"
 
@@ -64,6 +66,9 @@ def _run(args, prefix: str, what: str) -> int:
             ("lowest COM height [m]", "com_min_m", "com_min_time_s"),
             ("highest COM on the up-swing [m]", "com_upswing_max_m", "com_upswing_max_time_s"),
             ("closest approach to target [m]", "closest_approach_m", "closest_approach_time_s")]
+    if th.get("row"):
+        print(f"  thesis: Table 8.1 row \"{th['row']}\" (E_k {th['peak_kinetic_J']} J, E_p "
+              f"{th['com_upswing_max_m']} m: the highest COM after the lowest point)")
     print(f"  {'':34s} {'jaxbrach':>10s} {'at [s]':>7s} {'thesis':>8s} {'at [s]':>7s}")
     for label, key, tkey in rows:
         tv = th.get(key)
@@ -90,6 +95,9 @@ def cmd_tailored(args) -> int:
 
 
 def cmd_export_mjcf(args) -> int:
+    from .experiments._free_swing import set_precision
+
+    set_precision("float64")  # before the model is loaded: the TOML's numbers, exactly
     from .mjcf import export_mjcf
     from .model import load_model
 
@@ -174,6 +182,11 @@ def cmd_integrate(args) -> int:
           f"{s['closest_approach_m']:.4f} m at {s['closest_approach_time_s']:.3f} s")
     print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
                                           else ""))
+    th = s.get("thesis", {})
+    if th.get("row"):
+        print(f"  thesis Table 8.1 row \"{th['row']}\": peak kinetic energy "
+              f"{th['peak_kinetic_J']} J, highest COM after the lowest point (E_p) "
+              f"{th['com_upswing_max_m']} m")
     print(f"wrote {out} ({s['wall_time_s']:.0f} s)")
     return 0
 
@@ -342,7 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(gradient runs vmapped over the grid)")
     sw.add_argument("config", nargs="?", default="nine_link",
                     help="search config (.toml) or model name (default: nine_link)")
-    sw.add_argument("--strategy", default="fhc", choices=["phc", "fhc", "pfhc"])
+    sw.add_argument("--strategy", default="fhc", choices=["phc", "fhc", "pfhc"],
+                    help="the strategy whose stage weights are swept: phc, fhc or pfhc, as "
+                    "configured in the search config (default: %(default)s)")
     sw.add_argument("--grid", nargs="+", default=["distance=30,100,300", "gesture=0.3,1,3"],
                     help="two terms with comma-separated weights (default: %(default)s)")
     sw.add_argument("--quick", action="store_true", help="small budgets")
@@ -353,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("model", help="model name or model .toml")
     ex.add_argument("--out", help="output .xml (default: stdout)")
     ex.add_argument("--dt", type=positive_float, default=None,
-                    help="timestep in s (default: DEFAULT_DT)")
+                    help=f"timestep in s (default: {DEFAULT_DT}, jaxbrach.DEFAULT_DT)")
     ex.set_defaults(func=cmd_export_mjcf)
     ed = sub.add_parser("edit", help="thesis §6: interactive control, edit control points by "
                         "key while the swing replays")

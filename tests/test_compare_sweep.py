@@ -31,6 +31,15 @@ def test_compare_writes_table_and_plots(tmp_path):
     assert len(rows) == 1 + len(labels) and all(len(r) == len(rows[0]) for r in rows)
     md = (tmp_path / "table.md").read_text()
     assert "| phc_greedy |" in md and "3-link PHC grasps" in md
+    assert "(thesis E_p) [m]" in md and "fastest joint [rad/s]" in md
+    # every run directory is labelled with its own method and its own Table 8.1 row
+    want = {"free_swing": "3-Link FreeSwing", "tailored": "3-Link Tailored",
+            "phc_greedy": "3-Link Heuristic", "phc_bfgs": None, "phc_greedy_tailored": None}
+    for lab, row in want.items():
+        s = json.loads((tmp_path / lab / "summary.json").read_text())
+        assert s["experiment"] == lab
+        assert s["thesis"].get("row") == row
+        assert s["fastest_joint"]["rad_s"] > 0 and "beyond_range_deg" in s
     for name in ["objective_vs_rollouts.png", "search.toml", "settings.json"]:
         assert (tmp_path / name).stat().st_size > 0
     for lab in labels[2:]:

@@ -4,7 +4,8 @@ MuJoCo builds M, V and G by its own recursive algorithms (composite rigid body,
 RNE), so agreement checks eq. 3.1 of the thesis (§3.3) and the §3.2 model
 geometry of both implementations, and the RK4 of §3.3 step by step.
 
-Achieved (float64, this machine, DEFAULT_DT = 5 ms when measured): M and qfrc_bias to ~1e-15
+Achieved (float64, this machine, measured at dt = 5 ms, the default step then; DEFAULT_DT is
+2.5 ms now): M and qfrc_bias to ~1e-15
 relative, one RK4 step to ~2e-15 rad (qd ~6e-13 rad/s from 20 rad/s starts with
 saturated torques), 1.2 s trajectories to ~2e-15 rad (3-link) and ~7e-12 rad
 (9-link). Both engines run the same classical RK4 on the same ODE, so the only

@@ -29,7 +29,8 @@ from ._kinematics import (
     shoulder,
 )
 
-__all__ = ["HoldingBar", "JointLimits", "limit_torque", "absolute_angles", "bias_forces", "center_of_mass",
+__all__ = ["HoldingBar", "JointLimits", "limit_torque",
+           "absolute_angles", "bias_forces", "center_of_mass",
            "center_of_mass_velocity", "com_height", "energy", "external_force",
            "forward_dynamics", "gravity_forces", "holding_force", "holding_generalised_force",
            "link_frames", "mass_matrix", "palm", "palm_velocity", "point_jacobian",

@@ -102,7 +102,8 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
-    """(kinetic J, potential J); potential is zero at the level ``y = 0`` (the holding bar)."""
+    """(kinetic J, potential J); potential ``M g y_COM`` is zero at world ``y = 0``, which is
+    the holding bar only when ``model.anchor`` is at y = 0 (as in the shipped models)."""
     phi, C, w = _abs_terms(model, q)
     phid = _A(model, q.dtype) @ qd
     ke = 0.5 * phid @ (_H(model, phi, C) @ phid)
@@ -111,7 +112,8 @@ def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
 
 
 def com_height(model: Model, q: Array) -> Array:
-    """() m, height of the whole-body centre of mass above the holding bar (y = 0)."""
+    """() m, world height ``y`` of the whole-body centre of mass (``y = 0`` is the holding bar
+    only when ``model.anchor`` is at y = 0, as in the shipped models)."""
     phi, _, w = _abs_terms(model, q)
     return model.anchor[1] + w @ (-jnp.cos(phi)) / jnp.sum(model.mass)
 

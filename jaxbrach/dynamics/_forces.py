@@ -7,7 +7,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..model._model import Model
-from ._dynamics import external_force
+from ._dynamics import external_force, mass_matrix
 from ._kinematics import palm, palm_velocity
 
 
@@ -74,3 +74,24 @@ def limit_generalised_force(model: Model, limits: JointLimits, q: Array, qd: Arr
     """(n,) the limit torques of :func:`limit_torque` and their power (W)."""
     tau = limit_torque(model, limits, q, qd)
     return tau, tau @ qd
+
+
+def scaled_joint_limits(model: Model, q0: Array, deflection: float, damping_ratio: float
+                        ) -> JointLimits:
+    """:class:`JointLimits` sized per joint from the model: stiffness
+    ``k_i = tau_max,i / deflection`` (N m/rad; ``deflection`` rad is how far the joint's
+    full torque pushes it past an end; a passive joint takes the model's largest torque
+    limit) and damping ``c_i = 2 zeta sqrt(k_i I_i)`` (``zeta = damping_ratio``) with
+    ``I_i = 1 / (M(q0)^-1)_ii`` kg m^2, the joint's effective inertia at the pose ``q0``.
+    """
+    tau = jnp.where(model.torque_limit > 0, model.torque_limit, jnp.max(model.torque_limit))
+    k = tau / deflection
+    inertia = 1.0 / jnp.diag(jnp.linalg.inv(mass_matrix(model, jnp.asarray(q0))))
+    return JointLimits(stiffness=k, damping=2.0 * damping_ratio * jnp.sqrt(k * inertia))
+
+
+def limit_frequency(model: Model, limits: JointLimits, q0: Array) -> Array:
+    """(n,) rad/s, each joint's natural frequency against its limit spring at ``q0``,
+    ``sqrt(k_i (M^-1)_ii)``: RK4 resolves the bounce while ``omega dt`` stays near 1."""
+    minv = jnp.diag(jnp.linalg.inv(mass_matrix(model, jnp.asarray(q0))))
+    return jnp.sqrt(limits.stiffness * minv)

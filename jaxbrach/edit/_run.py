@@ -47,6 +47,7 @@ from ..experiments._free_swing import (
     write_run,
 )
 from ..experiments._metrics import swing_features
+from ..experiments._report import joint_report, table81_row
 from ..sim._integrate import Trajectory
 from ._session import EditSession, load_log, replay_state
 
@@ -188,20 +189,6 @@ def arm_path(model, traj: Trajectory, release: float, t_end: float) -> dict:
             "over_head": bool(above > 0.0 and bool(crossed))}
 
 
-def joint_report(model, traj: Trajectory, release: float, t_end: float) -> dict:
-    """Between ``release`` and ``t_end`` (s): the fastest joint (rad/s) and the worst
-    excursion beyond each joint's angle range (deg; the dynamics do not enforce ranges)."""
-    t = np.asarray(traj.t)
-    sel = (t >= release - TOL_S) & (t <= t_end + TOL_S)
-    q, qd = np.asarray(traj.q)[sel], np.abs(np.asarray(traj.qd)[sel])
-    lo, hi = np.asarray(model.angle_lower), np.asarray(model.angle_upper)
-    out = np.degrees(np.maximum(q - hi, 0) + np.maximum(lo - q, 0)).max(axis=0)
-    j = int(np.argmax(qd.max(axis=0)))
-    return {"fastest_joint": {"joint": model.names[j], "rad_s": float(qd[:, j].max())},
-            "beyond_range_deg": {model.names[i]: round(float(out[i]), 2)
-                                 for i in range(model.n) if out[i] > 0}}
-
-
 def _features(cfg: InteractiveConfig, traj: Trajectory) -> dict:
     f = {k: v.item() for k, v in jax.jit(swing_features)(
         cfg.model, cfg.scene, traj, cfg.experiment.release).items()}
@@ -251,7 +238,8 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="interactive", dt=cfg.dt,
                               duration=cfg.duration, controller=None, source=cfg.source)
     title = f"interactive control: {cfg.name} ({cfg.model.name})"
-    summary = write_run(out, exp, traj, title=title)
+    summary = write_run(out, exp, traj, title=title, thesis=table81_row(cfg.model.name,
+                                                                         cfg.table81))
     summary.update(_features(cfg, traj))
     atomic_write_text(out / "config.toml", to_toml(cfg.resolved(),
                                                    header=f"resolved from {rel(cfg.source)}"))

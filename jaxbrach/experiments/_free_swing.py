@@ -16,6 +16,8 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     dt_s = 0.002               # default: jaxbrach.DEFAULT_DT
     release_s = 0.0            # the palm holds the rear bar until this time
     dtype = "float64"          # or "float32"
+    table81 = "9-Link FreeSwing"   # optional: its thesis Table 8.1 row (default: the
+                                   # model's FreeSwing row for a free swing, else none)
     [initial]
     pose_deg = [...]           # angular sensors in DEGREES, model link order
     [scene]                    # see jaxbrach.model.Scene
@@ -50,9 +52,10 @@ from ..model._scene import Scene, scene_from_table
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import phase_sequence
 from ._metrics import energy_series, palm_distance_series, swing_features
+from ._report import TABLE_81, joint_report, table81_row, thesis_figures
 
 _EXP_KEYS = {"kind", "name", "model", "controller", "duration_s", "dt_s", "release_s", "dtype",
-             "description", "start_from"}
+             "description", "start_from", "table81"}
 KINDS = {"free_swing", "tailored"}
 
 
@@ -77,6 +80,7 @@ class FreeSwingConfig:
     raw: dict
     controller: TailoredConfig | None = None
     controller_path: str = ""
+    table81: str = ""   # thesis Table 8.1 row ("" none; free swings default to theirs)
 
     def controller_params(self):
         """``(controller, params)`` for :func:`jaxbrach.simulate` (``(None, None)`` if free)."""
@@ -203,7 +207,12 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         kp = h.numbers("kp", (3000.0, 3000.0), length=2, lo=0.0, hi=1e7, unit="N/m")
         kd = h.numbers("kd", (15.0, 15.0), length=2, lo=0.0, hi=1e5, unit="N s/m")
     name = e.string("name", path.stem)
-    return FreeSwingConfig(source=str(path), kind=kind, name=name, model_path=str(mpath),
+    table81 = e.string("table81", "")
+    if table81 and table81 not in TABLE_81:
+        raise e.error("table81", f"a row of thesis Table 8.1, one of {sorted(TABLE_81)}",
+                      table81)
+    return FreeSwingConfig(table81=table81,
+                           source=str(path), kind=kind, name=name, model_path=str(mpath),
                            model=model, scene=scene, q0=q0, qd0=qd0, duration=duration, dt=dt,
                            release=release, dtype=dtype, hold_kp=kp, hold_kd=kd, raw=t.data,
                            controller=controller, controller_path=cpath)
@@ -226,9 +235,17 @@ THESIS_FREE_SWING = {
 }
 
 
-def _reference_marks(model_name: str) -> dict:
+def _reference_marks(model_name: str, row: str) -> dict | None:
+    """Thesis marks of a run's plot (``plot_energy_distance``): a FreeSwing row's points of
+    §8.1, another row's Table 8.1 E_k and E_p as levels; None without a row."""
+    if row not in TABLE_81:
+        return None
+    if not row.endswith("FreeSwing"):
+        ek, ep, _ = TABLE_81[row]
+        return {"kinetic": [(None, ek)], "com": [(None, ep)], "distance": [],
+                "label": f"thesis Table 8.1: {row}"}
     ref = THESIS_FREE_SWING.get(model_name, {})
-    marks: dict = {"kinetic": [], "com": [], "distance": []}
+    marks: dict = {"kinetic": [], "com": [], "distance": [], "label": "thesis §8.1"}
     if "peak_kinetic_time_s" in ref:
         marks["kinetic"].append((ref["peak_kinetic_time_s"], ref["peak_kinetic_J"]))
     if "com_min_time_s" in ref:
@@ -242,8 +259,30 @@ def _reference_marks(model_name: str) -> dict:
     return marks
 
 
-def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) -> dict:
-    """Write the run directory: trajectory.npz, summary.json, plots, resolved config."""
+def run_thesis_row(cfg: FreeSwingConfig) -> str:
+    """The Table 8.1 row of an experiment: its ``table81``, else a free swing's own row."""
+    if cfg.table81:
+        return cfg.table81
+    return table81_row(cfg.model.name, "FreeSwing") if cfg.kind == "free_swing" else ""
+
+
+def thesis_summary(model_name: str, row: str) -> dict:
+    """The ``thesis`` entry of a summary: the row's Table 8.1 figures (for a FreeSwing row
+    also §8.1's times and extrema), ``{}`` without a row."""
+    out = thesis_figures(row)
+    if out and row.endswith("FreeSwing"):
+        out.update(THESIS_FREE_SWING.get(model_name, {}))
+    return out
+
+
+def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
+              method: str | None = None, thesis: str | None = None) -> dict:
+    """Write the run directory: trajectory.npz, summary.json, plots, resolved config.
+
+    ``method`` labels a run that is not the experiment itself (e.g. a search started from
+    it: ``summary.json`` then says ``method`` and ``start_experiment``); ``thesis`` is its
+    Table 8.1 row (default :func:`run_thesis_row`; ``""`` none), whose figures the summary
+    and the plot show."""
     from ..io._files import atomic_write_text, save_npz, to_toml, write_json
     from ..io._plots import plot_energy_distance, plot_strobe
 
@@ -253,14 +292,20 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
     e = {k: np.asarray(v) for k, v in energy_series(model, traj).items()}
     dist = np.asarray(palm_distance_series(model, scene, traj))
     phases = np.asarray(phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release))
+    row = run_thesis_row(cfg) if thesis is None else thesis
+    label = {"experiment": cfg.name} if method is None else {
+        "experiment": method, "method": method, "start_experiment": cfg.name}
     summary = {
-        "experiment": cfg.name, "model": model.name,
-        "units": {"energy": "J", "height": "m (COM above the holding bar)", "distance": "m",
+        **label, "model": model.name,
+        "units": {"energy": "J", "height": "m (COM height y; world y = 0, the holding bar of "
+                  "the shipped models)", "distance": "m",
                   "time": "s"},
         **{k: (bool(v) if k == "grasped" else v) for k, v in feats.items()},
-        "thesis": THESIS_FREE_SWING.get(model.name, {}) if cfg.kind == "free_swing" else {},
+        "thesis": thesis_summary(model.name, row),
         "dt_s": cfg.dt, "n_steps": int(traj.t.shape[0] - 1),
     }
+    t_end = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
+    summary.update(joint_report(model, traj, cfg.release, t_end))  # release to grasp
     save_npz(out / "trajectory.npz", t=traj.t, q=traj.q, qd=traj.qd, tau=traj.tau,
              work=traj.work, kinetic_J=e["kinetic"], potential_J=e["potential"],
              com_height_m=e["com_height"], palm_distance_m=dist, phase=phases)
@@ -276,8 +321,7 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str) 
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
                          dist, weight_N=float(model.total_mass * model.gravity), title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
-                         reference=_reference_marks(model.name) if cfg.kind == "free_swing"
-                         else None)
+                         reference=_reference_marks(model.name, row))
     t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
     frames, times = strobe_frames(model, traj, t_last)
     plot_strobe(out / "strobe.png", frames, scene_bars(model, scene), title=title,

@@ -9,6 +9,7 @@ t = 0, each under one control (series) or one parallel pair::
     start_from = "../experiments/free_swing_nine_link.toml"
     search = "../search/nine_link.toml"  # weights and greedy settings (heuristic control)
     dt_s = 0.0025                    # default: the start's dt
+    table81 = "9-Link Tail+Inter"    # optional: the thesis Table 8.1 row it reproduces
     n_points = 12                    # default control points per joint (zero starts, fits)
     [quick]                          # search budgets of --quick (these are the defaults)
     max_rounds = 1
@@ -55,6 +56,7 @@ from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, r
 from ..control._points import load_control_points
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
+from ..experiments._report import TABLE_81
 from ..model._model import Model
 from ..search._problem import MAX_ITER, STRATEGIES
 from ._table import VERDICTS, Recipe, decode, encode, refusal
@@ -64,7 +66,8 @@ INTERVAL_CONTROLS = CONTROLS + ("pseudo_parallel", "real_parallel")
 MODES = ("mask", "offset")
 TOL_S = 1e-6  # s, how close an interval end must be to the dt grid
 
-_RECIPE_KEYS = {"code", "name", "description", "start_from", "search", "dt_s", "n_points"}
+_RECIPE_KEYS = {"code", "name", "description", "start_from", "search", "dt_s", "n_points",
+                "table81"}
 _POINT_KEYS = {"points_file", "points", "n_points", "edit_log", "edits"}
 _KEYS = {
     "tailored": {"controller"},
@@ -148,6 +151,7 @@ class IntegrateConfig:
     quick_moves: int
     intervals: tuple[IntervalSpec, ...]
     raw: dict = field(repr=False, default_factory=dict)
+    table81: str = ""   # the thesis Table 8.1 row of this experiment ("" none)
 
     @property
     def model(self) -> Model:
@@ -168,6 +172,8 @@ class IntegrateConfig:
                "start_from": self.start_path, "dt_s": self.dt, "n_points": self.n_points}
         if self.description:
             rec["description"] = self.description
+        if self.table81:
+            rec["table81"] = self.table81
         if self.search_path:
             rec["search"] = self.search_path
         out = {"recipe": rec, "quick": {"max_rounds": self.quick_rounds,
@@ -409,7 +415,11 @@ def recipe_from_table(t: Table, path: str | Path) -> IntegrateConfig:
     if any("heuristic" in (iv.control, *(iv.controls or ())) for iv in ivs) and not search:
         raise r.error("search", "a search config (weights and greedy settings of the "
                       "heuristic control)", "nothing (missing)")
-    return IntegrateConfig(source=t.source, name=r.string("name", path.stem),
+    table81 = r.string("table81", "")
+    if table81 and table81 not in TABLE_81:
+        raise r.error("table81", f"a row of thesis Table 8.1, one of {sorted(TABLE_81)}",
+                      table81)
+    return IntegrateConfig(source=t.source, name=r.string("name", path.stem), table81=table81,
                            description=r.string("description", ""), recipe=rec,
                            experiment=exp, start_path=start, search_path=search, dt=dt,
                            n_points=n_default, quick_rounds=quick_rounds,

@@ -69,7 +69,7 @@ def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="integrate", dt=cfg.dt,
                               release=result.release, controller=None, source=cfg.source)
     title = f"{rec.code} ({rec.kind} {rec.first} + {rec.second}): {cfg.name}"
-    summary = write_run(out, exp, result.traj, title=title)
+    summary = write_run(out, exp, result.traj, title=title, thesis=cfg.table81)
     atomic_write_text(out / "start.toml", to_toml(
         cfg.experiment.resolved("model.toml"), header=f"resolved from {cfg.start_path}"))
     atomic_write_text(out / "config.toml", to_toml(

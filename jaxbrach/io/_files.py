@@ -1,10 +1,11 @@
 """Atomic file output, checks of an output place before a run, and a small TOML writer
 for resolved configs.
 
-An atomic write goes to ``.<name>.XXXXXXXX.jaxbrach.tmp`` beside its target and is
-renamed over it; a process killed mid-write (SIGKILL) leaves that temporary behind, and
-:func:`prepare_output_dir` (every command calls it on its run directory before the run)
-deletes such orphans.
+An atomic write goes to ``.<name>.XXXXXXXX.jaxbrach.tmp`` beside its target (``atomic_path``,
+for writers that pick the format from the suffix: ``.<name>.XXXXXXXX.jaxbrach.tmp<suffix>``)
+and is renamed over it; a process killed mid-write (SIGKILL) leaves that temporary behind,
+and :func:`prepare_output_dir` (every command calls it on its run directory before the run)
+and :func:`check_output_file` delete such orphans.
 """
 
 from __future__ import annotations
@@ -29,7 +30,11 @@ def _umask() -> int:
 
 _MODE = 0o666 & ~_umask()  # what open() would give a new file (mkstemp makes it 0600)
 TMP_SUFFIX = ".jaxbrach.tmp"
-_ORPHAN = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}" + re.escape(TMP_SUFFIX) + "$")
+# the 8 characters are tempfile's; an atomic_path temporary ends in its target's suffix too
+_ORPHAN = re.compile(r"^\.(?P<name>.+)\.[a-z0-9_]{8}" + re.escape(TMP_SUFFIX)
+                     + r"(?P<suffix>\.[^.]*)?$")
+# what atomic_path wrote before it used TMP_SUFFIX: ``.<name>.XXXXXXXX<suffix of name>``
+_LEGACY = re.compile(r"^\.(?P<name>.+(?P<suffix>\.[^.]+))\.[a-z0-9_]{8}(?P=suffix)$")
 
 
 def remove_orphans(directory: str | Path, name: str | None = None, *,
@@ -43,8 +48,10 @@ def remove_orphans(directory: str | Path, name: str | None = None, *,
     walk = os.walk(directory) if recursive else [(directory, [], os.listdir(directory))]
     for root, _dirs, files in walk:
         for f in files:
-            m = _ORPHAN.match(f)
+            m = _ORPHAN.match(f) or _LEGACY.match(f)
             p = Path(root) / f
+            if m and m["suffix"] and not m["name"].endswith(m["suffix"]):
+                m = None  # an atomic_path temporary repeats its target's suffix
             if m and (name is None or m["name"] == name) and p.is_file():
                 p.unlink(missing_ok=True)
                 found.append(p)
@@ -135,7 +142,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     without an error and removed otherwise."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                               suffix=TMP_SUFFIX + path.suffix)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -27,7 +27,8 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
                          grasp_radius=None, release=0.0, reference: dict | None = None) -> None:
     """Three stacked panels: kinetic energy (J), COM height (m) with potential energy (J)
     on a twin axis (``weight_N`` = m g converts), and palm-to-target distance (m).
-    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks."""
+    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks
+    (``t`` None: a level, drawn as a dashed line) and "label" to their legend entry."""
     t = np.asarray(t)
     fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
     ax[0].plot(t, kinetic, color="tab:red")
@@ -36,8 +37,6 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     ax[1].set_ylabel("COM height above bar [m]\n(thesis's E_P)")
     tw = ax[1].twinx()
     tw.set_ylabel("potential energy m g y [J]")
-    lo, hi = ax[1].get_ylim()
-    tw.set_ylim(lo * weight_N, hi * weight_N)
     ax[2].plot(t, distance, color="tab:green")
     ax[2].set_ylabel("palm to target [m]")
     ax[2].set_xlabel("time [s]")
@@ -49,9 +48,16 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
             a.axvline(release, ls="--", color="grey", lw=0.8)
     for key, a in {"kinetic": ax[0], "com": ax[1], "distance": ax[2]}.items():
         for tt, yy in (reference or {}).get(key, []):
-            a.plot([tt], [yy], marker="x", color="k", ms=9, mew=2)
+            if tt is None:
+                a.axhline(yy, color="k", ls="--", lw=1.2)
+            else:
+                a.plot([tt], [yy], marker="x", color="k", ms=9, mew=2)
+    lo, hi = ax[1].get_ylim()  # after every mark: the twin axis follows the final limits
+    tw.set_ylim(lo * weight_N, hi * weight_N)
     if reference:
-        ax[0].plot([], [], "kx", label="thesis §8.1")
+        levels = any(tt is None for v in reference.values() if isinstance(v, list)
+                     for tt, _ in v)
+        ax[0].plot([], [], "k--" if levels else "kx", label=reference.get("label", "thesis"))
         ax[0].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)

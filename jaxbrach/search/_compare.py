@@ -7,8 +7,11 @@ experiment); for every strategy the search config defines (9-link: PHC, FHC, PFH
 from zero torque with ``optimistix.BFGS`` and with ``jaxopt.LBFGSB``, and the greedy
 search and LBFGSB from the tailored run's torques transferred onto the same control
 points (§7.1). Every search is scored by the same ruler: its strategy's exact stage
-costs (``_objectives``), the features of its rollout over ``[0, T]`` and the rollouts it
-used.
+costs (``_objectives``), the features of its rollout over ``[0, T]`` up to the grasp
+(``swing_features``: a swing ends where the palm catches the bar), its fastest joint and
+excursions beyond the joint ranges, and the rollouts it used. A search config with a
+``[joint_limits]`` table runs every search with joint-range springs
+(``configs/search/nine_link_joint_limits.toml``).
 
 Run directory::
 
@@ -48,6 +51,7 @@ from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._free_swing import experiment_trajectory, load_experiment, write_run
 from ..experiments._metrics import swing_features
+from ..experiments._report import TABLE_81, format_beyond, joint_report, spin_note
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._greedy import stop_on_signals
 from ._objectives import rollout
@@ -56,17 +60,24 @@ from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: Table 8.1 rows: (model, method key) -> (thesis row, E_k [J], E_p [m])
-THESIS_TABLE = {
-    ("three_link", "free_swing"): ("FreeSwing", 24.7, -0.89),
-    ("three_link", "tailored"): ("Tailored", 39.3, -0.81),
-    ("three_link", "phc"): ("Heuristic", 27.9, -0.71),
-    ("nine_link", "free_swing"): ("FreeSwing", 19.6, -0.63),
-    ("nine_link", "tailored"): ("Tailored Normal", 28.0, -0.47),
-    ("nine_link", "phc"): ("Heuristic PHC", 70.2, -0.43),
-    ("nine_link", "fhc"): ("Heuristic FHC", 24.1, -0.51),
-    ("nine_link", "pfhc"): ("Heuristic PFHC", 24.8, -0.48),
+_THESIS_ROWS = {  # (model, method key) -> Table 8.1 row (experiments._report.TABLE_81)
+    ("three_link", "free_swing"): "3-Link FreeSwing", ("three_link", "tailored"):
+    "3-Link Tailored", ("three_link", "phc"): "3-Link Heuristic",
+    ("nine_link", "free_swing"): "9-Link FreeSwing", ("nine_link", "tailored"):
+    "9-Link Tailored Normal", ("nine_link", "phc"): "9-Link Heuristic PHC",
+    ("nine_link", "fhc"): "9-Link Heuristic FHC", ("nine_link", "pfhc"): "9-Link Heuristic PFHC",
 }
+#: Table 8.1 rows: (model, method key) -> (thesis row, E_k [J], E_p [m])
+THESIS_TABLE = {k: (row.split(" ", 1)[1], *TABLE_81[row][:2])
+                for k, row in _THESIS_ROWS.items()}
+
+
+def thesis_row(model: str, label: str, key: str, start: str = "zeros") -> str:
+    """The Table 8.1 row of a compare method: the free swing, tailored control and the
+    greedy searches from zero torque (the thesis's own runs, §8.3); ``""`` for the rest."""
+    if label in ("free_swing", "tailored") or (label.endswith("_greedy") and start == "zeros"):
+        return _THESIS_ROWS.get((model, key), "")
+    return ""
 
 
 @dataclass(frozen=True)
@@ -225,8 +236,28 @@ def tailored_points(problem: SearchProblem, tailored_path: Path) -> tuple[np.nda
 
 
 def _features(problem: SearchProblem, traj) -> dict:
-    f = swing_features(problem.model, problem.scene, traj, 0.0)
-    return {k: (bool(v) if k == "grasped" else float(v)) for k, v in f.items()}
+    return run_features(problem.model, problem.scene, traj, 0.0)
+
+
+def run_features(model, scene, traj, release: float) -> dict:
+    """Table 8.1 figures of a rollout plus its fastest joint and excursions beyond the
+    joint ranges (``experiments._report.joint_report``), from the release to the grasp."""
+    f = swing_features(model, scene, traj, release)
+    out = {k: (bool(v) if k == "grasped" else float(v)) for k, v in f.items()}
+    t_end = out["grasp_time_s"] if out["grasped"] else float(traj.t[-1])
+    return {**out, **joint_report(model, traj, release, t_end)}
+
+
+def _history(rec: dict) -> tuple[list, list]:
+    """A method's objective history over its stages, on one x axis, and the x of each
+    stage's end: greedy x counts the rollouts the one-at-a-time rule needs (its history's
+    own count, not the batched evaluations of ``rollouts``), gradient x its evaluations."""
+    hist, ends, off = [], [], 0
+    for st in rec["stages"]:
+        hist += [(off + r, c) for r, c in st["history"]]
+        off += st["history"][-1][0] if st["history"] else st["rollouts"]
+        ends.append((st["name"], off))
+    return hist, ends
 
 
 HISTORY_POINTS = 300
@@ -251,8 +282,11 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
                   provenance: dict) -> dict:
     d = out / label
     traj = rollout(problem, res.points)
-    write_run(d, problem.experiment, traj,
-              title=f"{label} ({problem.model.name})")
+    row = thesis_row(problem.model.name, label, problem.strategy, provenance.get("start",
+                                                                                "zeros"))
+    limits = " with joint limits" if problem.limits is not None else ""
+    write_run(d, problem.experiment, traj, title=f"{label}{limits} ({problem.model.name})",
+              method=label, thesis=row)
     save_control_points(d / "control_points.json", problem.control_points(res.points),
                         problem.model, provenance={**provenance, "method": label})
     rec = res.to_json()
@@ -310,11 +344,10 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
         t = time.perf_counter()
         traj = experiment_trajectory(cfg)
-        write_run(out / key, cfg, traj, title=f"{key} ({model})")
-        f = swing_features(cfg.model, cfg.scene, traj, cfg.release)
+        write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
+                  thesis=thesis_row(model, key, key))
         rows.append({"label": key, "key": key, "strategy": "-", "method": key,
-                     "features": {k: (bool(v) if k == "grasped" else float(v))
-                                  for k, v in f.items()},
+                     "features": run_features(cfg.model, cfg.scene, traj, cfg.release),
                      "final_cost": float("nan"), "rollouts": 1,
                      "wall_time_s": time.perf_counter() - t, "history": []})
 
@@ -349,12 +382,9 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                 rec = _write_method(out, prob, label, res, prov)
                 (out / "checkpoints" / f"{label}.json").unlink(missing_ok=True)
                 (out / label / "best_so_far.json").unlink(missing_ok=True)  # now stale
-            hist, off = [], 0
-            for st in rec["stages"]:
-                hist += [(off + r, c) for r, c in st["history"]]
-                off += st["rollouts"]
+            hist, ends = _history(rec)
             rows.append({"label": label, "key": s, "strategy": s, "method": method,
-                         "start": start, "features": rec["features"],
+                         "start": start, "stage_ends": ends, "features": rec["features"],
                          "final_cost": rec["final_cost"], "rollouts": rec["rollouts"],
                          "wall_time_s": rec["wall_time_s"], "history": hist,
                          "stage_costs": {st["name"]: st["cost"] for st in rec["stages"]}})
@@ -416,35 +446,64 @@ def _diagnosis(model: str, rows: list[dict], checked, radius: float) -> list[str
     return out
 
 
+def _needed(r: dict) -> str:
+    """Rollouts the one-at-a-time rule needs (greedy), the plot's x; else the count."""
+    ends = r.get("stage_ends")
+    return str(ends[-1][1]) if r["method"] == "greedy" and ends else str(r["rollouts"])
+
+
 def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wall: float,
                  quick: bool) -> None:
     head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
-            "point [m]", "closest approach [m]", "grasped", "final objective", "rollouts",
-            "wall time [s]", "thesis row", "thesis E_k [J]", "thesis E_p [m]"]
+            "point (thesis E_p) [m]", "closest approach [m]", "grasped", "fastest joint "
+            "[rad/s]", "beyond joint range [deg]", "note", "final objective", "rollouts",
+            "rollouts one at a time", "wall time [s]", "thesis row", "thesis E_k [J]",
+            "thesis E_p [m]"]
     radius = float(p0.scene.grasp_radius)
+    free = next((r["features"] for r in rows if r["label"] == "free_swing"), None)
     body = []
     for r in rows:
         f = r["features"]
-        th = THESIS_TABLE.get((model, r["key"]))
-        thesis = ([th[0], f"{th[1]:.1f}", f"{th[2]:.2f}"] if th and
-                  (r["method"] in ("greedy", "free_swing", "tailored"))
-                  and r.get("start", "zeros") == "zeros" else ["", "", ""])
+        row = thesis_row(model, r["label"], r["key"], r.get("start", "zeros"))
+        thesis = [row.split(" ", 1)[1], f"{TABLE_81[row][0]:.1f}",
+                  f"{TABLE_81[row][1]:.2f}"] if row else ["", "", ""]
+        fj = f.get("fastest_joint")
         body.append([r["label"], r["strategy"], r.get("start", "-"),
                      f"{f['peak_kinetic_J']:.1f}", f"{f['com_upswing_max_m']:.3f}",
                      f"{f['closest_approach_m']:.4f}", "yes" if f["grasped"] else "no",
+                     f"{fj['joint']} {fj['rad_s']:.0f}" if fj else "-",
+                     format_beyond(f["beyond_range_deg"]) if "beyond_range_deg" in f else "-",
+                     spin_note(f, free) if r["label"] != "free_swing" else "",
                      "-" if not np.isfinite(r["final_cost"]) else f"{r['final_cost']:.4g}",
-                     str(r["rollouts"]), f"{r['wall_time_s']:.1f}"] + thesis)
+                     str(r["rollouts"]), _needed(r), f"{r['wall_time_s']:.1f}"] + thesis)
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows([head] + body)
     atomic_write_text(out / "table.csv", buf.getvalue())
-    md = [f"# jaxbrach compare: {model}{' (quick)' if quick else ''}", "",
+    limits = p0.limits is not None
+    md = [f"# jaxbrach compare: {model}{' with joint limits' if limits else ''}"
+          f"{' (quick)' if quick else ''}", "",
           f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
           f"{p0.n_points} control points per actuated joint, dt {p0.dt} s. Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
-          "last stage; lower is better). Rollouts: greedy candidates evaluated (batched); "
-          "gradient function+gradient evaluations. Features from the rollout over "
-          f"[0, T]; grasped = palm within {radius} m of the target. Whole run {wall:.0f} s.",
-          "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+          "last stage; lower is better). Rollouts: greedy candidates evaluated (batched, "
+          "2K per decision with padding); gradient function+gradient evaluations. Rollouts "
+          "one at a time: what the thesis's sequential greedy loop needs for the same "
+          "decisions (the x axis of the plot below). Features from the rollout over "
+          f"[0, T] up to the grasp; grasped = palm within {radius} m of the target; the "
+          "highest COM after the lowest point is the thesis's E_p (a height in m, Table "
+          "8.1). Fastest joint and excursions beyond the joint ranges (the model's "
+          "angle_limits_deg, worst three) over the same span, as `jaxbrach interactive` "
+          "reports them. Note: a peak E_k over 3x the free swing's or the COM above the "
+          "holding bar marks a run that spins the body rather than swinging it. "
+          f"Whole run {wall:.0f} s.", ""]
+    if limits:
+        k = np.asarray(p0.limits.stiffness)
+        md += [f"**Joint limits on** (`[joint_limits]` of the search config): every search "
+               "rollout has a stiff, damped one-sided spring at both ends of every joint's "
+               f"range (stiffness {k.min():.0f}-{k.max():.0f} N m/rad, "
+               "`dynamics.JointLimits`); the free swing and tailored rows run without them, "
+               "as in the thesis.", ""]
+    md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(b) + " |" for b in body]
     md += ["", "## The thesis's claims (§8.3), checked, not tuned for", "",
            "| claim | holds | measured |", "|---|---|---|"]
@@ -464,21 +523,31 @@ def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: s
 
     from ..io._plots import _save
 
-    fig, axes = plt.subplots(1, len(strategies), figsize=(5.2 * len(strategies), 4),
+    fig, axes = plt.subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.4),
                              squeeze=False)
     for ax, s in zip(axes[0], strategies):
+        marked = False
         for r in rows:
             if r["strategy"] != s or not r["history"]:
                 continue
             h = np.asarray(r["history"], float)
             ok = np.isfinite(h[:, 1])
-            ax.plot(h[ok, 0], h[ok, 1], label=r["label"].removeprefix(f"{s}_"),
-                    drawstyle="steps-post")
+            (line,) = ax.plot(h[ok, 0], h[ok, 1], label=r["label"].removeprefix(f"{s}_"),
+                              drawstyle="steps-post")
+            for k, (name, x) in enumerate(r.get("stage_ends", [])[:-1]):
+                # the cost jumps at a stage end: the next stage measures its own objective
+                ax.axvline(x, color=line.get_color(), ls=":", lw=0.9, alpha=0.8,
+                           label=None if marked else "stage end (SFD|SFU, SFU|GRP)")
+                marked = True
+                if r["method"] == "greedy" and r.get("start") == "zeros":
+                    ax.annotate(f"{name} end", (x, 1.0), xycoords=("data", "axes fraction"),
+                                fontsize=7, rotation=90, va="top", ha="right")
         ax.set_title(f"{model} {s.upper()}")
-        ax.set_xlabel("rollouts (greedy) / evaluations (gradient)")
+        ax.set_xlabel("rollouts one at a time (greedy: what the sequential rule needs)\n"
+                      "function+gradient evaluations (gradient)")
         ax.set_ylabel("exact objective of the current stage")
         ax.set_xscale("symlog", linthresh=10)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     _save(fig, path)

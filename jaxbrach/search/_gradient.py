@@ -153,7 +153,8 @@ def _physics_key(problem: SearchProblem) -> tuple:
     part of the key (a problem re-targeted at another start, e.g. a later swing of a
     ladder, must not reuse another start's program)."""
     leaves = jax.tree_util.tree_leaves((problem.q0, problem.qd0, problem.model, problem.scene,
-                                        problem.gesture_params, problem.hold))
+                                        problem.gesture_params, problem.hold,
+                                        problem.limits))
     digest = hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()
     return (problem.source, problem.dt, problem.n_steps, problem.n_points, problem.duration,
             problem.temperature, problem.gesture_eps, problem.joints, digest)

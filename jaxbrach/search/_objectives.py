@@ -3,7 +3,8 @@
 Terms (§5.1), measured on a rollout of the control points:
 
 * energy ``E(t)`` (J): the kinetic energy ``K`` or the potential energy
-  ``P = M g y_COM`` with the holding bar as zero (negative while hanging). The thesis's
+  ``P = M g y_COM`` with world y = 0 as zero (the holding bar of the shipped models;
+  negative while hanging). The thesis's
   "E_p" figures (Figs 8.12–8.22, e.g. -0.71) are COM heights in m, ``P / (M g)``; the
   weight of a potential term is per J here.
 * gesture ``G(t) = sum_i |Theta_D,i - theta_i(t)|`` (rad, eq. 5.1) over the *actuated*
@@ -76,7 +77,7 @@ BLOWUP_SPEED = 1.0e3  # rad/s; far above any swing (tens of rad/s), well before 
 # ---------------------------------------------------------------- terms
 
 def energy_term(problem: SearchProblem, stage: Stage, q: Array, qd: Array) -> Array:
-    """() J, the stage's energy: kinetic, or potential ``M g y_COM`` (bar = 0)."""
+    """() J, the stage's energy: kinetic, or potential ``M g y_COM`` (world y = 0)."""
     ke, pe = energy(problem.model, q, qd)
     return ke if stage.energy_kind == "kinetic" else pe
 
@@ -233,7 +234,7 @@ def rollout(problem: SearchProblem, points, n_steps: int | None = None) -> Traje
     return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt,
                     n_steps=problem.n_steps if n_steps is None else n_steps,
                     controller=open_loop, params=problem.control_points(points),
-                    hold=problem.hold)
+                    hold=problem.hold, limits=problem.limits)
 
 
 def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
@@ -355,7 +356,8 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
         init = (base_q[s], base_qd[s], base_q[i_end], base_qd[i_end], dmin0, qbest0, bad0)
 
         def one(points):
-            f = _vector_field(model, open_loop, problem.control_points(points), hold)
+            f = _vector_field(model, open_loop, problem.control_points(points), hold,
+                              problem.limits)
 
             def body(k, carry):
                 q, qd, q_e, qd_e, dmin, qbest, bad = carry

@@ -28,6 +28,10 @@ Config (``configs/search/nine_link.toml``; times in s, torques in N m)::
     max_moves = 5          # K: at most this many steps per point and direction
     max_rounds = 20        # passes over the stage's points
 
+    [joint_limits]         # optional, off when absent (the thesis's joints are unlimited)
+    deflection_deg = 10.0  # full torque pushes a joint this far past a range end
+    damping_ratio = 0.3    # of each limit spring (dynamics.scaled_joint_limits)
+
     [phc.SFD]              # one table per stage: weights >= 0 of the terms
     energy = 1.0           # w_E, 1/J
     gesture = 2.0          # w_G, 1/rad
@@ -52,6 +56,13 @@ except the last, ``[start, T]``. Each phase must own at least one point, else
 recorded torque fits one point per sample at most). A PHC/PFHC stage adjusts its
 phase's columns; FHC adjusts all of them.
 
+Joint limits: with a ``[joint_limits]`` table every rollout of the search (and its report)
+has a stiff, damped one-sided spring at both ends of every joint's range
+(``dynamics.JointLimits``, sized by ``dynamics.scaled_joint_limits``); a spring so stiff
+that a joint's frequency ``omega`` against it gives ``omega dt > MAX_LIMIT_OMEGA_DT`` at
+the start pose is refused (RK4 would not resolve the bounce). ``deflection_deg`` in
+(0, 90], ``damping_ratio`` in [0, 2].
+
 Bounds: weights ``0 <= w <= 1e9``; ``temperature_m`` up to 1 m and ``gesture_eps_rad`` up
 to 1 rad; ``max_moves`` and ``max_rounds`` up to 1e6; the rollout of ``duration_s`` within
 the shared run-length limit (``jaxbrach._toml.check_run_length``).
@@ -72,7 +83,7 @@ from ..control._bspline import degree, knots
 from ..control._points import ControlPoints
 from ..control._tailored import PHASES, TailoredParams
 from ..control._tailored_config import load_tailored
-from ..dynamics._forces import HoldingBar
+from ..dynamics._forces import HoldingBar, JointLimits, limit_frequency, scaled_joint_limits
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..model._model import Model
 from ..model._scene import Scene
@@ -84,6 +95,7 @@ MAX_ITER = 10**6  # max_moves, max_rounds
 STRATEGIES = {"phc": ("SFD", "SFU", "GRP"), "fhc": ("ALL",), "pfhc": ("SFD", "SFU", "GRP")}
 TERMS = ("energy", "gesture", "distance")
 ENERGY_KINDS = ("kinetic", "potential")
+MAX_LIMIT_OMEGA_DT = 1.5  # RK4 is stable to 2.8; near 1 it still follows the bounce
 _EQUATIONS = {  # (strategy, stage, three-link?) -> thesis equation
     ("phc", "SFD", True): "5.2", ("phc", "SFU", True): "5.3", ("phc", "GRP", True): "5.4",
     ("phc", "SFD", False): "5.5", ("phc", "SFU", False): "5.6", ("phc", "GRP", False): "5.7",
@@ -160,6 +172,7 @@ class SearchProblem:
     temperature: float            # m
     gesture_eps: float            # rad
     greedy: GreedyConfig
+    limits: JointLimits | None = None  # joint-range springs ([joint_limits]), None: off
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -256,7 +269,7 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
     """Validate a parsed search config (see module docstring) for ``strategy``."""
     path = Path(path)
     src = t.source
-    t.check_keys({"search", "phases", "surrogate", "greedy", *STRATEGIES})
+    t.check_keys({"search", "phases", "surrogate", "greedy", "joint_limits", *STRATEGIES})
     if strategy not in STRATEGIES:
         raise ConfigError(src, "strategy", f"one of {sorted(STRATEGIES)}", strategy)
     configured = [s for s in STRATEGIES if s in t]
@@ -355,13 +368,34 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
             i_stop=n_steps if needs_d else i_end))
 
     dtype = model.mass.dtype
+    limits = _joint_limits(t, model, exp.q0, dt)
     return SearchProblem(
         source=src, strategy=strategy, experiment=exp, controller_path=str(cpath), model=model,
         scene=scene, q0=jnp.asarray(exp.q0, dtype), qd0=jnp.asarray(exp.qd0, dtype), dt=dt,
         duration=duration, n_steps=n_steps, hold=exp.hold(), gesture_params=gesture_params,
         n_points=n_points, joints=joints,
         phase_ends=(("SFD", e_sfd, i_sfd), ("SFU", e_sfu, i_sfu), ("GRP", duration, n_steps)),
-        stages=tuple(stages), temperature=temperature, gesture_eps=eps, greedy=greedy)
+        stages=tuple(stages), temperature=temperature, gesture_eps=eps, greedy=greedy,
+        limits=limits)
+
+
+def _joint_limits(t: Table, model: Model, q0, dt: float) -> JointLimits | None:
+    """The ``[joint_limits]`` table (module docstring) as :class:`JointLimits`, or None."""
+    if "joint_limits" not in t:
+        return None
+    jl = t.table("joint_limits")
+    jl.check_keys({"deflection_deg", "damping_ratio", "description"})
+    defl = jl.number("deflection_deg", positive=True, hi=90.0, unit="deg")
+    zeta = jl.number("damping_ratio", 0.3, nonneg=True, hi=2.0)
+    q0 = jnp.asarray(q0, model.mass.dtype)
+    limits = scaled_joint_limits(model, q0, math.radians(defl), zeta)
+    w = np.asarray(limit_frequency(model, limits, q0)) * dt
+    j = int(np.argmax(w))
+    if w[j] > MAX_LIMIT_OMEGA_DT:
+        raise jl.error("deflection_deg", f"a softer spring: joint {model.names[j]} would "
+                       f"bounce at omega dt = {w[j]:.2f} > {MAX_LIMIT_OMEGA_DT} (dt = {dt} s)",
+                       defl)
+    return limits
 
 
 def load_problem(path: str | Path, strategy: str) -> SearchProblem:

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .._defaults import DEFAULT_DT  # 0.0025 s (scripts/dt_convergence.py)
 from .._errors import SimulationError
 from ..dynamics._dynamics import forward_dynamics
 from ..dynamics._forces import (
@@ -41,8 +42,6 @@ from ..dynamics._forces import (
     limit_generalised_force,
 )
 from ..model._model import Model
-
-DEFAULT_DT = 0.0025  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
 
 Controller = Callable[[Array, Array, Array, object], Array]
 
