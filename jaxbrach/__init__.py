@@ -16,32 +16,47 @@ No global JAX config is changed on import: enable float64 yourself
 CLI do it from the experiment config.
 """
 
+import importlib
+
+from ._defaults import DEFAULT_DT
 from ._errors import ConfigError, SimulationError
-from .dynamics import (
-    HoldingBar,
-    absolute_angles,
-    bias_forces,
-    center_of_mass,
-    center_of_mass_velocity,
-    com_height,
-    energy,
-    external_force,
-    forward_dynamics,
-    gravity_forces,
-    link_frames,
-    mass_matrix,
-    palm,
-    point_jacobian,
-    point_position,
-)
-from .model import Model, Scene, load_model
-from .sim import DEFAULT_DT, Phase, Trajectory, phase_sequence, read_sensors, simulate
+
+# the rest loads on first use (PEP 562), so that ``import jaxbrach.cli`` is quick and the
+# command line's signal handlers are in place before JAX is imported
+_LAZY = {
+    **{name: ".dynamics" for name in (
+        "HoldingBar", "JointLimits", "absolute_angles", "bias_forces", "center_of_mass",
+        "center_of_mass_velocity", "com_height", "energy", "external_force",
+        "forward_dynamics", "gravity_forces", "link_frames", "mass_matrix", "palm",
+        "point_jacobian", "point_position")},
+    **{name: ".model" for name in ("Model", "Scene", "load_model")},
+    **{name: ".sim" for name in ("Phase", "Trajectory", "phase_sequence", "read_sensors",
+                                 "simulate")},
+}
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "DEFAULT_DT", "HoldingBar", "Model", "Phase", "Scene",
-           "SimulationError", "Trajectory", "absolute_angles", "bias_forces", "center_of_mass",
-           "center_of_mass_velocity", "com_height", "energy", "external_force",
-           "forward_dynamics", "gravity_forces", "link_frames", "load_model", "mass_matrix",
-           "palm", "phase_sequence", "point_jacobian", "point_position", "read_sensors",
-           "simulate"]
+__all__ = ["ConfigError", "DEFAULT_DT", "HoldingBar", "JointLimits", "Model", "Phase",
+           "Scene", "SimulationError", "Trajectory", "absolute_angles", "bias_forces",
+           "center_of_mass", "center_of_mass_velocity", "com_height", "energy",
+           "external_force", "forward_dynamics", "gravity_forces", "link_frames",
+           "load_model", "mass_matrix", "palm", "phase_sequence", "point_jacobian",
+           "point_position", "read_sensors", "simulate"]
+
+
+_SUBPACKAGES = {"cli", "control", "dynamics", "edit", "experiments", "integrate", "io",
+                "ladder", "mjcf", "model", "search", "sim"}
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -3,7 +3,9 @@
 User errors (a bad config, a missing file, an output place that cannot be written)
 print one line naming the file and field and exit with status 2, before any work where
 they can be seen then; they never end in a traceback. Ctrl-C exits 130, SIGTERM 143,
-each with a line saying so.
+each with a line saying so, from the first moment (the handlers are installed before JAX is
+imported) and within about two seconds even inside a long compiled call
+(``_interrupt.Watchdog``).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import sys
 from pathlib import Path
 
 from ._defaults import DEFAULT_DT
+from ._interrupt import Watchdog, acknowledge  # light: no JAX
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "configs" / "experiments"
@@ -445,20 +448,44 @@ class Terminated(BaseException):
 
 
 def _on_sigterm(signum, frame):
+    acknowledge(signum)
     raise Terminated
 
 
+def _on_sigint(signum, frame):
+    acknowledge(signum)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     import signal
     import threading
 
+    old, watchdog = {}, None
+    try:  # first, before anything slow is imported (the commands import JAX)
+        if threading.current_thread() is threading.main_thread():
+            for sig, h in ((signal.SIGTERM, _on_sigterm), (signal.SIGINT, _on_sigint)):
+                old[sig] = signal.signal(sig, h)
+            watchdog = Watchdog()  # a signal in a long compiled call: out within ~2 s
+        return _main(argv)
+    except KeyboardInterrupt:  # (arrived before _main's own handlers)
+        print("jaxbrach: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    finally:
+        if watchdog is not None:
+            watchdog.close()
+        for sig, h in old.items():
+            signal.signal(sig, signal.SIG_DFL if h is None else h)
+
+
+def _main(argv: list[str] | None) -> int:
     from ._errors import ConfigError, SimulationError
 
-    old = None  # SIGTERM before (or between) searches: a message and 143, not silence
-    if threading.current_thread() is threading.main_thread():
-        old = signal.signal(signal.SIGTERM, _on_sigterm) or signal.SIG_DFL
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except (ConfigError, SimulationError) as exc:
         print(f"jaxbrach: error: {exc}", file=sys.stderr)
@@ -473,9 +500,6 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
         return 143
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

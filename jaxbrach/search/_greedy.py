@@ -571,6 +571,9 @@ def stop_on_signals(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[StopFla
     flag = StopFlag()
 
     def handler(signum, frame):
+        from .._interrupt import acknowledge
+
+        acknowledge(signum)  # the CLI's watchdog: Python code has seen it
         if flag.signum is not None and signum == signal.SIGINT:
             raise KeyboardInterrupt
         flag.signum = signum
