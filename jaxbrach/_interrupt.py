@@ -96,14 +96,17 @@ class Watchdog:
 
 
 @contextlib.contextmanager
-def heartbeat(label: str, every_s: float = 10.0, stream=None) -> Iterator[None]:
-    """Print ``label: still working, N s`` to stderr every ``every_s`` s within the block."""
+def heartbeat(label: str, every_s: float = 10.0, stream=None, quiet=None) -> Iterator[None]:
+    """Print ``label: still working, N s`` to stderr every ``every_s`` s within the block
+    (skipped while ``quiet()`` is true, e.g. when other progress was printed lately)."""
     stream = sys.stderr if stream is None else stream
     stop = threading.Event()
     t0 = time.monotonic()
 
     def beat():
         while not stop.wait(every_s):
+            if quiet is not None and quiet():
+                continue
             with contextlib.suppress(Exception):
                 stream.write(f"  {label}: still working, {time.monotonic() - t0:.0f} s\n")
                 stream.flush()

@@ -140,3 +140,36 @@ def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
         fig.suptitle(title)
     fig.tight_layout()
     _save(fig, path)
+
+
+def place_labels(ax, points, texts, *, fontsize=7) -> list:
+    """Annotate ``points`` (display order) with ``texts`` so that no two labels overlap:
+    each label takes the first of a ring of offsets around its point whose box is clear of
+    the labels placed before it and of every point (greedy; falls back to the first
+    offset). Returns the annotations."""
+    fig = ax.figure
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    pts = ax.transData.transform(np.asarray(points, float).reshape(-1, 2))
+    offsets = [(5, 4), (5, -11), (-5, 4), (-5, -11), (5, 14), (-5, 14), (5, -21),
+               (-5, -21), (14, -3), (-14, -3), (5, 24), (-5, 24), (5, -31), (-5, -31)]
+    placed, out = [], []
+    for (px, py), text in zip(pts, texts, strict=True):
+        ann = ax.annotate(text, ax.transData.inverted().transform((px, py)),
+                          textcoords="offset points", xytext=offsets[0], fontsize=fontsize)
+
+        def box_at(dx, dy, ann=ann):
+            ann.xyann = (dx, dy)
+            ann.set_horizontalalignment("left" if dx >= 0 else "right")
+            return ann.get_window_extent(renderer).expanded(1.05, 1.1)
+
+        for dx, dy in offsets:
+            box = box_at(dx, dy)
+            if not (any(box.overlaps(b) for b in placed)
+                    or any(box.contains(qx, qy) for qx, qy in pts)):
+                break
+        else:
+            box = box_at(*offsets[0])
+        placed.append(box)
+        out.append(ann)
+    return out

@@ -93,12 +93,22 @@ class Budget:
 
 
 class _Progress:
-    """One status line per method on stderr (rewritten with \\r on a terminal)."""
+    """One status line per method on stderr (rewritten with \\r on a terminal): a start
+    line, then the search's progress, and while none comes (a stage compiling) a
+    "still working" line every 10 s."""
 
     def __init__(self, label: str, enabled: bool):
         self.label, self.enabled = label, enabled
         self.tty = sys.stderr.isatty()
         self.t0, self.last = time.monotonic(), 0.0
+        self._beat = None
+        if enabled:
+            from .._interrupt import heartbeat
+
+            print(f"{label}: starting (each stage compiles before its first progress line)",
+                  file=sys.stderr, flush=True)
+            self._beat = heartbeat(label, quiet=lambda: time.monotonic() - self.last < 10.0)
+            self._beat.__enter__()
 
     def __call__(self, state, info: dict) -> None:
         now = time.monotonic()
@@ -116,6 +126,9 @@ class _Progress:
         sys.stderr.flush()
 
     def close(self) -> None:
+        if self._beat is not None:
+            self._beat.__exit__(None, None, None)
+            self._beat = None
         if self.enabled and self.tty:
             sys.stderr.write("\n")
 
@@ -343,9 +356,10 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     # free swing and tailored control: run as experiments
     for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
         t = time.perf_counter()
-        traj = experiment_trajectory(cfg)
-        write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
-                  thesis=thesis_row(model, key, key))
+        with _busy(key, progress, f"simulating {cfg.duration} s (compiling first)"):
+            traj = experiment_trajectory(cfg)
+            write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
+                      thesis=thesis_row(model, key, key))
         rows.append({"label": key, "key": key, "strategy": "-", "method": key,
                      "features": run_features(cfg.model, cfg.scene, traj, cfg.release),
                      "final_cost": float("nan"), "rollouts": 1,
@@ -396,6 +410,18 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     write_tables(out, model, rows, p0, wall, quick)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
     return {"rows": rows, "wall_time_s": wall}
+
+
+def _busy(label: str, enabled: bool, what: str):
+    """A start line and a heartbeat every 10 s on stderr while a long step runs."""
+    import contextlib
+
+    from .._interrupt import heartbeat
+
+    if not enabled:
+        return contextlib.nullcontext()
+    print(f"{label}: {what}", file=sys.stderr, flush=True)
+    return heartbeat(label)
 
 
 def claims(model: str, rows: list[dict], radius: float) -> list[tuple[str, bool | None, str]]:

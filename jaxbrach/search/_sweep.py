@@ -21,6 +21,8 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import math
+import sys
 import time
 from pathlib import Path
 
@@ -103,8 +105,15 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
     points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
     max_steps = 10 if quick else 60
     max_rounds = 1 if quick else None
+    from .._interrupt import heartbeat
+
     t0 = time.perf_counter()
-    xg = _vmapped_gradient(base, points, max_steps)
+    print(f"sweep: LBFGSB on all {len(points)} grid points at once, {len(base.stages)} "
+          f"stage(s) of {max_steps} steps (compiling first)", file=sys.stderr, flush=True)
+    with heartbeat("sweep: vmapped LBFGSB"):
+        xg = _vmapped_gradient(base, points, max_steps)
+    print(f"sweep: vmapped LBFGSB done in {time.perf_counter() - t0:.0f} s",
+          file=sys.stderr, flush=True)
     t_grad = time.perf_counter() - t0
     rows = []
     last = base.stages[-1]
@@ -113,7 +122,8 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
         if greedy:
             prob = _with_weights(base, pt)
             t = time.perf_counter()
-            r = run_greedy(prob, prob.initial_points(), max_rounds=max_rounds)
+            with heartbeat(f"sweep: greedy search at grid point {i + 1}/{len(points)}"):
+                r = run_greedy(prob, prob.initial_points(), max_rounds=max_rounds)
             runs.append(("greedy", r.points, time.perf_counter() - t))
         for method, pts, wall in runs:
             prob = _with_weights(base, pt)
@@ -166,23 +176,48 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..io._plots import _save
+    from ..io._plots import _save, place_labels
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    fig, ax = plt.subplots(figsize=(7.0, 5.2))
+    cap = _axis_cap([r["gesture_rad"] for r in rows])
+    shown, texts = [], []
     for method, marker in (("lbfgsb (vmapped)", "o"), ("greedy", "s")):
         rs = [r for r in rows if r["method"] == method]
         if not rs:
             continue
-        ax.scatter([r["closest_m"] for r in rs], [r["gesture_rad"] for r in rs],
-                   marker=marker, label=method)
-        for r in rs:
-            ax.annotate(", ".join(f"{r[n]:g}" for n in names),
-                        (r["closest_m"], r["gesture_rad"]), fontsize=7,
-                        textcoords="offset points", xytext=(4, 3))
+        xs = [r["closest_m"] for r in rs]
+        ys = [min(r["gesture_rad"], cap) for r in rs]
+        (pts,) = ax.plot(xs, ys, marker, ls="none", label=method)
+        over = [r for r in rs if r["gesture_rad"] > cap]
+        if over:  # outliers sit on the axis top, their value in the label
+            ax.plot([r["closest_m"] for r in over], [cap] * len(over), "^", ms=10, mfc="none",
+                    color=pts.get_color())
+        for r, y in zip(rs, ys, strict=True):
+            w = ", ".join(f"{r[n]:g}" for n in names)
+            shown.append((r["closest_m"], y))
+            texts.append(w + (f" (G {r['gesture_rad']:.3g} rad, off scale)"
+                              if r["gesture_rad"] > cap else ""))
+    if cap < math.inf:
+        ax.set_ylim(top=cap * 1.08)
+        ax.plot([], [], "k^", mfc="none", label="above the axis (value in its label)")
     ax.axvline(float(problem.scene.grasp_radius), ls=":", color="k", label="grasp radius")
     ax.set_xlabel("closest approach [m]")
     ax.set_ylabel("gesture error G at the closest approach [rad]")
     ax.set_title(f"{problem.model.name} {strategy.upper()}: weights ({', '.join(names)})")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    place_labels(ax, shown, texts)  # after the limits are final: no two labels overlap
     _save(fig, out / "tradeoff.png")
+
+
+def _axis_cap(values: list[float]) -> float:
+    """The top of an axis that one outlier must not flatten: 1.2 times the largest value
+    within 4 times the median (values above it are drawn on the axis top); inf when
+    nothing is that far out."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if v.size < 3:
+        return math.inf
+    med = max(float(np.median(v)), 1e-9)
+    inside = v[v <= 4 * med]
+    cap = 1.2 * float(inside.max()) if inside.size else math.inf
+    return cap if np.any(v > cap) else math.inf
