@@ -60,7 +60,12 @@ def _run(args, prefix: str, what: str) -> int:
     from .io import prepare_output_dir
 
     prepare_output_dir(out)  # before the run, not after it
-    summary = run_experiment(cfg, out)
+    from ._interrupt import heartbeat
+
+    print(f"{what} {cfg.name}: simulating {cfg.duration} s at dt {cfg.dt} s (compiling "
+          "first) ...", file=sys.stderr, flush=True)
+    with heartbeat(what):
+        summary = run_experiment(cfg, out)
     th = summary["thesis"]
     print(f"{what} {cfg.name}, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
           f"dt {cfg.dt} s, {summary['n_steps']} RK4 steps")
@@ -207,7 +212,12 @@ def cmd_interactive(args) -> int:
     from .io import prepare_output_dir
 
     prepare_output_dir(out)
-    s = run_interactive(cfg, out)
+    from ._interrupt import heartbeat
+
+    print(f"interactive {cfg.name}: replaying {len(cfg.log['ops'])} edits and simulating "
+          "every stage ...", file=sys.stderr, flush=True)
+    with heartbeat("interactive"):
+        s = run_interactive(cfg, out)
     e = s["edits"]
     print(f"interactive {cfg.name}: {e['raise_lower']} point edits in {e['ops']} ops "
           f"({e['backups']} backups) replayed from {s['edit_log']}")

@@ -23,9 +23,10 @@ sys.path.insert(0, str(ROOT))
 CONFIGS = ROOT / "configs" / "interactive"
 OUT = ROOT / "results" / "interactive"
 
-# thesis Table 8.1: E_k (J) and E_p (the COM height, m) of the interactive rows
-TABLE81 = {"3-Link Interactive": (24.8, -0.79), "9-Link Interactive Normal": (27.7, -0.48),
-           "9-Link Interactive Over-Head": (27.2, -0.40)}
+from jaxbrach.experiments._report import TABLE_81  # noqa: E402
+
+# thesis Table 8.1: E_k (J) and E_p (the COM height, m) of every row
+TABLE81 = {row: (ek, ep) for row, (ek, ep, _) in TABLE_81.items()}
 
 
 def _row(name: str, s: dict) -> dict:

@@ -29,19 +29,19 @@ from jaxbrach.experiments import (
     run_experiment,
 )
 from jaxbrach.experiments._free_swing import peek_dtype, set_precision
+from jaxbrach.experiments._report import TABLE_81
 from jaxbrach.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "configs" / "experiments"
 
 # (experiment, thesis row of Table 8.1, thesis E_k [J], thesis E_p [m])
-ROWS = [
-    ("free_swing_three_link", "3-Link FreeSwing", 24.7, -0.89),
-    ("tailored_three_link", "3-Link Tailored", 39.3, -0.81),
-    ("free_swing_nine_link", "9-Link FreeSwing", 19.6, -0.63),
-    ("tailored_nine_link", "9-Link Tailored Normal", 28.0, -0.47),
-    ("tailored_nine_link_hold_arm", "9-Link Tailored Hold-Arm-Control", 47.0, -0.45),
-]
+ROWS = [(name, row, *TABLE_81[row][:2]) for name, row in (
+    ("free_swing_three_link", "3-Link FreeSwing"),
+    ("tailored_three_link", "3-Link Tailored"),
+    ("free_swing_nine_link", "9-Link FreeSwing"),
+    ("tailored_nine_link", "9-Link Tailored Normal"),
+    ("tailored_nine_link_hold_arm", "9-Link Tailored Hold-Arm-Control"))]
 
 
 def main(argv=None) -> int:

@@ -61,3 +61,27 @@ def test_table81_row_is_checked(tmp_path):
     bad.write_text(src.replace('"3-Link Tailored"', '"3-Link Tailord"'))
     with pytest.raises(ConfigError, match=r"table81.*Table 8\.1"):
         load_experiment(bad)
+
+
+def test_compare_history_counts_rollouts_one_at_a_time_and_marks_stage_ends():
+    """The plot's x is the count the sequential rule needs (each stage's own history),
+    not the batched evaluations of ``rollouts``; each stage's end is on the same axis."""
+    from jaxbrach.search._compare import _history
+
+    rec = {"stages": [
+        {"name": "SFD", "rollouts": 100, "history": [[1, 5.0], [7, 4.0], [12, 3.0]]},
+        {"name": "SFU", "rollouts": 60, "history": [[1, 9.0], [4, 8.0]]}]}
+    hist, ends = _history(rec)
+    assert ends == [("SFD", 12), ("SFU", 16)]
+    assert hist[-1] == (16, 8.0) and hist[3] == (13, 9.0)
+
+
+def test_spin_note_and_beyond_range_text():
+    from jaxbrach.experiments._report import format_beyond, spin_note
+
+    free = {"peak_kinetic_J": 20.0, "com_upswing_max_m": -0.5}
+    assert spin_note({"peak_kinetic_J": 654.6, "com_upswing_max_m": 0.477}, free) == \
+        "spins: E_k 33x the free swing's; COM 0.48 m above the holding bar"
+    assert spin_note({"peak_kinetic_J": 39.0, "com_upswing_max_m": -0.37}, free) == ""
+    assert format_beyond({}) == "none"
+    assert format_beyond({"A": 1.0, "B": 30.2, "C": 5.0, "D": 2.0}) == "B 30, C 5, D 2 (+1 more)"

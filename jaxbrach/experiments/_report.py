@@ -99,5 +99,5 @@ def spin_note(features: dict, free: dict | None) -> str:
                      "the free swing's")
     hi = features.get("com_upswing_max_m")
     if hi is not None and np.isfinite(hi) and hi > 0:
-        notes.append(f"COM {hi:.2f} m above the bar")
+        notes.append(f"COM {hi:.2f} m above the holding bar")
     return "; ".join(notes)

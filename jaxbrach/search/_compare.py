@@ -372,6 +372,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             rec_path = out / label / "result.json"
             if resume and rec_path.exists():
                 rec = _load_result(rec_path)
+                if "fastest_joint" not in rec["features"]:  # written by an older jaxbrach
+                    rec = _refresh(out, prob, label, rec, start)
             else:
                 x0 = prob.initial_points() if start == "zeros" else x_tail
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
@@ -407,9 +409,19 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                   f"final objective {rec['final_cost']:.4g}, {rec['rollouts']} rollouts, "
                   f"{rec['wall_time_s']:.1f} s", flush=True)
     wall = time.perf_counter() - t_all
-    write_tables(out, model, rows, p0, wall, quick)
+    write_tables(out, model, rows, p0, sum(r["wall_time_s"] for r in rows), quick)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
     return {"rows": rows, "wall_time_s": wall}
+
+
+def _refresh(out: Path, prob: SearchProblem, label: str, rec: dict, start: str) -> dict:
+    """A finished method's run directory rewritten from its own points by this version's
+    reporting (labels, thesis row, joint report); the search is not rerun."""
+    prov = {"made_by": f"jaxbrach compare: {rec['method']} search, strategy {prob.strategy} "
+            "(run directory refreshed on --resume from its result.json)",
+            "config": _rel(prob.source), "start": start}
+    res = RunResult.from_json(rec)
+    return _write_method(out, prob, label, res, prov)
 
 
 def _busy(label: str, enabled: bool, what: str):
@@ -521,7 +533,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           "angle_limits_deg, worst three) over the same span, as `jaxbrach interactive` "
           "reports them. Note: a peak E_k over 3x the free swing's or the COM above the "
           "holding bar marks a run that spins the body rather than swinging it. "
-          f"Whole run {wall:.0f} s.", ""]
+          f"Sum of the methods' wall times {wall:.0f} s.", ""]
     if limits:
         k = np.asarray(p0.limits.stiffness)
         md += [f"**Joint limits on** (`[joint_limits]` of the search config): every search "
