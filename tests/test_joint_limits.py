@@ -103,3 +103,28 @@ def test_limits_keep_joints_near_their_range():
     e_lim = _excursion_deg(m, jb.simulate(m, CFG.q0, limits=LIMITS, **kw).check())
     assert e_free[1] > 60.0 and e_free[2] > 60.0, e_free
     assert e_lim[1] < 20.0 and e_lim[2] < 20.0, e_lim
+
+
+def test_search_config_joint_limits_are_sized_and_checked(tmp_path):
+    """``[joint_limits]`` sizes the springs from the torque limits (k = tau_max /
+    deflection) and refuses a spring too stiff for the config's dt, naming the field."""
+    from pathlib import Path
+
+    import pytest
+
+    from jaxbrach import ConfigError
+    from jaxbrach.search._problem import load_problem
+
+    p = load_problem("configs/search/nine_link_joint_limits.toml", "phc")
+    k = np.asarray(p.limits.stiffness)
+    tau = np.asarray(p.model.torque_limit)
+    act = tau > 0
+    np.testing.assert_allclose(k[act], tau[act] / np.radians(10.0), rtol=1e-12)
+    assert load_problem("configs/search/nine_link.toml", "phc").limits is None  # off
+    src = Path("configs/search/nine_link_joint_limits.toml").read_text()
+    base = Path("configs/search").resolve()
+    src = src.replace('"../', f'"{base.parent}/')
+    stiff = tmp_path / "stiff.toml"
+    stiff.write_text(src.replace("deflection_deg = 10.0", "deflection_deg = 0.5"))
+    with pytest.raises(ConfigError, match=r"joint_limits.*deflection_deg.*omega dt"):
+        load_problem(stiff, "phc")
