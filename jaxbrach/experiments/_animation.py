@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
@@ -161,6 +162,7 @@ def _experiment_of(run: Path):
 def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
     """Simulate the run again from its experiment (and control points), as written."""
     from ..control._points import load_control_points, open_loop
+    from ..dynamics._forces import JointLimits
     from ..sim._integrate import simulate
     from ._metrics import swing_features
 
@@ -175,8 +177,12 @@ def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
         controller, params = cfg.controller_params()
     say(f"  {run}: no trajectory.npz, simulating again from config.toml"
         + (" and control_points.json" if cp_path.is_file() else "") + f" ({n} steps)")
+    jl = summary.get("joint_limits")  # a search run with joint-range limits on
+    limits = None if not isinstance(jl, dict) else JointLimits(
+        stiffness=jnp.asarray(jl["stiffness_Nm_per_rad"]),
+        damping=jnp.asarray(jl["damping_Nms_per_rad"]), depth=jnp.asarray(jl["depth_rad"]))
     traj = simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=n, hold=cfg.hold(),
-                    controller=controller, params=params)
+                    controller=controller, params=params, limits=limits)
     f = swing_features(cfg.model, cfg.scene, traj, cfg.release)
     want = summary.get("closest_approach_m")
     got = float(f["closest_approach_m"])

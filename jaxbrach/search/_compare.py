@@ -298,8 +298,17 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
     row = thesis_row(problem.model.name, label, problem.strategy, provenance.get("start",
                                                                                 "zeros"))
     limits = " with joint limits" if problem.limits is not None else ""
-    write_run(d, problem.experiment, traj, title=f"{label}{limits} ({problem.model.name})",
-              method=label, thesis=row)
+    summary = write_run(d, problem.experiment, traj,
+                        title=f"{label}{limits} ({problem.model.name})", method=label,
+                        thesis=row)
+    if problem.limits is not None:  # what the rollout ran with (animate re-simulates it)
+        lim = problem.limits
+        summary["joint_limits"] = {
+            "stiffness_Nm_per_rad": np.broadcast_to(np.asarray(lim.stiffness), (
+                problem.model.n,)).tolist(),
+            "damping_Nms_per_rad": np.broadcast_to(np.asarray(lim.damping), (
+                problem.model.n,)).tolist(), "depth_rad": float(lim.depth)}
+        write_json(d / "summary.json", summary)
     save_control_points(d / "control_points.json", problem.control_points(res.points),
                         problem.model, provenance={**provenance, "method": label})
     rec = res.to_json()
@@ -372,7 +381,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             rec_path = out / label / "result.json"
             if resume and rec_path.exists():
                 rec = _load_result(rec_path)
-                if "fastest_joint" not in rec["features"]:  # written by an older jaxbrach
+                if _stale(out / label, prob, rec):  # written by an older jaxbrach
                     rec = _refresh(out, prob, label, rec, start)
             else:
                 x0 = prob.initial_points() if start == "zeros" else x_tail
@@ -412,6 +421,17 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     write_tables(out, model, rows, p0, sum(r["wall_time_s"] for r in rows), quick)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
     return {"rows": rows, "wall_time_s": wall}
+
+
+def _stale(d: Path, prob: SearchProblem, rec: dict) -> bool:
+    """True if a finished method's directory lacks what this version reports."""
+    if "fastest_joint" not in rec["features"]:
+        return True
+    try:
+        summary = read_json(d / "summary.json", "run summary").data
+    except ConfigError:
+        return True
+    return prob.limits is not None and "joint_limits" not in summary
 
 
 def _refresh(out: Path, prob: SearchProblem, label: str, rec: dict, start: str) -> dict:
