@@ -464,13 +464,16 @@ def claims(model: str, rows: list[dict], radius: float) -> list[tuple[str, bool 
         return by[label]["features"]["closest_approach_m"] if label in by else math.nan
 
     out = []
-    if model == "nine_link":
-        out.append(("9-link PHC fails to grasp (closest approach above 0.04 m, §8.3.2)",
-                    ca("phc_greedy") > 0.04, f"{ca('phc_greedy'):.4f} m"))
+    if model == "nine_link":  # (only the strategies the config ran)
+        if "phc_greedy" in by:
+            out.append(("9-link PHC fails to grasp (closest approach above 0.04 m, §8.3.2)",
+                        ca("phc_greedy") > 0.04, f"{ca('phc_greedy'):.4f} m"))
         for s in ("fhc", "pfhc"):
+            if f"{s}_greedy" not in by:  # a config without this strategy
+                continue
             out.append((f"9-link {s.upper()} grasps (closest approach below 0.04 m)",
                         ca(f"{s}_greedy") < 0.04, f"{ca(f'{s}_greedy'):.4f} m"))
-    else:
+    elif "phc_greedy" in by:
         out.append(("3-link PHC grasps (§8.3.1)", ca("phc_greedy") < radius,
                     f"{ca('phc_greedy'):.4f} m"))
     return out
