@@ -212,12 +212,13 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
 
 def _axis_cap(values: list[float]) -> float:
     """The top of an axis that one outlier must not flatten: 1.2 times the largest value
-    within 4 times the median (values above it are drawn on the axis top); inf when
-    nothing is that far out."""
+    within 4 times the median (values above it are drawn on the axis top); inf unless the
+    largest value is over 2.5 times that (it would squeeze the rest into 40 % of the axis)."""
     v = np.asarray([x for x in values if np.isfinite(x)], float)
     if v.size < 3:
         return math.inf
     med = max(float(np.median(v)), 1e-9)
     inside = v[v <= 4 * med]
-    cap = 1.2 * float(inside.max()) if inside.size else math.inf
-    return cap if np.any(v > cap) else math.inf
+    if not inside.size or v.max() <= 2.5 * inside.max():
+        return math.inf
+    return 1.2 * float(inside.max())
