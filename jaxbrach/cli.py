@@ -3,7 +3,9 @@
 User errors (a bad config, a missing file, an output place that cannot be written)
 print one line naming the file and field and exit with status 2, before any work where
 they can be seen then; they never end in a traceback. Ctrl-C exits 130, SIGTERM 143,
-each with a line saying so.
+each with a line saying so, from the first moment (the handlers are installed before JAX is
+imported) and within about two seconds even inside a long compiled call
+(``_interrupt.Watchdog``).
 """
 
 from __future__ import annotations
@@ -11,6 +13,9 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+from ._defaults import DEFAULT_DT
+from ._interrupt import Watchdog, acknowledge  # light: no JAX
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "configs" / "experiments"
@@ -55,7 +60,12 @@ def _run(args, prefix: str, what: str) -> int:
     from .io import prepare_output_dir
 
     prepare_output_dir(out)  # before the run, not after it
-    summary = run_experiment(cfg, out)
+    from ._interrupt import heartbeat
+
+    print(f"{what} {cfg.name}: simulating {cfg.duration} s at dt {cfg.dt} s (compiling "
+          "first) ...", file=sys.stderr, flush=True)
+    with heartbeat(what):
+        summary = run_experiment(cfg, out)
     th = summary["thesis"]
     print(f"{what} {cfg.name}, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "
           f"dt {cfg.dt} s, {summary['n_steps']} RK4 steps")
@@ -64,6 +74,9 @@ def _run(args, prefix: str, what: str) -> int:
             ("lowest COM height [m]", "com_min_m", "com_min_time_s"),
             ("highest COM on the up-swing [m]", "com_upswing_max_m", "com_upswing_max_time_s"),
             ("closest approach to target [m]", "closest_approach_m", "closest_approach_time_s")]
+    if th.get("row"):
+        print(f"  thesis: Table 8.1 row \"{th['row']}\" (E_k {th['peak_kinetic_J']} J, E_p "
+              f"{th['com_upswing_max_m']} m: the highest COM after the lowest point)")
     print(f"  {'':34s} {'jaxbrach':>10s} {'at [s]':>7s} {'thesis':>8s} {'at [s]':>7s}")
     for label, key, tkey in rows:
         tv = th.get(key)
@@ -99,6 +112,9 @@ def cmd_tailored(args) -> int:
 
 
 def cmd_export_mjcf(args) -> int:
+    from .experiments._free_swing import set_precision
+
+    set_precision("float64")  # before the model is loaded: the TOML's numbers, exactly
     from .mjcf import export_mjcf
     from .model import load_model
 
@@ -202,6 +218,11 @@ def cmd_integrate(args) -> int:
     print(f"  grasped: {s['grasped']}" + (f" at {s['grasp_time_s']:.3f} s" if s["grasped"]
                                           else ""))
     _print_accuracy(s)
+    th = s.get("thesis", {})
+    if th.get("row"):
+        print(f"  thesis Table 8.1 row \"{th['row']}\": peak kinetic energy "
+              f"{th['peak_kinetic_J']} J, highest COM after the lowest point (E_p) "
+              f"{th['com_upswing_max_m']} m")
     print(f"wrote {out} ({s['wall_time_s']:.0f} s)")
     return 0
 
@@ -219,7 +240,12 @@ def cmd_interactive(args) -> int:
     from .io import prepare_output_dir
 
     prepare_output_dir(out)
-    s = run_interactive(cfg, out)
+    from ._interrupt import heartbeat
+
+    print(f"interactive {cfg.name}: replaying {len(cfg.log['ops'])} edits and simulating "
+          "every stage ...", file=sys.stderr, flush=True)
+    with heartbeat("interactive"):
+        s = run_interactive(cfg, out)
     e = s["edits"]
     print(f"interactive {cfg.name}: {e['raise_lower']} point edits in {e['ops']} ops "
           f"({e['backups']} backups) replayed from {s['edit_log']}")
@@ -392,7 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(gradient runs vmapped over the grid)")
     sw.add_argument("config", nargs="?", default="nine_link",
                     help="search config (.toml) or model name (default: nine_link)")
-    sw.add_argument("--strategy", default="fhc", choices=["phc", "fhc", "pfhc"])
+    sw.add_argument("--strategy", default="fhc", choices=["phc", "fhc", "pfhc"],
+                    help="the strategy whose stage weights are swept: phc, fhc or pfhc, as "
+                    "configured in the search config (default: %(default)s)")
     sw.add_argument("--grid", nargs="+", default=["distance=30,100,300", "gesture=0.3,1,3"],
                     help="two terms with comma-separated weights (default: %(default)s)")
     sw.add_argument("--quick", action="store_true", help="small budgets")
@@ -403,7 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("model", help="model name or model .toml")
     ex.add_argument("--out", help="output .xml (default: stdout)")
     ex.add_argument("--dt", type=positive_float, default=None,
-                    help="timestep in s (default: DEFAULT_DT)")
+                    help=f"timestep in s (default: {DEFAULT_DT}, jaxbrach.DEFAULT_DT)")
     ex.set_defaults(func=cmd_export_mjcf)
     ed = sub.add_parser("edit", help="thesis §6: interactive control, edit control points by "
                         "key while the swing replays")
@@ -480,27 +508,48 @@ class Terminated(BaseException):
 
 
 def _on_sigterm(signum, frame):
+    acknowledge(signum)
     raise Terminated
 
 
+def _on_sigint(signum, frame):
+    acknowledge(signum)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     import signal
     import threading
 
+    old, watchdog = {}, None
+    try:  # first, before anything slow is imported (the commands import JAX)
+        if threading.current_thread() is threading.main_thread():
+            for sig, h in ((signal.SIGTERM, _on_sigterm), (signal.SIGINT, _on_sigint)):
+                old[sig] = signal.signal(sig, h)
+            watchdog = Watchdog()  # a signal in a long compiled call: out within ~2 s
+        return _main(argv)
+    except KeyboardInterrupt:  # (arrived before _main's own handlers)
+        print("jaxbrach: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    finally:
+        if watchdog is not None:
+            watchdog.close()
+        for sig, h in old.items():
+            signal.signal(sig, signal.SIG_DFL if h is None else h)
+
+
+def _main(argv: list[str] | None) -> int:
     from ._errors import ConfigError, SimulationError
     from ._startup import configure, parse_devices
 
-    try:  # before JAX starts (see _startup)
+    try:
+        args = build_parser().parse_args(argv)
+        # before JAX starts (see _startup)
         configure(None if args.devices is None else
                   parse_devices(str(args.devices), "command line", "--devices"), args.no_cache)
-    except ConfigError as exc:
-        print(f"jaxbrach: error: {exc}", file=sys.stderr)
-        return 2
-    old = None  # SIGTERM before (or between) searches: a message and 143, not silence
-    if threading.current_thread() is threading.main_thread():
-        old = signal.signal(signal.SIGTERM, _on_sigterm) or signal.SIG_DFL
-    try:
         return args.func(args)
     except (ConfigError, SimulationError) as exc:
         print(f"jaxbrach: error: {exc}", file=sys.stderr)
@@ -515,9 +564,6 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
         return 143
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

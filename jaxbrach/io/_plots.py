@@ -28,7 +28,8 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
                          grasp_time: float | None = None) -> None:
     """Three stacked panels: kinetic energy (J), COM height (m) with potential energy (J)
     on a twin axis (``weight_N`` = m g converts), and palm-to-target distance (m).
-    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks;
+    ``reference`` maps "kinetic"/"com"/"distance" to ``[(t, value), ...]`` thesis marks
+    (``t`` None: a level, drawn as a dashed line) and "label" to their legend entry;
     ``grasp_time`` (s) draws the grasp on every panel (:func:`mark_grasp`)."""
     t = np.asarray(t)
     fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
@@ -38,8 +39,6 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     ax[1].set_ylabel("COM height above bar [m]\n(thesis's E_P)")
     tw = ax[1].twinx()
     tw.set_ylabel("potential energy m g y [J]")
-    lo, hi = ax[1].get_ylim()
-    tw.set_ylim(lo * weight_N, hi * weight_N)
     ax[2].plot(t, distance, color="tab:green")
     ax[2].set_ylabel("palm to target [m]")
     ax[2].set_xlabel("time [s]")
@@ -51,9 +50,16 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
             a.axvline(release, ls="--", color="grey", lw=0.8)
     for key, a in {"kinetic": ax[0], "com": ax[1], "distance": ax[2]}.items():
         for tt, yy in (reference or {}).get(key, []):
-            a.plot([tt], [yy], marker="x", color="k", ms=9, mew=2)
+            if tt is None:
+                a.axhline(yy, color="k", ls="--", lw=1.2)
+            else:
+                a.plot([tt], [yy], marker="x", color="k", ms=9, mew=2)
+    lo, hi = ax[1].get_ylim()  # after every mark: the twin axis follows the final limits
+    tw.set_ylim(lo * weight_N, hi * weight_N)
     if reference:
-        ax[0].plot([], [], "kx", label="thesis §8.1")
+        levels = any(tt is None for v in reference.values() if isinstance(v, list)
+                     for tt, _ in v)
+        ax[0].plot([], [], "k--" if levels else "kx", label=reference.get("label", "thesis"))
         ax[0].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
@@ -162,3 +168,36 @@ def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
         fig.suptitle(title)
     fig.tight_layout()
     _save(fig, path)
+
+
+def place_labels(ax, points, texts, *, fontsize=7) -> list:
+    """Annotate ``points`` (display order) with ``texts`` so that no two labels overlap:
+    each label takes the first of a ring of offsets around its point whose box is clear of
+    the labels placed before it and of every point (greedy; falls back to the first
+    offset). Returns the annotations."""
+    fig = ax.figure
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    pts = ax.transData.transform(np.asarray(points, float).reshape(-1, 2))
+    offsets = [(5, 4), (5, -11), (-5, 4), (-5, -11), (5, 14), (-5, 14), (5, -21),
+               (-5, -21), (14, -3), (-14, -3), (5, 24), (-5, 24), (5, -31), (-5, -31)]
+    placed, out = [], []
+    for (px, py), text in zip(pts, texts, strict=True):
+        ann = ax.annotate(text, ax.transData.inverted().transform((px, py)),
+                          textcoords="offset points", xytext=offsets[0], fontsize=fontsize)
+
+        def box_at(dx, dy, ann=ann):
+            ann.xyann = (dx, dy)
+            ann.set_horizontalalignment("left" if dx >= 0 else "right")
+            return ann.get_window_extent(renderer).expanded(1.05, 1.1)
+
+        for dx, dy in offsets:
+            box = box_at(dx, dy)
+            if not (any(box.overlaps(b) for b in placed)
+                    or any(box.contains(qx, qy) for qx, qy in pts)):
+                break
+        else:
+            box = box_at(*offsets[0])
+        placed.append(box)
+        out.append(ann)
+    return out

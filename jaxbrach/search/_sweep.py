@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import io
 import itertools
+import math
 import time
 from pathlib import Path
 
@@ -189,23 +190,49 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..io._plots import _save
+    from ..io._plots import _save, place_labels
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    fig, ax = plt.subplots(figsize=(7.0, 5.2))
+    cap = _axis_cap([r["gesture_rad"] for r in rows])
+    shown, texts = [], []
     for method, marker in (("lbfgsb (vmapped)", "o"), ("greedy", "s")):
         rs = [r for r in rows if r["method"] == method]
         if not rs:
             continue
-        ax.scatter([r["closest_m"] for r in rs], [r["gesture_rad"] for r in rs],
-                   marker=marker, label=method)
-        for r in rs:
-            ax.annotate(", ".join(f"{r[n]:g}" for n in names),
-                        (r["closest_m"], r["gesture_rad"]), fontsize=7,
-                        textcoords="offset points", xytext=(4, 3))
+        xs = [r["closest_m"] for r in rs]
+        ys = [min(r["gesture_rad"], cap) for r in rs]
+        (pts,) = ax.plot(xs, ys, marker, ls="none", label=method)
+        over = [r for r in rs if r["gesture_rad"] > cap]
+        if over:  # outliers sit on the axis top, their value in the label
+            ax.plot([r["closest_m"] for r in over], [cap] * len(over), "^", ms=10, mfc="none",
+                    color=pts.get_color())
+        for r, y in zip(rs, ys, strict=True):
+            w = ", ".join(f"{r[n]:g}" for n in names)
+            shown.append((r["closest_m"], y))
+            texts.append(w + (f" (G {r['gesture_rad']:.3g} rad, off scale)"
+                              if r["gesture_rad"] > cap else ""))
+    if cap < math.inf:
+        ax.set_ylim(top=cap * 1.08)
+        ax.plot([], [], "k^", mfc="none", label="above the axis (value in its label)")
     ax.axvline(float(problem.scene.grasp_radius), ls=":", color="k", label="grasp radius")
     ax.set_xlabel("closest approach [m]")
     ax.set_ylabel("gesture error G at the closest approach [rad]")
     ax.set_title(f"{problem.model.name} {strategy.upper()}: weights ({', '.join(names)})")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+    place_labels(ax, shown, texts)  # after the limits are final: no two labels overlap
     _save(fig, out / "tradeoff.png")
+
+
+def _axis_cap(values: list[float]) -> float:
+    """The top of an axis that one outlier must not flatten: 1.2 times the largest value
+    within 4 times the median (values above it are drawn on the axis top); inf unless the
+    largest value is over 2.5 times that (it would squeeze the rest into 40 % of the axis)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if v.size < 3:
+        return math.inf
+    med = max(float(np.median(v)), 1e-9)
+    inside = v[v <= 4 * med]
+    if not inside.size or v.max() <= 2.5 * inside.max():
+        return math.inf
+    return 1.2 * float(inside.max())

@@ -10,7 +10,10 @@ The holding-bar force (eqs 4.8–4.9) is switched per step: a step is held when
 its midpoint is before ``hold.release``, i.e. the release time is rounded to the
 nearest step boundary.
 
-The work done on the body (joint torques plus the holding-bar force) is
+Optional joint-range limits (``limits``, a one-sided spring-damper at each end of every
+joint's range, :class:`~jaxbrach.dynamics.JointLimits`) act as one more generalised force.
+
+The work done on the body (joint torques, the holding-bar force and any limit torques) is
 integrated alongside the state by the same RK4 stages, so the work–energy
 identity ``ΔE = W`` can be checked to integrator accuracy.
 
@@ -29,12 +32,16 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from .._defaults import DEFAULT_DT  # 0.0025 s (scripts/dt_convergence.py)
 from .._errors import SimulationError
 from ..dynamics._dynamics import forward_dynamics
-from ..dynamics._forces import HoldingBar, holding_generalised_force
+from ..dynamics._forces import (
+    HoldingBar,
+    JointLimits,
+    holding_generalised_force,
+    limit_generalised_force,
+)
 from ..model._model import Model
-
-DEFAULT_DT = 0.0025  # s; chosen by scripts/dt_convergence.py (results/dt_convergence.md)
 
 Controller = Callable[[Array, Array, Array, object], Array]
 
@@ -70,8 +77,9 @@ def applied_torque(model: Model, controller: Controller | None, params, t, q, qd
     return jnp.clip(tau, -model.torque_limit, model.torque_limit)
 
 
-def _vector_field(model, controller, params, hold):
-    """``f(t, q, qd, holding) -> (qd, qdd, power, tau)``; ``holding`` switches the palm force."""
+def _vector_field(model, controller, params, hold, limits=None):
+    """``f(t, q, qd, holding) -> (qd, qdd, power, tau)``; ``holding`` switches the palm force,
+    ``limits`` (optional :class:`JointLimits`) adds the joint-range springs."""
     def f(t, q, qd, holding):
         tau = applied_torque(model, controller, params, t, q, qd)
         power = tau @ qd
@@ -79,6 +87,9 @@ def _vector_field(model, controller, params, hold):
         if hold is not None:
             q_ext, p_ext = holding_generalised_force(model, hold, holding, q, qd)
             power = power + p_ext
+        if limits is not None:
+            q_lim, p_lim = limit_generalised_force(model, limits, q, qd)
+            q_ext, power = (q_lim if q_ext is None else q_ext + q_lim), power + p_lim
         return qd, forward_dynamics(model, q, qd, tau, q_ext), power, tau
     return f
 
@@ -98,8 +109,9 @@ def rk4_step(f, t, q, qd, dt, *args):
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller", "remat"))
-def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller, remat=False):
-    f = _vector_field(model, controller, params, hold)
+def _simulate(model, q0, qd0, dt, params, hold, t0, limits=None, *, n_steps, controller,
+              remat=False):
+    f = _vector_field(model, controller, params, hold, limits)
     dtype = q0.dtype
 
     def step(carry, k):
@@ -134,8 +146,8 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, *, n_steps, controller, rema
 def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
              n_steps: int | None = None, controller: Controller | None = None, params=None,
              hold: HoldingBar | None = None, t0: float = 0.0, solver: str = "rk4",
-             rtol: float | None = None, atol: float | None = None, remat: bool = False
-             ) -> Trajectory:
+             rtol: float | None = None, atol: float | None = None, remat: bool = False,
+             limits: JointLimits | None = None) -> Trajectory:
     """Integrate eq. 3.1 from ``(q0, qd0)`` with fixed-step RK4 (or an adaptive solver).
 
     Parameters
@@ -152,6 +164,8 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
         (``jax.checkpoint`` of the scan body): a gradient stores the (q, qd) of every
         step instead of every intermediate of its four RK4 stages, and recomputes them on
         the way back (same values, less memory, about one more rollout of work).
+    limits : optional joint-range springs (:class:`~jaxbrach.dynamics.JointLimits`; off by
+        default, as in the thesis); their work is part of ``Trajectory.work``.
 
     Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
     """
@@ -179,7 +193,7 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
     if rtol is not None or atol is not None:
         raise ValueError('rtol/atol: only for solver="adaptive" (RK4 has a fixed step dt)')
     return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
-                     jnp.asarray(t0, dtype), n_steps=int(n_steps), controller=controller,
+                     jnp.asarray(t0, dtype), limits, n_steps=int(n_steps), controller=controller,
                      remat=bool(remat))
 
 
