@@ -470,10 +470,10 @@ def test_resume_refuses_a_changed_input_file(cfg, tmp_path):
     now = {"quick": False, "greedy_max_rounds": 20, "gradient_max_steps": 60,
            "inputs": _inputs(p, p.experiment)}
     out = _started_run(cfg, tmp_path, **now)
-    ctl = cfg / "controllers" / "three_link_tailored.toml"
+    ctl = Path(p.controller_path)  # the controller the search config reads
     ctl.write_text(ctl.read_text() + "\n# edited\n")
     now["inputs"] = _inputs(load_problem(search(cfg), "phc"), p.experiment)
-    with pytest.raises(ConfigError, match="three_link_tailored.toml: <contents>: expected"):
+    with pytest.raises(ConfigError, match=f"{ctl.name}: <contents>: expected"):
         check_resume(out, search(cfg), now)
 
 

@@ -173,7 +173,7 @@ def _write(tmp_path, text, name="l.toml"):
 @pytest.fixture
 def ladder_text():
     return LADDER.format(start=ROOT / "configs/experiments/free_swing_three_link.toml",
-                         controller=ROOT / "configs/controllers/three_link_tailored.toml")
+                         controller=ROOT / "configs/controllers/three_link_tailored_v1.toml")
 
 
 @pytest.mark.parametrize("change, field", [

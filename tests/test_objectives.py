@@ -22,7 +22,7 @@ from jaxbrach.sim import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
 START3 = ROOT / "configs/experiments/free_swing_three_link.toml"
-CTRL3 = ROOT / "configs/controllers/three_link_tailored.toml"
+CTRL3 = ROOT / "configs/controllers/three_link_tailored_v1.toml"  # the thesis angles (eqs 4.2-4.7)
 
 # a short 3-link problem: T = 0.4 s (80 steps of 5 ms), 6 points; xi = [0, h/3, h, 2h, 8h/3, 3h]
 # with h = T/3 puts points 0-2 in SFD (< 0.15 s), 3 in SFU (< 0.3 s), 4-5 in GRP

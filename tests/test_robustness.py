@@ -120,6 +120,15 @@ def _moved_configs(tmp_path, dx=-0.1):
     return c, new
 
 
+def _stub_batches(monkeypatch, _compare, greedy, gradient):
+    """Replace compare's lockstep greedy batch and batched gradient runs by ``greedy`` /
+    ``gradient`` (``(prob, x0, **kw) -> RunResult``), one call per run."""
+    monkeypatch.setattr(_compare, "greedy_runs", lambda jobs, reporter=None: {
+        label: greedy(prob, x0, **kw) for label, (prob, x0, kw) in jobs.items()})
+    monkeypatch.setattr(_compare, "gradient_runs", lambda jobs, **kw: {
+        label: gradient(prob, x0) for label, (prob, method, x0) in jobs.items()})
+
+
 def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypatch):
     """Unit check (no long rollouts): the scene every row of compare is simulated and
     scored on, with the target bar of the search's start moved."""
@@ -151,11 +160,15 @@ def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypat
 
     monkeypatch.setattr(_compare, "experiment_trajectory", traj)
     monkeypatch.setattr(_compare, "rollout", roll)
-    monkeypatch.setattr(_compare, "write_run", lambda out, cfg, tr, title: used.append(
-        ("written " + cfg.kind, cfg.scene)))
+    def written(out, cfg, tr, title, **kw):
+        used.append(("written " + cfg.kind, cfg.scene))
+        return {}
+
+    monkeypatch.setattr(_compare, "write_run", written)
+    monkeypatch.setattr(_compare, "half_step_trajectory", lambda cfg: None)
+    monkeypatch.setattr(_compare, "half_step_rollout", lambda prob, points: None)
     monkeypatch.setattr(_compare, "tailored_points", transfer)
-    monkeypatch.setattr(_compare, "run_greedy", search)
-    monkeypatch.setattr(_compare, "run_gradient", search)
+    _stub_batches(monkeypatch, _compare, search, search)
     res = _compare.compare(c / "search" / "three_link.toml", tmp_path / "run", progress=False,
                            budget=_compare.Budget(1, 1))
     assert len(res["rows"]) == 7
@@ -184,8 +197,7 @@ def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
             return RunResult(kind, prob.strategy, np.asarray(x0), [st])
         return run
 
-    monkeypatch.setattr(_compare, "run_greedy", fake("greedy"))
-    monkeypatch.setattr(_compare, "run_gradient", fake("gradient"))
+    _stub_batches(monkeypatch, _compare, fake("greedy"), fake("gradient"))
     out = tmp_path / "run"
     _compare.compare(c / "search" / "three_link.toml", out, progress=False,
                      budget=_compare.Budget(1, 1))
