@@ -58,6 +58,7 @@ def test_adaptive_drift_over_a_whole_swing_both_models():
             assert drift(m, jb.simulate(m, q0, duration=1.2, solver="adaptive").check()) < 1e-9
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~13 s
 def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
     """With torques and the holding-bar force released mid-run (a discontinuity the
     adaptive solver steps onto exactly, RK4 rounds to its grid), both integrators reach

@@ -120,6 +120,7 @@ def test_cli_sets_devices_and_cache_before_jax_starts(tmp_path):
         assert bool(files) == (not flags), files
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~16 s
 def test_rematerialised_steps_give_the_same_gradient():
     """``simulate(remat=True)`` (each RK4 step recomputed on the way back) differentiates
     to the gradient of the stored-steps rollout, w.r.t. the start and the model."""

@@ -102,7 +102,7 @@ def test_table_names_and_convention():
 
 # one recipe (series: interactive then tailored) in the default suite, the rest with the
 # slow tests (CI runs both): each quick run costs 10-20 s, mostly compiling its rollouts
-_DEFAULT_RECIPES = {"three_link_itsc"}
+_DEFAULT_RECIPES: set[str] = set()  # each ~50 s with its half-step replay: all slow
 
 
 @pytest.mark.parametrize("name", [n if n in _DEFAULT_RECIPES else pytest.param(

@@ -49,6 +49,7 @@ def _config(tmp_path: Path, *, duration=1.0, dt=0.005, ops=True, extra="") -> Pa
     return tmp_path / "run.toml"
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~33 s
 def test_run_directory_replays_the_log_and_scores_each_stage(tmp_path):
 
     (tmp_path / "cfg").mkdir()

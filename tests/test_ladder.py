@@ -223,6 +223,7 @@ def test_shipped_ladders_load():
 
 # ------------------------------------------------------------ a short traverse
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~22 s
 def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
     """Two 3-link tailored swings; the traverse stops cleanly, an interrupted run resumes to
     the same end, and the run directory holds what the README promises."""

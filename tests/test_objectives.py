@@ -222,8 +222,8 @@ def test_columns_by_greville_abscissa(problems):
 @pytest.mark.parametrize("strategy,name", [
     # the whole-interval stage (distance and the gesture at the closest approach) in the
     # default suite; the other two (~7 s each: two evaluators compiled) with the slow tests
-    ("fhc", "ALL"),
-    pytest.param("phc", "SFD", marks=pytest.mark.slow),
+    pytest.param("fhc", "ALL", marks=pytest.mark.slow),
+    ("phc", "SFD"),
     pytest.param("pfhc", "SFU", marks=pytest.mark.slow),
 ])
 def test_fast_evaluator_matches_plain(problems, rng, strategy, name):

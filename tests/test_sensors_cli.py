@@ -5,6 +5,7 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxbrach as jb
 from jaxbrach.cli import main
@@ -59,6 +60,7 @@ def test_phase_sequence_hld_swing_grp_grasped():
     assert ph == [Phase.HLD, Phase.HLD, Phase.SFD, Phase.SFU, Phase.GRP, Phase.GRASPED]
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~21 s
 def test_free_swing_cli_writes_run_directory(tmp_path, capsys):
     # 200 steps, as the shipped 3-link free swing (1 s at 5 ms): its compiled rollout and
     # figures are reused (each new length compiles the rollout and ~80 small programs)

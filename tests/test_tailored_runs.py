@@ -26,8 +26,8 @@ def features(name):
 
 
 @pytest.mark.parametrize("name,free", [
-    pytest.param("tailored_three_link", "free_swing_three_link", marks=pytest.mark.slow),
-    ("tailored_nine_link", "free_swing_nine_link"),
+    ("tailored_three_link", "free_swing_three_link"),
+    pytest.param("tailored_nine_link", "free_swing_nine_link", marks=pytest.mark.slow),
     pytest.param("tailored_nine_link_hold_arm", "free_swing_nine_link", marks=pytest.mark.slow),
 ])
 def test_tailored_grasps_and_pumps_energy(name, free):

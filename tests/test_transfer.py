@@ -36,6 +36,7 @@ def transfer():
     return cfg, src, f, cp, t_end
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): its fixture ~21 s
 def test_fit_beats_the_best_constant(transfer):
     """The fit itself: a least-squares fit beats the best constant per joint."""
     cfg, src, _, cp, t_end = transfer
