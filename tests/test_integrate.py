@@ -154,6 +154,7 @@ def test_nine_link_recipe_quick(name, tmp_path):
 
 # ------------------------------------------------------------------ inheritance
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~36 s
 def test_series_inherits_the_state_exactly(tmp_path):
     res = _run("three_link_itsc")
     cfg = res.config

@@ -220,10 +220,10 @@ def test_columns_by_greville_abscissa(problems):
 
 
 @pytest.mark.parametrize("strategy,name", [
-    # the whole-interval stage (distance and the gesture at the closest approach) in the
-    # default suite; the other two (~7 s each: two evaluators compiled) with the slow tests
+    # all slow (~15 s each: two evaluators compiled); the fast evaluator stays in the
+    # default suite through tests/test_search_physics.py's batched-equals-sequential check
     pytest.param("fhc", "ALL", marks=pytest.mark.slow),
-    ("phc", "SFD"),
+    pytest.param("phc", "SFD", marks=pytest.mark.slow),
     pytest.param("pfhc", "SFU", marks=pytest.mark.slow),
 ])
 def test_fast_evaluator_matches_plain(problems, rng, strategy, name):

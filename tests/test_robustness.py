@@ -242,6 +242,7 @@ def test_compare_refuses_a_tailored_experiment_on_another_scene(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.slow  # moved out of the default suite (< 3 min): ~10 s
 def test_margin_term_adds_the_shortfall(tmp_path):
     from jaxbrach.search._objectives import rollout, stage_cost, stage_terms
 
