@@ -1,6 +1,7 @@
 """Greedy searches in lockstep decide exactly what they decide alone (issue 11 §3)."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from jaxbrach.search._problem import load_problem
 from jaxbrach.search._run import greedy_run_steps, run_greedy
 
 CFG = "configs/search/three_link.toml"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def settings(J=3, n=5, **kw):
@@ -164,3 +166,32 @@ def test_gradient_batch_agrees_with_runs_alone():
         assert [s.rollouts for s in batch[label].stages] == [s.rollouts for s in alone.stages]
         np.testing.assert_allclose([s.cost for s in batch[label].stages],
                                    [s.cost for s in alone.stages], rtol=1e-7)
+
+
+@pytest.mark.slow  # ~20-40 s: compiles the 3-link physics rows with springs and margin
+def test_physics_rows_equal_the_exact_cost_with_margin_and_joint_limits(tmp_path):
+    """The lockstep engine's cost of a candidate is the exact stage cost of its rollout
+    (``_objectives.stage_cost``) also with a grasp margin and joint-range springs on."""
+    import jax.numpy as jnp
+
+    from jaxbrach.search._objectives import rollout, stage_cost
+
+    src = (ROOT / CFG).read_text().replace(
+        'start_from = "', f'start_from = "{ROOT / "configs/search"}/').replace(
+        'controller = "', f'controller = "{ROOT / "configs/search"}/')
+    src = src.replace("[search]\n", "[search]\ngrasp_margin = 0.75\n", 1)
+    src += "\n[joint_limits]\ndeflection_deg = 20.0\ndamping_ratio = 0.3\n"
+    (tmp_path / "s.toml").write_text(src)
+    p = load_problem(tmp_path / "s.toml", "phc")
+    assert p.grasp_margin == 0.75 and p.limits is not None and p.margin_weight > 0
+    engine = PhysicsEngine(p, buckets=(8,))
+    rng = np.random.default_rng(1)
+    lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
+    base = np.clip(rng.normal(0, 3, p.shape), -lim, lim)
+    col = 5
+    cands = np.repeat(base[None], 4, axis=0)
+    cands[:, :, col] += rng.normal(0, 2, (4, p.shape[0]))
+    for st in p.stages:
+        got = engine.evaluate([(StageRows(p, st, engine=engine), cands, col)])[0]
+        want = [float(stage_cost(p, st, rollout(p, jnp.asarray(c)))) for c in cands]
+        np.testing.assert_allclose(got, want, rtol=1e-10, err_msg=st.name)

@@ -47,7 +47,7 @@ import numpy as np
 from ..control._points import open_loop
 from ..sim._integrate import _vector_field, rk4_step
 from ._gradient import GESTURE_ROWS, PHASE_ROW, StageParams, _physics_key, stage_params
-from ._objectives import BLOWUP_SPEED, gesture, palm_distance, rollout
+from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
 from ._problem import SearchProblem, Stage
 
 #: padded batch sizes of one call (rows); a larger batch is split into calls of the last
@@ -234,7 +234,8 @@ def _row_fn(problem: SearchProblem):
     def one(sp, s, carry, points):
         dtype = carry[0].dtype
         dt = jnp.asarray(problem.dt, dtype)
-        f = _vector_field(model, open_loop, problem.control_points(points), hold)
+        f = _vector_field(model, open_loop, problem.control_points(points), hold,
+                          problem.limits)
 
         def body(k, c):
             q, qd, q_e, qd_e, dmin, qbest, bad = c
@@ -262,6 +263,9 @@ def _row_fn(problem: SearchProblem):
         needs_d = (sp.w[2] > 0) | (sp.at_closest > 0)
         D = jnp.where(needs_d, dmin, 0.0)
         cost = -sp.w[0] * E + sp.w[1] * G + sp.w[2] * D
+        if problem.grasp_margin and problem.margin_weight:  # as _objectives._combine
+            cost = cost + jnp.where(sp.w[2] > 0,
+                                    problem.margin_weight * margin_term(problem, D), 0.0)
         return jnp.where(bad | ~jnp.isfinite(cost), jnp.inf, cost)
     return one
 
