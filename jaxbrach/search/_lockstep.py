@@ -45,9 +45,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..control._points import open_loop
-from ..sim._integrate import _vector_field, rk4_step
+from ..sim._integrate import _vector_field
 from ._gradient import GESTURE_ROWS, PHASE_ROW, StageParams, _physics_key, stage_params
-from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
+from ._objectives import BLOWUP_SPEED, gesture, margin_term, measured_step, palm_distance, rollout
 from ._problem import SearchProblem, Stage
 
 #: padded batch sizes of one call (rows); a larger batch is split into calls of the last
@@ -237,23 +237,7 @@ def _row_fn(problem: SearchProblem):
         f = _vector_field(model, open_loop, problem.control_points(points), hold,
                           problem.limits)
 
-        def body(k, c):
-            q, qd, q_e, qd_e, dmin, qbest, bad = c
-            t = k.astype(dtype) * dt
-            holding = None if hold is None else (t + dt / 2 < hold.release)
-            dq, dv, _, _ = rk4_step(f, t, q, qd, dt, holding)
-            q1, qd1 = q + dq, qd + dv
-            i = k + 1
-            at_end = i == sp.i_end
-            q_e = jnp.where(at_end, q1, q_e)
-            qd_e = jnp.where(at_end, qd1, qd_e)
-            d = palm_distance(problem, q1)
-            better = (i >= sp.win[0]) & (i <= sp.win[1]) & (d < dmin)
-            dmin = jnp.where(better, d, dmin)
-            qbest = jnp.where(better, q1, qbest)
-            blown = ~(jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))) | jnp.any(
-                jnp.abs(qd1) > BLOWUP_SPEED)
-            return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown
+        body = measured_step(problem, f, dt, sp.i_end, sp.win)
 
         i_stop = sp.i_stop.astype(s.dtype)
         _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, i_stop, body, carry)

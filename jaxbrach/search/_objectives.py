@@ -351,6 +351,35 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     return evaluate
 
 
+def measured_step(problem: SearchProblem, f, dt, i_end, window, need_d: bool = True):
+    """The ``fori_loop`` body of an exact-cost rollout: one RK4 step of ``f`` (the palm
+    held while ``t + dt/2`` is before the release) on the carry
+    ``(q, qd, q_end, qd_end, d_min, q_closest, bad)``, keeping the state at step
+    ``i_end``, the closest approach (and its pose) within the steps ``window = (i0, i1)``
+    when ``need_d``, and whether the rollout blew up. ``i_end``/``window`` may be traced."""
+    hold, dtype = problem.hold, jnp.asarray(dt).dtype
+
+    def body(k, carry):
+        q, qd, q_e, qd_e, dmin, qbest, bad = carry
+        t = k.astype(dtype) * dt
+        holding = None if hold is None else (t + dt / 2 < hold.release)
+        dq, dv, _, _ = rk4_step(f, t, q, qd, dt, holding)
+        q1, qd1 = q + dq, qd + dv
+        i = k + 1
+        at_end = i == i_end
+        q_e = jnp.where(at_end, q1, q_e)
+        qd_e = jnp.where(at_end, qd1, qd_e)
+        if need_d:
+            d = palm_distance(problem, q1)
+            better = (i >= window[0]) & (i <= window[1]) & (d < dmin)
+            dmin = jnp.where(better, d, dmin)
+            qbest = jnp.where(better, q1, qbest)
+        blown = ~(jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))) | jnp.any(
+            jnp.abs(qd1) > BLOWUP_SPEED)
+        return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown
+    return body
+
+
 def _fast_costs(problem: SearchProblem, stage: Stage):
     """The batched fast evaluation ``(base q, base qd, base failed_at, s, candidates) -> (B,)``
     (see :func:`make_evaluator`)."""
@@ -379,24 +408,7 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
             f = _vector_field(model, open_loop, problem.control_points(points), hold,
                               problem.limits)
 
-            def body(k, carry):
-                q, qd, q_e, qd_e, dmin, qbest, bad = carry
-                t = k.astype(dtype) * dt
-                holding = None if hold is None else (t + dt / 2 < hold.release)
-                dq, dv, _, _ = rk4_step(f, t, q, qd, dt, holding)
-                q1, qd1 = q + dq, qd + dv
-                i = k + 1
-                at_end = i == i_end
-                q_e = jnp.where(at_end, q1, q_e)
-                qd_e = jnp.where(at_end, qd1, qd_e)
-                if need_d:
-                    d = palm_distance(problem, q1)
-                    better = (i >= i0) & (i <= i1) & (d < dmin)
-                    dmin = jnp.where(better, d, dmin)
-                    qbest = jnp.where(better, q1, qbest)
-                blown = ~(jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))) | jnp.any(
-                    jnp.abs(qd1) > BLOWUP_SPEED)
-                return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown
+            body = measured_step(problem, f, dt, i_end, (i0, i1), need_d)
 
             _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, i_stop, body, init)
             if not need_d:
