@@ -303,10 +303,14 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     n_sim = int(traj.t.shape[0] - 1)
     acc = {"solver": "rk4", "dt_s": cfg.dt, **work_energy_residual(model, traj, grasp_t)}
     warn = accuracy_warning(acc, f"{cfg.name}")
+    # the series of the whole run, then cut: one compiled program per run length
+    e = energy_series(model, traj)
+    dist = palm_distance_series(model, scene, traj)
+    phases = phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release)
     traj = cut_at_grasp(traj, grasp_t)
-    e = {k: np.asarray(v) for k, v in energy_series(model, traj).items()}
-    dist = np.asarray(palm_distance_series(model, scene, traj))
-    phases = np.asarray(phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release))
+    n = traj.t.shape[0]
+    e = {k: np.asarray(v)[:n] for k, v in e.items()}
+    dist, phases = np.asarray(dist)[:n], np.asarray(phases)[:n]
     row = run_thesis_row(cfg) if thesis is None else thesis
     label = {"experiment": cfg.name} if method is None else {
         "experiment": method, "method": method, "start_experiment": cfg.name}
@@ -351,7 +355,7 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     frames, times = strobe_frames(model, traj, t_last)
     plot_strobe(out / "strobe.png", frames, scene_bars(model, scene), title=title,
                 grasp_radius=float(scene.grasp_radius), times=times, grasp_time=grasp_t,
-                grasp_point=None if grasp_t is None else np.asarray(palm(model, traj.q[-1])))
+                grasp_point=None if grasp_t is None else np.asarray(jax.jit(palm)(model, traj.q[-1])))
     return summary
 
 
@@ -372,13 +376,19 @@ def cut_at_grasp(traj: Trajectory, grasp_time: float | None) -> Trajectory:
                       work=traj.work[:n], failed_at=traj.failed_at)
 
 
+@jax.jit
+def _frames(model, q):
+    """link_frames of every posture of ``q`` (k, n) rad."""
+    return jax.vmap(lambda a: link_frames(model, a))(q)
+
+
 def strobe_frames(model, traj: Trajectory, t_last: float, n: int = 9):
     """``n`` postures evenly spaced from the start to ``t_last`` (s; e.g. the grasp): a
     list of (links, 2, 2) m segments ``[proximal, distal]`` and their (n,) times, s."""
     t = np.asarray(traj.t)
     last = int(np.searchsorted(t, t_last - 1e-12))
     idx = np.linspace(0, last, n).round().astype(int)
-    fr = jax.device_get(jax.vmap(lambda q: link_frames(model, q))(traj.q[idx]))
+    fr = jax.device_get(_frames(model, np.asarray(traj.q)[idx]))
     return [np.stack([fr["proximal"][k], fr["distal"][k]], axis=1)
             for k in range(len(idx))], t[idx]
 

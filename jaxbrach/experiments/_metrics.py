@@ -4,6 +4,10 @@ Extrema are located on the samples and refined by a parabola through the three
 samples around them, so the values *and times* vary smoothly with the model
 parameters: the same function serves the run summary and the gradient-based
 calibration (scripts/calibrate.py).
+
+Each function is one compiled program per model and trajectory length: called outside
+``jit`` op by op, ``swing_features`` alone compiled ~100 small programs per run (a
+``free-swing nine_link`` run compiled 215 programs in all, ~190 of them op by op).
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ def _argext(y: Array, mask: Array, largest: bool) -> Array:
     return jnp.argmax(z) if largest else jnp.argmin(z)
 
 
+@jax.jit
 def energy_series(model: Model, traj: Trajectory) -> dict[str, Array]:
     """(T,) series: kinetic J, potential J, COM height m."""
     ke, pe = jax.vmap(lambda q, qd: energy(model, q, qd))(traj.q, traj.qd)
@@ -51,6 +56,7 @@ def energy_series(model: Model, traj: Trajectory) -> dict[str, Array]:
             "com_height": jax.vmap(lambda q: com_height(model, q))(traj.q)}
 
 
+@jax.jit
 def palm_distance_series(model: Model, scene: Scene, traj: Trajectory) -> Array:
     """(T,) m, collision sensor: palm to target bar."""
     return jnp.linalg.norm(jax.vmap(lambda q: palm(model, q))(traj.q) - scene.target_bar, axis=-1)
@@ -66,6 +72,19 @@ def swing_features(model: Model, scene: Scene, traj: Trajectory,
     ``trunk_at_closest_deg`` is the trunk's angle from the vertical at the closest
     approach (at the grasp, if there is one).
     """
+    f = _swing_features(model, scene, traj, release)
+    return {k: f[k] for k in FEATURES}  # jit returns the keys sorted: the summary's order
+
+
+#: The keys of :func:`swing_features`, in the order run summaries list them.
+FEATURES = ("peak_kinetic_J", "peak_kinetic_time_s", "com_start_m", "com_min_m",
+            "com_min_time_s", "com_upswing_max_m", "com_upswing_max_time_s",
+            "closest_approach_m", "closest_approach_time_s", "trunk_at_closest_deg",
+            "grasped", "grasp_time_s", "total_mass_kg", "failed_at_s")
+
+
+@jax.jit
+def _swing_features(model, scene, traj, release):
     t = traj.t
     e = energy_series(model, traj)
     d = palm_distance_series(model, scene, traj)

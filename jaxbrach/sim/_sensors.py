@@ -64,6 +64,7 @@ def swing_phase(model: Model, com: Array, com_velocity: Array) -> Array:
                      jnp.where(forward, Phase.SFU, Phase.SBD)).astype(jnp.int32)
 
 
+@jax.jit
 def phase_sequence(model: Model, scene: Scene, t: Array, q: Array, qd: Array,
                    release: float | Array = 0.0) -> Array:
     """(T,) int32 :class:`Phase` of every sample of a trajectory.
