@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -108,6 +109,10 @@ def test_sweep_writes_table_and_tradeoff(tmp_path):
     assert all(r["half_step_check"]["dt_s"] > 0 and r["integration"]["tolerance"] > 0
                for r in rows)
     assert "dt/2: grasp" in (tmp_path / "table.md").read_text()
+    # the run directory holds the config it ran with and the device count its LBFGSB
+    # rows depend on
+    assert (tmp_path / "search.toml").read_text() == Path(CFG).read_text()
+    assert json.loads((tmp_path / "sweep.json").read_text())["devices"] == jax.device_count()
 
 
 @pytest.mark.parametrize("spec,field", [(["speed=1,2", "gesture=1"], "speed"),

@@ -355,7 +355,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     frames, times = strobe_frames(model, traj, t_last)
     plot_strobe(out / "strobe.png", frames, scene_bars(model, scene), title=title,
                 grasp_radius=float(scene.grasp_radius), times=times, grasp_time=grasp_t,
-                grasp_point=None if grasp_t is None else np.asarray(jax.jit(palm)(model, traj.q[-1])))
+                grasp_point=None if grasp_t is None else
+                np.asarray(jax.jit(palm)(model, traj.q[-1])))
     return summary
 
 

@@ -3,15 +3,15 @@ in the shape of Table 8.1 (§8.1–8.3).
 
 Methods, in order: the free swing (§8.1); tailored control (§8.2: ``[search] tailored``,
 or the shipped tailored controller played from the search's start; every row runs on the
-scene of the search config, :func:`tailored_experiment`); for every strategy the search config defines (9-link: PHC, FHC, PFHC;
-3-link: PHC) the greedy search of §5.2 from zero torque (as §8.3), the gradient baseline
-from zero torque with ``optimistix.BFGS`` and with ``jaxopt.LBFGSB``, and the greedy
-search and LBFGSB from the tailored run's torques transferred onto the same control
-points (§7.1). Every search is scored by the same ruler: its strategy's exact stage
-costs (``_objectives``), the features of its rollout over ``[0, T]`` up to the grasp
-(``swing_features``: a swing ends where the palm catches the bar), its fastest joint and
-excursions beyond the joint ranges, and the rollouts it used. A search config with a
-``[joint_limits]`` table runs every search with joint-range springs
+scene of the search config, :func:`tailored_experiment`); for every strategy the search
+config defines (9-link: PHC, FHC, PFHC; 3-link: PHC) the greedy search of §5.2 from zero
+torque (as §8.3), the gradient baseline from zero torque with ``optimistix.BFGS`` and with
+``jaxopt.LBFGSB``, and the greedy search and LBFGSB from the tailored run's torques
+transferred onto the same control points (§7.1). Every search is scored by the same ruler:
+its strategy's exact stage costs (``_objectives``), the features of its rollout over
+``[0, T]`` up to the grasp (``swing_features``: a swing ends where the palm catches the bar),
+its fastest joint and excursions beyond the joint ranges, and the rollouts it used. A
+search config with a ``[joint_limits]`` table runs every search with joint-range springs
 (``configs/search/nine_link_joint_limits.toml``).
 
 Execution (issue 11 §3): every greedy search runs in lockstep with the others
@@ -52,6 +52,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from .._errors import ConfigError
@@ -356,7 +357,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     tailored = tailored_experiment(p0)  # on the search's scene (issue 13)
     settings = {"config": _rel(path), "quick": quick,
                 "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
-                "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored)}
+                "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored),
+                "devices": jax.device_count()}  # the gradient batches' rounding depends on it
     runs = []
     for s in strategies:
         runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),

@@ -15,7 +15,17 @@ other weights stay as configured. Each grid point is optimised twice from zero t
 
 Reported per point and method: closest approach, the gesture error G at that moment
 (rad, eq. 5.1), grasped, and the exact objective of the last stage. Output: ``table.md``,
-``table.csv`` and ``tradeoff.png`` (closest approach against gesture error).
+``table.csv``, ``tradeoff.png`` (closest approach against gesture error), ``sweep.json``
+(every row, the grid and the device count) and ``search.toml`` (the config as run).
+
+The greedy rows do not depend on how many devices the grid is split over (their candidate
+costs are bitwise equal, tests/test_devices.py). The LBFGSB rows do, at rounding level: a
+device runs a narrower batch, which XLA vectorises differently, and the optimiser's line
+searches amplify the difference. Measured (``--quick``, 3-link PHC, energy x gesture
+0.01,0.1,1 x 2,10): 1 device against 2 moved the closest approaches by up to 1.9e-4 m and
+the objective by up to 1.9 % of its value (the same device count twice: bitwise equal
+rows); at the full budget the paths can part further. The
+device count is therefore recorded with the rows.
 """
 
 from __future__ import annotations
@@ -33,6 +43,7 @@ import numpy as np
 
 from .._devices import padded_size, shard_batch
 from .._errors import ConfigError
+from .._toml import read_text
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._batch import greedy_runs
@@ -150,9 +161,12 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
             print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
                 f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
                 flush=True)
-    _write(out, rows, names, base, strategy, last.name, quick)
+    devices = jax.device_count()
+    _write(out, rows, names, base, strategy, last.name, quick, devices)
+    atomic_write_text(out / "search.toml", read_text(base.source))
     write_json(out / "sweep.json", {"config": _rel(Path(config)), "strategy": strategy,
-                                    "grid": grid, "quick": quick, "rows": rows})
+                                    "grid": grid, "quick": quick, "devices": devices,
+                                    "rows": rows})
     return rows
 
 
@@ -164,7 +178,7 @@ def _with_weights(problem: SearchProblem, point: dict[str, float]) -> SearchProb
     return dataclasses.replace(problem, stages=stages)
 
 
-def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None:
+def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices) -> None:
     head = names + ["method", "closest approach [m]", "gesture error G [rad]", "grasped",
                     f"exact objective ({stage_name})", "wall time [s]", *TABLE_HEAD]
     body = [[f"{r[n]:g}" for n in names] + [r["method"], f"{r['closest_m']:.4f}",
@@ -180,7 +194,10 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick) -> None
           f"Search config `{_rel(problem.source)}`. Weights of {', '.join(names)} replaced in "
           "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
           f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
-          "", TABLE_NOTE, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+          f"Run on {devices} device(s): the LBFGSB rows depend on the device count at "
+          "rounding level, which the optimiser amplifies (jaxbrach/search/_sweep.py); the "
+          "greedy rows do not.", "", TABLE_NOTE, "",
+          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(b) + " |" for b in body]
     md += ["", "![trade-off](tradeoff.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))
