@@ -7,7 +7,8 @@ compilation is counted), then writes results/bench/compare.md: the whole run's w
 against the target (issue 11: the full 9-link compare, compile included, under 3 minutes
 on 2 cores), each method's share, the machine's load and the process's cpu/wall (a run
 that got less than its cores is slower than the machine allows: re-run it on a quiet
-machine). Progress lines go to stderr throughout, as for a user.
+machine) and its peak resident memory (target under 1.5 GB). Progress lines go to stderr
+throughout, as for a user.
 
 ``--sweep``: ``sweep(nine_link, distance=30,100,300,1000 x gesture=0.3,1,3,10,
 strategy="fhc")`` (greedy in lockstep and the vmapped gradient), written to
@@ -37,7 +38,13 @@ from jaxbrach.search._compare import compare  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0
 SWEEP_TARGET_S = 120.0
+PEAK_TARGET_MB = 1536.0  # issue 11 §4: the full compare under 1.5 GB
 SWEEP_GRID = {"distance": [30.0, 100.0, 300.0, 1000.0], "gesture": [0.3, 1.0, 3.0, 10.0]}
+
+
+def peak_mb() -> float:
+    """This process's peak resident memory so far, MB (Linux reports ru_maxrss in KB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def cpu_s() -> float:
@@ -107,6 +114,8 @@ def main(argv=None) -> int:
              "compilation included; tables in "
              f"`results/compare/{out.name}/table.md`.", "",
              machine_line(load0, load1, cw),
+             f"- peak memory (resident, this process): **{peak_mb():.0f} MB** (target: under "
+             f"{PEAK_TARGET_MB:.0f} MB) — {'MET' if peak_mb() < PEAK_TARGET_MB else 'NOT MET'}",
              f"- whole run: **{wall:.0f} s** (target: under {TARGET_S:.0f} s for the full "
              f"9-link run) — {'MET' if wall < TARGET_S else 'NOT MET'}; greedy searches in "
              "lockstep, gradient runs batched per method (their wall times overlap: each "
