@@ -20,6 +20,9 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from jaxbrach.experiments._accuracy import TABLE_HEAD, TABLE_NOTE, table_cells  # noqa: E402
+
 CONFIGS = ROOT / "configs" / "integrate"
 OUT = ROOT / "results" / "integrate"
 
@@ -88,6 +91,8 @@ def tabulate(names: list[str], failed: dict[str, int]) -> None:
             "wall_time_s": s.get("wall_time_s"),
             "table81_row": ref or "", "table81_Ek_J": ek, "table81_Ep_m": ep,
             "status": "ok" if s else f"failed (rc={failed.get(name, '?')})",
+            # the run's integration error and its half-step check (issue 12 §2)
+            **dict(zip(("integration_error", "half_step"), table_cells(s))),
         })
     with open(OUT / "table.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -102,10 +107,11 @@ def tabulate(names: list[str], failed: dict[str, int]) -> None:
         "file, trajectories dropped). Peak E_k = peak kinetic energy (J); COM = highest "
         "centre-of-mass height after the lowest point (m, the thesis's E_p); closest = "
         "closest palm–bar approach (m, grasp radius 0.04 m).",
-        "",
+        "", TABLE_NOTE, "",
         "| recipe | model | code | peak E_k (J) | COM after lowest (m) | closest (m) | "
-        "grasped | Table 8.1 row | thesis E_k (J) | thesis E_p (m) |",
-        "|---|---|---|---:|---:|---:|---|---|---:|---:|",
+        "grasped | Table 8.1 row | thesis E_k (J) | thesis E_p (m) | "
+        + " | ".join(TABLE_HEAD) + " |",
+        "|---|---|---|---:|---:|---:|---|---|---:|---:|---|---|",
     ]
     for r in rows:
         g = r["grasped"]
@@ -115,7 +121,8 @@ def tabulate(names: list[str], failed: dict[str, int]) -> None:
             f"| {r['recipe']} | {r['model']} | {r['code']} | "
             f"{fmt(r['peak_kinetic_J'], '.1f')} | {fmt(r['com_upswing_max_m'], '.2f')} | "
             f"{fmt(r['closest_approach_m'], '.4f')} | {gs} | {r['table81_row'] or '—'} | "
-            f"{fmt(r['table81_Ek_J'], '.1f')} | {fmt(r['table81_Ep_m'], '.2f')} |")
+            f"{fmt(r['table81_Ek_J'], '.1f')} | {fmt(r['table81_Ep_m'], '.2f')} | "
+            f"{r['integration_error']} | {r['half_step']} |")
     ok = [r for r in rows if r["grasped"]]
     miss = [r["recipe"] for r in rows if r["grasped"] is False]
     bad = [r["recipe"] for r in rows if r["grasped"] is None]

@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 CONFIGS = ROOT / "configs" / "interactive"
 OUT = ROOT / "results" / "interactive"
 
+from jaxbrach.experiments._accuracy import TABLE_HEAD, TABLE_NOTE, table_cells  # noqa: E402
 from jaxbrach.experiments._report import TABLE_81  # noqa: E402
 
 # thesis Table 8.1: E_k (J) and E_p (the COM height, m) of every row
@@ -40,7 +41,9 @@ def _row(name: str, s: dict) -> dict:
                              f"{s['fastest_joint']['rad_s']:.1f} rad/s",
             "beyond_range_deg": "; ".join(f"{k} {v:.1f}" for k, v in
                                           s["beyond_range_deg"].items()) or "none",
-            "table81": s.get("table81", ""), "thesis_E_k_J": th[0], "thesis_E_p_m": th[1]}
+            "table81": s.get("table81", ""), "thesis_E_k_J": th[0], "thesis_E_p_m": th[1],
+            # the run's integration error and its half-step check (issue 12 §2)
+            **dict(zip(("integration_error", "half_step"), table_cells(s)))}
 
 
 def _fmt(x, f):
@@ -67,17 +70,16 @@ def write_table(names: list[str]) -> str:
         "grasp radius when there is a grasp. Edits = raise/lower key presses in the log. The "
         "fastest joint and the excursions beyond the model's joint ranges (which the dynamics "
         "report but do not enforce) are also counted from the release to the grasp; the "
-        "energy plots run on to 1 s, past the grasp, where the palm is not held and the "
-        "open-loop torques go on.",
-        "",
+        "plots and trajectories stop at the grasp (marked).",
+        "", TABLE_NOTE, "",
         "**Who made the edits:** no animator. This machine has no display; every log's key "
         "presses were chosen by a scripted search standing in for one (each config says "
         "which), then written as a staged log through the editor's API by "
         "`scripts/stage_edit_log.py`.", "",
         "| run | model | edits | peak E_k (J) | COM after lowest (m) | closest (m) | grasped "
         "| arm over the head (palm above shoulder, min) | fastest joint | beyond range (deg) "
-        "| Table 8.1 row | thesis E_k (J) | thesis E_p (m) |",
-        "|---|---|---:|---:|---:|---:|---|---|---|---|---|---:|---:|"]
+        "| Table 8.1 row | thesis E_k (J) | thesis E_p (m) | " + " | ".join(TABLE_HEAD) + " |",
+        "|---|---|---:|---:|---:|---:|---|---|---|---|---|---:|---:|---|---|"]
     for r in rows:
         g = f"yes ({r['grasp_time_s']:.3f} s)" if r["grasped"] else "no"
         lines.append(
@@ -85,7 +87,8 @@ def write_table(names: list[str]) -> str:
             f"{r['com_upswing_max_m']:.3f} | {r['closest_approach_m']:.4f} | {g} | "
             f"{'yes' if r['over_head'] else 'no'} ({r['palm_above_shoulder_min_m']:+.3f} m) | "
             f"{r['fastest_joint']} | {r['beyond_range_deg']} | {r['table81']} | "
-            f"{_fmt(r['thesis_E_k_J'], '.1f')} | {_fmt(r['thesis_E_p_m'], '.2f')} |")
+            f"{_fmt(r['thesis_E_k_J'], '.1f')} | {_fmt(r['thesis_E_p_m'], '.2f')} | "
+            f"{r['integration_error']} | {r['half_step']} |")
     lines += ["", "## Stages of each log (the points after every backup, thesis Fig. 8.25)", "",
               "| run | stage | note | ops | peak E_k (J) | COM after lowest (m) | closest (m) "
               "| grasped |", "|---|---:|---|---:|---:|---:|---:|---|", *stage_lines, ""]

@@ -194,7 +194,7 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices
           f"Search config `{_rel(problem.source)}`. Weights of {', '.join(names)} replaced in "
           "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
           f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
-          f"Run on {devices} device(s): the LBFGSB rows depend on the device count at "
+          "", f"Run on {devices} device(s): the LBFGSB rows depend on the device count at "
           "rounding level, which the optimiser amplifies (jaxbrach/search/_sweep.py); the "
           "greedy rows do not.", "", TABLE_NOTE, "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
