@@ -165,3 +165,15 @@ def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
     d = float(stage_terms(p, p.stages[-1], rollout(p, alone.points))["distance_m"])
     assert [r["closest_m"] for r in greedy] == pytest.approx([d, d], rel=1e-12)
     assert len(json.loads((tmp_path / "sweep.json").read_text())["rows"]) == 4
+
+
+def test_resume_refreshes_a_result_without_the_integration_check(tmp_path):
+    """A finished method written before the integration error was reported is rewritten
+    on --resume (else its table row shows '-' for the error and the dt/2 check)."""
+    from jaxbrach.search._compare import _stale
+
+    prob = load_problem(CFG, "phc")
+    (tmp_path / "summary.json").write_text("{}")
+    rec = {"features": {"fastest_joint": {"joint": "LA", "rad_s": 1.0}}}
+    assert _stale(tmp_path, prob, rec)
+    assert not _stale(tmp_path, prob, {**rec, "integration": {"tolerance": 1e-3}})

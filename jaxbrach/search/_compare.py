@@ -458,8 +458,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
 
 def _stale(d: Path, prob: SearchProblem, rec: dict) -> bool:
     """True if a finished method's directory lacks what this version reports."""
-    if "fastest_joint" not in rec["features"]:
-        return True
+    if "fastest_joint" not in rec["features"] or "integration" not in rec:
+        return True  # (integration: the work-energy residual and half-step check, issue 12)
     try:
         summary = read_json(d / "summary.json", "run summary").data
     except ConfigError:
