@@ -9,6 +9,12 @@ a table with the thesis's rows, and check the thesis's two claims about them:
 
 Each claim is reported as holding or not, with the numbers; nothing is tuned here.
 
+Then each tailored experiment on the six scenes of issue 13 (the nominal one and the target
+bar moved by -0.10, -0.05, +0.05, +0.10 m in x and +0.05 m in y), batched by
+``jaxbrach.robustness.robustness`` into ``<out>/scenes/<experiment>/`` (its tables and each
+scene's configs), summarised in table.md: grasped, on the first pass, grasp time, closest
+approach over the whole rollout, trunk angle from the vertical at the grasp.
+
 Usage: python scripts/tailored_table.py [--out results/tailored]
 """
 
@@ -31,9 +37,11 @@ from jaxbrach.experiments import (
 from jaxbrach.experiments._free_swing import peek_dtype, set_precision
 from jaxbrach.experiments._report import TABLE_81
 from jaxbrach.io import atomic_write_text
+from jaxbrach.robustness import robustness
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "configs" / "experiments"
+PERTURB = ["target_x=-0.1,-0.05,0.05,0.1", "target_y=0.05"]  # issue 13's scenes
 
 # (experiment, thesis row of Table 8.1, thesis E_k [J], thesis E_p [m])
 ROWS = [(name, row, *TABLE_81[row][:2]) for name, row in (
@@ -132,10 +140,46 @@ def main(argv=None) -> int:
                "a run that grasps at the top of its swing, even with more energy in the "
                "swing (the peak E_k row). The thesis's own evidence for hold-arm control is "
                "the pull-up before release and the stronger swing, the two rows above it."]
+    md += scenes_section(out)
     md.append("")
     atomic_write_text(out / "table.md", "\n".join(md))
     print("\n".join(md))
     return 0
+
+
+def scenes_section(out: Path) -> list[str]:
+    """Every tailored experiment on the moved-target scenes (module docstring)."""
+    md = ["", "## On moved target bars", "",
+          "Each tailored experiment unchanged on the nominal scene and with the target bar "
+          "moved (`jaxbrach robustness configs/experiments/<experiment>.toml --perturb "
+          + " ".join(PERTURB) + "`, run directories in `scenes/`). First pass: the grasp "
+          "comes before the swing first turns back (the COM's horizontal velocity negative "
+          "after it was positive). Closest approach: over the whole rollout (grasp radius "
+          "0.04 m).", "",
+          "| experiment | scene | grasped | first pass | grasp time [s] | closest approach [m] "
+          "| trunk from vertical at grasp [deg] |", "|---|---|---|---|---|---|---|"]
+    summary = []
+    for name, *_ in ROWS:
+        if not name.startswith("tailored"):
+            continue
+        res = robustness(EXP / f"{name}.toml", out / "scenes" / name, PERTURB, progress=False)
+        cells = res["cells"]["tailored"]
+        for lab in res["scenes"]:
+            r = cells[lab]
+            g = r["grasped"]
+            first = ("yes" if r["first_pass"] else "**no**") if g else "-"
+            when = f"{r['grasp_time_s']:.3f}" if g else "-"
+            trunk = f"{r['trunk_deg']:+.1f}" if g else "-"
+            md.append(f"| {name} | {lab} | {'yes' if g else '**no**'} | {first} | {when} | "
+                      f"{r['closest_m']:.4f} | {trunk} |")
+        n_ok = sum(cells[lab]["grasped"] and cells[lab]["first_pass"] for lab in res["scenes"])
+        worst = max(abs(cells[lab]["trunk_deg"]) for lab in res["scenes"]
+                    if cells[lab]["grasped"]) if any(
+            cells[lab]["grasped"] for lab in res["scenes"]) else float("nan")
+        summary.append(f"{name}: grasps on the first pass on {n_ok} of {len(res['scenes'])} "
+                       f"scenes, trunk within {worst:.1f} deg of the vertical at its grasps")
+        print(summary[-1], flush=True)
+    return md + [""] + [f"- {s}" for s in summary]
 
 
 if __name__ == "__main__":

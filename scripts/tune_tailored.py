@@ -17,10 +17,14 @@ fewest failed moved scenes come first, then the worst key over the scenes graspe
 turns back (the holding joint's angular velocity first negative after it was positive),
 and ``--max-trunk-deg`` only with the trunk within that angle of the vertical at the grasp.
 ``--refine K`` draws K more generations of candidates around the ``ELITE`` best (every
-scene counted; log-normal steps on the gain multipliers, normal on velocities and
+scene counted, then the shortfalls of the failed ones; log-normal steps on the gain multipliers, normal on velocities and
 angles). ``--grp-gains`` gives the GRP row of each group its own extra gain multiplier (the arm
-that points at the bar can then be stiffer than the swing's). ``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
+that points at the bar can then be stiffer than the swing's); ``--grp-damping`` also its own
+multiplier on the GRP row's kd (log-uniform in ``GRP_DAMP``: an arm arriving fast from SFU
+must be damped to settle on the bar's direction, thesis §4.2.4). ``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
 up to ±DEG (uniform; SBD/SBU follow when the file leaves them to default).
+A controller whose GRP alert angle follows the target (``alert = "reach"``) also has its
+``alert_lead_deg`` searched (uniform in ``ALERT_LEAD``; normal steps under ``--refine``).
 The best candidate is written as the controller file (structure and rules unchanged,
 numbers replaced), with a header naming this script and the seed.
 
@@ -29,7 +33,7 @@ Usage::
     python scripts/tune_tailored.py configs/experiments/tailored_nine_link.toml [--n 512]
         [--seed 0] [--write]     # --write replaces the experiment's controller file
         [--target-x -0.1,-0.05,0.05,0.1] [--target-y 0.05] [--first-pass] [--max-trunk-deg 10]
-        [--angles 30] [--grp-gains]
+        [--angles 30] [--grp-gains] [--grp-damping] [--save pop.npz]
 """
 
 from __future__ import annotations
@@ -63,6 +67,8 @@ GROUPS = {"three_link": {"TKC": ["TK"], "LAC": ["LA"]},
                         "LLC": ["RUL", "RLL", "LUL", "LLL"]}}
 SCALE = (0.3, 3.0)          # range of each group's gain multiplier (log-uniform)
 DAMP = (0.5, 2.0)           # extra multiplier on every kd (log-uniform)
+ALERT_LEAD = (10.0, 50.0)   # deg, alert = "reach": lead of GRP before the reach angle
+GRP_DAMP = (0.5, 10.0)      # --grp-damping: extra multiplier on the GRP row's kd (log-uniform)
 SFD_VEL = (-240.0, 240.0)   # deg/s, SFD desired velocity of the trunk and grasping arm
 MARGIN = 0.85               # a grasp counts when the closest approach < MARGIN x grasp radius
 PER_CM = 2.0                # deg of trunk angle traded for 1 cm of closest approach
@@ -104,9 +110,12 @@ _SECTION = re.compile(r"^\[phases\.(?P<phase>\w+)\]")
 def rewrite_gains(text: str, p, names: list[str], angles: set = frozenset()) -> str:
     """The controller file with every inline joint entry's kp, kd and velocity_deg_s
     replaced by the values in ``p`` (comments and rules kept); with an HLD phase also its
-    searched desired angles and ``release_s``."""
+    searched desired angles and ``release_s``; with ``alert = "reach"`` its lead."""
     out, phase = [], None
     for line in text.splitlines():
+        if p.alert_rule == "reach" and re.match(r"^alert_lead_deg\s*=", line):
+            line = re.sub(r"^alert_lead_deg\s*=\s*[-+0-9.eE]+",
+                          f"alert_lead_deg = {math.degrees(float(p.alert_lead)):.4g}", line)
         if p.release > 0 and re.match(r"^release_s\s*=", line):
             line = re.sub(r"^release_s\s*=\s*[-+0-9.eE]+", f"release_s = {float(p.release):.4g}",
                           line)
@@ -139,9 +148,12 @@ def main(argv=None) -> int:
     ap.add_argument("--first-pass", action="store_true")
     ap.add_argument("--max-trunk-deg", type=float, default=None)
     ap.add_argument("--grp-gains", action="store_true")
+    ap.add_argument("--grp-damping", action="store_true")
     ap.add_argument("--refine", type=int, default=0, help="generations drawn around the best")
     ap.add_argument("--angles", type=float, default=0.0,
                     help="range (deg) of offsets of the fixed SFD/SFU desired angles")
+    ap.add_argument("--save", default="", help="write the last generation's candidates and "
+                    "per-scene results to this .npz (for inspection)")
     args = ap.parse_args(argv)
     offsets = [(0.0, 0.0)]
     for axis, text in ((0, args.target_x), (1, args.target_y)):
@@ -166,6 +178,13 @@ def main(argv=None) -> int:
         for g in groups:
             cand[f"grp_{g}"] = np.exp(rng.uniform(*np.log(SCALE), args.n))
             cand[f"grp_{g}"][0] = 1.0
+    if args.grp_damping:
+        for g in groups:
+            cand[f"grpd_{g}"] = np.exp(rng.uniform(*np.log(GRP_DAMP), args.n))
+            cand[f"grpd_{g}"][0] = 1.0
+    if tc.alert == "reach":
+        cand["lead"] = rng.uniform(*ALERT_LEAD, args.n)
+        cand["lead"][0] = math.degrees(tc.alert_lead)
     moved = []  # (row, joint, key) of the searched desired angles
     if args.angles:
         for ph in ("SFD", "SFU"):
@@ -204,8 +223,16 @@ def main(argv=None) -> int:
             for g, joints in groups.items():
                 for jn in joints:
                     gain = gain.at[grow, names.index(jn)].multiply(c[f"grp_{g}"])
-        return dataclasses.replace(base, kp=base.kp * gain, kd=base.kd * gain * c["damping"],
-                                   velocity=vel, angle=ang, release=release)
+        dgain = gain * c["damping"]
+        if args.grp_damping:
+            grow = PHASES.index(jb.Phase.GRP)
+            for g, joints in groups.items():
+                for jn in joints:
+                    dgain = dgain.at[grow, names.index(jn)].multiply(c[f"grpd_{g}"])
+        lead = jnp.radians(c["lead"]) if "lead" in c else base.alert_lead
+        return dataclasses.replace(base, kp=base.kp * gain, kd=base.kd * dgain,
+                                   velocity=vel, angle=ang, release=release,
+                                   alert_lead=jnp.asarray(lead, base.alert_lead.dtype))
 
     def score(c, dq0, refine: int, shift=(0.0, 0.0)):
         p = candidate(c)
@@ -256,22 +283,31 @@ def main(argv=None) -> int:
         return good_s, np.where(good_s, np.abs(trunk_s) + PER_CM * 100 * d_s,
                                 1e3 + np.where(ok_s, d_s, 1e3))
 
+    per_scene = {}
+
     def evaluate(cand):
         d, trunk_deg, grasped, ok, parts = run(cand, jnp.zeros(m.n))
         good, key = judge((d, trunk_deg, grasped, ok, parts))
+        per_scene[(0.0, 0.0)] = (d, trunk_deg, parts, good)
         print(f"  nominal scene: {int(good.sum())} of {args.n} grasp with margin", flush=True)
         fails = np.zeros(args.n, int)
         worst = np.where(good, key, 0.0)
+        short = np.where(good, 0.0, np.maximum(d - MARGIN * radius, 0.0))
         for shift in offsets[1:]:  # every candidate on every moved scene
-            good_s, key_s = judge(run(cand, jnp.zeros(m.n), 1, shift))
+            out_s = run(cand, jnp.zeros(m.n), 1, shift)
+            good_s, key_s = judge(out_s)
+            per_scene[shift] = (out_s[0], out_s[1], out_s[4], good_s)
             fails += ~good_s
+            short += np.where(good_s, 0.0, np.maximum(out_s[0] - MARGIN * radius, 0.0))
             worst = np.maximum(worst, np.where(good_s, key_s, 0.0))
             print(f"  target moved by {shift} m: {int(good_s.sum())} grasp with margin "
                   f"({int((good & (fails == 0)).sum())} on every scene so far)", flush=True)
         if len(offsets) > 1:
             print(f"  failed moved scenes of the nominal-scene grasps: "
                   f"{np.bincount(fails[good], minlength=len(offsets)).tolist()} (0, 1, ...)")
-        ranking = 1e3 * (fails + ~good) + worst  # every scene counts, for --refine
+        # every scene counts, for --refine; among equal counts of failed scenes the
+        # smaller sum of shortfalls (closest approach beyond the margin, PER_CM per cm)
+        ranking = 1e3 * (fails + ~good) + worst + PER_CM * 100 * short
         # the nominal scene's grasp with margin first, then the fewest failed moved scenes
         key = np.where(good, 1e3 * fails + worst, 1e6 + key)
         return d, trunk_deg, grasped, ok, good, key, fails, ranking
@@ -284,7 +320,7 @@ def main(argv=None) -> int:
         new = {}
         for k, v in cand.items():
             x = v[parents].copy()
-            if k.startswith(("v_", "ang_", "hld_")):
+            if k.startswith(("v_", "ang_", "hld_", "lead")):
                 x = x + rng.normal(0.0, 10.0 if k.startswith("v_") else 3.0, args.n)
             elif k == "release":
                 x = x + rng.normal(0.0, 0.02, args.n)
@@ -298,6 +334,11 @@ def main(argv=None) -> int:
               flush=True)
         d, trunk_deg, grasped, ok, good, key, fails, ranking = evaluate(cand)
     wall = time.perf_counter() - t0
+    if args.save:
+        np.savez(args.save, offsets=np.asarray(list(per_scene)),
+                 **{f"cand_{k}": v for k, v in cand.items()},
+                 **{f"{name}_{i}": x for i, (_, v) in enumerate(per_scene.items())
+                    for name, x in zip(("closest", "trunk", "parts", "good"), v)})
     order = np.argsort(key)[:N_CHECK]
     sub = {k: v[order] for k, v in cand.items()}
     jit = math.radians(POSE_JITTER_DEG) * jnp.ones(m.n)
@@ -326,13 +367,15 @@ def main(argv=None) -> int:
                         if v not in ("", None))
         extra += " --first-pass" if args.first_pass else ""
         extra += " --grp-gains" if args.grp_gains else ""
+        extra += " --grp-damping" if args.grp_damping else ""
         extra += f" --refine {args.refine}" if args.refine else ""
         extra = extra.replace("--target-x -", "--target-x=-")
+        what = ["kp", "kd", "velocity_deg_s"] + (["the fixed SFD/SFU angles"] if moved else []) \
+            + (["alert_lead_deg"] if "lead" in cand else [])
         header = (f"# Gains tuned by `python scripts/tune_tailored.py {args.experiment} --n "
                   f"{args.n} --seed {args.seed}{extra} --write`\n# (rules "
                   f"{'' if moved else 'and desired angles '}as written by hand; the script "
-                  f"replaced kp, kd{',' if moved else ' and'} velocity_deg_s"
-                  f"{' and the fixed SFD/SFU angles' if moved else ''}).\n")
+                  f"replaced {', '.join(what[:-1])} and {what[-1]}).\n")
         text = header + "\n".join(line for line in text.splitlines()
                                    if not line.startswith("# Gains tuned by `python")
                                    and not line.startswith("# (rules "))

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 import jaxbrach as jb
-from jaxbrach.control._tailored import PHASES, desired_angles, tailored, tailored_phase
+from jaxbrach.control._tailored import (
+    PHASES,
+    desired_angles,
+    grasp_arm_chain,
+    reach_angle,
+    tailored,
+    tailored_phase,
+)
 from jaxbrach.control._tailored_config import load_tailored
 from jaxbrach.model import Scene
 from jaxbrach.sim import Phase
@@ -83,12 +90,64 @@ def test_nine_link_reach_target_is_two_link_ik():
 
 
 def test_phase_grp_by_alert_angle_and_hld_before_release():
-    p = params("three_link", THREE)
+    p = params("three_link", THREE, "_v1")  # the scene's alert angle (45 deg)
     q = jnp.array([math.radians(50.0), 0.0, 0.0])
     assert int(tailored_phase(THREE, p, 0.5, q, jnp.zeros(3))) == ROW[Phase.GRP]
     p_hold = p.__class__(**{**{f: getattr(p, f) for f in p.__dataclass_fields__},
                             "release": jnp.asarray(0.3)})
     assert int(tailored_phase(THREE, p_hold, 0.2, q, jnp.zeros(3))) == ROW[Phase.HLD]
+
+
+def _with(p, **changes):
+    return p.__class__(**{**{f: getattr(p, f) for f in p.__dataclass_fields__}, **changes})
+
+
+@pytest.mark.parametrize("target", [(0.7, 0.0), (1.1677, 0.0), (1.2677, 0.0), (1.1, 0.1)])
+def test_reach_angle_puts_the_target_at_arm_length(target):
+    """alert = "reach" (thesis §4.2.1 alpha_grp from the target): with the holding arm at
+    the reach angle the shoulder is one arm length from the target (checked by forward
+    kinematics, not by the law of cosines), and closer just past it."""
+    T = jnp.asarray(target)
+    now, at = reach_angle(THREE, T, jnp.array([0.3, 0.1, -0.4]))
+    assert float(now) == pytest.approx(0.3, abs=1e-12)  # 3-link: theta_ra itself
+    la = float(THREE.length[THREE.grasp_link])
+    for da, sign in ((0.0, 0), (0.02, -1)):
+        sh = np.asarray(jb.dynamics.shoulder(THREE, jnp.array([float(at) + da, 0.0, 0.0])))
+        gap = np.linalg.norm(sh - np.asarray(T)) - la
+        assert (abs(gap) < 1e-9) if sign == 0 else (gap < -1e-4)
+
+
+def test_reach_alert_starts_grp_lead_before_the_reach_angle():
+    p = params("three_link", THREE)
+    assert p.alert_rule == "reach"
+    p = _with(p, alert_lead=jnp.asarray(math.radians(20.0)), target=jnp.array([1.1, 0.0]))
+    _, at = reach_angle(THREE, p.target, jnp.zeros(3))
+    qd = jnp.array([1.0, 0.0, 0.0])  # swinging forward: SFU before the alert
+    for da, row in ((-0.01, ROW[Phase.SFU]), (0.01, ROW[Phase.GRP])):
+        q = jnp.array([float(at) - math.radians(20.0) + da, 0.0, 3.0])  # palm far from bar
+        assert float(jnp.linalg.norm(jb.palm(THREE, q) - p.target)) > 0.25
+        assert int(tailored_phase(THREE, p, 0.5, q, qd)) == row
+    # nine-link: the grasping arm is LUA + LLA, its root the trunk's shoulder joint
+    assert [NINE.names[k] for k in grasp_arm_chain(NINE)] == ["LLA", "LUA"]
+
+
+@pytest.mark.parametrize("old,new,field", [
+    ('alert = "reach"', 'alert = "early"', r"controller\.alert: expected one of"),
+    ("alert_lead_deg = ", "lead = ", r"controller\.lead"),
+    ("alert_lead_deg = ", "# alert_lead_deg = ", r"controller\.alert_lead_deg: expected a lead"),
+    ('alert = "reach"', 'alert = "scene"', r"controller\.alert_lead_deg: expected nothing unless"),
+    (re.compile(r"alert_lead_deg = [-+0-9.e]+"), "alert_lead_deg = 200.0",
+     r"controller\.alert_lead_deg"),
+])
+def test_bad_alert_rule_names_field(tmp_path, old, new, field):
+    text = Path("configs/controllers/three_link_tailored.toml").read_text()
+    bad = old.sub(new, text, count=1) if isinstance(old, re.Pattern) else \
+        text.replace(old, new, 1)
+    assert bad != text
+    p = tmp_path / "c.toml"
+    p.write_text(bad)
+    with pytest.raises(jb.ConfigError, match=f"{p}: {field}"):
+        load_tailored(p, THREE)
 
 
 @pytest.mark.parametrize("pattern,new,field", [

@@ -12,6 +12,14 @@ applied by the simulator's ``hold``, posture control by the HLD row); then GRP w
 palm is inside the alert radius of the target or the holding-arm angle is past the alert
 angle; otherwise SFD/SFU/SBD/SBU from the COM's side of the bar and its velocity (Fig. 4.2).
 
+The alert angle (alpha_grp of §4.2.1, Theta_GRP of §4.3.1: "a certain pre-specified
+threshold") is the scene's (``alert_rule = "scene"``), or computed from the target bar
+(``alert_rule = "reach"``): the angle about the holding bar at which the target first comes
+within the straight grasping arm's reach, less ``alert_lead``. Measured on the 3-link
+(issue 13): an arm that swings fast in SFU needs ~0.1 s to be stopped on the bar's direction,
+so a nearer bar needs GRP to start earlier and a farther one a longer pumping swing; one
+fixed angle cannot give both over ±0.10 m of bar placement, an angle that follows the bar can.
+
 Desired angles are a number (a relative joint angle) or a geometric rule computed from
 the state (§4.2.4, §4.3.2):
 
@@ -45,6 +53,7 @@ from ..sim._sensors import Phase, holding_arm_angle, swing_phase
 
 PHASES = (Phase.HLD, Phase.SFD, Phase.SFU, Phase.SBD, Phase.SBU, Phase.GRP)
 RULES = ("fixed", "trunk_vertical", "point_at_target", "reach_target")
+ALERT_RULES = ("scene", "reach")
 
 
 class TailoredParams(eqx.Module):
@@ -61,18 +70,53 @@ class TailoredParams(eqx.Module):
     release: Array        # () s, end of HLD
     alert_radius: Array   # () m, R_grp / D_GRP
     alert_angle: Array    # () rad, alpha_grp / Theta_GRP (holding-arm angle)
+    alert_lead: Array     # () rad, with alert_rule "reach": GRP this far before the reach angle
     rules: tuple[tuple[str, ...], ...] = eqx.field(static=True)  # (6, n) rule names
     elbow: int = eqx.field(static=True, default=-1)  # sign of the bend for reach_target
+    alert_rule: str = eqx.field(static=True, default="scene")  # one of ALERT_RULES
 
 
 def _wrap_near(target: Array, current: Array) -> Array:
     return current + jnp.remainder(target - current + jnp.pi, 2 * jnp.pi) - jnp.pi
 
 
+def grasp_arm_chain(model: Model) -> list[int]:
+    """Links of the grasping arm, from the grasp link up to the one on the trunk."""
+    chain = [model.grasp_link]
+    while model.parents[chain[-1]] not in (-1, model.trunk_link):
+        chain.append(model.parents[chain[-1]])
+    return chain
+
+
+def reach_angle(model: Model, target: Array, q: Array) -> tuple[Array, Array]:
+    """() rad each: the angle about the holding bar (from the downward vertical,
+    anticlockwise) of the grasping arm's root joint now, and the angle at which that joint,
+    at its present distance r from the bar, first has the target within the straight arm's
+    reach l (law of cosines in the triangle bar-root-target: cos(target angle - angle) =
+    (r^2 + D^2 - l^2) / (2 r D), D the bar-target distance). A target beyond r + l gives the
+    target's own angle; one that is always in reach gives that angle less pi."""
+    chain = grasp_arm_chain(model)
+    root = link_frames(model, q)["proximal"][chain[-1]] - model.anchor
+    r = jnp.linalg.norm(root)
+    reach = jnp.sum(model.length[jnp.asarray(chain)])
+    d = target - model.anchor
+    dist = jnp.linalg.norm(d)
+    c = (r * r + dist * dist - reach * reach) / (2 * r * dist)
+    inside = jnp.abs(c) < 1.0  # the double where keeps arccos's slope at +-1 out of grads
+    half = jnp.where(inside, jnp.arccos(jnp.where(inside, c, 0.0)),
+                     jnp.where(c >= 1.0, 0.0, jnp.pi))
+    return jnp.arctan2(root[0], -root[1]), jnp.arctan2(d[0], -d[1]) - half
+
+
 def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array) -> Array:
     """() int32 row of :data:`PHASES` for this state (see module docstring)."""
     d = jnp.linalg.norm(palm(model, q) - p.target)
-    alert = (d < p.alert_radius) | (holding_arm_angle(model, q) >= p.alert_angle)
+    if p.alert_rule == "reach":
+        now, at = reach_angle(model, p.target, q)
+        passed = now >= at - p.alert_lead
+    else:
+        passed = holding_arm_angle(model, q) >= p.alert_angle
+    alert = (d < p.alert_radius) | passed
     swing = swing_phase(model, center_of_mass(model, q), center_of_mass_velocity(model, q, qd))
     row = jnp.where(alert, PHASES.index(Phase.GRP), swing)  # SFD..SBU are rows 1..4
     return jnp.where(t < p.release, PHASES.index(Phase.HLD), row).astype(jnp.int32)

@@ -7,6 +7,9 @@ Format (angles in DEGREES, velocities in deg/s, gains in N m/rad and N m s/rad):
     model = "nine_link"          # the model the joint names belong to
     release_s = 0.0              # HLD (both hands hold) until then; 0 = release at once
     elbow = -1                   # bend sign of the reach_target IK (LLA relative to LUA)
+    alert = "scene"              # GRP's alert angle: the scene's alert_angle_deg, or
+                                 # "reach": computed from the target bar (see _tailored)
+    alert_lead_deg = 30.0        # with alert = "reach": GRP this far before the reach angle
 
     [hold]                       # holding-bar control, eq. 4.9 (used while t < release_s)
     kp = [3000.0, 3000.0]        # N/m
@@ -22,6 +25,7 @@ up, thesis §3.1.3–3.1.4). ``angle_deg`` is a number or a rule: ``"trunk_verti
 ``"point_at_target"``, ``"reach_target"`` (see ``_tailored``). ``velocity_deg_s``
 defaults to 0. Bounds: ``release_s`` up to 1000 s, ``angle_deg`` within +-720,
 ``velocity_deg_s`` within +-36000, ``0 <= kp <= 1e6`` N m/rad, ``0 <= kd <= 1e5`` N m s/rad,
+``alert_lead_deg`` within 0-180 (required with ``alert = "reach"``, refused without),
 hold gains as in an experiment's ``[hold]``.
 """
 
@@ -37,7 +41,7 @@ import numpy as np
 from .._toml import Table, read_toml
 from ..model._model import Model
 from ..model._scene import Scene
-from ._tailored import PHASES, RULES, TailoredParams
+from ._tailored import ALERT_RULES, PHASES, RULES, TailoredParams
 
 _NAMES = [p.name for p in PHASES]
 _JOINT_KEYS = {"angle_deg", "kp", "kd", "velocity_deg_s"}
@@ -54,6 +58,8 @@ class TailoredConfig:
     hold_kp: tuple[float, float]
     hold_kd: tuple[float, float]
     table: dict  # phase name -> joint name -> {angle (rad or rule), kp, kd, velocity}
+    alert: str = "scene"      # one of ALERT_RULES
+    alert_lead: float = 0.0   # rad, with alert "reach"
 
     def params(self, model: Model, scene: Scene) -> TailoredParams:
         n = model.n
@@ -75,8 +81,9 @@ class TailoredConfig:
             velocity=jnp.asarray(vel, dt), target=jnp.asarray(scene.target_bar, dt),
             release=jnp.asarray(self.release, dt),
             alert_radius=jnp.asarray(scene.alert_radius, dt),
-            alert_angle=jnp.asarray(scene.alert_angle, dt), rules=tuple(rules),
-            elbow=self.elbow)
+            alert_angle=jnp.asarray(scene.alert_angle, dt),
+            alert_lead=jnp.asarray(self.alert_lead, dt), rules=tuple(rules),
+            elbow=self.elbow, alert_rule=self.alert)
 
     def resolved(self) -> dict:
         phases = {}
@@ -85,8 +92,11 @@ class TailoredConfig:
                                else math.degrees(e["angle"]), "kp": e["kp"], "kd": e["kd"],
                                "velocity_deg_s": math.degrees(e["velocity"])}
                           for jn, e in joints.items()}
-        return {"controller": {"kind": "tailored", "model": self.model_name,
-                               "release_s": self.release, "elbow": self.elbow},
+        c = {"kind": "tailored", "model": self.model_name, "release_s": self.release,
+             "elbow": self.elbow, "alert": self.alert}
+        if self.alert == "reach":
+            c["alert_lead_deg"] = math.degrees(self.alert_lead)
+        return {"controller": c,
                 "hold": {"kp": list(self.hold_kp), "kd": list(self.hold_kd)},
                 "phases": phases}
 
@@ -107,7 +117,8 @@ def _joint_entry(t: Table) -> dict:
 def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
     t.check_keys({"controller", "hold", "phases"})
     c = t.table("controller")
-    c.check_keys({"kind", "model", "release_s", "elbow", "description"})
+    c.check_keys({"kind", "model", "release_s", "elbow", "alert", "alert_lead_deg",
+                  "description"})
     kind = c.string("kind")
     if kind != "tailored":
         raise c.error("kind", '"tailored"', kind)
@@ -118,6 +129,17 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
     elbow = c.integer("elbow", -1)
     if elbow not in (-1, 1):
         raise c.error("elbow", "-1 or 1", elbow)
+    alert = c.string("alert", "scene", choices=set(ALERT_RULES))
+    if alert == "reach":
+        if "alert_lead_deg" not in c:
+            raise c.error("alert_lead_deg", 'a lead in degrees (0-180) with alert = "reach"',
+                          "nothing (missing)")
+        lead = math.radians(c.number("alert_lead_deg", lo=0.0, hi=180.0, unit="deg"))
+    else:
+        if "alert_lead_deg" in c:
+            raise c.error("alert_lead_deg", 'nothing unless alert = "reach" (the scene\'s '
+                          "alert angle is used)", c.data["alert_lead_deg"])
+        lead = 0.0
     h = t.table("hold", {})
     h.check_keys({"kp", "kd"})
     hold_kp = h.numbers("kp", (3000.0, 3000.0), length=2, lo=0.0, hi=1e7, unit="N/m")
@@ -156,7 +178,8 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
             raise ph.error(f"{name}", f"'reach_target' on exactly the grasping arm's two links "
                            f"{sorted(pair)}", sorted(reach))
     return TailoredConfig(source=t.source, model_name=mname, release=release, elbow=elbow,
-                          hold_kp=hold_kp, hold_kd=hold_kd, table=table)
+                          hold_kp=hold_kp, hold_kd=hold_kd, table=table, alert=alert,
+                          alert_lead=lead)
 
 
 def load_tailored(path: str | Path, model: Model) -> TailoredConfig:
