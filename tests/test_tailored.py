@@ -133,17 +133,15 @@ def test_reach_alert_starts_grp_lead_before_the_reach_angle():
 
 @pytest.mark.parametrize("old,new,field", [
     ('alert = "reach"', 'alert = "early"', r"controller\.alert: expected one of"),
-    ("alert_lead_deg = ", "lead = ", r"controller\.lead"),
-    ("alert_lead_deg = ", "# alert_lead_deg = ", r"controller\.alert_lead_deg: expected a lead"),
+    ("alert_lead_deg =", "lead =", r"controller\.lead"),
+    ("alert_lead_deg =", "# alert_lead_deg =", r"controller\.alert_lead_deg: expected a lead"),
     ('alert = "reach"', 'alert = "scene"', r"controller\.alert_lead_deg: expected nothing unless"),
-    (re.compile(r"alert_lead_deg = [-+0-9.e]+"), "alert_lead_deg = 200.0",
-     r"controller\.alert_lead_deg"),
+    ("alert_lead_deg = [-+0-9.e]+", "alert_lead_deg = 200.0", r"controller\.alert_lead_deg"),
 ])
 def test_bad_alert_rule_names_field(tmp_path, old, new, field):
     text = Path("configs/controllers/three_link_tailored.toml").read_text()
-    bad = old.sub(new, text, count=1) if isinstance(old, re.Pattern) else \
-        text.replace(old, new, 1)
-    assert bad != text
+    bad, count = re.subn("^" + old, new, text, count=1, flags=re.M)  # the line, not comments
+    assert count == 1
     p = tmp_path / "c.toml"
     p.write_text(bad)
     with pytest.raises(jb.ConfigError, match=f"{p}: {field}"):
