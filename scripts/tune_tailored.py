@@ -13,18 +13,22 @@ the first that grasps in all of these is kept, so the shipped gains do not sit o
 edge.
 With ``--target-x``/``--target-y`` every candidate is also run with the target bar moved
 by each of those offsets (m); among those that grasp with margin on the nominal scene, the
-fewest failed moved scenes come first, then the worst key over the scenes grasped. ``--first-pass`` counts a grasp only before the swing first
-turns back (the holding joint's angular velocity first negative after it was positive),
-and ``--max-trunk-deg`` only with the trunk within that angle of the vertical at the grasp.
-``--refine K`` draws K more generations of candidates around the ``ELITE`` best (every
-scene counted, then the shortfalls of the failed ones; log-normal steps on the gain multipliers, normal on velocities and
-angles). ``--grp-gains`` gives the GRP row of each group its own extra gain multiplier (the arm
-that points at the bar can then be stiffer than the swing's); ``--grp-damping`` also its own
-multiplier on the GRP row's kd (log-uniform in ``GRP_DAMP``: an arm arriving fast from SFU
-must be damped to settle on the bar's direction, thesis §4.2.4). ``--angles DEG`` also moves every fixed (numeric) desired angle of the SFD and SFU rows by
-up to ±DEG (uniform; SBD/SBU follow when the file leaves them to default).
-A controller whose GRP alert angle follows the target (``alert = "reach"``) also has its
-``alert_lead_deg`` searched (uniform in ``ALERT_LEAD``; normal steps under ``--refine``).
+fewest failed moved scenes come first, then the worst key over the scenes grasped.
+``--first-pass`` counts a grasp only before the swing first turns back (the COM's
+horizontal velocity first negative after it was positive, as jaxbrach.robustness
+measures it), and ``--max-trunk-deg`` only with the trunk within that angle of the
+vertical at the grasp. ``--refine K`` draws K more generations of candidates around the
+``ELITE`` best (every scene counted, then the shortfalls of the failed ones; log-normal
+steps on the gain multipliers, normal on velocities and angles). ``--grp-gains`` gives the
+GRP row of each group its own extra gain multiplier (the arm that points at the bar can
+then be stiffer than the swing's); ``--grp-damping`` also its own multiplier on the GRP
+row's kd (log-uniform in ``GRP_DAMP``: an arm arriving fast from SFU must be damped to
+settle on the bar's direction, thesis §4.2.4). ``--angles DEG`` also moves every fixed
+(numeric) desired angle of the SFD and SFU rows by up to ±DEG (uniform; SBD/SBU follow
+when the file leaves them to default). A controller whose GRP alert angle follows the
+target (``alert = "reach"``, thesis §4.2.1) also has its ``alert_lead_deg`` searched
+(uniform in ``ALERT_LEAD``; normal steps under ``--refine``). ``--save F.npz`` keeps the
+last generation's candidates and per-scene results for inspection.
 The best candidate is written as the controller file (structure and rules unchanged,
 numbers replaced), with a header naming this script and the seed.
 
