@@ -8,10 +8,15 @@ control points it found on the nominal scene played unchanged on every scene (ho
 open-loop plan carries). Scenes: the nominal one and one per perturbation value
 (``_perturb``), each written as config copies under ``scenes/<label>/``.
 
-Batched where the method allows it: the free swings, the tailored runs and the replayed
-plans of all scenes are one ``vmap``-ed rollout per time step (scenes, starts and models are
-pytrees); searches run scene by scene with the budget of ``compare`` (``--quick``: 2 greedy
-rounds per stage, 10 gradient steps).
+Batched: the free swings, the tailored runs and the replayed plans of all scenes are one
+``vmap``-ed rollout per time step (scenes, starts and models are pytrees). The searches
+(budget of ``compare``; ``--quick``: 2 greedy rounds per stage, 10 gradient steps) take
+the scene as data (``search._scenes``): every greedy search of every method and scene
+advances in lockstep, one batched physics call per round (``_batch.greedy_runs``, paired
+mode; each search decides exactly what it decides alone), then each optimiser's gradient
+runs of every scene are one ``vmap``-ed batch (``_batch.gradient_runs``).
+:func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
+reference of ``scripts/bench_robustness.py``).
 
 Measured per method x scene: grasped (palm within the grasp radius R after the release),
 the grasp time, the closest approach over the whole rollout (not stopped at the grasp, so a
@@ -29,6 +34,9 @@ Run directory::
     rates.csv                success rate per method
     heatmap.png              margin achieved per method x scene, successes marked
     results.json             every cell (written after each, reused by ``resume``)
+    timing.json              wall times of the whole run, the greedy lockstep, the gradient
+                             batches
+    checkpoints/             greedy states while the searches run (``resume``)
     settings.json            config, perturbations, methods, budget, margin
     scenes/<label>/          experiment.toml, tailored.toml, model.toml, gestures.toml,
                              controller.toml, search.toml: the configs each scene ran with
@@ -58,6 +66,8 @@ from ..model._load import model_to_dict
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
+from ..search._batch import gradient_runs, greedy_runs
+from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
 from ..sim._integrate import _simulate
 from ._perturb import Perturbation, parse_perturbations, perturbed_start
@@ -211,7 +221,7 @@ def _methods(strategies: list[str], kind: str | None, methods: list[str] | None)
 def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                methods: list[str] | None = None, quick: bool = False,
                margin: float | None = None, resume: bool = False, progress: bool = True,
-               budget: Budget | None = None) -> dict:
+               budget: Budget | None = None, lockstep: bool = True) -> dict:
     """Run every method on every scene and write the run directory (module docstring);
     returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``. Every
     input is checked before any work."""
@@ -292,36 +302,40 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
         for lab, c, tr in zip(labels, cfgs, trajs, strict=True):
             record(method, lab, {**measure(c.model, c.scene, tr, c.release),
                                  "wall_time_s": wall / len(cfgs), "batched": True})
-    # searches scene by scene; their nominal points replayed on every scene (batched)
-    with stop_on_signals() as stop:
-        for method in chosen:
-            if method in ("free_swing", "tailored"):
-                continue
+    # the searches: in lockstep across scenes (or scene by scene); then every search's
+    # nominal points replayed on every scene (batched)
+    searches = [m for m in chosen if m not in ("free_swing", "tailored")]
+    timing: dict = {"lockstep": lockstep}
+    with stop_on_signals() as stop, Reporter(progress) as reporter:
+        jobs: dict = {}
+        for method in searches:
             s, how = method.split("_", 1)
-            algo = how.split("_")[0]
             for k, lab in enumerate(labels):
                 if lab in cells.get(method, {}):
                     continue
                 prob = problems[s][k]
-                if how.endswith("_tailored"):
-                    x0, _ = tailored_points(prob, tailored_experiment(prob))
-                else:
-                    x0 = prob.initial_points()
-                t = time.perf_counter()
-                if algo == "greedy":
-                    res = run_greedy(prob, x0, max_rounds=budget.max_rounds, should_stop=stop)
-                else:
-                    res = run_gradient(prob, x0, method=algo, max_steps=budget.max_steps,
-                                       should_stop=stop)
-                if res.interrupted:
-                    raise KeyboardInterrupt(f"{method} on {lab} interrupted; finished cells in "
-                                            f"{rfile}; rerun with --resume")
-                wall = time.perf_counter() - t
-                tr = batch_simulate([plan_run(prob, res.points)])[0]
-                record(method, lab, {**measure(prob.model, prob.scene, tr),
-                                     "rollouts": res.rollouts, "wall_time_s": wall,
-                                     "final_cost": res.final_cost,
-                                     "points": np.asarray(res.points).tolist()})
+                x0 = (tailored_points(prob, tailored_experiment(prob))[0]
+                      if how.endswith("_tailored") else prob.initial_points())
+                jobs[(method, lab)] = (prob, how.split("_")[0], x0)
+        results = run_searches(jobs, budget, out / "checkpoints", stop, reporter, timing,
+                               lockstep=lockstep, resume=resume)
+        stopped = []
+        for (method, lab), res in results.items():
+            if res.interrupted:
+                stopped.append(f"{method} on {lab}")
+                continue
+            prob = jobs[(method, lab)][0]
+            tr = batch_simulate([plan_run(prob, res.points)])[0]
+            record(method, lab, {**measure(prob.model, prob.scene, tr),
+                                 "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
+                                 "final_cost": res.final_cost,
+                                 "points": np.asarray(res.points).tolist()})
+        if stopped or stop():
+            raise KeyboardInterrupt(f"interrupted: {', '.join(stopped) or 'the searches'} "
+                                    f"unfinished; finished cells in {rfile}, greedy "
+                                    f"checkpoints in {out / 'checkpoints'}; rerun with --resume")
+        for method in searches:
+            s = method.split("_", 1)[0]
             plan = f"{method}_plan"
             if not all(lab in cells.get(plan, {}) for lab in labels):
                 pts = np.asarray(cells[method]["nominal"]["points"])
@@ -332,14 +346,71 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 for lab, p, tr in zip(labels, probs, trajs, strict=True):
                     record(plan, lab, {**measure(p.model, p.scene, tr),
                                        "wall_time_s": wall / len(probs), "batched": True})
+    timing["whole_run_s"] = time.perf_counter() - t_all
+    write_json(out / "timing.json", timing)
     wall = time.perf_counter() - t_all
-    rows = [m for m in cells if m in chosen or m.removesuffix("_plan") in chosen]
+    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
     write_tables(out, cells, rows, labels, settings, str(start.model.name), wall)
     plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req,
                  title=f"{start.model.name}: margin achieved (closest approach / grasp radius)"
                  f"{' (quick budget)' if quick else ''}; required <= {f_req:g}")
     return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
             "wall_time_s": wall}
+
+
+def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, timing: dict,
+                 *, lockstep: bool = True, resume: bool = False) -> dict:
+    """``{(method, scene): (problem, algorithm, x0)} -> {(method, scene): RunResult}``.
+
+    ``lockstep``: every greedy search of every method and scene advances together
+    (``_batch.greedy_runs`` with the scene as data: one batched physics call per round),
+    then the gradient runs of each optimiser over every scene and strategy are one
+    ``vmap``-ed batch (``_batch.gradient_runs``, ``scenes=True``). Otherwise each search
+    runs alone, scene by scene (``run_greedy`` / ``run_gradient``), as a reference. Wall
+    times of the phases go into ``timing``; greedy searches checkpoint into
+    ``checkpoints/<method>@<scene>.json`` (``resume`` continues them)."""
+    greedy = {k: v for k, v in jobs.items() if v[1] == "greedy"}
+    grad = {k: v for k, v in jobs.items() if v[1] != "greedy"}
+    out: dict = {}
+    t = time.perf_counter()
+    if lockstep:
+        kw = {f"{m}@{lab}": (prob, x0, dict(
+            max_rounds=budget.max_rounds, mode="paired", should_stop=stop, resume=resume,
+            checkpoint_path=checkpoints / f"{m}@{lab}.json"))
+            for (m, lab), (prob, _, x0) in greedy.items()}
+        if kw:
+            checkpoints.mkdir(parents=True, exist_ok=True)
+        res = greedy_runs(kw, reporter, scenes=True)
+        out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
+    else:
+        for (m, lab), (prob, _, x0) in greedy.items():
+            reporter.phase(f"{m} on {lab} (alone)")
+            out[(m, lab)] = run_greedy(prob, x0, max_rounds=budget.max_rounds, mode="paired",
+                                       should_stop=stop)
+            if stop():
+                break
+    timing["greedy_s"] = time.perf_counter() - t
+    timing["greedy_searches"] = len(greedy)
+    t = time.perf_counter()
+    if not stop():
+        if lockstep:
+            res = gradient_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
+                                 in grad.items()}, max_steps=budget.max_steps,
+                                should_stop=stop, reporter=reporter, scenes=True)
+            out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
+        else:
+            for (m, lab), (prob, algo, x0) in grad.items():
+                reporter.phase(f"{m} on {lab} (alone)")
+                out[(m, lab)] = run_gradient(prob, x0, method=algo,
+                                             max_steps=budget.max_steps, should_stop=stop)
+                if stop():
+                    break
+    timing["gradient_s"] = time.perf_counter() - t
+    timing["gradient_runs"] = len(grad)
+    for k, r in out.items():  # an interrupted search's checkpoint stays, for --resume
+        if not r.interrupted:
+            (checkpoints / f"{k[0]}@{k[1]}.json").unlink(missing_ok=True)
+    return out
 
 
 def success(rec: dict, f_req: float) -> bool:

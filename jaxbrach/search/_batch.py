@@ -33,9 +33,16 @@ GRAD_RTOL = GRAD_ATOL = 1e-6  # gradient_search's defaults
 
 
 def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
-                reporter: Reporter | None = None) -> dict[str, RunResult]:
+                reporter: Reporter | None = None, *, scenes: bool = False
+                ) -> dict[str, RunResult]:
     """``{label: (problem, x0, run_greedy keyword arguments)}`` -> ``{label: RunResult}``,
-    all in lockstep."""
+    all in lockstep. ``scenes``: the problems' scenes are data (``_scenes``), so runs on
+    different scenes of one physics share every batched call."""
+    if scenes:
+        from ._scenes import scene_rows
+
+        jobs = {lab: (p, x0, {"rows_of": scene_rows, **kw}) for lab, (p, x0, kw) in
+                jobs.items()}
     reporter = reporter or Reporter(False)
     status = LockstepStatus(reporter)
     gens = {}
@@ -49,32 +56,52 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
 def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
                   should_stop: Callable[[], bool] | None = None,
-                  reporter: Reporter | None = None) -> dict[str, RunResult]:
+                  reporter: Reporter | None = None, scenes: bool = False
+                  ) -> dict[str, RunResult]:
     """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
-    (and one physics) are batched (module docstring)."""
+    (and one physics) are batched (module docstring). ``scenes``: the problems' scenes are
+    data (``_scenes.scene_compiled``), so runs on different scenes share a batch."""
     reporter = reporter or Reporter(False)
     groups: dict[tuple, list[str]] = {}
     for label, (prob, method, _) in jobs.items():
-        groups.setdefault((method, id(_compiled(prob, method, GRAD_RTOL, GRAD_ATOL)[1])),
-                          []).append(label)
+        groups.setdefault((method, id(_steps(prob, method, scenes)[1])), []).append(label)
     out: dict[str, RunResult] = {}
     for (method, _), labels in groups.items():
         out.update(_group(method, {lab: jobs[lab] for lab in labels}, max_steps, should_stop,
-                          reporter))
+                          reporter, scenes))
         if should_stop is not None and should_stop():
             break
     return out
 
 
-def _group(method, jobs, max_steps, should_stop, reporter) -> dict[str, RunResult]:
+def _steps(prob: SearchProblem, method: str, scenes: bool):
+    """``(init, step, exact)`` of ``method``: the problem's own, or with the scene as data
+    (the stage argument then is ``(stage params, scene data)``)."""
+    if scenes:
+        from ._scenes import scene_compiled
+
+        return scene_compiled(prob, method, GRAD_RTOL, GRAD_ATOL)
+    init, step, _ = _compiled(prob, method, GRAD_RTOL, GRAD_ATOL)
+    return init, step, _exact_cost(prob)
+
+
+def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
+           ) -> dict[str, RunResult]:
     labels = list(jobs)
     probs = [jobs[lab][0] for lab in labels]
     p0 = probs[0]
     dtype = p0.model.mass.dtype
-    init, step, _ = _compiled(p0, method, GRAD_RTOL, GRAD_ATOL)
+    init, step, exact = _steps(p0, method, scenes)
+    if scenes:
+        from ._scenes import scene_data
+
+        def arg(lab, sp):
+            return (sp, scene_data(jobs[lab][0]))
+    else:
+        def arg(lab, sp):
+            return sp
     vinit = eqx.filter_jit(eqx.filter_vmap(init))
     vstep = eqx.filter_jit(eqx.filter_vmap(step))
-    exact = _exact_cost(p0)
     lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
     x = {lab: np.clip(np.asarray(jobs[lab][2], float), -lim, lim) for lab in labels}
     stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
@@ -95,7 +122,7 @@ def _group(method, jobs, max_steps, should_stop, reporter) -> dict[str, RunResul
         for i, lab in enumerate(rows):
             a, b = pst[lab].columns
             mask[i, :, a:b] = True
-        sps = [stage_params(pst[lab], dtype=dtype) for lab in rows]
+        sps = [arg(lab, stage_params(pst[lab], dtype=dtype)) for lab in rows]
         sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
         start = {lab: float(exact(sps[i], jnp.asarray(base[i], dtype)))
                  for i, lab in enumerate(active)}

@@ -193,7 +193,10 @@ def _exact_cost(problem: SearchProblem):
     return _CACHE[key]
 
 
-def _build(problem: SearchProblem, method: str, rtol: float, atol: float):
+def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None):
+    """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
+    steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too)."""
+    bind = bind or (lambda sp: (problem, sp))
     lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     lo = -lim[:, None] * jnp.ones((1, problem.n_points))
     hi = -lo
@@ -204,7 +207,8 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float):
 
         def fn(z, args):
             base, mask, sp = args
-            return staged_costs(problem, sp, full(z, base, mask))
+            prob, sp = bind(sp)
+            return staged_costs(prob, sp, full(z, base, mask))
 
         solver = optx.BFGS(rtol=rtol, atol=atol)
         dtype = lo.dtype
@@ -223,7 +227,8 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float):
         return eqx.filter_jit(init), eqx.filter_jit(step), full
 
     def fun(x, base, mask, sp):
-        return staged_costs(problem, sp, jnp.where(mask, x, base))
+        prob, sp = bind(sp)
+        return staged_costs(prob, sp, jnp.where(mask, x, base))
 
     solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
 

@@ -118,22 +118,17 @@ class PhysicsEngine:
         return self._prefix(sp, jnp.asarray(s, jnp.int32), tr.q, tr.qd, tr.failed_at)
 
     def evaluate(self, requests):
-        sps, ss, carries, cands, sizes = [], [], [], [], []
+        """Every request's rows in calls of the bucket sizes: ``rows.prepare`` gives a
+        row's arguments (pytrees, broadcast to the request's B rows), then ``_rows``."""
+        args, cands, sizes = [], [], []
         for rows, c, col in requests:
-            sp, s, carry = rows.prepare(c, col)
+            a = rows.prepare(c, col)
             B = c.shape[0]
             sizes.append(B)
             cands.append(c)
-            sps.append(jax.tree.map(lambda x, B=B: np.broadcast_to(x, (B,) + x.shape), sp))
-            ss.append(np.full(B, s, np.int32))
-            carries.append(jax.tree.map(lambda x, B=B: np.broadcast_to(x, (B,) + x.shape),
-                                        carry))
+            args.append(jax.tree.map(lambda x, B=B: np.broadcast_to(x, (B,) + np.shape(x)), a))
         total = sum(sizes)
-
-        def cat(parts):
-            return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
-
-        sp_all, s_all, carry_all = cat(sps), np.concatenate(ss), cat(carries)
+        args_all = jax.tree.map(lambda *xs: np.concatenate(xs), *args)
         c_all = np.concatenate(cands)
         out = np.empty(total)
         big = self.buckets[-1]
@@ -142,9 +137,7 @@ class PhysicsEngine:
             b = _bucket(hi - lo, self.buckets)
             idx = np.arange(lo, hi)
             idx = np.concatenate([idx, np.full(b - len(idx), hi - 1)])  # pad: repeat a row
-            res = self._rows(jax.tree.map(lambda x: jnp.asarray(x[idx]), sp_all),
-                             jnp.asarray(s_all[idx]),
-                             jax.tree.map(lambda x: jnp.asarray(x[idx]), carry_all),
+            res = self._rows(*jax.tree.map(lambda x: jnp.asarray(x[idx]), args_all),
                              jnp.asarray(c_all[idx], self.dtype))
             out[lo:hi] = np.asarray(res)[: hi - lo]
             self.compiled.add(b)
@@ -183,8 +176,8 @@ class StageRows:
         self._carry = None
 
     def prepare(self, candidates: np.ndarray, column: int):
-        """(stage params, start step, prefix carry) of a request (all rows differ from
-        the search's points only in ``column``)."""
+        """The row arguments ``(stage params, start step, prefix carry)`` of a request
+        (all rows differ from the search's points only in ``column``)."""
         p = self.problem
         J, n = p.shape
         if candidates.ndim != 3 or candidates.shape[1:] != (J, n):
@@ -196,9 +189,12 @@ class StageRows:
         ref[:, col] = 0.0  # the prefix does not depend on the column
         key = (col, ref[:, :col].tobytes())
         if key != self._key:
-            self._carry = jax.tree.map(np.asarray, self.engine.prefix(self.sp, ref, s))
+            self._carry = jax.tree.map(np.asarray, self._prefix(ref, s))
             self._key = key
-        return self.sp, s, self._carry
+        return self.sp, np.asarray(s, np.int32), self._carry
+
+    def _prefix(self, ref: np.ndarray, s: int):
+        return self.engine.prefix(self.sp, ref, s)
 
 
 def _gesture_at(problem: SearchProblem, sp: StageParams, q):

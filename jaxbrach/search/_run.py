@@ -147,10 +147,13 @@ def stage_rows(problem: SearchProblem, stage):
 def greedy_run_steps(problem: SearchProblem, x0, *, mode: str = "batched",
                      max_rounds: int | None = None, checkpoint_path: str | Path | None = None,
                      resume: bool = False, should_stop=None, progress=None,
-                     every_s: float = 10.0) -> Generator:
+                     every_s: float = 10.0, rows_of=None) -> Generator:
     """:func:`run_greedy` as a generator of requests ``(rows, candidates, column)`` for
     ``_lockstep.run_lockstep``; returns the :class:`RunResult`. The checkpoint is read
-    and checked when the generator starts."""
+    and checked when the generator starts. ``rows_of(problem, stage)``: what the stage's
+    candidates are evaluated with (default :func:`stage_rows`; ``_scenes.scene_rows``:
+    the scene as data, for searches of many scenes in lockstep)."""
+    rows_of = rows_of or stage_rows
     x = np.asarray(x0, float).copy()
     done: list[StageResult] = []
     partial = None
@@ -169,7 +172,7 @@ def greedy_run_steps(problem: SearchProblem, x0, *, mode: str = "batched",
         if k < len(done):
             continue
         settings = _settings(problem, stage, max_rounds)
-        rows = stage_rows(problem, stage)
+        rows = rows_of(problem, stage)
 
         def checkpoint(state, _stages=list(done), _x=x):
             now = time.monotonic()
