@@ -1,11 +1,14 @@
-"""The committed robustness results (issue 13): every method on the target bar moved by
--0.10, -0.05, +0.05, +0.10 m in x and +0.05 m in y, for the 9-link and the 3-link, without
-and with a required grasp margin of 0.75 (the searches then require it too), at the quick
-search budget (greedy 2 rounds per stage, gradient 10 steps per stage; the machine was
-shared). Each run is ``jaxbrach robustness`` (jaxbrach.robustness.robustness) into
-results/robustness/<run>/; a summary of the success rates is results/robustness/README.md.
+"""The committed robustness results (issue 13): every method of ``jaxbrach compare``
+(free swing, tailored, and for every strategy greedy and LBFGSB from zero torque and from
+the tailored run's torques) on the target bar moved by -0.10, -0.05, +0.05, +0.10 m in x
+and +0.05 m in y, for the 9-link and the 3-link, without and with a required grasp margin
+of 0.75 (the searches then require it too). Each run is ``jaxbrach robustness``
+(jaxbrach.robustness.robustness: the searches of all scenes in lockstep, the scene as
+data) into results/robustness/<run>/; a summary is results/robustness/README.md.
 
-Usage: python scripts/robustness_results.py [--only RUN ...] [--summary-only]
+Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--summary-only]
+(``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
+budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage.)
 """
 
 from __future__ import annotations
@@ -25,17 +28,16 @@ from jaxbrach.robustness import robustness  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "robustness"
 PERTURB = ["target_x=-0.1,-0.05,0.05,0.1", "target_y=0.05"]
-# the machine was shared by six jobs: the search rows are the few that fitted in the time
-NINE = ["free_swing", "tailored", "fhc_greedy"]
-NINE_MARGIN = ["free_swing", "tailored", "fhc_greedy"]
-THREE = ["free_swing", "tailored", "phc_greedy"]
-THREE_MARGIN = ["free_swing", "tailored"]  # no time was left for the searches requiring 0.75
+SEARCHES = ("greedy", "lbfgsb", "greedy_tailored", "lbfgsb_tailored")
+NINE = ["free_swing", "tailored"] + [f"{s}_{m}" for s in ("phc", "fhc", "pfhc")
+                                     for m in SEARCHES]
+THREE = ["free_swing", "tailored"] + [f"phc_{m}" for m in SEARCHES]  # the 3-link: PHC only
 #: run name -> (search config, required margin or None, methods)
 RUNS = {
     "nine_link": ("configs/search/nine_link.toml", None, NINE),
-    "nine_link_margin_0.75": ("configs/search/nine_link.toml", 0.75, NINE_MARGIN),
+    "nine_link_margin_0.75": ("configs/search/nine_link.toml", 0.75, NINE),
     "three_link": ("configs/search/three_link.toml", None, THREE),
-    "three_link_margin_0.75": ("configs/search/three_link.toml", 0.75, THREE_MARGIN),
+    "three_link_margin_0.75": ("configs/search/three_link.toml", 0.75, THREE),
 }
 
 
@@ -90,13 +92,14 @@ def summary() -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=sorted(RUNS))
+    ap.add_argument("--quick", action="store_true", help="the quick search budget")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args(argv)
     if not args.summary_only:
         for run in args.only or RUNS:
             cfg, margin, methods = RUNS[run]
-            res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods, quick=True,
-                             margin=margin, resume=True)
+            res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,
+                             quick=args.quick, margin=margin, resume=True)
             print(f"{run}: {len(res['methods'])} methods x {len(res['scenes'])} scenes in "
                   f"{res['wall_time_s']:.0f} s", flush=True)
     atomic_write_text(OUT / "README.md", summary())
