@@ -352,8 +352,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
     write_tables(out, cells, rows, labels, settings, str(start.model.name), wall)
     plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req,
-                 title=f"{start.model.name}: margin achieved (closest approach / grasp radius)"
-                 f"{' (quick budget)' if quick else ''}; required <= {f_req:g}")
+                 title=heatmap_title(str(start.model.name), settings))
     return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
             "wall_time_s": wall}
 
@@ -491,6 +490,9 @@ def _rel(path) -> str:
 
 def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_req: float,
                  title: str) -> None:
+    """Margin achieved per method x scene: the searches on each scene (left) and, for the
+    searches, their nominal plan replayed on each scene (right, same rows); each cell
+    shows the margin, a check mark for a success; rows are labelled with their successes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -499,20 +501,84 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
 
     from ..io._plots import _save
 
-    z = np.array([[cells[m][lab]["margin"] for lab in labels] for m in rows])
-    fig, ax = plt.subplots(figsize=(1.3 * len(labels) + 3, 0.42 * len(rows) + 1.6))
+    main = [m for m in rows if not m.endswith("_plan")]
+    plans = [f"{m}_plan" if f"{m}_plan" in rows else None for m in main]
+    panels = [("searched (or run) on each scene", main)]
+    if any(plans):
+        panels.append(("nominal plan replayed on each scene", plans))
     norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=3.0)
-    im = ax.imshow(np.clip(z, 0, 3), cmap="RdYlGn_r", norm=norm, aspect="auto")
-    for i, m in enumerate(rows):
-        for j, lab in enumerate(labels):
-            r = cells[m][lab]
-            ok = success(r, f_req)
-            ax.text(j, i, f"{r['margin']:.2f}{' ✓' if ok else ''}", ha="center", va="center",
-                    fontsize=8, fontweight="bold" if ok else "normal")
-    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
-    ax.set_yticks(range(len(rows)), rows, fontsize=8)
-    ax.set_title(title, fontsize=9)
-    cb = fig.colorbar(im, ax=ax, fraction=0.04)
-    cb.set_label("closest approach / grasp radius (clipped at 3)", fontsize=8)
-    fig.tight_layout()
+    fig, axes = plt.subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
+                             figsize=(1.05 * len(labels) * len(panels) + 4.2,
+                                      0.46 * len(main) + 2.2))
+    im = None
+    for ax, (name, ms) in zip(axes[0], panels, strict=True):
+        z = np.array([[cells[m][lab]["margin"] if m else np.nan for lab in labels]
+                      for m in ms], float)
+        im = ax.imshow(np.clip(z, 0, 3), cmap="RdYlGn_r", norm=norm, aspect="auto")
+        for i, m in enumerate(ms):
+            if m is None:
+                ax.text(len(labels) / 2 - 0.5, i, "(not a search)", ha="center",
+                        va="center", fontsize=7.5, color="0.4")
+                continue
+            for j, lab in enumerate(labels):
+                r = cells[m][lab]
+                ok = success(r, f_req)
+                v = r["margin"]
+                dark = v > 2.2 or v < 0.25  # white on the ends of the colour map
+                ax.text(j, i, (f"{v:.2f}" if v < 10 else f"{v:.0f}") + (" ✓" if ok else ""),
+                        ha="center", va="center", fontsize=7.5,
+                        color="white" if dark else "black",
+                        fontweight="bold" if ok else "normal")
+        ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right", fontsize=8)
+        ax.set_xticks(np.arange(len(labels) + 1) - 0.5, minor=True)
+        ax.set_yticks(np.arange(len(ms) + 1) - 0.5, minor=True)
+        ax.grid(which="minor", color="white", lw=1.2)
+        ax.tick_params(which="minor", length=0)
+        ax.set_title(name, fontsize=9)
+
+    def lab_of(m):
+        n_ok = sum(success(cells[m][lab], f_req) for lab in labels)
+        return f"{m}  ({n_ok}/{len(labels)})"
+
+    axes[0][0].set_yticks(range(len(main)), [lab_of(m) for m in main], fontsize=8)
+    if len(panels) > 1:
+        right = axes[0][1].secondary_yaxis("right")
+        right.set_yticks(range(len(main)), [f"({sum(success(cells[p][lab], f_req) for lab in labels)}/{len(labels)})" if p else "" for p in plans], fontsize=8)
+        right.tick_params(length=0)
+    fig.suptitle(title, fontsize=9.5)
+    cb = fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03, pad=0.02)
+    cb.set_label("closest approach / grasp radius (clipped at 3; ✓ = success)", fontsize=8)
     _save(fig, path)
+
+
+def rewrite(out: str | Path) -> dict:
+    """Re-render a finished run's tables and heat map from its ``results.json``."""
+    out = Path(out)
+    res = read_json(out / "results.json", "robustness results").data
+    settings, cells = res["settings"], res["cells"]
+    labels, chosen = settings["scenes"], settings["methods"]
+    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
+    timing = read_json(out / "timing.json", "robustness timing").data \
+        if (out / "timing.json").exists() else {}
+    model = _config_model(out)
+    write_tables(out, cells, rows, labels, settings, model, timing.get("whole_run_s", math.nan))
+    f_req = settings["required_margin"]
+    plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req, title=heatmap_title(
+        model, settings))
+    return res
+
+
+def _config_model(out: Path) -> str:
+    """The model's name, from the nominal scene's ``model.toml``."""
+    return str(read_toml(out / "scenes" / "nominal" / "model.toml").data["name"])
+
+
+def heatmap_title(model: str, settings: dict) -> str:
+    budget = "quick budget" if settings["quick"] else (
+        f"greedy {settings['greedy_max_rounds'] or 'config'} rounds, gradient "
+        f"{settings['gradient_max_steps']} steps per stage")
+    req = settings["required_margin"]
+    need = f"searches require {settings['margin']:g}" if settings["margin"] else \
+        "no margin required of the searches"
+    return (f"{model}: margin achieved = closest approach / grasp radius\n({budget}; {need}; "
+            f"success = grasped with margin <= {req:g})")
