@@ -14,16 +14,18 @@ budget of ``compare``, the config's greedy rounds and 60 gradient steps per stag
 from __future__ import annotations
 
 import argparse
-import csv
+import json
 import sys
 from pathlib import Path
 
 import jax
+import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.robustness import robustness  # noqa: E402
+from jaxbrach.robustness._run import rewrite  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "robustness"
@@ -41,51 +43,128 @@ RUNS = {
 }
 
 
-def _rates(run: str) -> dict:
-    f = OUT / run / "rates.csv"
-    return {r["method"]: r for r in csv.DictReader(f.read_text().splitlines())} \
-        if f.exists() else {}
+def _load(run: str) -> dict | None:
+    """A run's results.json and timing.json, or None if it has not run."""
+    d = OUT / run
+    if not (d / "results.json").exists():
+        return None
+    res = json.loads((d / "results.json").read_text())
+    t = d / "timing.json"
+    res["timing"] = json.loads(t.read_text()) if t.exists() else {}
+    return res
 
 
-def _cells(run: str) -> dict:
-    f = OUT / run / "table.csv"
-    out: dict = {}
-    if f.exists():
-        for r in csv.DictReader(f.read_text().splitlines()):
-            out.setdefault(r["method"], []).append(r)
-    return out
+def _budget(settings: dict) -> str:
+    if settings["quick"]:
+        return "quick budget (greedy 2 rounds per stage, gradient 10 steps per stage)"
+    rounds = settings["greedy_max_rounds"] or "the config's max_rounds (20)"
+    return (f"full budget (greedy {rounds} rounds per stage at most, gradient "
+            f"{settings['gradient_max_steps']} steps per stage)")
+
+
+def _stats(cells: dict, m: str, f: float) -> dict:
+    rs = list(cells[m].values())
+    return {"n": len(rs), "grasped": sum(r["grasped"] for r in rs),
+            "within": sum(r["grasped"] and r["margin"] <= f for r in rs),
+            "mean": float(np.mean([r["margin"] for r in rs])),
+            "worst": float(np.max([r["margin"] for r in rs])),
+            "peak": float(np.mean([r["peak_kinetic_J"] for r in rs])),
+            "rollouts": sum(int(r.get("rollouts") or 0) for r in rs)}
+
+
+def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
+    """What requiring a margin of 0.75 of the searches changes, measured (issue 13 §4)."""
+    f = 0.75
+    a, b = plain["cells"], strict["cells"]
+    methods = [m for m in a if m in b]
+    md = [f"### {model}: what requiring a margin of {f} changes", "",
+          f"Left: the run without a margin term; right: the searches require {f} "
+          f"(`[search] grasp_margin = {f}`: every stage with a distance weight pays "
+          f"`w_M max(0, D - {f} R)`). Within {f} = grasped with the closest approach "
+          f"<= {f} R = {f * 0.04:.3f} m. Mean/worst margin over the six scenes; peak E_k "
+          "averaged over the scenes; rollouts summed over the scenes.", "",
+          "| method | grasped | within 0.75 | grasped, requiring | within 0.75, requiring | "
+          "mean margin | mean, requiring | worst | worst, requiring | peak E_k [J] | "
+          "peak E_k, requiring | rollouts | rollouts, requiring |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    tot = {"plain": [0, 0, 0], "strict": [0, 0, 0]}
+    up, down = [], []
+    for m in methods:
+        x, y = _stats(a, m, f), _stats(b, m, f)
+        n = x["n"]
+        md.append(f"| {m} | {x['grasped']}/{n} | {x['within']}/{n} | {y['grasped']}/{n} | "
+                  f"{y['within']}/{n} | {x['mean']:.2f} | {y['mean']:.2f} | "
+                  f"{x['worst']:.2f} | {y['worst']:.2f} | {x['peak']:.1f} | {y['peak']:.1f} | "
+                  f"{x['rollouts'] or '-'} | {y['rollouts'] or '-'} |")
+        if m in ("free_swing", "tailored") or m.endswith("_plan"):
+            continue
+        for k, st in (("plain", x), ("strict", y)):
+            tot[k] = [tot[k][0] + st["n"], tot[k][1] + st["grasped"], tot[k][2] + st["within"]]
+        if y["within"] > x["within"]:
+            up.append(f"{m} ({x['within']} -> {y['within']})")
+        elif y["within"] < x["within"]:
+            down.append(f"{m} ({x['within']} -> {y['within']})")
+    same_fixed = all(a[m] == b[m] for m in ("free_swing", "tailored") if m in a and m in b)
+    n, g0, w0 = tot["plain"]
+    _, g1, w1 = tot["strict"]
+    md += ["", f"Measured, over the {n} search cells (every search method x scene, plans "
+           f"excluded): grasped {g0} -> {g1}, within {f} of the radius {w0} -> {w1} when the "
+           f"searches require {f}. More cells within {f}: {', '.join(up) or 'none'}. Fewer: "
+           f"{', '.join(down) or 'none'}. The free swing and tailored rows do not search: "
+           + ("identical in both runs (checked)." if same_fixed else
+              "**they differ between the runs** (they should not)."), ""]
+    return md
 
 
 def summary() -> str:
     md = ["# Robustness: every method on moved target bars", "",
-          "Generated by `python scripts/robustness_results.py` (each run is `jaxbrach "
-          "robustness <config> --perturb " + " ".join(PERTURB) + " --quick [--margin 0.75]`"
-          "; its directory holds the table, rates, heat map and every scene's configs). "
-          "Quick search budget: greedy 2 rounds per stage, gradient 10 steps per stage, so "
-          "the search rows are what a short search reaches, not converged searches.", "",
-          "Margin achieved = closest approach over the rollout / grasp radius (0.04 m). "
-          "`<method>_plan`: the control points found on the nominal scene replayed on each "
-          "scene.", ""]
-    for model in ("nine_link", "three_link"):
-        plain, strict = _rates(model), _rates(f"{model}_margin_0.75")
-        cells = _cells(model)
-        if not plain:
+          "Generated by `python scripts/robustness_results.py` — do not edit. Each run is "
+          "`jaxbrach robustness <config> --perturb " + " ".join(PERTURB) +
+          " [--margin 0.75]` (its directory holds the table, rates, heat map, timing and "
+          "every scene's configs). The searches of all scenes run together with the scene "
+          "as data (`jaxbrach/search/_scenes.py`): every greedy search of every method and "
+          "scene in lockstep, one batched physics call per round, then each optimiser's "
+          "runs over every scene as one vmapped batch (lockstep against scene by scene: "
+          "[results/bench/robustness.md](../bench/robustness.md)).", "",
+          "Margin achieved = closest approach over the rollout / grasp radius (0.04 m); "
+          "success = grasped with margin <= the required one (1, or 0.75 in the runs "
+          "requiring it). `<method>_plan`: the control points the search found on the "
+          "nominal scene replayed on each scene. Methods: every row of `jaxbrach compare` "
+          "but the BFGS baselines (greedy and LBFGSB from zero torque and from the "
+          "tailored run's torques, for every strategy of the config).", ""]
+    for model, methods in (("nine_link", NINE), ("three_link", THREE)):
+        plain, strict = _load(model), _load(f"{model}_margin_0.75")
+        if plain is None:
             continue
-        md += [f"## {model}", "",
-               "| method | grasped (margin <= 1) | of those, margin <= 0.75 | success with "
-               "the searches requiring 0.75 | worst margin | worst margin, requiring 0.75 |",
-               "|---|---|---|---|---|---|"]
-        for m, r in plain.items():
-            n = int(r["scenes"])
-            tight = sum(c["success"] == "True" and float(c["margin"]) <= 0.75
-                        for c in cells.get(m, []))
-            s = strict.get(m)
-            with_margin = f"{s['successes']}/{s['scenes']}" if s else "-"
-            worst = f"{float(s['worst_margin']):.2f}" if s else "-"
-            md.append(f"| {m} | {r['successes']}/{n} | {tight}/{n} | {with_margin} | "
-                      f"{float(r['worst_margin']):.2f} | {worst} |")
-        md += ["", f"Tables: [{model}]({model}/table.md), "
-               f"[{model} with margin 0.75]({model}_margin_0.75/table.md).", ""]
+        md += [f"## {model}", ""]
+        stale = [r for r in (plain, strict) if r and r["settings"]["methods"] != methods]
+        if stale:
+            md += [f"**Not regenerated with this version**: the {model} tailored controller "
+                   "is being re-tuned (issue 13 §3). The tables linked below are an earlier "
+                   "quick run with fewer methods; regenerate with `python "
+                   f"scripts/robustness_results.py --only {model} {model}_margin_0.75` once "
+                   "the re-tuned controller is merged.", ""]
+        for run, r in ((model, plain), (f"{model}_margin_0.75", strict)):
+            if r is None:
+                continue
+            t = r["timing"]
+            wall = (f"; whole run {t['whole_run_s']:.0f} s (greedy lockstep of "
+                    f"{t['greedy_searches']} searches {t['greedy_s']:.0f} s, gradient "
+                    f"batches of {t['gradient_runs']} runs {t['gradient_s']:.0f} s)"
+                    if "whole_run_s" in t else "")
+            md.append(f"- [{run}]({run}/table.md): {_budget(r['settings'])}{wall}.")
+        md += ["", "| method | success | worst margin | success, requiring 0.75 | worst "
+               "margin, requiring 0.75 |", "|---|---|---|---|---|"]
+        for m in plain["cells"]:
+            x = _stats(plain["cells"], m, plain["settings"]["required_margin"])
+            y = _stats(strict["cells"], m, 0.75) if strict and m in strict["cells"] else None
+            md.append(f"| {m} | {x['within']}/{x['n']} | {x['worst']:.2f} | "
+                      + (f"{y['within']}/{y['n']} | {y['worst']:.2f} |" if y else "- | - |"))
+        md += ["", f"![{model}]({model}/heatmap.png)", ""]
+        if strict is not None:
+            md += [f"![{model}, requiring 0.75]({model}_margin_0.75/heatmap.png)", ""]
+            if not stale:
+                md += _margin_section(model, plain, strict)
     return "\n".join(md)
 
 
@@ -95,7 +174,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the quick search budget")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args(argv)
-    if not args.summary_only:
+    if args.summary_only:  # re-render every run's tables and heat map from its results
+        for run in args.only or RUNS:
+            if (OUT / run / "results.json").exists():
+                rewrite(OUT / run)
+    else:
         for run in args.only or RUNS:
             cfg, margin, methods = RUNS[run]
             res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,

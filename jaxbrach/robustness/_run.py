@@ -63,10 +63,10 @@ from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._metrics import palm_distance_series, swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
 from ..model._load import model_to_dict
+from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
-from ..search._batch import gradient_runs, greedy_runs
 from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
 from ..sim._integrate import _simulate
@@ -172,7 +172,8 @@ def write_scene(d: Path, p: Perturbation | None, *, search_path: Path | None, se
     head = f"jaxbrach robustness: scene {p.label if p else 'nominal'}"
     out = {}
     exp, md2 = perturbed_start(start.resolved("model.toml"), md, start.model, p)
-    atomic_write_text(d / "model.toml", to_toml(md2 or md, header=f"{head} (of {start.model_path})"))
+    atomic_write_text(d / "model.toml", to_toml(md2 or md,
+                                                header=f"{head} (of {start.model_path})"))
     atomic_write_text(d / "experiment.toml", to_toml(exp, header=f"{head} (of {start.source})"))
     out["experiment"] = d / "experiment.toml"
     if tailored is not None:
@@ -446,8 +447,9 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
                     f"{rates[m][3]:.4f}", f"{rates[m][4]:.4f}"])
     atomic_write_text(out / "rates.csv", buf.getvalue())
     budget = ("quick budget (greedy: 2 rounds per stage, gradient: 10 steps per stage)"
-              if settings["quick"] else f"budget: greedy {settings['greedy_max_rounds'] or 'the config'}"
-              f" rounds per stage, gradient {settings['gradient_max_steps']} steps per stage")
+              if settings["quick"] else "budget: greedy "
+              f"{settings['greedy_max_rounds'] or 'the config's max_rounds of'} rounds per "
+              f"stage at most, gradient {settings['gradient_max_steps']} steps per stage")
     md = [f"# jaxbrach robustness: {model}", "",
           f"Config `{_rel(settings['config'])}`; perturbations `{' '.join(settings['perturb'])}`"
           f" (one at a time; `scenes/` holds each scene's configs); {budget}"
@@ -543,7 +545,9 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     axes[0][0].set_yticks(range(len(main)), [lab_of(m) for m in main], fontsize=8)
     if len(panels) > 1:
         right = axes[0][1].secondary_yaxis("right")
-        right.set_yticks(range(len(main)), [f"({sum(success(cells[p][lab], f_req) for lab in labels)}/{len(labels)})" if p else "" for p in plans], fontsize=8)
+        counts = [f"({sum(success(cells[p][lab], f_req) for lab in labels)}/{len(labels)})"
+                  if p else "" for p in plans]
+        right.set_yticks(range(len(main)), counts, fontsize=8)
         right.tick_params(length=0)
     fig.suptitle(title, fontsize=9.5)
     cb = fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03, pad=0.02)
