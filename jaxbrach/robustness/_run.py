@@ -448,7 +448,7 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
     atomic_write_text(out / "rates.csv", buf.getvalue())
     budget = ("quick budget (greedy: 2 rounds per stage, gradient: 10 steps per stage)"
               if settings["quick"] else "budget: greedy "
-              f"{settings['greedy_max_rounds'] or 'the config's max_rounds of'} rounds per "
+              f"{settings['greedy_max_rounds'] or 'the config max_rounds'} rounds per "
               f"stage at most, gradient {settings['gradient_max_steps']} steps per stage")
     md = [f"# jaxbrach robustness: {model}", "",
           f"Config `{_rel(settings['config'])}`; perturbations `{' '.join(settings['perturb'])}`"
