@@ -57,8 +57,8 @@ def _load(run: str) -> dict | None:
 def _budget(settings: dict) -> str:
     if settings["quick"]:
         return "quick budget (greedy 2 rounds per stage, gradient 10 steps per stage)"
-    rounds = settings["greedy_max_rounds"] or "the config's max_rounds (20)"
-    return (f"full budget (greedy {rounds} rounds per stage at most, gradient "
+    rounds = settings["greedy_max_rounds"] or "the config's max_rounds, 20,"
+    return (f"full budget (greedy at most {rounds} rounds per stage, gradient "
             f"{settings['gradient_max_steps']} steps per stage)")
 
 
