@@ -6,9 +6,14 @@ of 0.75 (the searches then require it too). Each run is ``jaxbrach robustness``
 (jaxbrach.robustness.robustness: the searches of all scenes in lockstep, the scene as
 data) into results/robustness/<run>/; a summary is results/robustness/README.md.
 
-Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--summary-only]
+Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--gradient-steps N]
+[--summary-only]
 (``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
-budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage.)
+budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
+``--gradient-steps N``: N gradient steps per stage instead. The committed 9-link runs:
+``--only nine_link nine_link_margin_0.75 --gradient-steps 10``, the full greedy budget
+with the quick gradient budget: the 60 steps did not fit in the time on the loaded
+machine.)
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ jax.config.update("jax_enable_x64", True)
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.robustness import robustness  # noqa: E402
 from jaxbrach.robustness._run import rewrite  # noqa: E402
+from jaxbrach.search._compare import Budget  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "robustness"
@@ -57,6 +63,10 @@ def _load(run: str) -> dict | None:
 def _budget(settings: dict) -> str:
     if settings["quick"]:
         return "quick budget (greedy 2 rounds per stage, gradient 10 steps per stage)"
+    if settings["gradient_max_steps"] != 60:
+        return (f"the full greedy budget (at most the config's max_rounds, 20, per stage) "
+                f"with {settings['gradient_max_steps']} gradient steps per stage (the full "
+                "60 did not fit in the time on the loaded machine)")
     rounds = settings["greedy_max_rounds"] or "the config's max_rounds, 20,"
     return (f"full budget (greedy at most {rounds} rounds per stage, gradient "
             f"{settings['gradient_max_steps']} steps per stage)")
@@ -172,6 +182,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=sorted(RUNS))
     ap.add_argument("--quick", action="store_true", help="the quick search budget")
+    ap.add_argument("--gradient-steps", type=int, help="gradient steps per stage (default: "
+                    "the budget's, 60 or 10 with --quick); the greedy rounds stay the budget's")
     ap.add_argument("--summary-only", action="store_true")
     args = ap.parse_args(argv)
     if args.summary_only:  # re-render every run's tables and heat map from its results
@@ -181,8 +193,11 @@ def main(argv=None) -> int:
     else:
         for run in args.only or RUNS:
             cfg, margin, methods = RUNS[run]
+            budget = Budget.of(args.quick)
+            if args.gradient_steps:
+                budget = Budget(budget.max_rounds, args.gradient_steps)
             res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,
-                             quick=args.quick, margin=margin, resume=True)
+                             quick=args.quick, margin=margin, resume=True, budget=budget)
             print(f"{run}: {len(res['methods'])} methods x {len(res['scenes'])} scenes in "
                   f"{res['wall_time_s']:.0f} s", flush=True)
     atomic_write_text(OUT / "README.md", summary())
