@@ -309,14 +309,16 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     timing: dict = {"lockstep": lockstep}
     with stop_on_signals() as stop, Reporter(progress) as reporter:
         jobs: dict = {}
+        x_tail: dict = {}  # per scene: the tailored run's torques on the control points
         for method in searches:
             s, how = method.split("_", 1)
             for k, lab in enumerate(labels):
                 if lab in cells.get(method, {}):
                     continue
                 prob = problems[s][k]
-                x0 = (tailored_points(prob, tailored_experiment(prob))[0]
-                      if how.endswith("_tailored") else prob.initial_points())
+                if how.endswith("_tailored") and k not in x_tail:  # same points, every strategy
+                    x_tail[k] = tailored_points(prob, tailored_experiment(prob))[0]
+                x0 = x_tail[k] if how.endswith("_tailored") else prob.initial_points()
                 jobs[(method, lab)] = (prob, how.split("_")[0], x0)
         results = run_searches(jobs, budget, out / "checkpoints", stop, reporter, timing,
                                lockstep=lockstep, resume=resume)
