@@ -162,7 +162,13 @@ def summary() -> str:
                     f"{t['greedy_searches']} searches {t['greedy_s']:.0f} s, gradient "
                     f"batches of {t['gradient_runs']} runs {t['gradient_s']:.0f} s)"
                     if "whole_run_s" in t else "")
+            if t.get("greedy_resumed"):
+                wall += (f" The run was interrupted and resumed: {t['greedy_resumed']} greedy "
+                         "searches continued from their checkpoints, so these times cover "
+                         "the last part only.")
             md.append(f"- [{run}]({run}/table.md): {_budget(r['settings'])}{wall}.")
+        md += ["", "(A run's times are those of its last resumed part: `timing.json` is "
+               "written by the part that finished it.)"]
         md += ["", "| method | success | worst margin | success, requiring 0.75 | worst "
                "margin, requiring 0.75 |", "|---|---|---|---|---|"]
         for m in plain["cells"]:

@@ -382,6 +382,8 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
             for (m, lab), (prob, _, x0) in greedy.items()}
         if kw:
             checkpoints.mkdir(parents=True, exist_ok=True)
+        timing["greedy_resumed"] = sum(resume and Path(v[2]["checkpoint_path"]).exists()
+                                       for v in kw.values())
         res = greedy_runs(kw, reporter, scenes=True)
         out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
     else:
