@@ -10,10 +10,13 @@ Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--gradie
 [--summary-only]
 (``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
 budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
-``--gradient-steps N``: N gradient steps per stage instead. The committed 9-link runs:
-``--only nine_link nine_link_margin_0.75 --gradient-steps 10``, the full greedy budget
-with the quick gradient budget: the 60 steps did not fit in the time on the loaded
-machine.)
+``--gradient-steps N``: N gradient steps per stage instead; ``--no-gradient``: without the
+LBFGSB rows. The committed 9-link runs are ``--only nine_link nine_link_margin_0.75
+--gradient-steps 10 --no-gradient``: the full greedy budget, no LBFGSB rows. On the loaded
+machine (load average ~10 on 2 cores) the vmapped LBFGSB batch of the 36 runs (3
+strategies x 2 starts x 6 scenes) took ~15 min to compile and ~2.5 min per step, so even
+10 steps per stage did not fit in the time; on a quiet machine run it without
+``--no-gradient``.)
 """
 
 from __future__ import annotations
@@ -63,6 +66,10 @@ def _load(run: str) -> dict | None:
 def _budget(settings: dict) -> str:
     if settings["quick"]:
         return "quick budget (greedy 2 rounds per stage, gradient 10 steps per stage)"
+    if not any("lbfgsb" in m or "bfgs" in m for m in settings["methods"]):
+        return ("the full greedy budget (at most the config's max_rounds, 20, per stage); "
+                "no gradient rows (see scripts/robustness_results.py: the LBFGSB batch did "
+                "not fit in the time on the loaded machine)")
     if settings["gradient_max_steps"] != 60:
         return (f"the full greedy budget (at most the config's max_rounds, 20, per stage) "
                 f"with {settings['gradient_max_steps']} gradient steps per stage (the full "
@@ -139,9 +146,10 @@ def summary() -> str:
           "Margin achieved = closest approach over the rollout / grasp radius (0.04 m); "
           "success = grasped with margin <= the required one (1, or 0.75 in the runs "
           "requiring it). `<method>_plan`: the control points the search found on the "
-          "nominal scene replayed on each scene. Methods: every row of `jaxbrach compare` "
-          "but the BFGS baselines (greedy and LBFGSB from zero torque and from the "
-          "tailored run's torques, for every strategy of the config).", ""]
+          "nominal scene replayed on each scene. Methods: the greedy searches of every "
+          "strategy of the config from zero torque and from the tailored run's torques, "
+          "the free swing and tailored control (the script also runs the LBFGSB rows; the "
+          "committed 9-link runs leave them out, see the script's docstring).", ""]
     for model, methods in (("nine_link", NINE), ("three_link", THREE)):
         plain, strict = _load(model), _load(f"{model}_margin_0.75")
         if plain is None:
@@ -188,6 +196,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=sorted(RUNS))
     ap.add_argument("--quick", action="store_true", help="the quick search budget")
+    ap.add_argument("--no-gradient", action="store_true", help="leave out the LBFGSB rows")
     ap.add_argument("--gradient-steps", type=int, help="gradient steps per stage (default: "
                     "the budget's, 60 or 10 with --quick); the greedy rounds stay the budget's")
     ap.add_argument("--summary-only", action="store_true")
@@ -202,6 +211,8 @@ def main(argv=None) -> int:
             budget = Budget.of(args.quick)
             if args.gradient_steps:
                 budget = Budget(budget.max_rounds, args.gradient_steps)
+            if args.no_gradient:
+                methods = [m for m in methods if "lbfgsb" not in m]
             res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,
                              quick=args.quick, margin=margin, resume=True, budget=budget)
             print(f"{run}: {len(res['methods'])} methods x {len(res['scenes'])} scenes in "
