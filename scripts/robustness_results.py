@@ -121,7 +121,11 @@ def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
             up.append(f"{m} ({x['within']} -> {y['within']})")
         elif y["within"] < x["within"]:
             down.append(f"{m} ({x['within']} -> {y['within']})")
-    same_fixed = all(a[m] == b[m] for m in ("free_swing", "tailored") if m in a and m in b)
+    def measured(c):  # a cell's measurements (its wall time aside)
+        return {lab: {k: v for k, v in r.items() if k != "wall_time_s"} for lab, r in c.items()}
+
+    same_fixed = all(measured(a[m]) == measured(b[m]) for m in ("free_swing", "tailored")
+                     if m in a and m in b)
     n, g0, w0 = tot["plain"]
     _, g1, w1 = tot["strict"]
     md += ["", f"Measured, over the {n} search cells (every search method x scene, plans "
@@ -155,7 +159,7 @@ def summary() -> str:
         if plain is None:
             continue
         md += [f"## {model}", ""]
-        stale = [r for r in (plain, strict) if r and r["settings"]["methods"] != methods]
+        stale = [r for r in (plain, strict) if r and not r["timing"]]  # before timing.json
         if stale:
             md += [f"**Not regenerated with this version**: the {model} tailored controller "
                    "is being re-tuned (issue 13 §3). The tables linked below are an earlier "
@@ -171,12 +175,10 @@ def summary() -> str:
                     f"batches of {t['gradient_runs']} runs {t['gradient_s']:.0f} s)"
                     if "whole_run_s" in t else "")
             if t.get("greedy_resumed"):
-                wall += (f" The run was interrupted and resumed: {t['greedy_resumed']} greedy "
+                wall += (f"; the run was interrupted and resumed: {t['greedy_resumed']} greedy "
                          "searches continued from their checkpoints, so these times cover "
-                         "the last part only.")
+                         "the last part only")
             md.append(f"- [{run}]({run}/table.md): {_budget(r['settings'])}{wall}.")
-        md += ["", "(A run's times are those of its last resumed part: `timing.json` is "
-               "written by the part that finished it.)"]
         md += ["", "| method | success | worst margin | success, requiring 0.75 | worst "
                "margin, requiring 0.75 |", "|---|---|---|---|---|"]
         for m in plain["cells"]:

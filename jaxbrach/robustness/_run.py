@@ -450,10 +450,7 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
         w.writerow([m, n_ok, len(rs), f"{n_ok / len(rs):.3f}", rates[m][2],
                     f"{rates[m][3]:.4f}", f"{rates[m][4]:.4f}"])
     atomic_write_text(out / "rates.csv", buf.getvalue())
-    budget = ("quick budget (greedy: 2 rounds per stage, gradient: 10 steps per stage)"
-              if settings["quick"] else "budget: greedy "
-              f"{settings['greedy_max_rounds'] or 'the config max_rounds'} rounds per "
-              f"stage at most, gradient {settings['gradient_max_steps']} steps per stage")
+    budget = _budget_text(settings)
     md = [f"# jaxbrach robustness: {model}", "",
           f"Config `{_rel(settings['config'])}`; perturbations `{' '.join(settings['perturb'])}`"
           f" (one at a time; `scenes/` holds each scene's configs); {budget}"
@@ -581,10 +578,20 @@ def _config_model(out: Path) -> str:
     return str(read_toml(out / "scenes" / "nominal" / "model.toml").data["name"])
 
 
+def _budget_text(settings: dict) -> str:
+    grad = any("bfgs" in m for m in settings["methods"])
+    if settings["quick"]:
+        return "quick budget: greedy 2 rounds" + (", gradient 10 steps" if grad else "") + \
+            " per stage"
+    r = settings["greedy_max_rounds"]
+    rounds = f"at most {r} rounds" if r else "at most the config's max_rounds"
+    return (f"greedy {rounds} per stage" + (
+        f", gradient {settings['gradient_max_steps']} steps per stage" if grad
+        else "; no gradient rows"))
+
+
 def heatmap_title(model: str, settings: dict) -> str:
-    budget = "quick budget" if settings["quick"] else (
-        f"greedy {settings['greedy_max_rounds'] or 'config'} rounds, gradient "
-        f"{settings['gradient_max_steps']} steps per stage")
+    budget = _budget_text(settings)
     req = settings["required_margin"]
     need = f"searches require {settings['margin']:g}" if settings["margin"] else \
         "no margin required of the searches"
