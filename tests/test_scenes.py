@@ -94,7 +94,7 @@ def test_scene_rows_refuse_another_grid(tmp_path):
         SceneRows(other, other.stages[0], engine=engine)
 
 
-@pytest.mark.slow  # ~1-2 min: compiles every scene's own engine for the runs alone
+@pytest.mark.slow  # ~1-2 min (134 s under load 11): every scene compiles its own engine alone
 def test_scene_lockstep_equals_run_greedy_alone(tmp_path):
     """The shipped 3-link PHC search (one round per stage) on three scenes in lockstep with
     the scene as data, against ``run_greedy`` alone on each scene (its own engine, the scene
@@ -109,7 +109,7 @@ def test_scene_lockstep_equals_run_greedy_alone(tmp_path):
                                                mode="paired"))
 
 
-@pytest.mark.slow  # ~2-4 min: compiles LBFGSB vmapped with the scene as data, and alone
+@pytest.mark.slow  # ~3-10 min (10.5 min under load 10): compiles LBFGSB vmapped and alone
 def test_scene_gradient_batch_agrees_with_runs_alone(tmp_path):
     """Every scene's staged LBFGSB run as one vmapped batch ends where each alone ends
     (``run_gradient``, scene folded in), to rounding, with the same evaluation counts."""
