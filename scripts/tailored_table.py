@@ -34,6 +34,7 @@ from jaxbrach.experiments import (
     load_experiment,
     run_experiment,
 )
+from jaxbrach.experiments._accuracy import TABLE_HEAD, TABLE_NOTE, table_cells
 from jaxbrach.experiments._free_swing import peek_dtype, set_precision
 from jaxbrach.experiments._report import TABLE_81
 from jaxbrach.io import atomic_write_text
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
     head = ["experiment", "thesis row", "peak E_k [J]", "thesis E_k [J]",
             "highest COM after the lowest point [m]", "thesis E_p [m]",
             "closest approach [m]", "grasped at [s]", "trunk from vertical at grasp [deg]",
-            "dt [s]"]
+            "dt [s]", *TABLE_HEAD]
     table = []
     for name, row, ek, ep in ROWS:
         s = res[name]
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
                       f"{s['closest_approach_m']:.4f}",
                       f"{s['grasp_time_s']:.3f}" if s["grasped"] else "no",
                       f"{s['trunk_at_closest_deg']:.1f}" if s["grasped"] else "-",
-                      f"{s['dt_s']}"])
+                      f"{s['dt_s']}", *table_cells(s)])  # integration error, dt/2 check
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows([head] + table)
     atomic_write_text(out / "table.csv", buf.getvalue())
@@ -127,7 +128,7 @@ def main(argv=None) -> int:
           "up to the grasp. Our models are fitted to the thesis's free swing only, and the "
           "controllers' gains are tuned by scripts/tune_tailored.py for a grasp with the "
           "trunk near vertical, so the tailored numbers are not expected to equal the "
-          "thesis's; its claims are checked below.", "",
+          "thesis's; its claims are checked below.", "", TABLE_NOTE, "",
           "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(r) + " |" for r in table]
     md += ["", "## The thesis's claims", "", "| claim | holds | numbers |", "|---|---|---|"]
