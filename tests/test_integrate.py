@@ -394,7 +394,8 @@ tailored_joints = %s
 
 # ------------------------------------------------------------------ CLI
 
-def test_cli_integrate(tmp_path, capsys):
+@pytest.mark.slow  # ~30 s: the run, its half-step replay and plots (every recipe's run
+def test_cli_integrate(tmp_path, capsys):  # directory: test_recipe_quick_run_directory)
     from jaxbrach.cli import main
 
     _run("three_link_itsc")  # compiled already: the CLI run reuses it
@@ -402,6 +403,11 @@ def test_cli_integrate(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "ITSC" in out and "grasped" in out
     assert (tmp_path / "run" / "summary.json").exists()
+
+
+def test_cli_integrate_refuses_bad_recipes(tmp_path, capsys):
+    from jaxbrach.cli import main
+
     bad = _write(tmp_path, SERIES.replace('code = "ITSC"', 'code = "IHPP"'))
     assert main(["integrate", str(bad), "--quick"]) == 2
     assert "will omit them" in capsys.readouterr().err
