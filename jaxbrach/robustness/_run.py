@@ -349,15 +349,22 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 for lab, p, tr in zip(labels, probs, trajs, strict=True):
                     record(plan, lab, {**measure(p.model, p.scene, tr),
                                        "wall_time_s": wall / len(probs), "batched": True})
-    timing["whole_run_s"] = time.perf_counter() - t_all
+    wall = timing["whole_run_s"] = time.perf_counter() - t_all
     write_json(out / "timing.json", timing)
-    wall = time.perf_counter() - t_all
-    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
-    write_tables(out, cells, rows, labels, settings, str(start.model.name), wall)
-    plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req,
-                 title=heatmap_title(str(start.model.name), settings))
+    rows = _render(out, cells, settings, str(start.model.name), wall)
     return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
             "wall_time_s": wall}
+
+
+def _render(out: Path, cells: dict, settings: dict, model: str, wall: float) -> list[str]:
+    """The tables and heat map of a run from its cells; returns the rows (every chosen
+    method, each followed by its replayed plan where there is one)."""
+    labels, chosen = settings["scenes"], settings["methods"]
+    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
+    write_tables(out, cells, rows, labels, settings, model, wall)
+    plot_heatmap(out / "heatmap.png", cells, rows, labels, settings["required_margin"],
+                 title=heatmap_title(model, settings))
+    return rows
 
 
 def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, timing: dict,
@@ -560,16 +567,10 @@ def rewrite(out: str | Path) -> dict:
     """Re-render a finished run's tables and heat map from its ``results.json``."""
     out = Path(out)
     res = read_json(out / "results.json", "robustness results").data
-    settings, cells = res["settings"], res["cells"]
-    labels, chosen = settings["scenes"], settings["methods"]
-    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
     timing = read_json(out / "timing.json", "robustness timing").data \
         if (out / "timing.json").exists() else {}
-    model = _config_model(out)
-    write_tables(out, cells, rows, labels, settings, model, timing.get("whole_run_s", math.nan))
-    f_req = settings["required_margin"]
-    plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req, title=heatmap_title(
-        model, settings))
+    _render(out, res["cells"], res["settings"], _config_model(out),
+            timing.get("whole_run_s", math.nan))
     return res
 
 

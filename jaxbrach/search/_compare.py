@@ -52,9 +52,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import jax
 import numpy as np
 
+from .._devices import device_count
 from .._errors import ConfigError
 from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
@@ -358,7 +358,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     settings = {"config": _rel(path), "quick": quick,
                 "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
                 "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored),
-                "devices": jax.device_count()}  # the gradient batches' rounding depends on it
+                "devices": device_count()}  # the gradient batches' rounding depends on it
     runs = []
     for s in strategies:
         runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),

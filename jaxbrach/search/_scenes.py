@@ -68,10 +68,8 @@ class ScenePhysicsEngine(PhysicsEngine):
     of searches on different scenes (of one :func:`scene_key`) share its calls."""
 
     def __init__(self, template: SearchProblem, buckets: Sequence[int] = BUCKETS):
-        self.problem = template
+        super().__init__(template, buckets)  # counters, buckets; programs replaced below
         self.key = scene_key(template)
-        self.buckets = tuple(sorted(buckets))
-        self.dtype = template.model.mass.dtype
 
         def base(data, p):
             return rollout(with_scene(template, data), p)
@@ -85,8 +83,6 @@ class ScenePhysicsEngine(PhysicsEngine):
         self._base = jax.jit(base)
         self._prefix_scene = jax.jit(prefix)
         self._rows = jax.jit(jax.vmap(row))
-        self.calls = self.rows = self.padded = 0
-        self.compiled: set[int] = set()
 
     def scene_prefix(self, data, sp, points: np.ndarray, s: int):
         """The carry of a search's shared prefix up to step ``s`` on scene ``data``."""

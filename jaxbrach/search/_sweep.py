@@ -24,8 +24,8 @@ device runs a narrower batch, which XLA vectorises differently, and the optimise
 searches amplify the difference. Measured (``--quick``, 3-link PHC, energy x gesture
 0.01,0.1,1 x 2,10): 1 device against 2 moved the closest approaches by up to 1.9e-4 m and
 the objective by up to 1.9 % of its value (the same device count twice: bitwise equal
-rows); at the full budget the paths can part further. The
-device count is therefore recorded with the rows.
+rows); at the full budget the paths can part further. The device count is therefore
+recorded with the rows.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._devices import padded_size, shard_batch
+from .._devices import device_count, padded_size, shard_batch
 from .._errors import ConfigError
 from .._toml import read_text
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
@@ -161,7 +161,7 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
             print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
                 f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
                 flush=True)
-    devices = jax.device_count()
+    devices = device_count()
     _write(out, rows, names, base, strategy, last.name, quick, devices)
     atomic_write_text(out / "search.toml", read_text(base.source))
     write_json(out / "sweep.json", {"config": _rel(Path(config)), "strategy": strategy,
