@@ -5,6 +5,7 @@ kept near their ranges where unlimited joints swing far beyond. Float64 (conftes
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxbrach as jb
 from jaxbrach.dynamics import JointLimits, limit_torque
@@ -71,7 +72,8 @@ def _excursion_deg(model, tr):
                              + np.maximum(np.asarray(model.angle_lower) - q, 0), axis=0))
 
 
-def test_work_energy_identity_with_limits_on():
+@pytest.mark.slow  # ~9-14 s (two 9-link rollouts at dt and dt/2): the default suite is at its
+def test_work_energy_identity_with_limits_on():  # 3-minute limit; CI runs the slow set
     """E(t) - E(0) equals the integrated work of the torques and the limit springs to
     integrator accuracy: the residual is tiny and falls by more than 8x when dt halves
     (the limit torque is continuous in the state, so RK4 keeps close to its order); the
