@@ -38,9 +38,10 @@ def drift(model, traj):
 def test_adaptive_free_swing_drift_below_1e9_from_random_poses():
     """The issue's goal: float64 energy drift below 1e-9 of the peak kinetic energy from
     random poses, where the 9-link's legs whip past 60 rad/s; RK4 at the default step
-    drifts by orders of magnitude more on the same poses (so the check can fail)."""
+    drifts by orders of magnitude more on the same poses (so the check can fail). One pose
+    here (each costs ~2 s); the slow test below takes six of each model over 1.2 s."""
     m = NINE.model
-    for q0 in random_poses(m, 3, seed=12):
+    for q0 in random_poses(m, 1, seed=12):
         tr = jb.simulate(m, q0, duration=0.4, solver="adaptive").check()
         assert np.asarray(tr.t).shape == (161,)  # the RK4 sample grid
         ad = drift(m, tr)

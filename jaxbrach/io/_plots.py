@@ -5,13 +5,26 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from ._files import atomic_write_bytes
 
-from ._files import atomic_write_bytes  # noqa: E402
+# Figures are built on matplotlib's object API with the Agg canvas, never through pyplot:
+# importing pyplot (its backend machinery) cost ~0.7 s of a CLI run's start-up, measured
+# (issue 11 §4), and no global figure state is kept.
+
+
+def subplots(*args, figsize=None, layout=None, **kwargs):
+    """``(figure, axes)`` like ``pyplot.subplots``, on an Agg canvas (PNG output)."""
+    fig = Figure(figsize=figsize, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*args, **kwargs)
 
 
 def _save(fig, path: str | Path) -> None:
@@ -19,7 +32,6 @@ def _save(fig, path: str | Path) -> None:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -32,7 +44,7 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     (``t`` None: a level, drawn as a dashed line) and "label" to their legend entry;
     ``grasp_time`` (s) draws the grasp on every panel (:func:`mark_grasp`)."""
     t = np.asarray(t)
-    fig, ax = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    fig, ax = subplots(3, 1, figsize=(7, 7.5), sharex=True)
     ax[0].plot(t, kinetic, color="tab:red")
     ax[0].set_ylabel("kinetic energy E_K [J]")
     ax[1].plot(t, com_height, color="tab:blue", label="COM height")
@@ -99,13 +111,13 @@ def draw_bars(ax, positions, labels=None, *, grasp_radius=None, ms=9) -> list:
         if np.all(np.isfinite(p)):
             out += ax.plot(*p, "o", color=_BAR_COLORS.get(label, "k"), ms=ms, label=label)
         if grasp_radius is not None and label == "target bar":
-            ax.add_patch(plt.Circle(p, grasp_radius, fill=False, ls=":", color="r"))
+            ax.add_patch(Circle(p, grasp_radius, fill=False, ls=":", color="r"))
     return out
 
 
 def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
     """Stick figures (start and end postures bold, Fig. 8.1b) and bars on ``ax``."""
-    cmap = plt.get_cmap("viridis")
+    cmap = colormaps["viridis"]
     k = max(len(frames) - 1, 1)
     for j, seg in enumerate(frames):
         c = cmap(j / k)
@@ -130,14 +142,14 @@ def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, 
     segments ``[proximal, distal]`` in m; ``bars`` maps a label to a (2,) position.
     ``grasp_time`` (s): the last posture is the grasp, marked on the time colour bar
     and by a star at ``grasp_point`` ((2,) m, the palm) if given."""
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, ax = subplots(figsize=(7, 6))
     cmap = _draw_strobe(ax, frames, bars, grasp_radius)
     if grasp_time is not None and np.isfinite(grasp_time) and grasp_point is not None:
         ax.plot(*np.asarray(grasp_point, float), "*", color="tab:purple", ms=14,
                 label=f"palm at the grasp ({grasp_time:.3f} s)")
         ax.legend(loc="lower left", fontsize=8)
     if times is not None and len(times) > 1:
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(times[0], times[-1]))
+        sm = ScalarMappable(cmap=cmap, norm=Normalize(times[0], times[-1]))
         cb = fig.colorbar(sm, ax=ax, label="time [s]" + (
             "" if grasp_time is None else " (ends at the grasp)"))
         if grasp_time is not None and np.isfinite(grasp_time):
@@ -155,7 +167,7 @@ def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
     n = max(len(panels), 1)
     ncol = min(n, 3)
     nrow = -(-n // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 4.3 * nrow), sharex=True,
+    fig, axes = subplots(nrow, ncol, figsize=(4.6 * ncol, 4.3 * nrow), sharex=True,
                              sharey=True, squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k >= len(panels):

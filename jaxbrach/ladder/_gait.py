@@ -423,7 +423,7 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
 
     from ..control._points import save_control_points
     from ..io._files import atomic_write_text, write_json
-    from ..io._plots import _save, plt
+    from ..io._plots import _save, subplots
     from ._run import _rel
 
     out = Path(out)
@@ -494,7 +494,7 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
         (f"**Falls off at swing {fell['swing']}** (closest approach {fell['closest_m']:.3f} m)."
          if fell else f"**All {len(res.open_loop)} swings caught** open loop."), ""]
     atomic_write_text(out / "gait.md", "\n".join(lines))
-    fig, ax = plt.subplots(figsize=(4.5, 4.5))
+    fig, ax = subplots(figsize=(4.5, 4.5))
     th = np.linspace(0, 2 * np.pi, 200)
     ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
     ax.plot(lam.real, lam.imag, "o", color="tab:red")

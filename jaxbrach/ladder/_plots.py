@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..io._plots import _save, plt
+from ..io._plots import Circle, _save, colormaps, subplots
 
 
 def plot_traverse_strobe(path, ser: dict, *, title: str = "", grasp_radius=None,
@@ -18,8 +18,8 @@ def plot_traverse_strobe(path, ser: dict, *, title: str = "", grasp_radius=None,
     pts = np.concatenate([seg.reshape(-1, 2), ser["bars"]])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     width = max(hi[0] - lo[0], 1.0)
-    fig, ax = plt.subplots(figsize=(min(3.0 + 1.6 * width, 22.0), 3.8))
-    cmap = plt.get_cmap("tab10")
+    fig, ax = subplots(figsize=(min(3.0 + 1.6 * width, 22.0), 3.8))
+    cmap = colormaps["tab10"]
     for i in idx:
         c = cmap((int(sw[i]) - 1) % 10)
         for s in seg[i]:
@@ -32,7 +32,7 @@ def plot_traverse_strobe(path, ser: dict, *, title: str = "", grasp_radius=None,
                     fontsize=8)
     if grasp_radius is not None:
         for b in bars[1:]:
-            ax.add_patch(plt.Circle(b, grasp_radius, fill=False, ls=":", color="r", lw=0.8))
+            ax.add_patch(Circle(b, grasp_radius, fill=False, ls=":", color="r", lw=0.8))
     ax.set_aspect("equal")
     ax.set_xlabel("x (forward) [m]")
     ax.set_ylabel("y (up) [m]")
@@ -46,7 +46,7 @@ def plot_traverse_energy(path, ser: dict, catches: list, *, title: str = "") -> 
     every catch marked and the kinetic energy it removed (J) written beside it."""
     t = ser["t"]
     ke, pe = ser["kinetic_J"], ser["potential_J"]
-    fig, ax = plt.subplots(2, 1, figsize=(max(7.0, 0.9 * t[-1] + 3), 5.5), sharex=True)
+    fig, ax = subplots(2, 1, figsize=(max(7.0, 0.9 * t[-1] + 3), 5.5), sharex=True)
     ax[0].plot(t, ke, color="tab:red", lw=1, label="kinetic E_k")
     ax[0].plot(t, pe - pe[0], color="tab:blue", lw=1, label="potential E_p - E_p(0)")
     ax[0].plot(t, ke + pe - pe[0], color="k", lw=1, label="E_k + E_p - E_p(0)")

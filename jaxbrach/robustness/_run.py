@@ -503,13 +503,9 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     """Margin achieved per method x scene: the searches on each scene (left) and, for the
     searches, their nominal plan replayed on each scene (right, same rows); each cell
     shows the margin, a check mark for a success; rows are labelled with their successes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
-    from ..io._plots import _save
+    from ..io._plots import _save, subplots
 
     main = [m for m in rows if not m.endswith("_plan")]
     plans = [f"{m}_plan" if f"{m}_plan" in rows else None for m in main]
@@ -517,7 +513,7 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     if any(plans):
         panels.append(("nominal plan replayed on each scene", plans))
     norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=3.0)
-    fig, axes = plt.subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
+    fig, axes = subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
                              figsize=(1.05 * len(labels) * len(panels) + 4.2,
                                       0.46 * len(main) + 2.2))
     im = None

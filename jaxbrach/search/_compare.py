@@ -600,14 +600,10 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
 
 
 def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: str) -> None:
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..io._plots import _save, subplots
 
-    from ..io._plots import _save
-
-    fig, axes = plt.subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.4),
+    fig, axes = subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.4),
                              squeeze=False)
     for ax, s in zip(axes[0], strategies):
         marked = False

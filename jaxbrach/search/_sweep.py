@@ -202,14 +202,10 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices
     md += ["", "![trade-off](tradeoff.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))
 
-    import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..io._plots import _save, place_labels, subplots
 
-    from ..io._plots import _save, place_labels
-
-    fig, ax = plt.subplots(figsize=(7.0, 5.2))
+    fig, ax = subplots(figsize=(7.0, 5.2))
     cap = _axis_cap([r["gesture_rad"] for r in rows])
     shown, texts = [], []
     for method, marker in (("lbfgsb (vmapped)", "o"), ("greedy", "s")):
