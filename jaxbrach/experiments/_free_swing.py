@@ -189,7 +189,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                                  lo=-36000.0, hi=36000.0, unit="deg/s"))
     sc_t = (t if "scene" in t else base).table("scene")
     scene = scene_from_table(sc_t)
-    p0 = np.asarray(palm(model, jnp.asarray(q0)))
+    p0 = np.asarray(jax.jit(palm)(model, q0))  # one program, not op by op
     rear = np.asarray(scene.rear_bar)
     if np.all(np.isnan(rear)):
         scene = scene.with_rear_bar(p0)
@@ -197,7 +197,8 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
                          "(within grasp_radius), or omit it to place the bar there",
                          rear.tolist())
-    scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x, model.mass.dtype), scene)
+    scene = jax.tree_util.tree_map(lambda x: jax.device_put(np.asarray(x, model.mass.dtype)),
+                                   scene)
     if controller is not None:
         if "hold" in t:
             raise t.error("hold", "no [hold] for a tailored run (the controller file sets it)",
@@ -298,6 +299,7 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 
     model, scene = cfg.model, cfg.scene
     out.mkdir(parents=True, exist_ok=True)
+    traj = jax.device_get(traj)  # host arrays: cutting and indexing compile nothing
     feats = {k: v.item() for k, v in swing_features(model, scene, traj, cfg.release).items()}
     grasp_t = float(feats["grasp_time_s"]) if feats["grasped"] else None
     n_sim = int(traj.t.shape[0] - 1)
@@ -347,8 +349,9 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
             cfg.controller.resolved(), header=f"resolved from {cfg.controller_path}"))
     atomic_write_text(out / "model.toml", to_toml(model_to_dict(model),
                                                   header=f"resolved from {cfg.model_path}"))
+    weight = float(np.sum(np.asarray(model.mass))) * float(model.gravity)
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
-                         dist, weight_N=float(model.total_mass * model.gravity), title=title,
+                         dist, weight_N=weight, title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
                          grasp_time=grasp_t, reference=_reference_marks(model.name, row))
     t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])

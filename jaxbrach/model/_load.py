@@ -33,7 +33,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import jax.numpy as jnp
+import jax
+import numpy as np
 
 from .._errors import ConfigError
 from .._toml import Table, read_toml
@@ -175,10 +176,14 @@ def model_from_table(t: Table) -> Model:
             raise sensors.error(key, f"a link name, one of {names}", ln)
         sens[key] = names.index(ln)
 
-    arr = {k: jnp.asarray(v) for k, v in cols.items()}
+    # cast on the host (NumPy), then one transfer per array: jnp.asarray of a host array
+    # compiles a small program per shape, jax.device_put none (start-up, issue 11 §4)
+    fdt = jax.dtypes.canonicalize_dtype(np.float64)
+    arr = {k: jax.device_put(np.asarray(v, fdt)) for k, v in cols.items()}
     return Model(mass=arr["mass"], length=arr["length"], com=arr["com"], inertia=arr["inertia"],
                  attach=arr["attach"], torque_limit=arr["tau"], angle_lower=arr["lo"],
-                 angle_upper=arr["hi"], anchor=jnp.asarray(anchor), gravity=jnp.asarray(gravity),
+                 angle_upper=arr["hi"], anchor=jax.device_put(np.asarray(anchor, fdt)),
+                 gravity=jax.device_put(np.asarray(gravity, fdt)),
                  name=name, names=tuple(names), parents=tuple(parents), actuated=tuple(actuated),
                  grasp_link=sens["grasp_link"], trunk_link=sens["trunk_link"],
                  shoulder_link=sens["shoulder_link"])

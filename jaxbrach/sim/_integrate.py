@@ -30,6 +30,7 @@ from collections.abc import Callable
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .._defaults import DEFAULT_DT  # 0.0025 s (scripts/dt_convergence.py)
@@ -143,6 +144,12 @@ def _simulate(model, q0, qd0, dt, params, hold, t0, limits=None, *, n_steps, con
         failed_at=failed_at)
 
 
+def _scalar(x, dtype):
+    """``x`` as a ``dtype`` scalar: a Python/NumPy number stays on the host (``jnp.asarray``
+    of one compiles a conversion program, a start-up cost); a JAX value (traced) stays."""
+    return jnp.asarray(x, dtype) if isinstance(x, jax.Array) else np.asarray(x, dtype)
+
+
 def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: float = 1.2,
              n_steps: int | None = None, controller: Controller | None = None, params=None,
              hold: HoldingBar | None = None, t0: float = 0.0, solver: str = "rk4",
@@ -192,8 +199,8 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
         raise ValueError(f'solver: expected "rk4" or "adaptive", got {solver!r}')
     if rtol is not None or atol is not None:
         raise ValueError('rtol/atol: only for solver="adaptive" (RK4 has a fixed step dt)')
-    return _simulate(model, q0, qd0, jnp.asarray(dt, dtype), params, hold,
-                     jnp.asarray(t0, dtype), limits, n_steps=int(n_steps), controller=controller,
+    return _simulate(model, q0, qd0, _scalar(dt, dtype), params, hold,
+                     _scalar(t0, dtype), limits, n_steps=int(n_steps), controller=controller,
                      remat=bool(remat))
 
 
