@@ -27,11 +27,14 @@ def subplots(*args, figsize=None, layout=None, **kwargs):
     return fig, fig.subplots(*args, **kwargs)
 
 
-def _save(fig, path: str | Path) -> None:
+def _save(fig, path: str | Path, *, trim: bool = True) -> None:
+    """Write ``fig`` as a PNG, atomically. ``trim`` crops the white margin
+    (``bbox_inches="tight"``), which draws the figure twice: the two figures of every run
+    directory skip it (measured ~0.6 s each of a CLI run), summary figures keep it."""
     import io
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=110, **({"bbox_inches": "tight"} if trim else {}))
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -78,7 +81,7 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     mark_grasp(ax, grasp_time)
     if title:
         ax[0].set_title(title)
-    _save(fig, path)
+    _save(fig, path, trim=False)
 
 
 def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
@@ -156,7 +159,7 @@ def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, 
             cb.ax.axhline(grasp_time, color="tab:purple", lw=2)
     if title:
         ax.set_title(title)
-    _save(fig, path)
+    _save(fig, path, trim=False)
 
 
 def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
