@@ -150,3 +150,50 @@ def test_gradient_through_rollout_matches_finite_differences():
     fd = np.array([(height(s.at[i].add(eps)) - height(s.at[i].add(-eps))) / (2 * eps)
                    for i in range(cfg.model.n)])
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-8)
+
+
+def _chunks_match(cfg, m, **kw):
+    one = jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=2 * m, **kw)
+    jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=m, **kw)
+    before = _simulate._cache_size()
+    two = jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=2 * m, chunks=2, **kw)
+    assert _simulate._cache_size() == before  # no program of its own
+    for k in ("t", "q", "qd", "tau", "work"):
+        a, b = np.asarray(getattr(one, k)), np.asarray(getattr(two, k))
+        assert a.shape == b.shape, k
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12, err_msg=k)
+    assert float(two.failed_at) == float("inf")
+
+
+def test_chunks_equal_one_call_and_reuse_its_program():
+    """``simulate(..., chunks=2)`` (the half-step checks): two calls of the program of half
+    the steps give the samples of one call."""
+    cfg = CONFIGS["three_link"]
+    _chunks_match(cfg, 120)
+    with pytest.raises(ValueError, match="chunks: expected a whole divisor"):
+        jb.simulate(cfg.model, cfg.q0, n_steps=241, chunks=2)
+
+
+@SLOW  # ~30 s: two compilations of the 9-link tailored controller's rollout
+def test_chunks_equal_one_call_through_the_release_with_a_controller():
+    cfg = load_free_swing("configs/experiments/tailored_nine_link_hold_arm.toml")
+    controller, params = cfg.controller_params()
+    assert 0 < cfg.release < 300 * cfg.dt  # the palm lets go inside the first chunk
+    _chunks_match(cfg, 300, hold=cfg.hold(), controller=controller, params=params)
+
+
+@SLOW  # ~11 s: two compilations
+def test_chunks_hold_the_state_after_a_blow_up():
+    cfg = CONFIGS["three_link"]
+    model = cfg.model.replace(torque_limit=jnp.full(cfg.model.n, 1e30))
+
+    def wild(t, q, qd, k):  # absurd PD gains make RK4 at this dt unstable
+        return -k * q
+
+    kw = dict(n_steps=200, controller=wild, params=1e8)
+    one = jb.simulate(model, cfg.q0, **kw)
+    two = jb.simulate(model, cfg.q0, chunks=4, **kw)
+    t_fail = float(one.failed_at)
+    assert 0 < t_fail < 0.25 and float(two.failed_at) == t_fail  # in the first chunk
+    np.testing.assert_allclose(np.asarray(two.q), np.asarray(one.q), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(two.t), np.asarray(one.t), rtol=0, atol=1e-12)

@@ -239,7 +239,7 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
                               duration=cfg.duration, controller=None, source=cfg.source)
     title = f"interactive control: {cfg.name} ({cfg.model.name})"
     half = simulate(session.model, session._q0, session._qd0, dt=session.dt / 2,
-                    n_steps=2 * session.n_steps, controller=open_loop,
+                    n_steps=2 * session.n_steps, chunks=2, controller=open_loop,
                     params=session.control_points, hold=session._hold)  # half-step check
     summary = write_run(out, exp, traj, title=title, half_step=half,
                         thesis=table81_row(cfg.model.name, cfg.table81))

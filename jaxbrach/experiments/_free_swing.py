@@ -32,7 +32,6 @@ hold gains ``0 <= kp <= 1e7`` N/m, ``0 <= kd <= 1e5`` N s/m.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -404,8 +403,12 @@ def scene_bars(model, scene) -> dict[str, np.ndarray]:
 
 
 def half_step_trajectory(cfg: FreeSwingConfig) -> Trajectory:
-    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check)."""
-    return experiment_trajectory(dataclasses.replace(cfg, dt=cfg.dt / 2))
+    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check), as
+    two calls of the run's own compiled program (``simulate(..., chunks=2)``)."""
+    controller, params = cfg.controller_params()
+    n = int(round(cfg.duration / cfg.dt))
+    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt / 2, n_steps=2 * n, chunks=2,
+                    hold=cfg.hold(), controller=controller, params=params)
 
 
 def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:

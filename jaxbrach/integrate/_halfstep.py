@@ -34,7 +34,7 @@ def half_step_replay(result: IntegrateResult) -> Trajectory:
     for seg in result.segments:
         iv = seg.spec
         controller, params = _played(result, seg)
-        tr = simulate(cfg.model, q, qd, dt=cfg.dt / 2, n_steps=2 * iv.n_steps,
+        tr = simulate(cfg.model, q, qd, dt=cfg.dt / 2, n_steps=2 * iv.n_steps, chunks=2,
                       controller=controller, params=params, hold=_hold(cfg, iv), t0=iv.t0)
         trajs.append(tr)
         q, qd = tr.q[-1], tr.qd[-1]

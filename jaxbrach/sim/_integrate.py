@@ -154,7 +154,7 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
              n_steps: int | None = None, controller: Controller | None = None, params=None,
              hold: HoldingBar | None = None, t0: float = 0.0, solver: str = "rk4",
              rtol: float | None = None, atol: float | None = None, remat: bool = False,
-             limits: JointLimits | None = None) -> Trajectory:
+             limits: JointLimits | None = None, chunks: int = 1) -> Trajectory:
     """Integrate eq. 3.1 from ``(q0, qd0)`` with fixed-step RK4 (or an adaptive solver).
 
     Parameters
@@ -173,6 +173,13 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
         the way back (same values, less memory, about one more rollout of work).
     limits : optional joint-range springs (:class:`~jaxbrach.dynamics.JointLimits`; off by
         default, as in the thesis); their work is part of ``Trajectory.work``.
+    chunks : run the ``n_steps`` (a multiple of ``chunks``) as ``chunks`` consecutive calls
+        of one compiled program of ``n_steps / chunks`` steps, each starting where the last
+        ended (outside ``jit`` only). The half-step checks use ``chunks=2``: the run at
+        ``dt / 2`` then reuses the program of the run at ``dt`` (``dt`` is an argument, the
+        step count is compiled in) instead of compiling its own (~9 s for the 9-link). The
+        samples equal one call's up to the rounding of their times (``t0`` of each chunk is
+        added on the host); after a blow-up the remaining chunks hold the last finite state.
 
     Jit-compiled per ``(n_steps, controller)``; vmap over any array argument.
     """
@@ -199,10 +206,44 @@ def simulate(model: Model, q0, qd0=None, *, dt: float = DEFAULT_DT, duration: fl
         raise ValueError(f'solver: expected "rk4" or "adaptive", got {solver!r}')
     if rtol is not None or atol is not None:
         raise ValueError('rtol/atol: only for solver="adaptive" (RK4 has a fixed step dt)')
+    if chunks != 1:
+        return _chunked(model, q0, qd0, dt, params, hold, t0, limits, int(n_steps), int(chunks),
+                        controller, bool(remat))
     return _simulate(model, q0, qd0, _scalar(dt, dtype), params, hold,
                      _scalar(t0, dtype), limits, n_steps=int(n_steps), controller=controller,
                      remat=bool(remat))
 
+
+def _chunked(model, q0, qd0, dt, params, hold, t0, limits, n_steps, chunks, controller, remat
+             ) -> Trajectory:
+    """:func:`simulate`'s ``chunks`` (its docstring): consecutive calls of one program; the
+    pieces are joined on the host (op-by-op joins would each compile a program)."""
+    if chunks < 1 or n_steps % chunks:
+        raise ValueError(f"chunks: expected a whole divisor of n_steps ({n_steps}), got {chunks}")
+    if isinstance(q0, jax.core.Tracer):
+        raise ValueError("chunks: only outside jit/vmap (inside, one scan is compiled anyway)")
+    dtype = model.mass.dtype
+    m = n_steps // chunks
+    fields = ("t", "q", "qd", "tau", "work")
+    pieces, q, qd, w0 = [], q0, qd0, 0.0
+    for c in range(chunks):
+        tr = jax.device_get(_simulate(model, q, qd, _scalar(dt, dtype), params, hold,
+                                      _scalar(t0 + c * m * dt, dtype), limits, n_steps=m,
+                                      controller=controller, remat=remat))
+        piece = dict(zip(fields, (tr.t, tr.q, tr.qd, tr.tau, tr.work + w0), strict=True))
+        failed_at = tr.failed_at
+        if np.isfinite(failed_at) or c == chunks - 1:
+            pieces.append(piece)  # all m + 1 samples
+            rest = (chunks - c - 1) * m
+            if rest:  # hold the last finite state to the end, as one call would
+                pad = {k: np.repeat(v[-1:], rest, axis=0) for k, v in piece.items()}
+                pad["t"] = piece["t"][-1] + dt * np.arange(1, rest + 1, dtype=dtype)
+                pieces.append(pad)
+            break
+        pieces.append({k: v[:-1] for k, v in piece.items()})  # its last = the next's first
+        q, qd, w0 = jax.device_put(tr.q[-1]), jax.device_put(tr.qd[-1]), piece["work"][-1]
+    return Trajectory(**{k: jax.device_put(np.concatenate([p[k] for p in pieces]).astype(dtype))
+                         for k in fields}, failed_at=jax.device_put(np.asarray(failed_at, dtype)))
 
 
 __all__ = ["DEFAULT_DT", "Trajectory", "simulate", "rk4_step", "applied_torque", "SimulationError"]
