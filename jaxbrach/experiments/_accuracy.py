@@ -144,7 +144,7 @@ def half_step_rollout(problem, points) -> Trajectory:
     from ..sim._integrate import simulate
 
     return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt / 2,
-                    n_steps=2 * problem.n_steps, controller=open_loop,
+                    n_steps=2 * problem.n_steps, chunks=2, controller=open_loop,
                     params=problem.control_points(points), hold=problem.hold)
 
 
