@@ -21,8 +21,9 @@ jax.config.update("jax_enable_x64", True)
 # ~1500, most of them small op-by-op programs that later modules reuse). Clearing JAX's
 # caches after every module halves the peak memory but costs ~20 % more time in
 # recompilation, so they are cleared after a module only once the process is larger than
-# this (the default suite then peaks below 2 GB), and the freed memory is handed back.
-CLEAR_CACHES_ABOVE_MB = 1500
+# this (each worker then stays near it), and the freed memory is handed back.
+# (``JAXBRACH_TEST_CLEAR_MB`` overrides it, e.g. for scripts/bench_suite.py's comparison.)
+CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "1500"))
 
 
 def _rss_mb():
