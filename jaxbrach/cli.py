@@ -178,7 +178,10 @@ def cmd_sweep(args) -> int:
     set_precision("float64")
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"sweep_{path.stem}_{args.strategy}" + ("_quick" if args.quick else ""))
-    sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy)
+    if args.no_greedy and args.no_gradient:
+        raise SystemExit("jaxbrach sweep: --no-greedy and --no-gradient leave nothing to run")
+    sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy,
+          gradient=not args.no_gradient)
     print((out / "table.md").read_text())
     print(f"wrote {out}")
     return 0
@@ -425,6 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="two terms with comma-separated weights (default: %(default)s)")
     sw.add_argument("--quick", action="store_true", help="small budgets")
     sw.add_argument("--no-greedy", action="store_true", help="gradient runs only")
+    sw.add_argument("--no-gradient", action="store_true", help="greedy runs only")
     sw.add_argument("--out", help="run directory (default: results/runs/sweep_<config>_<s>)")
     sw.set_defaults(func=cmd_sweep)
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")

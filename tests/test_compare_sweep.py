@@ -148,23 +148,34 @@ def test_cli_compare_bad_config_exits_2(tmp_path, capsys):
 @pytest.mark.slow  # ~20 s: the 3-link rollouts that score every grid point
 def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
     """The sweep's greedy searches (one per grid point) run through the lockstep driver
-    and each ends where run_greedy alone ends (quadratic stand-in objective; the gradient
-    part stubbed)."""
+    and each ends where run_greedy alone ends (quadratic stand-in objective; greedy runs
+    only: ``gradient=False``, the vmapped optimiser must not run)."""
     monkeypatch.setattr("jaxbrach.search._run.stage_rows",
                         lambda p, st: CallRows(_quadratic_evaluator(p, st)))
-    monkeypatch.setattr("jaxbrach.search._sweep._vmapped_gradient",
-                        lambda base, points, steps, reporter=None:
-                        np.zeros((len(points),) + base.shape))
+
+    def no_gradient(*args, **kwargs):
+        raise AssertionError("gradient=False ran the gradient part")
+    monkeypatch.setattr("jaxbrach.search._sweep._vmapped_gradient", no_gradient)
     grid = parse_grid(["distance=30,100", "gesture=1"])
-    rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, progress=False)
+    rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, gradient=False,
+                 progress=False)
     greedy = [r for r in rows if r["method"] == "greedy"]
-    assert len(greedy) == 2
+    assert len(greedy) == len(rows) == 2
     p = load_problem(CFG, "phc")
     alone = run_greedy(p, p.initial_points(), max_rounds=1)  # the stand-in ignores weights
     from jaxbrach.search._objectives import rollout, stage_terms
     d = float(stage_terms(p, p.stages[-1], rollout(p, alone.points))["distance_m"])
     assert [r["closest_m"] for r in greedy] == pytest.approx([d, d], rel=1e-12)
-    assert len(json.loads((tmp_path / "sweep.json").read_text())["rows"]) == 4
+    assert len(json.loads((tmp_path / "sweep.json").read_text())["rows"]) == 2
+
+
+def test_sweep_with_nothing_to_run_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["sweep", "--no-greedy", "--no-gradient", "--out", str(tmp_path / "s")])
+    assert "leave nothing to run" in str(e.value)
+    assert not (tmp_path / "s").exists()
+    with pytest.raises(ConfigError, match="sweep: greedy, gradient: expected at least one"):
+        sweep(CFG, tmp_path / "t", {"distance": [1.0]}, greedy=False, gradient=False)
 
 
 def test_resume_refreshes_a_result_without_the_integration_check(tmp_path):

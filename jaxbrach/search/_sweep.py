@@ -5,7 +5,9 @@ function is very sensitive" — this maps it).
 Two terms' weights (e.g. the collision weight w_D against the gesture weight w_G) take
 every combination of the given values. A weight given for a term replaces that term's
 weight in every stage of the strategy that uses the term (weight > 0 in the config); the
-other weights stay as configured. Each grid point is optimised twice from zero torque:
+other weights stay as configured. Each grid point is optimised twice from zero torque
+(either can be left out: ``gradient=False`` / ``--no-gradient``, ``greedy=False`` /
+``--no-greedy``):
 
 * the gradient baseline (``jaxopt.LBFGSB``, torque limits as bounds) — all grid points at
   once: one ``vmap`` of the optimiser step over the weights, one compilation;
@@ -122,7 +124,10 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
           strategy: str = "fhc", quick: bool = False, greedy: bool = True,
-          progress: bool = True) -> list[dict]:
+          gradient: bool = True, progress: bool = True) -> list[dict]:
+    if not (greedy or gradient):
+        raise ConfigError("sweep", "greedy, gradient", "at least one of them true (nothing "
+                          "to run)", (greedy, gradient))
     base = load_problem(config, strategy)
     out = prepare_output_dir(out)  # after the config is known good, before the work
     names = list(grid)
@@ -130,10 +135,11 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
     max_steps = 10 if quick else 60
     max_rounds = 1 if quick else None
     with Reporter(progress) as reporter:
-        reporter.phase(f"lbfgsb vmapped over {len(points)} grid points")
-        t0 = time.perf_counter()
-        xg = _vmapped_gradient(base, points, max_steps, reporter)
-        t_grad = time.perf_counter() - t0
+        if gradient:
+            reporter.phase(f"lbfgsb vmapped over {len(points)} grid points")
+            t0 = time.perf_counter()
+            xg = _vmapped_gradient(base, points, max_steps, reporter)
+            t_grad = time.perf_counter() - t0
         greedy_res = {}
         if greedy:  # every grid point's greedy search in lockstep
             jobs = {f"point {i + 1}": (_with_weights(base, pt), base.initial_points(),
@@ -144,7 +150,7 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
         rows = []
         last = base.stages[-1]
         for i, pt in enumerate(points):
-            runs = [("lbfgsb (vmapped)", xg[i], t_grad)]
+            runs = [("lbfgsb (vmapped)", xg[i], t_grad)] if gradient else []
             if greedy:
                 r = greedy_res[f"point {i + 1}"]
                 runs.append(("greedy", r.points, r.wall_time_s))
