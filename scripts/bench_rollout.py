@@ -13,25 +13,26 @@ shared machine's noise falls on all of them alike:
 * ``jax f32`` / ``jax f64``: ``jax.jit(jax.vmap(simulate))`` over the initial
   poses, the model cast with ``Model.astype`` (x64 is on; the f32 program is
   checked to contain no f64 value after compilation);
-* SPD solve study (batch 1024, after the main rounds): the same rollout with
-  ``jnp.linalg.solve`` (LU) monkeypatched in for the unrolled Cholesky
-  ``jaxbrach.dynamics._dynamics.tree_cholesky_solve``, timed interleaved with the
-  Cholesky version in a *subprocess* with a timeout: in jaxlib 0.10.2 on this
-  2-core machine the batched LAPACK ``getrf`` custom call inside ``lax.scan``
-  intermittently deadlocks the XLA CPU thread pool (all threads parked in
-  ``jax::ParallelBatchMap`` -> ``BlockingCounter::Wait``), so a hung attempt is
-  killed, counted and retried;
+* formulation study (batch 1024, in the same rounds): ``prev f64``, the
+  dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
+  angle differences, kept in this script only, as the reference the new rollout must
+  reproduce within 1e-12 rad in float64); ``f64 libm trig``: today's formulation with
+  ``jnp.sin``/``jnp.cos`` instead of the polynomial ``sincos``; ``f64 no once``: today's
+  formulation without ``computed_once`` (the trick that keeps XLA from copying the
+  polynomial into every consumer). Each patch is applied while tracing only;
 * ``jax f32 2 dev`` / ``jax f64 2 dev`` (batch >= 64): the same program with the
   batch sharded over two host devices (``--xla_force_host_platform_device_count=2``),
   because one XLA CPU program runs this scan on one core while MuJoCo's pool uses
-  both; not part of the targets, which are stated for the plain engines;
+  both (a 1-D mesh over the batch with ``jax.sharding``);
 * ``mujoco 1 thr`` / ``mujoco 2 thr``: ``mujoco.rollout.Rollout`` (C engine, RK4,
   same dt) on the model from ``jaxbrach.mjcf.export_mjcf``.
 
 Reported: min and median rollouts/s over all timed calls (each call is one batch;
 rollouts/s = batch / seconds), the ratio jax / ``mujoco 2 thr`` (by median), and
-compile time = first call minus median steady call. Targets: float64 batched
->= MuJoCo 2 threads, float32 >= 2x it (batch >= 64), first compile < 20 s.
+compile time = first call minus median steady call. Goals (issue 11 §1, batch 1024,
+against ``mujoco 2 thr``): on two devices f32 >= 15x, f64 >= 10x; on one device f32 >= 8x,
+f64 >= 5x. A ratio is printed **invalid** when the 2-thread MuJoCo reference did not get its
+two cores (its median cpu/wall below ``MIN_REF_CPU``); a goal is then "not shown", never met.
 
 Usage::
 
@@ -45,7 +46,6 @@ import argparse
 import os
 import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -64,6 +64,7 @@ from mujoco import rollout as mj_rollout  # noqa: E402
 
 import jaxbrach  # noqa: E402
 import jaxbrach.dynamics._dynamics as dyn  # noqa: E402
+import jaxbrach.sim._integrate as integ  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
@@ -73,6 +74,9 @@ CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
 DURATION = 1.2  # s
 SPREAD = 0.01   # rad, per-rollout perturbation of the starting pose
 MIN_CALL_S = 0.3  # each timed sample repeats small batches up to about this long
+MIN_REF_CPU = 1.7  # the 2-thread MuJoCo reference must reach this cpu/wall for a valid ratio
+GOAL_BATCH = 1024
+GOALS = (("jax f32 2 dev", 15.0), ("jax f64 2 dev", 10.0), ("jax f32", 8.0), ("jax f64", 5.0))
 
 
 def machine_info() -> dict:
@@ -110,10 +114,45 @@ class Engine:
         return wall
 
 
-def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, solve=None,
+def previous_forward_dynamics(model, q, qd, tau, q_ext=None):
+    """The forward dynamics before issue 11 (reference only, not in the package): the
+    same equations with ``n x n`` matrices of ``jnp.sin``/``jnp.cos`` of the angle
+    differences and the tree Cholesky on the matrix."""
+    from jaxbrach.dynamics._kinematics import com_coefficients
+    from jaxbrach.dynamics._linalg import tree_cholesky_solve
+
+    Bc = com_coefficients(model)
+    A = jnp.asarray(dyn.ancestor_matrix(model), q.dtype)
+    phi = A @ q
+    C = Bc.T @ (model.mass[:, None] * Bc)
+    w = Bc.T @ model.mass
+    phid = A @ qd
+    diff = phi[:, None] - phi[None, :]
+    h = (C * jnp.sin(diff)) @ (phid * phid)
+    g = model.gravity * w * jnp.sin(phi)
+    f = tau if q_ext is None else tau + q_ext
+    rhs = dyn._children_difference(model, f) - h - g
+    H = C * jnp.cos(diff) + jnp.diag(model.inertia)
+    return dyn._parent_difference(model, tree_cholesky_solve(H, rhs, model.parents))
+
+
+def libm_sincos(x):
+    return jnp.cos(x), jnp.sin(x)
+
+
+# variant name -> {(module, attribute): replacement} applied while tracing
+VARIANTS = {
+    None: {},
+    "prev": {(integ, "forward_dynamics"): previous_forward_dynamics},
+    "libm trig": {(dyn, "sincos"): libm_sincos},
+    "no once": {(dyn, "computed_once"): lambda *xs: xs},
+}
+
+
+def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, variant=None,
                shard: bool = False) -> Engine:
     """``jit(vmap(simulate))`` compiled ahead of time, so that each engine keeps its own
-    executable (the patched solve cannot leak into, or be lost from, another engine).
+    executable (a patched variant cannot leak into, or be lost from, another engine).
     ``first`` = trace + compile + first run, what a plain ``jax.jit`` first call costs."""
     m = model.astype(dtype)
     x = jnp.asarray(q0, dtype)
@@ -126,10 +165,11 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, solve=None
     def one(q):
         return jaxbrach.simulate(m, q, n_steps=n_steps)
 
-    original = dyn.tree_cholesky_solve
-    jax.clear_caches()  # no inner jaxpr traced with the other solve may be reused
-    if solve is not None:
-        dyn.tree_cholesky_solve = lambda H, b, parents: solve(H, b)
+    patches = VARIANTS[variant]
+    originals = {k: getattr(*k) for k in patches}
+    jax.clear_caches()  # no inner jaxpr traced with another variant may be reused
+    for (mod, attr), new in patches.items():
+        setattr(mod, attr, new)
     try:
         jaxpr = str(jax.make_jaxpr(jax.vmap(one))(x))
         t = time.perf_counter()
@@ -137,19 +177,21 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, solve=None
         result = jax.block_until_ready(compiled(x))
         first = time.perf_counter() - t
     finally:
-        dyn.tree_cholesky_solve = original
+        for (mod, attr), old in originals.items():
+            setattr(mod, attr, old)
         jax.clear_caches()
     if dtype == jnp.float32:  # (the jaxpr has weak-typed f64 literals; XLA folds them)
         assert "f64" not in compiled.as_text(), "the float32 rollout computes in float64"
         assert result.q.dtype == jnp.float32
-    has_lu = "lu_pivots_to_permutation" in jaxpr or " lu[" in jaxpr or "= lu " in jaxpr
-    assert has_lu == (solve is not None), f"{name}: the patched solve is not in the program"
+    has_libm = " sin " in jaxpr or "= sin " in jaxpr or " sin(" in jaxpr
+    assert has_libm == (variant in ("prev", "libm trig")), f"{name}: variant not in the program"
 
     def run():
         return jax.block_until_ready(compiled(x))
 
     eng = Engine(name, len(q0), run, "jax")
     eng.first, eng.result = first, result
+    eng.hlo = compiled.as_text()
     return eng
 
 
@@ -199,42 +241,15 @@ def fmt_rate(x: float) -> str:
     return f"{x:,.0f}" if x >= 100 else f"{x:.1f}"
 
 
-SOLVE_TIMEOUT_S = 120  # s; a finishing attempt takes under a minute (5 rounds at batch 1024)
-SOLVE_ATTEMPTS = 3
+def hlo_stats(text: str) -> tuple[int, int]:
+    """(fused kernels, sin/cos evaluations) in a compiled program's text: libm calls
+    (``sine``/``cosine`` ops) plus copies of the polynomial (one ``round-nearest-even``
+    each)."""
+    import re
 
-
-def solve_worker(dname: str, batch: int, rounds: int) -> None:
-    """Subprocess body: Cholesky vs LU rollouts, interleaved; prints one JSON line."""
-    import json
-
-    dtype = {"f32": jnp.float32, "f64": jnp.float64}[dname]
-    model = jaxbrach.load_model("nine_link")
-    n_steps = int(round(DURATION / jaxbrach.DEFAULT_DT))
-    rng = np.random.default_rng(8_1)
-    q0 = (load_pose() + rng.normal(0.0, SPREAD, (batch, model.n)))
-
-    def lu_solve(H, b):
-        return jnp.linalg.solve(H, b)
-
-    engs = [jax_engine(model, q0, n_steps, dtype, "cholesky"),
-            jax_engine(model, q0, n_steps, dtype, "lu", solve=lu_solve)]
-    timed_rounds(engs, rounds, lambda msg: None)
-    print(json.dumps({e.name: {"first": e.first, "times": e.times} for e in engs}), flush=True)
-
-
-def run_solve_worker(dname: str, batch: int, rounds: int) -> dict | None:
-    """Run :func:`solve_worker` in a subprocess; ``None`` if it hung (timed out)."""
-    import json
-    import subprocess
-
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--solve-worker", dname,
-           str(batch), str(rounds)]
-    try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=SOLVE_TIMEOUT_S,
-                             check=True)
-    except subprocess.TimeoutExpired:
-        return None
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    kernels = len(re.findall(r"= \S+ fusion\(", text))
+    trig = sum(text.count(f" {op}(") for op in ("sine", "cosine", "round-nearest-even"))
+    return kernels, trig
 
 
 def main(argv=None) -> int:
@@ -242,16 +257,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="smoke run: batches 1, 64; 2 rounds")
     ap.add_argument("--rounds", type=int, default=None, help="timed rounds (default 5, quick 2)")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "rollout.md"))
-    ap.add_argument("--solve-worker", nargs=3, metavar=("DTYPE", "BATCH", "ROUNDS"),
-                    help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    if args.solve_worker:
-        d, b, r = args.solve_worker
-        solve_worker(d, int(b), int(r))
-        return 0
     batches = (1, 64) if args.quick else (1, 64, 1024)
     rounds = args.rounds or (2 if args.quick else 5)
-    solve_batch = 64 if args.quick else 1024
+    big = max(batches)
 
     def log(msg):
         print(msg, flush=True)
@@ -269,102 +278,107 @@ def main(argv=None) -> int:
 
     engines: list[Engine] = []
     t_setup = time.perf_counter()
+
+    def add(q0, dtype, label, **kw):
+        log(f"compiling {label} batch {len(q0)}")
+        engines.append(jax_engine(model, q0, n_steps, dtype, label, **kw))
+        log(f"  first call {engines[-1].first:.2f} s")
+
     for b in batches:
         q0 = q_all[:b]
         for dtype, label in ((jnp.float32, "jax f32"), (jnp.float64, "jax f64")):
-            log(f"compiling {label} batch {b}")
-            engines.append(jax_engine(model, q0, n_steps, dtype, label))
-            log(f"  first call {engines[-1].first:.2f} s")
+            add(q0, dtype, label)
         if b >= 64 and len(jax.devices()) >= 2:
             for dtype, label in ((jnp.float32, "jax f32 2 dev"), (jnp.float64, "jax f64 2 dev")):
-                log(f"compiling {label} batch {b}")
-                engines.append(jax_engine(model, q0, n_steps, dtype, label, shard=True))
-                log(f"  first call {engines[-1].first:.2f} s")
+                add(q0, dtype, label, shard=True)
+        if b == big:  # the formulation study
+            add(q0, jnp.float64, "prev f64", variant="prev")
+            add(q0, jnp.float64, "f64 libm trig", variant="libm trig")
+            add(q0, jnp.float64, "f64 no once", variant="no once")
         for nt in (1, 2):
             engines.append(mujoco_engine(mj, q0, n_steps, nt, f"mujoco {nt} thr"))
     log(f"setup {time.perf_counter() - t_setup:.1f} s; timing {rounds} rounds")
     timed_rounds(engines, rounds, log)
     load1 = os.getloadavg()
 
-    # agreement of the engines (float64 jax vs MuJoCo) on the last step of the largest batch
-    big = max(batches)
-    ej = next(e for e in engines if e.name == "jax f64" and e.batch == big)
-    em = next(e for e in engines if e.name == "mujoco 2 thr" and e.batch == big)
-    q_jax = np.asarray(ej.result.q[:, -1])
-    q_mj = em.result[:, -1, 1:1 + model.n]
-    agree = float(np.abs(q_jax - q_mj).max())
-    ef = next(e for e in engines if e.name == "jax f32" and e.batch == big)
-    f32_err = float(np.abs(np.asarray(ef.result.q[:, -1], np.float64) - q_jax).max())
-
-    # ---- table
-    def find(name, b):
+    def find(name, b=big):
         return next(e for e in engines if e.name == name and e.batch == b)
+
+    # agreement on the last step of the largest batch
+    q_jax = np.asarray(find("jax f64").result.q[:, -1])
+    q_mj = find("mujoco 2 thr").result[:, -1, 1:1 + model.n]
+    agree = float(np.abs(q_jax - q_mj).max())
+    f32_err = float(np.abs(np.asarray(find("jax f32").result.q[:, -1], np.float64) - q_jax).max())
+    prev = find("prev f64").result
+    new = find("jax f64").result
+    prev_err = float(np.abs(np.asarray(new.q) - np.asarray(prev.q)).max())
+    prev_err_qd = float(np.abs(np.asarray(new.qd) - np.asarray(prev.qd)).max())
+
+    def cpu(e):
+        return statistics.median(e.cpu_ratio)
+
+    def ref_ok(b):
+        return cpu(find("mujoco 2 thr", b)) >= MIN_REF_CPU
 
     def compile_s(e):
         return e.first - statistics.median(e.times)
 
+    # ---- table: every ratio with its reference's cpu/wall beside it
     lines = ["| batch | engine | min rollouts/s | median rollouts/s | max rollouts/s "
-             "| median / mujoco 2 thr | cpu/wall | first call s | compile s |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| median / mujoco 2 thr | mujoco 2 thr cpu/wall | cpu/wall | first call s "
+             "| compile s |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for e in engines:
         lo, md_, hi = rates(e)
-        ratio = md_ / rates(find("mujoco 2 thr", e.batch))[1]
+        ref = find("mujoco 2 thr", e.batch)
+        ratio = md_ / rates(ref)[1]
+        rtxt = f"{ratio:.2f}" if ref_ok(e.batch) else f"invalid ({ratio:.2f})"
         comp = f"{compile_s(e):.2f}" if e.kind == "jax" else "-"
         lines.append(f"| {e.batch} | {e.name} | {fmt_rate(lo)} | {fmt_rate(md_)} | "
-                     f"{fmt_rate(hi)} | {ratio:.2f} | {statistics.median(e.cpu_ratio):.2f} | "
+                     f"{fmt_rate(hi)} | {rtxt} | {cpu(ref):.2f} | {cpu(e):.2f} | "
                      f"{e.first:.2f} | {comp} |")
     table = "\n".join(lines)
 
-    # ---- targets (batch >= 64)
-    tb = [b for b in batches if b >= 64]
-    verdicts = []
-    for label, factor in (("jax f64", 1.0), ("jax f32", 2.0)):
-        for which, k in (("median", 1), ("min", 0)):
-            r = {b: rates(find(label, b))[k] / rates(find("mujoco 2 thr", b))[k] for b in tb}
-            verdicts.append((f"{label} >= {factor:g}x MuJoCo 2 threads, batch >= 64, by {which} "
-                             "rollouts/s", all(v >= factor for v in r.values()),
-                             ", ".join(f"batch {b}: {v:.2f}x" for b, v in r.items())))
-        # conservative: against twice MuJoCo's single-thread median, i.e. perfect 2-core
-        # scaling, whatever share of the second core the shared machine gave the pool
-        r = {b: rates(find(label, b))[1] / (2 * rates(find("mujoco 1 thr", b))[1]) for b in tb}
-        verdicts.append((f"  conservative: {label} >= {factor:g}x (2 x MuJoCo 1 thread), median",
-                         all(v >= factor for v in r.values()),
-                         ", ".join(f"batch {b}: {v:.2f}x" for b, v in r.items())))
+    # ---- goals (issue 11 §1) at the goal batch
+    vlines = []
+    if big == GOAL_BATCH:
+        ref = find("mujoco 2 thr")
+        for label, factor in GOALS:
+            r = rates(find(label))[1] / rates(ref)[1]
+            if ref_ok(big):
+                verdict = "MET" if r >= factor else "NOT MET"
+            else:
+                verdict = "NOT SHOWN (reference invalid)"
+            vlines.append(f"- **{verdict}**: {label} >= {factor:g}x MuJoCo 2 threads at batch "
+                          f"{big}, by median — measured {r:.2f}x, MuJoCo 2 thr cpu/wall "
+                          f"{cpu(ref):.2f} (valid if >= {MIN_REF_CPU})")
+        # what the 2-thread reference would be with both cores: twice its 1-thread rate
+        mj1 = rates(find("mujoco 1 thr"))[1]
+        vlines.append(f"- Fallback estimate (not a goal verdict): against 2 x MuJoCo 1 thread "
+                      f"(perfect 2-core scaling, cpu/wall of the 1-thread run "
+                      f"{cpu(find('mujoco 1 thr')):.2f}): " + ", ".join(
+                          f"{label} {rates(find(label))[1] / (2 * mj1):.2f}x"
+                          for label, _ in GOALS))
+    vlines.append(f"- **{'MET' if prev_err <= 1e-12 else 'NOT MET'}**: float64 batch-{big} "
+                  f"rollout agrees with the previous formulation within 1e-12 rad — max |q - "
+                  f"q_prev| over all {n_steps + 1} samples {prev_err:.1e} rad "
+                  f"(|qd - qd_prev| {prev_err_qd:.1e} rad/s)")
     jx = [e for e in engines if e.kind == "jax"]
     worst = max(jx, key=lambda e: e.first)
-    verdicts.append(("first compile < 20 s", worst.first < 20.0,
-                     f"worst first call (trace + compile + one run) {worst.first:.2f} s "
-                     f"({worst.name}, batch {worst.batch}); worst compile "
-                     f"{max(compile_s(e) for e in jx):.2f} s"))
-    vlines = [f"- **{'MET' if ok else 'NOT MET'}**: {what} — {detail}"
-              for what, ok, detail in verdicts]
-    mj2_cpu = {b: statistics.median(find("mujoco 2 thr", b).cpu_ratio) for b in tb}
-    vlines.append("- MuJoCo 2 threads got cpu/wall " + ", ".join(
-        f"{v:.2f} at batch {b}" for b, v in mj2_cpu.items())
-        + (" (< 1.6: the second core was busy with other jobs part of the time, so the "
-           "conservative lines are the fairer ones)" if min(mj2_cpu.values()) < 1.6 else ""))
+    vlines.append(f"- first call (trace + compile + one run), worst: {worst.first:.2f} s "
+                  f"({worst.name}, batch {worst.batch}); worst compile "
+                  f"{max(compile_s(e) for e in jx):.2f} s")
 
-    # ---- solve comparison (subprocesses, after the main rounds)
-    sl = []
-    for d in ("f32", "f64"):
-        log(f"solve study {d}, batch {solve_batch}")
-        res, hangs = None, 0
-        for _attempt in range(SOLVE_ATTEMPTS):
-            res = run_solve_worker(d, solve_batch, rounds)
-            if res is not None:
-                break
-            hangs += 1
-            log(f"  attempt timed out after {SOLVE_TIMEOUT_S} s (hang), retrying")
-        if res is None:
-            sl.append(f"| {d} | - | - | - | - | - | {hangs}/{SOLVE_ATTEMPTS} hung |")
-            continue
-        ch, lu = res["cholesky"], res["lu"]
-        rc = solve_batch / statistics.median(ch["times"])
-        rl = solve_batch / statistics.median(lu["times"])
-        sl.append(f"| {d} | {fmt_rate(rc)} | {fmt_rate(rl)} | {rc / rl:.2f}x | "
-                  f"{ch['first'] - statistics.median(ch['times']):.2f} | "
-                  f"{lu['first'] - statistics.median(lu['times']):.2f} | "
-                  f"{hangs} hung of {hangs + 1} |")
+    # ---- formulation study
+    flines = [f"| engine (batch {big}) | median rollouts/s | vs jax f64 | cpu/wall "
+              "| fused kernels | sin/cos ops in program | compile s |",
+              "|---|---:|---:|---:|---:|---:|---:|"]
+    base = rates(find("jax f64"))[1]
+    for name in ("jax f64", "f64 no once", "f64 libm trig", "prev f64", "jax f32"):
+        e = find(name)
+        k, trig = hlo_stats(e.hlo)
+        flines.append(f"| {name} | {fmt_rate(rates(e)[1])} | {rates(e)[1] / base:.2f} | "
+                      f"{cpu(e):.2f} | {k} | {trig} | {compile_s(e):.2f} |")
 
     md = f"""# Rollout throughput: jaxbrach vs MuJoCo (9-link free swing)
 
@@ -374,12 +388,15 @@ Workload: the 9-link model (configs/models/nine_link.toml), {DURATION} s free sw
 (thesis §8.1) at dt = {dt} s, i.e. {n_steps} RK4 steps (thesis §3.3), no torque, from the
 pose of configs/experiments/free_swing_nine_link.toml + N(0, {SPREAD} rad) per joint,
 at rest; every step's state is returned by every engine. jax: `jax.jit(jax.vmap(simulate))`
-over the initial poses; MuJoCo: `mujoco.rollout.Rollout(nthread=k)` on
-`jaxbrach.mjcf.export_mjcf(model)` (RK4, same dt, output preallocated).
+over the initial poses ("2 dev": the batch sharded over two forced host devices, one per
+core); MuJoCo: `mujoco.rollout.Rollout(nthread=k)` on `jaxbrach.mjcf.export_mjcf(model)`
+(RK4, same dt, output preallocated).
 {rounds} interleaved rounds; each timed call is one batch (small batches repeated up to
 ~{MIN_CALL_S} s per round); rollouts/s = batch / call time: "min" from the slowest call,
 "median" from the median call, "max" from the fastest. Compile = first call − median call.
 cpu/wall = process CPU time / wall time of a call (median): ~1 for one busy core, ~2 for two.
+A ratio is **invalid** when the 2-thread MuJoCo reference of its batch ran below
+{MIN_REF_CPU} cpu/wall (it did not get its two cores; the value is shown in brackets).
 
 ## Machine
 
@@ -396,23 +413,24 @@ cpu/wall = process CPU time / wall time of a call (median): ~1 for one busy core
 Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big} =
 {agree:.1e} rad; max |q_jax f32 − q_jax f64| = {f32_err:.1e} rad.
 
-## Targets
+## Goals (issue 11 §1)
 
 {chr(10).join(vlines)}
 
-## SPD solve: unrolled Cholesky vs `jnp.linalg.solve` (batch {solve_batch})
+## Formulation: what each trick buys (batch {big}, same rounds)
 
-`jaxbrach.dynamics._dynamics.tree_cholesky_solve` monkeypatched to `jnp.linalg.solve` (LU with
-pivoting, a batched LAPACK `getrf` + 2 `trsm` custom calls per dynamics evaluation) while
-tracing; both timed interleaved, {rounds} rounds, in a fresh subprocess per dtype (median
-rollouts/s). A subprocess that does not finish in {SOLVE_TIMEOUT_S} s is killed and counted
-as hung: the batched LAPACK custom call intermittently deadlocks XLA's CPU thread pool here
-(jaxlib 0.10.2, 2 cores; gdb shows both pool threads parked in `jax::ParallelBatchMap` ->
-`BlockingCounter::Wait` under `lapack_dgetrf_ffi`, the main thread in `block_until_ready`).
+`prev`: the dynamics before issue 11 (this script's `previous_forward_dynamics`: n x n
+matrices of `jnp.sin`/`jnp.cos` of angle differences). `jax f64`: today's
+`forward_dynamics` (per-link values, one polynomial `sincos` of the n absolute angles,
+angle addition for the pairs, `computed_once`, tree Cholesky on loose entries).
+`f64 libm trig`: today's with `jnp.sin`/`jnp.cos` for `sincos`; `f64 no once`: today's
+without `computed_once`. Fused kernels and sin/cos ops are counted in the compiled
+program's text (`compile().as_text()`, whole program, i.e. the 4 RK4 stages of the loop
+body): each sin/cos op is one array-wide libm `sine`/`cosine` or one copy of the polynomial
+(counted by its `round-nearest-even`), XLA's copies of the same values included; the
+lean count is 8 (one `sincos` of the n angles per stage, cos and sin kernels).
 
-| dtype | Cholesky rollouts/s | LU rollouts/s | Chol. / LU | compile Chol. s | compile LU s | runs |
-|---|---:|---:|---:|---:|---:|---|
-{chr(10).join(sl)}
+{chr(10).join(flines)}
 """
     atomic_write_text(args.out, md)
     print(md)

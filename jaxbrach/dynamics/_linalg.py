@@ -2,7 +2,8 @@
 
 A batched ``jnp.linalg.solve`` of many 9x9 systems on CPU runs one LAPACK call
 per matrix; an unrolled Cholesky written in array ops lets XLA fuse the whole
-batch into vector loops (measured in scripts/bench_rollout.py).
+batch into vector loops (measured by the LU study that scripts/bench_rollout.py ran
+before issue 11; see the git history of results/bench/rollout.md).
 """
 
 from __future__ import annotations
@@ -59,18 +60,46 @@ def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:
     n = len(parents)
     if any(p >= i for i, p in enumerate(parents)):
         return cholesky_solve(H, b)
-    anc = []  # strict ancestors of each link, nearest first
-    for i in range(n):
+    anc = tree_ancestors(parents)
+    entries = {(i, j): H[i, j] for i in range(n) for j in [i, *anc[i]]}
+    return jnp.stack(tree_cholesky_solve_entries(entries, [b[i] for i in range(n)], parents))
+
+
+def tree_ancestors(parents: tuple[int, ...]) -> list[list[int]]:
+    """Strict ancestors of each link, nearest first."""
+    anc = []
+    for i in range(len(parents)):
         a, p = [], parents[i]
         while p >= 0:
             a.append(p)
             p = parents[p]
         anc.append(a)
-    L = {(i, i): H[i, i] for i in range(n)}
-    for i in range(n):
-        for j in anc[i]:
-            L[i, j] = H[i, j]
-    for k in reversed(range(n)):  # leaves first: column k only feeds its ancestors
+    return anc
+
+
+def root_first(parents: tuple[int, ...]) -> list[int]:
+    """The links ordered so that every parent comes before its children (index order
+    where it already is so)."""
+    order, placed = [], set()
+    while len(order) < len(parents):
+        for i, p in enumerate(parents):
+            if i not in placed and (p < 0 or p in placed):
+                order.append(i)
+                placed.add(i)
+    return order
+
+
+def tree_cholesky_solve_entries(H: dict, b: list, parents: tuple[int, ...]) -> list:
+    """:func:`tree_cholesky_solve` on loose entries: ``H[i, j]`` for ``j`` = ``i`` and each
+    strict ancestor of ``i``, ``b`` a list of ``n`` values; returns the list of ``n``
+    solution values (any link order: the sweeps follow :func:`root_first`). Every entry
+    may carry the same batch shape: on loose per-entry arrays a vmapped solve works on
+    whole batch vectors, not on strided slices of a ``(batch, n, n)`` array.
+    """
+    order = root_first(parents)
+    anc = tree_ancestors(parents)
+    L = dict(H)
+    for k in reversed(order):  # leaves first: column k only feeds its ancestors
         L[k, k] = jnp.sqrt(L[k, k])
         for i in anc[k]:
             L[k, i] = L[k, i] / L[k, k]
@@ -78,15 +107,15 @@ def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:
             for j in anc[k][idx:]:  # i and its ancestors, all on k's root path
                 L[i, j] = L[i, j] - L[k, i] * L[k, j]
     # H = L^T L with L lower triangular in this order: solve L^T y = b, then L x = y
-    y = [b[i] for i in range(n)]
-    for i in reversed(range(n)):
+    y = list(b)
+    for i in reversed(order):
         y[i] = y[i] / L[i, i]
         for j in anc[i]:
             y[j] = y[j] - L[i, j] * y[i]
-    x = [None] * n
-    for i in range(n):
+    x = [None] * len(order)
+    for i in order:
         s = y[i]
         for j in anc[i]:
             s = s - L[i, j] * x[j]
         x[i] = s / L[i, i]
-    return jnp.stack(x)
+    return x
