@@ -46,6 +46,7 @@ import argparse
 import os
 import resource
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -68,6 +69,9 @@ import jaxbrach.sim._integrate as integ  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _previous_dynamics import previous_forward_dynamics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
@@ -112,28 +116,6 @@ class Engine:
         cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         self.cpu_ratio.append(cpu / wall)
         return wall
-
-
-def previous_forward_dynamics(model, q, qd, tau, q_ext=None):
-    """The forward dynamics before issue 11 (reference only, not in the package): the
-    same equations with ``n x n`` matrices of ``jnp.sin``/``jnp.cos`` of the angle
-    differences and the tree Cholesky on the matrix."""
-    from jaxbrach.dynamics._kinematics import com_coefficients
-    from jaxbrach.dynamics._linalg import tree_cholesky_solve
-
-    Bc = com_coefficients(model)
-    A = jnp.asarray(dyn.ancestor_matrix(model), q.dtype)
-    phi = A @ q
-    C = Bc.T @ (model.mass[:, None] * Bc)
-    w = Bc.T @ model.mass
-    phid = A @ qd
-    diff = phi[:, None] - phi[None, :]
-    h = (C * jnp.sin(diff)) @ (phid * phid)
-    g = model.gravity * w * jnp.sin(phi)
-    f = tau if q_ext is None else tau + q_ext
-    rhs = dyn._children_difference(model, f) - h - g
-    H = C * jnp.cos(diff) + jnp.diag(model.inertia)
-    return dyn._parent_difference(model, tree_cholesky_solve(H, rhs, model.parents))
 
 
 def libm_sincos(x):

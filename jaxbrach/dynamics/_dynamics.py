@@ -29,7 +29,7 @@ from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import root_first, tree_ancestors, tree_cholesky_solve_entries
+from ._linalg import tree_cholesky_solve_entries, tree_index
 from ._trig import computed_once, sincos
 
 
@@ -47,60 +47,42 @@ def _abs_terms(model: Model, q: Array):
 
 
 def _link_terms(model: Model, q: Array, qd: Array | None = None):
-    """The equations of motion in absolute coordinates, one loose value per link or pair.
+    """The equations of motion in absolute coordinates, on the nonzero entries only.
 
-    Returns ``(H, h, g)``: ``H`` a dict of the nonzero lower entries of the inertia
-    matrix, ``H[k, k]`` and ``H[k, j]`` for every strict ancestor ``j`` of ``k`` (the
-    zeros of ``C`` are never formed); ``h``, ``g`` lists of the n Coriolis/centrifugal and
-    gravity terms (``h`` is ``None`` without ``qd``). Each value has shape ``()``, or
-    ``(batch,)`` under ``vmap``: kept loose rather than stacked into ``(n, n)`` matrices,
-    the rollout's inner loop is elementwise work on whole batch vectors, which XLA
-    vectorises (not timed on its own: results/bench/rollout.md, "formulation", times the
-    whole change, "prev f64" against "jax f64", and the trig tricks one by one).
+    Returns ``(d, o, h, g)``: ``d`` (n,) the diagonal of the inertia matrix ``H`` and
+    ``o`` (P,) its entries ``H[k, j]`` at the ancestor pairs of ``_linalg.tree_index`` (the
+    zeros of ``C`` are never formed); ``h`` (n,) the Coriolis/centrifugal and ``g`` (n,)
+    the gravity terms (``h`` is ``None`` without ``qd``).
 
     All trigonometry is one :func:`sincos` of the n absolute angles, computed once
     (:func:`computed_once`); the pairs follow by angle addition,
     ``cos(phi_k - phi_j) = c_k c_j + s_k s_j``, ``sin(phi_k - phi_j) = s_k c_j - c_k s_j``
     (2n trig evaluations instead of 2n^2).
     """
-    n, par = model.n, model.parents
-    anc = tree_ancestors(par)
-    B = com_coefficients(model)
-    C = B.T @ (model.mass[:, None] * B)
-    w = B.T @ model.mass
-    phi, phid = [None] * n, [None] * n
-    for i in root_first(par):  # absolute angles and rates (phi = A q)
-        phi[i] = q[i] if par[i] < 0 else phi[par[i]] + q[i]
-        if qd is not None:
-            phid[i] = qd[i] if par[i] < 0 else phid[par[i]] + qd[i]
-    c, s = computed_once(*sincos(jnp.stack(phi)))
-    c, s = [c[i] for i in range(n)], [s[i] for i in range(n)]
-    pairs = [(k, j) for k in range(n) for j in anc[k]]  # j a strict ancestor of k
-    H = {(k, k): C[k, k] + model.inertia[k] for k in range(n)}
-    for k, j in pairs:
-        H[k, j] = C[k, j] * (c[k] * c[j] + s[k] * s[j])
-    g = [model.gravity * w[k] * s[k] for k in range(n)]
+    ix = tree_index(model.parents)
+    phi, C, w = _abs_terms(model, q)
+    c, s = computed_once(*sincos(phi))
+    ck, sk, cj, sj = c[ix.k], s[ix.k], c[ix.j], s[ix.j]
+    Ckj = C[ix.k, ix.j]
+    d = jnp.diagonal(C) + model.inertia
+    o = Ckj * (ck * cj + sk * sj)  # C[k, j] cos(phi_k - phi_j)
+    g = model.gravity * w * s
     if qd is None:
-        return H, None, g
-    # h_k = sum_j C[k, j] sin(phi_k - phi_j) phid_j^2 over the relatives j of k (j != k)
-    h = [jnp.zeros_like(c[k]) for k in range(n)]
-    for k, j in pairs:
-        cs = C[k, j] * (s[k] * c[j] - c[k] * s[j])  # C[k, j] sin(phi_k - phi_j)
-        h[k] = h[k] + cs * (phid[j] * phid[j])
-        h[j] = h[j] - cs * (phid[k] * phid[k])
-    return H, h, g
-
-
-def _dense(H: dict, n: int) -> Array:
-    """The symmetric (n, n) matrix of the lower entries ``H`` (zeros elsewhere)."""
-    zero = jnp.zeros_like(H[0, 0])
-    return jnp.stack([jnp.stack([H.get((i, j), H.get((j, i), zero)) for j in range(n)])
-                      for i in range(n)])
+        return d, o, None, g
+    # h_k = sum_l C[k, l] sin(phi_k - phi_l) phid_l^2 over the relatives l of k (l != k)
+    phid = _A(model, q.dtype) @ qd
+    cs = Ckj * (sk * cj - ck * sj)  # C[k, j] sin(phi_k - phi_j)
+    h = (jnp.asarray(ix.sum_k, q.dtype) @ (cs * phid[ix.j] ** 2)
+         - jnp.asarray(ix.sum_j, q.dtype) @ (cs * phid[ix.k] ** 2))
+    return d, o, h, g
 
 
 def _H(model: Model, q: Array) -> Array:
     """(n, n) kg m^2, the inertia matrix in absolute coordinates."""
-    return _dense(_link_terms(model, q)[0], model.n)
+    ix = tree_index(model.parents)
+    d, o, _, _ = _link_terms(model, q)
+    return (jnp.diag(d) + jnp.zeros((model.n, model.n), d.dtype).at[ix.k, ix.j].set(o)
+            .at[ix.j, ix.k].set(o))
 
 
 def mass_matrix(model: Model, q: Array) -> Array:
@@ -111,14 +93,14 @@ def mass_matrix(model: Model, q: Array) -> Array:
 
 def bias_forces(model: Model, q: Array, qd: Array) -> Array:
     """(n,) N m, the centrifugal and Coriolis vector V(q, q')."""
-    _, h, _ = _link_terms(model, q, qd)
-    return _A(model, q.dtype).T @ jnp.stack(h)
+    h = _link_terms(model, q, qd)[2]
+    return _A(model, q.dtype).T @ h
 
 
 def gravity_forces(model: Model, q: Array) -> Array:
     """(n,) N m, the gravity vector G(q) (= dU/dq)."""
-    _, _, g = _link_terms(model, q)
-    return _A(model, q.dtype).T @ jnp.stack(g)
+    g = _link_terms(model, q)[3]
+    return _A(model, q.dtype).T @ g
 
 
 def _parent_difference(model: Model, x: Array) -> Array:
@@ -147,15 +129,20 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     Cholesky of ``_linalg`` on the loose entries of :func:`_link_terms`, then
     ``q'' = A^{-1} phi''``.
     """
-    par = model.parents
-    H, h, g = _link_terms(model, q, qd)
+    n, par = model.n, model.parents
+    ix = tree_index(par)
+    d, o, h, g = _link_terms(model, q, qd)
     f = tau if q_ext is None else tau + q_ext
-    rhs = [f[k] - h[k] - g[k] for k in range(model.n)]  # A^{-T} f - h - g
-    for k in range(model.n):
-        if par[k] >= 0:
-            rhs[par[k]] = rhs[par[k]] - f[k]
-    x = tree_cholesky_solve_entries(H, rhs, par)
-    return jnp.stack([x[i] if par[i] < 0 else x[i] - x[par[i]] for i in range(model.n)])
+    rhs = _children_difference(model, f) - h - g  # A^{-T} f - h - g
+    H = dict(zip(zip(range(n), range(n)), _entries(d)))
+    H.update(zip(zip(ix.k.tolist(), ix.j.tolist()), _entries(o)))
+    x = jnp.stack(tree_cholesky_solve_entries(H, _entries(rhs), par))
+    return _parent_difference(model, x)
+
+
+def _entries(x: Array) -> list[Array]:
+    """The entries of a vector as separate values (one ``split``, not one slice each)."""
+    return [v.reshape(v.shape[1:]) for v in jnp.split(x, x.shape[0])]
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:

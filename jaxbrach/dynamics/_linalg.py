@@ -1,14 +1,27 @@
-"""Small dense SPD solves, unrolled for batched use.
+"""SPD solves for the dynamics: the tree-sparse inertia matrix, and a small dense Cholesky.
 
-A batched ``jnp.linalg.solve`` of many 9x9 systems on CPU runs one LAPACK call
-per matrix; an unrolled Cholesky written in array ops lets XLA fuse the whole
-batch into vector loops (measured by the LU study that scripts/bench_rollout.py ran
-before issue 11; see the git history of results/bench/rollout.md).
+Both are unrolled over the (static) entries, each entry one value: under ``vmap`` every
+entry is a whole batch vector, so a batched solve is elementwise work on contiguous
+vectors that XLA fuses into a few loops (a batched ``jnp.linalg.solve`` of many 9x9
+systems on CPU runs one LAPACK call per matrix: the LU study that scripts/bench_rollout.py
+ran before issue 11, see the git history of results/bench/rollout.md).
+
+Measured against a factorisation by depth levels in array operations (gathers at static
+indices and sums into the ancestors as products with 0/1 matrices: 5 steps of ~10 array
+operations for the 9-link tree instead of ~250 scalar ones; tried for issue 11, see the
+git history of this file): the level version compiled about as fast and ran a single
+rollout faster, but a batch of 1024 9-link dynamics evaluations took 4.5 ms of CPU time
+against 1.4 ms unrolled (the gathers on ``(batch, entries)`` arrays do not vectorise), so
+the unrolled one stays.
 """
 
 from __future__ import annotations
 
+import functools
+from dataclasses import dataclass
+
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 
@@ -75,6 +88,37 @@ def tree_ancestors(parents: tuple[int, ...]) -> list[list[int]]:
             p = parents[p]
         anc.append(a)
     return anc
+
+
+@dataclass(frozen=True, eq=False)
+class TreeIndex:
+    """Static index tables of the nonzero entries of a link tree's inertia matrix.
+
+    ``k[p]``, ``j[p]`` (P,): the ancestor pairs, ``j[p]`` a strict ancestor of ``k[p]``,
+    in link order of ``k`` and nearest ancestor first. ``sum_k``, ``sum_j`` (n, P) 0/1:
+    a value per pair summed into link ``k[p]`` or ``j[p]`` (``sum_k @ v``).
+    """
+
+    n: int
+    k: np.ndarray
+    j: np.ndarray
+    sum_k: np.ndarray
+    sum_j: np.ndarray
+
+
+@functools.lru_cache(maxsize=64)
+def tree_index(parents: tuple[int, ...]) -> TreeIndex:
+    """The :class:`TreeIndex` of ``parents`` (any link order; cached per tree)."""
+    n = len(parents)
+    anc = tree_ancestors(parents)
+    pairs = [(k, j) for k in range(n) for j in anc[k]]
+    P = len(pairs)
+    k = np.array([pr[0] for pr in pairs], dtype=np.int32)
+    j = np.array([pr[1] for pr in pairs], dtype=np.int32)
+    sum_k, sum_j = np.zeros((n, P)), np.zeros((n, P))
+    sum_k[k, np.arange(P)] = 1.0
+    sum_j[j, np.arange(P)] = 1.0
+    return TreeIndex(n, k, j, sum_k, sum_j)
 
 
 def root_first(parents: tuple[int, ...]) -> list[int]:
