@@ -15,7 +15,7 @@ shared machine's noise falls on all of them alike:
   checked to contain no f64 value after compilation);
 * formulation study (batch 1024, in the same rounds): ``prev f64``, the
   dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
-  angle differences, kept in this script only, as the reference the new rollout must
+  angle differences, kept in scripts/_previous_dynamics.py, as the reference the new rollout must
   reproduce within 1e-12 rad in float64); ``f64 libm trig``: today's formulation with
   ``jnp.sin``/``jnp.cos`` instead of the polynomial ``sincos``; ``f64 no once``: today's
   formulation without ``computed_once`` (the trick that keeps XLA from copying the
@@ -401,10 +401,10 @@ Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big}
 
 ## Formulation: what each trick buys (batch {big}, same rounds)
 
-`prev`: the dynamics before issue 11 (this script's `previous_forward_dynamics`: n x n
+`prev`: the dynamics before issue 11 (scripts/_previous_dynamics.py: n x n
 matrices of `jnp.sin`/`jnp.cos` of angle differences). `jax f64`: today's
-`forward_dynamics` (per-link values, one polynomial `sincos` of the n absolute angles,
-angle addition for the pairs, `computed_once`, tree Cholesky on loose entries).
+`forward_dynamics` (one polynomial `sincos` of the n absolute angles, `computed_once`,
+angle addition for the ancestor pairs as array ops, tree Cholesky unrolled on loose entries).
 `f64 libm trig`: today's with `jnp.sin`/`jnp.cos` for `sincos`; `f64 no once`: today's
 without `computed_once`. Fused kernels and sin/cos ops are counted in the compiled
 program's text (`compile().as_text()`, whole program, i.e. the 4 RK4 stages of the loop

@@ -17,8 +17,9 @@ Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
 ``q'' = A^{-1} phi''`` — no inverse is formed.
 
 All trigonometry is one :func:`~._trig.sincos` of the ``n`` absolute angles; the angle
-differences follow by angle addition. :func:`forward_dynamics`, the rollout's inner
-loop, writes the same equations per link (see its docstring for why).
+differences follow by angle addition, as array operations over the tree's ancestor pairs
+(:func:`_link_terms`). :func:`forward_dynamics`, the rollout's inner loop, hands the
+entries to the unrolled tree Cholesky as separate values (see its docstring for why).
 """
 
 from __future__ import annotations
@@ -58,6 +59,15 @@ def _link_terms(model: Model, q: Array, qd: Array | None = None):
     (:func:`computed_once`); the pairs follow by angle addition,
     ``cos(phi_k - phi_j) = c_k c_j + s_k s_j``, ``sin(phi_k - phi_j) = s_k c_j - c_k s_j``
     (2n trig evaluations instead of 2n^2).
+
+    Written as array operations over the P pairs (gathers at the static indices of
+    ``tree_index``, sums into the links as products with its 0/1 matrices), not as Python
+    loops over links and pairs: measured on a scan of 100 9-link evaluations (float64,
+    ``jax.grad``, shared machine at load ~10), XLA compiled the gradient in 5.9 s of CPU
+    time against 14.3 s for the per-link loops (2065 StableHLO ops against 3755; 8.7 s for
+    the n x n matrices of libm sin/cos before issue 11), and called op by op (the public
+    ``mass_matrix``, ``bias_forces``, ...) it dispatches a few dozen operations, not
+    hundreds.
     """
     ix = tree_index(model.parents)
     phi, C, w = _abs_terms(model, q)
@@ -126,8 +136,12 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     e.g. from :func:`external_force`.
 
     Solved in absolute coordinates, ``H phi'' = A^{-T} f - h - g``, with the tree-sparse
-    Cholesky of ``_linalg`` on the loose entries of :func:`_link_terms`, then
-    ``q'' = A^{-1} phi''``.
+    Cholesky of ``_linalg`` unrolled on the entries of :func:`_link_terms` split into
+    separate values, then ``q'' = A^{-1} phi''``. Separate values because under ``vmap``
+    each is one contiguous batch vector: a batch of 1024 9-link evaluations took 0.90 ms
+    of CPU time against 4.5 ms with the Cholesky by depth levels in array operations
+    on ``(batch, entries)`` arrays, and 3.4 ms with the formulation before issue 11
+    (scripts/_previous_dynamics.py; same measurement as in :func:`_link_terms`).
     """
     n, par = model.n, model.parents
     ix = tree_index(par)
