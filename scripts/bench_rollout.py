@@ -15,7 +15,7 @@ shared machine's noise falls on all of them alike:
   checked to contain no f64 value after compilation);
 * formulation study (batch 1024, in the same rounds): ``prev f64``, the
   dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
-  angle differences, kept in scripts/_previous_dynamics.py, as the reference the new rollout must
+  angle differences, kept in scripts/_previous_dynamics.py as the reference the rollout must
   reproduce within 1e-12 rad in float64); ``f64 libm trig``: today's formulation with
   ``jnp.sin``/``jnp.cos`` instead of the polynomial ``sincos``; ``f64 no once``: today's
   formulation without ``computed_once`` (the trick that keeps XLA from copying the

@@ -179,19 +179,20 @@ def test_sincos_derivatives_and_computed_once_identity():
     from jaxbrach.dynamics._trig import computed_once, sincos
 
     x = jnp.linspace(-7.0, 7.0, 101)
-    dc = jax.vmap(jax.grad(lambda t: sincos(t)[0]))(x)
-    ds = jax.vmap(jax.grad(lambda t: sincos(t)[1]))(x)
+    # compiled: op by op the polynomial's derivatives dispatch ~100 small operations
+    dc = jax.jit(jax.vmap(jax.grad(lambda t: sincos(t)[0])))(x)
+    ds = jax.jit(jax.vmap(jax.grad(lambda t: sincos(t)[1])))(x)
     np.testing.assert_allclose(dc, -np.sin(np.asarray(x)), rtol=0, atol=1e-15)
     np.testing.assert_allclose(ds, np.cos(np.asarray(x)), rtol=0, atol=1e-15)
-    d2 = jax.vmap(jax.grad(jax.grad(lambda t: sincos(t)[1])))(x)  # second order too
+    d2 = jax.jit(jax.vmap(jax.grad(jax.grad(lambda t: sincos(t)[1]))))(x)  # second order too
     np.testing.assert_allclose(d2, -np.sin(np.asarray(x)), rtol=0, atol=1e-15)
     y = jnp.asarray([1.5, -2.0, 0.0, 1e300, -1e-300])
     np.testing.assert_array_equal(computed_once(y)[0], y)  # bit-exact for finite values
 
 
 def test_forward_dynamics_matches_matrix_form_and_any_link_order(rng):
-    """The per-link forward dynamics against the public matrix pieces solved densely
-    (M, V, G are themselves checked against the Lagrangian above), also for a tree whose
+    """The forward dynamics (unrolled tree Cholesky) against the public matrix pieces solved
+    densely (M, V, G are themselves checked against the Lagrangian above), also for a tree whose
     links are not in parent-first order."""
     import dataclasses
 
