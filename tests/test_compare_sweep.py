@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -108,6 +109,10 @@ def test_sweep_writes_table_and_tradeoff(tmp_path):
     assert all(r["half_step_check"]["dt_s"] > 0 and r["integration"]["tolerance"] > 0
                for r in rows)
     assert "dt/2: grasp" in (tmp_path / "table.md").read_text()
+    # the run directory holds the config it ran with and the device count its LBFGSB
+    # rows depend on
+    assert (tmp_path / "search.toml").read_text() == Path(CFG).read_text()
+    assert json.loads((tmp_path / "sweep.json").read_text())["devices"] == jax.device_count()
 
 
 @pytest.mark.parametrize("spec,field", [(["speed=1,2", "gesture=1"], "speed"),
@@ -160,3 +165,15 @@ def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
     d = float(stage_terms(p, p.stages[-1], rollout(p, alone.points))["distance_m"])
     assert [r["closest_m"] for r in greedy] == pytest.approx([d, d], rel=1e-12)
     assert len(json.loads((tmp_path / "sweep.json").read_text())["rows"]) == 4
+
+
+def test_resume_refreshes_a_result_without_the_integration_check(tmp_path):
+    """A finished method written before the integration error was reported is rewritten
+    on --resume (else its table row shows '-' for the error and the dt/2 check)."""
+    from jaxbrach.search._compare import _stale
+
+    prob = load_problem(CFG, "phc")
+    (tmp_path / "summary.json").write_text("{}")
+    rec = {"features": {"fastest_joint": {"joint": "LA", "rad_s": 1.0}}}
+    assert _stale(tmp_path, prob, rec)
+    assert not _stale(tmp_path, prob, {**rec, "integration": {"tolerance": 1e-3}})

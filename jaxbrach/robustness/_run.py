@@ -8,10 +8,15 @@ control points it found on the nominal scene played unchanged on every scene (ho
 open-loop plan carries). Scenes: the nominal one and one per perturbation value
 (``_perturb``), each written as config copies under ``scenes/<label>/``.
 
-Batched where the method allows it: the free swings, the tailored runs and the replayed
-plans of all scenes are one ``vmap``-ed rollout per time step (scenes, starts and models are
-pytrees); searches run scene by scene with the budget of ``compare`` (``--quick``: 2 greedy
-rounds per stage, 10 gradient steps).
+Batched: the free swings, the tailored runs and the replayed plans of all scenes are one
+``vmap``-ed rollout per time step (scenes, starts and models are pytrees). The searches
+(budget of ``compare``; ``--quick``: 2 greedy rounds per stage, 10 gradient steps) take
+the scene as data (``search._scenes``): every greedy search of every method and scene
+advances in lockstep, one batched physics call per round (``_batch.greedy_runs``, paired
+mode; each search decides exactly what it decides alone), then each optimiser's gradient
+runs of every scene are one ``vmap``-ed batch (``_batch.gradient_runs``).
+:func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
+reference of ``scripts/bench_robustness.py``).
 
 Measured per method x scene: grasped (palm within the grasp radius R after the release),
 the grasp time, the closest approach over the whole rollout (not stopped at the grasp, so a
@@ -29,6 +34,9 @@ Run directory::
     rates.csv                success rate per method
     heatmap.png              margin achieved per method x scene, successes marked
     results.json             every cell (written after each, reused by ``resume``)
+    timing.json              wall times of the whole run, the greedy lockstep, the gradient
+                             batches
+    checkpoints/             greedy states while the searches run (``resume``)
     settings.json            config, perturbations, methods, budget, margin
     scenes/<label>/          experiment.toml, tailored.toml, model.toml, gestures.toml,
                              controller.toml, search.toml: the configs each scene ran with
@@ -55,9 +63,11 @@ from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._metrics import palm_distance_series, swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
 from ..model._load import model_to_dict
+from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
+from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
 from ..sim._integrate import _simulate
 from ._perturb import Perturbation, parse_perturbations, perturbed_start
@@ -162,7 +172,8 @@ def write_scene(d: Path, p: Perturbation | None, *, search_path: Path | None, se
     head = f"jaxbrach robustness: scene {p.label if p else 'nominal'}"
     out = {}
     exp, md2 = perturbed_start(start.resolved("model.toml"), md, start.model, p)
-    atomic_write_text(d / "model.toml", to_toml(md2 or md, header=f"{head} (of {start.model_path})"))
+    atomic_write_text(d / "model.toml", to_toml(md2 or md,
+                                                header=f"{head} (of {start.model_path})"))
     atomic_write_text(d / "experiment.toml", to_toml(exp, header=f"{head} (of {start.source})"))
     out["experiment"] = d / "experiment.toml"
     if tailored is not None:
@@ -211,7 +222,7 @@ def _methods(strategies: list[str], kind: str | None, methods: list[str] | None)
 def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                methods: list[str] | None = None, quick: bool = False,
                margin: float | None = None, resume: bool = False, progress: bool = True,
-               budget: Budget | None = None) -> dict:
+               budget: Budget | None = None, lockstep: bool = True) -> dict:
     """Run every method on every scene and write the run directory (module docstring);
     returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``. Every
     input is checked before any work."""
@@ -292,36 +303,42 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
         for lab, c, tr in zip(labels, cfgs, trajs, strict=True):
             record(method, lab, {**measure(c.model, c.scene, tr, c.release),
                                  "wall_time_s": wall / len(cfgs), "batched": True})
-    # searches scene by scene; their nominal points replayed on every scene (batched)
-    with stop_on_signals() as stop:
-        for method in chosen:
-            if method in ("free_swing", "tailored"):
-                continue
+    # the searches: in lockstep across scenes (or scene by scene); then every search's
+    # nominal points replayed on every scene (batched)
+    searches = [m for m in chosen if m not in ("free_swing", "tailored")]
+    timing: dict = {"lockstep": lockstep}
+    with stop_on_signals() as stop, Reporter(progress) as reporter:
+        jobs: dict = {}
+        x_tail: dict = {}  # per scene: the tailored run's torques on the control points
+        for method in searches:
             s, how = method.split("_", 1)
-            algo = how.split("_")[0]
             for k, lab in enumerate(labels):
                 if lab in cells.get(method, {}):
                     continue
                 prob = problems[s][k]
-                if how.endswith("_tailored"):
-                    x0, _ = tailored_points(prob, tailored_experiment(prob))
-                else:
-                    x0 = prob.initial_points()
-                t = time.perf_counter()
-                if algo == "greedy":
-                    res = run_greedy(prob, x0, max_rounds=budget.max_rounds, should_stop=stop)
-                else:
-                    res = run_gradient(prob, x0, method=algo, max_steps=budget.max_steps,
-                                       should_stop=stop)
-                if res.interrupted:
-                    raise KeyboardInterrupt(f"{method} on {lab} interrupted; finished cells in "
-                                            f"{rfile}; rerun with --resume")
-                wall = time.perf_counter() - t
-                tr = batch_simulate([plan_run(prob, res.points)])[0]
-                record(method, lab, {**measure(prob.model, prob.scene, tr),
-                                     "rollouts": res.rollouts, "wall_time_s": wall,
-                                     "final_cost": res.final_cost,
-                                     "points": np.asarray(res.points).tolist()})
+                if how.endswith("_tailored") and k not in x_tail:  # same points, every strategy
+                    x_tail[k] = tailored_points(prob, tailored_experiment(prob))[0]
+                x0 = x_tail[k] if how.endswith("_tailored") else prob.initial_points()
+                jobs[(method, lab)] = (prob, how.split("_")[0], x0)
+        results = run_searches(jobs, budget, out / "checkpoints", stop, reporter, timing,
+                               lockstep=lockstep, resume=resume)
+        stopped = []
+        for (method, lab), res in results.items():
+            if res.interrupted:
+                stopped.append(f"{method} on {lab}")
+                continue
+            prob = jobs[(method, lab)][0]
+            tr = batch_simulate([plan_run(prob, res.points)])[0]
+            record(method, lab, {**measure(prob.model, prob.scene, tr),
+                                 "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
+                                 "final_cost": res.final_cost,
+                                 "points": np.asarray(res.points).tolist()})
+        if stopped or stop():
+            raise KeyboardInterrupt(f"interrupted: {', '.join(stopped) or 'the searches'} "
+                                    f"unfinished; finished cells in {rfile}, greedy "
+                                    f"checkpoints in {out / 'checkpoints'}; rerun with --resume")
+        for method in searches:
+            s = method.split("_", 1)[0]
             plan = f"{method}_plan"
             if not all(lab in cells.get(plan, {}) for lab in labels):
                 pts = np.asarray(cells[method]["nominal"]["points"])
@@ -332,14 +349,79 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 for lab, p, tr in zip(labels, probs, trajs, strict=True):
                     record(plan, lab, {**measure(p.model, p.scene, tr),
                                        "wall_time_s": wall / len(probs), "batched": True})
-    wall = time.perf_counter() - t_all
-    rows = [m for m in cells if m in chosen or m.removesuffix("_plan") in chosen]
-    write_tables(out, cells, rows, labels, settings, str(start.model.name), wall)
-    plot_heatmap(out / "heatmap.png", cells, rows, labels, f_req,
-                 title=f"{start.model.name}: margin achieved (closest approach / grasp radius)"
-                 f"{' (quick budget)' if quick else ''}; required <= {f_req:g}")
+    wall = timing["whole_run_s"] = time.perf_counter() - t_all
+    write_json(out / "timing.json", timing)
+    rows = _render(out, cells, settings, str(start.model.name), wall)
     return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
             "wall_time_s": wall}
+
+
+def _render(out: Path, cells: dict, settings: dict, model: str, wall: float) -> list[str]:
+    """The tables and heat map of a run from its cells; returns the rows (every chosen
+    method, each followed by its replayed plan where there is one)."""
+    labels, chosen = settings["scenes"], settings["methods"]
+    rows = [m for c in chosen for m in (c, f"{c}_plan") if m in cells]
+    write_tables(out, cells, rows, labels, settings, model, wall)
+    plot_heatmap(out / "heatmap.png", cells, rows, labels, settings["required_margin"],
+                 title=heatmap_title(model, settings))
+    return rows
+
+
+def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, timing: dict,
+                 *, lockstep: bool = True, resume: bool = False) -> dict:
+    """``{(method, scene): (problem, algorithm, x0)} -> {(method, scene): RunResult}``.
+
+    ``lockstep``: every greedy search of every method and scene advances together
+    (``_batch.greedy_runs`` with the scene as data: one batched physics call per round),
+    then the gradient runs of each optimiser over every scene and strategy are one
+    ``vmap``-ed batch (``_batch.gradient_runs``, ``scenes=True``). Otherwise each search
+    runs alone, scene by scene (``run_greedy`` / ``run_gradient``), as a reference. Wall
+    times of the phases go into ``timing``; greedy searches checkpoint into
+    ``checkpoints/<method>@<scene>.json`` (``resume`` continues them)."""
+    greedy = {k: v for k, v in jobs.items() if v[1] == "greedy"}
+    grad = {k: v for k, v in jobs.items() if v[1] != "greedy"}
+    out: dict = {}
+    t = time.perf_counter()
+    if lockstep:
+        kw = {f"{m}@{lab}": (prob, x0, dict(
+            max_rounds=budget.max_rounds, mode="paired", should_stop=stop, resume=resume,
+            checkpoint_path=checkpoints / f"{m}@{lab}.json"))
+            for (m, lab), (prob, _, x0) in greedy.items()}
+        if kw:
+            checkpoints.mkdir(parents=True, exist_ok=True)
+        timing["greedy_resumed"] = sum(resume and Path(v[2]["checkpoint_path"]).exists()
+                                       for v in kw.values())
+        res = greedy_runs(kw, reporter, scenes=True)
+        out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
+    else:
+        for (m, lab), (prob, _, x0) in greedy.items():
+            reporter.phase(f"{m} on {lab} (alone)")
+            out[(m, lab)] = run_greedy(prob, x0, max_rounds=budget.max_rounds, mode="paired",
+                                       should_stop=stop)
+            if stop():
+                break
+    timing["greedy_s"] = time.perf_counter() - t
+    timing["greedy_searches"] = len(greedy)
+    t = time.perf_counter()
+    if not stop():
+        if lockstep:
+            res = gradient_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
+                                 in grad.items()}, max_steps=budget.max_steps,
+                                should_stop=stop, reporter=reporter, scenes=True)
+            out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
+        else:
+            for (m, lab), (prob, algo, x0) in grad.items():
+                reporter.phase(f"{m} on {lab} (alone)")
+                out[(m, lab)] = run_gradient(prob, x0, method=algo,
+                                             max_steps=budget.max_steps, should_stop=stop)
+                if stop():
+                    break
+    timing["gradient_s"] = time.perf_counter() - t
+    timing["gradient_runs"] = len(grad)
+    for k, r in out.items():  # an interrupted search's checkpoint stays, for --resume
+        if not r.interrupted:
+            (checkpoints / f"{k[0]}@{k[1]}.json").unlink(missing_ok=True)
+    return out
 
 
 def success(rec: dict, f_req: float) -> bool:
@@ -375,9 +457,7 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
         w.writerow([m, n_ok, len(rs), f"{n_ok / len(rs):.3f}", rates[m][2],
                     f"{rates[m][3]:.4f}", f"{rates[m][4]:.4f}"])
     atomic_write_text(out / "rates.csv", buf.getvalue())
-    budget = ("quick budget (greedy: 2 rounds per stage, gradient: 10 steps per stage)"
-              if settings["quick"] else f"budget: greedy {settings['greedy_max_rounds'] or 'the config'}"
-              f" rounds per stage, gradient {settings['gradient_max_steps']} steps per stage")
+    budget = _budget_text(settings)
     md = [f"# jaxbrach robustness: {model}", "",
           f"Config `{_rel(settings['config'])}`; perturbations `{' '.join(settings['perturb'])}`"
           f" (one at a time; `scenes/` holds each scene's configs); {budget}"
@@ -420,6 +500,9 @@ def _rel(path) -> str:
 
 def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_req: float,
                  title: str) -> None:
+    """Margin achieved per method x scene: the searches on each scene (left) and, for the
+    searches, their nominal plan replayed on each scene (right, same rows); each cell
+    shows the margin, a check mark for a success; rows are labelled with their successes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -428,20 +511,90 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
 
     from ..io._plots import _save
 
-    z = np.array([[cells[m][lab]["margin"] for lab in labels] for m in rows])
-    fig, ax = plt.subplots(figsize=(1.3 * len(labels) + 3, 0.42 * len(rows) + 1.6))
+    main = [m for m in rows if not m.endswith("_plan")]
+    plans = [f"{m}_plan" if f"{m}_plan" in rows else None for m in main]
+    panels = [("searched (or run) on each scene", main)]
+    if any(plans):
+        panels.append(("nominal plan replayed on each scene", plans))
     norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=3.0)
-    im = ax.imshow(np.clip(z, 0, 3), cmap="RdYlGn_r", norm=norm, aspect="auto")
-    for i, m in enumerate(rows):
-        for j, lab in enumerate(labels):
-            r = cells[m][lab]
-            ok = success(r, f_req)
-            ax.text(j, i, f"{r['margin']:.2f}{' ✓' if ok else ''}", ha="center", va="center",
-                    fontsize=8, fontweight="bold" if ok else "normal")
-    ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=8)
-    ax.set_yticks(range(len(rows)), rows, fontsize=8)
-    ax.set_title(title, fontsize=9)
-    cb = fig.colorbar(im, ax=ax, fraction=0.04)
-    cb.set_label("closest approach / grasp radius (clipped at 3)", fontsize=8)
-    fig.tight_layout()
+    fig, axes = plt.subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
+                             figsize=(1.05 * len(labels) * len(panels) + 4.2,
+                                      0.46 * len(main) + 2.2))
+    im = None
+    for ax, (name, ms) in zip(axes[0], panels, strict=True):
+        z = np.array([[cells[m][lab]["margin"] if m else np.nan for lab in labels]
+                      for m in ms], float)
+        im = ax.imshow(np.clip(z, 0, 3), cmap="RdYlGn_r", norm=norm, aspect="auto")
+        for i, m in enumerate(ms):
+            if m is None:
+                ax.text(len(labels) / 2 - 0.5, i, "(not a search)", ha="center",
+                        va="center", fontsize=7.5, color="0.4")
+                continue
+            for j, lab in enumerate(labels):
+                r = cells[m][lab]
+                ok = success(r, f_req)
+                v = r["margin"]
+                dark = v > 2.2 or v < 0.25  # white on the ends of the colour map
+                ax.text(j, i, (f"{v:.2f}" if v < 10 else f"{v:.0f}") + (" ✓" if ok else ""),
+                        ha="center", va="center", fontsize=7.5,
+                        color="white" if dark else "black",
+                        fontweight="bold" if ok else "normal")
+        ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right", fontsize=8)
+        ax.set_xticks(np.arange(len(labels) + 1) - 0.5, minor=True)
+        ax.set_yticks(np.arange(len(ms) + 1) - 0.5, minor=True)
+        ax.grid(which="minor", color="white", lw=1.2)
+        ax.tick_params(which="minor", length=0)
+        ax.set_title(name, fontsize=9)
+
+    def lab_of(m):
+        n_ok = sum(success(cells[m][lab], f_req) for lab in labels)
+        return f"{m}  ({n_ok}/{len(labels)})"
+
+    axes[0][0].set_yticks(range(len(main)), [lab_of(m) for m in main], fontsize=8)
+    if len(panels) > 1:
+        right = axes[0][1].secondary_yaxis("right")
+        counts = [f"({sum(success(cells[p][lab], f_req) for lab in labels)}/{len(labels)})"
+                  if p else "" for p in plans]
+        right.set_yticks(range(len(main)), counts, fontsize=8)
+        right.tick_params(length=0)
+    fig.suptitle(title, fontsize=9.5)
+    cb = fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03, pad=0.02)
+    cb.set_label("closest approach / grasp radius (clipped at 3; ✓ = success)", fontsize=8)
     _save(fig, path)
+
+
+def rewrite(out: str | Path) -> dict:
+    """Re-render a finished run's tables and heat map from its ``results.json``."""
+    out = Path(out)
+    res = read_json(out / "results.json", "robustness results").data
+    timing = read_json(out / "timing.json", "robustness timing").data \
+        if (out / "timing.json").exists() else {}
+    _render(out, res["cells"], res["settings"], _config_model(out),
+            timing.get("whole_run_s", math.nan))
+    return res
+
+
+def _config_model(out: Path) -> str:
+    """The model's name, from the nominal scene's ``model.toml``."""
+    return str(read_toml(out / "scenes" / "nominal" / "model.toml").data["name"])
+
+
+def _budget_text(settings: dict) -> str:
+    grad = any("bfgs" in m for m in settings["methods"])
+    if settings["quick"]:
+        return "quick budget: greedy 2 rounds" + (", gradient 10 steps" if grad else "") + \
+            " per stage"
+    r = settings["greedy_max_rounds"]
+    rounds = f"at most {r} rounds" if r else "at most the config's max_rounds"
+    return (f"greedy {rounds} per stage" + (
+        f", gradient {settings['gradient_max_steps']} steps per stage" if grad
+        else "; no gradient rows"))
+
+
+def heatmap_title(model: str, settings: dict) -> str:
+    budget = _budget_text(settings)
+    req = settings["required_margin"]
+    need = f"searches require {settings['margin']:g}" if settings["margin"] else \
+        "no margin required of the searches"
+    return (f"{model}: margin achieved = closest approach / grasp radius\n({budget}; {need}; "
+            f"success = grasped with margin <= {req:g})")
