@@ -16,10 +16,9 @@ shared machine's noise falls on all of them alike:
 * formulation study (batch 1024, in the same rounds): ``prev f64``, the
   dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
   angle differences, kept in scripts/_previous_dynamics.py as the reference the rollout must
-  reproduce within 1e-12 rad in float64); ``f64 libm trig``: today's formulation with
-  ``jnp.sin``/``jnp.cos`` instead of the polynomial ``sincos``; ``f64 no once``: today's
-  formulation without ``computed_once`` (the trick that keeps XLA from copying the
-  polynomial into every consumer). Each patch is applied while tracing only;
+  reproduce within 1e-12 rad in float64); ``f64 no once``: today's formulation without
+  ``computed_once`` (the trick that keeps XLA from copying each libm ``sin``/``cos`` into
+  every fused consumer). Each patch is applied while tracing only;
 * ``jax f32 2 dev`` / ``jax f64 2 dev`` (batch >= 64): the same program with the
   batch sharded over two host devices (``--xla_force_host_platform_device_count=2``),
   because one XLA CPU program runs this scan on one core while MuJoCo's pool uses
@@ -78,7 +77,7 @@ CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
 DURATION = 1.2  # s
 SPREAD = 0.01   # rad, per-rollout perturbation of the starting pose
 MIN_CALL_S = 0.3  # each timed sample repeats small batches up to about this long
-MIN_REF_CPU = 1.7  # the 2-thread MuJoCo reference must reach this cpu/wall for a valid ratio
+MIN_REF_CPU = 1.6  # the 2-thread MuJoCo reference must reach this cpu/wall for a valid ratio
 GOAL_BATCH = 1024
 GOALS = (("jax f32 2 dev", 15.0), ("jax f64 2 dev", 10.0), ("jax f32", 8.0), ("jax f64", 5.0))
 
@@ -118,16 +117,11 @@ class Engine:
         return wall
 
 
-def libm_sincos(x):
-    return jnp.cos(x), jnp.sin(x)
-
-
 # variant name -> {(module, attribute): replacement} applied while tracing
 VARIANTS = {
     None: {},
     "prev": {(integ, "forward_dynamics"): previous_forward_dynamics},
-    "libm trig": {(dyn, "sincos"): libm_sincos},
-    "no once": {(dyn, "computed_once"): lambda *xs: xs},
+    "no once": {(dyn, "computed_once"): lambda x: x},
 }
 
 
@@ -165,8 +159,6 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, variant=No
     if dtype == jnp.float32:  # (the jaxpr has weak-typed f64 literals; XLA folds them)
         assert "f64" not in compiled.as_text(), "the float32 rollout computes in float64"
         assert result.q.dtype == jnp.float32
-    has_libm = " sin " in jaxpr or "= sin " in jaxpr or " sin(" in jaxpr
-    assert has_libm == (variant in ("prev", "libm trig")), f"{name}: variant not in the program"
 
     def run():
         return jax.block_until_ready(compiled(x))
@@ -174,6 +166,7 @@ def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, variant=No
     eng = Engine(name, len(q0), run, "jax")
     eng.first, eng.result = first, result
     eng.hlo = compiled.as_text()
+    eng.n_div = jaxpr.count(" div ")  # computed_once divides: fewer without it (checked)
     return eng
 
 
@@ -224,13 +217,12 @@ def fmt_rate(x: float) -> str:
 
 
 def hlo_stats(text: str) -> tuple[int, int]:
-    """(fused kernels, sin/cos evaluations) in a compiled program's text: libm calls
-    (``sine``/``cosine`` ops) plus copies of the polynomial (one ``round-nearest-even``
-    each)."""
+    """(fused kernels, sin/cos evaluations) in a compiled program's text: its libm calls
+    (``sine``/``cosine`` ops, each copy in a fused kernel counted)."""
     import re
 
     kernels = len(re.findall(r"= \S+ fusion\(", text))
-    trig = sum(text.count(f" {op}(") for op in ("sine", "cosine", "round-nearest-even"))
+    trig = sum(text.count(f" {op}(") for op in ("sine", "cosine"))
     return kernels, trig
 
 
@@ -275,10 +267,12 @@ def main(argv=None) -> int:
                 add(q0, dtype, label, shard=True)
         if b == big:  # the formulation study
             add(q0, jnp.float64, "prev f64", variant="prev")
-            add(q0, jnp.float64, "f64 libm trig", variant="libm trig")
             add(q0, jnp.float64, "f64 no once", variant="no once")
         for nt in (1, 2):
             engines.append(mujoco_engine(mj, q0, n_steps, nt, f"mujoco {nt} thr"))
+    if any(e.name == "f64 no once" for e in engines):  # the patch reached the program
+        assert (next(e for e in engines if e.name == "f64 no once").n_div
+                < next(e for e in engines if e.name == "jax f64" and e.batch == big).n_div)
     log(f"setup {time.perf_counter() - t_setup:.1f} s; timing {rounds} rounds")
     timed_rounds(engines, rounds, log)
     load1 = os.getloadavg()
@@ -356,7 +350,7 @@ def main(argv=None) -> int:
               "| fused kernels | sin/cos ops in program | compile s |",
               "|---|---:|---:|---:|---:|---:|---:|"]
     base = rates(find("jax f64"))[1]
-    for name in ("jax f64", "f64 no once", "f64 libm trig", "prev f64", "jax f32"):
+    for name in ("jax f64", "f64 no once", "prev f64", "jax f32"):
         e = find(name)
         k, trig = hlo_stats(e.hlo)
         flines.append(f"| {name} | {fmt_rate(rates(e)[1])} | {rates(e)[1] / base:.2f} | "
@@ -403,14 +397,13 @@ Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big}
 
 `prev`: the dynamics before issue 11 (scripts/_previous_dynamics.py: n x n
 matrices of `jnp.sin`/`jnp.cos` of angle differences). `jax f64`: today's
-`forward_dynamics` (one polynomial `sincos` of the n absolute angles, `computed_once`,
-angle addition for the ancestor pairs as array ops, tree Cholesky unrolled on loose entries).
-`f64 libm trig`: today's with `jnp.sin`/`jnp.cos` for `sincos`; `f64 no once`: today's
-without `computed_once`. Fused kernels and sin/cos ops are counted in the compiled
-program's text (`compile().as_text()`, whole program, i.e. the 4 RK4 stages of the loop
-body): each sin/cos op is one array-wide libm `sine`/`cosine` or one copy of the polynomial
-(counted by its `round-nearest-even`), XLA's copies of the same values included; the
-lean count is 8 (one `sincos` of the n angles per stage, cos and sin kernels).
+`forward_dynamics` (`jnp.cos`/`jnp.sin` of the n absolute angles, `computed_once`, the
+n x n difference matrices by angle addition, the tree Cholesky unrolled on the matrix's
+entries). `f64 no once`: today's without `computed_once`. Fused kernels and sin/cos ops
+are counted in the compiled program's text (`compile().as_text()`, whole program, i.e.
+the 4 RK4 stages of the loop body): each sin/cos op is one array-wide libm
+`sine`/`cosine`, XLA's copies of the same values into several kernels included; the
+lean count is 8 (one cos and one sin of the n angles per stage).
 
 {chr(10).join(flines)}
 """

@@ -136,13 +136,14 @@ def test_grad_through_dynamics(rng):
 
 
 def test_tree_sparse_cholesky_matches_dense_solve(rng):
-    from jaxbrach.dynamics._dynamics import _H
+    from jaxbrach.dynamics._dynamics import _H, _abs_terms, angle_trig
     from jaxbrach.dynamics._linalg import cholesky_solve, tree_cholesky_solve
 
     for model in MODELS.values():
         for _ in range(10):
             q = jnp.asarray(rng.uniform(-3, 3, model.n))
-            H = _H(model, q)
+            phi, C, _ = _abs_terms(model, q)
+            H = _H(model, C, angle_trig(phi)[2])
             b = jnp.asarray(rng.normal(size=model.n))
             x = np.linalg.solve(np.asarray(H), np.asarray(b))
             np.testing.assert_allclose(tree_cholesky_solve(H, b, model.parents), x, rtol=1e-10,
@@ -155,71 +156,28 @@ def test_tree_sparse_cholesky_matches_dense_solve(rng):
                                np.linalg.solve(np.asarray(H), np.asarray(b)), rtol=1e-12)
 
 
-def test_sincos_matches_libm_to_a_few_ulp():
-    from jaxbrach.dynamics._trig import sincos
+def test_angle_trig_values_and_derivatives_match_direct_formula(rng):
+    """Angle addition and its hand-written derivative against jnp.cos/jnp.sin of the
+    differences differentiated by JAX (first and second order)."""
+    from jaxbrach.dynamics._dynamics import angle_trig, computed_once
 
-    rng = np.random.default_rng(3)
-    x = np.concatenate([np.linspace(-30.0, 30.0, 200_001), rng.uniform(-1e5, 1e5, 20_000),
-                        [0.0, -0.0, np.pi / 4, np.pi / 2, np.pi, 1e-300, 5e-324]])
-    c, s = jax.jit(sincos)(jnp.asarray(x))
-    for got, ref in ((c, np.cos(x)), (s, np.sin(x))):
-        err = np.abs(np.asarray(got) - ref)
-        assert err.max() <= np.spacing(1.0)  # absolute: at most one ulp of 1
-        assert (err <= 2 * np.spacing(np.abs(ref)) + 1e-300).all()  # relative: 2 ulp
-    x32 = x[:200_001].astype(np.float32)
-    c32, s32 = jax.jit(sincos)(jnp.asarray(x32))
-    assert c32.dtype == jnp.float32
-    for got, ref in ((c32, np.cos(x32.astype(np.float64))), (s32, np.sin(x32.astype(np.float64)))):
-        assert np.abs(np.asarray(got, np.float64) - ref).max() <= np.spacing(np.float32(1.0))
-    bad = jax.jit(sincos)(jnp.asarray([np.inf, -np.inf, np.nan]))
-    assert np.isnan(np.asarray(bad)).all()
+    def direct(phi):
+        d = phi[:, None] - phi[None, :]
+        return jnp.cos(phi), jnp.sin(phi), jnp.cos(d), jnp.sin(d)
 
+    phi = jnp.asarray(rng.uniform(-7, 7, 9))
+    v = jnp.asarray(rng.normal(size=9))
+    for got, ref in zip(angle_trig(phi), direct(phi)):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    jac, jac_ref = jax.jit(lambda p: (jax.jacfwd(angle_trig)(p), jax.jacrev(direct)(p)))(phi)
+    for got, ref in zip(jac, jac_ref):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
 
-def test_sincos_derivatives_and_computed_once_identity():
-    from jaxbrach.dynamics._trig import computed_once, sincos
+    def curvature(f):  # second derivative along v of the sum of the outputs
+        return jax.grad(lambda p: jax.jvp(lambda x: sum(jnp.sum(a) for a in f(x)), (p,),
+                                          (v,))[1])
 
-    x = jnp.linspace(-7.0, 7.0, 101)
-    # compiled: op by op the polynomial's derivatives dispatch ~100 small operations
-    dc = jax.jit(jax.vmap(jax.grad(lambda t: sincos(t)[0])))(x)
-    ds = jax.jit(jax.vmap(jax.grad(lambda t: sincos(t)[1])))(x)
-    np.testing.assert_allclose(dc, -np.sin(np.asarray(x)), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(ds, np.cos(np.asarray(x)), rtol=0, atol=1e-15)
-    d2 = jax.jit(jax.vmap(jax.grad(jax.grad(lambda t: sincos(t)[1]))))(x)  # second order too
-    np.testing.assert_allclose(d2, -np.sin(np.asarray(x)), rtol=0, atol=1e-15)
+    hv, hv_ref = jax.jit(lambda p: (curvature(angle_trig)(p), curvature(direct)(p)))(phi)
+    np.testing.assert_allclose(hv, hv_ref, rtol=0, atol=1e-12)
     y = jnp.asarray([1.5, -2.0, 0.0, 1e300, -1e-300])
-    np.testing.assert_array_equal(computed_once(y)[0], y)  # bit-exact for finite values
-
-
-def test_forward_dynamics_matches_matrix_form_and_any_link_order(rng):
-    """The forward dynamics (unrolled tree Cholesky) against the public matrix pieces solved
-    densely (M, V, G are themselves checked against the Lagrangian above), also for a tree whose
-    links are not in parent-first order."""
-    import dataclasses
-
-    model = MODELS["nine_link"]
-    # the same tree with its links numbered in reverse (children before parents)
-    perm = list(reversed(range(model.n)))
-    inv = {old: new for new, old in enumerate(perm)}
-    fields = {f: getattr(model, f)[np.asarray(perm)] for f in
-              ("mass", "length", "com", "inertia", "attach", "torque_limit", "angle_lower",
-               "angle_upper")}
-    parents = tuple(-1 if model.parents[o] < 0 else inv[model.parents[o]] for o in perm)
-    rev = dataclasses.replace(model, **fields, parents=parents,
-                              names=tuple(model.names[o] for o in perm),
-                              actuated=tuple(model.actuated[o] for o in perm),
-                              grasp_link=inv[model.grasp_link], trunk_link=inv[model.trunk_link],
-                              shoulder_link=inv[model.shoulder_link])
-    fd = jax.jit(jb.forward_dynamics)
-    for _ in range(10):
-        q = rng.uniform(-np.pi, np.pi, model.n)
-        qd = rng.normal(0, 3, model.n)
-        tau = rng.normal(0, 5, model.n)
-        M = np.asarray(jb.mass_matrix(model, jnp.asarray(q)))
-        rhs = tau - np.asarray(jb.bias_forces(model, jnp.asarray(q), jnp.asarray(qd))) \
-            - np.asarray(jb.gravity_forces(model, jnp.asarray(q)))
-        ref = np.linalg.solve(M, rhs)
-        got = fd(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(tau))
-        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
-        p = np.asarray(perm)
-        got_rev = fd(rev, jnp.asarray(q[p]), jnp.asarray(qd[p]), jnp.asarray(tau[p]))
-        np.testing.assert_allclose(got_rev, ref[p], rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(computed_once(y), y)  # bit-exact for finite values

@@ -16,26 +16,73 @@ coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-spars
 Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
 ``q'' = A^{-1} phi''`` — no inverse is formed.
 
-All trigonometry is one :func:`~._trig.sincos` of the ``n`` absolute angles; the angle
-differences follow by angle addition, as array operations over the tree's ancestor pairs
-(:func:`_link_terms`). :func:`forward_dynamics`, the rollout's inner loop, hands the
-entries to the unrolled tree Cholesky as separate values (see its docstring for why).
+The trigonometry (:func:`angle_trig`, used by every function here) is ``jnp.cos`` and
+``jnp.sin`` of the ``n`` absolute angles only; the ``n x n`` matrices of
+``cos``/``sin(phi_k - phi_l)`` follow by angle addition. Three measured reasons
+(issue 11; 9-link, RK4, float64 unless said; scripts/bench_rollout.py and
+scripts/bench_compile.py, loaded shared machine, so ratios only):
+
+* ``2n`` libm calls per evaluation instead of ``2n^2``: on XLA's CPU backend ``sin``/``cos``
+  are scalar libm calls, 45-80 % of the rollout's time before issue 11.
+* :func:`computed_once` on ``cos phi`` and ``sin phi``: XLA otherwise copies each libm call
+  into every fused kernel that consumes it (the angle-addition products feed dozens of
+  them); batch-1024 rollouts took 13.3 s without it against 4.8 s with it (2.8x faster
+  than before issue 11 at 13.3 -> 4.8... see results/bench/rollout.md).
+* a ``custom_jvp`` giving the derivative of the difference matrices directly,
+  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``: differentiating the
+  angle-addition products instead made the gradient programs ~25 % larger to compile.
+
+A polynomial ``sincos`` (vectorisable arithmetic) and a hybrid of gathers at the ancestor
+pairs with the Cholesky on loose entries were measured too (git history of this file,
+issue 11): faster per batched float32 rollout, but both made the compile-bound tests
+(single rollouts, op-by-op calls of the public functions) 1.2-1.4x slower.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import tree_cholesky_solve_entries, tree_index
-from ._trig import computed_once, sincos
+from ._linalg import tree_cholesky_solve
 
 
 def _A(model: Model, dtype) -> Array:
     return jnp.asarray(ancestor_matrix(model), dtype)
+
+
+def computed_once(x: Array) -> Array:
+    """``x`` unchanged, but materialised once by XLA rather than copied into each consumer.
+
+    XLA's CPU fusion duplicates a producer into every fused kernel that consumes it unless
+    the producer ends in an op it treats as expensive to repeat (a divide);
+    ``lax.optimization_barrier`` is removed before fusion and a division by a constant 1 is
+    folded. So ``x`` is divided by ``x * 0 + 1``: exactly 1 for finite ``x`` (bit-exact
+    result), NaN for non-finite ``x``, which stays non-finite either way.
+    """
+    return x / (x * 0.0 + 1.0)
+
+
+@jax.custom_jvp
+def angle_trig(phi: Array) -> tuple[Array, Array, Array, Array]:
+    """``(cos phi, sin phi, cos(phi_k - phi_l), sin(phi_k - phi_l))`` of the (n,) absolute
+    angles ``phi`` (rad): two (n,) and two (n, n) arrays, from ``2n`` libm calls and angle
+    addition (reasons measured in the module docstring)."""
+    c, s = computed_once(jnp.cos(phi)), computed_once(jnp.sin(phi))
+    cosd = c[:, None] * c[None, :] + s[:, None] * s[None, :]
+    sind = s[:, None] * c[None, :] - c[:, None] * s[None, :]
+    return c, s, cosd, sind
+
+
+@angle_trig.defjvp
+def _angle_trig_jvp(primals, tangents):
+    (phi,), (dphi,) = primals, tangents
+    c, s, cosd, sind = angle_trig(phi)
+    dd = dphi[:, None] - dphi[None, :]
+    return (c, s, cosd, sind), (-s * dphi, c * dphi, -sind * dd, cosd * dd)
 
 
 def _abs_terms(model: Model, q: Array):
@@ -47,70 +94,31 @@ def _abs_terms(model: Model, q: Array):
     return phi, C, w
 
 
-def _link_terms(model: Model, q: Array, qd: Array | None = None):
-    """The equations of motion in absolute coordinates, on the nonzero entries only.
-
-    Returns ``(d, o, h, g)``: ``d`` (n,) the diagonal of the inertia matrix ``H`` and
-    ``o`` (P,) its entries ``H[k, j]`` at the ancestor pairs of ``_linalg.tree_index`` (the
-    zeros of ``C`` are never formed); ``h`` (n,) the Coriolis/centrifugal and ``g`` (n,)
-    the gravity terms (``h`` is ``None`` without ``qd``).
-
-    All trigonometry is one :func:`sincos` of the n absolute angles, computed once
-    (:func:`computed_once`); the pairs follow by angle addition,
-    ``cos(phi_k - phi_j) = c_k c_j + s_k s_j``, ``sin(phi_k - phi_j) = s_k c_j - c_k s_j``
-    (2n trig evaluations instead of 2n^2).
-
-    Written as array operations over the P pairs (gathers at the static indices of
-    ``tree_index``, sums into the links as products with its 0/1 matrices), not as Python
-    loops over links and pairs: measured on a scan of 100 9-link evaluations (float64,
-    ``jax.grad``, shared machine at load ~10), XLA compiled the gradient in 5.9 s of CPU
-    time against 14.3 s for the per-link loops (2065 StableHLO ops against 3755; 8.7 s for
-    the n x n matrices of libm sin/cos before issue 11), and called op by op (the public
-    ``mass_matrix``, ``bias_forces``, ...) it dispatches a few dozen operations, not
-    hundreds.
-    """
-    ix = tree_index(model.parents)
-    phi, C, w = _abs_terms(model, q)
-    c, s = computed_once(*sincos(phi))
-    ck, sk, cj, sj = c[ix.k], s[ix.k], c[ix.j], s[ix.j]
-    Ckj = C[ix.k, ix.j]
-    d = jnp.diagonal(C) + model.inertia
-    o = Ckj * (ck * cj + sk * sj)  # C[k, j] cos(phi_k - phi_j)
-    g = model.gravity * w * s
-    if qd is None:
-        return d, o, None, g
-    # h_k = sum_l C[k, l] sin(phi_k - phi_l) phid_l^2 over the relatives l of k (l != k)
-    phid = _A(model, q.dtype) @ qd
-    cs = Ckj * (sk * cj - ck * sj)  # C[k, j] sin(phi_k - phi_j)
-    h = (jnp.asarray(ix.sum_k, q.dtype) @ (cs * phid[ix.j] ** 2)
-         - jnp.asarray(ix.sum_j, q.dtype) @ (cs * phid[ix.k] ** 2))
-    return d, o, h, g
-
-
-def _H(model: Model, q: Array) -> Array:
+def _H(model: Model, C: Array, cosd: Array) -> Array:
     """(n, n) kg m^2, the inertia matrix in absolute coordinates."""
-    ix = tree_index(model.parents)
-    d, o, _, _ = _link_terms(model, q)
-    return (jnp.diag(d) + jnp.zeros((model.n, model.n), d.dtype).at[ix.k, ix.j].set(o)
-            .at[ix.j, ix.k].set(o))
+    return C * cosd + jnp.diag(model.inertia)
 
 
 def mass_matrix(model: Model, q: Array) -> Array:
     """(n, n) kg m^2, the joint-space inertia matrix M(q); symmetric positive definite."""
+    phi, C, _ = _abs_terms(model, q)
     A = _A(model, q.dtype)
-    return A.T @ _H(model, q) @ A
+    return A.T @ _H(model, C, angle_trig(phi)[2]) @ A
 
 
 def bias_forces(model: Model, q: Array, qd: Array) -> Array:
     """(n,) N m, the centrifugal and Coriolis vector V(q, q')."""
-    h = _link_terms(model, q, qd)[2]
-    return _A(model, q.dtype).T @ h
+    phi, C, _ = _abs_terms(model, q)
+    A = _A(model, q.dtype)
+    phid = A @ qd
+    h = (C * angle_trig(phi)[3]) @ (phid * phid)
+    return A.T @ h
 
 
 def gravity_forces(model: Model, q: Array) -> Array:
     """(n,) N m, the gravity vector G(q) (= dU/dq)."""
-    g = _link_terms(model, q)[3]
-    return _A(model, q.dtype).T @ g
+    phi, _, w = _abs_terms(model, q)
+    return _A(model, q.dtype).T @ (model.gravity * w * jnp.sin(phi))
 
 
 def _parent_difference(model: Model, x: Array) -> Array:
@@ -134,38 +142,27 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     ``tau`` (n,) N m are joint torques (as given: mask passive joints yourself, or
     use the simulator, which does); ``q_ext`` (n,) generalised external forces,
     e.g. from :func:`external_force`.
-
-    Solved in absolute coordinates, ``H phi'' = A^{-T} f - h - g``, with the tree-sparse
-    Cholesky of ``_linalg`` unrolled on the entries of :func:`_link_terms` split into
-    separate values, then ``q'' = A^{-1} phi''``. Separate values because under ``vmap``
-    each is one contiguous batch vector: a batch of 1024 9-link evaluations took 0.90 ms
-    of CPU time against 4.5 ms with the Cholesky by depth levels in array operations
-    on ``(batch, entries)`` arrays, and 3.4 ms with the formulation before issue 11
-    (scripts/_previous_dynamics.py; same measurement as in :func:`_link_terms`).
     """
-    n, par = model.n, model.parents
-    ix = tree_index(par)
-    d, o, h, g = _link_terms(model, q, qd)
+    phi, C, w = _abs_terms(model, q)
+    A = _A(model, q.dtype)
+    phid = A @ qd
+    _, s, cosd, sind = angle_trig(phi)
+    h = (C * sind) @ (phid * phid)
+    g = model.gravity * w * s
     f = tau if q_ext is None else tau + q_ext
-    rhs = _children_difference(model, f) - h - g  # A^{-T} f - h - g
-    H = dict(zip(zip(range(n), range(n)), _entries(d)))
-    H.update(zip(zip(ix.k.tolist(), ix.j.tolist()), _entries(o)))
-    x = jnp.stack(tree_cholesky_solve_entries(H, _entries(rhs), par))
-    return _parent_difference(model, x)
-
-
-def _entries(x: Array) -> list[Array]:
-    """The entries of a vector as separate values (one ``split``, not one slice each)."""
-    return [v.reshape(v.shape[1:]) for v in jnp.split(x, x.shape[0])]
+    rhs = _children_difference(model, f) - h - g
+    return _parent_difference(model, tree_cholesky_solve(_H(model, C, cosd), rhs,
+                                                         model.parents))
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
     """(kinetic J, potential J); potential ``M g y_COM`` is zero at world ``y = 0``, which is
     the holding bar only when ``model.anchor`` is at y = 0 (as in the shipped models)."""
-    phi, _, w = _abs_terms(model, q)
+    phi, C, w = _abs_terms(model, q)
     phid = _A(model, q.dtype) @ qd
-    ke = 0.5 * phid @ (_H(model, q) @ phid)
-    y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-jnp.cos(phi))
+    c, _, cosd, _ = angle_trig(phi)
+    ke = 0.5 * phid @ (_H(model, C, cosd) @ phid)
+    y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-c)
     return ke, model.gravity * y_com
 
 
