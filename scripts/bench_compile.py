@@ -13,8 +13,9 @@ Each is traced and lowered (``jax.jit(f).lower``), compiled (``Lowered.compile``
 compile, and the program's size: ops in the lowered StableHLO, instructions and fused
 kernels in the optimized HLO. Variants (formulations of ``forward_dynamics``), applied
 while tracing only, interleaved in the same rounds: ``today`` (the package) and ``prev``
-(the dynamics before issue 11: ``scripts/bench_rollout.py``'s
-``previous_forward_dynamics``).
+(the dynamics before issue 11: ``scripts/_previous_dynamics.py``); with
+``--variants today,prev,no jvp`` also ``no jvp`` (today's without the ``custom_jvp`` of
+``angle_trig``).
 
 Usage::
 
@@ -57,10 +58,23 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _without_custom_jvp(*args, **kwargs):
+    """Today's ``forward_dynamics`` with ``angle_trig``'s hand-written derivative removed
+    (JAX differentiates the angle-addition products instead)."""
+    import jaxbrach.dynamics._dynamics as dyn
+
+    orig = dyn.angle_trig
+    dyn.angle_trig = orig.fun
+    try:
+        return dyn.forward_dynamics(*args, **kwargs)
+    finally:
+        dyn.angle_trig = orig
+
+
 def variants() -> dict:
     from _previous_dynamics import previous_forward_dynamics
 
-    return {"today": None, "prev": previous_forward_dynamics}
+    return {"today": None, "prev": previous_forward_dynamics, "no jvp": _without_custom_jvp}
 
 
 def program(model, case: str):

@@ -16,26 +16,28 @@ coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-spars
 Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
 ``q'' = A^{-1} phi''`` — no inverse is formed.
 
-The trigonometry (:func:`angle_trig`, used by every function here) is ``jnp.cos`` and
+The trigonometry (:func:`angle_trig`, shared by every function here) is ``jnp.cos`` and
 ``jnp.sin`` of the ``n`` absolute angles only; the ``n x n`` matrices of
-``cos``/``sin(phi_k - phi_l)`` follow by angle addition. Three measured reasons
-(issue 11; 9-link, RK4, float64 unless said; scripts/bench_rollout.py and
-scripts/bench_compile.py, loaded shared machine, so ratios only):
+``cos``/``sin(phi_k - phi_l)`` follow by angle addition. Measured reasons (issue 11;
+9-link, RK4, float64, scripts/bench_rollout.py and scripts/bench_compile.py; the shared
+machine was loaded, so same-process ratios only):
 
 * ``2n`` libm calls per evaluation instead of ``2n^2``: on XLA's CPU backend ``sin``/``cos``
   are scalar libm calls, 45-80 % of the rollout's time before issue 11.
-* :func:`computed_once` on ``cos phi`` and ``sin phi``: XLA otherwise copies each libm call
-  into every fused kernel that consumes it (the angle-addition products feed dozens of
-  them); batch-1024 rollouts took 13.3 s without it against 4.8 s with it (2.8x faster
-  than before issue 11 at 13.3 -> 4.8... see results/bench/rollout.md).
-* a ``custom_jvp`` giving the derivative of the difference matrices directly,
-  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``: differentiating the
-  angle-addition products instead made the gradient programs ~25 % larger to compile.
+* :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each libm
+  call into every fused kernel that consumes it (the angle-addition products feed many),
+  and angle addition is then *slower* than the ``2n^2`` direct calls: a batch of 1024
+  rollouts of 480 steps took 13.3 s without it, 4.8 s with it, 9.0 s before issue 11
+  (same process, interleaved).
+* a ``custom_jvp`` giving the derivatives of the difference matrices directly,
+  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``: a gradient through a
+  3-link rollout lowers to 3646 StableHLO ops with it, 4458 when JAX differentiates the
+  angle-addition products (3502 before issue 11), and runs 6.2 against 8.1 ms.
 
-A polynomial ``sincos`` (vectorisable arithmetic) and a hybrid of gathers at the ancestor
-pairs with the Cholesky on loose entries were measured too (git history of this file,
-issue 11): faster per batched float32 rollout, but both made the compile-bound tests
-(single rollouts, op-by-op calls of the public functions) 1.2-1.4x slower.
+Tried and dropped for issue 11 (git history of this file): a polynomial ``sincos`` and
+gathers at the tree's ancestor pairs feeding the Cholesky as loose entries. They ran
+batched float32 rollouts faster, but made the compile-bound tests (single rollouts, the
+public functions called op by op) 1.2-1.4x slower, with 1.6-2.3x the StableHLO ops.
 """
 
 from __future__ import annotations
