@@ -32,7 +32,6 @@ hold gains ``0 <= kp <= 1e7`` N/m, ``0 <= kd <= 1e5`` N s/m.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -189,7 +188,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                                  lo=-36000.0, hi=36000.0, unit="deg/s"))
     sc_t = (t if "scene" in t else base).table("scene")
     scene = scene_from_table(sc_t)
-    p0 = np.asarray(palm(model, jnp.asarray(q0)))
+    p0 = np.asarray(jax.jit(palm)(model, q0))  # one program, not op by op
     rear = np.asarray(scene.rear_bar)
     if np.all(np.isnan(rear)):
         scene = scene.with_rear_bar(p0)
@@ -197,7 +196,8 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
                          "(within grasp_radius), or omit it to place the bar there",
                          rear.tolist())
-    scene = jax.tree_util.tree_map(lambda x: jnp.asarray(x, model.mass.dtype), scene)
+    scene = jax.tree_util.tree_map(lambda x: jax.device_put(np.asarray(x, model.mass.dtype)),
+                                   scene)
     if controller is not None:
         if "hold" in t:
             raise t.error("hold", "no [hold] for a tailored run (the controller file sets it)",
@@ -298,6 +298,7 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 
     model, scene = cfg.model, cfg.scene
     out.mkdir(parents=True, exist_ok=True)
+    traj = jax.device_get(traj)  # host arrays: cutting and indexing compile nothing
     feats = {k: v.item() for k, v in swing_features(model, scene, traj, cfg.release).items()}
     grasp_t = float(feats["grasp_time_s"]) if feats["grasped"] else None
     n_sim = int(traj.t.shape[0] - 1)
@@ -347,8 +348,9 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
             cfg.controller.resolved(), header=f"resolved from {cfg.controller_path}"))
     atomic_write_text(out / "model.toml", to_toml(model_to_dict(model),
                                                   header=f"resolved from {cfg.model_path}"))
+    weight = float(np.sum(np.asarray(model.mass))) * float(model.gravity)
     plot_energy_distance(out / "energy_distance.png", traj.t, e["kinetic"], e["com_height"],
-                         dist, weight_N=float(model.total_mass * model.gravity), title=title,
+                         dist, weight_N=weight, title=title,
                          grasp_radius=float(scene.grasp_radius), release=cfg.release,
                          grasp_time=grasp_t, reference=_reference_marks(model.name, row))
     t_last = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
@@ -401,8 +403,12 @@ def scene_bars(model, scene) -> dict[str, np.ndarray]:
 
 
 def half_step_trajectory(cfg: FreeSwingConfig) -> Trajectory:
-    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check)."""
-    return experiment_trajectory(dataclasses.replace(cfg, dt=cfg.dt / 2))
+    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check), as
+    two calls of the run's own compiled program (``simulate(..., chunks=2)``)."""
+    controller, params = cfg.controller_params()
+    n = int(round(cfg.duration / cfg.dt))
+    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt / 2, n_steps=2 * n, chunks=2,
+                    hold=cfg.hold(), controller=controller, params=params)
 
 
 def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
