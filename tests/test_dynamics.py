@@ -136,14 +136,14 @@ def test_grad_through_dynamics(rng):
 
 
 def test_tree_sparse_cholesky_matches_dense_solve(rng):
-    from jaxbrach.dynamics._dynamics import _H, _abs_terms
+    from jaxbrach.dynamics._dynamics import _H, _abs_terms, angle_trig
     from jaxbrach.dynamics._linalg import cholesky_solve, tree_cholesky_solve
 
     for model in MODELS.values():
         for _ in range(10):
             q = jnp.asarray(rng.uniform(-3, 3, model.n))
             phi, C, _ = _abs_terms(model, q)
-            H = _H(model, phi, C)
+            H = _H(model, C, angle_trig(phi)[2])
             b = jnp.asarray(rng.normal(size=model.n))
             x = np.linalg.solve(np.asarray(H), np.asarray(b))
             np.testing.assert_allclose(tree_cholesky_solve(H, b, model.parents), x, rtol=1e-10,
@@ -154,3 +154,30 @@ def test_tree_sparse_cholesky_matches_dense_solve(rng):
     b = jnp.asarray([1.0, 2.0, 3.0])
     np.testing.assert_allclose(tree_cholesky_solve(H, b, (1, -1, 0)),
                                np.linalg.solve(np.asarray(H), np.asarray(b)), rtol=1e-12)
+
+
+def test_angle_trig_values_and_derivatives_match_direct_formula(rng):
+    """Angle addition and its hand-written derivative against jnp.cos/jnp.sin of the
+    differences differentiated by JAX (first and second order)."""
+    from jaxbrach.dynamics._dynamics import angle_trig, computed_once
+
+    def direct(phi):
+        d = phi[:, None] - phi[None, :]
+        return jnp.cos(phi), jnp.sin(phi), jnp.cos(d), jnp.sin(d)
+
+    phi = jnp.asarray(rng.uniform(-7, 7, 9))
+    v = jnp.asarray(rng.normal(size=9))
+    for got, ref in zip(angle_trig(phi), direct(phi)):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
+    jac, jac_ref = jax.jit(lambda p: (jax.jacfwd(angle_trig)(p), jax.jacrev(direct)(p)))(phi)
+    for got, ref in zip(jac, jac_ref):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-14)
+
+    def curvature(f):  # second derivative along v of the sum of the outputs
+        return jax.grad(lambda p: jax.jvp(lambda x: sum(jnp.sum(a) for a in f(x)), (p,),
+                                          (v,))[1])
+
+    hv, hv_ref = jax.jit(lambda p: (curvature(angle_trig)(p), curvature(direct)(p)))(phi)
+    np.testing.assert_allclose(hv, hv_ref, rtol=0, atol=1e-12)
+    y = jnp.asarray([1.5, -2.0, 0.0, 1e300, -1e-300])
+    np.testing.assert_array_equal(computed_once(y), y)  # bit-exact for finite values

@@ -15,10 +15,34 @@ so that, in absolute coordinates, the Coriolis/centrifugal vector is
 coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-sparse
 Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
 ``q'' = A^{-1} phi''`` — no inverse is formed.
+
+The trigonometry (:func:`angle_trig`, shared by every function here) is ``jnp.cos`` and
+``jnp.sin`` of the ``n`` absolute angles only; the ``n x n`` matrices of
+``cos``/``sin(phi_k - phi_l)`` follow by angle addition. Measured reasons (issue 11;
+9-link, RK4, float64, scripts/bench_rollout.py and scripts/bench_compile.py; the shared
+machine was loaded, so same-process ratios only):
+
+* ``2n`` libm calls per evaluation instead of ``2n^2``: on XLA's CPU backend ``sin``/``cos``
+  are scalar libm calls, 45-80 % of the rollout's time before issue 11.
+* :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each libm
+  call into every fused kernel that consumes it (the angle-addition products feed many),
+  and angle addition is then *slower* than the ``2n^2`` direct calls: a batch of 1024
+  rollouts of 480 steps took 13.3 s without it, 4.8 s with it, 9.0 s before issue 11
+  (same process, interleaved).
+* a ``custom_jvp`` giving the derivatives of the difference matrices directly,
+  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``: a gradient through a
+  3-link rollout lowers to 3646 StableHLO ops with it, 4458 when JAX differentiates the
+  angle-addition products (3502 before issue 11), and runs 6.2 against 8.1 ms.
+
+Tried and dropped for issue 11 (git history of this file): a polynomial ``sincos`` and
+gathers at the tree's ancestor pairs feeding the Cholesky as loose entries. They ran
+batched float32 rollouts faster, but made the compile-bound tests (single rollouts, the
+public functions called op by op) 1.2-1.4x slower, with 1.6-2.3x the StableHLO ops.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -32,6 +56,37 @@ def _A(model: Model, dtype) -> Array:
     return jnp.asarray(ancestor_matrix(model), dtype)
 
 
+def computed_once(x: Array) -> Array:
+    """``x`` unchanged, but materialised once by XLA rather than copied into each consumer.
+
+    XLA's CPU fusion duplicates a producer into every fused kernel that consumes it unless
+    the producer ends in an op it treats as expensive to repeat (a divide);
+    ``lax.optimization_barrier`` is removed before fusion and a division by a constant 1 is
+    folded. So ``x`` is divided by ``x * 0 + 1``: exactly 1 for finite ``x`` (bit-exact
+    result), NaN for non-finite ``x``, which stays non-finite either way.
+    """
+    return x / (x * 0.0 + 1.0)
+
+
+@jax.custom_jvp
+def angle_trig(phi: Array) -> tuple[Array, Array, Array, Array]:
+    """``(cos phi, sin phi, cos(phi_k - phi_l), sin(phi_k - phi_l))`` of the (n,) absolute
+    angles ``phi`` (rad): two (n,) and two (n, n) arrays, from ``2n`` libm calls and angle
+    addition (reasons measured in the module docstring)."""
+    c, s = computed_once(jnp.cos(phi)), computed_once(jnp.sin(phi))
+    cosd = c[:, None] * c[None, :] + s[:, None] * s[None, :]
+    sind = s[:, None] * c[None, :] - c[:, None] * s[None, :]
+    return c, s, cosd, sind
+
+
+@angle_trig.defjvp
+def _angle_trig_jvp(primals, tangents):
+    (phi,), (dphi,) = primals, tangents
+    c, s, cosd, sind = angle_trig(phi)
+    dd = dphi[:, None] - dphi[None, :]
+    return (c, s, cosd, sind), (-s * dphi, c * dphi, -sind * dd, cosd * dd)
+
+
 def _abs_terms(model: Model, q: Array):
     """Absolute-coordinate pieces: phi, C (n,n), w = B^T m (n,)."""
     B = com_coefficients(model)
@@ -41,15 +96,16 @@ def _abs_terms(model: Model, q: Array):
     return phi, C, w
 
 
-def _H(model: Model, phi: Array, C: Array) -> Array:
-    return C * jnp.cos(phi[:, None] - phi[None, :]) + jnp.diag(model.inertia)
+def _H(model: Model, C: Array, cosd: Array) -> Array:
+    """(n, n) kg m^2, the inertia matrix in absolute coordinates."""
+    return C * cosd + jnp.diag(model.inertia)
 
 
 def mass_matrix(model: Model, q: Array) -> Array:
     """(n, n) kg m^2, the joint-space inertia matrix M(q); symmetric positive definite."""
     phi, C, _ = _abs_terms(model, q)
     A = _A(model, q.dtype)
-    return A.T @ _H(model, phi, C) @ A
+    return A.T @ _H(model, C, angle_trig(phi)[2]) @ A
 
 
 def bias_forces(model: Model, q: Array, qd: Array) -> Array:
@@ -57,7 +113,7 @@ def bias_forces(model: Model, q: Array, qd: Array) -> Array:
     phi, C, _ = _abs_terms(model, q)
     A = _A(model, q.dtype)
     phid = A @ qd
-    h = (C * jnp.sin(phi[:, None] - phi[None, :])) @ (phid * phid)
+    h = (C * angle_trig(phi)[3]) @ (phid * phid)
     return A.T @ h
 
 
@@ -92,13 +148,13 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     phi, C, w = _abs_terms(model, q)
     A = _A(model, q.dtype)
     phid = A @ qd
-    diff = phi[:, None] - phi[None, :]
-    h = (C * jnp.sin(diff)) @ (phid * phid)
-    g = model.gravity * w * jnp.sin(phi)
+    _, s, cosd, sind = angle_trig(phi)
+    h = (C * sind) @ (phid * phid)
+    g = model.gravity * w * s
     f = tau if q_ext is None else tau + q_ext
     rhs = _children_difference(model, f) - h - g
-    H = C * jnp.cos(diff) + jnp.diag(model.inertia)
-    return _parent_difference(model, tree_cholesky_solve(H, rhs, model.parents))
+    return _parent_difference(model, tree_cholesky_solve(_H(model, C, cosd), rhs,
+                                                         model.parents))
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
@@ -106,8 +162,9 @@ def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
     the holding bar only when ``model.anchor`` is at y = 0 (as in the shipped models)."""
     phi, C, w = _abs_terms(model, q)
     phid = _A(model, q.dtype) @ qd
-    ke = 0.5 * phid @ (_H(model, phi, C) @ phid)
-    y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-jnp.cos(phi))
+    c, _, cosd, _ = angle_trig(phi)
+    ke = 0.5 * phid @ (_H(model, C, cosd) @ phid)
+    y_com = model.anchor[1] * jnp.sum(model.mass) + w @ (-c)
     return ke, model.gravity * y_com
 
 
