@@ -142,3 +142,90 @@ def test_rematerialised_steps_give_the_same_gradient():
     for a, b in zip(jax.tree.leaves(g0), jax.tree.leaves(g1), strict=True):
         assert np.all(np.isfinite(a)) and np.any(a != 0)
         np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)
+
+
+_GRAD_CHILD = r"""
+import json, sys, threading, time
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+import numpy as np
+from jaxbrach.search._batch import gradient_runs
+from jaxbrach.search._problem import load_problem
+from jaxbrach.search._run import run_gradient
+from jaxbrach.search._spread import on_devices
+
+assert len(jax.devices()) == 2, jax.devices()
+out = {}
+# where the tasks run: each takes a while, so both workers get one
+def where():
+    time.sleep(0.3)
+    return str(jnp.zeros(()).devices())
+out["placed"] = sorted(on_devices({"a": where, "b": where}).values())
+# two staged LBFGSB runs spread over the 2 devices, and each alone on the first
+p = load_problem(sys.argv[1], "phc")
+lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
+x1 = np.clip(np.random.default_rng(1).normal(0, 1, p.shape), -lim, lim)
+jobs = {"zeros": (p, "lbfgsb", p.initial_points()), "random": (p, "lbfgsb", x1)}
+spread = gradient_runs(jobs, max_steps=2)
+for lab, (_, m, x0) in jobs.items():
+    alone = run_gradient(p, x0, method=m, max_steps=2)
+    out[lab] = {"spread": np.asarray(spread[lab].points).tolist(),
+                "alone": np.asarray(alone.points).tolist(),
+                "costs": [[s.cost for s in spread[lab].stages], [s.cost for s in alone.stages]],
+                "rollouts": [[s.rollouts for s in spread[lab].stages],
+                             [s.rollouts for s in alone.stages]]}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow  # a 3-link LBFGSB compiled on each of 2 host devices in a subprocess
+def test_gradient_runs_spread_over_two_devices_equal_each_run_alone():
+    """``_batch.gradient_runs`` on 2 host devices: each worker runs on its own device, and
+    every run ends at the points, costs and evaluation counts of the run alone, bitwise."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    r = subprocess.run([sys.executable, "-c", _GRAD_CHILD, str(ROOT / "configs" / "search" /
+                                                              "three_link.toml")],
+                       capture_output=True, text=True, env=env, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(set(out["placed"])) == 2, out["placed"]  # both devices were used
+    for lab in ("zeros", "random"):
+        o = out[lab]
+        np.testing.assert_array_equal(o["spread"], o["alone"])
+        assert o["costs"][0] == o["costs"][1] and o["rollouts"][0] == o["rollouts"][1]
+        assert o["rollouts"][0][0] > 1  # the runs did work
+
+
+def test_on_devices_runs_every_task_once_and_stops_starting_on_request():
+    """One device: the tasks in order in this thread; ``should_stop`` keeps the rest
+    from starting; an exception reaches the caller (two worker threads on one device)."""
+    import jax
+
+    from jaxbrach.search._spread import on_devices
+
+    seen = []
+
+    def task(k):
+        def f():
+            seen.append(k)
+            return k * 10
+        return f
+
+    assert on_devices({k: task(k) for k in "abc"}) == {"a": "a" * 10, "b": "b" * 10,
+                                                       "c": "c" * 10}
+    assert seen == ["a", "b", "c"]
+    seen.clear()
+    got = on_devices({k: task(k) for k in "abc"}, should_stop=lambda: bool(seen))
+    assert got == {"a": "a" * 10} and seen == ["a"]
+    dev = jax.devices()[0]
+
+    def boom():
+        raise RuntimeError("task failed")
+
+    with pytest.raises(RuntimeError, match="task failed"):
+        on_devices({"x": task("x"), "y": boom}, devices=[dev, dev])
+    seen.clear()
+    got = on_devices({k: task(k) for k in "abcd"}, devices=[dev, dev])
+    assert got == {k: k * 10 for k in "abcd"} and sorted(seen) == list("abcd")

@@ -174,14 +174,19 @@ def _physics_key(problem: SearchProblem) -> tuple:
 
 
 _CACHE: dict = {}
+#: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``)
+REMAT = True
 
 
-def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
+def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
+              remat: bool | None = None):
     """Jitted ``(init, step, full)`` of ``method`` for ``problem``: compiled once and shared
-    by every stage, strategy, start and weight of one config (they are traced arguments)."""
-    key = (_physics_key(problem), method, rtol, atol)
+    by every stage, strategy, start and weight of one config (they are traced arguments).
+    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT`)."""
+    remat = REMAT if remat is None else bool(remat)
+    key = (_physics_key(problem), method, rtol, atol, remat)
     if key not in _CACHE:
-        _CACHE[key] = _build(problem, method, rtol, atol)
+        _CACHE[key] = _build(problem, method, rtol, atol, remat=remat)
     return _CACHE[key]
 
 
@@ -193,10 +198,13 @@ def _exact_cost(problem: SearchProblem):
     return _CACHE[key]
 
 
-def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None):
+def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None, *,
+           remat: bool | None = None):
     """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
-    steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too)."""
+    steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too).
+    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`)."""
     bind = bind or (lambda sp: (problem, sp))
+    remat = REMAT if remat is None else bool(remat)
     lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     lo = -lim[:, None] * jnp.ones((1, problem.n_points))
     hi = -lo
@@ -208,7 +216,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         def fn(z, args):
             base, mask, sp = args
             prob, sp = bind(sp)
-            return staged_costs(prob, sp, full(z, base, mask))
+            return staged_costs(prob, sp, full(z, base, mask), remat=remat)
 
         solver = optx.BFGS(rtol=rtol, atol=atol)
         dtype = lo.dtype
@@ -228,7 +236,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
 
     def fun(x, base, mask, sp):
         prob, sp = bind(sp)
-        return staged_costs(prob, sp, jnp.where(mask, x, base))
+        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
 
     solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
 

@@ -1,0 +1,221 @@
+"""The gradient runs of the 9-link compare: one vmapped batch against runs one after
+another and runs spread over two host devices, rematerialisation on and off (issue 11
+§3-4), written to results/bench/gradient_runs.md.
+
+Problem: configs/search/nine_link.toml, the LBFGSB stage 1 of every LBFGSB run of
+``jaxbrach compare nine_link`` (PHC SFD, FHC, PFHC SFD; each from zero torque and from
+the tailored run's transferred points: six runs), each for ``--steps`` LBFGSB steps (the
+compare runs up to 60 per stage). Variants:
+
+* ``vmap`` (reference; what compare did): ``_batch.vmapped_runs``, one ``vmap`` of the
+  jitted LBFGSB step over the six runs, on one device;
+* ``alone``: ``_run.run_gradient`` for one run after another on one device;
+* ``2 devices``: ``_batch.gradient_runs``: the runs alone, spread over 2 host devices
+  (one worker thread per device);
+
+each with the rollout rematerialised under the gradient (``remat``, ``jax.checkpoint``
+of the RK4 step; the default before this benchmark) or not. The process runs with 2
+host devices (``XLA_FLAGS``) from the start; the one-device variants use the first.
+
+Round 1 compiles every program (the 2-device variants first, so both devices compile at
+once as they do in a compare; the ``alone`` variants then reuse the first device's
+programs); its wall minus the median of the later rounds is the variant's compile time.
+Rounds 2.. are interleaved (order rotated); the ratio is the reference's wall over the
+variant's per round, min and median. cpu/wall is printed beside every variant; a ratio
+is **invalid** when the reference or the variant got less than 0.8 of the cores it can
+use (1 for one device, 2 for two). Peak RSS: the process's resident high-water mark,
+reset before every variant's first round (``/proc/self/clear_refs``), so it includes
+that variant's compilation on top of what the earlier variants left resident. Results:
+each run's points and exact cost after the steps, against the same run alone with the
+same ``remat`` (``alone``) and against the reference.
+
+Usage: python scripts/bench_gradient_runs.py [--steps 3] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["XLA_FLAGS"] = " ".join(
+    [f for f in os.environ.get("XLA_FLAGS", "").split()
+     if not f.startswith("--xla_force_host_platform_device_count")]
+    + ["--xla_force_host_platform_device_count=2"])
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import resource  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+from jaxbrach.io import atomic_write_text  # noqa: E402
+from jaxbrach.io._machine import machine_info  # noqa: E402
+from jaxbrach.search import _gradient  # noqa: E402
+from jaxbrach.search._batch import gradient_runs, vmapped_runs  # noqa: E402
+from jaxbrach.search._compare import (  # noqa: E402
+    strategies_in,
+    tailored_experiment,
+    tailored_points,
+)
+from jaxbrach.search._problem import load_problem  # noqa: E402
+from jaxbrach.search._run import run_gradient  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = "vmap, remat"
+#: (name, kind, remat, cores it can use)
+VARIANTS = (("2 devices, remat", "devices", True, 2), ("2 devices, no remat", "devices", False, 2),
+            ("vmap, remat", "vmap", True, 1), ("alone, remat", "alone", True, 1),
+            ("alone, no remat", "alone", False, 1))
+
+
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def reset_peak() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def peak_mb() -> float:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def jobs_of(config: Path) -> dict:
+    """The LBFGSB runs of the compare (six for nine_link), cut to their first stage."""
+    problems = {s: load_problem(config, s) for s in strategies_in(config)}
+    p0 = next(iter(problems.values()))
+    x_tail, _ = tailored_points(p0, tailored_experiment(p0))
+    jobs = {}
+    for s, p in problems.items():
+        p1 = dataclasses.replace(p, stages=p.stages[:1])
+        jobs[f"{s}_lbfgsb"] = (p1, "lbfgsb", p1.initial_points())
+        jobs[f"{s}_lbfgsb_tailored"] = (p1, "lbfgsb", x_tail)
+    return jobs
+
+
+def run_variant(kind: str, remat: bool, jobs: dict, steps: int) -> dict:
+    _gradient.REMAT = remat  # the default the compiled steps are built with
+    if kind == "vmap":
+        return vmapped_runs(jobs, max_steps=steps)
+    if kind == "devices":
+        return gradient_runs(jobs, max_steps=steps)
+    return {lab: run_gradient(p, x0, method=m, max_steps=steps)
+            for lab, (p, m, x0) in jobs.items()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--model", default="nine_link", help="a search config's name (smoke "
+                    "runs: three_link; writes gradient_runs_<model>.md)")
+    args = ap.parse_args(argv)
+    assert len(jax.devices()) == 2, jax.devices()
+    jobs = jobs_of(ROOT / "configs" / "search" / f"{args.model}.toml")
+    walls = {v[0]: [] for v in VARIANTS}
+    cws = {v[0]: [] for v in VARIANTS}
+    loads = {v[0]: [] for v in VARIANTS}
+    first, peak, results, evals = {}, {}, {}, {}
+    load0 = os.getloadavg()
+    for r in range(args.rounds):
+        order = list(VARIANTS) if r == 0 else [VARIANTS[(i + r) % len(VARIANTS)]
+                                               for i in range(len(VARIANTS))]
+        for name, kind, remat, _ in order:
+            if r == 0:
+                reset_peak()
+            load = os.getloadavg()[0]
+            c0, t0 = cpu_s(), time.perf_counter()
+            res = run_variant(kind, remat, jobs, args.steps)
+            wall = time.perf_counter() - t0
+            cw = (cpu_s() - c0) / wall
+            if r == 0:
+                first[name] = (wall, cw, load)
+                peak[name] = peak_mb()
+                results[name] = {lab: (np.asarray(x.points), x.stages[0].cost)
+                                 for lab, x in res.items()}
+                evals[name] = sum(x.rollouts for x in res.values())
+            else:
+                walls[name].append(wall)
+                cws[name].append(cw)
+                loads[name].append(load)
+            print(f"round {r + 1} {name}: {wall:.1f} s, cpu/wall {cw:.2f}, load {load:.2f}",
+                  flush=True)
+    load1 = os.getloadavg()
+    print("raw", {"walls": walls, "cws": cws, "loads": loads, "first": first, "peak": peak,
+                  "evals": evals}, flush=True)
+    cores = {v[0]: v[3] for v in VARIANTS}
+    lines = [f"# Gradient runs of the {args.model} compare: vmapped batch, one after "
+             "another, two devices; remat on and off", "",
+             "Generated by `python scripts/bench_gradient_runs.py"
+             f"{'' if args.steps == 3 else f' --steps {args.steps}'}"
+             f"{'' if args.rounds == 3 else f' --rounds {args.rounds}'}"
+             f"{'' if args.model == 'nine_link' else f' --model {args.model}'}` — do not "
+             f"edit. {len(jobs)} LBFGSB runs (stage 1 of PHC, FHC, PFHC from zero torque and from the "
+             f"tailored transfer), {args.steps} LBFGSB steps each; the script's docstring "
+             "says how each figure is measured.", "",
+             f"- machine: {machine_info()['cpu']}, {os.cpu_count()} cores, jax "
+             f"{jax.__version__}, 2 host devices; load average (1 min) at start "
+             f"{load0[0]:.2f}, at end {load1[0]:.2f}", "",
+             "| variant | round-1 wall (compile + run) [s] | compile [s] | run: median / min "
+             "[s] | per LBFGSB step [s] | function+gradient evaluations | cpu/wall | load "
+             "| speed-up vs reference: median / min | peak RSS after compile [MB] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    ref = walls[REFERENCE]
+    for name, _, _, _ in VARIANTS:
+        w = walls[name]
+        med = statistics.median(w) if w else float("nan")
+        comp = first[name][0] - med if w else float("nan")
+        ratios = [a / b for a, b in zip(ref, w, strict=True)] if w else []
+        valid = all(cws[REFERENCE][i] >= 0.8 * cores[REFERENCE] and
+                    cws[name][i] >= 0.8 * cores[name] for i in range(len(w)))
+        rtext = (f"{statistics.median(ratios):.2f} / {min(ratios):.2f}" if ratios else "-")
+        if ratios and not valid:
+            rtext += " **invalid**"
+        cw = statistics.median(cws[name]) if w else first[name][1]
+        ld = statistics.median(loads[name]) if w else first[name][2]
+        lines.append(f"| {name} | {first[name][0]:.1f} | {comp:.0f} | {med:.1f} / "
+                     f"{min(w) if w else float('nan'):.1f} | {med / (len(jobs) * args.steps):.2f}"
+                     f" | {evals[name]} | {cw:.2f} | {ld:.2f} | {rtext} | {peak[name]:.0f} |")
+    lines += ["", "Per LBFGSB step: the median run wall over (runs x steps). Results "
+              "after the steps (max over the runs):", "",
+              "| variant | vs the runs alone (same remat): max abs Δ points [N m] / max rel Δ "
+              "cost | vs the reference: max abs Δ points / max rel Δ cost |", "|---|---|---|"]
+
+    def diff(a, b):
+        dp = max(float(np.max(np.abs(a[k][0] - b[k][0]))) for k in a)
+        dc = max(abs(a[k][1] - b[k][1]) / max(abs(b[k][1]), 1e-300) for k in a)
+        return f"{dp:.2g} / {dc:.2g}" if dp or dc else "0 / 0 (bitwise)"
+
+    for name, _, remat, _ in VARIANTS:
+        alone = "alone, remat" if remat else "alone, no remat"
+        lines.append(f"| {name} | {diff(results[name], results[alone])} | "
+                     f"{diff(results[name], results[REFERENCE])} |")
+    lines.append("")
+    text = "\n".join(lines)
+    name = "gradient_runs" + ("" if args.model == "nine_link" else f"_{args.model}")
+    atomic_write_text(ROOT / "results" / "bench" / f"{name}.md", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
