@@ -14,7 +14,11 @@ throughout, as for a user.
 strategy="fhc")`` (greedy in lockstep and the vmapped gradient), written to
 results/bench/sweep.md against the target (under 2 minutes).
 
-Usage: python scripts/bench_compare.py [--model nine_link] [--quick] [--sweep]
+Devices: as ``jaxbrach compare`` runs by default, the CPU split into one host device per
+core (``--devices N`` to choose; ``_startup.configure``), with the persistent compilation
+cache off so that every compilation is counted.
+
+Usage: python scripts/bench_compare.py [--model nine_link] [--quick] [--sweep] [--devices N]
 """
 
 from __future__ import annotations
@@ -54,8 +58,9 @@ def cpu_s() -> float:
 
 def machine_line(load0, load1, cpu_wall) -> str:
     return (f"- machine: {os.cpu_count()} logical cores, {platform.platform()}, "
-            f"jax {jax.__version__}; load average (1 min) at start {load0[0]:.2f}, at end "
-            f"{load1[0]:.2f}; this process's cpu/wall {cpu_wall:.2f}"
+            f"jax {jax.__version__}, {jax.device_count()} device(s); load average (1 min) "
+            f"at start {load0[0]:.2f}, at end {load1[0]:.2f}; this process's cpu/wall "
+            f"{cpu_wall:.2f}"
             + ("" if cpu_wall >= 0.9 * min(2, os.cpu_count() or 1) else
                " (below its cores: the machine was loaded, this time is slower than the "
                "machine allows; re-run on a quiet machine)"))
@@ -93,7 +98,13 @@ def main(argv=None) -> int:
     ap.add_argument("--model", default="nine_link")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sweep", action="store_true", help="time the 4x4 greedy FHC sweep")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="host devices (default: the CLI's, one per core)")
     args = ap.parse_args(argv)
+    from jaxbrach._startup import configure
+
+    if not configure(args.devices, no_cache=True)["applied"]:
+        raise SystemExit("bench_compare: JAX started before the devices could be set")
     if args.sweep:
         return bench_sweep(args.quick)
     out = ROOT / "results" / "compare" / (args.model + ("_quick" if args.quick else ""))

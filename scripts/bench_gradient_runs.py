@@ -169,9 +169,9 @@ def main(argv=None) -> int:
              f"{'' if args.steps == 3 else f' --steps {args.steps}'}"
              f"{'' if args.rounds == 3 else f' --rounds {args.rounds}'}"
              f"{'' if args.model == 'nine_link' else f' --model {args.model}'}` — do not "
-             f"edit. {len(jobs)} LBFGSB runs (stage 1 of PHC, FHC, PFHC from zero torque and from the "
-             f"tailored transfer), {args.steps} LBFGSB steps each; the script's docstring "
-             "says how each figure is measured.", "",
+             f"edit. {len(jobs)} LBFGSB runs (stage 1 of every strategy, from zero torque "
+             f"and from the tailored transfer), {args.steps} LBFGSB steps each; the "
+             "script's docstring says how each figure is measured.", "",
              f"- machine: {machine_info()['cpu']}, {os.cpu_count()} cores, jax "
              f"{jax.__version__}, 2 host devices; load average (1 min) at start "
              f"{load0[0]:.2f}, at end {load1[0]:.2f}", "",

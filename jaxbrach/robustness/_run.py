@@ -13,8 +13,8 @@ Batched: the free swings, the tailored runs and the replayed plans of all scenes
 (budget of ``compare``; ``--quick``: 2 greedy rounds per stage, 10 gradient steps) take
 the scene as data (``search._scenes``): every greedy search of every method and scene
 advances in lockstep, one batched physics call per round (``_batch.greedy_runs``, paired
-mode; each search decides exactly what it decides alone), then each optimiser's gradient
-runs of every scene are one ``vmap``-ed batch (``_batch.gradient_runs``).
+mode; each search decides exactly what it decides alone), then the gradient runs of every
+scene, each as it runs alone, spread over the devices (``_batch.gradient_runs``).
 :func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
 reference of ``scripts/bench_robustness.py``).
 
@@ -373,8 +373,8 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
 
     ``lockstep``: every greedy search of every method and scene advances together
     (``_batch.greedy_runs`` with the scene as data: one batched physics call per round),
-    then the gradient runs of each optimiser over every scene and strategy are one
-    ``vmap``-ed batch (``_batch.gradient_runs``, ``scenes=True``). Otherwise each search
+    then the gradient runs of every optimiser, scene and strategy, each as it runs alone,
+    spread over the devices (``_batch.gradient_runs``). Otherwise each search
     runs alone, scene by scene (``run_greedy`` / ``run_gradient``), as a reference. Wall
     times of the phases go into ``timing``; greedy searches checkpoint into
     ``checkpoints/<method>@<scene>.json`` (``resume`` continues them)."""

@@ -30,8 +30,8 @@ def on_devices(tasks: dict[str, Callable[[], T]], *, devices: Sequence | None = 
     """``{label: task}`` -> ``{label: task()}``, the tasks spread over ``devices``
     (default ``jax.local_devices()``; module docstring). Tasks start in the order given;
     once ``should_stop()`` is true no further task starts (running ones end as their own
-    ``should_stop`` checks decide) and the unstarted ones are missing from the result. An exception in a task is raised here after the
-    running tasks end."""
+    ``should_stop`` checks decide) and the unstarted ones are missing from the result.
+    An exception in a task is raised here after the running tasks end."""
     devices = list(jax.local_devices() if devices is None else devices)
     labels = list(tasks)
     out: dict[str, T] = {}
