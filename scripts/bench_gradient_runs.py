@@ -113,7 +113,8 @@ def jobs_of(config: Path) -> dict:
 
 
 def run_variant(kind: str, remat: bool, jobs: dict, steps: int) -> dict:
-    _gradient.REMAT = remat  # the default the compiled steps are built with
+    # the defaults the compiled steps are built with (vmapped, alone)
+    _gradient.REMAT = _gradient.REMAT_ALONE = remat
     if kind == "vmap":
         return vmapped_runs(jobs, max_steps=steps)
     if kind == "devices":

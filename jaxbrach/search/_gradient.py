@@ -174,8 +174,13 @@ def _physics_key(problem: SearchProblem) -> tuple:
 
 
 _CACHE: dict = {}
-#: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``)
+#: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``):
+#: :data:`REMAT` for the vmapped batches (the sweep's, ``_batch.vmapped_runs``: a wide
+#: batch's stored RK4 stages cost GBs, results/bench/memory.md), :data:`REMAT_ALONE` for a
+#: run alone (``gradient_search``: one row's memory is dominated by compilation, and the
+#: recomputation slows each gradient; results/bench/gradient_runs.md)
 REMAT = True
+REMAT_ALONE = False
 
 
 def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
@@ -255,9 +260,12 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
                     max_steps: int = 100, rtol: float = 1e-6, atol: float = 1e-6,
                     weights: tuple[float, float, float] | None = None,
                     should_stop: Callable[[], bool] | None = None,
-                    progress: Callable[[dict], None] | None = None) -> GradientResult:
+                    progress: Callable[[dict], None] | None = None,
+                    remat: bool | None = None) -> GradientResult:
     """Minimise the surrogate of ``stage`` over ``x0[:, stage.columns]`` (other columns
-    frozen at ``x0``), within the torque limits; report the exact cost (module doc)."""
+    frozen at ``x0``), within the torque limits; report the exact cost (module doc).
+    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT_ALONE`;
+    the same values, gradients to ~1e-14 relative)."""
     x0 = np.asarray(x0, float)
     _check(method, x0, stage.columns)
     a, b = stage.columns
@@ -269,7 +277,8 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, weights, dtype)
     release_memory()  # earlier compilations' garbage, before this method's programs compile
-    init, step, _ = _compiled(problem, method, rtol, atol)
+    init, step, _ = _compiled(problem, method, rtol, atol,
+                              remat=REMAT_ALONE if remat is None else remat)
     t_start = time.perf_counter()
     start_exact = float(_exact_cost(problem)(sp, base))
     best = [start_exact, x0.copy()]
