@@ -13,8 +13,10 @@ Batched: the free swings, the tailored runs and the replayed plans of all scenes
 (budget of ``compare``; ``--quick``: 2 greedy rounds per stage, 10 gradient steps) take
 the scene as data (``search._scenes``): every greedy search of every method and scene
 advances in lockstep, one batched physics call per round (``_batch.greedy_runs``, paired
-mode; each search decides exactly what it decides alone), then the gradient runs of every
-scene, each as it runs alone, spread over the devices (``_batch.gradient_runs``).
+mode; each search decides exactly what it decides alone), then each optimiser's gradient
+runs of every scene are one ``vmap``-ed batch with the scene as data
+(``_batch.vmapped_runs``: one compilation for all scenes, where runs alone would compile
+every scene's programs).
 :func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
 reference of ``scripts/bench_robustness.py``).
 
@@ -63,7 +65,7 @@ from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._metrics import palm_distance_series, swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
 from ..model._load import model_to_dict
-from ..search._batch import gradient_runs, greedy_runs
+from ..search._batch import greedy_runs, vmapped_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
@@ -373,8 +375,8 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
 
     ``lockstep``: every greedy search of every method and scene advances together
     (``_batch.greedy_runs`` with the scene as data: one batched physics call per round),
-    then the gradient runs of every optimiser, scene and strategy, each as it runs alone,
-    spread over the devices (``_batch.gradient_runs``). Otherwise each search
+    then the gradient runs of each optimiser over every scene and strategy are one
+    ``vmap``-ed batch (``_batch.vmapped_runs``, ``scenes=True``). Otherwise each search
     runs alone, scene by scene (``run_greedy`` / ``run_gradient``), as a reference. Wall
     times of the phases go into ``timing``; greedy searches checkpoint into
     ``checkpoints/<method>@<scene>.json`` (``resume`` continues them)."""
@@ -405,9 +407,9 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
     t = time.perf_counter()
     if not stop():
         if lockstep:
-            res = gradient_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
-                                 in grad.items()}, max_steps=budget.max_steps,
-                                should_stop=stop, reporter=reporter, scenes=True)
+            res = vmapped_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
+                                in grad.items()}, max_steps=budget.max_steps,
+                               should_stop=stop, reporter=reporter, scenes=True)
             out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
         else:
             for (m, lab), (prob, algo, x0) in grad.items():
@@ -503,13 +505,9 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     """Margin achieved per method x scene: the searches on each scene (left) and, for the
     searches, their nominal plan replayed on each scene (right, same rows); each cell
     shows the margin, a check mark for a success; rows are labelled with their successes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
-    from ..io._plots import _save
+    from ..io._plots import _save, subplots
 
     main = [m for m in rows if not m.endswith("_plan")]
     plans = [f"{m}_plan" if f"{m}_plan" in rows else None for m in main]
@@ -517,7 +515,7 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     if any(plans):
         panels.append(("nominal plan replayed on each scene", plans))
     norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=3.0)
-    fig, axes = plt.subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
+    fig, axes = subplots(1, len(panels), squeeze=False, sharey=True, layout="constrained",
                              figsize=(1.05 * len(labels) * len(panels) + 4.2,
                                       0.46 * len(main) + 2.2))
     im = None

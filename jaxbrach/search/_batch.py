@@ -1,5 +1,5 @@
 """Many searches of one config at once: greedy runs in lockstep, gradient runs spread
-over the devices (issue 11 §3; used by ``compare`` and ``robustness``).
+over the devices or vmapped (issue 11 §3; used by ``compare`` and ``robustness``).
 
 * :func:`greedy_runs` — staged greedy runs (``_run.greedy_run_steps``) advanced together
   by ``_lockstep.run_lockstep``: one batched physics call per round answers every live
@@ -16,8 +16,9 @@ over the devices (issue 11 §3; used by ``compare`` and ``robustness``).
   ``lax.cond`` between its two branches becomes a select that evaluates both (two
   rollouts with gradients per line-search iteration instead of one, plus the
   safeguard step's), and every lane iterates until the slowest lane's line search ends.
-  :func:`vmapped_runs` stays as the measured reference; its rows agree with the runs
-  alone to rounding only.
+  :func:`vmapped_runs` stays for ``robustness``, whose runs differ in their scene: there
+  one program with the scene as data serves every scene, where runs alone would compile
+  each scene's programs; its rows agree with the runs alone to rounding only.
 """
 
 from __future__ import annotations
@@ -64,12 +65,11 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
 def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
                   should_stop: Callable[[], bool] | None = None,
-                  reporter: Reporter | None = None, scenes: bool = False
-                  ) -> dict[str, RunResult]:
+                  reporter: Reporter | None = None) -> dict[str, RunResult]:
     """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``: every run as it runs
-    alone (``run_gradient``), the runs spread over the devices (module docstring).
-    ``scenes`` is accepted for the callers of :func:`vmapped_runs` and changes nothing:
-    each run folds its own scene into its programs. A run that ``should_stop`` interrupts
+    alone (``run_gradient``), the runs spread over the devices (module docstring). Each
+    run folds its scene into its programs, so runs on different scenes compile their own
+    (``robustness`` uses :func:`vmapped_runs` with the scene as data instead). A run that ``should_stop`` interrupts
     is marked ``interrupted``; runs not started by then are missing from the result."""
     reporter = reporter or Reporter(False)
     labels = list(jobs)
