@@ -174,14 +174,24 @@ def _physics_key(problem: SearchProblem) -> tuple:
 
 
 _CACHE: dict = {}
+#: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``):
+#: :data:`REMAT` for the vmapped batches (the sweep's, ``_batch.vmapped_runs``: a wide
+#: batch's stored RK4 stages cost GBs, results/bench/memory.md), :data:`REMAT_ALONE` for a
+#: run alone (``gradient_search``: one row's memory is dominated by compilation, and the
+#: recomputation slows each gradient; results/bench/gradient_runs.md)
+REMAT = True
+REMAT_ALONE = False
 
 
-def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
+def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
+              remat: bool | None = None):
     """Jitted ``(init, step, full)`` of ``method`` for ``problem``: compiled once and shared
-    by every stage, strategy, start and weight of one config (they are traced arguments)."""
-    key = (_physics_key(problem), method, rtol, atol)
+    by every stage, strategy, start and weight of one config (they are traced arguments).
+    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT`)."""
+    remat = REMAT if remat is None else bool(remat)
+    key = (_physics_key(problem), method, rtol, atol, remat)
     if key not in _CACHE:
-        _CACHE[key] = _build(problem, method, rtol, atol)
+        _CACHE[key] = _build(problem, method, rtol, atol, remat=remat)
     return _CACHE[key]
 
 
@@ -193,10 +203,13 @@ def _exact_cost(problem: SearchProblem):
     return _CACHE[key]
 
 
-def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None):
+def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None, *,
+           remat: bool | None = None):
     """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
-    steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too)."""
+    steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too).
+    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`)."""
     bind = bind or (lambda sp: (problem, sp))
+    remat = REMAT if remat is None else bool(remat)
     lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     lo = -lim[:, None] * jnp.ones((1, problem.n_points))
     hi = -lo
@@ -208,7 +221,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         def fn(z, args):
             base, mask, sp = args
             prob, sp = bind(sp)
-            return staged_costs(prob, sp, full(z, base, mask))
+            return staged_costs(prob, sp, full(z, base, mask), remat=remat)
 
         solver = optx.BFGS(rtol=rtol, atol=atol)
         dtype = lo.dtype
@@ -228,7 +241,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
 
     def fun(x, base, mask, sp):
         prob, sp = bind(sp)
-        return staged_costs(prob, sp, jnp.where(mask, x, base))
+        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
 
     solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
 
@@ -247,9 +260,12 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
                     max_steps: int = 100, rtol: float = 1e-6, atol: float = 1e-6,
                     weights: tuple[float, float, float] | None = None,
                     should_stop: Callable[[], bool] | None = None,
-                    progress: Callable[[dict], None] | None = None) -> GradientResult:
+                    progress: Callable[[dict], None] | None = None,
+                    remat: bool | None = None) -> GradientResult:
     """Minimise the surrogate of ``stage`` over ``x0[:, stage.columns]`` (other columns
-    frozen at ``x0``), within the torque limits; report the exact cost (module doc)."""
+    frozen at ``x0``), within the torque limits; report the exact cost (module doc).
+    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT_ALONE`;
+    the same values, gradients to ~1e-14 relative)."""
     x0 = np.asarray(x0, float)
     _check(method, x0, stage.columns)
     a, b = stage.columns
@@ -261,7 +277,8 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, weights, dtype)
     release_memory()  # earlier compilations' garbage, before this method's programs compile
-    init, step, _ = _compiled(problem, method, rtol, atol)
+    init, step, _ = _compiled(problem, method, rtol, atol,
+                              remat=REMAT_ALONE if remat is None else remat)
     t_start = time.perf_counter()
     start_exact = float(_exact_cost(problem)(sp, base))
     best = [start_exact, x0.copy()]
