@@ -11,8 +11,9 @@ machine) and its peak resident memory (target under 1.5 GB). Progress lines go t
 throughout, as for a user.
 
 ``--sweep``: ``sweep(nine_link, distance=30,100,300,1000 x gesture=0.3,1,3,10,
-strategy="fhc")`` (greedy in lockstep and the vmapped gradient), written to
-results/bench/sweep.md against the target (under 2 minutes).
+strategy="fhc", gradient=False)`` (the 16 greedy searches in lockstep, as
+``jaxbrach sweep --no-gradient``), written to results/bench/sweep.md against the target
+(issue 11: a 4x4 greedy FHC sweep under 2 minutes).
 
 Devices: as ``jaxbrach compare`` runs by default, the CPU split into one host device per
 core (``--devices N`` to choose; ``_startup.configure``), with the persistent compilation
@@ -72,7 +73,7 @@ def bench_sweep(quick: bool) -> int:
     out = ROOT / "results" / "runs" / ("bench_sweep" + ("_quick" if quick else ""))
     load0, c0, t0 = os.getloadavg(), cpu_s(), time.perf_counter()
     rows = sweep(ROOT / "configs" / "search" / "nine_link.toml", out, SWEEP_GRID,
-                 strategy="fhc", quick=quick)
+                 strategy="fhc", quick=quick, gradient=False)
     wall = time.perf_counter() - t0
     cw = (cpu_s() - c0) / wall
     load1 = os.getloadavg()

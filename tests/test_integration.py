@@ -121,7 +121,7 @@ def test_torques_are_masked_and_clipped():
 
 
 def test_vmap_matches_loop_and_jit_does_not_retrace(rng):
-    cfg = CONFIGS["nine_link"]
+    cfg = CONFIGS["three_link"]  # the 3-link: the 9-link's two compilations took ~11 s
     n = 200  # 0.5 s; the shipped free swing's number of steps: the loop's rollout is compiled
     q0s = jnp.asarray(cfg.q0) + 0.05 * jnp.asarray(rng.normal(size=(4, cfg.model.n)))
     run = jax.vmap(lambda q0: jb.simulate(cfg.model, q0, n_steps=n).q[-1])
