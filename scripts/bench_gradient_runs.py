@@ -7,14 +7,15 @@ Problem: configs/search/nine_link.toml, the LBFGSB stage 1 of every LBFGSB run o
 the tailored run's transferred points: six runs), each for ``--steps`` LBFGSB steps (the
 compare runs up to 60 per stage). Variants:
 
-* ``vmap`` (reference; what compare did): ``_batch.vmapped_runs``, one ``vmap`` of the
-  jitted LBFGSB step over the six runs, on one device;
+* ``vmap`` (reference; what compare does): ``_batch.gradient_runs``, one ``vmap`` of
+  the jitted LBFGSB step over the six runs, on one device;
 * ``alone``: ``_run.run_gradient`` for one run after another on one device;
-* ``2 devices``: ``_batch.gradient_runs``: the runs alone, spread over 2 host devices
-  (one worker thread per device);
+* ``2 devices``: the runs alone, spread over 2 host devices by one worker thread per
+  device (:func:`on_devices` below: each thread takes the next run and runs it with its
+  device as ``jax.default_device``);
 
 each with the rollout rematerialised under the gradient (``remat``, ``jax.checkpoint``
-of the RK4 step; the default before this benchmark) or not. The process runs with 2
+of the RK4 step; ``_gradient.REMAT``) or not. The process runs with 2
 host devices (``XLA_FLAGS``) from the start; the one-device variants use the first.
 
 Round 1 compiles every program (the 2-device variants first, so both devices compile at
@@ -45,6 +46,7 @@ import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -57,7 +59,7 @@ import numpy as np  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info  # noqa: E402
 from jaxbrach.search import _gradient  # noqa: E402
-from jaxbrach.search._batch import gradient_runs, vmapped_runs  # noqa: E402
+from jaxbrach.search._batch import gradient_runs  # noqa: E402
 from jaxbrach.search._compare import (  # noqa: E402
     strategies_in,
     tailored_experiment,
@@ -112,15 +114,47 @@ def jobs_of(config: Path) -> dict:
     return jobs
 
 
+def on_devices(tasks: dict, devices) -> dict:
+    """``{label: task}`` -> ``{label: task()}``: one worker thread per device takes the
+    next task and runs it with that device as JAX's default device (thread-local; JAX
+    releases the GIL while a program runs). An exception is raised after all end."""
+    labels, out, errors, lock = list(tasks), {}, [], threading.Lock()
+
+    def worker(dev):
+        with jax.default_device(dev):
+            while True:
+                with lock:
+                    if not labels or errors:
+                        return
+                    lab = labels.pop(0)
+                try:
+                    res = tasks[lab]()
+                except BaseException as e:  # noqa: BLE001 (re-raised below)
+                    errors.append(e)
+                    return
+                with lock:
+                    out[lab] = res
+
+    threads = [threading.Thread(target=worker, args=(d,), daemon=True) for d in devices]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return {lab: out[lab] for lab in tasks}
+
+
 def run_variant(kind: str, remat: bool, jobs: dict, steps: int) -> dict:
     # the defaults the compiled steps are built with (vmapped, alone)
     _gradient.REMAT = _gradient.REMAT_ALONE = remat
     if kind == "vmap":
-        return vmapped_runs(jobs, max_steps=steps)
-    if kind == "devices":
         return gradient_runs(jobs, max_steps=steps)
-    return {lab: run_gradient(p, x0, method=m, max_steps=steps)
-            for lab, (p, m, x0) in jobs.items()}
+    alone = {lab: (lambda p=p, m=m, x0=x0: run_gradient(p, x0, method=m, max_steps=steps))
+             for lab, (p, m, x0) in jobs.items()}
+    if kind == "devices":
+        return on_devices(alone, jax.devices()[:2])
+    return {lab: run() for lab, run in alone.items()}
 
 
 def main(argv=None) -> int:

@@ -150,18 +150,16 @@ def test_physics_lockstep_equals_alone():
 
 @pytest.mark.slow  # ~1-3 min: compiles LBFGSB alone and vmapped (3-link)
 def test_gradient_batch_agrees_with_runs_alone():
-    """Two staged LBFGSB runs (different starts) as one vmapped batch (``vmapped_runs``,
-    the reference of scripts/bench_gradient_runs.py) end where each run alone
-    (``run_gradient``) ends, to rounding, with the same evaluation counts. (What compare
-    uses, ``gradient_runs``, runs each alone: tests/test_devices.py.)"""
-    from jaxbrach.search._batch import vmapped_runs
+    """Two staged LBFGSB runs (different starts) as one vmapped batch end where each run
+    alone (``run_gradient``) ends, to rounding, with the same evaluation counts."""
+    from jaxbrach.search._batch import gradient_runs
     from jaxbrach.search._run import run_gradient
 
     p = load_problem(CFG, "phc")
     lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
     x1 = np.clip(np.random.default_rng(1).normal(0, 1, p.shape), -lim, lim)
     jobs = {"zeros": (p, "lbfgsb", p.initial_points()), "random": (p, "lbfgsb", x1)}
-    batch = vmapped_runs(jobs, max_steps=3)
+    batch = gradient_runs(jobs, max_steps=3)
     for label, (_, method, x0) in jobs.items():
         alone = run_gradient(p, x0, method=method, max_steps=3)
         np.testing.assert_allclose(batch[label].points, alone.points, rtol=1e-7, atol=1e-7)

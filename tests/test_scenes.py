@@ -111,15 +111,14 @@ def test_scene_lockstep_equals_run_greedy_alone(tmp_path):
 
 @pytest.mark.slow  # ~3-10 min (10.5 min under load 10): compiles LBFGSB vmapped and alone
 def test_scene_gradient_batch_agrees_with_runs_alone(tmp_path):
-    """Every scene's staged LBFGSB run as one vmapped batch with the scene as data
-    (``vmapped_runs``) ends where each alone ends (``run_gradient``, scene folded in), to
-    rounding, with the same evaluation counts."""
-    from jaxbrach.search._batch import vmapped_runs
+    """Every scene's staged LBFGSB run as one vmapped batch ends where each alone ends
+    (``run_gradient``, scene folded in), to rounding, with the same evaluation counts."""
+    from jaxbrach.search._batch import gradient_runs
     from jaxbrach.search._run import run_gradient
 
     probs = _scenes(tmp_path, "fhc", tiny=True)
-    batch = vmapped_runs({lab: (p, "lbfgsb", p.initial_points()) for lab, p in probs.items()},
-                         max_steps=3, scenes=True)
+    batch = gradient_runs({lab: (p, "lbfgsb", p.initial_points()) for lab, p in probs.items()},
+                          max_steps=3, scenes=True)
     for lab, p in probs.items():
         alone = run_gradient(p, p.initial_points(), method="lbfgsb", max_steps=3)
         np.testing.assert_allclose(batch[lab].points, alone.points, rtol=1e-7, atol=1e-7)

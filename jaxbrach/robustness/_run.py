@@ -14,9 +14,7 @@ Batched: the free swings, the tailored runs and the replayed plans of all scenes
 the scene as data (``search._scenes``): every greedy search of every method and scene
 advances in lockstep, one batched physics call per round (``_batch.greedy_runs``, paired
 mode; each search decides exactly what it decides alone), then each optimiser's gradient
-runs of every scene are one ``vmap``-ed batch with the scene as data
-(``_batch.vmapped_runs``: one compilation for all scenes, where runs alone would compile
-every scene's programs).
+runs of every scene are one ``vmap``-ed batch (``_batch.gradient_runs``).
 :func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
 reference of ``scripts/bench_robustness.py``).
 
@@ -65,7 +63,7 @@ from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._metrics import palm_distance_series, swing_features
 from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
 from ..model._load import model_to_dict
-from ..search._batch import greedy_runs, vmapped_runs
+from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
@@ -376,7 +374,7 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
     ``lockstep``: every greedy search of every method and scene advances together
     (``_batch.greedy_runs`` with the scene as data: one batched physics call per round),
     then the gradient runs of each optimiser over every scene and strategy are one
-    ``vmap``-ed batch (``_batch.vmapped_runs``, ``scenes=True``). Otherwise each search
+    ``vmap``-ed batch (``_batch.gradient_runs``, ``scenes=True``). Otherwise each search
     runs alone, scene by scene (``run_greedy`` / ``run_gradient``), as a reference. Wall
     times of the phases go into ``timing``; greedy searches checkpoint into
     ``checkpoints/<method>@<scene>.json`` (``resume`` continues them)."""
@@ -407,9 +405,9 @@ def run_searches(jobs: dict, budget: Budget, checkpoints: Path, stop, reporter, 
     t = time.perf_counter()
     if not stop():
         if lockstep:
-            res = vmapped_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
-                                in grad.items()}, max_steps=budget.max_steps,
-                               should_stop=stop, reporter=reporter, scenes=True)
+            res = gradient_runs({f"{m}@{lab}": (prob, algo, x0) for (m, lab), (prob, algo, x0)
+                                 in grad.items()}, max_steps=budget.max_steps,
+                                should_stop=stop, reporter=reporter, scenes=True)
             out.update({tuple(k.split("@", 1)): r for k, r in res.items()})
         else:
             for (m, lab), (prob, algo, x0) in grad.items():

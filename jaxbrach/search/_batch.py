@@ -1,24 +1,25 @@
-"""Many searches of one config at once: greedy runs in lockstep, gradient runs spread
-over the devices or vmapped (issue 11 §3; used by ``compare`` and ``robustness``).
+"""Many searches of one config at once: greedy runs in lockstep, gradient runs as one batch
+(issue 11 §3; used by ``compare`` and ``sweep``).
 
 * :func:`greedy_runs` — staged greedy runs (``_run.greedy_run_steps``) advanced together
   by ``_lockstep.run_lockstep``: one batched physics call per round answers every live
   run's candidates, and each run decides exactly what it decides alone.
-* :func:`gradient_runs` — staged gradient runs (``_gradient``): each run is the run alone
-  (``_run.run_gradient``: its own compiled steps, stage after stage), and the runs are
-  spread over the devices (``_spread.on_devices``: one worker thread per device takes
-  the next run), so with N devices N runs proceed at once. Results equal the run alone
-  bit for bit, on any number of devices (tests/test_devices.py).
+* :func:`gradient_runs` — staged gradient runs of one method (``_gradient``): the runs'
+  stage ``k`` optimised together by one ``vmap`` of the method's jitted step over the
+  runs (start points, frozen columns and stage weights are data), padded to the group's
+  size so the program compiles once. A row that converged is held: its record stops
+  there, as ``gradient_search`` alone stops. Rows of a vmapped optimiser start as the
+  run alone does but are not bitwise equal to it (the batch rounds differently, and the
+  line search amplifies it: the 3-link runs agree to ~1e-7, tests/test_lockstep.py;
+  after 3 LBFGSB steps of the 9-link compare's runs the costs differed from the runs
+  alone by up to 19 %).
 
-  Measured on the 9-link compare's LBFGSB stage (scripts/bench_gradient_runs.py,
-  results/bench/gradient_runs.md), this beats what it replaces, :func:`vmapped_runs`
-  (one ``vmap`` of the optimiser step over the runs): under ``vmap`` the line search's
-  ``lax.cond`` between its two branches becomes a select that evaluates both (two
-  rollouts with gradients per line-search iteration instead of one, plus the
-  safeguard step's), and every lane iterates until the slowest lane's line search ends.
-  :func:`vmapped_runs` stays for ``robustness``, whose runs differ in their scene: there
-  one program with the scene as data serves every scene, where runs alone would compile
-  each scene's programs; its rows agree with the runs alone to rounding only.
+  Measured against each run alone, the runs spread over 2 host devices by one worker
+  thread per device (scripts/bench_gradient_runs.py, results/bench/gradient_runs.md; the
+  9-link compare's six LBFGSB runs, 3 steps each, quiet machine): the batch ran in 8.4 s
+  against 48 s (2 devices) and 54 s (one after another) once compiled, and compiled in
+  178 s against 254 s. A single 9-link rollout-with-gradient is latency-bound; six rows
+  cost little more than one.
 """
 
 from __future__ import annotations
@@ -35,8 +36,7 @@ from ._gradient import _compiled, _exact_cost, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
 from ._progress import LockstepStatus, Reporter
-from ._run import RunResult, StageResult, greedy_run_steps, run_gradient
-from ._spread import on_devices
+from ._run import RunResult, StageResult, greedy_run_steps
 
 GRAD_RTOL = GRAD_ATOL = 1e-6  # gradient_search's defaults
 
@@ -65,48 +65,11 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
 def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
                   should_stop: Callable[[], bool] | None = None,
-                  reporter: Reporter | None = None) -> dict[str, RunResult]:
-    """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``: every run as it runs
-    alone (``run_gradient``), the runs spread over the devices (module docstring). Each
-    run folds its scene into its programs, so runs on different scenes compile their own
-    (``robustness`` uses :func:`vmapped_runs` with the scene as data instead). A run that ``should_stop`` interrupts
-    is marked ``interrupted``; runs not started by then are missing from the result."""
-    reporter = reporter or Reporter(False)
-    labels = list(jobs)
-    if not labels:
-        return {}
-    n_dev = min(len(jax.local_devices()), len(labels))
-    reporter.phase(f"gradient runs: {len(labels)} on {n_dev} device"
-                   f"{'s' if n_dev > 1 else ''} ({', '.join(labels)})")
-    best: dict[str, str] = {}
-
-    def task(label):
-        prob, method, x0 = jobs[label]
-
-        def progress(_, info):
-            best[label] = f"{label} {info['stage']} {info['iteration']}: {info['cost']:.4g}"
-            reporter.status("gradient runs | " + " | ".join(best.values()))
-
-        def run():
-            return run_gradient(prob, x0, method=method, max_steps=max_steps,
-                                should_stop=should_stop, progress=progress)
-        return run
-
-    return on_devices({lab: task(lab) for lab in labels}, should_stop=should_stop)
-
-
-def vmapped_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
-                 should_stop: Callable[[], bool] | None = None,
-                 reporter: Reporter | None = None, scenes: bool = False
-                 ) -> dict[str, RunResult]:
-    """:func:`gradient_runs` as it was: the runs of one method (and one physics) as one
-    ``vmap`` of the method's jitted step, stage ``k`` of every run together, padded to
-    the group's size so the program compiles once; a row that converged is held (its
-    record stops there, as the run alone stops). Rows agree with the runs alone to
-    rounding (the line search's loops run until every row is done), not bit for bit.
-    ``scenes``: the problems' scenes are data (``_scenes.scene_compiled``), so runs on
-    different scenes share a batch. Kept as the reference of
-    scripts/bench_gradient_runs.py."""
+                  reporter: Reporter | None = None, scenes: bool = False
+                  ) -> dict[str, RunResult]:
+    """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
+    (and one physics) are batched (module docstring). ``scenes``: the problems' scenes are
+    data (``_scenes.scene_compiled``), so runs on different scenes share a batch."""
     reporter = reporter or Reporter(False)
     groups: dict[tuple, list[str]] = {}
     for label, (prob, method, _) in jobs.items():

@@ -16,10 +16,9 @@ search config with a ``[joint_limits]`` table runs every search with joint-range
 
 Execution (issue 11 §3): every greedy search runs in lockstep with the others
 (``_batch.greedy_runs``: one batched physics call per round answers all their candidates;
-each decides exactly what it decides alone, in the paired mode), then the gradient runs,
-each as it runs alone, spread over the devices (``_batch.gradient_runs``: one worker
-thread per device). A method's wall time is the span of its search, so the wall times
-overlap. Progress
+each decides exactly what it decides alone, in the paired mode), then the gradient runs
+of each optimiser run as one vmapped batch (``_batch.gradient_runs``). A method's wall
+time is the span of its search inside its batch, so the wall times overlap. Progress
 lines go to stderr throughout (``_progress``: a heartbeat while a program compiles).
 
 Run directory::
@@ -359,7 +358,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     settings = {"config": _rel(path), "quick": quick,
                 "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
                 "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored),
-                "devices": device_count()}  # the greedy batches' widths depend on it
+                "devices": device_count()}  # the gradient batches' rounding depends on it
     runs = []
     for s in strategies:
         runs += [(f"{s}_greedy", s, "greedy", "zeros"), (f"{s}_bfgs", s, "bfgs", "zeros"),
@@ -407,7 +406,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                     checkpoint_path=out / "checkpoints" / f"{label}.json"))
             else:
                 grad_jobs[label] = (problems[s], method, x0)
-        # every greedy run in lockstep, then the gradient runs spread over the devices
+        # every greedy run in lockstep, then the gradient runs batched per method
         results = greedy_runs(greedy_jobs, reporter)
         if not stop():
             results.update(gradient_runs(grad_jobs, max_steps=budget.max_steps,

@@ -175,10 +175,11 @@ def _physics_key(problem: SearchProblem) -> tuple:
 
 _CACHE: dict = {}
 #: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``):
-#: :data:`REMAT` for the vmapped batches (the sweep's, ``_batch.vmapped_runs``: a wide
-#: batch's stored RK4 stages cost GBs, results/bench/memory.md), :data:`REMAT_ALONE` for a
-#: run alone (``gradient_search``: one row's memory is dominated by compilation, and the
-#: recomputation slows each gradient; results/bench/gradient_runs.md)
+#: :data:`REMAT` for the vmapped batches (compare's and robustness's ``_batch.gradient_runs``,
+#: the sweep's: a wide batch's stored RK4 stages cost GBs, results/bench/memory.md),
+#: :data:`REMAT_ALONE` for a run alone (``gradient_search``: one row's memory is dominated by
+#: compilation; without the recomputation a 9-link LBFGSB step took 2.95 against 3.02 s,
+#: results/bench/gradient_runs.md)
 REMAT = True
 REMAT_ALONE = False
 
