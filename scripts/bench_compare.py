@@ -62,9 +62,11 @@ def machine_line(load0, load1, cpu_wall) -> str:
             f"jax {jax.__version__}, {jax.device_count()} device(s); load average (1 min) "
             f"at start {load0[0]:.2f}, at end {load1[0]:.2f}; this process's cpu/wall "
             f"{cpu_wall:.2f}"
-            + ("" if cpu_wall >= 0.9 * min(2, os.cpu_count() or 1) else
-               " (below its cores: the machine was loaded, this time is slower than the "
-               "machine allows; re-run on a quiet machine)"))
+            + ("" if load0[0] < 2.5 else
+               " (the machine was loaded at the start: this time is slower than the "
+               "machine allows; re-run on a quiet machine)")
+            + (f" (a cpu/wall below {min(2, os.cpu_count() or 1)}: part of the run kept "
+               "fewer cores busy)" if cpu_wall < 0.9 * min(2, os.cpu_count() or 1) else ""))
 
 
 def bench_sweep(quick: bool) -> int:

@@ -69,6 +69,54 @@ def test_two_host_devices_give_one_device_results():
     np.testing.assert_allclose(e2, e1, rtol=1e-15, atol=0)
 
 
+_GRAD_CHILD = r"""
+import json, sys
+import jax
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import jaxbrach._devices as devices
+from jaxbrach.search._batch import gradient_runs
+from jaxbrach.search._problem import load_problem
+
+assert len(jax.devices()) == 2, jax.devices()
+p = load_problem(sys.argv[1], "phc")
+lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
+rng = np.random.default_rng(1)
+jobs = {"zeros": (p, "lbfgsb", p.initial_points())}
+for k in range(2):  # three runs: the batch of 3 is padded to 4 over the 2 devices
+    jobs[f"random{k}"] = (p, "lbfgsb", np.clip(rng.normal(0, 1, p.shape), -lim, lim))
+out = {"two": {}, "one": {}}
+for name in ("two", "one"):
+    if name == "one":
+        devices.device_count = lambda: 1  # shard_batch reads it at call time
+    res = gradient_runs(jobs, max_steps=2)
+    out[name] = {lab: {"points": np.asarray(r.points).tolist(),
+                       "costs": [s.cost for s in r.stages],
+                       "evals": [s.rollouts for s in r.stages]} for lab, r in res.items()}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow  # two 3-link LBFGSB batch compilations in a subprocess
+def test_lbfgsb_batch_split_over_two_devices_gives_one_device_results():
+    """compare's LBFGSB batch (``_batch.gradient_runs``) split over 2 host devices ends
+    where the same batch on one device ends, to rounding, with the same evaluation counts."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    r = subprocess.run([sys.executable, "-c", _GRAD_CHILD, str(ROOT / "configs" / "search" /
+                                                              "three_link.toml")],
+                       capture_output=True, text=True, env=env, timeout=1200)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert set(out["two"]) == set(out["one"]) == {"zeros", "random0", "random1"}
+    for lab, two in out["two"].items():
+        one = out["one"][lab]
+        np.testing.assert_allclose(two["points"], one["points"], rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(two["costs"], one["costs"], rtol=1e-9)
+        assert two["evals"] == one["evals"] and two["evals"][0] > 1
+    assert np.ptp([out["one"][lab]["costs"][-1] for lab in out["one"]]) > 0  # distinct runs
+
+
 def test_shard_batch_checks_its_arguments():
     from jaxbrach._devices import padded_size, shard_batch
 

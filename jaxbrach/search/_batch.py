@@ -7,7 +7,9 @@
 * :func:`gradient_runs` — staged gradient runs of one method (``_gradient``): the runs'
   stage ``k`` optimised together by one ``vmap`` of the method's jitted step over the
   runs (start points, frozen columns and stage weights are data), padded to the group's
-  size so the program compiles once. A row that converged is held: its record stops
+  size so the program compiles once; LBFGSB's batch is split over the devices
+  (``_devices.shard_batch``; optimistix's BFGS state has non-array leaves, so BFGS runs
+  on one device). A row that converged is held: its record stops
   there, as ``gradient_search`` alone stops. Rows of a vmapped optimiser start as the
   run alone does but are not bitwise equal to it (the batch rounds differently, and the
   line search amplifies it: the 3-link runs agree to ~1e-7, tests/test_lockstep.py;
@@ -32,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._devices import shard_batch
 from ._gradient import _compiled, _exact_cost, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
@@ -109,8 +112,11 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
     else:
         def arg(lab, sp):
             return sp
-    vinit = eqx.filter_jit(eqx.filter_vmap(init))
-    vstep = eqx.filter_jit(eqx.filter_vmap(step))
+    if method == "lbfgsb":  # arrays only: the batch is split over the devices
+        vinit, vstep = shard_batch(jax.vmap(init)), shard_batch(jax.vmap(step))
+    else:  # optimistix's BFGS state holds non-array leaves
+        vinit = eqx.filter_jit(eqx.filter_vmap(init))
+        vstep = eqx.filter_jit(eqx.filter_vmap(step))
     lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
     x = {lab: np.clip(np.asarray(jobs[lab][2], float), -lim, lim) for lab in labels}
     stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
