@@ -51,15 +51,21 @@ print(json.dumps(out))
 """
 
 
-@pytest.mark.slow  # 106 s at load 4 (four evaluator/rollout compilations in a subprocess)
-def test_two_host_devices_give_one_device_results():
+def _on_two_devices(code: str, timeout: float) -> dict:
+    """Run ``code`` with the 3-link search config as its argument in a subprocess with 2
+    forced host devices; the JSON it prints last."""
     env = {**os.environ, "PYTHONPATH": str(ROOT),
            "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
-    r = subprocess.run([sys.executable, "-c", _CHILD, str(ROOT / "configs" / "search" /
-                                                         "three_link.toml")],
-                       capture_output=True, text=True, env=env, timeout=600)
+    r = subprocess.run([sys.executable, "-c", code, str(ROOT / "configs" / "search" /
+                                                        "three_link.toml")],
+                       capture_output=True, text=True, env=env, timeout=timeout)
     assert r.returncode == 0, r.stderr[-3000:]
-    out = json.loads(r.stdout.strip().splitlines()[-1])
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow  # 106 s at load 4 (four evaluator/rollout compilations in a subprocess)
+def test_two_host_devices_give_one_device_results():
+    out = _on_two_devices(_CHILD, 600)
     a, b = np.asarray(out["rollout_2"]), np.asarray(out["rollout_1"])
     assert a.shape == (5, 41, 3)
     np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-15)
@@ -101,13 +107,7 @@ print(json.dumps(out))
 def test_lbfgsb_batch_split_over_two_devices_gives_one_device_results():
     """compare's LBFGSB batch (``_batch.gradient_runs``) split over 2 host devices ends
     where the same batch on one device ends, to rounding, with the same evaluation counts."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT),
-           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
-    r = subprocess.run([sys.executable, "-c", _GRAD_CHILD, str(ROOT / "configs" / "search" /
-                                                              "three_link.toml")],
-                       capture_output=True, text=True, env=env, timeout=1200)
-    assert r.returncode == 0, r.stderr[-3000:]
-    out = json.loads(r.stdout.strip().splitlines()[-1])
+    out = _on_two_devices(_GRAD_CHILD, 1200)
     assert set(out["two"]) == set(out["one"]) == {"zeros", "random0", "random1"}
     for lab, two in out["two"].items():
         one = out["one"][lab]
