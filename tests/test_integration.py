@@ -41,10 +41,11 @@ def test_rk4_is_fourth_order(name):
     to 0.25 ms — its light, fast-turning shanks need small steps before RK4's order shows)."""
     cfg = CONFIGS[name]
     T = 0.4
-    ref = jb.simulate(cfg.model, cfg.q0, dt=0.00025 / 8, duration=T)
+    # every run as k calls of the 400-step program (chunks: one compilation, not four)
+    ref = jb.simulate(cfg.model, cfg.q0, dt=0.00025 / 8, duration=T, chunks=32)
     errs = []
-    for dt in (0.001, 0.0005, 0.00025):
-        tr = jb.simulate(cfg.model, cfg.q0, dt=dt, duration=T)
+    for dt, k in ((0.001, 1), (0.0005, 2), (0.00025, 4)):
+        tr = jb.simulate(cfg.model, cfg.q0, dt=dt, duration=T, chunks=k)
         errs.append(float(jnp.max(jnp.abs(tr.q[-1] - ref.q[-1]))))
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     assert all(12.5 < r < 19.5 for r in ratios), (errs, ratios)
@@ -144,10 +145,10 @@ def test_gradient_through_rollout_matches_finite_differences():
         return jb.com_height(cfg.model.replace(length=cfg.model.length * scale), tr.q[-1])
 
     s = jnp.ones(cfg.model.n)
-    g = jax.jit(jax.grad(final_height))(s)
-    height = jax.jit(final_height)  # one compilation for the 2n evaluations
+    vg = jax.jit(jax.value_and_grad(final_height))  # one compilation for every evaluation
+    g = vg(s)[1]
     eps = 1e-6
-    fd = np.array([(height(s.at[i].add(eps)) - height(s.at[i].add(-eps))) / (2 * eps)
+    fd = np.array([(vg(s.at[i].add(eps))[0] - vg(s.at[i].add(-eps))[0]) / (2 * eps)
                    for i in range(cfg.model.n)])
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-8)
 

@@ -166,6 +166,7 @@ def test_shipped_interactive_runs_grasp(name, tmp_path):
             "over_head"]
 
 
+@pytest.mark.slow  # ~10 s; the editor itself is tested in tests/test_edit.py
 def test_edit_opens_an_interactive_config_and_continues_its_log(tmp_path):
     path = _config(tmp_path)
     n0 = len(json.loads((tmp_path / "log.json").read_text())["ops"])
