@@ -19,11 +19,12 @@ jax.config.update("jax_enable_x64", True)
 
 # Compiled programs accumulate over a session (~1.5 MB each; the default suite compiles
 # ~1500, most of them small op-by-op programs that later modules reuse). Clearing JAX's
-# caches after every module halves the peak memory but costs ~20 % more time in
-# recompilation, so they are cleared after a module only once the process is larger than
-# this (each worker then stays near it), and the freed memory is handed back.
-# (``JAXBRACH_TEST_CLEAR_MB`` overrides it, e.g. for scripts/bench_suite.py's comparison.)
-CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "1500"))
+# caches after every module costs ~20 % more time in recompilation, so they are cleared
+# after a module only once the process is larger than this (each worker then stays near
+# it), and the freed memory is handed back. Measured with scripts/bench_suite.py on a
+# quiet machine, back to back: 800 MB gave 153 s and a 1862 MB peak over pytest and its
+# two workers, 1500 MB 161 s and 3073 MB. (``JAXBRACH_TEST_CLEAR_MB`` overrides it.)
+CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "800"))
 
 
 def _rss_mb():
