@@ -47,7 +47,7 @@ from ..control._tailored_config import TailoredConfig, load_tailored
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
 from ..model._load import load_model, model_to_dict, resolve_model_path
-from ..model._model import Model
+from ..model._model import Model, to_device
 from ..model._scene import Scene, scene_from_table
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import phase_sequence
@@ -196,8 +196,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
         raise sc_t.error("rear_bar", f"the starting palm position {p0.round(4).tolist()} "
                          "(within grasp_radius), or omit it to place the bar there",
                          rear.tolist())
-    scene = jax.tree_util.tree_map(lambda x: jax.device_put(np.asarray(x, model.mass.dtype)),
-                                   scene)
+    scene = jax.tree_util.tree_map(lambda x: to_device(x, model.mass.dtype), scene)
     if controller is not None:
         if "hold" in t:
             raise t.error("hold", "no [hold] for a tailored run (the controller file sets it)",

@@ -33,12 +33,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from .._errors import ConfigError
 from .._toml import Table, read_toml
-from ._model import Model
+from ._model import Model, to_device
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / "configs" / "models"
 
@@ -176,14 +175,10 @@ def model_from_table(t: Table) -> Model:
             raise sensors.error(key, f"a link name, one of {names}", ln)
         sens[key] = names.index(ln)
 
-    # cast on the host (NumPy), then one transfer per array: jnp.asarray of a host array
-    # compiles a small program per shape, jax.device_put none (start-up, issue 11 §4)
-    fdt = jax.dtypes.canonicalize_dtype(np.float64)
-    arr = {k: jax.device_put(np.asarray(v, fdt)) for k, v in cols.items()}
+    arr = {k: to_device(v) for k, v in cols.items()}
     return Model(mass=arr["mass"], length=arr["length"], com=arr["com"], inertia=arr["inertia"],
                  attach=arr["attach"], torque_limit=arr["tau"], angle_lower=arr["lo"],
-                 angle_upper=arr["hi"], anchor=jax.device_put(np.asarray(anchor, fdt)),
-                 gravity=jax.device_put(np.asarray(gravity, fdt)),
+                 angle_upper=arr["hi"], anchor=to_device(anchor), gravity=to_device(gravity),
                  name=name, names=tuple(names), parents=tuple(parents), actuated=tuple(actuated),
                  grasp_link=sens["grasp_link"], trunk_link=sens["trunk_link"],
                  shoulder_link=sens["shoulder_link"])
@@ -191,7 +186,6 @@ def model_from_table(t: Table) -> Model:
 
 def model_to_dict(model: Model) -> dict:
     """The TOML-ready table of ``model`` (inverse of :func:`model_from_table`)."""
-    import numpy as np
 
     f = {k: np.asarray(getattr(model, k), dtype=float) for k in
          ("mass", "length", "com", "inertia", "attach", "torque_limit", "angle_lower",

@@ -20,9 +20,19 @@ from __future__ import annotations
 import functools
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
+
+
+def to_device(x, dtype=None) -> Array:
+    """``x`` (a number or host array) as a JAX array of ``dtype`` (default: the default
+    float): cast on the host, then one transfer. ``jnp.asarray`` of a host array compiles a
+    small conversion program per shape and dtype, ``jax.device_put`` none (start-up cost,
+    issue 11 §4)."""
+    dtype = jax.dtypes.canonicalize_dtype(np.float64 if dtype is None else dtype)
+    return jax.device_put(np.asarray(x, dtype))
 
 
 class Model(eqx.Module):

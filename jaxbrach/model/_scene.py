@@ -12,12 +12,11 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 from .._toml import Table, read_toml
+from ._model import to_device
 
 
 class Scene(eqx.Module):
@@ -47,13 +46,9 @@ def scene_from_table(t: Table) -> Scene:
     if alert < grasp:
         raise t.error("alert_radius", f"a radius >= grasp_radius ({grasp})", alert)
     angle = t.number("alert_angle_deg", 45.0, lo=-180.0, hi=180.0)
-    fdt = jax.dtypes.canonicalize_dtype(np.float64)
-
-    def put(x):  # host cast, one transfer (jnp.asarray would compile a program per shape)
-        return jax.device_put(np.asarray(x, fdt))
-
-    return Scene(target_bar=put(target), rear_bar=put(rear), grasp_radius=put(grasp),
-                 alert_radius=put(alert), alert_angle=put(math.radians(angle)))
+    return Scene(target_bar=to_device(target), rear_bar=to_device(rear),
+                 grasp_radius=to_device(grasp), alert_radius=to_device(alert),
+                 alert_angle=to_device(math.radians(angle)))
 
 
 def load_scene(path) -> Scene:
