@@ -219,11 +219,14 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                            controller=controller, controller_path=cpath)
 
 
-def experiment_trajectory(cfg: FreeSwingConfig) -> Trajectory:
-    """Simulate ``cfg``: its start, hold phase and (for tailored runs) controller."""
+def experiment_trajectory(cfg: FreeSwingConfig, *, refine: int = 1) -> Trajectory:
+    """Simulate ``cfg``: its start, hold phase and (for tailored runs) controller.
+    ``refine``: at ``dt / refine``, as ``refine`` calls of the run's own compiled program
+    (``simulate(..., chunks=refine)``; the half-step check)."""
     controller, params = cfg.controller_params()
-    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, duration=cfg.duration,
-                    hold=cfg.hold(), controller=controller, params=params)
+    n = int(round(cfg.duration / cfg.dt))
+    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt / refine, n_steps=refine * n,
+                    chunks=refine, hold=cfg.hold(), controller=controller, params=params)
 
 
 THESIS_FREE_SWING = {
@@ -402,12 +405,8 @@ def scene_bars(model, scene) -> dict[str, np.ndarray]:
 
 
 def half_step_trajectory(cfg: FreeSwingConfig) -> Trajectory:
-    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check), as
-    two calls of the run's own compiled program (``simulate(..., chunks=2)``)."""
-    controller, params = cfg.controller_params()
-    n = int(round(cfg.duration / cfg.dt))
-    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt / 2, n_steps=2 * n, chunks=2,
-                    hold=cfg.hold(), controller=controller, params=params)
+    """:func:`experiment_trajectory` at half the step (``_accuracy`` half-step check)."""
+    return experiment_trajectory(cfg, refine=2)
 
 
 def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
