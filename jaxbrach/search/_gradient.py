@@ -261,12 +261,11 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
                     max_steps: int = 100, rtol: float = 1e-6, atol: float = 1e-6,
                     weights: tuple[float, float, float] | None = None,
                     should_stop: Callable[[], bool] | None = None,
-                    progress: Callable[[dict], None] | None = None,
-                    remat: bool | None = None) -> GradientResult:
+                    progress: Callable[[dict], None] | None = None) -> GradientResult:
     """Minimise the surrogate of ``stage`` over ``x0[:, stage.columns]`` (other columns
     frozen at ``x0``), within the torque limits; report the exact cost (module doc).
-    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT_ALONE`;
-    the same values, gradients to ~1e-14 relative)."""
+    The rollout is rematerialised under the gradient as :data:`REMAT_ALONE` says (the same
+    values, gradients to ~1e-14 relative)."""
     x0 = np.asarray(x0, float)
     _check(method, x0, stage.columns)
     a, b = stage.columns
@@ -278,8 +277,7 @@ def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, weights, dtype)
     release_memory()  # earlier compilations' garbage, before this method's programs compile
-    init, step, _ = _compiled(problem, method, rtol, atol,
-                              remat=REMAT_ALONE if remat is None else remat)
+    init, step, _ = _compiled(problem, method, rtol, atol, remat=REMAT_ALONE)
     t_start = time.perf_counter()
     start_exact = float(_exact_cost(problem)(sp, base))
     best = [start_exact, x0.copy()]
