@@ -169,6 +169,7 @@ def cmd_robustness(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from ._errors import ConfigError
     from .experiments._free_swing import set_precision
     from .search._compare import search_config_path
     from .search._sweep import parse_grid, sweep
@@ -179,7 +180,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"sweep_{path.stem}_{args.strategy}" + ("_quick" if args.quick else ""))
     if args.no_greedy and args.no_gradient:
-        raise SystemExit("jaxbrach sweep: --no-greedy and --no-gradient leave nothing to run")
+        raise ConfigError("command line", "--no-greedy, --no-gradient", "at most one of them "
+                          "(both leave nothing to run)")
     sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy,
           gradient=not args.no_gradient)
     print((out / "table.md").read_text())

@@ -170,9 +170,10 @@ def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
 
 
 def test_sweep_with_nothing_to_run_is_refused(tmp_path, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(["sweep", "--no-greedy", "--no-gradient", "--out", str(tmp_path / "s")])
-    assert "leave nothing to run" in str(e.value)
+    assert main(["sweep", "--no-greedy", "--no-gradient", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "command line: --no-greedy, --no-gradient" in err and "nothing to run" in err
+    assert err.count("\n") == 1  # one line, no traceback
     assert not (tmp_path / "s").exists()
     with pytest.raises(ConfigError, match="sweep: greedy, gradient: expected at least one"):
         sweep(CFG, tmp_path / "t", {"distance": [1.0]}, greedy=False, gradient=False)
