@@ -118,3 +118,16 @@ def release_memory() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):
         pass
+
+
+def drop_compiled_programs() -> None:
+    """Drop every compiled JAX program of this process (``jax.clear_caches``) and hand the
+    memory back (:func:`release_memory`). ``compare`` calls this between its phases
+    (greedy searches, each gradient method's batch), whose programs are not used again:
+    the executables of a 9-link phase and what their compilation left in glibc's arenas
+    stay resident otherwise. A program needed later compiles again (or comes from the
+    persistent cache). Measured on ``compare nine_link`` (results/bench/compare.md)."""
+    import jax
+
+    jax.clear_caches()
+    release_memory()

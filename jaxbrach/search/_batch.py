@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._devices import shard_batch
+from .._startup import drop_compiled_programs, release_memory
 from ._gradient import _compiled, _exact_cost, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
@@ -68,17 +69,21 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
 def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
                   should_stop: Callable[[], bool] | None = None,
-                  reporter: Reporter | None = None, scenes: bool = False
-                  ) -> dict[str, RunResult]:
+                  reporter: Reporter | None = None, scenes: bool = False,
+                  drop_programs: bool = False) -> dict[str, RunResult]:
     """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
     (and one physics) are batched (module docstring). ``scenes``: the problems' scenes are
-    data (``_scenes.scene_compiled``), so runs on different scenes share a batch."""
+    data (``_scenes.scene_compiled``), so runs on different scenes share a batch.
+    ``drop_programs``: every compiled program is dropped before each method's batch
+    (``_startup.drop_compiled_programs``; ``compare``)."""
     reporter = reporter or Reporter(False)
     groups: dict[tuple, list[str]] = {}
     for label, (prob, method, _) in jobs.items():
         groups.setdefault((method, id(_steps(prob, method, scenes)[1])), []).append(label)
     out: dict[str, RunResult] = {}
     for (method, _), labels in groups.items():
+        if drop_programs:
+            drop_compiled_programs()
         out.update(_group(method, {lab: jobs[lab] for lab in labels}, max_steps, should_stop,
                           reporter, scenes))
         if should_stop is not None and should_stop():
@@ -148,6 +153,7 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
         conv = {lab: False for lab in active}
         base_j, mask_j = jnp.asarray(base, dtype), jnp.asarray(mask)
         y, state = vinit(base_j, base_j, mask_j, sp)
+        release_memory()  # init's compilation garbage, before the step compiles
         for it in range(1, max_steps + 1):
             live = [lab for lab in active if not conv[lab]]
             if not live:

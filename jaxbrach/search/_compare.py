@@ -56,6 +56,7 @@ import numpy as np
 
 from .._devices import device_count
 from .._errors import ConfigError
+from .._startup import drop_compiled_programs
 from .._toml import read_json, read_text, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
@@ -407,10 +408,14 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             else:
                 grad_jobs[label] = (problems[s], method, x0)
         # every greedy run in lockstep, then the gradient runs batched per method
+        # (the programs of each finished phase are dropped: _startup.drop_compiled_programs)
+        drop_compiled_programs()
         results = greedy_runs(greedy_jobs, reporter)
         if not stop():
             results.update(gradient_runs(grad_jobs, max_steps=budget.max_steps,
-                                         should_stop=stop, reporter=reporter))
+                                         should_stop=stop, reporter=reporter,
+                                         drop_programs=True))
+        drop_compiled_programs()
         reporter.phase("writing the methods' runs")
         stopped = []
         for label, s, method, start in runs:

@@ -16,7 +16,8 @@ Two optimisers:
   ``points = lower + (upper - lower) * sigmoid(z / Z_SCALE)``, so every iterate is inside
   the torque limits (optimistix has no bounds);
 * ``"lbfgsb"`` — ``jaxopt.LBFGSB`` on the points themselves with the torque limits as
-  box bounds.
+  box bounds, with an Armijo backtracking line search (:data:`LS_DECREASE`: why not
+  jaxopt's default).
 
 Both run step by step from Python (one jitted step per iteration) so a history of
 ``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts
@@ -182,6 +183,21 @@ _CACHE: dict = {}
 #: results/bench/gradient_runs.md)
 REMAT = True
 REMAT_ALONE = False
+#: LBFGSB's line search: backtracking from the step jaxopt proposes (at most 1: the box
+#: stays feasible) by halving until the Armijo sufficient decrease holds, at most
+#: LS_MAXITER tries; alone, the gradient is taken at the accepted point only (under
+#: ``vmap``, at every try: a rollout and a gradient per try). Not jaxopt's default zoom
+#: search, because under ``vmap`` (compare's, robustness's and the sweep's batches) a
+#: ``lax.cond`` with a per-run predicate runs every branch: zoom's loop evaluates the
+#: objective in three branches (bracketing, zooming, fallback), so each of its iterations
+#: cost the batch three gradients, plus one rollout per step for the aux. Measured on the
+#: 9-link compare's six LBFGSB runs (vmapped, 2 devices, quiet machine, 3 steps): zoom
+#: compiled in ~105 s and ran in 4.7 s (126 evaluations); Armijo backtracking ~64 s and
+#: 1.0 s (101); the Wolfe curvature condition by backtracking (one gradient per try) ~50 s
+#: and 4.9 s (260: a step too short for the curvature condition cannot be mended by
+#: shrinking it). The whole ``compare nine_link``: results/bench/compare.md.
+LS_DECREASE = 0.5
+LS_MAXITER = 30
 
 
 def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
@@ -244,7 +260,11 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         prob, sp = bind(sp)
         return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
 
-    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
+    line_search = jaxopt.BacktrackingLineSearch(
+        fun=fun, has_aux=True, condition="armijo", decrease_factor=LS_DECREASE,
+        maxiter=LS_MAXITER, max_stepsize=1.0)
+    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol,
+                           linesearch=line_search)
 
     def init(x, base, mask, sp):
         return x, solver.init_state(x, (lo, hi), base, mask, sp)
