@@ -250,6 +250,23 @@ def test_fast_evaluator_matches_plain(problems, rng, strategy, name):
         fast(np.zeros((3, 2, 5)), 0)
 
 
+def test_gradient_baselines_exact_cost_is_the_greedy_ruler(problems, rng):
+    """The exact cost the gradient baselines report (``_gradient.staged_costs``, the stage
+    as traced numbers, one compiled program for every stage) equals ``stage_cost`` (the
+    stage as Python constants) on the same points, for every stage of every strategy."""
+    from jaxbrach.search._gradient import _exact_cost, stage_params
+
+    for strategy, pr in problems.items():
+        exact = _exact_cost(pr)
+        points = rng.normal(0.0, 5.0, pr.shape)
+        traj = ob.rollout(pr, points)
+        for st in pr.stages:
+            a = float(exact(stage_params(st), jnp.asarray(points)))
+            b = float(ob.stage_cost(pr, st, traj))
+            assert np.isfinite(b), (strategy, st.name)
+            np.testing.assert_allclose(a, b, rtol=1e-12, err_msg=f"{strategy} {st.name}")
+
+
 @pytest.mark.slow  # the surrogate only feeds the gradient baselines (slow tests too)
 def test_surrogate_tends_to_exact(problems, rng):
     points = rng.normal(0.0, 5.0, problems["phc"].shape)

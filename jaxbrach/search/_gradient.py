@@ -98,6 +98,13 @@ def stage_params(stage: Stage, weights: tuple[float, float, float] | None = None
         i_stop=jnp.asarray(stage.i_stop))
 
 
+def _row(x, onehot):
+    """``x[i]`` for the one ``i`` where ``onehot`` (T,) is true, from ``x`` (T, n): the
+    same value as indexing; its gradient is a select that fuses with the trajectory's
+    other cotangents, where an indexed read's is a scatter into a (T, n) buffer of its own."""
+    return jnp.sum(jnp.where(onehot[:, None], x, 0.0), axis=0)
+
+
 def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool = True
                  ) -> tuple[Array, Array]:
     """``(surrogate, exact)`` cost of ``points`` (J, n) for the stage ``sp``, from one
@@ -111,7 +118,7 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
     rows = [PHASE_ROW[r] for r in GESTURE_ROWS]
-    q_end, qd_end = traj.q[sp.i_end], traj.qd[sp.i_end]
+    q_end, qd_end = _row(traj.q, idx == sp.i_end), _row(traj.qd, idx == sp.i_end)
     ke, pe = energy(problem.model, q_end, qd_end)
     E = sp.kinetic * ke + (1 - sp.kinetic) * pe
     d = jax.vmap(lambda q: palm_distance(problem, q))(traj.q)
@@ -119,7 +126,7 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     d_in = jnp.where(inwin, d, jnp.inf)
     j = jnp.argmin(d_in)
     D = d_in[j]
-    q_g = jnp.where(sp.at_closest > 0, traj.q[j], q_end)
+    q_g = jnp.where(sp.at_closest > 0, _row(traj.q, idx == j), q_end)
     G = sum(sp.row[k] * gesture(problem, r, q_g) for k, r in enumerate(rows))
     exact = -sp.w[0] * E + sp.w[1] * G + sp.w[2] * D
     use_margin = bool(problem.grasp_margin and problem.margin_weight)
