@@ -632,6 +632,7 @@ def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: s
                       "function+gradient evaluations (gradient)")
         ax.set_ylabel("exact objective of the current stage")
         ax.set_xscale("symlog", linthresh=10)
+        ax.set_xlim(left=0)  # symlog's margin would reach below zero evaluations
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
