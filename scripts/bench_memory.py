@@ -3,11 +3,11 @@ rematerialised RK4 steps (issue 11 §4), written to ``results/bench/memory.md``.
 
 Each case runs in its own process (peak RSS is per process): load the 9-link search
 problem, then one compiled ``jax.vmap(jax.value_and_grad(surrogate))`` over B random
-candidates (control points within the torque limits) of the FHC stage, run twice. The
-numbers are the process's peak resident memory (``ru_maxrss``, compilation included), the
-resident memory before the gradient (imports, problem), their difference, and the
-compile+first-run and second-run wall times. The gradients of both variants are compared
-in the same process on the first 8 candidates.
+candidates (control points within the torque limits) of the FHC stage: compiled ahead,
+the compiler's freed heap handed back, run twice. The numbers are the resident memory
+before the gradient (imports, problem), the high-water marks through compilation and
+through the runs, XLA's scratch size for the program, and the compile and run wall times.
+The gradients with and without remat are compared on the first 8 candidates.
 
     python scripts/bench_memory.py [--batch 1 1024] [--config configs/search/nine_link.toml]
 """
@@ -17,22 +17,30 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from jaxbrach.io import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "bench" / "memory.md"
 
 
-def _rss_mb() -> float:
+def _status_mb(key: str) -> float:
+    """``VmRSS`` (resident now) or ``VmHWM`` (its high-water mark) of this process, MB."""
     with open("/proc/self/status") as fh:
         for line in fh:
-            if line.startswith("VmRSS:"):
+            if line.startswith(key + ":"):
                 return int(line.split()[1]) / 1024
     return float("nan")
+
+
+def _reset_peak() -> None:
+    """Reset the resident high-water mark to the current size (Linux ``clear_refs``)."""
+    with open("/proc/self/clear_refs", "w") as fh:
+        fh.write("5")
 
 
 def child(config: str, batch: int, remat: bool) -> dict:
@@ -41,6 +49,7 @@ def child(config: str, batch: int, remat: bool) -> dict:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
+    from jaxbrach._startup import release_memory
     from jaxbrach.search._gradient import stage_params, staged_costs
     from jaxbrach.search._problem import load_problem
 
@@ -50,21 +59,29 @@ def child(config: str, batch: int, remat: bool) -> dict:
     lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     rng = np.random.default_rng(0)
     x = rng.uniform(-0.2, 0.2, (batch,) + problem.shape) * lim[:, None]
-    base = _rss_mb()
+    base = _status_mb("VmRSS")
 
     def f(p):
         return staged_costs(problem, sp, p, remat=remat)[0]
 
-    g = jax.jit(jax.vmap(jax.value_and_grad(f)))
+    t0 = time.perf_counter()
+    g = jax.jit(jax.vmap(jax.value_and_grad(f))).lower(x).compile()
+    t_compile = time.perf_counter() - t0
+    compile_peak = _status_mb("VmHWM")
+    temp = g.memory_analysis().temp_size_in_bytes / 2**20
+    release_memory()  # the compiler's freed heap back to the system, as the searches do
+    _reset_peak()
     t0 = time.perf_counter()
     v, dx = jax.block_until_ready(g(x))
     t1 = time.perf_counter()
     v, dx = jax.block_until_ready(g(x))
     t2 = time.perf_counter()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {"batch": batch, "remat": remat, "base_mb": base, "peak_mb": peak,
-            "first_s": t1 - t0, "second_s": t2 - t1, "value": np.asarray(v[:8]).tolist(),
-            "grad": np.asarray(dx[:8]).tolist(), "load": os.getloadavg()[0]}
+    run_peak = _status_mb("VmHWM")
+    return {"batch": batch, "remat": remat, "base_mb": base, "compile_peak_mb": compile_peak,
+            "run_peak_mb": run_peak, "peak_mb": max(compile_peak, run_peak), "temp_mb": temp,
+            "compile_s": t_compile, "first_s": t1 - t0, "second_s": t2 - t1,
+            "value": np.asarray(v[:8]).tolist(), "grad": np.asarray(dx[:8]).tolist(),
+            "load": os.getloadavg()[0]}
 
 
 def main() -> None:
@@ -95,18 +112,32 @@ def main() -> None:
             rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
             print({k: v for k, v in rows[-1].items() if k not in ("value", "grad")}, flush=True)
     lines = ["# Peak memory of a vmapped value_and_grad (scripts/bench_memory.py)", "",
-             "9-link FHC stage (`configs/search/nine_link.toml`, 400 RK4 steps of 2.5 ms, "
-             "float64), `jax.jit(jax.vmap(jax.value_and_grad(surrogate)))` over B random "
-             "candidates, one process per row, CPU, one device. Peak RSS includes the "
-             "imports and the compilation; 'before' is the RSS after loading the problem.",
-             "", "| B | remat | RSS before [MB] | peak RSS [MB] | peak - before [MB] | "
-             "compile + 1st run [s] | 2nd run [s] | load avg |",
-             "|---|---|---|---|---|---|---|---|"]
+             "Generated by `python scripts/bench_memory.py` — do not edit. 9-link FHC stage "
+             "(`configs/search/nine_link.toml`, float64), "
+             "`jax.jit(jax.vmap(jax.value_and_grad(surrogate)))` over B random candidates, "
+             "one process per row, CPU, one device. The program is compiled ahead "
+             "(`.lower().compile()`), the compiler's freed heap handed back "
+             "(`_startup.release_memory`, as the searches do between stages), then run "
+             "twice. RSS before: after the imports and loading the problem; compile peak: "
+             "the resident high-water mark through compilation; run peak: the high-water "
+             "mark of the two runs (reset after the compilation); XLA temp: the compiled "
+             "program's scratch buffers (`memory_analysis`).", "",
+             "| B | remat | RSS before [MB] | compile peak [MB] | run peak [MB] | "
+             "process peak [MB] | XLA temp [MB] | compile [s] | 1st run [s] | 2nd run [s] | "
+             "load avg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['batch']} | {'yes' if r['remat'] else 'no'} | "
-                     f"{r['base_mb']:.0f} | {r['peak_mb']:.0f} | "
-                     f"{r['peak_mb'] - r['base_mb']:.0f} | "
-                     f"{r['first_s']:.1f} | {r['second_s']:.2f} | {r['load']:.1f} |")
+                     f"{r['base_mb']:.0f} | {r['compile_peak_mb']:.0f} | "
+                     f"{r['run_peak_mb']:.0f} | **{r['peak_mb']:.0f}** | {r['temp_mb']:.0f} | "
+                     f"{r['compile_s']:.1f} | {r['first_s']:.2f} | {r['second_s']:.2f} | "
+                     f"{r['load']:.1f} |")
+    big = [r for r in rows if r["batch"] == 1024 and r["remat"]]
+    if big:
+        pk = big[0]["peak_mb"]
+        lines += ["", f"Goal (issue 11 §4): a vmapped value_and_grad over 1024 candidates under "
+                  f"1 GB (1024 MB) — {'MET' if pk < 1024 else 'NOT MET'} (process peak "
+                  f"{pk:.0f} MB with remat, imports and compilation included)."]
     lines.append("")
     for b in a.batch:
         off, on = (next(r for r in rows if r["batch"] == b and r["remat"] is m)
@@ -116,10 +147,9 @@ def main() -> None:
         dg = np.max(np.abs(gv - gr)) / max(np.max(np.abs(gv)), 1e-300)
         lines.append(f"- B = {b}: values differ by at most {dv:.2e}, gradients by "
                      f"{dg:.2e} relative to their largest entry (first 8 candidates).")
-    lines += ["", "Timings under the load shown are indicative only; re-run on a quiet "
-              "machine.", ""]
+    lines += ["", "Timings under a load above ~2 are indicative only.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines))
+    atomic_write_text(OUT, "\n".join(lines))
     print("\n".join(lines))
 
 
