@@ -104,6 +104,13 @@ def test_robustness_free_swing_end_to_end(tmp_path):
     assert float(cfg.model.total_mass) == pytest.approx(1.1 * float(THREE.model.total_mass))
     rates = list(csv.DictReader((out / "rates.csv").read_text().splitlines()))
     assert rates[0]["method"] == "free_swing" and rates[0]["successes"] == "0"
+    # a resume that finds every cell done keeps the first session's wall time
+    first = json.loads((out / "timing.json").read_text())["whole_run_s"]
+    assert main(["robustness", "configs/experiments/free_swing_three_link.toml", "--perturb",
+                 "target_x=-0.5", "mass=10", "--out", str(out), "--no-progress",
+                 "--resume"]) == 0
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["sessions"] == 2 and timing["whole_run_s"] >= first
 
 
 def _moved_configs(tmp_path, dx=-0.1):

@@ -35,7 +35,7 @@ Run directory::
     heatmap.png              margin achieved per method x scene, successes marked
     results.json             every cell (written after each, reused by ``resume``)
     timing.json              wall times of the whole run, the greedy lockstep, the gradient
-                             batches
+                             batches (summed over the sessions of a resumed run)
     checkpoints/             greedy states while the searches run (``resume``)
     settings.json            config, perturbations, methods, budget, margin
     scenes/<label>/          experiment.toml, tailored.toml, model.toml, gestures.toml,
@@ -349,11 +349,25 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 for lab, p, tr in zip(labels, probs, trajs, strict=True):
                     record(plan, lab, {**measure(p.model, p.scene, tr),
                                        "wall_time_s": wall / len(probs), "batched": True})
-    wall = timing["whole_run_s"] = time.perf_counter() - t_all
+    timing["whole_run_s"] = time.perf_counter() - t_all
+    if resume and (out / "timing.json").exists():  # the times of the sessions before
+        timing = _add_timing(read_json(out / "timing.json", "robustness timing").data, timing)
+    wall = timing["whole_run_s"]
     write_json(out / "timing.json", timing)
     rows = _render(out, cells, settings, str(start.model.name), wall)
     return {"cells": cells, "scenes": labels, "methods": rows, "settings": settings,
             "wall_time_s": wall}
+
+
+def _add_timing(before: dict, now: dict) -> dict:
+    """A resumed run's timing: every time and count summed over its sessions (a resume
+    that finds every cell done adds about nothing), ``sessions`` counting them."""
+    out = dict(now)
+    for k, v in before.items():
+        if k.endswith(("_s", "_searches", "_runs", "_resumed")) and isinstance(v, int | float):
+            out[k] = v + now.get(k, 0)
+    out["sessions"] = int(before.get("sessions", 1)) + 1
+    return out
 
 
 def _render(out: Path, cells: dict, settings: dict, model: str, wall: float) -> list[str]:
