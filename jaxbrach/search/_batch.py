@@ -14,15 +14,14 @@
   run alone does but are not bitwise equal to it (the batch rounds differently, and the
   line search amplifies it: the 3-link runs agree to ~1e-7, tests/test_lockstep.py;
   after 3 LBFGSB steps of the 9-link compare's runs the costs differed from the runs
-  alone by up to 19 %, with jaxopt's zoom line search).
+  alone by up to 19 %).
 
   Measured against each run alone, the runs spread over 2 host devices by one worker
   thread per device (scripts/bench_gradient_runs.py, results/bench/gradient_runs.md; the
-  9-link compare's six LBFGSB runs, 3 steps each, quiet machine, LBFGSB with jaxopt's
-  zoom line search, which under ``vmap`` ran each of its three branches: ``_gradient``'s
-  ``LS_DECREASE`` says why LBFGSB now backtracks instead): the batch ran in 8.4 s
-  against 48 s (2 devices) and 54 s (one after another) once compiled, and compiled in
-  178 s against 254 s. A single 9-link rollout-with-gradient is latency-bound; six rows
+  9-link compare's six LBFGSB runs, 3 steps each, quiet machine; under ``vmap`` jaxopt's
+  zoom line search runs each of its three branches, ``_gradient._build``): the batch ran
+  in 8.4 s against 48 s (2 devices) and 54 s (one after another) once compiled, and
+  compiled in 178 s against 254 s. A single 9-link rollout-with-gradient is latency-bound; six rows
   cost little more than one.
 """
 

@@ -16,8 +16,7 @@ Two optimisers:
   ``points = lower + (upper - lower) * sigmoid(z / Z_SCALE)``, so every iterate is inside
   the torque limits (optimistix has no bounds);
 * ``"lbfgsb"`` — ``jaxopt.LBFGSB`` on the points themselves with the torque limits as
-  box bounds, with an Armijo backtracking line search (:data:`LS_DECREASE`: why not
-  jaxopt's default).
+  box bounds (jaxopt's zoom line search; ``_build`` says why not a cheaper one).
 
 Both run step by step from Python (one jitted step per iteration) so a history of
 ``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts
@@ -190,21 +189,6 @@ _CACHE: dict = {}
 #: results/bench/gradient_runs.md)
 REMAT = True
 REMAT_ALONE = False
-#: LBFGSB's line search: backtracking from the step jaxopt proposes (at most 1: the box
-#: stays feasible) by halving until the Armijo sufficient decrease holds, at most
-#: LS_MAXITER tries; alone, the gradient is taken at the accepted point only (under
-#: ``vmap``, at every try: a rollout and a gradient per try). Not jaxopt's default zoom
-#: search, because under ``vmap`` (compare's, robustness's and the sweep's batches) a
-#: ``lax.cond`` with a per-run predicate runs every branch: zoom's loop evaluates the
-#: objective in three branches (bracketing, zooming, fallback), so each of its iterations
-#: cost the batch three gradients, plus one rollout per step for the aux. Measured on the
-#: 9-link compare's six LBFGSB runs (vmapped, 2 devices, quiet machine, 3 steps): zoom
-#: compiled in ~105 s and ran in 4.7 s (126 evaluations); Armijo backtracking ~64 s and
-#: 1.0 s (101); the Wolfe curvature condition by backtracking (one gradient per try) ~50 s
-#: and 4.9 s (260: a step too short for the curvature condition cannot be mended by
-#: shrinking it). The whole ``compare nine_link``: results/bench/compare.md.
-LS_DECREASE = 0.5
-LS_MAXITER = 30
 
 
 def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
@@ -267,11 +251,24 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         prob, sp = bind(sp)
         return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
 
-    line_search = jaxopt.BacktrackingLineSearch(
-        fun=fun, has_aux=True, condition="armijo", decrease_factor=LS_DECREASE,
-        maxiter=LS_MAXITER, max_stepsize=1.0)
-    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol,
-                           linesearch=line_search)
+    # LBFGSB keeps jaxopt's zoom line search, though under ``vmap`` (compare's, robustness's
+    # and the sweep's batches) a ``lax.cond`` with a per-run predicate runs every branch, so
+    # each zoom iteration costs the batch three gradients (bracketing, zooming, fallback) and
+    # each step one more rollout for the aux. Backtracking to the Armijo condition (one
+    # rollout and one gradient per try under ``vmap``) was measured on this machine: the
+    # 9-link compare's six LBFGSB runs, 3 steps, compiled in ~64 s and ran in 1.0 s against
+    # zoom's ~105 s and 4.7 s, and the whole ``compare nine_link`` took 235 s against 262 s
+    # with every LBFGSB run still grasping. But it found less (runs of the same day's code):
+    # zoom's final objective was the lower one in 5 of the 9-link compare's 6 LBFGSB runs
+    # (4.32/4.46, 0.73/0.83, 1.95/4.44, 3.354/3.357, 0.590/0.592; Armijo's 0.97 against
+    # 1.69 the exception) and at 4 of the 3-link PHC sweep's 6 grid points (grasps: 1 of 6
+    # against 0; starting each search at the unit step instead of growing the last one:
+    # 0 of 6 too); on the 3-link compare Armijo's run from zero torque grasped (2.87
+    # against 14.24). A cheaper baseline that finds less would bias the greedy-vs-gradient
+    # comparison, so zoom stays. (Backtracking to the Wolfe curvature condition: ~50 s and
+    # 4.9 s with 260 evaluations against 126; a step too short for it cannot be mended by
+    # shrinking.)
+    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
 
     def init(x, base, mask, sp):
         return x, solver.init_state(x, (lo, hi), base, mask, sp)
