@@ -122,11 +122,13 @@ def release_memory() -> None:
 
 def drop_compiled_programs() -> None:
     """Drop every compiled JAX program of this process (``jax.clear_caches``) and hand the
-    memory back (:func:`release_memory`). ``compare`` calls this between its phases
-    (greedy searches, each gradient method's batch), whose programs are not used again:
-    the executables of a 9-link phase and what their compilation left in glibc's arenas
-    stay resident otherwise. A program needed later compiles again (or comes from the
-    persistent cache). Measured on ``compare nine_link`` (results/bench/compare.md)."""
+    memory back (:func:`release_memory`). ``compare`` calls this before its greedy phase
+    and before each gradient method's batch, whose programs the earlier phases do not
+    share: the executables of a 9-link phase and what their compilation left in glibc's
+    arenas stay resident otherwise. Measured on ``compare nine_link`` back to back: peak
+    2072 MB with the drops against 2588 MB without (wall 380 s against 337 s, within
+    this shared machine's drift; results/bench/compare.md). A program needed again
+    compiles again (or comes from the persistent cache)."""
     import jax
 
     jax.clear_caches()

@@ -408,14 +408,15 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             else:
                 grad_jobs[label] = (problems[s], method, x0)
         # every greedy run in lockstep, then the gradient runs batched per method
-        # (the programs of each finished phase are dropped: _startup.drop_compiled_programs)
+        # the programs of each finished phase are dropped before the next phase compiles
+        # (_startup.drop_compiled_programs); not after the last: writing the methods' runs
+        # then compiled ~9 s of programs again for no lower peak
         drop_compiled_programs()
         results = greedy_runs(greedy_jobs, reporter)
         if not stop():
             results.update(gradient_runs(grad_jobs, max_steps=budget.max_steps,
                                          should_stop=stop, reporter=reporter,
                                          drop_programs=True))
-        drop_compiled_programs()
         reporter.phase("writing the methods' runs")
         stopped = []
         for label, s, method, start in runs:
