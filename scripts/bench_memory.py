@@ -136,8 +136,10 @@ def main() -> None:
     if big:
         pk = big[0]["peak_mb"]
         lines += ["", f"Goal (issue 11 §4): a vmapped value_and_grad over 1024 candidates under "
-                  f"1 GB (1024 MB) — {'MET' if pk < 1024 else 'NOT MET'} (process peak "
-                  f"{pk:.0f} MB with remat, imports and compilation included)."]
+                  f"1 GB — read as 1 GiB (1024 MB here: MB = 2^20 bytes throughout): "
+                  f"{'MET' if pk < 1024 else 'NOT MET'}, process peak {pk:.0f} MB "
+                  f"({pk * 2**20 / 1e9:.2f} x 10^9 bytes) with remat, imports and "
+                  f"compilation included."]
     lines.append("")
     for b in a.batch:
         off, on = (next(r for r in rows if r["batch"] == b and r["remat"] is m)
