@@ -7,7 +7,9 @@ of 0.75 (the searches then require it too). Each run is ``jaxbrach robustness``
 data) into results/robustness/<run>/; a summary is results/robustness/README.md.
 
 Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--gradient-steps N]
-[--summary-only]
+[--summary-only] [--fresh]
+(``--fresh``: each chosen run's directory is deleted first; without it a run resumes, and
+a finished run stays as it is)
 (``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
 budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
 ``--gradient-steps N``: N gradient steps per stage instead; ``--no-gradient``: without the
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -202,6 +205,8 @@ def main(argv=None) -> int:
     ap.add_argument("--gradient-steps", type=int, help="gradient steps per stage (default: "
                     "the budget's, 60 or 10 with --quick); the greedy rounds stay the budget's")
     ap.add_argument("--summary-only", action="store_true")
+    ap.add_argument("--fresh", action="store_true", help="delete each chosen run's directory "
+                    "first (without it a finished run is only resumed, which changes nothing)")
     args = ap.parse_args(argv)
     if args.summary_only:  # re-render every run's tables and heat map from its results
         for run in args.only or RUNS:
@@ -215,6 +220,8 @@ def main(argv=None) -> int:
                 budget = Budget(budget.max_rounds, args.gradient_steps)
             if args.no_gradient:
                 methods = [m for m in methods if "lbfgsb" not in m]
+            if args.fresh and (OUT / run).exists():
+                shutil.rmtree(OUT / run)
             res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,
                              quick=args.quick, margin=margin, resume=True, budget=budget)
             print(f"{run}: {len(res['methods'])} methods x {len(res['scenes'])} scenes in "
