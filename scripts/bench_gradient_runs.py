@@ -57,7 +57,11 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import machine_info  # noqa: E402
+from jaxbrach.io._machine import (  # noqa: E402
+    machine_info,
+    process_memory_mb,
+    reset_peak_memory,
+)
 from jaxbrach.search import _gradient  # noqa: E402
 from jaxbrach.search._batch import gradient_runs  # noqa: E402
 from jaxbrach.search._compare import (  # noqa: E402
@@ -81,24 +85,10 @@ def cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def reset_peak() -> bool:
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-        return True
-    except OSError:
-        return False
-
-
 def peak_mb() -> float:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    """The resident high-water mark, MB (``ru_maxrss`` where /proc is not available)."""
+    hwm = process_memory_mb("VmHWM")
+    return hwm if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def jobs_of(config: Path) -> dict:
@@ -176,7 +166,7 @@ def main(argv=None) -> int:
                                                for i in range(len(VARIANTS))]
         for name, kind, remat, _ in order:
             if r == 0:
-                reset_peak()
+                reset_peak_memory()
             load = os.getloadavg()[0]
             c0, t0 = cpu_s(), time.perf_counter()
             res = run_variant(kind, remat, jobs, args.steps)

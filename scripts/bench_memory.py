@@ -23,24 +23,10 @@ import time
 from pathlib import Path
 
 from jaxbrach.io import atomic_write_text
+from jaxbrach.io._machine import process_memory_mb, reset_peak_memory
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "bench" / "memory.md"
-
-
-def _status_mb(key: str) -> float:
-    """``VmRSS`` (resident now) or ``VmHWM`` (its high-water mark) of this process, MB."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def _reset_peak() -> None:
-    """Reset the resident high-water mark to the current size (Linux ``clear_refs``)."""
-    with open("/proc/self/clear_refs", "w") as fh:
-        fh.write("5")
 
 
 def child(config: str, batch: int, remat: bool) -> dict:
@@ -59,7 +45,7 @@ def child(config: str, batch: int, remat: bool) -> dict:
     lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
     rng = np.random.default_rng(0)
     x = rng.uniform(-0.2, 0.2, (batch,) + problem.shape) * lim[:, None]
-    base = _status_mb("VmRSS")
+    base = process_memory_mb("VmRSS")
 
     def f(p):
         return staged_costs(problem, sp, p, remat=remat)[0]
@@ -67,16 +53,16 @@ def child(config: str, batch: int, remat: bool) -> dict:
     t0 = time.perf_counter()
     g = jax.jit(jax.vmap(jax.value_and_grad(f))).lower(x).compile()
     t_compile = time.perf_counter() - t0
-    compile_peak = _status_mb("VmHWM")
+    compile_peak = process_memory_mb("VmHWM")
     temp = g.memory_analysis().temp_size_in_bytes / 2**20
     release_memory()  # the compiler's freed heap back to the system, as the searches do
-    _reset_peak()
+    reset_peak_memory()
     t0 = time.perf_counter()
     v, dx = jax.block_until_ready(g(x))
     t1 = time.perf_counter()
     v, dx = jax.block_until_ready(g(x))
     t2 = time.perf_counter()
-    run_peak = _status_mb("VmHWM")
+    run_peak = process_memory_mb("VmHWM")
     return {"batch": batch, "remat": remat, "base_mb": base, "compile_peak_mb": compile_peak,
             "run_peak_mb": run_peak, "peak_mb": max(compile_peak, run_peak), "temp_mb": temp,
             "compile_s": t_compile, "first_s": t1 - t0, "second_s": t2 - t1,

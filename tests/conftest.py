@@ -15,6 +15,8 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from jaxbrach.io._machine import process_memory_mb  # noqa: E402
+
 jax.config.update("jax_enable_x64", True)
 
 # Compiled programs accumulate over a session (~1.5 MB each; the default suite compiles
@@ -25,18 +27,6 @@ jax.config.update("jax_enable_x64", True)
 # quiet machine, back to back: 800 MB gave 153 s and a 1862 MB peak over pytest and its
 # two workers, 1500 MB 161 s and 3073 MB. (``JAXBRACH_TEST_CLEAR_MB`` overrides it.)
 CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "800"))
-
-
-def _rss_mb():
-    """Resident memory of this process in MB (None where /proc is not available)."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return None
 
 
 def _trim_heap():
@@ -50,7 +40,7 @@ def _trim_heap():
 @pytest.fixture(autouse=True, scope="module")
 def _bounded_compilation_caches():
     yield
-    rss = _rss_mb()
+    rss = process_memory_mb("VmRSS")
     if rss is not None and rss > CLEAR_CACHES_ABOVE_MB:
         jax.clear_caches()
         gc.collect()

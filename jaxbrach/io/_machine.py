@@ -26,3 +26,28 @@ def machine_info(**extra: str) -> dict:
             "platform": platform.platform(), "jax": jax.__version__,
             "jaxlib": jaxlib.__version__, "numpy": np.__version__,
             "jax_backend": jax.default_backend(), **extra}
+
+
+def process_memory_mb(field: str = "VmRSS") -> float | None:
+    """This process's resident memory now (``"VmRSS"``) or its high-water mark
+    (``"VmHWM"``), in MB (2^20 bytes), from ``/proc/self/status``; None where that is not
+    available (not Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def reset_peak_memory() -> bool:
+    """Reset the resident high-water mark (``VmHWM``) to the current size (Linux
+    ``/proc/self/clear_refs``); False where that is not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False

@@ -21,8 +21,8 @@
   9-link compare's six LBFGSB runs, 3 steps each, quiet machine; under ``vmap`` jaxopt's
   zoom line search runs each of its three branches, ``_gradient._build``): the batch ran
   in 8.4 s against 48 s (2 devices) and 54 s (one after another) once compiled, and
-  compiled in 178 s against 254 s. A single 9-link rollout-with-gradient is latency-bound; six rows
-  cost little more than one.
+  compiled in 178 s against 254 s. A single 9-link rollout-with-gradient is
+  latency-bound; six rows cost little more than one.
 """
 
 from __future__ import annotations
