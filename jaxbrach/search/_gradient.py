@@ -42,6 +42,7 @@ from jax import Array
 from .._startup import release_memory
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
+from ._linesearch import one_point_zoom
 from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
 from ._problem import SearchProblem, Stage
 
@@ -251,24 +252,9 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         prob, sp = bind(sp)
         return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
 
-    # LBFGSB keeps jaxopt's zoom line search, though under ``vmap`` (compare's, robustness's
-    # and the sweep's batches) a ``lax.cond`` with a per-run predicate runs every branch, so
-    # each zoom iteration costs the batch three gradients (bracketing, zooming, fallback) and
-    # each step one more rollout for the aux. Backtracking to the Armijo condition (one
-    # rollout and one gradient per try under ``vmap``) was measured on this machine: the
-    # 9-link compare's six LBFGSB runs, 3 steps, compiled in ~64 s and ran in 1.0 s against
-    # zoom's ~105 s and 4.7 s, and the whole ``compare nine_link`` took 235 s against 262 s
-    # with every LBFGSB run still grasping. What it found was no better: in runs of the same
-    # day's code, zoom ended lower in 9 of 16 LBFGSB rows (5 of the 9-link compare's 6:
-    # 4.32/4.46, 0.73/0.83, 1.95/4.44, 3.354/3.357, 0.590/0.592; 4 of the 3-link PHC
-    # sweep's 6 grid points, 1 grasp against 0), Armijo in 6 (the 3-link compare from zero,
-    # 2.87/14.24; both 9-link joint-limit runs, 12.9/25.2 and 4.15/5.72; one 9-link run and
-    # two sweep points), one tie. Both swing by that much from rounding alone (the
-    # joint-limit run from zero went 11.85 -> 25.18 between two versions of this code), so
-    # the switch was not worth a ~10 % faster compare: zoom, the baseline of every committed
-    # result, stays. (Backtracking to the Wolfe curvature condition: ~50 s and 4.9 s with
-    # 260 evaluations against 126; a step too short for it cannot be mended by shrinking.)
-    solver = jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol)
+    # jaxopt's zoom line search, evaluating once per iteration (``_linesearch``: under
+    # ``vmap`` jaxopt's own runs all three of its evaluating branches)
+    solver = one_point_zoom(jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol))
 
     def init(x, base, mask, sp):
         return x, solver.init_state(x, (lo, hi), base, mask, sp)
