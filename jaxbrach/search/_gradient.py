@@ -16,7 +16,8 @@ Two optimisers:
   ``points = lower + (upper - lower) * sigmoid(z / Z_SCALE)``, so every iterate is inside
   the torque limits (optimistix has no bounds);
 * ``"lbfgsb"`` — ``jaxopt.LBFGSB`` on the points themselves with the torque limits as
-  box bounds (jaxopt's zoom line search; ``_build`` says why not a cheaper one).
+  box bounds (jaxopt's zoom line search, evaluating the objective once per iteration:
+  ``_linesearch``).
 
 Both run step by step from Python (one jitted step per iteration) so a history of
 ``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts

@@ -27,6 +27,14 @@ is a placeholder: it is returned only when the search ends neither done nor fail
 the loop's condition excludes. The program holds one rollout-with-gradient; the counts
 (``num_fun_eval``, ``num_grad_eval``) are the evaluations made, i.e. jaxopt's minus the
 aux rollout of each step. Equality with jaxopt's zoom: tests/test_linesearch.py.
+
+Measured on the 9-link compare's six LBFGSB runs as one batch (2 host devices): 3 steps
+compiled the step in 18 s against 72 s (tracing 4.9 s against 18 s) and took 52 s against
+128 s with every compilation, peaking at 1440 MB against 2267 MB; after 20 steps the stage
+costs agreed with jaxopt's zoom to 1e-10 relative, with 20 evaluations fewer per run (the
+aux rollouts). A cheaper search was tried before this one and not kept: backtracking to
+the Armijo condition took a whole ``compare nine_link`` from 262 s to 235 s but ended
+lower than zoom in only 6 of 16 LBFGSB rows (zoom in 9, one tie).
 """
 
 from __future__ import annotations
