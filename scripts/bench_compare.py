@@ -130,8 +130,12 @@ def main(argv=None) -> int:
              machine_line(load0, load1, cw),
              f"- peak memory (resident, this process): **{peak_mb():.0f} MB** (target: under "
              f"{PEAK_TARGET_MB:.0f} MB) — {'MET' if peak_mb() < PEAK_TARGET_MB else 'NOT MET'}",
-             f"- whole run: **{wall:.0f} s** (target: under {TARGET_S:.0f} s for the full "
-             f"9-link run) — {'MET' if wall < TARGET_S else 'NOT MET'}; greedy searches in "
+             f"- whole run: **{wall:.0f} s** " + (
+                 f"(target: under {TARGET_S:.0f} s for the full 9-link run) — "
+                 f"{'MET' if wall < TARGET_S else 'NOT MET'}"
+                 if args.model == "nine_link" and not args.quick else
+                 f"(issue 11 sets a target, {TARGET_S:.0f} s, for the full 9-link run only)")
+             + "; greedy searches in "
              "lockstep, gradient runs batched per method (their wall times overlap: each "
              "is the time from its batch's start to its end)", "",
              "| method | wall time [s] | rollouts / evaluations | closest approach [m] | "
