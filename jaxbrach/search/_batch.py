@@ -103,6 +103,26 @@ def _steps(prob: SearchProblem, method: str, scenes: bool):
     return init, step, _exact_cost(prob)
 
 
+_BATCHED: dict = {}  # method -> ((init, step), (batched init, batched step))
+
+
+def _batched(method: str, init, step):
+    """The batched ``(init, step)`` of one method's compiled steps. The last pair made per
+    method is kept, so that another ``gradient_runs`` call on the same config (and batch
+    size) reuses its programs instead of compiling them again; one pair per method, so that
+    a process going through many configs does not keep every config's programs. LBFGSB's
+    state is arrays only: its batch is split over the devices; optimistix's BFGS state
+    holds non-array leaves: one device."""
+    kept = _BATCHED.get(method)
+    if kept is None or kept[0][0] is not init or kept[0][1] is not step:
+        if method == "lbfgsb":
+            pair = (shard_batch(jax.vmap(init)), shard_batch(jax.vmap(step)))
+        else:
+            pair = (eqx.filter_jit(eqx.filter_vmap(init)), eqx.filter_jit(eqx.filter_vmap(step)))
+        kept = _BATCHED[method] = ((init, step), pair)
+    return kept[1]
+
+
 def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
            ) -> dict[str, RunResult]:
     labels = list(jobs)
@@ -118,11 +138,7 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
     else:
         def arg(lab, sp):
             return sp
-    if method == "lbfgsb":  # arrays only: the batch is split over the devices
-        vinit, vstep = shard_batch(jax.vmap(init)), shard_batch(jax.vmap(step))
-    else:  # optimistix's BFGS state holds non-array leaves
-        vinit = eqx.filter_jit(eqx.filter_vmap(init))
-        vstep = eqx.filter_jit(eqx.filter_vmap(step))
+    vinit, vstep = _batched(method, init, step)
     lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
     x = {lab: np.clip(np.asarray(jobs[lab][2], float), -lim, lim) for lab in labels}
     stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
