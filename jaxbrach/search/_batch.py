@@ -18,11 +18,11 @@
 
   Measured against each run alone, the runs spread over 2 host devices by one worker
   thread per device (scripts/bench_gradient_runs.py, results/bench/gradient_runs.md; the
-  9-link compare's six LBFGSB runs, 3 steps each, quiet machine; under ``vmap`` jaxopt's
-  zoom line search runs each of its three branches, ``_gradient._build``): the batch ran
-  in 8.4 s against 48 s (2 devices) and 54 s (one after another) once compiled, and
-  compiled in 178 s against 254 s. A single 9-link rollout-with-gradient is
-  latency-bound; six rows cost little more than one.
+  9-link compare's six LBFGSB runs, 3 steps each; LBFGSB's line search evaluates once per
+  iteration under ``vmap`` too, ``_linesearch``): the batch ran in 3.4 s against 15.7 s
+  (2 devices) and 17.9 s (one after another) once compiled, and compiled in 44 s against
+  69 s (2 devices). A single 9-link rollout-with-gradient is latency-bound; six rows cost
+  little more than one.
 """
 
 from __future__ import annotations
