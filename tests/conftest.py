@@ -25,8 +25,10 @@ jax.config.update("jax_enable_x64", True)
 # after a module only once the process is larger than this (each worker then stays near
 # it), and the freed memory is handed back. Measured with scripts/bench_suite.py on a
 # quiet machine, back to back: 800 MB gave 153 s and a 1862 MB peak over pytest and its
-# two workers, 1500 MB 161 s and 3073 MB. (``JAXBRACH_TEST_CLEAR_MB`` overrides it.)
-CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "800"))
+# two workers, 1500 MB 161 s and 3073 MB; with 424 tests (tests/test_linesearch.py added)
+# 800 MB gave 108 s and 2024 MB, 700 MB 112 s and 1819 MB. (``JAXBRACH_TEST_CLEAR_MB``
+# overrides it.)
+CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "700"))
 
 
 def _trim_heap():
