@@ -13,12 +13,12 @@ a finished run stays as it is)
 (``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
 budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
 ``--gradient-steps N``: N gradient steps per stage instead; ``--no-gradient``: without the
-LBFGSB rows. The committed 9-link runs are ``--only nine_link nine_link_margin_0.75
---gradient-steps 10 --no-gradient``: the full greedy budget, no LBFGSB rows. On the loaded
-machine (load average ~10 on 2 cores) the vmapped LBFGSB batch of the 36 runs (3
-strategies x 2 starts x 6 scenes) took ~15 min to compile and ~2.5 min per step, so even
-10 steps per stage did not fit in the time; on a quiet machine run it without
-``--no-gradient``.)
+LBFGSB rows. Every committed run is the full budget with its LBFGSB rows, made with
+``--fresh``: the 9-link runs took 621 s and 1181 s on a quiet machine, the 3-link runs
+93 s and 76 s. Before LBFGSB's line search evaluated once per iteration
+(``jaxbrach/search/_linesearch.py``), the 9-link's vmapped LBFGSB batch of 36 runs (3
+strategies x 2 starts x 6 scenes) took ~15 min to compile and ~2.5 min per step on a
+loaded machine, and the 9-link runs were committed without their LBFGSB rows.)
 """
 
 from __future__ import annotations
@@ -153,10 +153,9 @@ def summary() -> str:
           "Margin achieved = closest approach over the rollout / grasp radius (0.04 m); "
           "success = grasped with margin <= the required one (1, or 0.75 in the runs "
           "requiring it). `<method>_plan`: the control points the search found on the "
-          "nominal scene replayed on each scene. Methods: the greedy searches of every "
-          "strategy of the config from zero torque and from the tailored run's torques, "
-          "the free swing and tailored control (the script also runs the LBFGSB rows; the "
-          "committed 9-link runs leave them out, see the script's docstring).", ""]
+          "nominal scene replayed on each scene. Methods: the free swing, tailored control, "
+          "and for every strategy of the config the greedy search and LBFGSB, each from "
+          "zero torque and from the tailored run's torques.", ""]
     for model, methods in (("nine_link", NINE), ("three_link", THREE)):
         plain, strict = _load(model), _load(f"{model}_margin_0.75")
         if plain is None:
