@@ -4,7 +4,8 @@
   stage weights) from ``configs/search/*.toml``; strategies ``phc``, ``fhc``, ``pfhc``;
 * ``stage_cost`` / ``make_evaluator`` — the exact objectives (§5.1, §5.3–5.6);
 * ``greedy_search`` — the parallel-prior greedy search of §5.2 (sequential or batched);
-* ``gradient_search`` — optimistix BFGS / jaxopt LBFGSB on the smooth surrogate;
+* ``gradient_search`` — optimistix BFGS / jaxopt LBFGSB on the smooth surrogate (LBFGSB's
+  zoom line search evaluating once per iteration: ``_linesearch``);
 * ``run_greedy`` / ``run_gradient`` — a whole strategy, stage after stage;
 * ``compare`` / ``sweep`` — the ``jaxbrach compare`` and ``jaxbrach sweep`` commands.
 """
