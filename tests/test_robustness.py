@@ -277,3 +277,15 @@ def test_margin_term_adds_the_shortfall(tmp_path):
     with pytest.raises(ConfigError, match="search.margin_weight: expected no margin_weight "
                        "without grasp_margin"):
         load_problem(f, "phc")
+
+
+def test_resume_settings_check_names_what_differs_and_accepts_older_runs():
+    from jaxbrach.robustness._run import check_resume_settings
+
+    now = {"config": "c.toml", "quick": True, "methods": ["a", "b"], "devices": 2}
+    check_resume_settings("r.json", {**now, "methods": ["a"]}, now)  # a resume adds methods
+    older = {k: v for k, v in now.items() if k != "devices"}  # written before the key
+    check_resume_settings("r.json", older, now)
+    for changed in ({"devices": 1}, {"quick": False}):
+        with pytest.raises(ConfigError, match="r.json: settings: .*device count"):
+            check_resume_settings("r.json", {**now, **changed}, now)

@@ -37,7 +37,7 @@ Run directory::
     timing.json              wall times of the whole run, the greedy lockstep, the gradient
                              batches (summed over the sessions of a resumed run)
     checkpoints/             greedy states while the searches run (``resume``)
-    settings.json            config, perturbations, methods, budget, margin
+    settings.json            config, perturbations, methods, budget, margin, device count
     scenes/<label>/          experiment.toml, tailored.toml, model.toml, gestures.toml,
                              controller.toml, search.toml: the configs each scene ran with
 """
@@ -54,6 +54,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._devices import device_count
 from .._errors import ConfigError
 from .._toml import read_json, read_toml, resolve_config
 from ..control._points import open_loop
@@ -256,7 +257,8 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     settings = {"config": _rel(path), "perturb": list(perturb), "methods": chosen,
                 "quick": quick, "greedy_max_rounds": budget.max_rounds,
                 "gradient_max_steps": budget.max_steps, "margin": margin,
-                "required_margin": f_req, "scenes": labels}
+                "required_margin": f_req, "scenes": labels,
+                "devices": device_count()}  # the gradient batches' rounding depends on it
     for p in perts:  # a perturbation the start cannot take (a rear bar out of reach) fails now
         perturbed_start(start.resolved("model.toml"), model_to_dict(start.model), start.model, p)
     out = prepare_output_dir(Path(out))
@@ -264,11 +266,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     rfile = out / "results.json"
     if resume and rfile.exists():
         old = read_json(rfile, "robustness results").data
-        same = {k: v for k, v in settings.items() if k != "methods"}
-        was = {k: v for k, v in (old.get("settings") or {}).items() if k != "methods"}
-        if was != same:
-            raise ConfigError(str(rfile), "settings", "the settings of this run to resume "
-                              "it (same config, --perturb, --quick, --margin)", was)
+        check_resume_settings(str(rfile), old.get("settings") or {}, settings)
         cells = {m: c for m, c in old.get("cells", {}).items()
                  if m in chosen or m.removesuffix("_plan") in chosen}
     write_json(out / "settings.json", settings)
@@ -368,6 +366,18 @@ def _add_timing(before: dict, now: dict) -> dict:
             out[k] = v + now.get(k, 0)
     out["sessions"] = int(before.get("sessions", 1)) + 1
     return out
+
+
+def check_resume_settings(source: str, was: dict, now: dict) -> None:
+    """Refuse (:class:`ConfigError`) to resume a run whose settings ``was`` differ from
+    ``now`` in anything but the methods (a resume may add methods). A run written before
+    the device count was recorded (no ``devices``) is not refused for it."""
+    skip = {"methods"} | ({"devices"} if "devices" not in was else set())
+    same = {k: v for k, v in now.items() if k not in skip}
+    old = {k: v for k, v in was.items() if k not in skip}
+    if old != same:
+        raise ConfigError(source, "settings", "the settings of this run to resume it (same "
+                          "config, --perturb, --quick, --margin, device count)", old)
 
 
 def _render(out: Path, cells: dict, settings: dict, model: str, wall: float) -> list[str]:
