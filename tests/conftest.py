@@ -1,7 +1,5 @@
 """Physics tests run in float64 (switched on here, never inside the library)."""
 
-import ctypes
-import gc
 import os
 
 # The CLI (``cli.main``, which tests call in-process) would otherwise switch on the
@@ -15,6 +13,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from jaxbrach._startup import drop_compiled_programs  # noqa: E402
 from jaxbrach.io._machine import process_memory_mb  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -31,22 +30,12 @@ jax.config.update("jax_enable_x64", True)
 CLEAR_CACHES_ABOVE_MB = float(os.environ.get("JAXBRACH_TEST_CLEAR_MB", "700"))
 
 
-def _trim_heap():
-    """Return freed heap pages to the system (glibc; elsewhere nothing)."""
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
-
-
 @pytest.fixture(autouse=True, scope="module")
 def _bounded_compilation_caches():
     yield
     rss = process_memory_mb("VmRSS")
     if rss is not None and rss > CLEAR_CACHES_ABOVE_MB:
-        jax.clear_caches()
-        gc.collect()
-        _trim_heap()
+        drop_compiled_programs()  # jax.clear_caches, gc, malloc_trim
 
 
 @pytest.fixture
