@@ -148,17 +148,20 @@ def test_physics_lockstep_equals_alone():
     assert batched.rollouts > alone.rollouts
 
 
-@pytest.mark.slow  # ~1-3 min: compiles LBFGSB alone and vmapped (3-link)
-def test_gradient_batch_agrees_with_runs_alone():
-    """Two staged LBFGSB runs (different starts) as one vmapped batch end where each run
-    alone (``run_gradient``) ends, to rounding, with the same evaluation counts."""
+@pytest.mark.slow  # ~1-3 min each: compiles the optimiser alone and vmapped (3-link)
+@pytest.mark.parametrize("method", ["lbfgsb", "bfgs"])
+def test_gradient_batch_agrees_with_runs_alone(method):
+    """Two staged runs (different starts) as one vmapped batch, whose objective is
+    evaluated outside the optimiser's step (``_gradient._build_split``; the LBFGSB line
+    search driven from Python), end where each run alone (``run_gradient``: the fused
+    step) ends, to rounding, with the same evaluation counts."""
     from jaxbrach.search._batch import gradient_runs
     from jaxbrach.search._run import run_gradient
 
     p = load_problem(CFG, "phc")
     lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
     x1 = np.clip(np.random.default_rng(1).normal(0, 1, p.shape), -lim, lim)
-    jobs = {"zeros": (p, "lbfgsb", p.initial_points()), "random": (p, "lbfgsb", x1)}
+    jobs = {"zeros": (p, method, p.initial_points()), "random": (p, method, x1)}
     batch = gradient_runs(jobs, max_steps=3)
     for label, (_, method, x0) in jobs.items():
         alone = run_gradient(p, x0, method=method, max_steps=3)

@@ -5,24 +5,27 @@
   by ``_lockstep.run_lockstep``: one batched physics call per round answers every live
   run's candidates, and each run decides exactly what it decides alone.
 * :func:`gradient_runs` — staged gradient runs of one method (``_gradient``): the runs'
-  stage ``k`` optimised together by one ``vmap`` of the method's jitted step over the
-  runs (start points, frozen columns and stage weights are data), padded to the group's
-  size so the program compiles once; LBFGSB's batch is split over the devices
-  (``_devices.shard_batch``; optimistix's BFGS state has non-array leaves, so BFGS runs
-  on one device). A row that converged is held: its record stops
-  there, as ``gradient_search`` alone stops. Rows of a vmapped optimiser start as the
-  run alone does but are not bitwise equal to it (the batch rounds differently, and the
-  line search amplifies it: the 3-link runs agree to ~1e-7, tests/test_lockstep.py;
-  after 3 LBFGSB steps of the 9-link compare's runs the costs differed from the runs
-  alone by up to 19 %).
+  stage ``k`` optimised together, every batch padded to the largest one's rows (start
+  points, frozen columns and stage weights are data), so that each program compiles once.
+  The objective is evaluated *outside* the optimisers' steps (``_gradient._build_split``):
+  one batched rollout-with-gradient ``vg``, split over the devices
+  (``_devices.shard_batch``), serves BFGS's steps, LBFGSB's start and every iteration of
+  LBFGSB's line search (driven from here, :func:`_lbfgsb_step`), so the 9-link rollout
+  with its gradient compiles once per compare instead of three times (BFGS's step,
+  LBFGSB's init and step), and the optimisers' own programs hold no rollout. LBFGSB's
+  steps are split over the devices too; optimistix's BFGS state has non-array leaves, so
+  its steps run on one device (they are small). A row that converged is held: its record
+  stops there, as ``gradient_search`` alone stops. Rows of a batch start as the run alone
+  does (``gradient_search``, the fused step) but are not bitwise equal to it (the batch
+  rounds differently, and the line search amplifies it: the 3-link runs agree to ~1e-7
+  after 3 steps, tests/test_lockstep.py; after 60 steps per stage the 9-link compare's
+  rows end at different points, with the same grasps).
 
-  Measured against each run alone, the runs spread over 2 host devices by one worker
-  thread per device (scripts/bench_gradient_runs.py, results/bench/gradient_runs.md; the
-  9-link compare's six LBFGSB runs, 3 steps each; LBFGSB's line search evaluates once per
-  iteration under ``vmap`` too, ``_linesearch``): the batch ran in 3.4 s against 15.7 s
-  (2 devices) and 17.9 s (one after another) once compiled, and compiled in 44 s against
-  69 s (2 devices). A single 9-link rollout-with-gradient is latency-bound; six rows cost
-  little more than one.
+  Measured on ``compare nine_link`` (fresh process, no compilation cache, 2 host
+  devices, one after the other in one hour): 142 s and 1145 MB peak with the evaluation
+  outside the steps, against 172 s and 1386 MB with the fused steps; the batches'
+  compilations took 1 rollout-with-gradient program (tracing 6.8 s, XLA 12.5 s) against
+  three (BFGS step 5.6 + 11.5 s, LBFGSB init 6.6 + 12.3 s, step 2.6 + 15.8 s).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ import numpy as np
 
 from .._devices import shard_batch
 from .._startup import drop_compiled_programs, release_memory
-from ._gradient import _compiled, _exact_cost, stage_params
+from ._gradient import split_steps, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
 from ._progress import LockstepStatus, Reporter
@@ -73,94 +76,122 @@ def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max
                   reporter: Reporter | None = None, scenes: bool = False,
                   drop_programs: bool = False) -> dict[str, RunResult]:
     """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
-    (and one physics) are batched (module docstring). ``scenes``: the problems' scenes are
-    data (``_scenes.scene_compiled``), so runs on different scenes share a batch.
-    ``drop_programs``: every compiled program is dropped before each method's batch
-    (``_startup.drop_compiled_programs``; ``compare``)."""
+    (and one physics) are batched (module docstring), every batch padded to the largest
+    one's rows, so that all batches of one physics share one compiled evaluation.
+    ``scenes``: the problems' scenes are data (``_scenes.scene_split``), so runs on
+    different scenes share a batch. ``drop_programs``: every compiled program is dropped
+    before the batches (``_startup.drop_compiled_programs``; ``compare``: its greedy
+    phase's programs)."""
     reporter = reporter or Reporter(False)
-    groups: dict[tuple, list[str]] = {}
-    for label, (prob, method, _) in jobs.items():
-        groups.setdefault((method, id(_steps(prob, method, scenes)[1])), []).append(label)
+    groups = _groups(jobs, scenes)
+    if not groups:
+        return {}
+    size = max(len(labels) for labels in groups.values())
+    if drop_programs:
+        drop_compiled_programs()
     out: dict[str, RunResult] = {}
     for (method, _), labels in groups.items():
-        if drop_programs:
-            drop_compiled_programs()
         out.update(_group(method, {lab: jobs[lab] for lab in labels}, max_steps, should_stop,
-                          reporter, scenes))
+                          reporter, scenes, size))
         if should_stop is not None and should_stop():
             break
     return out
 
 
-def _steps(prob: SearchProblem, method: str, scenes: bool):
-    """``(init, step, exact)`` of ``method``: the problem's own, or with the scene as data
-    (the stage argument then is ``(stage params, scene data)``)."""
+def _split(prob: SearchProblem, method: str, scenes: bool):
+    """``(steps, vg, exact)`` of ``method`` (``_gradient.split_steps``), or with the scene
+    as data (the stage argument then is ``(stage params, scene data)``)."""
     if scenes:
-        from ._scenes import scene_compiled
+        from ._scenes import scene_split
 
-        return scene_compiled(prob, method, GRAD_RTOL, GRAD_ATOL)
-    init, step, _ = _compiled(prob, method, GRAD_RTOL, GRAD_ATOL)
-    return init, step, _exact_cost(prob)
-
-
-_BATCHED: dict = {}  # method -> ((init, step), (batched init, batched step))
+        return scene_split(prob, method, GRAD_RTOL, GRAD_ATOL)
+    return split_steps(prob, method, GRAD_RTOL, GRAD_ATOL)
 
 
-def _batched(method: str, init, step):
-    """The batched ``(init, step)`` of one method's compiled steps. The last pair made per
-    method is kept, so that another ``gradient_runs`` call on the same config (and batch
-    size) reuses its programs instead of compiling them again; one pair per method, so that
-    a process going through many configs does not keep every config's programs. LBFGSB's
-    state is arrays only: its batch is split over the devices; optimistix's BFGS state
-    holds non-array leaves: one device."""
+def _groups(jobs, scenes: bool) -> dict[tuple, list[str]]:
+    """The batches of ``jobs``: ``{(method, physics): labels}``, in the jobs' order."""
+    groups: dict[tuple, list[str]] = {}
+    for label, (prob, method, _) in jobs.items():
+        groups.setdefault((method, id(_split(prob, method, scenes)[1])), []).append(label)
+    return groups
+
+
+_BATCHED: dict = {}  # (method, steps) -> batched steps; (vg,) -> batched vg
+
+
+def _batched(method: str, steps: dict, vg):
+    """The batched steps of one method (``_gradient._build_split``) and the batched
+    evaluation. The last ones made per method (and for the evaluation) are kept, so that
+    another ``gradient_runs`` call on the same config reuses their programs instead of
+    compiling them again; one set per method, so that a process going through many
+    configs does not keep every config's programs. The evaluation's batch is split over
+    the devices (``_devices.shard_batch``), and so are LBFGSB's steps (arrays only);
+    optimistix's BFGS state holds non-array leaves: its steps run on one device."""
     kept = _BATCHED.get(method)
-    if kept is None or kept[0][0] is not init or kept[0][1] is not step:
+    if kept is None or kept[0] is not steps:
         if method == "lbfgsb":
-            pair = (shard_batch(jax.vmap(init)), shard_batch(jax.vmap(step)))
+            wrap = {k: shard_batch(jax.vmap(f)) for k, f in steps.items() if k != "live"}
         else:
-            pair = (eqx.filter_jit(eqx.filter_vmap(init)), eqx.filter_jit(eqx.filter_vmap(step)))
-        kept = _BATCHED[method] = ((init, step), pair)
-    return kept[1]
+            wrap = {k: eqx.filter_jit(eqx.filter_vmap(f)) for k, f in steps.items()}
+        kept = _BATCHED[method] = (steps, wrap)
+    kv = _BATCHED.get("vg")
+    if kv is None or kv[0] is not vg:
+        kv = _BATCHED["vg"] = (vg, shard_batch(jax.vmap(vg)))
+    return kept[1], kv[1]
 
 
-def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
+def _clipped_starts(jobs) -> dict[str, np.ndarray]:
+    """Every run's start points (J, n) N m, inside the torque limits."""
+    p0 = next(iter(jobs.values()))[0]
+    lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
+    return {lab: np.clip(np.asarray(job[2], float), -lim, lim) for lab, job in jobs.items()}
+
+
+def _stage_inputs(jobs, x, k: int, size: int, dtype, scenes: bool):
+    """Stage ``k``'s batch: ``(active labels, rows (padded to size with the first),
+    stages by label, base (size, J, n), mask, per-row stage arguments, stacked)``."""
+    labels = list(jobs)
+    active = [lab for lab in labels if k < len(jobs[lab][0].stages)]
+    rows = active + [active[0]] * (size - len(active))  # pad: one compiled size
+    pst = {lab: jobs[lab][0].stages[k] for lab in active}
+    base = np.stack([x[lab] for lab in rows])
+    mask = np.zeros(base.shape, bool)
+    for i, lab in enumerate(rows):
+        a, b = pst[lab].columns
+        mask[i, :, a:b] = True
+    if scenes:
+        from ._scenes import scene_data
+
+        sps = [(stage_params(pst[lab], dtype=dtype), scene_data(jobs[lab][0])) for lab in rows]
+    else:
+        sps = [stage_params(pst[lab], dtype=dtype) for lab in rows]
+    sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
+    return active, rows, pst, base, mask, sps, sp
+
+
+def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=None
            ) -> dict[str, RunResult]:
+    """The runs of one batch (``size`` rows, default one per run), stage by stage."""
     labels = list(jobs)
     probs = [jobs[lab][0] for lab in labels]
     p0 = probs[0]
     dtype = p0.model.mass.dtype
-    init, step, exact = _steps(p0, method, scenes)
-    if scenes:
-        from ._scenes import scene_data
-
-        def arg(lab, sp):
-            return (sp, scene_data(jobs[lab][0]))
-    else:
-        def arg(lab, sp):
-            return sp
-    vinit, vstep = _batched(method, init, step)
-    lim = np.asarray([float(p0.model.torque_limit[j]) for j in p0.joints])[:, None]
-    x = {lab: np.clip(np.asarray(jobs[lab][2], float), -lim, lim) for lab in labels}
+    steps, vg, exact = _split(p0, method, scenes)
+    f, vg = _batched(method, steps, vg)
+    x = _clipped_starts(jobs)
     stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
-    size = len(labels)
+    size = size or len(labels)
     n_stages = max(len(p.stages) for p in probs)
     stopped = False
     for k in range(n_stages):
-        active = [lab for lab, p in zip(labels, probs, strict=True) if k < len(p.stages)]
-        if not active or stopped:
+        if stopped or not any(k < len(p.stages) for p in probs):
             break
+        active, rows, pst, base, mask, sps, sp = _stage_inputs(jobs, x, k, size, dtype,
+                                                               scenes)
         reporter.phase(f"{method} batch: stage {k + 1}/{n_stages} of {len(active)} runs "
                        f"({', '.join(active)})")
         t0 = time.perf_counter()
-        rows = active + [active[0]] * (size - len(active))  # pad: one compiled size
-        pst = {lab: jobs[lab][0].stages[k] for lab in active}
-        base = np.stack([x[lab] for lab in rows])
-        mask = np.zeros(base.shape, bool)
-        for i, lab in enumerate(rows):
-            a, b = pst[lab].columns
-            mask[i, :, a:b] = True
-        sps = [arg(lab, stage_params(pst[lab], dtype=dtype)) for lab in rows]
-        sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
+        base_j, mask_j = jnp.asarray(base, dtype), jnp.asarray(mask)
         start = {lab: float(exact(sps[i], jnp.asarray(base[i], dtype)))
                  for i, lab in enumerate(active)}
         best = {lab: [start[lab], x[lab].copy()] for lab in active}
@@ -168,14 +199,22 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
         evals = {lab: 0 for lab in active}
         iters = {lab: 0 for lab in active}
         conv = {lab: False for lab in active}
-        base_j, mask_j = jnp.asarray(base, dtype), jnp.asarray(mask)
-        y, state = vinit(base_j, base_j, mask_j, sp)
-        release_memory()  # init's compilation garbage, before the step compiles
+        if method == "lbfgsb":
+            y, state = f["init"](base_j, base_j, mask_j, sp, *vg(base, sp))
+        else:
+            y, state = f["init"](base_j, base_j, mask_j, sp)
+        release_memory()  # the compilation's garbage, before the next program compiles
         for it in range(1, max_steps + 1):
             live = [lab for lab in active if not conv[lab]]
             if not live:
                 break
-            y, state, aux, evaluated, done = vstep(y, state, base_j, mask_j, sp)
+            if method == "lbfgsb":
+                y, state, aux, evaluated, done = _lbfgsb_step(f, vg, y, state, base_j, mask_j,
+                                                              sp, steps["live"])
+            else:
+                pts = np.asarray(f["ask"](y, state, base_j, mask_j))
+                ev = [np.asarray(a) for a in vg(pts, sp)]
+                y, state, aux, evaluated, done = f["tell"](y, state, base_j, mask_j, sp, *ev)
             aux, done = np.asarray(aux), np.asarray(done)
             nfe = np.asarray(state.num_fun_eval) if method == "lbfgsb" else None
             ev_pts = None
@@ -205,3 +244,19 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False
             x[lab] = best[lab][1]
     return {lab: RunResult(method, jobs[lab][0].strategy, x[lab], stages[lab],
                            interrupted=stopped) for lab in labels}
+
+
+def _lbfgsb_step(f, vg, x, state, base, mask, sp, live):
+    """One batched LBFGSB iteration (``_gradient._build_split``): the line search driven
+    from here, every row's evaluation in one ``vg`` call per search iteration, until no
+    row's search goes on (as ``vmap`` of its ``while_loop`` runs)."""
+    stepsize, ls = f["begin"](x, state, base, mask, sp)
+    finished = np.zeros(base.shape[0], bool)
+    while np.any(live(np.asarray(ls.done), finished)):
+        pts = np.asarray(f["ask"](stepsize, ls, base, mask, sp))  # as BFGS passes them:
+        # one compiled vg for both (an argument's placement is part of a program's key)
+        stepsize, ls, finished = f["tell"](stepsize, ls, finished, base, mask, sp,
+                                           *vg(pts, sp))
+        finished = np.asarray(finished)
+    return f["finish"](x, state, base, mask, sp, stepsize, ls)
+

@@ -408,9 +408,10 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             else:
                 grad_jobs[label] = (problems[s], method, x0)
         # every greedy run in lockstep, then the gradient runs batched per method
-        # the programs of each finished phase are dropped before the next phase compiles
-        # (_startup.drop_compiled_programs); not after the last: writing the methods' runs
-        # then compiled ~9 s of programs again for no lower peak
+        # the greedy phase's programs are dropped before the gradient batches compile
+        # (_startup.drop_compiled_programs; the batches share their evaluation program);
+        # not after the last: writing the methods' runs then compiled ~9 s of programs
+        # again for no lower peak
         drop_compiled_programs()
         results = greedy_runs(greedy_jobs, reporter)
         if not stop():

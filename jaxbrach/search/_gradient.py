@@ -21,7 +21,9 @@ Two optimisers:
 
 Both run step by step from Python (one jitted step per iteration) so a history of
 ``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts
-plot and a run can stop between steps. One function evaluation is one rollout with its
+plot and a run can stop between steps. A run alone (:func:`gradient_search`) calls the
+fused step (:func:`_build`: the objective inside); a batch of runs (``_batch``) calls
+the same optimisers split around one shared evaluation (:func:`_build_split`). One function evaluation is one rollout with its
 reverse-mode gradient (roughly three rollouts of work).
 """
 
@@ -266,6 +268,167 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
 
     return jax.jit(init), jax.jit(step), None
+
+
+@jax.custom_jvp
+def _given(z, value, grad):
+    """``value`` as a function of ``z`` whose derivative is ``grad`` (same tree as ``z``):
+    an objective already evaluated, for an optimiser that differentiates it itself."""
+    return value
+
+
+@_given.defjvp
+def _given_jvp(primals, tangents):
+    _, value, grad = primals
+    dz = tangents[0]
+    return value, sum(jnp.sum(g * t) for g, t in zip(jax.tree.leaves(grad),
+                                                       jax.tree.leaves(dz), strict=True))
+
+
+def _build_split(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None,
+                 *, remat: bool | None = None) -> dict[str, Callable]:
+    """``method``'s step with the objective evaluated outside it (``_batch``): per-row
+    functions (``_batch`` vmaps them) around one shared evaluation (:func:`_build_vg`),
+    so that a batch compiles the rollout with its
+    gradient once (``vg``) for both optimisers and every stage, and the optimisers' own
+    programs hold no rollout. The same optimisers as :func:`_build`, step for step; only
+    the place of the evaluation moves, so the results agree with the fused steps to
+    rounding (tests/test_lockstep.py).
+
+    * ``"bfgs"`` (optimistix evaluates once per step, at ``state.y_eval``):
+      ``init(x, base, mask, sp) -> (z, state)``; ``ask(z, state, base, mask) -> points``;
+      ``tell(z, state, base, mask, sp, smooth, exact, grad) -> (z1, state, aux,
+      evaluated, done)`` as :func:`_build`'s ``step``.
+    * ``"lbfgsb"`` (the line search evaluates once per iteration, ``_linesearch``):
+      ``init(x, base, mask, sp, smooth, exact, grad) -> (x, state)`` with the evaluation at
+      the start; ``begin(x, state, base, mask, sp) -> (stepsize, ls)``; ``ask(stepsize,
+      ls, base, mask, sp) -> points``; ``tell(stepsize, ls, finished, base, mask, sp,
+      smooth, exact, grad) -> (stepsize, ls, finished)`` (rows whose search ended keep
+      theirs); ``live(ls.done, finished)``; ``finish(x, state, base, mask, sp, stepsize, ls) ->
+      (x1, state, aux, evaluated, done)`` as :func:`_build`'s ``step``.
+    """
+    import copy
+
+    bind = bind or (lambda sp: (problem, sp))
+    remat = REMAT if remat is None else bool(remat)
+    lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
+    lo = -lim[:, None] * jnp.ones((1, problem.n_points))
+    hi = -lo
+
+    if method == "bfgs":
+        def full(z, base, mask):
+            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z / Z_SCALE), base)
+
+        solver = optx.BFGS(rtol=rtol, atol=atol)
+        fs = jax.ShapeDtypeStruct((), lo.dtype)
+
+        def init(x, base, mask, sp):
+            frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
+            z = Z_SCALE * (jnp.log(frac) - jnp.log1p(-frac))
+            return z, solver.init(None, z, None, {}, fs, fs, frozenset())
+
+        def ask(z, state, base, mask):
+            return full(state.y_eval, base, mask)
+
+        def tell(z, state, base, mask, sp, smooth, exact, grad):
+            _, pull = jax.vjp(lambda y: full(y, base, mask), state.y_eval)
+            (gz,) = pull(grad)
+
+            def fn(y, args):
+                return _given(y, smooth, gz), exact
+
+            z1, state, aux = solver.step(fn, z, None, {}, state, frozenset())
+            done, _ = solver.terminate(fn, z1, None, {}, state, frozenset())
+            return z1, state, aux, full(z, base, mask), done
+
+        return {"init": init, "ask": ask, "tell": tell}
+
+    def fun(x, base, mask, sp):  # the line search's objective, as _build's (never called)
+        prob, sp = bind(sp)
+        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
+
+    solver = one_point_zoom(jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol))
+    zoom = solver.run_ls.__self__
+
+    def calling(**attrs):
+        """A copy of the solver with ``attrs`` replaced; its ``update`` is the class's
+        (``solver.update`` is jaxopt's ``jax.jit`` of the original's bound method)."""
+        other = copy.copy(solver)
+        for k, v in attrs.items():
+            setattr(other, k, v)
+        other.update = type(solver).update.__get__(other)
+        return other
+
+    def result(mask, smooth, exact, grad):  # jaxopt's ((value, aux), grad) of fun at x
+        return (smooth, exact), jnp.where(mask, grad, 0.0)
+
+    def init(x, base, mask, sp, smooth, exact, grad):
+        given = result(mask, smooth, exact, grad)
+        s = calling(_value_and_grad_with_aux=lambda *a, **k: given)
+        return x, s.init_state(x, (lo, hi), base, mask, sp)
+
+    def begin(x, state, base, mask, sp):
+        began = []
+
+        def capture(init_stepsize, params, value=None, grad=None, descent_direction=None,
+                    fun_args=(), fun_kwargs=None):
+            out = zoom.start(init_stepsize, params, value, grad, descent_direction,
+                             list(fun_args), dict(fun_kwargs or {}),
+                             value_aux_shapes=(value, state.aux))
+            began.append(out)
+            return out
+
+        calling(run_ls=capture).update(x, state, (lo, hi), base, mask, sp)
+        return began[0]
+
+    def ask(stepsize, ls, base, mask, sp):
+        return jnp.where(mask, zoom.ask(stepsize, ls, [base, mask, sp], {}), base)
+
+    def tell(stepsize, ls, finished, base, mask, sp, smooth, exact, grad):
+        new = zoom.tell(stepsize, ls, result(mask, smooth, exact, grad), [base, mask, sp], {})
+        return jax.tree.map(lambda a, b: jnp.where(live(ls.done, finished), a, b), new,
+                            (stepsize, ls, finished))
+
+    def live(done, finished):
+        return ~(done | finished)
+
+    def finish(x, state, base, mask, sp, stepsize, ls):
+        x1, state = calling(run_ls=lambda *a, **k: (stepsize, ls)).update(
+            x, state, (lo, hi), base, mask, sp)
+        return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
+
+    return {"init": init, "begin": begin, "ask": ask, "tell": tell, "live": live,
+            "finish": finish}
+
+
+def _build_vg(problem: SearchProblem, bind=None, *, remat: bool | None = None):
+    """``vg(points, sp) -> (smooth, exact, d smooth / d points)``: the staged cost of
+    ``points`` (J, n) N m with its gradient (:func:`staged_costs`), the evaluation
+    :func:`_build_split`'s steps share; ``bind`` as for :func:`_build`."""
+    bind = bind or (lambda sp: (problem, sp))
+    remat = REMAT if remat is None else bool(remat)
+
+    def vg(points, sp):
+        prob, sp = bind(sp)
+        (smooth, exact), grad = jax.value_and_grad(
+            lambda p: staged_costs(prob, sp, p, remat=remat), has_aux=True)(points)
+        return smooth, exact, grad
+
+    return vg
+
+
+def split_steps(problem: SearchProblem, method: str, rtol: float, atol: float):
+    """``(steps, vg, exact)``: :func:`_build_split`'s steps of ``method``, the evaluation
+    they share (:func:`_build_vg`, one function object per config, whichever the method)
+    and the jitted exact cost; built once per config (cached like :func:`_compiled`)."""
+    key = (_physics_key(problem), method, rtol, atol, REMAT, "split")
+    if key not in _CACHE:
+        vkey = (_physics_key(problem), REMAT, "vg")
+        if vkey not in _CACHE:
+            _CACHE[vkey] = _build_vg(problem)
+        _CACHE[key] = (_build_split(problem, method, rtol, atol), _CACHE[vkey],
+                       _exact_cost(problem))
+    return _CACHE[key]
 
 
 def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "lbfgsb",

@@ -76,14 +76,15 @@ class OnePointZoom(jaxopt.ZoomLineSearch):
             self._zoom_into_interval(stepsize, state, args, kwargs),
             self._make_safe_step(stepsize, state, args, kwargs)))
 
-    def run(self, init_stepsize, params, value=None, grad=None, descent_direction=None,
-            fun_args=(), fun_kwargs=None):
-        """``(stepsize, state)`` as ``ZoomLineSearch.run`` returns them."""
-        args, kwargs = list(fun_args), dict(fun_kwargs or {})
-        vg = self._value_and_grad_fun_with_aux
-        shapes = jax.eval_shape(self._fun_with_aux, params, *args, **kwargs)
+    def start(self, init_stepsize, params, value, grad, descent_direction, args, kwargs,
+              value_aux_shapes=None):
+        """The search's ``(stepsize, state)`` before its first iteration, as ``run`` begins
+        it; ``value_aux_shapes``: the objective's ``(value, aux)`` shapes (default: traced
+        from the objective)."""
+        shapes = value_aux_shapes
+        if shapes is None:
+            shapes = jax.eval_shape(self._fun_with_aux, params, *args, **kwargs)
         blank_value_aux = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-        blank = (blank_value_aux, jax.tree.map(jnp.zeros_like, params))
         given = value is not None and grad is not None
         state = self._calling(_fun_with_aux=lambda *a, **k: blank_value_aux).init_state(
             init_stepsize, params, value, grad, descent_direction, args, kwargs)
@@ -91,35 +92,54 @@ class OnePointZoom(jaxopt.ZoomLineSearch):
             state = state._replace(num_fun_eval=state.num_fun_eval - 1,
                                    num_grad_eval=state.num_grad_eval - 1)
         dtype = jnp.result_type(*jax.tree.leaves(params))
+        return jnp.asarray(init_stepsize, dtype), state
+
+    def ask(self, stepsize, st, args, kwargs):
+        """The point this iteration evaluates (step 1 of the module docstring)."""
+        asked = []
+        blank_params = jax.tree.map(jnp.zeros_like, st.params)
+        blank = ((jnp.zeros_like(st.value), jax.tree.map(jnp.zeros_like, st.aux)),
+                 blank_params)
+
+        def probe(point, *a, **k):
+            asked.append(point)
+            return blank
+
+        self._calling(_value_and_grad_fun_with_aux=probe)._branches(stepsize, st, args, kwargs)
+        at_search, at_zoom, at_safe = asked
+        return _select(st.failed, at_safe, _select(st.interval_found, at_zoom, at_search))
+
+    def tell(self, stepsize, st, result, args, kwargs):
+        """``(stepsize, state, finished)`` after the iteration whose evaluation at
+        :meth:`ask`'s point is ``result`` (``((value, aux), grad)``); the search goes on
+        while ``~(state.done | finished)``."""
+        search, zoom, safe = self._calling(
+            _value_and_grad_fun_with_aux=lambda *a, **k: result)._branches(
+                stepsize, st, args, kwargs)
+        new_stepsize, new = _select(st.failed, safe, _select(st.interval_found, zoom, search))
+        new = new._replace(num_fun_eval=new.num_fun_eval + 1,
+                           num_grad_eval=new.num_grad_eval + 1)
+        return new_stepsize.astype(stepsize.dtype), new, st.failed
+
+    def run(self, init_stepsize, params, value=None, grad=None, descent_direction=None,
+            fun_args=(), fun_kwargs=None):
+        """``(stepsize, state)`` as ``ZoomLineSearch.run`` returns them."""
+        args, kwargs = list(fun_args), dict(fun_kwargs or {})
+        vg = self._value_and_grad_fun_with_aux
+        stepsize, state = self.start(init_stepsize, params, value, grad, descent_direction,
+                                     args, kwargs)
 
         def body(carry):
             stepsize, st, _ = carry
-            asked = []
-
-            def probe(point, *a, **k):
-                asked.append(point)
-                return blank
-
-            self._calling(_value_and_grad_fun_with_aux=probe)._branches(stepsize, st, args,
-                                                                         kwargs)
-            at_search, at_zoom, at_safe = asked
-            point = _select(st.failed, at_safe, _select(st.interval_found, at_zoom, at_search))
-            result = vg(point, *args, **kwargs)
-            search, zoom, safe = self._calling(
-                _value_and_grad_fun_with_aux=lambda *a, **k: result)._branches(
-                    stepsize, st, args, kwargs)
-            new_stepsize, new = _select(st.failed, safe, _select(st.interval_found, zoom,
-                                                                 search))
-            new = new._replace(num_fun_eval=new.num_fun_eval + 1,
-                               num_grad_eval=new.num_grad_eval + 1)
-            return new_stepsize.astype(dtype), new, st.failed
+            return self.tell(stepsize, st, vg(self.ask(stepsize, st, args, kwargs), *args,
+                                              **kwargs), args, kwargs)
 
         def cond(carry):
             _, st, finished = carry
             return ~(st.done | finished)
 
-        init = (jnp.asarray(init_stepsize, dtype), state, jnp.asarray(False))
-        stepsize, state, _ = jax.lax.while_loop(cond, body, init)
+        stepsize, state, _ = jax.lax.while_loop(cond, body, (stepsize, state,
+                                                             jnp.asarray(False)))
         return stepsize, state
 
 

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._gradient import _build, staged_costs
+from ._gradient import _build, _build_split, _build_vg, staged_costs
 from ._lockstep import BUCKETS, PhysicsEngine, StageRows, _prefix_fn, _row_fn
 from ._objectives import rollout
 from ._problem import SearchProblem, Stage
@@ -152,5 +152,23 @@ def scene_compiled(problem: SearchProblem, method: str, rtol: float, atol: float
     return _COMPILED[key]
 
 
+def scene_split(problem: SearchProblem, method: str, rtol: float, atol: float):
+    """``(steps, vg, exact)`` as ``_gradient.split_steps``, with the stage argument
+    ``(stage params, scene data)``: shared by every scene of the problem's
+    :func:`scene_key`."""
+    key = (scene_key(problem), method, rtol, atol, "split")
+    if key not in _COMPILED:
+        def bind(arg):
+            sp, data = arg
+            return with_scene(problem, data), sp
+
+        vkey = (scene_key(problem), "vg")
+        if vkey not in _COMPILED:
+            _COMPILED[vkey] = _build_vg(problem, bind)
+        _COMPILED[key] = (_build_split(problem, method, rtol, atol, bind=bind),
+                          _COMPILED[vkey], scene_compiled(problem, method, rtol, atol)[2])
+    return _COMPILED[key]
+
+
 __all__ = ["SCENE_FIELDS", "ScenePhysicsEngine", "SceneRows", "scene_compiled", "scene_data",
-           "scene_engine", "scene_key", "scene_rows", "with_scene"]
+           "scene_engine", "scene_key", "scene_rows", "scene_split", "with_scene"]
