@@ -7,8 +7,10 @@ Problem: configs/search/nine_link.toml, the LBFGSB stage 1 of every LBFGSB run o
 the tailored run's transferred points: six runs), each for ``--steps`` LBFGSB steps (the
 compare runs up to 60 per stage). Variants:
 
-* ``vmap`` (reference; what compare does): ``_batch.gradient_runs``, one ``vmap`` of
-  the jitted LBFGSB step over the six runs, on one device;
+* ``vmap`` (reference; what compare does): ``_batch.gradient_runs``, the six runs as one
+  batch with the objective evaluated outside the LBFGSB step (``_gradient._build_split``:
+  one vmapped rollout-with-gradient per line-search iteration), the batch split over the
+  process's 2 host devices (``_devices.shard_batch``);
 * ``alone``: ``_run.run_gradient`` for one run after another on one device;
 * ``2 devices``: the runs alone, spread over 2 host devices by one worker thread per
   device (:func:`on_devices` below: each thread takes the next run and runs it with its
@@ -16,7 +18,7 @@ compare runs up to 60 per stage). Variants:
 
 each with the rollout rematerialised under the gradient (``remat``, ``jax.checkpoint``
 of the RK4 step; ``_gradient.REMAT``) or not. The process runs with 2
-host devices (``XLA_FLAGS``) from the start; the one-device variants use the first.
+host devices (``XLA_FLAGS``) from the start; the ``alone`` variants use the first.
 
 Round 1 compiles every program (the 2-device variants first, so both devices compile at
 once as they do in a compare; the ``alone`` variants then reuse the first device's
@@ -76,7 +78,7 @@ ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = "vmap, remat"
 #: (name, kind, remat, cores it can use)
 VARIANTS = (("2 devices, remat", "devices", True, 2), ("2 devices, no remat", "devices", False, 2),
-            ("vmap, remat", "vmap", True, 1), ("alone, remat", "alone", True, 1),
+            ("vmap, remat", "vmap", True, 2), ("alone, remat", "alone", True, 1),
             ("alone, no remat", "alone", False, 1))
 
 
