@@ -14,8 +14,9 @@ a finished run stays as it is)
 budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
 ``--gradient-steps N``: N gradient steps per stage instead; ``--no-gradient``: without the
 LBFGSB rows. Every committed run is the full budget with its LBFGSB rows, made with
-``--fresh``: the 9-link runs took 621 s and 1181 s on a quiet machine, the 3-link runs
-93 s and 76 s. Before LBFGSB's line search evaluated once per iteration
+``--fresh``: the 9-link runs took 573 s and 673 s, the 3-link runs 82 s and 69 s (with the
+gradient batches' shared evaluation, ``_batch``; 621 s and 1181 s, 93 s and 76 s with
+the fused steps). Before LBFGSB's line search evaluated once per iteration
 (``jaxbrach/search/_linesearch.py``), the 9-link's vmapped LBFGSB batch of 36 runs (3
 strategies x 2 starts x 6 scenes) took ~15 min to compile and ~2.5 min per step on a
 loaded machine, and the 9-link runs were committed without their LBFGSB rows.)
@@ -34,6 +35,7 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
+from jaxbrach.experiments._report import format_energy  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.robustness import robustness  # noqa: E402
 from jaxbrach.robustness._run import rewrite  # noqa: E402
@@ -114,7 +116,8 @@ def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
         n = x["n"]
         md.append(f"| {m} | {x['grasped']}/{n} | {x['within']}/{n} | {y['grasped']}/{n} | "
                   f"{y['within']}/{n} | {x['mean']:.2f} | {y['mean']:.2f} | "
-                  f"{x['worst']:.2f} | {y['worst']:.2f} | {x['peak']:.1f} | {y['peak']:.1f} | "
+                  f"{x['worst']:.2f} | {y['worst']:.2f} | {format_energy(x['peak'])} | "
+                  f"{format_energy(y['peak'])} | "
                   f"{x['rollouts'] or '-'} | {y['rollouts'] or '-'} |")
         if m in ("free_swing", "tailored") or m.endswith("_plan"):
             continue

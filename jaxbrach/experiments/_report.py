@@ -89,6 +89,12 @@ def format_beyond(beyond: dict, top: int = 3) -> str:
 SPIN_FACTOR = 3.0  # a peak kinetic energy this many times the free swing's is a spin
 
 
+def format_energy(joules: float) -> str:
+    """An energy in J for a table: one decimal, or three significant digits in exponent
+    form from 1e6 J on (a diverged rollout's peak, e.g. 2.47e+65)."""
+    return f"{joules:.1f}" if abs(joules) < 1e6 else f"{joules:.3g}"
+
+
 def spin_note(features: dict, free: dict | None) -> str:
     """A plain-words flag for a run that spins the body rather than swinging it: peak
     kinetic energy over ``SPIN_FACTOR`` times the free swing's, or the COM above the

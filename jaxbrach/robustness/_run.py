@@ -62,6 +62,7 @@ from ..control._tailored_config import load_tailored
 from ..dynamics._kinematics import center_of_mass_velocity
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._metrics import palm_distance_series, swing_features
+from ..experiments._report import format_energy
 from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
 from ..model._load import model_to_dict
 from ..search._batch import gradient_runs, greedy_runs
@@ -509,7 +510,8 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
            "| method | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for m in rows:
         md.append(f"| {m} | " + " | ".join(
-            f"{cells[m][lab]['peak_kinetic_J']:.1f} J, {cells[m][lab]['trunk_deg']:+.0f} deg"
+            f"{format_energy(cells[m][lab]['peak_kinetic_J'])} J, "
+            f"{cells[m][lab]['trunk_deg']:+.0f} deg"
             for lab in labels) + " |")
     md += ["", "![margin per method and scene](heatmap.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))

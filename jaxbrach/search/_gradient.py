@@ -23,8 +23,9 @@ Both run step by step from Python (one jitted step per iteration) so a history o
 ``(function evaluations, best exact cost)`` is recorded for the objective-vs-rollouts
 plot and a run can stop between steps. A run alone (:func:`gradient_search`) calls the
 fused step (:func:`_build`: the objective inside); a batch of runs (``_batch``) calls
-the same optimisers split around one shared evaluation (:func:`_build_split`). One function evaluation is one rollout with its
-reverse-mode gradient (roughly three rollouts of work).
+the same optimisers split around one shared evaluation (:func:`_build_split`). One
+function evaluation is one rollout with its reverse-mode gradient (roughly three rollouts
+of work).
 """
 
 from __future__ import annotations
@@ -215,6 +216,33 @@ def _exact_cost(problem: SearchProblem):
     return _CACHE[key]
 
 
+def _parts(problem: SearchProblem, method: str, bind, remat: bool, atol: float):
+    """What both step builders share: ``(lo, hi)`` the torque limits as (J, n) boxes, N m;
+    for ``"bfgs"`` ``(full, to_z)``, the map from the unbounded variables to the points
+    and its inverse at a start; for ``"lbfgsb"`` ``(fun, solver)``, the line search's
+    objective and jaxopt's LBFGSB with the one-evaluation zoom search (``_linesearch``:
+    under ``vmap`` jaxopt's own runs all three of its evaluating branches)."""
+    lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
+    lo = -lim[:, None] * jnp.ones((1, problem.n_points))
+    hi = -lo
+    if method == "bfgs":
+        def full(z, base, mask):
+            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z / Z_SCALE), base)
+
+        def to_z(x):
+            frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
+            return Z_SCALE * (jnp.log(frac) - jnp.log1p(-frac))
+
+        return lo, hi, full, to_z
+
+    def fun(x, base, mask, sp):
+        prob, sp = bind(sp)
+        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
+
+    return lo, hi, fun, one_point_zoom(jaxopt.LBFGSB(fun=fun, has_aux=True,
+                                                     maxiter=1_000_000, tol=atol))
+
+
 def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None, *,
            remat: bool | None = None):
     """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
@@ -222,13 +250,9 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
     ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`)."""
     bind = bind or (lambda sp: (problem, sp))
     remat = REMAT if remat is None else bool(remat)
-    lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
-    lo = -lim[:, None] * jnp.ones((1, problem.n_points))
-    hi = -lo
 
     if method == "bfgs":
-        def full(z, base, mask):
-            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z / Z_SCALE), base)
+        lo, _, full, to_z = _parts(problem, method, bind, remat, atol)
 
         def fn(z, args):
             base, mask, sp = args
@@ -236,12 +260,10 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
             return staged_costs(prob, sp, full(z, base, mask), remat=remat)
 
         solver = optx.BFGS(rtol=rtol, atol=atol)
-        dtype = lo.dtype
-        fs = jax.ShapeDtypeStruct((), dtype)
+        fs = jax.ShapeDtypeStruct((), lo.dtype)
 
         def init(x, base, mask, sp):
-            frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
-            z = Z_SCALE * (jnp.log(frac) - jnp.log1p(-frac))
+            z = to_z(x)
             return z, solver.init(fn, z, (base, mask, sp), {}, fs, fs, frozenset())
 
         def step(z, state, base, mask, sp):
@@ -251,13 +273,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
 
         return eqx.filter_jit(init), eqx.filter_jit(step), full
 
-    def fun(x, base, mask, sp):
-        prob, sp = bind(sp)
-        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
-
-    # jaxopt's zoom line search, evaluating once per iteration (``_linesearch``: under
-    # ``vmap`` jaxopt's own runs all three of its evaluating branches)
-    solver = one_point_zoom(jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol))
+    lo, hi, _, solver = _parts(problem, method, bind, remat, atol)
 
     def init(x, base, mask, sp):
         return x, solver.init_state(x, (lo, hi), base, mask, sp)
@@ -311,20 +327,14 @@ def _build_split(problem: SearchProblem, method: str, rtol: float, atol: float, 
 
     bind = bind or (lambda sp: (problem, sp))
     remat = REMAT if remat is None else bool(remat)
-    lim = jnp.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
-    lo = -lim[:, None] * jnp.ones((1, problem.n_points))
-    hi = -lo
 
     if method == "bfgs":
-        def full(z, base, mask):
-            return jnp.where(mask, lo + (hi - lo) * jax.nn.sigmoid(z / Z_SCALE), base)
-
+        lo, _, full, to_z = _parts(problem, method, bind, remat, atol)
         solver = optx.BFGS(rtol=rtol, atol=atol)
         fs = jax.ShapeDtypeStruct((), lo.dtype)
 
         def init(x, base, mask, sp):
-            frac = jnp.clip((x - lo) / (hi - lo), 1e-6, 1 - 1e-6)
-            z = Z_SCALE * (jnp.log(frac) - jnp.log1p(-frac))
+            z = to_z(x)
             return z, solver.init(None, z, None, {}, fs, fs, frozenset())
 
         def ask(z, state, base, mask):
@@ -343,11 +353,8 @@ def _build_split(problem: SearchProblem, method: str, rtol: float, atol: float, 
 
         return {"init": init, "ask": ask, "tell": tell}
 
-    def fun(x, base, mask, sp):  # the line search's objective, as _build's (never called)
-        prob, sp = bind(sp)
-        return staged_costs(prob, sp, jnp.where(mask, x, base), remat=remat)
-
-    solver = one_point_zoom(jaxopt.LBFGSB(fun=fun, has_aux=True, maxiter=1_000_000, tol=atol))
+    # the solver's objective is _build's; here it is never called (``calling`` replaces it)
+    lo, hi, _, solver = _parts(problem, method, bind, remat, atol)
     zoom = solver.run_ls.__self__
 
     def calling(**attrs):
