@@ -21,11 +21,11 @@
   after 3 steps, tests/test_lockstep.py; after 60 steps per stage the 9-link compare's
   rows end at different points, with the same grasps).
 
-  Measured on ``compare nine_link`` (fresh process, no compilation cache, 2 host
-  devices, one after the other in one hour): 142 s and 1145 MB peak with the evaluation
-  outside the steps, against 172 s and 1386 MB with the fused steps; the batches'
-  compilations took 1 rollout-with-gradient program (tracing 6.8 s, XLA 12.5 s) against
-  three (BFGS step 5.6 + 11.5 s, LBFGSB init 6.6 + 12.3 s, step 2.6 + 15.8 s).
+  Measured on ``jaxbrach --no-cache compare nine_link`` (process wall, 2 host devices,
+  one after the other in one hour): 142 s and 1145 MB peak with the evaluation outside
+  the steps, against 173 s and 1386 MB with the fused steps; the batches compiled one
+  rollout-with-gradient program (tracing 6.8 s, XLA 12.5 s; ``JAX_LOG_COMPILES``)
+  against three (BFGS step 5.6 + 11.5 s, LBFGSB init 6.6 + 12.3 s, step 2.6 + 15.8 s).
 """
 
 from __future__ import annotations
