@@ -67,7 +67,12 @@ import numpy as np  # noqa: E402
 from jaxbrach.experiments import swing_features  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
-from jaxbrach.search._gradient import _compiled, stage_params, staged_costs  # noqa: E402
+from jaxbrach.search._gradient import (  # noqa: E402
+    REMAT_ALONE,
+    _compiled,
+    stage_params,
+    staged_costs,
+)
 from jaxbrach.search._greedy import GreedySettings, greedy_search  # noqa: E402
 from jaxbrach.search._objectives import make_evaluator, rollout  # noqa: E402
 from jaxbrach.search._problem import load_problem  # noqa: E402
@@ -251,7 +256,8 @@ def gradient_to_grasp(problem, watch: GraspWatch, steps: int) -> dict:
     mask[:, a:b] = True
     base, mask_j = jnp.asarray(x0, dtype), jnp.asarray(mask)
     sp = stage_params(stage, None, dtype)
-    init, step, _ = _compiled(problem, GRAD_METHOD, GRAD_RTOL, GRAD_ATOL)
+    # as gradient_search compiles its steps (a run alone: REMAT_ALONE)
+    init, step, _ = _compiled(problem, GRAD_METHOD, GRAD_RTOL, GRAD_ATOL, remat=REMAT_ALONE)
     if problem not in _START:  # gradient_search jits this per call; here once (warm reuse)
         _START[problem] = jax.jit(lambda p, s: staged_costs(problem, s, p))
     start_exact = float(_START[problem](base, sp)[1])
@@ -405,6 +411,14 @@ def main(argv=None) -> int:
                   "took CPU time from this process during the rounds, so the median times are "
                   "inflated and noisier; the min times are closer to an idle machine.\n"
                   if cpu_med < 0.9 else "")
+    why = ("Why batching does not pay off here:" if batching[1] < 1 else
+           "Why batching pays no more than this here:")
+    cores = (f"cpu/wall (process CPU time / wall time, median) {cpu_med:.2f}: " + (
+        "the process never kept more than one core busy, i.e. the vmapped batch does not "
+        "spread over the second core." if cpu_med <= 1.1 else
+        "both cores were busy in every variant, the single calls too (XLA splits a "
+        "program's kernels over the machine's threads), so the second core is no spare "
+        "capacity for the batch."))
     verdict = (f"- **{'MET' if bf_med >= TARGET else 'NOT MET'}**: batched greedy search "
                f">= {TARGET:g}x the one-at-a-time loop (batched + fast vs sequential + plain, "
                f"same decisions, same final points): {bf_med:.2f}x by median, {bf_min:.2f}x "
@@ -483,7 +497,7 @@ Where the speed-up comes from (ratios of median wall times):
 - product for batched + fast: {batching[0]:.2f} x {prefix[1]:.2f} = {batching[0] * prefix[1]:.2f}x
   (= the measured {bf_med:.2f}x).
 
-Why batching does not pay off here: one vmapped call of B = 2K = {2 * K} rollouts costs
+{why} one vmapped call of B = 2K = {2 * K} rollouts costs
 {vm['plain']:.2f}x less than {2 * K} single calls (plain; {vm['fast']:.2f}x fast), but
 the sequential rule stops early and needs only {per_dec:.2f} rollouts per decision on
 average in this round, so the batched call does {2 * K / per_dec:.1f}x the work; the
@@ -493,8 +507,7 @@ Even a batched call that cost no more than a single one would make batching at m
 {per_dec:.2f}x faster (the rollouts needed per decision), and at most
 {per_dec * prefix[0]:.1f}x with the measured prefix-reuse factor: with K = {K} on this
 2-core CPU the {TARGET:g}x target is out of reach of these two factors.
-cpu/wall (process CPU time / wall time, median) at or below 1: the process never kept
-more than one core busy, i.e. the vmapped batch does not spread over the second core.
+{cores}
 The fast evaluator's base rollouts (recomputed when the points before the column change)
 are not counted as rollouts.
 Single calls (median over {CALL_REPS // 4} calls per column, mean over the
