@@ -30,6 +30,7 @@ of work).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import time
@@ -305,11 +306,10 @@ def _build_split(problem: SearchProblem, method: str, rtol: float, atol: float, 
                  *, remat: bool | None = None) -> dict[str, Callable]:
     """``method``'s step with the objective evaluated outside it (``_batch``): per-row
     functions (``_batch`` vmaps them) around one shared evaluation (:func:`_build_vg`),
-    so that a batch compiles the rollout with its
-    gradient once (``vg``) for both optimisers and every stage, and the optimisers' own
-    programs hold no rollout. The same optimisers as :func:`_build`, step for step; only
-    the place of the evaluation moves, so the results agree with the fused steps to
-    rounding (tests/test_lockstep.py).
+    so that a batch compiles the rollout with its gradient once for both optimisers and
+    every stage, and the optimisers' own programs hold no rollout. The same optimisers as
+    :func:`_build`, step for step; only the place of the evaluation moves, so the results
+    agree with the fused steps to rounding (tests/test_lockstep.py).
 
     * ``"bfgs"`` (optimistix evaluates once per step, at ``state.y_eval``):
       ``init(x, base, mask, sp) -> (z, state)``; ``ask(z, state, base, mask) -> points``;
@@ -320,11 +320,10 @@ def _build_split(problem: SearchProblem, method: str, rtol: float, atol: float, 
       the start; ``begin(x, state, base, mask, sp) -> (stepsize, ls)``; ``ask(stepsize,
       ls, base, mask, sp) -> points``; ``tell(stepsize, ls, finished, base, mask, sp,
       smooth, exact, grad) -> (stepsize, ls, finished)`` (rows whose search ended keep
-      theirs); ``live(ls.done, finished)``; ``finish(x, state, base, mask, sp, stepsize, ls) ->
-      (x1, state, aux, evaluated, done)`` as :func:`_build`'s ``step``.
+      theirs); ``live(ls.done, finished)``: whose search goes on; ``finish(x, state, base,
+      mask, sp, stepsize, ls) -> (x1, state, aux, evaluated, done)`` as :func:`_build`'s
+      ``step``.
     """
-    import copy
-
     bind = bind or (lambda sp: (problem, sp))
     remat = REMAT if remat is None else bool(remat)
 
