@@ -148,8 +148,9 @@ def _clipped_starts(jobs) -> dict[str, np.ndarray]:
 
 
 def _stage_inputs(jobs, x, k: int, size: int, dtype, scenes: bool):
-    """Stage ``k``'s batch: ``(active labels, rows (padded to size with the first),
-    stages by label, base (size, J, n), mask, per-row stage arguments, stacked)``."""
+    """Stage ``k``'s batch of ``size`` rows (the active runs, padded with the first):
+    ``(active labels, stages by label, base (size, J, n), mask, per-row stage arguments,
+    stacked)``."""
     labels = list(jobs)
     active = [lab for lab in labels if k < len(jobs[lab][0].stages)]
     rows = active + [active[0]] * (size - len(active))  # pad: one compiled size
@@ -166,7 +167,7 @@ def _stage_inputs(jobs, x, k: int, size: int, dtype, scenes: bool):
     else:
         sps = [stage_params(pst[lab], dtype=dtype) for lab in rows]
     sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
-    return active, rows, pst, base, mask, sps, sp
+    return active, pst, base, mask, sps, sp
 
 
 def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=None
@@ -186,8 +187,7 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=No
     for k in range(n_stages):
         if stopped or not any(k < len(p.stages) for p in probs):
             break
-        active, rows, pst, base, mask, sps, sp = _stage_inputs(jobs, x, k, size, dtype,
-                                                               scenes)
+        active, pst, base, mask, sps, sp = _stage_inputs(jobs, x, k, size, dtype, scenes)
         reporter.phase(f"{method} batch: stage {k + 1}/{n_stages} of {len(active)} runs "
                        f"({', '.join(active)})")
         t0 = time.perf_counter()

@@ -14,8 +14,9 @@ torque limits) share
 
 * one :class:`ScenePhysicsEngine` (greedy searches in lockstep: the rows of every scene's
   searches in one batched call per round; each row carries its scene), and
-* one compiled gradient step per method (:func:`scene_compiled`; ``_batch.gradient_runs``
-  with ``scenes=True``: every scene's run of a method in one ``vmap``).
+* one compiled set of gradient steps per method and one evaluation for all
+  (:func:`scene_split`; ``_batch.gradient_runs`` with ``scenes=True``: every scene's run
+  of a method in one batch).
 
 A row computes what the problem's own engine computes, with the scene's numbers read
 from its arguments instead of folded into the program, so costs agree to rounding
@@ -32,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._gradient import _build, _build_split, _build_vg, staged_costs
+from ._gradient import _build_split, _build_vg, staged_costs
 from ._lockstep import BUCKETS, PhysicsEngine, StageRows, _prefix_fn, _row_fn
 from ._objectives import rollout
 from ._problem import SearchProblem, Stage
@@ -132,43 +133,28 @@ def scene_rows(problem: SearchProblem, stage: Stage) -> SceneRows:
 _COMPILED: dict = {}
 
 
-def scene_compiled(problem: SearchProblem, method: str, rtol: float, atol: float):
-    """``(init, step, exact)`` of gradient ``method`` (``_gradient._build``) with the stage
-    argument ``(stage params, scene data)``: one compiled program for every scene of the
-    problem's :func:`scene_key`; ``exact(((sp, data)), points)`` the exact cost."""
-    key = (scene_key(problem), method, rtol, atol)
-    if key not in _COMPILED:
-        def bind(arg):
-            sp, data = arg
-            return with_scene(problem, data), sp
-
-        init, step, _ = _build(problem, method, rtol, atol, bind=bind)
-
-        def exact(arg, p):
-            prob, sp = bind(arg)
-            return staged_costs(prob, sp, p)[1]
-
-        _COMPILED[key] = (init, step, jax.jit(exact))
-    return _COMPILED[key]
-
-
 def scene_split(problem: SearchProblem, method: str, rtol: float, atol: float):
     """``(steps, vg, exact)`` as ``_gradient.split_steps``, with the stage argument
     ``(stage params, scene data)``: shared by every scene of the problem's
-    :func:`scene_key`."""
+    :func:`scene_key` (``vg`` and ``exact(((sp, data)), points)``, the exact cost, by
+    every method too)."""
     key = (scene_key(problem), method, rtol, atol, "split")
     if key not in _COMPILED:
         def bind(arg):
             sp, data = arg
             return with_scene(problem, data), sp
 
-        vkey = (scene_key(problem), "vg")
-        if vkey not in _COMPILED:
-            _COMPILED[vkey] = _build_vg(problem, bind)
+        shared = (scene_key(problem), "vg, exact")
+        if shared not in _COMPILED:
+            def exact(arg, p):
+                prob, sp = bind(arg)
+                return staged_costs(prob, sp, p)[1]
+
+            _COMPILED[shared] = (_build_vg(problem, bind), jax.jit(exact))
         _COMPILED[key] = (_build_split(problem, method, rtol, atol, bind=bind),
-                          _COMPILED[vkey], scene_compiled(problem, method, rtol, atol)[2])
+                          *_COMPILED[shared])
     return _COMPILED[key]
 
 
-__all__ = ["SCENE_FIELDS", "ScenePhysicsEngine", "SceneRows", "scene_compiled", "scene_data",
+__all__ = ["SCENE_FIELDS", "ScenePhysicsEngine", "SceneRows", "scene_data",
            "scene_engine", "scene_key", "scene_rows", "scene_split", "with_scene"]
