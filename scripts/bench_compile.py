@@ -13,9 +13,10 @@ Each is traced and lowered (``jax.jit(f).lower``), compiled (``Lowered.compile``
 compile, and the program's size: ops in the lowered StableHLO, instructions and fused
 kernels in the optimized HLO. Variants (formulations of ``forward_dynamics``), applied
 while tracing only, interleaved in the same rounds: ``today`` (the package) and ``prev``
-(the dynamics before issue 11: ``scripts/_previous_dynamics.py``); with
-``--variants today,prev,no jvp`` also ``no jvp`` (today's without the ``custom_jvp`` of
-``angle_trig``).
+(the dynamics before issue 11: ``scripts/_previous_dynamics.py``); on request
+(``--variants today,prev,no jvp,no solve jvp``) also ``no jvp`` (today's without the
+``custom_jvp`` of ``link_trig``) and ``no solve jvp`` (today's without that of the tree
+solve).
 
 Usage::
 
@@ -59,22 +60,36 @@ def _cpu() -> float:
 
 
 def _without_custom_jvp(*args, **kwargs):
-    """Today's ``forward_dynamics`` with ``angle_trig``'s hand-written derivative removed
+    """Today's ``forward_dynamics`` with ``link_trig``'s hand-written derivative removed
     (JAX differentiates the angle-addition products instead)."""
     import jaxbrach.dynamics._dynamics as dyn
 
-    orig = dyn.angle_trig
-    dyn.angle_trig = orig.fun
+    orig = dyn.link_trig
+    dyn.link_trig = orig.fun
     try:
         return dyn.forward_dynamics(*args, **kwargs)
     finally:
-        dyn.angle_trig = orig
+        dyn.link_trig = orig
+
+
+def _without_solve_jvp(*args, **kwargs):
+    """Today's ``forward_dynamics`` with the tree solve's hand-written derivative removed
+    (JAX differentiates the factorisation instead)."""
+    import jaxbrach.dynamics._linalg as lin
+
+    orig = lin._tree_solve
+    lin._tree_solve = orig.fun
+    try:
+        return jaxbrach.forward_dynamics(*args, **kwargs)
+    finally:
+        lin._tree_solve = orig
 
 
 def variants() -> dict:
     from _previous_dynamics import previous_forward_dynamics
 
-    return {"today": None, "prev": previous_forward_dynamics, "no jvp": _without_custom_jvp}
+    return {"today": None, "prev": previous_forward_dynamics, "no jvp": _without_custom_jvp,
+            "no solve jvp": _without_solve_jvp}
 
 
 def program(model, case: str):

@@ -16,7 +16,9 @@ shared machine's noise falls on all of them alike:
 * formulation study (batch 1024, in the same rounds): ``prev f64``, the
   dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
   angle differences, kept in scripts/_previous_dynamics.py as the reference the rollout must
-  reproduce within 1e-12 rad in float64); ``f64 no once``: today's formulation without
+  reproduce within 1e-12 rad in float64); ``f64 matrix`` / ``f32 matrix``: issue 11's
+  earlier formulation, with ``H`` and ``C sin(phi_k - phi_l)`` as n x n arrays (today's
+  works on their nonzero entries one by one); ``f64 no once``: today's formulation without
   ``computed_once`` (the trick that keeps XLA from copying each ``sin``/``cos`` into
   every fused consumer); ``f64 libm`` / ``f32 libm``: today's with XLA's libm
   ``sin``/``cos`` in place of ``dynamics._trig``'s polynomial. Each patch is applied while
@@ -73,7 +75,7 @@ from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _previous_dynamics import previous_forward_dynamics  # noqa: E402
+from _previous_dynamics import matrix_forward_dynamics, previous_forward_dynamics  # noqa: E402,I001
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
@@ -124,6 +126,7 @@ class Engine:
 VARIANTS = {
     None: {},
     "prev": {(integ, "forward_dynamics"): previous_forward_dynamics},
+    "matrix": {(integ, "forward_dynamics"): matrix_forward_dynamics},
     "no once": {(dyn, "computed_once"): lambda x: x},
     "libm": {(trig, "_sincos"): lambda x: (jnp.sin(x), jnp.cos(x))},
 }
@@ -271,6 +274,8 @@ def main(argv=None) -> int:
                 add(q0, dtype, label, shard=True)
         if b == big:  # the formulation study
             add(q0, jnp.float64, "prev f64", variant="prev")
+            add(q0, jnp.float64, "f64 matrix", variant="matrix")
+            add(q0, jnp.float32, "f32 matrix", variant="matrix")
             add(q0, jnp.float64, "f64 no once", variant="no once")
             add(q0, jnp.float64, "f64 libm", variant="libm")
             add(q0, jnp.float32, "f32 libm", variant="libm")
@@ -356,7 +361,8 @@ def main(argv=None) -> int:
               "| fused kernels | sin/cos ops in program | compile s |",
               "|---|---:|---:|---:|---:|---:|---:|"]
     base = rates(find("jax f64"))[1]
-    for name in ("jax f64", "f64 libm", "f64 no once", "prev f64", "jax f32", "f32 libm"):
+    for name in ("jax f64", "f64 matrix", "f64 libm", "f64 no once", "prev f64", "jax f32",
+                 "f32 matrix", "f32 libm"):
         e = find(name)
         k, trig = hlo_stats(e.hlo)
         flines.append(f"| {name} | {fmt_rate(rates(e)[1])} | {rates(e)[1] / base:.2f} | "
@@ -404,8 +410,12 @@ Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big}
 `prev`: the dynamics before issue 11 (scripts/_previous_dynamics.py: n x n
 matrices of `jnp.sin`/`jnp.cos` of angle differences). `jax f64`: today's
 `forward_dynamics` (sin and cos of the n absolute angles by `dynamics._trig.sincos`, a
-polynomial XLA vectorises, each `computed_once`; the n x n difference matrices by angle
-addition; the tree Cholesky unrolled on the matrix's entries). `f64 libm` / `f32 libm`:
+polynomial XLA vectorises, `computed_once`; then entry by entry on the tree's nonzero
+entries: the cos/sin of the 24 ancestor pairs' differences by angle addition, `H`, the
+right-hand side and the tree Cholesky). `f64 matrix` / `f32 matrix`: the formulation of
+issue 11's earlier stops (the same trigonometry, but the n x n matrices `H` and
+`C sin(phi_k - phi_l)` as arrays, the Cholesky reading `H`'s entries from the array;
+scripts/_previous_dynamics.py). `f64 libm` / `f32 libm`:
 today's with `jnp.sin`/`jnp.cos` (XLA's scalar libm calls) in place of the polynomial.
 `f64 no once`: today's without `computed_once`. Fused kernels and sin/cos ops are
 counted in the compiled program's text (`compile().as_text()`, whole program, i.e. the 4

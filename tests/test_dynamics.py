@@ -156,6 +156,57 @@ def test_tree_sparse_cholesky_matches_dense_solve(rng):
                                np.linalg.solve(np.asarray(H), np.asarray(b)), rtol=1e-12)
 
 
+def test_tree_solve_derivative_matches_dense_solve(rng):
+    """The tree solve's hand-written derivative (that of a linear solve, reusing the factor)
+    against JAX differentiating ``jnp.linalg.solve``, in both modes, wrt ``H`` and ``b``."""
+    from jaxbrach.dynamics._dynamics import _H, _abs_terms, angle_trig
+    from jaxbrach.dynamics._linalg import tree_cholesky_solve
+
+    model = MODELS["nine_link"]
+    q = jnp.asarray(rng.uniform(-3, 3, model.n))
+    phi, C, _ = _abs_terms(model, q)
+    H = _H(model, C, angle_trig(phi)[2])
+    b = jnp.asarray(rng.normal(size=model.n))
+    mask = np.asarray(H) != 0  # the tree's structure: perturb only entries that can be nonzero
+
+    def ours(H, b):
+        return tree_cholesky_solve(H * mask, b, model.parents)
+
+    def dense(H, b):
+        Hs = H * mask
+        return jnp.linalg.solve((Hs + Hs.T) / 2, b)  # the tree solve reads the lower part
+
+    def sym(H):  # perturbations of H kept symmetric, as the inertia matrix's are
+        return (H + H.T) / 2
+
+    for jac in (jax.jacfwd, jax.jacrev):
+        got = jax.jit(jac(lambda H, b: ours(sym(H), b), argnums=(0, 1)))(H, b)
+        ref = jax.jit(jac(lambda H, b: dense(sym(H), b), argnums=(0, 1)))(H, b)
+        for g, r in zip(got, ref):
+            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-11)
+
+
+def test_link_trig_matches_direct_formula(rng):
+    """Entry-wise trigonometry of forward_dynamics and its hand-written derivative against
+    jnp.cos/jnp.sin of the differences differentiated by JAX."""
+    from jaxbrach.dynamics._dynamics import link_trig
+
+    pairs = ((1, 0), (2, 1), (2, 0), (3, 1))
+
+    def direct(pairs, phi):
+        return (tuple(jnp.cos(p) for p in phi), tuple(jnp.sin(p) for p in phi),
+                tuple(jnp.cos(phi[i] - phi[j]) for i, j in pairs),
+                tuple(jnp.sin(phi[i] - phi[j]) for i, j in pairs))
+
+    phi = tuple(jnp.asarray(x) for x in rng.uniform(-7, 7, 4))
+    for got, ref in zip(link_trig(pairs, phi), direct(pairs, phi)):
+        np.testing.assert_allclose(jnp.stack(got), jnp.stack(ref), rtol=0, atol=1e-15)
+    jac = jax.jit(jax.jacfwd(lambda p: link_trig(pairs, p)))(phi)
+    jac_ref = jax.jit(jax.jacrev(lambda p: direct(pairs, p)))(phi)
+    np.testing.assert_allclose(np.asarray(jax.tree.leaves(jac)),
+                               np.asarray(jax.tree.leaves(jac_ref)), rtol=0, atol=1e-14)
+
+
 def test_angle_trig_values_and_derivatives_match_direct_formula(rng):
     """Angle addition and its hand-written derivative against jnp.cos/jnp.sin of the
     differences differentiated by JAX (first and second order)."""

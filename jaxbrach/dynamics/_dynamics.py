@@ -11,39 +11,52 @@ With absolute angles ``phi = A q`` and the COM of link ``i`` at
 so that, in absolute coordinates, the Coriolis/centrifugal vector is
 ``h_k = sum_l C[k, l] sin(phi_k - phi_l) phi'_l^2`` and gravity is
 ``g_k = g (B^T m)_k sin(phi_k)``. Joint coordinates follow by the chain rule:
-``M = A^T H A``, ``V = A^T h``, ``G = A^T g``. Forward dynamics solves in absolute
-coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, with an unrolled, tree-sparse
-Cholesky (``H`` is SPD; ``_linalg.tree_cholesky_solve``), then
-``q'' = A^{-1} phi''`` — no inverse is formed.
+``M = A^T H A``, ``V = A^T h``, ``G = A^T g`` (:func:`mass_matrix`, :func:`bias_forces`,
+:func:`gravity_forces`, as n x n arrays). :func:`forward_dynamics` solves in absolute
+coordinates, ``H phi'' = A^{-T}(tau + Q) - h - g``, then ``q'' = A^{-1} phi''``; no inverse
+is formed. ``C[k, l]`` is zero unless one of ``k``, ``l`` is an ancestor of the other, so
+it works on those entries only (24 ancestor pairs and 9 diagonal entries for the 9-link
+tree; ``H[k, k] = C[k, k] + I_k`` is constant), one scalar expression per entry, and
+solves with the tree Cholesky (``_linalg.tree_solve``). The dense functions and the
+entry-wise solve are checked against each other and against MuJoCo (tests).
 
-The trigonometry (:func:`angle_trig`, shared by every function here) is the ``sin`` and
-``cos`` of the ``n`` absolute angles only (``dynamics._trig.sincos``, a
-vectorisable polynomial in place of libm: its module docstring has the measured reason);
-the ``n x n`` matrices of ``cos``/``sin(phi_k - phi_l)`` follow by angle addition.
-Measured reasons (issue 11; 9-link, RK4, float64, scripts/bench_rollout.py and
-scripts/bench_compile.py; the shared machine was loaded, so same-process ratios only):
+The trigonometry is the ``sin`` and ``cos`` of the ``n`` absolute angles only
+(``dynamics._trig.sincos``, a vectorisable polynomial in place of libm: its module
+docstring has the measured reason); those of the differences follow by angle addition
+(:func:`angle_trig` for the dense functions, :func:`link_trig` entry by entry).
+Measured reasons (issue 11; 9-link, RK4; scripts/bench_rollout.py and
+scripts/bench_compile.py, same-process ratios on a shared machine):
 
+* **entry by entry, not n x n arrays.** Under ``vmap`` every array gains a leading batch
+  axis, so an (n, n) matrix per rollout is a (batch, n, n) array whose entries the
+  Cholesky reads with a stride of n^2 elements, and XLA's CPU loops do not vectorise
+  strided reads. Written per entry, each is a contiguous (batch,) vector. Batched
+  rollouts run faster (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``); the
+  programs have more, smaller ops, so they compile more slowly (bench_compile.py).
 * ``2n`` trigonometric evaluations per stage instead of ``2n^2``: on XLA's CPU backend
   ``sin``/``cos`` were scalar libm calls, 45-80 % of the rollout's time before issue 11.
 * :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each
-  evaluation into every fused kernel that consumes it (the angle-addition products feed
-  many), and angle addition is then *slower* than the ``2n^2`` direct calls: a batch of
-  1024 rollouts of 480 steps (libm trigonometry) took 13.3 s without it, 4.8 s with it,
-  9.0 s before issue 11 (same process, interleaved).
-* a ``custom_jvp`` giving the derivatives of the difference matrices directly,
-  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``: a gradient through a
-  3-link rollout lowers to 3646 StableHLO ops with it, 4458 when JAX differentiates the
-  angle-addition products (3502 before issue 11), and runs 6.2 against 8.1 ms.
+  evaluation into every fused kernel that consumes it (bench_rollout.py row
+  ``f64 no once``).
+* ``custom_jvp`` rules giving the derivatives of the difference terms directly,
+  ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``, and of the tree
+  solve as that of a linear solve, ``dx = H^{-1}(db - dH x)`` with the factor reused,
+  so JAX differentiates neither the angle-addition products nor the factorisation's
+  square roots and divisions (bench_compile.py variants ``no jvp``, ``no solve jvp``).
 
 Tried and dropped for issue 11 (git history of this file): gathers at the tree's ancestor
 pairs feeding the Cholesky as loose entries (with an earlier polynomial ``sincos``), which
 made the compile-bound tests 1.2-1.4x slower with 1.6-2.3x the StableHLO ops; the tree
 Cholesky with one reciprocal square root per column in place of its divisions, and
-matrix-vector products as broadcast-and-sum in place of ``@`` (XLA hands ``@`` to a
-library kernel; the sums fused badly): both slower, measured in the same process.
+matrix-vector products as broadcast-and-sum in place of ``@``: both slower, measured in
+the same process; the pairs' angle addition on gathered (pairs,) vectors, and ``sin`` /
+``cos`` evaluated angle by angle (scratch runs: the first slower than the matrices, the
+second slower than one stacked call).
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -52,7 +65,7 @@ from jax import Array
 
 from ..model._model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
-from ._linalg import tree_cholesky_solve
+from ._linalg import tree_paths, tree_solve
 from ._trig import computed_once, sincos
 
 
@@ -123,11 +136,28 @@ def _parent_difference(model: Model, x: Array) -> Array:
     return x - jnp.where(has, x[np.where(has, par, 0)], 0.0)
 
 
-def _children_difference(model: Model, f: Array) -> Array:
-    """``A^{-T} f``: each entry minus the sum over its children."""
-    par = np.asarray(model.parents)
-    has = par >= 0
-    return f - jnp.zeros_like(f).at[np.where(has, par, 0)].add(jnp.where(has, f, 0.0))
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def link_trig(pairs: tuple[tuple[int, int], ...], phi: tuple[Array, ...]):
+    """Entry-wise :func:`angle_trig`: ``(c, s, cosd, sind)`` as tuples of scalars, ``c[i]``,
+    ``s[i]`` the cos and sin of the absolute angle ``phi[i]`` (rad) and ``cosd[p]``,
+    ``sind[p]`` those of ``phi_i - phi_j`` for each ``p = (i, j)`` of ``pairs``."""
+    s, c = sincos(jnp.stack(phi))
+    c, s = computed_once(c), computed_once(s)
+    c, s = tuple(c[i] for i in range(len(phi))), tuple(s[i] for i in range(len(phi)))
+    cosd = tuple(c[i] * c[j] + s[i] * s[j] for i, j in pairs)
+    sind = tuple(s[i] * c[j] - c[i] * s[j] for i, j in pairs)
+    return c, s, cosd, sind
+
+
+@link_trig.defjvp
+def _link_trig_jvp(pairs, primals, tangents):
+    (phi,), (dphi,) = primals, tangents
+    c, s, cosd, sind = link_trig(pairs, phi)
+    dd = [dphi[i] - dphi[j] for i, j in pairs]
+    return (c, s, cosd, sind), (tuple(-a * b for a, b in zip(s, dphi)),
+                                tuple(a * b for a, b in zip(c, dphi)),
+                                tuple(-a * b for a, b in zip(sind, dd)),
+                                tuple(a * b for a, b in zip(cosd, dd)))
 
 
 def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
@@ -136,18 +166,37 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
 
     ``tau`` (n,) N m are joint torques (as given: mask passive joints yourself, or
     use the simulator, which does); ``q_ext`` (n,) generalised external forces,
-    e.g. from :func:`external_force`.
+    e.g. from :func:`external_force`. Computed entry by entry on the tree's nonzero
+    entries (module docstring: why).
     """
-    phi, C, w = _abs_terms(model, q)
-    A = _A(model, q.dtype)
-    phid = A @ qd
-    _, s, cosd, sind = angle_trig(phi)
-    h = (C * sind) @ (phid * phid)
-    g = model.gravity * w * s
+    parents, n = model.parents, model.n
+    order, anc = tree_paths(parents)
+    pairs = tuple((i, j) for i in range(n) for j in anc[i])
+    B = com_coefficients(model)
+    C = B.T @ (model.mass[:, None] * B)
+    w = B.T @ model.mass
     f = tau if q_ext is None else tau + q_ext
-    rhs = _children_difference(model, f) - h - g
-    return _parent_difference(model, tree_cholesky_solve(_H(model, C, cosd), rhs,
-                                                         model.parents))
+    phi, phid = [None] * n, [None] * n
+    for i in order:  # absolute angles and rates: A q, A q'
+        p = parents[i]
+        phi[i] = q[i] if p < 0 else phi[p] + q[i]
+        phid[i] = qd[i] if p < 0 else phid[p] + qd[i]
+    _, s, cosd, sind = link_trig(pairs, tuple(phi))
+    v2 = [v * v for v in phid]
+    H = {(i, i): C[i, i] + model.inertia[i] for i in range(n)}  # cos(phi_i - phi_i) = 1
+    rhs = []
+    for i in range(n):
+        r = f[i]  # A^{-T} f: minus the children's
+        for k in range(n):
+            if parents[k] == i:
+                r = r - f[k]
+        rhs.append(r - model.gravity * w[i] * s[i])
+    for p, (i, j) in enumerate(pairs):  # j an ancestor of i: C[i, j] couples both ways
+        H[i, j] = C[i, j] * cosd[p]
+        rhs[i] = rhs[i] - C[i, j] * sind[p] * v2[j]
+        rhs[j] = rhs[j] + C[i, j] * sind[p] * v2[i]
+    x = tree_solve(H, rhs, parents)
+    return jnp.stack([x[i] if parents[i] < 0 else x[i] - x[parents[i]] for i in range(n)])
 
 
 def energy(model: Model, q: Array, qd: Array) -> tuple[Array, Array]:
