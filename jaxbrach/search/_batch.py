@@ -197,7 +197,6 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=No
         best = {lab: [start[lab], x[lab].copy()] for lab in active}
         hist = {lab: [(0, start[lab])] for lab in active}
         evals = {lab: 0 for lab in active}
-        iters = {lab: 0 for lab in active}
         conv = {lab: False for lab in active}
         if method == "lbfgsb":
             y, state = f["init"](base_j, base_j, mask_j, sp, *vg(base, sp))
@@ -221,7 +220,6 @@ def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=No
             for i, lab in enumerate(active):
                 if conv[lab]:
                     continue
-                iters[lab] = it
                 evals[lab] = int(nfe[i]) if nfe is not None else evals[lab] + 1
                 c = float(aux[i])
                 if np.isfinite(c) and c < best[lab][0]:
