@@ -276,6 +276,9 @@ def main(argv=None) -> int:
             add(q0, jnp.float64, "prev f64", variant="prev")
             add(q0, jnp.float64, "f64 matrix", variant="matrix")
             add(q0, jnp.float32, "f32 matrix", variant="matrix")
+            if len(jax.devices()) >= 2:
+                add(q0, jnp.float64, "f64 matrix 2 dev", variant="matrix", shard=True)
+                add(q0, jnp.float32, "f32 matrix 2 dev", variant="matrix", shard=True)
             add(q0, jnp.float64, "f64 no once", variant="no once")
             add(q0, jnp.float64, "f64 libm", variant="libm")
             add(q0, jnp.float32, "f32 libm", variant="libm")
@@ -362,7 +365,10 @@ def main(argv=None) -> int:
               "|---|---:|---:|---:|---:|---:|---:|"]
     base = rates(find("jax f64"))[1]
     for name in ("jax f64", "f64 matrix", "f64 libm", "f64 no once", "prev f64", "jax f32",
-                 "f32 matrix", "f32 libm"):
+                 "f32 matrix", "f32 libm", "jax f64 2 dev", "f64 matrix 2 dev", "jax f32 2 dev",
+                 "f32 matrix 2 dev"):
+        if not any(e.name == name and e.batch == big for e in engines):
+            continue
         e = find(name)
         k, trig = hlo_stats(e.hlo)
         flines.append(f"| {name} | {fmt_rate(rates(e)[1])} | {rates(e)[1] / base:.2f} | "
@@ -415,7 +421,7 @@ entries: the cos/sin of the 24 ancestor pairs' differences by angle addition, `H
 right-hand side and the tree Cholesky). `f64 matrix` / `f32 matrix`: the formulation of
 issue 11's earlier stops (the same trigonometry, but the n x n matrices `H` and
 `C sin(phi_k - phi_l)` as arrays, the Cholesky reading `H`'s entries from the array;
-scripts/_previous_dynamics.py). `f64 libm` / `f32 libm`:
+scripts/_previous_dynamics.py), also on 2 devices. `f64 libm` / `f32 libm`:
 today's with `jnp.sin`/`jnp.cos` (XLA's scalar libm calls) in place of the polynomial.
 `f64 no once`: today's without `computed_once`. Fused kernels and sin/cos ops are
 counted in the compiled program's text (`compile().as_text()`, whole program, i.e. the 4

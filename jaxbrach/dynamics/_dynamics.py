@@ -30,9 +30,12 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
 * **entry by entry, not n x n arrays.** Under ``vmap`` every array gains a leading batch
   axis, so an (n, n) matrix per rollout is a (batch, n, n) array whose entries the
   Cholesky reads with a stride of n^2 elements, and XLA's CPU loops do not vectorise
-  strided reads. Written per entry, each is a contiguous (batch,) vector. Batched
-  rollouts run faster (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``); the
-  programs have more, smaller ops, so they compile more slowly (bench_compile.py).
+  strided reads. Written per entry, each is a contiguous (batch,) vector. Batch-1024
+  rollouts ran 1.34x (float64) and 2.02x (float32) as fast on one device, 1.18x and 1.42x
+  on two (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``). The programs have more,
+  smaller ops, so they trace and compile more slowly: a vmapped 9-link gradient through
+  240 steps took 1.60x the pre-issue dynamics' lower + compile time, against 1.05x with
+  the arrays (bench_compile.py, separate runs).
 * ``2n`` trigonometric evaluations per stage instead of ``2n^2``: on XLA's CPU backend
   ``sin``/``cos`` were scalar libm calls, 45-80 % of the rollout's time before issue 11.
 * :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each
@@ -42,7 +45,9 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   ``d cos(phi_k - phi_l) = -sin(phi_k - phi_l) (dphi_k - dphi_l)``, and of the tree
   solve as that of a linear solve, ``dx = H^{-1}(db - dH x)`` with the factor reused,
   so JAX differentiates neither the angle-addition products nor the factorisation's
-  square roots and divisions (bench_compile.py variants ``no jvp``, ``no solve jvp``).
+  square roots and divisions (bench_compile.py variants ``no jvp``, ``no solve jvp``:
+  without the solve's rule that 9-link gradient over 64 rollouts ran 261 ms against 98 ms
+  and compiled in 20.3 s against 11.7 s).
 
 Tried and dropped for issue 11 (git history of this file): gathers at the tree's ancestor
 pairs feeding the Cholesky as loose entries (with an earlier polynomial ``sincos``), which
