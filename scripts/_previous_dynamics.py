@@ -2,9 +2,9 @@
 package): the reference today's formulation must reproduce within 1e-12 rad in float64, and
 the baseline of scripts/bench_rollout.py and scripts/bench_compile.py. Same equations as
 jaxbrach.dynamics (thesis eq. 3.1), with ``n x n`` matrices of ``jnp.sin``/``jnp.cos`` of the
-angle differences; the dense and tree Cholesky solves below are the package's as they
-were before issue 11 (``jaxbrach.dynamics._linalg``, where issue 11 later made the tree
-solve entry-wise with a hand-written derivative).
+angle differences; the tree Cholesky solve below is the package's as it was before
+issue 11 (``jaxbrach.dynamics._linalg``, where issue 11 later made it entry-wise with a
+hand-written derivative; the dense ``cholesky_solve`` it falls back on is unchanged).
 """
 
 import jax.numpy as jnp
@@ -12,6 +12,7 @@ import numpy as np
 from jax import Array
 
 from jaxbrach.dynamics._kinematics import ancestor_matrix, com_coefficients
+from jaxbrach.dynamics._linalg import cholesky_solve
 
 
 def previous_forward_dynamics(model, q, qd, tau, q_ext=None):
@@ -33,40 +34,6 @@ def previous_forward_dynamics(model, q, qd, tau, q_ext=None):
     H = C * jnp.cos(diff) + jnp.diag(model.inertia)
     x = tree_cholesky_solve(H, rhs, model.parents)
     return x - jnp.where(has, x[src], 0.0)
-
-
-def cholesky_solve(H: Array, b: Array) -> Array:
-    """Solve ``H x = b`` for symmetric positive-definite ``H`` (n, n), ``b`` (n,).
-
-    Unrolled over the (static) size ``n``; differentiable; vmap-friendly.
-    """
-    n = H.shape[-1]
-    L = [[None] * n for _ in range(n)]
-    for j in range(n):
-        s = H[j, j]
-        for k in range(j):
-            s = s - L[j][k] * L[j][k]
-        d = jnp.sqrt(s)
-        inv = 1.0 / d
-        L[j][j] = d
-        for i in range(j + 1, n):
-            s = H[i, j]
-            for k in range(j):
-                s = s - L[i][k] * L[j][k]
-            L[i][j] = s * inv
-    y = [None] * n
-    for i in range(n):
-        s = b[i]
-        for k in range(i):
-            s = s - L[i][k] * y[k]
-        y[i] = s / L[i][i]
-    x = [None] * n
-    for i in reversed(range(n)):
-        s = y[i]
-        for k in range(i + 1, n):
-            s = s - L[k][i] * x[k]
-        x[i] = s / L[i][i]
-    return jnp.stack(x)
 
 
 def tree_cholesky_solve(H: Array, b: Array, parents: tuple[int, ...]) -> Array:

@@ -59,30 +59,28 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _without_custom_jvp(*args, **kwargs):
-    """Today's ``forward_dynamics`` with ``link_trig``'s hand-written derivative removed
-    (JAX differentiates the angle-addition products instead)."""
-    import jaxbrach.dynamics._dynamics as dyn
+def _patched(module: str, attr: str, *args, **kwargs):
+    """Today's ``forward_dynamics`` with ``module.attr``, a ``custom_jvp`` function,
+    replaced by its undecorated self (JAX differentiates what the rule stood for)."""
+    import importlib
 
-    orig = dyn.link_trig
-    dyn.link_trig = orig.fun
-    try:
-        return dyn.forward_dynamics(*args, **kwargs)
-    finally:
-        dyn.link_trig = orig
-
-
-def _without_solve_jvp(*args, **kwargs):
-    """Today's ``forward_dynamics`` with the tree solve's hand-written derivative removed
-    (JAX differentiates the factorisation instead)."""
-    import jaxbrach.dynamics._linalg as lin
-
-    orig = lin._tree_solve
-    lin._tree_solve = orig.fun
+    mod = importlib.import_module(module)
+    orig = getattr(mod, attr)
+    setattr(mod, attr, orig.fun)
     try:
         return jaxbrach.forward_dynamics(*args, **kwargs)
     finally:
-        lin._tree_solve = orig
+        setattr(mod, attr, orig)
+
+
+def _without_custom_jvp(*args, **kwargs):
+    """Without ``link_trig``'s rule: JAX differentiates the angle-addition products."""
+    return _patched("jaxbrach.dynamics._dynamics", "link_trig", *args, **kwargs)
+
+
+def _without_solve_jvp(*args, **kwargs):
+    """Without the tree solve's rule: JAX differentiates the factorisation."""
+    return _patched("jaxbrach.dynamics._linalg", "_tree_solve", *args, **kwargs)
 
 
 def variants() -> dict:
