@@ -147,8 +147,7 @@ def link_trig(pairs: tuple[tuple[int, int], ...], phi: tuple[Array, ...]):
     ``s[i]`` the cos and sin of the absolute angle ``phi[i]`` (rad) and ``cosd[p]``,
     ``sind[p]`` those of ``phi_i - phi_j`` for each ``p = (i, j)`` of ``pairs``."""
     s, c = sincos(jnp.stack(phi))
-    c, s = computed_once(c), computed_once(s)
-    c, s = tuple(c[i] for i in range(len(phi))), tuple(s[i] for i in range(len(phi)))
+    c, s = tuple(jnp.unstack(computed_once(c))), tuple(jnp.unstack(computed_once(s)))
     cosd = tuple(c[i] * c[j] + s[i] * s[j] for i, j in pairs)
     sind = tuple(s[i] * c[j] - c[i] * s[j] for i, j in pairs)
     return c, s, cosd, sind
@@ -180,7 +179,14 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     B = com_coefficients(model)
     C = B.T @ (model.mass[:, None] * B)
     w = B.T @ model.mass
-    f = tau if q_ext is None else tau + q_ext
+    # vectors into scalars with one op each (jnp.unstack) where that is bitwise neutral:
+    # indexing traces a slice and a squeeze per entry. q and qd stay indexed: unstacking
+    # them reorders the sums of their cotangents (gradients moved by ~4e-14; scratch run)
+    c_pair = jnp.unstack(C[np.asarray([i for i, _ in pairs], int),
+                           np.asarray([j for _, j in pairs], int)])
+    h_diag = jnp.unstack(jnp.diagonal(C) + model.inertia)  # cos(phi_i - phi_i) = 1
+    gw = jnp.unstack(model.gravity * w)
+    f = jnp.unstack(tau if q_ext is None else tau + q_ext)
     phi, phid = [None] * n, [None] * n
     for i in order:  # absolute angles and rates: A q, A q'
         p = parents[i]
@@ -188,18 +194,18 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
         phid[i] = qd[i] if p < 0 else phid[p] + qd[i]
     _, s, cosd, sind = link_trig(pairs, tuple(phi))
     v2 = [v * v for v in phid]
-    H = {(i, i): C[i, i] + model.inertia[i] for i in range(n)}  # cos(phi_i - phi_i) = 1
+    H = {(i, i): h_diag[i] for i in range(n)}
     rhs = []
     for i in range(n):
         r = f[i]  # A^{-T} f: minus the children's
         for k in range(n):
             if parents[k] == i:
                 r = r - f[k]
-        rhs.append(r - model.gravity * w[i] * s[i])
+        rhs.append(r - gw[i] * s[i])
     for p, (i, j) in enumerate(pairs):  # j an ancestor of i: C[i, j] couples both ways
-        H[i, j] = C[i, j] * cosd[p]
-        rhs[i] = rhs[i] - C[i, j] * sind[p] * v2[j]
-        rhs[j] = rhs[j] + C[i, j] * sind[p] * v2[i]
+        H[i, j] = c_pair[p] * cosd[p]
+        rhs[i] = rhs[i] - c_pair[p] * sind[p] * v2[j]
+        rhs[j] = rhs[j] + c_pair[p] * sind[p] * v2[i]
     x = tree_solve(H, rhs, parents)
     return jnp.stack([x[i] if parents[i] < 0 else x[i] - x[parents[i]] for i in range(n)])
 
