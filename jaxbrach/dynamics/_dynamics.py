@@ -35,7 +35,8 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   on two (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``). The programs have more,
   smaller ops, so they trace and compile more slowly: a vmapped 9-link gradient through
   240 steps took 1.60x the pre-issue dynamics' lower + compile time, against 1.05x with
-  the arrays (bench_compile.py, separate runs).
+  the arrays (bench_compile.py, separate runs, both before the ``jnp.unstack`` calls in
+  :func:`forward_dynamics`, which cut its traced ops from 532 to 299 per call).
 * ``2n`` trigonometric evaluations per stage instead of ``2n^2``: on XLA's CPU backend
   ``sin``/``cos`` were scalar libm calls, 45-80 % of the rollout's time before issue 11.
 * :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each
