@@ -31,8 +31,9 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   axis, so an (n, n) matrix per rollout is a (batch, n, n) array whose entries the
   Cholesky reads with a stride of n^2 elements, and XLA's CPU loops do not vectorise
   strided reads. Written per entry, each is a contiguous (batch,) vector. Batch-1024
-  rollouts ran 1.34x (float64) and 2.02x (float32) as fast on one device, 1.18x and 1.42x
-  on two (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``). The programs have more,
+  rollouts ran 1.34-1.57x (float64) and 2.02-2.41x (float32) as fast on one device,
+  1.18-1.98x and 1.42-2.22x on two (bench_rollout.py rows ``f64 matrix`` / ``f32 matrix``,
+  two runs). The programs have more,
   smaller ops, so they trace and compile more slowly: a vmapped 9-link gradient through
   240 steps took 1.60x the pre-issue dynamics' lower + compile time, against 1.05x with
   the arrays (bench_compile.py, separate runs, both before the ``jnp.unstack`` calls in
