@@ -100,13 +100,16 @@ def _angle_trig_jvp(primals, tangents):
     return (c, s, cosd, sind), (-s * dphi, c * dphi, -sind * dd, cosd * dd)
 
 
+def _mass_coefficients(model: Model) -> tuple[Array, Array]:
+    """``C = B^T diag(m) B`` (n, n) kg m^2 and ``w = B^T m`` (n,) kg m."""
+    B = com_coefficients(model)
+    return B.T @ (model.mass[:, None] * B), B.T @ model.mass
+
+
 def _abs_terms(model: Model, q: Array):
     """Absolute-coordinate pieces: phi, C (n,n), w = B^T m (n,)."""
-    B = com_coefficients(model)
     phi = _A(model, q.dtype) @ q
-    C = B.T @ (model.mass[:, None] * B)
-    w = B.T @ model.mass
-    return phi, C, w
+    return (phi, *_mass_coefficients(model))
 
 
 def _H(model: Model, C: Array, cosd: Array) -> Array:
@@ -178,9 +181,7 @@ def forward_dynamics(model: Model, q: Array, qd: Array, tau: Array,
     parents, n = model.parents, model.n
     order, anc = tree_paths(parents)
     pairs = tuple((i, j) for i in range(n) for j in anc[i])
-    B = com_coefficients(model)
-    C = B.T @ (model.mass[:, None] * B)
-    w = B.T @ model.mass
+    C, w = _mass_coefficients(model)
     # vectors into scalars with one op each (jnp.unstack) where that is bitwise neutral:
     # indexing traces a slice and a squeeze per entry. q and qd stay indexed: unstacking
     # them reorders the sums of their cotangents (gradients moved by ~4e-14; scratch run)

@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from ..model._model import topology
+
 
 def cholesky_solve(H: Array, b: Array) -> Array:
     """Solve ``H x = b`` for symmetric positive-definite ``H`` (n, n), ``b`` (n,).
@@ -54,21 +56,16 @@ def cholesky_solve(H: Array, b: Array) -> Array:
 
 @functools.lru_cache(maxsize=64)
 def tree_paths(parents: tuple[int, ...]) -> tuple[tuple[int, ...], tuple[tuple[int, ...], ...]]:
-    """Static topology for the tree solves: ``(order, ancestors)``, ``order`` the links
-    with every parent before its children, ``ancestors[i]`` link ``i``'s strict ancestors,
-    nearest first. Raises ``ValueError`` if ``parents`` is not a tree."""
+    """Static topology for the tree solves, from ``model.topology``: ``(order, ancestors)``,
+    ``order`` the links shallowest first (every parent before its children),
+    ``ancestors[i]`` link ``i``'s strict ancestors, nearest first."""
+    ancestor, _ = topology(parents)
     n = len(parents)
-    anc = []
-    for i in range(n):
-        a, p = [], parents[i]
-        while p >= 0:
-            if p in a or p == i or len(a) > n:
-                raise ValueError(f"parents {parents} has a cycle through link {i}")
-            a.append(p)
-            p = parents[p]
-        anc.append(tuple(a))
-    order = tuple(sorted(range(n), key=lambda i: (len(anc[i]), i)))  # depth first: parents lead
-    return order, tuple(anc)
+    depth = ancestor.sum(axis=1)  # links on the path from the root, the link included
+    anc = tuple(tuple(sorted((k for k in range(n) if k != i and ancestor[i, k]),
+                             key=lambda k: -depth[k])) for i in range(n))
+    order = tuple(sorted(range(n), key=lambda i: (depth[i], i)))
+    return order, anc
 
 
 def tree_factor(H: Mapping[tuple[int, int], Array],
