@@ -71,7 +71,8 @@ def _to_host_global(out):
 
 
 def shard_batch(fn: Callable, in_axes: int | None | Sequence[int | None] = 0, *,
-                n_devices: int | None = None) -> Callable:
+                n_devices: int | None = None,
+                compiler_options: dict | None = None) -> Callable:
     """``fn`` with the leading axis of its batched arguments split over the devices.
 
     ``fn(*args)`` must map batched arguments (leading axis B on every array leaf) to a
@@ -80,8 +81,9 @@ def shard_batch(fn: Callable, in_axes: int | None | Sequence[int | None] = 0, *,
     argument whether it is batched (``0``) or shared by every row (``None``); one value
     applies to all. The result is jitted. ``n_devices`` (default: every device, read at
     call time) limits the mesh. With one device this is ``jax.jit(fn)``.
+    ``compiler_options``: XLA's, for every program compiled (``_compile``).
     """
-    plain = jax.jit(fn)
+    plain = jax.jit(fn, compiler_options=compiler_options)
     compiled: dict = {}
 
     def run(*args):
@@ -107,7 +109,8 @@ def shard_batch(fn: Callable, in_axes: int | None | Sequence[int | None] = 0, *,
         if n not in compiled:
             specs = tuple(PartitionSpec(AXIS) if a == 0 else PartitionSpec() for a in axes)
             compiled[n] = jax.jit(jax.shard_map(fn, mesh=batch_mesh(n), in_specs=specs,
-                                                out_specs=PartitionSpec(AXIS), check_vma=False))
+                                                out_specs=PartitionSpec(AXIS), check_vma=False),
+                                  compiler_options=compiler_options)
         out = _to_host_global(compiled[n](*args))
         return out if extra == 0 else jax.tree.map(lambda x: x[:b], out)
 

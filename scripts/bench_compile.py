@@ -6,7 +6,9 @@ from the shipped free-swing pose (float64):
 * ``fwd``: ``jit(simulate)`` of one rollout; ``fwd b64``: ``jit(vmap(simulate))`` of 64;
 * ``vag``: ``jit(value_and_grad(loss))`` of one rollout with ``remat=True``, ``loss`` the
   sum of squares of the final state, differentiated with respect to the initial pose;
-  ``vag b64``: the same vmapped over 64 poses.
+  ``vag b64``: the same vmapped over 64 poses. The ``vag`` cases compile with the options of
+  the package's gradient programs (``jaxbrach._compile.gradient_options``: XLA's LLVM IR
+  emitters on CPU), the ``fwd`` cases with XLA's defaults, as the package does.
 
 Each is traced and lowered (``jax.jit(f).lower``), compiled (``Lowered.compile``) and run
 (median of 3 steady calls); wall time and process CPU time (all threads) are reported for
@@ -44,6 +46,7 @@ import numpy as np  # noqa: E402
 
 import jaxbrach  # noqa: E402
 import jaxbrach.sim._integrate as integ  # noqa: E402
+from jaxbrach._compile import gradient_options  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info  # noqa: E402
 
@@ -123,7 +126,8 @@ def measure(model, case: str, fd) -> dict:
         integ.forward_dynamics = fd
     try:
         c0, t0 = _cpu(), time.perf_counter()
-        lowered = jax.jit(fn).lower(x)
+        opts = gradient_options() if case.startswith("vag") else {}
+        lowered = jax.jit(fn, compiler_options=opts).lower(x)
         c1, t1 = _cpu(), time.perf_counter()
         compiled = lowered.compile()
         c2, t2 = _cpu(), time.perf_counter()

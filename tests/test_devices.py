@@ -129,6 +129,27 @@ def test_shard_batch_checks_its_arguments():
         g(np.ones(3), np.ones(4))
 
 
+def test_shard_batch_compiles_with_its_compiler_options():
+    """``compiler_options`` reach XLA on the one-device and the split path (an option XLA
+    does not know is an error there), and ``gradient_options`` are valid ones."""
+    import jax
+
+    from jaxbrach._compile import gradient_options
+    from jaxbrach._devices import shard_batch
+
+    x = np.arange(4.0)
+    for n in (1, 2):
+        bad = shard_batch(jax.vmap(lambda a: 2 * a), n_devices=n,
+                          compiler_options={"xla_not_an_option": True})
+        with pytest.raises(Exception, match="xla_not_an_option"):
+            bad(x)
+    opts = gradient_options()
+    assert opts == ({"xla_cpu_use_fusion_emitters": False}
+                    if jax.default_backend() == "cpu" else {})
+    good = shard_batch(jax.vmap(lambda a: 2 * a), compiler_options=opts)
+    np.testing.assert_array_equal(good(x), 2 * x)
+
+
 def test_startup_settings(tmp_path, monkeypatch):
     """--devices and the cache directory: what the CLI sets before JAX starts."""
     from jaxbrach._errors import ConfigError

@@ -267,6 +267,34 @@ def test_gradient_baselines_exact_cost_is_the_greedy_ruler(problems, rng):
             np.testing.assert_allclose(a, b, rtol=1e-12, err_msg=f"{strategy} {st.name}")
 
 
+@pytest.mark.parametrize("name, chunks", [
+    ("SFD", (None,)),
+    pytest.param("SFD", (1, 10_000), marks=pytest.mark.slow),
+    pytest.param("GRP", (None,), marks=pytest.mark.slow)])
+def test_staged_surrogate_is_surrogate_cost(problems, rng, monkeypatch, name, chunks):
+    """The smooth cost the gradient baselines minimise (``_gradient.staged_costs``: the
+    stage as traced numbers, the gesture term over the whole trajectory in checkpointed
+    chunks of ``GESTURE_CHUNK`` samples, None: as shipped) equals ``surrogate_cost`` (the
+    stage as Python constants, one vmap over the window), in value and gradient; SFD's
+    gesture is at the closest approach, GRP's at the stage's end."""
+    from jaxbrach.search import _gradient
+    from jaxbrach.search._gradient import stage_params, staged_costs
+
+    pr = problems["pfhc"]
+    points = jnp.asarray(rng.normal(0.0, 5.0, pr.shape))
+    st = pr.stage(name)
+    ref_v, ref_g = jax.jit(jax.value_and_grad(lambda p: ob.surrogate_cost(pr, st, p)))(points)
+    assert np.isfinite(ref_v) and np.any(ref_g != 0)
+    for chunk in chunks:
+        if chunk is not None:
+            monkeypatch.setattr(_gradient, "GESTURE_CHUNK", chunk)
+        v, g = jax.jit(jax.value_and_grad(
+            lambda p: staged_costs(pr, stage_params(st), p)[0]))(points)
+        np.testing.assert_allclose(v, ref_v, rtol=1e-12, err_msg=f"{name} {chunk}")
+        np.testing.assert_allclose(g, ref_g, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref_g)),
+                                   err_msg=f"{name} {chunk}")
+
+
 @pytest.mark.slow  # the surrogate only feeds the gradient baselines (slow tests too)
 def test_surrogate_tends_to_exact(problems, rng):
     points = rng.normal(0.0, 5.0, problems["phc"].shape)

@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compile import gradient_options
 from .._devices import shard_batch
 from .._startup import drop_compiled_programs, release_memory
 from ._gradient import split_steps, stage_params
@@ -136,7 +137,8 @@ def _batched(method: str, steps: dict, vg):
         kept = _BATCHED[method] = (steps, wrap)
     kv = _BATCHED.get("vg")
     if kv is None or kv[0] is not vg:
-        kv = _BATCHED["vg"] = (vg, shard_batch(jax.vmap(vg)))
+        kv = _BATCHED["vg"] = (vg, shard_batch(jax.vmap(vg),
+                                                compiler_options=gradient_options()))
     return kept[1], kv[1]
 
 

@@ -44,6 +44,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
+from .._compile import gradient_options
 from .._startup import release_memory
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
@@ -59,6 +60,14 @@ GESTURE_ROWS = ("SFD", "SFU", "GRP")
 #: Z_SCALE = 1, 30, 300, 1000, 3000: 24.96, 14.83, 1.31, 9.90, 28.45.
 Z_SCALE = 300.0
 PHASE_ROW = {p.name: i for i, p in enumerate(PHASES)}
+#: samples per chunk of the surrogate's gesture term over the trajectory (``staged_costs``:
+#: ``lax.map`` of a ``jax.checkpoint``-ed function). 9-link FHC stage, ``vmap`` of
+#: ``value_and_grad`` over 1024 candidates (``_compile.gradient_options``), XLA scratch /
+#: median of 4 runs, one process: all 201 samples in one vmap 477 MB / 2.42 s, checkpointed
+#: 471 MB / 2.51 s; chunks of 3: 137 MB / 2.20 s; of 1: 137 MB / 2.29 s (chunks of 67, in
+#: another run: 210 MB). The values move at rounding level against the plain vmap (5.7e-14
+#: of a cost of ~30; gradients 4e-16 relative).
+GESTURE_CHUNK = 3
 
 METHODS = ("bfgs", "lbfgsb")
 
@@ -117,8 +126,9 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     surrogate is ``_objectives.surrogate_cost``'s smoothing (softmin closest approach,
     smooth ``|x|``). ``remat``: the rollout's steps are rematerialised under a gradient
     (``simulate``): the same gradient (to 2e-14 relative) without storing every RK4 stage
-    of every step; a vmapped ``value_and_grad`` over 1024 9-link candidates peaked at
-    1.4 GB instead of 4.1 GB (results/bench/memory.md)."""
+    of every step. The smooth gesture term goes over the trajectory in chunks of
+    :data:`GESTURE_CHUNK` samples. Memory of a vmapped ``value_and_grad`` with and without
+    remat: results/bench/memory.md."""
     traj = rollout(problem, points, remat=remat)
     dtype = traj.q.dtype
     idx = jnp.arange(traj.t.shape[0])
@@ -147,7 +157,10 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     def g_smooth(q):
         return sum(sp.row[k] * gesture(problem, r, q, eps) for k, r in enumerate(rows))
 
-    G_close = jnp.sum(jnp.where(inwin, wts * jax.vmap(g_smooth)(traj.q), 0.0))
+    # a few samples at a time, recomputed on the way back: as one vmap over the T samples
+    # this term's reverse pass held most of the program's scratch memory (GESTURE_CHUNK)
+    g_t = jax.lax.map(jax.checkpoint(g_smooth), traj.q, batch_size=GESTURE_CHUNK)
+    G_close = jnp.sum(jnp.where(inwin, wts * g_t, 0.0))
     G_s = jnp.where(sp.at_closest > 0, G_close, g_smooth(q_end))
     smooth = -sp.w[0] * E + sp.w[1] * G_s + sp.w[2] * D_s
     if use_margin:
@@ -272,7 +285,9 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
             done, _ = solver.terminate(fn, z1, (base, mask, sp), {}, state, frozenset())
             return z1, state, aux, full(z, base, mask), done
 
-        return eqx.filter_jit(init), eqx.filter_jit(step), full
+        opts = gradient_options()
+        return (eqx.filter_jit(init, compiler_options=opts),
+                eqx.filter_jit(step, compiler_options=opts), full)
 
     lo, hi, _, solver = _parts(problem, method, bind, remat, atol)
 
@@ -284,7 +299,9 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         # the aux of the accepted iterate x1 (its exact cost)
         return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
 
-    return jax.jit(init), jax.jit(step), None
+    opts = gradient_options()
+    return (jax.jit(init, compiler_options=opts), jax.jit(step, compiler_options=opts),
+            None)
 
 
 @jax.custom_jvp

@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compile import gradient_options
 from .._devices import device_count, padded_size, shard_batch
 from .._errors import ConfigError
 from .._toml import read_text
@@ -98,8 +99,11 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
     G = len(points)
     dtype = problem.model.mass.dtype
     x = jnp.zeros((G,) + problem.shape, dtype)
-    vinit = shard_batch(jax.vmap(init, in_axes=(0, 0, None, 0)), (0, 0, None, 0))
-    vstep = shard_batch(jax.vmap(step, in_axes=(0, 0, 0, None, 0)), (0, 0, 0, None, 0))
+    opts = gradient_options()  # an inner jit's options do not reach the outer program
+    vinit = shard_batch(jax.vmap(init, in_axes=(0, 0, None, 0)), (0, 0, None, 0),
+                        compiler_options=opts)
+    vstep = shard_batch(jax.vmap(step, in_axes=(0, 0, 0, None, 0)), (0, 0, 0, None, 0),
+                        compiler_options=opts)
     vcost = shard_batch(jax.vmap(lambda sp, p: staged_costs(problem, sp, p)[1]))
     for stage in problem.stages:
         a, b = stage.columns

@@ -1,0 +1,40 @@
+"""XLA compiler options of the programs that differentiate a rollout (issue 11 §4).
+
+XLA's CPU backend has two code generators for its fused kernels: the MLIR "fusion
+emitters" (the default) and the older LLVM IR emitters
+(``xla_cpu_use_fusion_emitters=False``). Both compute the same operations; they may
+contract or order floating-point operations differently (gradients agree to ~1e-14
+relative). Measured on this project's programs (results/bench/memory.md,
+results/bench/rollout.md is the default's):
+
+* a 9-link FHC ``vmap(value_and_grad)`` over 1024 candidates compiled with a resident
+  peak of ~600 MB with the LLVM IR emitters against ~1050 MB with the fusion emitters
+  (the imports and the problem are 268 MB of it), and ran as fast (2.45 s against
+  2.56 s, same process, interleaved);
+* forward rollouts run 15-35 % *slower* with the LLVM IR emitters (9-link, batch 1024,
+  both dtypes, one and two devices), bitwise the same.
+
+So the reverse-mode programs (the gradient searches' steps and evaluations) are compiled
+with :func:`gradient_options`, and every other program with XLA's defaults. On other
+backends (GPU, TPU) nothing is changed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: the options of :func:`gradient_options` on the CPU backend
+CPU_GRADIENT_OPTIONS: dict[str, Any] = {"xla_cpu_use_fusion_emitters": False}
+
+
+def gradient_options() -> dict[str, Any]:
+    """Compiler options (``jax.jit(..., compiler_options=...)``) for a program that
+    differentiates a rollout in reverse mode: :data:`CPU_GRADIENT_OPTIONS` when JAX's
+    default backend is the CPU, else none. Reads the backend, so call it when the program
+    is built (JAX's backend then starts, if it had not)."""
+    import jax
+
+    return dict(CPU_GRADIENT_OPTIONS) if jax.default_backend() == "cpu" else {}
+
+
+__all__ = ["CPU_GRADIENT_OPTIONS", "gradient_options"]
