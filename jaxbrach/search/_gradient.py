@@ -258,10 +258,13 @@ def _parts(problem: SearchProblem, method: str, bind, remat: bool, atol: float):
 
 
 def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None, *,
-           remat: bool | None = None):
+           remat: bool | None = None, jit: bool = True):
     """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
     steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too).
-    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`)."""
+    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`).
+    ``jit``: ``init`` and ``step`` jitted with :func:`~jaxbrach._compile.gradient_options`;
+    ``False`` for a caller that jits them inside its own program (``_sweep``: JAX takes
+    compiler options from the outermost jit only, and rejects them on a nested one)."""
     bind = bind or (lambda sp: (problem, sp))
     remat = REMAT if remat is None else bool(remat)
 
@@ -285,6 +288,8 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
             done, _ = solver.terminate(fn, z1, (base, mask, sp), {}, state, frozenset())
             return z1, state, aux, full(z, base, mask), done
 
+        if not jit:
+            return init, step, full
         opts = gradient_options()
         return (eqx.filter_jit(init, compiler_options=opts),
                 eqx.filter_jit(step, compiler_options=opts), full)
@@ -299,6 +304,8 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         # the aux of the accepted iterate x1 (its exact cost)
         return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
 
+    if not jit:
+        return init, step, None
     opts = gradient_options()
     return (jax.jit(init, compiler_options=opts), jax.jit(step, compiler_options=opts),
             None)

@@ -51,7 +51,7 @@ from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._batch import greedy_runs
 from ._compare import _rel
-from ._gradient import _compiled, stage_params, staged_costs
+from ._gradient import _build, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
 from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem
 from ._progress import Reporter
@@ -93,13 +93,13 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
     """LBFGSB over every grid point at once, stage after stage; (G, J, n) points. The
     grid is split over the devices (``_devices.shard_batch``; padded with copies of its
     last point, dropped at the end)."""
-    init, step, _ = _compiled(problem, "lbfgsb", 1e-6, 1e-6)
+    init, step, _ = _build(problem, "lbfgsb", 1e-6, 1e-6, jit=False)  # jitted below
     n_grid = len(points)
     points = points + [points[-1]] * (padded_size(n_grid) - n_grid)
     G = len(points)
     dtype = problem.model.mass.dtype
     x = jnp.zeros((G,) + problem.shape, dtype)
-    opts = gradient_options()  # an inner jit's options do not reach the outer program
+    opts = gradient_options()
     vinit = shard_batch(jax.vmap(init, in_axes=(0, 0, None, 0)), (0, 0, None, 0),
                         compiler_options=opts)
     vstep = shard_batch(jax.vmap(step, in_axes=(0, 0, 0, None, 0)), (0, 0, 0, None, 0),
