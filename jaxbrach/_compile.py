@@ -4,15 +4,17 @@ XLA's CPU backend has two code generators for its fused kernels: the MLIR "fusio
 emitters" (the default) and the older LLVM IR emitters
 (``xla_cpu_use_fusion_emitters=False``). Both compute the same operations; they may
 contract or order floating-point operations differently (gradients agree to ~1e-14
-relative). Measured on this project's programs (results/bench/memory.md,
-results/bench/rollout.md is the default's):
+relative). Measured on this project's programs:
 
-* a 9-link FHC ``vmap(value_and_grad)`` over 1024 candidates compiled with a resident
-  peak of ~600 MB with the LLVM IR emitters against ~1050 MB with the fusion emitters
-  (the imports and the problem are 268 MB of it), and ran as fast (2.45 s against
-  2.56 s, same process, interleaved);
-* forward rollouts run 15-35 % *slower* with the LLVM IR emitters (9-link, batch 1024,
-  both dtypes, one and two devices), bitwise the same.
+* a 9-link FHC ``vmap(value_and_grad)`` over 1024 candidates compiles with a resident
+  peak of 614 MB with the LLVM IR emitters against 1153 MB with the fusion emitters
+  (268 MB of either is the imports and the problem), and runs as fast (2.12 s against
+  2.10 s; results/bench/memory.md). At small batches it ran slower in one interleaved
+  scratch run (medians of 5, same process): batch 64 0.164 s against 0.160 s, batch 6
+  0.056 s against 0.042 s;
+* forward rollouts run 14-34 % *slower* with the LLVM IR emitters (9-link, batch 1024,
+  float64 and float32, one and two devices; bitwise the same states), so they keep XLA's
+  defaults.
 
 So the reverse-mode programs (the gradient searches' steps and evaluations) are compiled
 with :func:`gradient_options`, and every other program with XLA's defaults. On other

@@ -90,7 +90,10 @@ def _stats(cells: dict, m: str, f: float) -> dict:
             "within": sum(r["grasped"] and r["margin"] <= f for r in rs),
             "mean": float(np.mean([r["margin"] for r in rs])),
             "worst": float(np.max([r["margin"] for r in rs])),
-            "peak": float(np.mean([r["peak_kinetic_J"] for r in rs])),
+            # a peak written as null is not a number (a rollout that went to NaN): the
+            # mean over the scenes is then not a number either
+            "peak": float(np.mean([np.nan if r["peak_kinetic_J"] is None
+                                   else r["peak_kinetic_J"] for r in rs])),
             "rollouts": sum(int(r.get("rollouts") or 0) for r in rs)}
 
 

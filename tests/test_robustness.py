@@ -111,6 +111,15 @@ def test_robustness_free_swing_end_to_end(tmp_path):
                  "--resume"]) == 0
     timing = json.loads((out / "timing.json").read_text())
     assert timing["sessions"] == 2 and timing["whole_run_s"] >= first
+    # a peak that was not a number is stored as null (io.write_json); the tables re-render
+    # from results.json with it as nan (a 9-link LBFGSB cell of results/robustness has one)
+    from jaxbrach.robustness._run import rewrite
+
+    data = json.loads((out / "results.json").read_text())
+    data["cells"]["free_swing"]["mass+10%"]["peak_kinetic_J"] = None
+    (out / "results.json").write_text(json.dumps(data))
+    rewrite(out)
+    assert "| nan J, " in (out / "table.md").read_text()
 
 
 def _moved_configs(tmp_path, dx=-0.1):

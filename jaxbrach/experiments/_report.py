@@ -9,6 +9,8 @@ COM height after the lowest point (m, a height, not J: it is what jaxbrach repor
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 TOL_S = 1e-9
@@ -89,9 +91,12 @@ def format_beyond(beyond: dict, top: int = 3) -> str:
 SPIN_FACTOR = 3.0  # a peak kinetic energy this many times the free swing's is a spin
 
 
-def format_energy(joules: float) -> str:
+def format_energy(joules: float | None) -> str:
     """An energy in J for a table: one decimal, or three significant digits in exponent
-    form from 1e6 J on (a diverged rollout's peak, e.g. 2.47e+65)."""
+    form from 1e6 J on (a diverged rollout's peak, e.g. 2.47e+65); ``nan`` for not a
+    number, also given as ``None`` (how ``io.write_json`` stores it)."""
+    if joules is None or math.isnan(joules):
+        return "nan"
     return f"{joules:.1f}" if abs(joules) < 1e6 else f"{joules:.3g}"
 
 
