@@ -8,8 +8,11 @@ on the six scenes of results/robustness (the target bar moved by -0.10, -0.05, +
 run is a fresh process (every compilation counted, no persistent compilation cache: the
 Python API does not set one), lockstep and reference interleaved ``--reps`` times; the
 ratio lockstep / reference of each pair, its min and median, the load average and each
-process's cpu/wall are written to results/bench/robustness.md. A pair whose reference got
-less than 90 % of its cores (cpu/wall) is marked invalid.
+process's cpu/wall are written to results/bench/robustness.md. Both runs are one-device
+programs (the Python API splits no cores); XLA's compile threads take them above one core
+when the second is free (cpu/wall 1.33-1.34 on this 2-core machine with nothing else
+running). A pair whose reference got less than 90 % of one core (cpu/wall < 0.9) is marked
+invalid.
 
 Usage: python scripts/bench_robustness.py [--reps 2]
 """
@@ -27,6 +30,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+MIN_REF_CPU = 0.9  # the reference's cpu/wall for a valid pair: 90 % of one core
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "bench" / "robustness.md"
@@ -74,14 +79,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.child:
         return child(args.child)
-    cores = min(2, os.cpu_count() or 1)
     load0 = os.getloadavg()
     pairs = []
     for _ in range(args.reps):
         ref = run("alone")
         new = run("lockstep")
         same = ref["points"] == new["points"]
-        valid = ref["cpu_wall"] >= 0.9 * cores
+        valid = ref["cpu_wall"] >= MIN_REF_CPU
         pairs.append((ref, new, same, valid))
         print(f"alone {ref['greedy_s']:.1f} s (cpu/wall {ref['cpu_wall']:.2f}), lockstep "
               f"{new['greedy_s']:.1f} s (cpu/wall {new['cpu_wall']:.2f}), same points: {same}"

@@ -277,19 +277,22 @@ def test_staged_surrogate_is_surrogate_cost(problems, rng, monkeypatch, name, ch
     chunks of ``GESTURE_CHUNK`` samples, None: as shipped) equals ``surrogate_cost`` (the
     stage as Python constants, one vmap over the window), in value and gradient; SFD's
     gesture is at the closest approach, GRP's at the stage's end."""
+    from jaxbrach._compile import gradient_options
     from jaxbrach.search import _gradient
     from jaxbrach.search._gradient import stage_params, staged_costs
 
+    opts = gradient_options()  # as the searches compile them
     pr = problems["pfhc"]
     points = jnp.asarray(rng.normal(0.0, 5.0, pr.shape))
     st = pr.stage(name)
-    ref_v, ref_g = jax.jit(jax.value_and_grad(lambda p: ob.surrogate_cost(pr, st, p)))(points)
+    ref_v, ref_g = jax.jit(jax.value_and_grad(lambda p: ob.surrogate_cost(pr, st, p)),
+                           compiler_options=opts)(points)
     assert np.isfinite(ref_v) and np.any(ref_g != 0)
     for chunk in chunks:
         if chunk is not None:
             monkeypatch.setattr(_gradient, "GESTURE_CHUNK", chunk)
         v, g = jax.jit(jax.value_and_grad(
-            lambda p: staged_costs(pr, stage_params(st), p)[0]))(points)
+            lambda p: staged_costs(pr, stage_params(st), p)[0]), compiler_options=opts)(points)
         np.testing.assert_allclose(v, ref_v, rtol=1e-12, err_msg=f"{name} {chunk}")
         np.testing.assert_allclose(g, ref_g, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref_g)),
                                    err_msg=f"{name} {chunk}")
