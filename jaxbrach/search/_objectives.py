@@ -262,8 +262,7 @@ def surrogate_cost(problem: SearchProblem, stage: Stage, points) -> Array:
     over); differentiable w.r.t. ``points`` through a full scan rollout to the stage's
     last sample. ``inf`` where the rollout blew up; the gradient there is NaN, not zero
     (the blown-up rollout's NaNs reach it through the ``where``; measured on 1 of 1024
-    random 9-link FHC candidates: all 96 entries NaN). The optimisers reject the point on
-    its value.
+    random 9-link FHC candidates: all 96 entries NaN).
     """
     traj = rollout(problem, points, stage.i_stop, remat=True)
     q_end, qd_end = traj.q[stage.i_end], traj.qd[stage.i_end]
