@@ -212,13 +212,19 @@ REMAT_ALONE = False
 
 def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
               remat: bool | None = None):
-    """Jitted ``(init, step, full)`` of ``method`` for ``problem``: compiled once and shared
-    by every stage, strategy, start and weight of one config (they are traced arguments).
-    ``remat``: rematerialise the rollout under the gradient (default :data:`REMAT`)."""
+    """Jitted ``(init, step, full)`` of ``method`` for ``problem`` (:func:`_build`'s, with
+    :func:`~jaxbrach._compile.gradient_options`): compiled once and shared by every stage,
+    strategy, start and weight of one config (they are traced arguments). ``remat``:
+    rematerialise the rollout under the gradient (default :data:`REMAT`)."""
     remat = REMAT if remat is None else bool(remat)
     key = (_physics_key(problem), method, rtol, atol, remat)
     if key not in _CACHE:
-        _CACHE[key] = _build(problem, method, rtol, atol, remat=remat)
+        init, step, full = _build(problem, method, rtol, atol, remat=remat)
+        # optimistix's BFGS state holds non-array leaves: eqx.filter_jit treats them as static
+        jit = eqx.filter_jit if method == "bfgs" else jax.jit
+        opts = gradient_options()
+        _CACHE[key] = (jit(init, compiler_options=opts), jit(step, compiler_options=opts),
+                       full)
     return _CACHE[key]
 
 
@@ -258,13 +264,13 @@ def _parts(problem: SearchProblem, method: str, bind, remat: bool, atol: float):
 
 
 def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=None, *,
-           remat: bool | None = None, jit: bool = True):
-    """``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
+           remat: bool | None = None):
+    """``(init, step, full)`` of ``method``, not jitted: :func:`_compiled` jits them, the
+    sweep jits them inside its own sharded program (JAX takes compiler options from the
+    outermost jit only, and rejects them on a nested one).
+    ``bind(sp) -> (problem, stage params)``: what the traced stage argument ``sp`` of the
     steps stands for (default: ``problem`` itself; ``_scenes``: a scene as data too).
-    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`).
-    ``jit``: ``init`` and ``step`` jitted with :func:`~jaxbrach._compile.gradient_options`;
-    ``False`` for a caller that jits them inside its own program (``_sweep``: JAX takes
-    compiler options from the outermost jit only, and rejects them on a nested one)."""
+    ``remat``: the rollout's steps rematerialised under the gradient (default :data:`REMAT`)."""
     bind = bind or (lambda sp: (problem, sp))
     remat = REMAT if remat is None else bool(remat)
 
@@ -288,11 +294,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
             done, _ = solver.terminate(fn, z1, (base, mask, sp), {}, state, frozenset())
             return z1, state, aux, full(z, base, mask), done
 
-        if not jit:
-            return init, step, full
-        opts = gradient_options()
-        return (eqx.filter_jit(init, compiler_options=opts),
-                eqx.filter_jit(step, compiler_options=opts), full)
+        return init, step, full
 
     lo, hi, _, solver = _parts(problem, method, bind, remat, atol)
 
@@ -304,11 +306,7 @@ def _build(problem: SearchProblem, method: str, rtol: float, atol: float, bind=N
         # the aux of the accepted iterate x1 (its exact cost)
         return x1, state, state.aux, jnp.where(mask, x1, base), state.error <= atol
 
-    if not jit:
-        return init, step, None
-    opts = gradient_options()
-    return (jax.jit(init, compiler_options=opts), jax.jit(step, compiler_options=opts),
-            None)
+    return init, step, None
 
 
 @jax.custom_jvp

@@ -93,7 +93,7 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
     """LBFGSB over every grid point at once, stage after stage; (G, J, n) points. The
     grid is split over the devices (``_devices.shard_batch``; padded with copies of its
     last point, dropped at the end)."""
-    init, step, _ = _build(problem, "lbfgsb", 1e-6, 1e-6, jit=False)  # jitted below
+    init, step, _ = _build(problem, "lbfgsb", 1e-6, 1e-6)  # jitted below, options and all
     n_grid = len(points)
     points = points + [points[-1]] * (padded_size(n_grid) - n_grid)
     G = len(points)
