@@ -37,7 +37,9 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   smaller ops, so they trace and compile more slowly: a vmapped 9-link gradient through
   240 steps took 1.60x the pre-issue dynamics' lower + compile time, against 1.05x with
   the arrays (bench_compile.py, separate runs, both before the ``jnp.unstack`` calls in
-  :func:`forward_dynamics`, which cut its traced ops from 532 to 299 per call).
+  :func:`forward_dynamics`, which cut its traced ops from 532 to 299 per call, and with
+  XLA's default emitters); 1.22x after them, compiled as the package compiles gradients
+  (``jaxbrach._compile``; results/bench/compile.md).
 * ``2n`` trigonometric evaluations per stage instead of ``2n^2``: on XLA's CPU backend
   ``sin``/``cos`` were scalar libm calls, 45-80 % of the rollout's time before issue 11.
 * :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each
@@ -48,8 +50,8 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   solve as that of a linear solve, ``dx = H^{-1}(db - dH x)`` with the factor reused,
   so JAX differentiates neither the angle-addition products nor the factorisation's
   square roots and divisions (bench_compile.py variants ``no jvp``, ``no solve jvp``:
-  without the solve's rule that 9-link gradient over 64 rollouts ran 261 ms against 98 ms
-  and compiled in 20.3 s against 11.7 s).
+  without the solve's rule that 9-link gradient over 64 rollouts ran 159 ms against 96 ms
+  and compiled in 13.4 s against 8.3 s, medians in results/bench/compile.md).
 
 Tried and dropped for issue 11 (git history of this file): gathers at the tree's ancestor
 pairs feeding the Cholesky as loose entries (with an earlier polynomial ``sincos``), which
