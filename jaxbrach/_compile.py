@@ -8,13 +8,14 @@ relative). Measured on this project's programs:
 
 * a 9-link FHC ``vmap(value_and_grad)`` over 1024 candidates compiles with a resident
   peak of 614 MB with the LLVM IR emitters against 1153 MB with the fusion emitters
-  (268 MB of either is the imports and the problem), and runs as fast (2.12 s against
-  2.10 s; results/bench/memory.md). At small batches it ran slower in one interleaved
-  scratch run (medians of 5, same process): batch 64 0.164 s against 0.160 s, batch 6
-  0.056 s against 0.042 s;
-* forward rollouts run 14-34 % *slower* with the LLVM IR emitters (9-link, batch 1024,
-  float64 and float32, one and two devices; bitwise the same states), so they keep XLA's
-  defaults.
+  (268 MB of either is the imports and the problem; results/bench/memory.md, one process
+  per row). Run times, interleaved in one process (scratch runs, not a committed
+  benchmark; medians): batch 1024 2.45 s against 2.56 s (before the gesture chunks of
+  ``search._gradient``), batch 64 0.164 s against 0.160 s, batch 6 0.056 s against
+  0.042 s;
+* forward rollouts ran 14-34 % *slower* with the LLVM IR emitters (scratch, interleaved in
+  one process: 9-link, batch 1024, float64 and float32, one and two devices; bitwise the
+  same states), so they keep XLA's defaults.
 
 So the reverse-mode programs (the gradient searches' steps and evaluations) are compiled
 with :func:`gradient_options`, and every other program with XLA's defaults. On other
