@@ -9,7 +9,7 @@ Public API::
     M = jaxbrach.mass_matrix(model, q)
     qdd = jaxbrach.forward_dynamics(model, q, qd, tau)
     ke, pe = jaxbrach.energy(model, q, qd)
-    traj = jaxbrach.simulate(model, q0, qd0, dt=0.002, duration=1.2)
+    traj = jaxbrach.simulate(model, q0, qd0, solver=jaxbrach.RK4(0.002), duration=1.2)
 
 No global JAX config is changed on import: enable float64 yourself
 (``jax.config.update("jax_enable_x64", True)``) before loading a model, or let the
@@ -30,22 +30,22 @@ _LAZY = {
         "forward_dynamics", "gravity_forces", "link_frames", "mass_matrix", "palm",
         "point_jacobian", "point_position")},
     **{name: ".model" for name in ("Model", "Scene", "load_model")},
-    **{name: ".sim" for name in ("Phase", "Trajectory", "phase_sequence", "read_sensors",
-                                 "simulate")},
+    **{name: ".sim" for name in ("Adaptive", "Phase", "RK4", "Switched", "Trajectory",
+                                 "phase_sequence", "read_sensors", "simulate")},
 }
 
 __version__ = "0.1.0"
 
-__all__ = ["ConfigError", "DEFAULT_DT", "HoldingBar", "JointLimits", "Model", "Phase",
+__all__ = ["Adaptive", "ConfigError", "DEFAULT_DT", "HoldingBar", "JointLimits", "Model", "Phase",
            "Scene", "SimulationError", "Trajectory", "absolute_angles", "bias_forces",
            "center_of_mass", "center_of_mass_velocity", "com_height", "energy",
            "external_force", "forward_dynamics", "gravity_forces", "link_frames",
            "load_model", "mass_matrix", "palm", "phase_sequence", "point_jacobian",
-           "point_position", "read_sensors", "simulate"]
+           "point_position", "RK4", "read_sensors", "simulate", "Switched"]
 
 
 _SUBPACKAGES = {"cli", "control", "dynamics", "edit", "experiments", "integrate", "io",
-                "ladder", "mjcf", "model", "search", "sim"}
+                "ladder", "mjcf", "model", "robustness", "search", "sim"}
 
 
 def __getattr__(name: str):

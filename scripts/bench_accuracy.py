@@ -83,7 +83,7 @@ def main(argv=None) -> int:
 
     def rk4(step):
         def run():
-            return [jax.block_until_ready(jaxbrach.simulate(model, q, dt=step,
+            return [jax.block_until_ready(jaxbrach.simulate(model, q, solver=jaxbrach.RK4(step),
                                                             duration=duration))
                     for q in poses]
         return run
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
     def adaptive(rtol):
         def run():
             return [jax.block_until_ready(jaxbrach.simulate(
-                model, q, dt=dt, duration=duration, solver="adaptive", rtol=rtol))
+                model, q, solver=jaxbrach.Adaptive(rtol, dt=dt), duration=duration))
                 for q in poses]
         return run
 
@@ -139,7 +139,7 @@ against the reference `rk4 dt` (dt = {dt} s), fastest call to fastest call and m
 median, **invalid** when the
 reference's median cpu/wall is below 0.8. First call includes compilation (the adaptive
 engines share one compiled program: rtol is an argument). `adaptive` is
-`simulate(..., solver="adaptive", rtol=r)`: diffrax Dopri8 with a PID controller,
+`simulate(..., solver=Adaptive(r, dt=dt))`: diffrax Dopri8 with a PID controller,
 atol = rtol, sampled every {dt} s.
 
 Machine: {info['cpu']}, {info['cores']} cores; jax {info['jax']}; load average at start

@@ -68,7 +68,7 @@ def main() -> None:
     s = np.int32(min(p.support_start_step(col), st.i_stop))
     fast = _fast_costs(p, st)
     m = p.model
-    sim = jax.vmap(lambda q: jb.simulate(m, q, p.qd0, dt=p.dt, n_steps=400).q[-1])
+    sim = jax.vmap(lambda q: jb.simulate(m, q, p.qd0, solver=jb.RK4(p.dt), n_steps=400).q[-1])
     cases = []
     for b in (10, 40):
         c = np.repeat(x[None], b, 0)

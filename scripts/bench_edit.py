@@ -203,7 +203,7 @@ def main() -> int:
     hold = cfg.hold()
 
     def baseline():
-        traj = jaxbrach.simulate(m, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=s.n_steps,
+        traj = jaxbrach.simulate(m, cfg.q0, cfg.qd0, solver=jaxbrach.RK4(cfg.dt), n_steps=s.n_steps,
                                  controller=open_loop, params=s.control_points, hold=hold)
         jax.block_until_ready(traj)
 

@@ -62,7 +62,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
 
-from jaxbrach import DEFAULT_DT, simulate  # noqa: E402
+from jaxbrach import DEFAULT_DT, RK4, simulate  # noqa: E402
 from jaxbrach._toml import Table  # noqa: E402
 from jaxbrach.dynamics._kinematics import link_frames, shoulder  # noqa: E402
 from jaxbrach.experiments import (  # noqa: E402
@@ -283,7 +283,7 @@ class Problem:
     # residuals
     def evaluate(self, v, dt=DT, duration=DURATION):
         model, q0, scene, guards = self.build(v)
-        traj = simulate(model, q0, dt=dt, duration=duration)
+        traj = simulate(model, q0, solver=RK4(dt), duration=duration)
         f = swing_features(model, scene, traj)
         e = energy_series(model, traj)
         series = {"t": traj.t, "q": traj.q, "com": e["com_height"], "ke": e["kinetic"],
@@ -694,11 +694,11 @@ def verify(exp_path: Path, model_path: Path) -> dict:
     assert Path(cfg.model_path).resolve() == model_path.resolve(), cfg.model_path
     feats, traj = {}, {}
     for label, dt in (("dt", cfg.dt), ("dt/2", cfg.dt / 2)):
-        tr = simulate(cfg.model, cfg.q0, cfg.qd0, dt=dt, duration=cfg.duration)
+        tr = simulate(cfg.model, cfg.q0, cfg.qd0, solver=RK4(dt), duration=cfg.duration)
         feats[label] = {k: float(x) for k, x in
                         swing_features(cfg.model, cfg.scene, tr, cfg.release).items()}
         traj[label] = tr
-    tr = simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, duration=1.2)
+    tr = simulate(cfg.model, cfg.q0, cfg.qd0, solver=RK4(cfg.dt), duration=1.2)
     long = {k: float(x) for k, x in swing_features(cfg.model, cfg.scene, tr, cfg.release).items()}
     return {"cfg": cfg, "features": feats["dt"], "features_half": feats["dt/2"],
             "features_1p2": long, "traj": traj["dt"]}

@@ -50,7 +50,7 @@ def study(name: str, release: float = 0.0):
     m = cfg.model
 
     def run(dt):
-        tr = jb.simulate(m, cfg.q0, dt=dt, duration=1.2, hold=cfg.hold())
+        tr = jb.simulate(m, cfg.q0, solver=jb.RK4(dt), duration=1.2, hold=cfg.hold())
         if not bool(tr.ok):  # unstable at this step: report it as such
             return None, float("inf"), None
         every = int(round(SAMPLE / dt))

@@ -49,7 +49,8 @@ def main(argv=None) -> int:
         scene = dataclasses.replace(cfg.scene, target_bar=cfg.scene.target_bar
                                     + jnp.asarray(shift, cfg.scene.target_bar.dtype))
         p = cfg.controller.params(m, scene)
-        tr = jb.simulate(m, cfg.q0 + dq, cfg.qd0, dt=dt, n_steps=int(round(cfg.duration / dt)),
+        tr = jb.simulate(m, cfg.q0 + dq, cfg.qd0, solver=jb.RK4(dt),
+                         n_steps=int(round(cfg.duration / dt)),
                          controller=controller, params=(m, p), hold=cfg.hold())
         r = measure(m, scene, tr, cfg.release)
         ok = r["grasped"] and r["first_pass"]

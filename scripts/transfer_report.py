@@ -48,7 +48,8 @@ def transfer(name: str, ns):
         tau_fit = np.asarray(jax.vmap(lambda t: curve_torque(cp, m.n, t))(src.t[: k_end + 1]))
         fit_err = float(np.sqrt(np.mean((tau_fit - tau_src) ** 2)) /
                         np.sqrt(np.mean(tau_src ** 2)))
-        rep = jb.simulate(m, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=k_end, controller=open_loop,
+        rep = jb.simulate(m, cfg.q0, cfg.qd0, solver=jb.RK4(cfg.dt),
+                          n_steps=k_end, controller=open_loop,
                           params=cp, hold=cfg.hold())
         fr = swing_features(m, cfg.scene, rep, cfg.release)
         e_t = np.max(np.abs(np.asarray(rep.q) - np.asarray(src.q[: k_end + 1])), axis=1)

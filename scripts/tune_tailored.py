@@ -246,7 +246,7 @@ def main(argv=None) -> int:
         hold = cfg.hold()
         if hold is not None:
             hold = dataclasses.replace(hold, release=p.release)
-        tr = jb.simulate(m, cfg.q0 + dq0, cfg.qd0, dt=cfg.dt / refine,
+        tr = jb.simulate(m, cfg.q0 + dq0, cfg.qd0, solver=jb.RK4(cfg.dt / refine),
                          n_steps=refine * int(round(cfg.duration / cfg.dt)),
                          controller=tailored_controller, params=(m, p), hold=hold)
         f = swing_features(m, scene, tr, p.release)

@@ -172,7 +172,7 @@ def test_trajectory_matches_book(case):
     tau_ref, controller = _tau_ref, _controller
     x0 = np.array([0.4, -0.7, 0.5, 1.0])
     ref = _rk4_reference(p, x0, tau_ref, dt, n_steps)
-    tr = jaxbrach.simulate(model, x0[:2], x0[2:], dt=dt, n_steps=n_steps,
+    tr = jaxbrach.simulate(model, x0[:2], x0[2:], solver=jaxbrach.RK4(dt), n_steps=n_steps,
                            controller=controller).check()
     assert np.abs(ref[:, :2] - ref[0, :2]).max() > 0.5  # it really swung
     np.testing.assert_allclose(np.asarray(tr.q), ref[:, :2], rtol=0, atol=TRAJ_TOL)

@@ -1,4 +1,4 @@
-"""The error-controlled integrator (diffrax Dopri8 behind ``simulate(solver="adaptive")``)
+"""The error-controlled integrator (diffrax Dopri8 behind ``simulate(solver=Adaptive(...))``)
 and the work-energy residual every run reports (``experiments._accuracy``). float64."""
 
 import jax
@@ -42,7 +42,7 @@ def test_adaptive_free_swing_drift_below_1e9_from_random_poses():
     compile); the slow test below takes six poses of each model over 1.2 s."""
     m = THREE.model
     for q0 in random_poses(m, 1, seed=12):
-        tr = jb.simulate(m, q0, duration=0.4, solver="adaptive").check()
+        tr = jb.simulate(m, q0, duration=0.4, solver=jb.Adaptive(1e-11)).check()
         assert np.asarray(tr.t).shape == (161,)  # the RK4 sample grid
         ad = drift(m, tr)
         rk = drift(m, jb.simulate(m, q0, duration=0.4).check())
@@ -56,13 +56,14 @@ def test_adaptive_drift_over_a_whole_swing_both_models():
     for name in ("nine_link", "three_link"):
         m = jb.load_model(name)
         for q0 in random_poses(m, 6, seed=3):
-            assert drift(m, jb.simulate(m, q0, duration=1.2, solver="adaptive").check()) < 1e-9
+            tr = jb.simulate(m, q0, duration=1.2, solver=jb.Adaptive(1e-11)).check()
+            assert drift(m, tr) < 1e-9
 
 
 @pytest.mark.slow  # moved out of the default suite (< 3 min): ~13 s
 def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
     """With torques and the holding-bar force released mid-run (a discontinuity the
-    adaptive solver steps onto exactly, RK4 rounds to its grid), both integrators reach
+    adaptive solver steps onto exactly, RK4 splits its step there), both integrators reach
     the same state: RK4 at 0.25 ms is accurate to ~1e-8 here. (The 3-link model: its
     programs compile in a fraction of the 9-link's time.)"""
     m = THREE.model
@@ -74,8 +75,8 @@ def test_adaptive_agrees_with_rk4_at_a_small_step_with_torques_and_hold():
     hold = jb.HoldingBar(bar=THREE.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
                          kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.1))
     kw = dict(duration=0.2, controller=controller, params=amp, hold=hold)
-    ad = jb.simulate(m, THREE.q0, dt=0.00025, solver="adaptive", **kw).check()
-    rk = jb.simulate(m, THREE.q0, dt=0.00025, **kw).check()
+    ad = jb.simulate(m, THREE.q0, solver=jb.Adaptive(1e-11, dt=0.00025), **kw).check()
+    rk = jb.simulate(m, THREE.q0, solver=jb.RK4(0.00025), **kw).check()
     np.testing.assert_allclose(np.asarray(ad.t), np.asarray(rk.t), rtol=0, atol=1e-15)
     np.testing.assert_allclose(np.asarray(ad.q), np.asarray(rk.q), rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(ad.work), np.asarray(rk.work), rtol=0, atol=1e-5)
@@ -91,8 +92,8 @@ def test_adaptive_reports_a_failure_like_rk4():
 
     m = NINE.model
     q0 = jnp.asarray(NINE.q0)
-    tr = simulate_adaptive(m, q0, jnp.zeros_like(q0), dt=jnp.asarray(0.0025), n_steps=100,
-                           max_steps=20)
+    tr = simulate_adaptive(m, q0, jnp.zeros_like(q0), jb.Adaptive(1e-11, max_steps=20),
+                           n_steps=100)
     assert 0 < float(tr.failed_at) < 0.25 and not bool(tr.ok)
     assert np.all(np.isfinite(np.asarray(tr.q)))
     with pytest.raises(jb.SimulationError, match="non-finite|t ="):
@@ -100,13 +101,29 @@ def test_adaptive_reports_a_failure_like_rk4():
 
 
 def test_solver_arguments_are_checked():
+    """One solver argument, an object: strings, stray options and options a solver cannot
+    honour are refused by name."""
     m = NINE.model
-    with pytest.raises(ValueError, match="solver"):
-        jb.simulate(m, NINE.q0, n_steps=5, solver="euler")
-    with pytest.raises(ValueError, match="rtol"):
+    with pytest.raises(ValueError, match="solver: expected a solver object"):
+        jb.simulate(m, NINE.q0, n_steps=5, solver="adaptive")
+    with pytest.raises(TypeError, match="rtol"):
         jb.simulate(m, NINE.q0, n_steps=5, rtol=1e-6)
-    with pytest.raises(ValueError, match="rtol"):
-        jb.simulate(m, NINE.q0, n_steps=5, solver="adaptive", rtol=-1.0)
+    with pytest.raises(TypeError, match="dt"):
+        jb.simulate(m, NINE.q0, n_steps=5, dt=0.001)
+    with pytest.raises(ValueError, match="Adaptive.rtol"):
+        jb.Adaptive(-1.0)
+    with pytest.raises(ValueError, match="Adaptive.method"):
+        jb.Adaptive(1e-9, method="euler")
+    with pytest.raises(ValueError, match="RK4.dt"):
+        jb.RK4(0.0)
+    with pytest.raises(ValueError, match="remat: not available with the adaptive"):
+        jb.simulate(m, NINE.q0, n_steps=5, solver=jb.Adaptive(1e-9), remat=True)
+    with pytest.raises(ValueError, match="chunks: not available with the adaptive"):
+        jb.simulate(m, NINE.q0, n_steps=4, solver=jb.Adaptive(1e-9), chunks=2)
+    from jaxbrach.control._tailored import tailored_controller
+    with pytest.raises(ValueError, match="switched controller"):
+        jb.simulate(m, NINE.q0, n_steps=4, solver=jb.Adaptive(1e-9),
+                    controller=tailored_controller, params=None)
 
 
 def test_reported_residual_flags_a_coarse_step():

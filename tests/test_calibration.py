@@ -42,7 +42,8 @@ def tolerance(key, value):
 
 def _run(name, dt_factor=1.0):
     cfg = load_free_swing(ROOT / "configs" / "experiments" / f"free_swing_{name}.toml")
-    traj = jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt * dt_factor, duration=cfg.duration,
+    traj = jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=jb.RK4(cfg.dt * dt_factor),
+                       duration=cfg.duration,
                        hold=cfg.hold()).check()
     feats = {k: float(v) for k, v in
              swing_features(cfg.model, cfg.scene, traj, cfg.release).items()}
@@ -118,7 +119,7 @@ def test_joints_stay_near_their_anatomical_ranges(name):
     """A plausible gibbon: no joint passes its angle_limits_deg by more than ~30 deg
     (the dynamics do not enforce them; the calibration keeps the swing inside)."""
     cfg, _ = run(name)
-    q = np.asarray(jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt,
+    q = np.asarray(jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=jb.RK4(cfg.dt),
                                duration=cfg.duration).q)[:, 1:]
     lo, hi = np.asarray(cfg.model.angle_lower)[1:], np.asarray(cfg.model.angle_upper)[1:]
     beyond = np.degrees(np.maximum(q - hi, 0.0).max(axis=0) + np.maximum(lo - q, 0.0).max(axis=0))

@@ -203,7 +203,7 @@ def test_rematerialised_steps_give_the_same_gradient():
 
     def loss(q, mass, remat):
         mm = m.replace(mass=mass)
-        tr = jb.simulate(mm, q, n_steps=60, dt=0.005, remat=remat)
+        tr = jb.simulate(mm, q, n_steps=60, solver=jb.RK4(0.005), remat=remat)
         return jnp.sum(tr.q[-1] ** 2) + jnp.sum(jb.energy(mm, tr.q[30], tr.qd[30])[0])
 
     g0 = jax.jit(jax.value_and_grad(lambda q, w: loss(q, w, False), argnums=(0, 1)))(q0, m.mass)

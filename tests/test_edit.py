@@ -84,7 +84,7 @@ def test_keys_change_points_by_exactly_the_step_and_resimulate(editor):
     np.testing.assert_array_equal(s.points, want)  # exactly one point, exactly one step
     q1 = s.series["q"]
     assert not s.stale and np.max(np.abs(q1 - q0)) > 1e-3  # re-simulated: the motion changed
-    ref = jb.simulate(M3, CFG3.q0, CFG3.qd0, dt=CFG3.dt, n_steps=s.n_steps,
+    ref = jb.simulate(M3, CFG3.q0, CFG3.qd0, solver=jb.RK4(CFG3.dt), n_steps=s.n_steps,
                       controller=jb.control.open_loop, params=s.control_points, hold=CFG3.hold())
     np.testing.assert_allclose(q1, np.asarray(ref.q), rtol=1e-10, atol=1e-10)
     assert editor.handle_key("z")

@@ -184,11 +184,11 @@ def test_join_three_pieces():
     parts, start = [], (0.0, q0, jnp.zeros(3))
     for _ in range(3):
         # every run is 30 steps (one compilation); each piece keeps its first 10
-        tr = jb.simulate(m, start[1], start[2], dt=0.01, n_steps=30, t0=start[0])
+        tr = jb.simulate(m, start[1], start[2], solver=jb.RK4(0.01), n_steps=30, t0=start[0])
         tr = jax.tree_util.tree_map(lambda x: x[:11] if x.ndim else x, tr)
         parts.append(tr)
         start = (float(tr.t[-1]), tr.q[-1], tr.qd[-1])
-    whole = jb.simulate(m, q0, dt=0.01, n_steps=30)
+    whole = jb.simulate(m, q0, solver=jb.RK4(0.01), n_steps=30)
     joined = join(parts)
     np.testing.assert_allclose(np.asarray(joined.t), np.asarray(whole.t), atol=1e-12)
     np.testing.assert_array_equal(np.asarray(joined.q), np.asarray(whole.q))

@@ -25,7 +25,7 @@ def total_energy(model, traj):
 def test_free_swing_conserves_energy_at_default_dt(name):
     """Drift over 1.2 s at DEFAULT_DT below 1e-4 of the peak kinetic energy."""
     cfg = CONFIGS[name]
-    traj = jb.simulate(cfg.model, cfg.q0, dt=jb.DEFAULT_DT, duration=1.2).check()
+    traj = jb.simulate(cfg.model, cfg.q0, solver=jb.RK4(jb.DEFAULT_DT), duration=1.2).check()
     e = total_energy(cfg.model, traj)
     ke_peak = float(np.max(np.asarray(jax.vmap(lambda q, qd: jb.energy(cfg.model, q, qd)[0])(
         traj.q, traj.qd))))
@@ -42,10 +42,10 @@ def test_rk4_is_fourth_order(name):
     cfg = CONFIGS[name]
     T = 0.4
     # every run as k calls of the 400-step program (chunks: one compilation, not four)
-    ref = jb.simulate(cfg.model, cfg.q0, dt=0.00025 / 8, duration=T, chunks=32)
+    ref = jb.simulate(cfg.model, cfg.q0, solver=jb.RK4(0.00025 / 8), duration=T, chunks=32)
     errs = []
     for dt, k in ((0.001, 1), (0.0005, 2), (0.00025, 4)):
-        tr = jb.simulate(cfg.model, cfg.q0, dt=dt, duration=T, chunks=k)
+        tr = jb.simulate(cfg.model, cfg.q0, solver=jb.RK4(dt), duration=T, chunks=k)
         errs.append(float(jnp.max(jnp.abs(tr.q[-1] - ref.q[-1]))))
     ratios = [errs[0] / errs[1], errs[1] / errs[2]]
     assert all(12.5 < r < 19.5 for r in ratios), (errs, ratios)
@@ -63,7 +63,8 @@ def test_work_energy_identity_with_torques_and_hold_force():
 
     hold = jb.HoldingBar(bar=cfg.scene.rear_bar, kp=jnp.array([800.0, 800.0]),
                          kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.3))
-    tr = jb.simulate(m, cfg.q0, dt=0.001, duration=0.8, controller=controller, params=amp,
+    tr = jb.simulate(m, cfg.q0, solver=jb.RK4(0.001),
+                     duration=0.8, controller=controller, params=amp,
                      hold=hold).check()
     e = total_energy(m, tr)
     assert abs(float(tr.work[-1])) > 1.0  # the torques and the force really do work
@@ -107,7 +108,7 @@ def test_nan_torque_is_reported_not_propagated():
     def bad(t, q, qd, p):
         return jnp.where(t > 0.25, jnp.nan, 0.0) * jnp.ones_like(q)
 
-    tr = jb.simulate(cfg.model, cfg.q0, dt=0.002, duration=0.5, controller=bad)
+    tr = jb.simulate(cfg.model, cfg.q0, solver=jb.RK4(0.002), duration=0.5, controller=bad)
     # the step starting at 0.25 s has stages after 0.25 s: it fails, reported at its end
     assert abs(float(tr.failed_at) - 0.252) < 1e-9
     assert not bool(tr.ok)
@@ -154,10 +155,11 @@ def test_gradient_through_rollout_matches_finite_differences():
 
 
 def _chunks_match(cfg, m, **kw):
-    one = jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=2 * m, **kw)
-    jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=m, **kw)
+    rk4 = jb.RK4(cfg.dt)
+    one = jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=2 * m, **kw)
+    jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=m, **kw)
     before = _simulate._cache_size()
-    two = jb.simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=2 * m, chunks=2, **kw)
+    two = jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=2 * m, chunks=2, **kw)
     assert _simulate._cache_size() == before  # no program of its own
     for k in ("t", "q", "qd", "tau", "work"):
         a, b = np.asarray(getattr(one, k)), np.asarray(getattr(two, k))

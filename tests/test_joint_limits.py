@@ -43,8 +43,9 @@ def test_limits_change_nothing_inside_the_range():
     """The calibrated 3-link free swing stays inside every range for its first 0.9 s (its
     unpowered arm passes its 270 deg end at 0.985 s): with the limits on it is the same
     trajectory, bit for bit, and the limits do no work."""
-    off = jb.simulate(MODEL, CFG.q0, dt=CFG.dt, duration=0.9).check()
-    on = jb.simulate(MODEL, CFG.q0, dt=CFG.dt, duration=0.9, limits=LIMITS).check()
+    rk4 = jb.RK4(CFG.dt)
+    off = jb.simulate(MODEL, CFG.q0, solver=rk4, duration=0.9).check()
+    on = jb.simulate(MODEL, CFG.q0, solver=rk4, duration=0.9, limits=LIMITS).check()
     q = np.asarray(off.q)
     assert np.all((q > np.asarray(MODEL.angle_lower)) & (q < np.asarray(MODEL.angle_upper)))
     np.testing.assert_array_equal(np.asarray(on.q), q)
@@ -81,8 +82,8 @@ def test_work_energy_identity_with_limits_on():  # 3-minute limit; CI runs the s
     m = _narrow(MODEL)
     resid = []
     for dt in (0.0005, 0.00025):
-        tr = jb.simulate(m, CFG.q0, dt=dt, duration=1.0, controller=_push, params=TAU,
-                         limits=LIMITS).check()
+        tr = jb.simulate(m, CFG.q0, solver=jb.RK4(dt), duration=1.0, controller=_push,
+                         params=TAU, limits=LIMITS).check()
         e = total_energy(m, tr)
         resid.append(float(np.max(np.abs(e - e[0] - np.asarray(tr.work)))))
     ke = np.asarray(jax.vmap(lambda q, qd: jb.energy(m, q, qd)[0])(tr.q, tr.qd))
@@ -95,12 +96,31 @@ def test_work_energy_identity_with_limits_on():  # 3-minute limit; CI runs the s
     assert resid[0] / resid[1] > 8.0, resid
 
 
+def test_adaptive_honours_joint_limits():
+    """The limit springs act under the adaptive solver (they were silently dropped before):
+    the narrowed 3-link pushed past its ends agrees with RK4 at a small step, differs from
+    the unlimited adaptive run, and keeps the work-energy identity with the springs' work."""
+    m = _narrow(MODEL)
+    kw = dict(duration=0.4, controller=_push, params=TAU)
+    ad = jb.simulate(m, CFG.q0, solver=jb.Adaptive(1e-10, dt=0.0005), limits=LIMITS,
+                     **kw).check()
+    rk = jb.simulate(m, CFG.q0, solver=jb.RK4(0.0005), limits=LIMITS, **kw).check()
+    free = jb.simulate(m, CFG.q0, solver=jb.Adaptive(1e-10, dt=0.0005), **kw).check()
+    assert np.all(_excursion_deg(m, ad)[1:] > 0.5)  # the limits were reached
+    # RK4 at 0.5 ms is accurate to ~2e-5 rad across the contacts (the damping's kink)
+    np.testing.assert_allclose(np.asarray(ad.q), np.asarray(rk.q), rtol=0, atol=1e-4)
+    assert float(np.max(np.abs(np.asarray(ad.q) - np.asarray(free.q)))) > 0.05
+    e = total_energy(m, ad)
+    ke = np.asarray(jax.vmap(lambda q, qd: jb.energy(m, q, qd)[0])(ad.q, ad.qd))
+    assert float(np.max(np.abs(e - e[0] - np.asarray(ad.work)))) < 1e-8 * ke.max()
+
+
 def test_limits_keep_joints_near_their_range():
     """Constant torques spin the unlimited joints far past their ends (the arm goes round
     and round); with the limits the excursions stay near the static deflection tau / k
     (8.6 and 5.7 deg) plus what gravity and the swing's momentum add."""
     m = _narrow(MODEL)
-    kw = dict(dt=0.0005, duration=1.0, controller=_push, params=TAU)
+    kw = dict(solver=jb.RK4(0.0005), duration=1.0, controller=_push, params=TAU)
     e_free = _excursion_deg(m, jb.simulate(m, CFG.q0, **kw).check())
     e_lim = _excursion_deg(m, jb.simulate(m, CFG.q0, limits=LIMITS, **kw).check())
     assert e_free[1] > 60.0 and e_free[2] > 60.0, e_free

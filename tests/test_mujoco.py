@@ -214,7 +214,8 @@ def test_trajectories_match(pair, rng):
         cases.append((cfg.q0, cfg.qd0, np.zeros(n)))
     worst = 0.0
     for q0, qd0, tau in cases:
-        tr = jaxbrach.simulate(model, q0, qd0, dt=dt, n_steps=n_steps, controller=_constant,
+        tr = jaxbrach.simulate(model, q0, qd0, solver=jaxbrach.RK4(dt),
+                               n_steps=n_steps, controller=_constant,
                                params=jnp.asarray(tau)).check()
         q_mj = _mujoco_rollout(mj, q0, qd0, _ctrl(model, tau), n_steps)
         err = np.abs(q_mj - np.asarray(tr.q)).max()

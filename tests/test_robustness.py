@@ -79,7 +79,7 @@ def test_batched_rollouts_equal_single_ones():
     runs = [experiment_run(THREE), experiment_run(moved)]
     trs = batch_simulate(runs)
     for c, tr in zip((THREE, moved), trs, strict=True):
-        one = jb.simulate(c.model, c.q0, c.qd0, dt=c.dt, duration=c.duration)
+        one = jb.simulate(c.model, c.q0, c.qd0, solver=jb.RK4(c.dt), duration=c.duration)
         np.testing.assert_allclose(np.asarray(tr.q), np.asarray(one.q), rtol=0, atol=1e-12)
     assert not np.allclose(np.asarray(trs[0].q), np.asarray(trs[1].q))
 
@@ -155,7 +155,7 @@ def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypat
     used = []
 
     def short(model, q0, qd0, dt):
-        return jb.simulate(model, q0, qd0, dt=dt, n_steps=4)
+        return jb.simulate(model, q0, qd0, solver=jb.RK4(dt), n_steps=4)
 
     def traj(cfg):
         used.append(("simulated " + cfg.kind, cfg.scene))

@@ -56,7 +56,8 @@ def test_transferred_points_reproduce_the_grasp(transfer):
     cfg, src, f, cp, t_end = transfer
     m = cfg.model
     k_end = int(round(t_end / cfg.dt))
-    rep = jb.simulate(m, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=k_end, controller=open_loop,
+    rep = jb.simulate(m, cfg.q0, cfg.qd0, solver=jb.RK4(cfg.dt),
+                      n_steps=k_end, controller=open_loop,
                       params=cp).check()
     fr = swing_features(m, cfg.scene, rep, 0.0)
     assert bool(fr["grasped"])

@@ -6,11 +6,19 @@ into torques, ``tau_i = Kp_i (theta_D_i - theta_i) + Kd_i (thetadot_D_i - thetad
 (eqs 4.1, 4.10). The 3-link laws of eqs 4.2–4.7 and the 9-link tables 4.2–4.5 are both
 instances: the model-specific parts live in configs/controllers/*.toml, not in code.
 
-Phase control (§4.2.1, §4.3.1), evaluated from the current state at every RK4 stage:
-HLD while ``t < release`` (both hands hold: the holding-bar PD force of eqs 4.8–4.9 is
-applied by the simulator's ``hold``, posture control by the HLD row); then GRP while the
-palm is inside the alert radius of the target or the holding-arm angle is past the alert
-angle; otherwise SFD/SFU/SBD/SBU from the COM's side of the bar and its velocity (Fig. 4.2).
+Phase control (§4.2.1, §4.3.1): HLD while ``t < release`` (both hands hold: the
+holding-bar PD force of eqs 4.8–4.9 is applied by the simulator's ``hold``, posture
+control by the HLD row); then GRP while the palm is inside the alert radius of the target
+or the holding-arm angle is past the alert angle; otherwise SFD/SFU/SBD/SBU from the COM's
+side of the bar and its horizontal velocity (Fig. 4.2). The phase is the mode of a
+:class:`~jaxbrach.sim.Switched` controller: the simulator holds it inside a step and
+locates each switch (``sim._switched``). The direction of the swing has hysteresis: a
+forward phase (SFD, SFU) turns backward when the COM's x-velocity falls below
+``-hysteresis`` m/s, a backward one turns forward above ``+hysteresis``. Without it, near
+the turning point the torque of each phase drives the velocity back across zero and the
+machine chatters (6 switches in 26 ms measured on the 9-link hold-arm swing), so the
+motion would depend on where steps fall; with it, each phase keeps its meaning and runs
+for a finite time.
 
 The alert angle (alpha_grp of §4.2.1, Theta_GRP of §4.3.1: "a certain pre-specified
 threshold") is the scene's (``alert_rule = "scene"``), or computed from the target bar
@@ -49,7 +57,8 @@ from ..dynamics._kinematics import (
     palm,
 )
 from ..model._model import Model
-from ..sim._sensors import Phase, holding_arm_angle, swing_phase
+from ..sim._sensors import Phase, holding_arm_angle
+from ..sim._switched import Switched
 
 PHASES = (Phase.HLD, Phase.SFD, Phase.SFU, Phase.SBD, Phase.SBU, Phase.GRP)
 RULES = ("fixed", "trunk_vertical", "point_at_target", "reach_target")
@@ -71,6 +80,7 @@ class TailoredParams(eqx.Module):
     alert_radius: Array   # () m, R_grp / D_GRP
     alert_angle: Array    # () rad, alpha_grp / Theta_GRP (holding-arm angle)
     alert_lead: Array     # () rad, with alert_rule "reach": GRP this far before the reach angle
+    hysteresis: Array     # () m/s, dead band of the swing direction (module docstring)
     rules: tuple[tuple[str, ...], ...] = eqx.field(static=True)  # (6, n) rule names
     elbow: int = eqx.field(static=True, default=-1)  # sign of the bend for reach_target
     alert_rule: str = eqx.field(static=True, default="scene")  # one of ALERT_RULES
@@ -108,8 +118,10 @@ def reach_angle(model: Model, target: Array, q: Array) -> tuple[Array, Array]:
     return jnp.arctan2(root[0], -root[1]), jnp.arctan2(d[0], -d[1]) - half
 
 
-def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array) -> Array:
-    """() int32 row of :data:`PHASES` for this state (see module docstring)."""
+def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array,
+                   prev=-1) -> Array:
+    """() int32 row of :data:`PHASES` for this state, given the phase ``prev`` it was in
+    (``-1``: none, the direction read without hysteresis; module docstring)."""
     d = jnp.linalg.norm(palm(model, q) - p.target)
     if p.alert_rule == "reach":
         now, at = reach_angle(model, p.target, q)
@@ -117,7 +129,15 @@ def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array) -> A
     else:
         passed = holding_arm_angle(model, q) >= p.alert_angle
     alert = (d < p.alert_radius) | passed
-    swing = swing_phase(model, center_of_mass(model, q), center_of_mass_velocity(model, q, qd))
+    behind = center_of_mass(model, q)[0] < model.anchor[0]
+    vx = center_of_mass_velocity(model, q, qd)[0]
+    prev = jnp.asarray(prev, jnp.int32)
+    was_fwd = (prev == Phase.SFD) | (prev == Phase.SFU)
+    was_back = (prev == Phase.SBD) | (prev == Phase.SBU)
+    forward = jnp.where(was_fwd, vx > -p.hysteresis,
+                        jnp.where(was_back, vx > p.hysteresis, vx >= 0))
+    swing = jnp.where(behind, jnp.where(forward, Phase.SFD, Phase.SBU),
+                      jnp.where(forward, Phase.SFU, Phase.SBD))
     row = jnp.where(alert, PHASES.index(Phase.GRP), swing)  # SFD..SBU are rows 1..4
     return jnp.where(t < p.release, PHASES.index(Phase.HLD), row).astype(jnp.int32)
 
@@ -165,14 +185,24 @@ def desired_angles(model: Model, p: TailoredParams, q: Array) -> Array:
     return jnp.stack(rows)
 
 
-def tailored(t, q: Array, qd: Array, p: TailoredParams, model: Model) -> Array:
-    """(n,) N m, the tailored PD torque (eq. 4.10) of the current phase."""
-    ph = tailored_phase(model, p, t, q, qd)
+def tailored(t, q: Array, qd: Array, p: TailoredParams, model: Model, phase=None) -> Array:
+    """(n,) N m, the tailored PD torque (eq. 4.10) of ``phase`` (a row of :data:`PHASES`;
+    None: the phase read from the state without hysteresis)."""
+    ph = tailored_phase(model, p, t, q, qd) if phase is None else phase
     theta_d = desired_angles(model, p, q)[ph]
     return p.kp[ph] * (theta_d - q) + p.kd[ph] * (p.velocity[ph] - qd)
 
 
-def tailored_controller(t, q: Array, qd: Array, params) -> Array:
-    """Controller for :func:`jaxbrach.simulate` with ``params = (model, TailoredParams)``."""
+def _torque(t, q, qd, params, mode):
     model, p = params
-    return tailored(t, q, qd, p, model)
+    return tailored(t, q, qd, p, model, mode)
+
+
+def _next_mode(t, q, qd, params, mode):
+    model, p = params
+    return tailored_phase(model, p, t, q, qd, mode)
+
+
+#: The tailored controller for :func:`jaxbrach.simulate` with ``params = (model,
+#: TailoredParams)``: a switched controller whose mode is the phase row.
+tailored_controller = Switched(torque=_torque, next_mode=_next_mode, name="tailored")

@@ -10,6 +10,7 @@ Format (angles in DEGREES, velocities in deg/s, gains in N m/rad and N m s/rad):
     alert = "scene"              # GRP's alert angle: the scene's alert_angle_deg, or
                                  # "reach": computed from the target bar (see _tailored)
     alert_lead_deg = 30.0        # with alert = "reach": GRP this far before the reach angle
+    hysteresis_m_s = 0.02        # dead band of the swing direction (COM x-velocity, m/s)
 
     [hold]                       # holding-bar control, eq. 4.9 (used while t < release_s)
     kp = [3000.0, 3000.0]        # N/m
@@ -26,7 +27,8 @@ up, thesis §3.1.3–3.1.4). ``angle_deg`` is a number or a rule: ``"trunk_verti
 defaults to 0. Bounds: ``release_s`` up to 1000 s, ``angle_deg`` within +-720,
 ``velocity_deg_s`` within +-36000, ``0 <= kp <= 1e6`` N m/rad, ``0 <= kd <= 1e5`` N m s/rad,
 ``alert_lead_deg`` within 0-180 (required with ``alert = "reach"``, refused without),
-hold gains as in an experiment's ``[hold]``.
+``hysteresis_m_s`` within 0-1 (default :data:`DEFAULT_HYSTERESIS`), hold gains as in an
+experiment's ``[hold]``.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ from ..model._scene import Scene
 from ._tailored import ALERT_RULES, PHASES, RULES, TailoredParams
 
 _NAMES = [p.name for p in PHASES]
+#: m/s, the swing direction's dead band when a controller file gives none (``_tailored``):
+#: passed in ~5 ms by the COM's x-acceleration at a turning point (several m/s^2)
+DEFAULT_HYSTERESIS = 0.02
 _JOINT_KEYS = {"angle_deg", "kp", "kd", "velocity_deg_s"}
 
 
@@ -60,6 +65,7 @@ class TailoredConfig:
     table: dict  # phase name -> joint name -> {angle (rad or rule), kp, kd, velocity}
     alert: str = "scene"      # one of ALERT_RULES
     alert_lead: float = 0.0   # rad, with alert "reach"
+    hysteresis: float = DEFAULT_HYSTERESIS  # m/s
 
     def params(self, model: Model, scene: Scene) -> TailoredParams:
         n = model.n
@@ -82,7 +88,8 @@ class TailoredConfig:
             release=jnp.asarray(self.release, dt),
             alert_radius=jnp.asarray(scene.alert_radius, dt),
             alert_angle=jnp.asarray(scene.alert_angle, dt),
-            alert_lead=jnp.asarray(self.alert_lead, dt), rules=tuple(rules),
+            alert_lead=jnp.asarray(self.alert_lead, dt),
+            hysteresis=jnp.asarray(self.hysteresis, dt), rules=tuple(rules),
             elbow=self.elbow, alert_rule=self.alert)
 
     def resolved(self) -> dict:
@@ -93,7 +100,7 @@ class TailoredConfig:
                                "velocity_deg_s": math.degrees(e["velocity"])}
                           for jn, e in joints.items()}
         c = {"kind": "tailored", "model": self.model_name, "release_s": self.release,
-             "elbow": self.elbow, "alert": self.alert}
+             "elbow": self.elbow, "alert": self.alert, "hysteresis_m_s": self.hysteresis}
         if self.alert == "reach":
             c["alert_lead_deg"] = math.degrees(self.alert_lead)
         return {"controller": c,
@@ -118,7 +125,7 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
     t.check_keys({"controller", "hold", "phases"})
     c = t.table("controller")
     c.check_keys({"kind", "model", "release_s", "elbow", "alert", "alert_lead_deg",
-                  "description"})
+                  "hysteresis_m_s", "description"})
     kind = c.string("kind")
     if kind != "tailored":
         raise c.error("kind", '"tailored"', kind)
@@ -140,6 +147,8 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
             raise c.error("alert_lead_deg", 'nothing unless alert = "reach" (the scene\'s '
                           "alert angle is used)", c.data["alert_lead_deg"])
         lead = 0.0
+    hysteresis = c.number("hysteresis_m_s", DEFAULT_HYSTERESIS, nonneg=True, hi=1.0,
+                          unit="m/s")
     h = t.table("hold", {})
     h.check_keys({"kp", "kd"})
     hold_kp = h.numbers("kp", (3000.0, 3000.0), length=2, lo=0.0, hi=1e7, unit="N/m")
@@ -179,7 +188,7 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
                            f"{sorted(pair)}", sorted(reach))
     return TailoredConfig(source=t.source, model_name=mname, release=release, elbow=elbow,
                           hold_kp=hold_kp, hold_kd=hold_kd, table=table, alert=alert,
-                          alert_lead=lead)
+                          alert_lead=lead, hysteresis=hysteresis)
 
 
 def load_tailored(path: str | Path, model: Model) -> TailoredConfig:

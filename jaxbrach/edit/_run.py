@@ -49,6 +49,7 @@ from ..experiments._free_swing import (
 from ..experiments._metrics import swing_features
 from ..experiments._report import joint_report, table81_row
 from ..sim._integrate import Trajectory, simulate
+from ..sim._solvers import RK4
 from ._session import EditSession, load_log, replay_state
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -238,7 +239,7 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="interactive", dt=cfg.dt,
                               duration=cfg.duration, controller=None, source=cfg.source)
     title = f"interactive control: {cfg.name} ({cfg.model.name})"
-    half = simulate(session.model, session._q0, session._qd0, dt=session.dt / 2,
+    half = simulate(session.model, session._q0, session._qd0, solver=RK4(session.dt / 2),
                     n_steps=2 * session.n_steps, chunks=2, controller=open_loop,
                     params=session.control_points, hold=session._hold)  # half-step check
     summary = write_run(out, exp, traj, title=title, half_step=half,

@@ -77,6 +77,7 @@ from ..model._model import Model
 from ..model._scene import Scene
 from ..sim._integrate import Trajectory, simulate
 from ..sim._sensors import phase_sequence
+from ..sim._solvers import RK4
 
 LOG_FORMAT = "jaxbrach-edit-log"
 LOG_VERSION = 1
@@ -313,7 +314,8 @@ def save_log(path, log: dict) -> None:
 
 
 def _rollout(model, scene, q0, qd0, hold, release, cp, *, n_steps, dt):
-    traj = simulate(model, q0, qd0, dt=dt, n_steps=n_steps, controller=open_loop, params=cp,
+    traj = simulate(model, q0, qd0, solver=RK4(dt),
+                    n_steps=n_steps, controller=open_loop, params=cp,
                     hold=hold)
     e = energy_series(model, traj)
     fr = jax.vmap(lambda q: link_frames(model, q))(traj.q)

@@ -12,7 +12,7 @@ falls as dt⁴ with RK4 (``tests/test_integration.py``); it is an exact zero of 
 it measures the integrator, not the physics. A run whose residual exceeds
 :data:`ENERGY_TOLERANCE` gets a warning in its printed and written summary: its step is
 too coarse for the speeds it reached (rerun with a smaller ``dt_s``, or check it with
-``simulate(..., solver="adaptive")``).
+``simulate(..., solver=Adaptive(rtol))``).
 
 :data:`ENERGY_TOLERANCE` = 1e-3 (0.1 % of the peak kinetic energy): an error that moves
 the reported energies by less than their printed precision. Measured: the calibrated
@@ -77,7 +77,7 @@ def accuracy_warning(acc: dict, what: str = "this run") -> str | None:
     shown = "non-finite" if rel is None else f"{rel:.2e}"
     return (f"WARNING: {what}: work-energy residual {shown} of the peak kinetic energy "
             f"exceeds the tolerance {acc['tolerance']:.0e}; the step is too coarse for its "
-            "speeds (use a smaller dt_s, or check with simulate(..., solver=\"adaptive\"))")
+            "speeds (use a smaller dt_s, or check with simulate(..., solver=Adaptive(rtol)))")
 
 
 def accuracy_line(acc: dict) -> str:
@@ -142,8 +142,9 @@ def half_step_rollout(problem, points) -> Trajectory:
     ``[0, T]`` at half the problem's step (``search._objectives.rollout`` at dt / 2)."""
     from ..control._points import open_loop
     from ..sim._integrate import simulate
+    from ..sim._solvers import RK4
 
-    return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt / 2,
+    return simulate(problem.model, problem.q0, problem.qd0, solver=RK4(problem.dt / 2),
                     n_steps=2 * problem.n_steps, chunks=2, controller=open_loop,
                     params=problem.control_points(points), hold=problem.hold)
 

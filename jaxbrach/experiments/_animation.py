@@ -164,6 +164,7 @@ def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
     from ..control._points import load_control_points, open_loop
     from ..dynamics._forces import JointLimits
     from ..sim._integrate import simulate
+    from ..sim._solvers import RK4
     from ._metrics import swing_features
 
     n = summary.get("n_steps")
@@ -181,7 +182,7 @@ def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
     limits = None if not isinstance(jl, dict) else JointLimits(
         stiffness=jnp.asarray(jl["stiffness_Nm_per_rad"]),
         damping=jnp.asarray(jl["damping_Nms_per_rad"]), depth=jnp.asarray(jl["depth_rad"]))
-    traj = simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt, n_steps=n, hold=cfg.hold(),
+    traj = simulate(cfg.model, cfg.q0, cfg.qd0, solver=RK4(cfg.dt), n_steps=n, hold=cfg.hold(),
                     controller=controller, params=params, limits=limits)
     f = swing_features(cfg.model, cfg.scene, traj, cfg.release)
     want = summary.get("closest_approach_m")

@@ -51,6 +51,7 @@ from ..model._model import Model, to_device
 from ..model._scene import Scene, scene_from_table
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import phase_sequence
+from ..sim._solvers import RK4
 from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, joint_report, table81_row, thesis_figures
@@ -225,7 +226,7 @@ def experiment_trajectory(cfg: FreeSwingConfig, *, refine: int = 1) -> Trajector
     (``simulate(..., chunks=refine)``; the half-step check)."""
     controller, params = cfg.controller_params()
     n = int(round(cfg.duration / cfg.dt))
-    return simulate(cfg.model, cfg.q0, cfg.qd0, dt=cfg.dt / refine, n_steps=refine * n,
+    return simulate(cfg.model, cfg.q0, cfg.qd0, solver=RK4(cfg.dt / refine), n_steps=refine * n,
                     chunks=refine, hold=cfg.hold(), controller=controller, params=params)
 
 

@@ -27,8 +27,9 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..control._points import ControlPoints, curve_torque
-from ..control._tailored import TailoredParams, tailored
+from ..control._tailored import TailoredParams, tailored, tailored_phase
 from ..model._model import Model
+from ..sim._switched import Switched
 
 
 class RealParallel(eqx.Module):
@@ -57,11 +58,20 @@ def real_parallel(model: Model, tp: TailoredParams, cp: ControlPoints, mode: str
     return RealParallel(model=model, tailored=tp, points=cp, mask=mask, weight=weight)
 
 
-def real_parallel_controller(t, q: Array, qd: Array, p: RealParallel) -> Array:
-    """Controller for :func:`jaxbrach.simulate`: ``mask * tailored + weight * points``."""
-    tau_t = tailored(t, q, qd, p.tailored, p.model)
+def _torque(t, q: Array, qd: Array, p: RealParallel, mode) -> Array:
+    tau_t = tailored(t, q, qd, p.tailored, p.model, mode)
     tau_p = curve_torque(p.points, q.shape[0], t).astype(q.dtype)
     return p.mask * tau_t + p.weight * tau_p
+
+
+def _next_mode(t, q, qd, p: RealParallel, mode):
+    return tailored_phase(p.model, p.tailored, t, q, qd, mode)
+
+
+#: Controller for :func:`jaxbrach.simulate`: ``mask * tailored + weight * points``; switched,
+#: its mode the tailored control's phase.
+real_parallel_controller = Switched(torque=_torque, next_mode=_next_mode,
+                                    name="real-parallel")
 
 
 def apply_edits(cp: ControlPoints, model: Model, edits) -> ControlPoints:

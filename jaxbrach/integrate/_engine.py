@@ -34,6 +34,7 @@ from ..control._state import state_at
 from ..control._tailored import tailored_controller
 from ..dynamics._forces import HoldingBar
 from ..sim._integrate import Trajectory, simulate
+from ..sim._solvers import RK4
 from ._config import IntegrateConfig, IntervalSpec, PointsSpec
 from ._controllers import apply_edits, expand, real_parallel, real_parallel_controller
 from ._search import absolute_points, base_problem, interval_problem, run_search
@@ -78,7 +79,8 @@ def _hold(cfg: IntegrateConfig, iv: IntervalSpec, shift: float = 0.0) -> Holding
 
 def _sim(cfg, iv, start, controller, params) -> Trajectory:
     t0, q0, qd0 = start
-    return simulate(cfg.model, q0, qd0, dt=cfg.dt, n_steps=iv.n_steps, controller=controller,
+    return simulate(cfg.model, q0, qd0, solver=RK4(cfg.dt),
+                    n_steps=iv.n_steps, controller=controller,
                     params=params, hold=_hold(cfg, iv), t0=t0)
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 from ..control._points import open_loop
 from ..control._tailored import tailored_controller
 from ..sim._integrate import Trajectory, simulate
+from ..sim._solvers import RK4
 from ._controllers import real_parallel, real_parallel_controller
 from ._engine import IntegrateResult, _hold, join
 
@@ -34,7 +35,7 @@ def half_step_replay(result: IntegrateResult) -> Trajectory:
     for seg in result.segments:
         iv = seg.spec
         controller, params = _played(result, seg)
-        tr = simulate(cfg.model, q, qd, dt=cfg.dt / 2, n_steps=2 * iv.n_steps, chunks=2,
+        tr = simulate(cfg.model, q, qd, solver=RK4(cfg.dt / 2), n_steps=2 * iv.n_steps, chunks=2,
                       controller=controller, params=params, hold=_hold(cfg, iv), t0=iv.t0)
         trajs.append(tr)
         q, qd = tr.q[-1], tr.qd[-1]

@@ -42,6 +42,7 @@ from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
 from ..search._problem import SearchProblem, load_problem
 from ..sim._integrate import Trajectory, simulate
+from ..sim._solvers import RK4
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -264,7 +265,7 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
         elif plan.init == "previous" and previous is not None:
             x0 = np.asarray(previous, float)
         else:  # tailored, or "previous" after a tailored swing: its transfer
-            ref = simulate(model, q0j, qd0j, dt=dt, n_steps=n_steps,
+            ref = simulate(model, q0j, qd0j, solver=RK4(dt), n_steps=n_steps,
                            controller=tailored_controller,
                            params=_tailored_params(plan, model, scene, release), hold=hold)
             cp = fit_control_points(ref.t, np.asarray(ref.tau)[:, list(prob.joints)],
@@ -295,14 +296,14 @@ def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
     hold = _hold(plan, scene, plan.release)
     n_steps = int(round(plan.duration / cfg.dt))
     if points is None:
-        return simulate(model, q0j, qd0j, dt=cfg.dt, n_steps=n_steps,
+        return simulate(model, q0j, qd0j, solver=RK4(cfg.dt), n_steps=n_steps,
                         controller=tailored_controller,
                         params=_tailored_params(plan, model, scene, plan.release), hold=hold)
     joints = tuple(j for j in range(model.n) if model.actuated[j])
     cp = ControlPoints(points=jnp.asarray(points, dtype), t0=jnp.asarray(0.0, dtype),
                        t1=jnp.asarray(plan.duration, dtype), joints=joints,
                        model_name=model.name)
-    return simulate(model, q0j, qd0j, dt=cfg.dt, n_steps=n_steps, controller=open_loop,
+    return simulate(model, q0j, qd0j, solver=RK4(cfg.dt), n_steps=n_steps, controller=open_loop,
                     params=cp, hold=hold)
 
 

@@ -74,6 +74,7 @@ from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
 from ..dynamics._kinematics import link_frames, palm
 from ..sim._integrate import Trajectory, _vector_field, rk4_step, simulate
+from ..sim._solvers import RK4
 from ._problem import SearchProblem, Stage
 
 BLOWUP_SPEED = 1.0e3  # rad/s; far above any swing (tens of rad/s), well before overflow
@@ -249,7 +250,7 @@ def rollout(problem: SearchProblem, points, n_steps: int | None = None, *,
     """Play ``points`` (J, n) N m open loop from the problem's start over ``[0, T]``
     (or ``n_steps`` steps): the trajectory for reporting. ``remat``: rematerialise the
     steps under a gradient (``simulate``), as every objective differentiated here does."""
-    return simulate(problem.model, problem.q0, problem.qd0, dt=problem.dt,
+    return simulate(problem.model, problem.q0, problem.qd0, solver=RK4(problem.dt),
                     n_steps=problem.n_steps if n_steps is None else n_steps,
                     controller=open_loop, params=problem.control_points(points),
                     hold=problem.hold, remat=remat, limits=problem.limits)

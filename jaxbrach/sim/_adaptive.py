@@ -1,8 +1,8 @@
 """Error-controlled integration of eq. 3.1 with diffrax, for checking and accurate runs.
 
 The same rollout as :func:`jaxbrach.simulate`'s fixed-step RK4 (``_integrate``): the
-state ``(q, qd)`` and the work ``W`` done on the body (joint torques plus the holding-bar
-force) are integrated together, torques are masked and saturated by
+state ``(q, qd)`` and the work ``W`` done on the body (joint torques, the holding-bar
+force and any joint-limit springs) are integrated together, torques are masked and saturated by
 :func:`applied_torque`, and the result is a :class:`Trajectory` sampled on the RK4 grid
 ``t0 + k dt`` (``SaveAt(ts=...)``), so every consumer of a trajectory takes either.
 
@@ -11,11 +11,9 @@ What differs: an embedded Runge–Kutta pair (``Dopri8`` by default, ``Tsit5`` a
 component below ``atol + rtol |y|``. The holding-bar force switches off at exactly
 ``hold.release`` (RK4 rounds it to the nearest step boundary): the release is a jump time
 of the step-size controller (``ClipStepSizeController(jump_ts=...)``), so no step
-straddles the discontinuity. Discontinuities of a controller are found by step
-rejection: cheap for open-loop control points (smooth B-splines) and free swings, but a
-controller whose torque switches with the state (the tailored control's phase machine,
-``control._tailored``) can chatter on a switching surface and drive the step size down
-until ``max_steps`` — use RK4 at a small step there.
+straddles the discontinuity. A switched controller (the tailored control's phase
+machine) is refused by :func:`jaxbrach.simulate`: this solver does not locate its mode
+switches (RK4 does).
 
 A solve that fails (non-finite state, ``max_steps`` reached, step size underflow) keeps
 the samples before the failure, freezes the state at the last finite sample after it and
@@ -35,15 +33,13 @@ from ..model._model import Model
 from ._integrate import Trajectory, _vector_field, applied_torque
 
 SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
-DEFAULT_RTOL = 1e-11
-DEFAULT_MAX_STEPS = 1_000_000
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller", "method", "max_steps"))
 def _simulate_adaptive(model: Model, q0, qd0, dt, params, hold: HoldingBar | None, t0,
-                       rtol, atol, *, n_steps: int, controller, method: str, max_steps: int
-                       ) -> Trajectory:
-    f = _vector_field(model, controller, params, hold)
+                       rtol, atol, limits=None, *, n_steps: int, controller, method: str,
+                       max_steps: int) -> Trajectory:
+    f = _vector_field(model, controller, params, hold, limits)
     dtype = q0.dtype
     ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dtype)
 
@@ -79,25 +75,15 @@ def _simulate_adaptive(model: Model, q0, qd0, dt, params, hold: HoldingBar | Non
     return Trajectory(t=ts, q=qs, qd=qds, tau=taus, work=ws, failed_at=failed_at)
 
 
-def simulate_adaptive(model: Model, q0, qd0, *, dt, n_steps: int, controller=None,
-                      params=None, hold: HoldingBar | None = None, t0=0.0,
-                      rtol: float = DEFAULT_RTOL, atol: float | None = None,
-                      method: str = "dopri8", max_steps: int = DEFAULT_MAX_STEPS
+def simulate_adaptive(model: Model, q0, qd0, solver, *, n_steps: int, controller=None,
+                      params=None, hold: HoldingBar | None = None, t0=0.0, limits=None
                       ) -> Trajectory:
-    """Error-controlled rollout sampled every ``dt`` s for ``n_steps`` samples after t0
-    (module docstring). ``rtol``/``atol`` (default ``atol = rtol``) bound the local error
-    of q (rad), qd (rad/s) and W (J); ``method`` names the Runge–Kutta pair; ``max_steps``
-    caps the accepted and rejected steps of the whole solve. Arguments already validated
-    and converted by :func:`jaxbrach.simulate`."""
-    if method not in SOLVERS:
-        raise ValueError(f"method: expected one of {sorted(SOLVERS)}, got {method!r}")
-    if not rtol > 0:
-        raise ValueError(f"rtol: expected a positive relative tolerance, got {rtol}")
-    atol = rtol if atol is None else atol
-    if not atol > 0:
-        raise ValueError(f"atol: expected a positive absolute tolerance, got {atol}")
+    """Error-controlled rollout with ``solver`` (a :class:`~jaxbrach.Adaptive`) sampled every
+    ``solver.dt`` s for ``n_steps`` samples after ``t0`` (module docstring). Arguments
+    already validated and converted by :func:`jaxbrach.simulate`."""
     dtype = q0.dtype
-    return _simulate_adaptive(model, q0, qd0, dt, params, hold, jnp.asarray(t0, dtype),
-                              jnp.asarray(rtol, dtype), jnp.asarray(atol, dtype),
-                              n_steps=int(n_steps), controller=controller, method=method,
-                              max_steps=int(max_steps))
+    return _simulate_adaptive(model, q0, qd0, jnp.asarray(solver.dt, dtype), params, hold,
+                              jnp.asarray(t0, dtype), jnp.asarray(solver.rtol, dtype),
+                              jnp.asarray(solver.atol, dtype), limits, n_steps=int(n_steps),
+                              controller=controller, method=solver.method,
+                              max_steps=int(solver.max_steps))
