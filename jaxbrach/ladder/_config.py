@@ -8,7 +8,11 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     start = "../experiments/free_swing_nine_link.toml"  # model, pose, rear bar, dt, dtype
     # or, instead of `start`, a pose hanging from bars[0] (no rear hand on a bar):
     # model = "nine_link"; pose_deg = [...]; velocity_deg_s = [...]
-    dt_s = 0.0025          # RK4 step (default: the start experiment's, else DEFAULT_DT)
+
+    [solver]               # how every swing is integrated (jaxbrach.sim._solvers)
+    method = "rk4"         # RK4 only: the tailored phase machine's switches and the
+                           # searches' rollouts are located / run with fixed-step RK4
+    dt_s = 0.00125         # RK4 step (default: the start experiment's, else DEFAULT_DT)
 
     [plan]                 # every swing; [[swing]] tables override it for one swing
     strategy = "fhc"       # tailored | phc | fhc | pfhc (greedy, §5.2) | lbfgsb | bfgs
@@ -58,6 +62,7 @@ from ..model._load import load_model, resolve_model_path
 from ..model._model import Model
 from ..model._scene import Scene
 from ..search._problem import STRATEGIES
+from ..sim._solvers import RK4, solver_from_table
 
 ROOT = Path(__file__).resolve().parents[2]
 LADDERS = ROOT / "configs" / "ladders"
@@ -112,7 +117,7 @@ class LadderConfig:
     bars: np.ndarray
     q0: np.ndarray
     qd0: np.ndarray
-    dt: float
+    solver: RK4                # every swing's integrator
     start_release: float       # s, release of swing 1
     start_hold: tuple          # (kp, kd) of swing 1's hold
     start_ref: str             # the start experiment (or "pose")
@@ -123,6 +128,15 @@ class LadderConfig:
     @property
     def n_swings(self) -> int:
         return len(self.plans)
+
+    @property
+    def dt(self) -> float:
+        """s, the RK4 step and sample spacing of every swing."""
+        return float(self.solver.dt)
+
+    def with_solver(self, solver: RK4) -> LadderConfig:
+        """The same ladder integrated with ``solver`` (e.g. ``self.solver.halved()``)."""
+        return dataclasses.replace(self, solver=solver)
 
     def digest(self) -> str:
         """sha256 of the config's contents and every file it names (for --resume)."""
@@ -199,10 +213,13 @@ def load_ladder(path: str | Path) -> LadderConfig:
     """Read and validate a ladder config (module docstring)."""
     path = Path(path)
     t = read_toml(path)
-    t.check_keys({"ladder", "plan", "quick", "swing"})
+    t.check_keys({"ladder", "plan", "quick", "swing", "solver"})
     lt = t.table("ladder")
+    if "dt_s" in lt:
+        raise lt.error("dt_s", "the step in a [solver] table ([solver] method = \"rk4\", "
+                       "dt_s = ...)", lt.data["dt_s"])
     lt.check_keys({"description", "bars", "start", "model", "pose_deg", "velocity_deg_s",
-                   "dt_s", "name"})
+                   "name"})
     raw_bars = lt._get("bars", None)
     if not (isinstance(raw_bars, list) and 2 <= len(raw_bars) <= MAX_BARS):
         raise lt.error("bars", f"a list of 2 to {MAX_BARS} [x, y] pairs (m)", raw_bars)
@@ -253,10 +270,13 @@ def load_ladder(path: str | Path) -> LadderConfig:
                       grasp_radius=jnp.asarray(0.04), alert_radius=jnp.asarray(0.25),
                       alert_angle=jnp.asarray(math.radians(45.0)))
         start_ref = "pose"
-    if "dt_s" in lt:
-        dt = lt.number("dt_s", positive=True)
-        if not 1e-5 <= dt <= 0.05:
-            raise lt.error("dt_s", "a step in [1e-5, 0.05] s", dt)
+    st = t.table("solver", {})
+    solver = solver_from_table(st, default_dt=dt)
+    if not isinstance(solver, RK4):
+        raise st.error("method", '"rk4" (a ladder\'s tailored swings switch phases, which '
+                       "only RK4 locates, and its searches roll out with RK4)", solver.method)
+    if not 1e-5 <= solver.dt <= 0.05:
+        raise st.error("dt_s", "a step in [1e-5, 0.05] s", solver.dt)
     # the start hangs from its anchor; the ladder puts that anchor on bars[0]
     shift = bars[0] - np.asarray(model.anchor)
     dtype = model.mass.dtype
@@ -302,6 +322,6 @@ def load_ladder(path: str | Path) -> LadderConfig:
         quick["max_moves"] = qt.integer("max_moves", lo=1)
     return LadderConfig(source=str(path), name=lt.string("name", path.stem),
                         description=lt.string("description", ""), model=model, scene=scene,
-                        bars=bars, q0=q0, qd0=qd0, dt=dt, start_release=release,
+                        bars=bars, q0=q0, qd0=qd0, solver=solver, start_release=release,
                         start_hold=hold, start_ref=start_ref, plans=tuple(plans), quick=quick,
                         raw=t.data)

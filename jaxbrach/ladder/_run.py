@@ -236,7 +236,8 @@ def resolved_config(cfg: LadderConfig) -> dict:
                        "start": _rel(cfg.start_ref) if cfg.start_ref != "pose" else "pose",
                        "bars": np.asarray(cfg.bars).tolist(),
                        "pose_deg": np.degrees(cfg.q0).tolist(),
-                       "velocity_deg_s": np.degrees(cfg.qd0).tolist(), "dt_s": cfg.dt},
+                       "velocity_deg_s": np.degrees(cfg.qd0).tolist()},
+            "solver": {"method": "rk4", "dt_s": cfg.dt},
             "quick": cfg.quick, "swing": plans}
 
 

@@ -12,10 +12,12 @@ model again — and played from the start:
 * ``phc`` / ``fhc`` / ``pfhc`` — the §5.2 greedy search on that objective's stages;
 * ``lbfgsb`` / ``bfgs`` — the gradient baseline on the plan's ``objective``.
 
-The swing ends at the first sample whose palm is within the grasp radius of its target
-bar (after the release): :func:`~jaxbrach.ladder.catch` stops the palm there and hands
-the state to the next swing. A swing that never gets there ends the traverse; the
-result says which swing and why.
+The swing ends at the instant its palm enters the grasp radius of its target bar (after
+the release), located between samples with the run's own stepping
+(:func:`~jaxbrach.sim._events.first_crossing`): :func:`~jaxbrach.ladder.catch` stops the
+palm there and hands the state at that instant to the next swing. A swing that never
+gets there ends the traverse; the result says which swing, why, and where its palm came
+closest (a located minimum, :func:`~jaxbrach.sim._events.closest_approach`).
 
 Every finished swing is written to the checkpoint (``checkpoint.json``) at once, so an
 interrupted traverse keeps it and ``resume`` continues with the next swing (each swing is
@@ -41,8 +43,8 @@ from ..dynamics._dynamics import energy
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
 from ..search._problem import SearchProblem, load_problem
-from ..sim._integrate import Trajectory, simulate
-from ..sim._solvers import RK4
+from ..sim._events import closest_approach, first_crossing
+from ..sim._integrate import Trajectory, applied_torque, simulate
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -207,37 +209,33 @@ def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, labe
     return x, evals, info
 
 
-def _first_grasp(model, scene, traj: Trajectory, release: float):
-    """(index of the first sample inside the grasp radius after the release or None,
-    distances (T,))."""
-    p = jax.vmap(lambda q: palm(model, q))(traj.q)
-    d = np.linalg.norm(np.asarray(p) - np.asarray(scene.target_bar), axis=1)
-    t = np.asarray(traj.t)
-    ok = (d < float(scene.grasp_radius)) & (t >= release - 1e-12)
-    if float(traj.failed_at) != float("inf"):
-        ok &= t < float(traj.failed_at)
-    idx = np.nonzero(ok)[0]
-    return (int(idx[0]) if len(idx) else None), d, np.asarray(p)
+def _with_event(model, traj: Trajectory, k: int, event, controller, params) -> Trajectory:
+    """``traj`` up to sample ``k - 1`` and then the event's state (its last sample)."""
+    _, t_e, q_e, qd_e, w_e, m_e = event
+    dtype = traj.q.dtype
+    t_e = jnp.asarray(t_e, dtype)
+    tau_e = applied_torque(model, controller, params, t_e, q_e, qd_e,
+                           None if traj.mode is None else jnp.asarray(m_e, jnp.int32))
+    cat = lambda a, b: jnp.concatenate([a[:k], jnp.asarray(b, a.dtype)[None]])  # noqa: E731
+    return Trajectory(t=cat(traj.t, t_e), q=cat(traj.q, q_e), qd=cat(traj.qd, qd_e),
+                      tau=cat(traj.tau, tau_e), work=cat(traj.work, w_e),
+                      failed_at=traj.failed_at,
+                      mode=None if traj.mode is None else cat(traj.mode, m_e),
+                      switches=None if traj.switches is None else cat(traj.switches, 0),
+                      unlocated=traj.unlocated)
 
 
-def _cut(traj: Trajectory, i: int) -> Trajectory:
-    return Trajectory(t=traj.t[:i + 1], q=traj.q[:i + 1], qd=traj.qd[:i + 1],
-                      tau=traj.tau[:i + 1], work=traj.work[:i + 1], failed_at=traj.failed_at)
-
-
-def _diagnose(model, scene, traj, d, palm_xy, release) -> str:
-    t = np.asarray(traj.t)
+def _diagnose(model, scene, traj, closest) -> str:
     if float(traj.failed_at) != float("inf"):
         return f"the state became non-finite at {float(traj.failed_at):.3f} s"
-    after = t >= release - 1e-12
-    j = int(np.argmin(np.where(after, d, np.inf)))
-    off = palm_xy[j] - np.asarray(scene.target_bar)
+    t_c, d_c, q_c = closest
+    off = np.asarray(palm(model, q_c)) - np.asarray(scene.target_bar)
     side = []
     side.append(f"{abs(off[0]):.3f} m {'short of' if off[0] < 0 else 'beyond'} the bar")
     side.append(f"{abs(off[1]):.3f} m {'below' if off[1] < 0 else 'above'} it")
     qd = np.abs(np.asarray(traj.qd))
     fast = np.unravel_index(int(np.argmax(qd)), qd.shape)
-    return (f"the palm came closest at {t[j]:.3f} s, {d[j]:.3f} m from bar (grasp radius "
+    return (f"the palm came closest at {t_c:.3f} s, {d_c:.3f} m from bar (grasp radius "
             f"{float(scene.grasp_radius):.3f} m): {', '.join(side)}; fastest joint "
             f"{model.names[fast[1]]} {qd[fast]:.1f} rad/s")
 
@@ -265,7 +263,7 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
         elif plan.init == "previous" and previous is not None:
             x0 = np.asarray(previous, float)
         else:  # tailored, or "previous" after a tailored swing: its transfer
-            ref = simulate(model, q0j, qd0j, solver=RK4(dt), n_steps=n_steps,
+            ref = simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,
                            controller=tailored_controller,
                            params=_tailored_params(plan, model, scene, release), hold=hold)
             cp = fit_control_points(ref.t, np.asarray(ref.tau)[:, list(prob.joints)],
@@ -285,9 +283,10 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     return res
 
 
-def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
-    """The rollout of swing ``k`` from ``start`` under its control: ``points`` (J, n) N m
-    played open loop, or its plan's tailored control when ``points`` is None."""
+def swing_control(cfg: LadderConfig, k: int, start: tuple, points):
+    """Everything that plays swing ``k`` from ``start``: ``(model, scene, q0, qd0,
+    controller, params, hold, n_steps)``; ``points`` (J, n) N m open loop, or None for the
+    plan's tailored control."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
     model, scene = swing_scene(cfg, k, anchor, rear)
@@ -296,49 +295,57 @@ def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
     hold = _hold(plan, scene, plan.release)
     n_steps = int(round(plan.duration / cfg.dt))
     if points is None:
-        return simulate(model, q0j, qd0j, solver=RK4(cfg.dt), n_steps=n_steps,
-                        controller=tailored_controller,
-                        params=_tailored_params(plan, model, scene, plan.release), hold=hold)
-    joints = tuple(j for j in range(model.n) if model.actuated[j])
-    cp = ControlPoints(points=jnp.asarray(points, dtype), t0=jnp.asarray(0.0, dtype),
-                       t1=jnp.asarray(plan.duration, dtype), joints=joints,
-                       model_name=model.name)
-    return simulate(model, q0j, qd0j, solver=RK4(cfg.dt), n_steps=n_steps, controller=open_loop,
-                    params=cp, hold=hold)
+        controller = tailored_controller
+        params = _tailored_params(plan, model, scene, plan.release)
+    else:
+        joints = tuple(j for j in range(model.n) if model.actuated[j])
+        controller = open_loop
+        params = ControlPoints(points=jnp.asarray(points, dtype), t0=jnp.asarray(0.0, dtype),
+                               t1=jnp.asarray(plan.duration, dtype), joints=joints,
+                               model_name=model.name)
+    return model, scene, q0j, qd0j, controller, params, hold, n_steps
+
+
+def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
+    """The rollout of swing ``k`` from ``start`` under its control: ``points`` (J, n) N m
+    played open loop, or its plan's tailored control when ``points`` is None."""
+    model, _, q0j, qd0j, controller, params, hold, n_steps = swing_control(cfg, k, start,
+                                                                           points)
+    return simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,
+                    controller=controller, params=params, hold=hold)
 
 
 def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: int = 1,
                  wall_time: float = 0.0, search: dict | None = None) -> SwingResult:
-    """Play swing ``k``'s control (:func:`play_swing`), find its grasp, catch the bar."""
+    """Play swing ``k``'s control (:func:`play_swing`), locate its grasp, catch the bar."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
-    model, scene = swing_scene(cfg, k, anchor, rear)
+    model, scene, _, _, controller, params, hold, _ = swing_control(cfg, k, start, points)
     release = plan.release
     traj = play_swing(cfg, k, start, points)
-    i, d, palm_xy = _first_grasp(model, scene, traj, release)
-    t = np.asarray(traj.t)
-    after = t >= release - 1e-12
-    j = int(np.argmin(np.where(after, d, np.inf)))
-    grasped = i is not None
+    target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
+    ctl = dict(controller=controller, params=params, hold=hold)
+    event = first_crossing(model, traj, target, radius, t_from=release, **ctl)
+    grasped = event is not None
     if grasped:
-        traj = _cut(traj, i)
-        j = int(np.argmin(d[:i + 1]))
+        traj = _with_event(model, traj, event[0], event, controller, params)
+    closest = closest_approach(model, traj, target, t_from=release, **ctl)
     ke = np.asarray(jax.vmap(lambda a, b: energy(model, a, b)[0])(traj.q, traj.qd))
     qd_abs = np.abs(np.asarray(traj.qd))
     fi = np.unravel_index(int(np.argmax(qd_abs)), qd_abs.shape)
     c = catch(model, traj.q[-1], traj.qd[-1]) if grasped else None
     res = SwingResult(
         index=k, plan=plan, anchor=np.asarray(anchor, float), rear_bar=np.asarray(rear, float),
-        target=np.asarray(cfg.bars[k], float), q0=np.asarray(q0, float),
+        target=target, q0=np.asarray(q0, float),
         qd0=np.asarray(qd0, float), release=release,
         points=None if points is None else np.asarray(points, float), traj=traj,
-        grasped=grasped, grasp_time=float(t[i]) if grasped else float("nan"),
-        closest=float(d[j]), closest_time=float(t[j]),
-        closest_offset=palm_xy[j] - np.asarray(cfg.bars[k], float),
+        grasped=grasped, grasp_time=float(event[1]) if grasped else float("nan"),
+        closest=closest[1], closest_time=closest[0],
+        closest_offset=np.asarray(palm(model, closest[2])) - target,
         peak_kinetic=float(ke.max()), fastest_joint=(model.names[fi[1]], float(qd_abs[fi])),
         catch=c, rollouts=rollouts, wall_time=wall_time, search=search or {})
     if not grasped:
-        res.why = _diagnose(model, scene, traj, d, palm_xy, release)
+        res.why = _diagnose(model, scene, traj, closest)
     return res
 
 

@@ -1,0 +1,170 @@
+"""Events located between samples: the palm reaching a radius, the closest approach.
+
+A trajectory is sampled every step; an event (the palm entering the grasp radius of a
+bar, the palm's closest approach to it) happens between samples. Both are located by
+integrating again from the sample before the event with the run's own stepping (RK4, the
+controller's mode, the holding-bar release; :func:`advance`) for a fraction of a step:
+
+* :func:`first_crossing` — the first instant after ``t_from`` at which the palm is within
+  ``radius`` of ``target``: the sampled first entry brackets it, a bisection on the
+  length of the partial step finds it (to ``2**-N_ITER`` of the step);
+* :func:`closest_approach` — the true minimum of the palm-to-target distance around the
+  sample minimum (golden-section search over the partial step, across the two steps
+  either side of it).
+
+Both return the state at the event, so a catch is applied to the state at that instant.
+The partial step is the run's step at a smaller length, so an event is as accurate as
+the integration itself (tests compare with a fine-step reference).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics._kinematics import palm
+from ._integrate import Trajectory, _mode_fn, _vector_field
+from ._switched import switched_step
+
+N_ITER = 48  # bisection / golden-section iterations: the step's fraction to ~1e-10
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def _advance(model, controller, params, hold, limits, t, y, m, h):
+    """The state ``h`` s (0 <= h, a step or two) after ``(t, y = (q, qd, w), m)``."""
+    f = _vector_field(model, controller, params, hold, limits)
+    mode_fn = _mode_fn(controller, params)
+    if mode_fn is None:
+        def mode_fn(t, q, qd, m):  # a plain controller: one mode, never switching
+            return m
+    release = None if hold is None else hold.release
+    h = jnp.maximum(h, 0.0)
+    y1, _, m1, _, _ = jax.lax.cond(
+        h > 0, lambda _: switched_step(f, mode_fn, t, jnp.where(h > 0, h, 1.0), y, m, release),
+        lambda _: (y, jnp.zeros_like(y[0]), m, jnp.zeros((), jnp.int32), jnp.zeros((), bool)),
+        None)
+    return y1, m1
+
+
+@functools.partial(jax.jit, static_argnames=("controller",))
+def advance(model, controller, params, hold, limits, t, q, qd, w, mode, h):
+    """``(q, qd, w, mode)`` ``h`` s after the state ``(t, q, qd, w, mode)`` under the run's
+    stepping (module docstring); ``h`` at most a few steps."""
+    (q1, qd1, w1), m1 = _advance(model, controller, params, hold, limits, t, (q, qd, w),
+                                 mode, h)
+    return q1, qd1, w1, m1
+
+
+@functools.partial(jax.jit, static_argnames=("controller",))
+def _bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, target, radius):
+    def inside(h):
+        (q, _, _), _ = _advance(model, controller, params, hold, limits, t, y, m, h)
+        return jnp.linalg.norm(palm(model, q) - target) < radius
+
+    def body(_, lh):
+        lo, hi = lh
+        mid = 0.5 * (lo + hi)
+        ins = inside(mid)
+        return jnp.where(ins, lo, mid), jnp.where(ins, mid, hi)
+
+    _, hi = jax.lax.fori_loop(0, N_ITER, body, (0.0 * h_max, h_max))
+    (q, qd, w), m1 = _advance(model, controller, params, hold, limits, t, y, m, hi)
+    return hi, q, qd, w, m1
+
+
+@functools.partial(jax.jit, static_argnames=("controller",))
+def _golden_min(model, controller, params, hold, limits, t, y, m, h_max, target):
+    def dist(h):
+        (q, _, _), _ = _advance(model, controller, params, hold, limits, t, y, m, h)
+        return jnp.linalg.norm(palm(model, q) - target)
+
+    def body(_, c):
+        a, b, x1, x2, f1, f2 = c
+        left = f1 < f2  # the minimum is in [a, x2]
+        a2, b2 = jnp.where(left, a, x1), jnp.where(left, x2, b)
+        n1 = jnp.where(left, b2 - _GOLD * (b2 - a2), x2)
+        n2 = jnp.where(left, x1, a2 + _GOLD * (b2 - a2))
+        fn = dist(jnp.where(left, n1, n2))
+        return (a2, b2, n1, n2, jnp.where(left, fn, f2), jnp.where(left, f1, fn))
+
+    a, b = 0.0 * h_max, h_max
+    x1, x2 = b - _GOLD * (b - a), a + _GOLD * (b - a)
+    a, b, x1, x2, f1, f2 = jax.lax.fori_loop(0, N_ITER, body,
+                                             (a, b, x1, x2, dist(x1), dist(x2)))
+    h = jnp.where(f1 < f2, x1, x2)
+    (q, qd, w), m1 = _advance(model, controller, params, hold, limits, t, y, m, h)
+    return h, jnp.minimum(f1, f2), q, qd, w, m1
+
+
+def _sample(traj: Trajectory, k: int):
+    mode = 0 if traj.mode is None else int(traj.mode[k])
+    return (float(traj.t[k]), (traj.q[k], traj.qd[k], traj.work[k]),
+            jnp.asarray(mode, jnp.int32))
+
+
+def palm_distances(model, traj: Trajectory, target) -> np.ndarray:
+    """(T,) m, the palm's distance to ``target`` at every sample."""
+    p = jax.vmap(lambda q: palm(model, q))(traj.q)
+    return np.linalg.norm(np.asarray(p) - np.asarray(target), axis=1)
+
+
+def first_crossing(model, traj: Trajectory, target, radius: float, *, controller=None,
+                   params=None, hold=None, limits=None, t_from: float = 0.0):
+    """The first instant in ``[t_from, failure)`` the palm is within ``radius`` m of
+    ``target`` (module docstring), or None.
+
+    Returns ``(k, t, q, qd, w, mode)``: ``k`` the first sample inside (the event lies in
+    ``(t[k-1], t[k]]``), then the event's time (s) and state."""
+    d = palm_distances(model, traj, target)
+    t = np.asarray(traj.t)
+    ok = (d < radius) & (t >= t_from - 1e-12)
+    if np.isfinite(float(traj.failed_at)):
+        ok &= t < float(traj.failed_at)
+    idx = np.nonzero(ok)[0]
+    if not len(idx):
+        return None
+    k = int(idx[0])
+    if k == 0 or t[k - 1] < t_from - 1e-12:  # inside from the first sample it may count
+        tk = float(t[k])
+        return (k, tk, traj.q[k], traj.qd[k], traj.work[k],
+                0 if traj.mode is None else int(traj.mode[k]))
+    t0, y, m = _sample(traj, k - 1)
+    dtype = traj.q.dtype
+    h, q, qd, w, m1 = _bisect_entry(model, controller, params, hold, limits,
+                                    jnp.asarray(t0, dtype), y, m,
+                                    jnp.asarray(t[k] - t0, dtype), jnp.asarray(target, dtype),
+                                    jnp.asarray(radius, dtype))
+    return k, t0 + float(h), q, qd, w, int(m1)
+
+
+def closest_approach(model, traj: Trajectory, target, *, controller=None, params=None,
+                     hold=None, limits=None, t_from: float = 0.0, until: int | None = None):
+    """The palm's closest approach to ``target`` over samples ``t >= t_from`` up to sample
+    ``until`` (inclusive; default the last finite one): ``(t, distance m, q)``. An interior
+    sample minimum is refined over the two steps around it; one at either end of the
+    window is the sample's own."""
+    d = palm_distances(model, traj, target)
+    t = np.asarray(traj.t)
+    ok = t >= t_from - 1e-12
+    if np.isfinite(float(traj.failed_at)):
+        ok &= t < float(traj.failed_at)
+    if until is not None:
+        ok &= np.arange(len(t)) <= until
+    if not ok.any():
+        return float("nan"), float("nan"), None
+    j = int(np.argmin(np.where(ok, d, np.inf)))
+    lo, hi = j - 1, j + 1
+    if lo < 0 or hi >= len(t) or not (ok[lo] and ok[hi]):
+        return float(t[j]), float(d[j]), traj.q[j]
+    t0, y, m = _sample(traj, lo)
+    dtype = traj.q.dtype
+    h, dist, q, _, _, _ = _golden_min(model, controller, params, hold, limits,
+                                      jnp.asarray(t0, dtype), y, m,
+                                      jnp.asarray(t[hi] - t0, dtype), jnp.asarray(target, dtype))
+    if float(dist) > d[j]:  # never worse than the sample (a kink at the window's edge)
+        return float(t[j]), float(d[j]), traj.q[j]
+    return t0 + float(h), float(dist), q
