@@ -48,6 +48,7 @@ from ..experiments._free_swing import (
 )
 from ..experiments._metrics import swing_features
 from ..experiments._report import joint_report, table81_row
+from ..sim._events import Control
 from ..sim._integrate import Trajectory, simulate
 from ..sim._solvers import RK4
 from ._session import EditSession, load_log, replay_state
@@ -243,7 +244,8 @@ def run_interactive(cfg: InteractiveConfig, out) -> dict:
                     n_steps=2 * session.n_steps, chunks=2, controller=open_loop,
                     params=session.control_points, hold=session._hold)  # half-step check
     summary = write_run(out, exp, traj, title=title, half_step=half,
-                        thesis=table81_row(cfg.model.name, cfg.table81))
+                        thesis=table81_row(cfg.model.name, cfg.table81),
+                        control=Control(open_loop, session.control_points, session._hold))
     summary.update(_features(cfg, traj))
     atomic_write_text(out / "config.toml", to_toml(cfg.resolved(),
                                                    header=f"resolved from {rel(cfg.source)}"))

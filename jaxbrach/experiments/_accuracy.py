@@ -94,22 +94,26 @@ def half_step_check(features: dict, half: dict) -> dict:
     """Compare a run's features with the same run at half the step (both dicts of
     :func:`~jaxbrach.experiments._metrics.swing_features` values as plain numbers):
     ``{"grasp_kept", "closest_approach_change_m", "peak_kinetic_change_J",
-    "com_upswing_max_change_m", "half_step": {...}}``."""
+    "com_upswing_max_change_m", "grasp_time_change_s", "half_step": {...}}`` (the grasp
+    time's change is None unless both grasp)."""
     out: dict = {"grasp_kept": bool(features["grasped"]) == bool(half["grasped"])}
     for k, name in (("closest_approach_m", "closest_approach_change_m"),
                     ("peak_kinetic_J", "peak_kinetic_change_J"),
                     ("com_upswing_max_m", "com_upswing_max_change_m")):
         a, b = features.get(k), half.get(k)
         out[name] = (abs(float(a) - float(b)) if a is not None and b is not None else None)
+    both = bool(features["grasped"]) and bool(half["grasped"])
+    out["grasp_time_change_s"] = (abs(float(features["grasp_time_s"])
+                                      - float(half["grasp_time_s"])) if both else None)
     out["half_step"] = {k: half.get(k) for k in FIGURES + ("grasped", "grasp_time_s")}
     return out
 
 
 def half_step_cell(check: dict | None) -> str:
-    """A table cell: ``grasp kept; Δ 2.1e-05 m, 0.0031 J, 1.2e-04 m`` — whether the
-    grasp (or the miss) survives dt/2, and how far the closest approach, the peak E_K and
-    the highest COM after the lowest point move (``**grasp lost**``/``**grasp gained**``
-    when it flips)."""
+    """A table cell: ``grasp kept; Δ 2.1e-05 m, 0.0031 J, 1.2e-04 m, 3e-06 s`` — whether
+    the grasp (or the miss) survives dt/2, and how far the closest approach, the peak E_K,
+    the highest COM after the lowest point and the grasp time move (``**grasp lost**`` /
+    ``**grasp gained**`` when it flips)."""
     if not check:
         return "-"
     was = check["half_step"].get("grasped")
@@ -117,7 +121,8 @@ def half_step_cell(check: dict | None) -> str:
         "**grasp gained**" if was else "**grasp lost**")
     parts = [f"{v:.2g} {unit}" for v, unit in (
         (check.get("closest_approach_change_m"), "m"), (check.get("peak_kinetic_change_J"), "J"),
-        (check.get("com_upswing_max_change_m"), "m")) if v is not None]
+        (check.get("com_upswing_max_change_m"), "m"), (check.get("grasp_time_change_s"), "s"))
+        if v is not None]
     return f"{kept}; Δ {', '.join(parts)}" if parts else kept
 
 
@@ -132,7 +137,7 @@ def summary_lines(summary: dict) -> list[str]:
     chk = summary.get("half_step_check")
     if chk:
         out.append(f"  at dt/2 ({chk['dt_s']} s): {half_step_cell(chk)} (closest "
-                   "approach, peak E_K, highest COM after the lowest point)")
+                   "approach, peak E_K, highest COM after the lowest point, grasp time)")
     out += [f"  {w}" for w in summary.get("warnings", [])]
     return out
 
@@ -146,7 +151,8 @@ def half_step_rollout(problem, points) -> Trajectory:
 
     return simulate(problem.model, problem.q0, problem.qd0, solver=RK4(problem.dt / 2),
                     n_steps=2 * problem.n_steps, chunks=2, controller=open_loop,
-                    params=problem.control_points(points), hold=problem.hold)
+                    params=problem.control_points(points), hold=problem.hold,
+                    limits=problem.limits)
 
 
 def table_cells(rec: dict) -> list[str]:
@@ -164,24 +170,30 @@ def table_cells(rec: dict) -> list[str]:
 
 
 TABLE_HEAD = ["integration error (of peak E_k)",
-              "dt/2: grasp; Δ closest, peak E_k, highest COM after the lowest point"]
+              "dt/2: grasp; Δ closest, peak E_k, highest COM after the lowest point, "
+              "grasp time"]
 TABLE_NOTE = ("Integration error: the work-energy residual max_t |E(t) - E(0) - W(t)| up "
               f"to the grasp over the peak kinetic energy, in bold beyond {ENERGY_TOLERANCE:g} "
               "(jaxbrach.experiments._accuracy); dt/2: the same controls simulated again at "
               "half the step — whether the grasp (or the miss) is kept, and how far (Δ, "
-              "absolute) the closest approach, the peak kinetic energy and the highest COM "
-              "after the lowest point move.")
+              "absolute) the closest approach, the peak kinetic energy, the highest COM "
+              "after the lowest point and the grasp time move.")
 
 
 def run_accuracy(problem, points, traj: Trajectory) -> dict:
     """``{"integration", "half_step_check"}`` of a search problem's rollout ``traj`` of
     ``points`` (J, n): the residual up to the grasp and the half-step check (it simulates
     the points again at dt / 2)."""
-    from ._metrics import swing_features
+    from ..control._points import open_loop
+    from ..sim._events import Control
+    from ._free_swing import located_features
+
+    ctl = Control(open_loop, problem.control_points(points), problem.hold, problem.limits)
 
     def feats(tr):
-        return {k: (bool(v) if k == "grasped" else float(v)) for k, v in swing_features(
-            problem.model, problem.scene, tr, 0.0).items()}
+        f, _ = located_features(problem.model, problem.scene, tr, 0.0, ctl)
+        return {k: (v if k == "events" else bool(v) if k == "grasped" else float(v))
+                for k, v in f.items()}
 
     f = feats(traj)
     t_g = f["grasp_time_s"] if f["grasped"] else None

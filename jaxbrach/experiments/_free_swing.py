@@ -44,13 +44,15 @@ from .._errors import ConfigError
 from .._toml import MAX_DT, check_run_length, existing_file, read_toml
 from ..control._tailored import tailored_controller
 from ..control._tailored_config import TailoredConfig, load_tailored
+from ..dynamics._dynamics import com_height, energy
 from ..dynamics._forces import HoldingBar
-from ..dynamics._kinematics import link_frames, palm
+from ..dynamics._kinematics import absolute_angles, link_frames, palm
 from ..model._load import load_model, model_to_dict, resolve_model_path
 from ..model._model import Model, to_device
 from ..model._scene import Scene, scene_from_table
+from ..sim._events import Control, cut_at_event, locate_swing
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
-from ..sim._sensors import phase_sequence
+from ..sim._sensors import Phase, phase_sequence
 from ..sim._solvers import RK4
 from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
@@ -220,6 +222,12 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                            controller=controller, controller_path=cpath)
 
 
+def experiment_control(cfg: FreeSwingConfig) -> Control:
+    """What :func:`experiment_trajectory` simulates with (to locate its events)."""
+    controller, params = cfg.controller_params()
+    return Control(controller, params, cfg.hold())
+
+
 def experiment_trajectory(cfg: FreeSwingConfig, *, refine: int = 1) -> Trajectory:
     """Simulate ``cfg``: its start, hold phase and (for tailored runs) controller.
     ``refine``: at ``dt / refine``, as ``refine`` calls of the run's own compiled program
@@ -280,9 +288,32 @@ def thesis_summary(model_name: str, row: str) -> dict:
     return out
 
 
+def located_features(model, scene, traj: Trajectory, release: float,
+                     control: Control | None = None) -> tuple[dict, tuple | None]:
+    """The swing's figures (``swing_features``, plain Python numbers) and its grasp event.
+
+    With ``control`` (what ``traj`` was simulated with) the grasp and the closest approach
+    are located between samples (``sim._events.locate_swing``) and replace the sampled
+    ones, and the other figures are taken up to the grasp's instant (the trajectory cut
+    there); ``feats["events"]`` says which (``"located"`` or ``"sampled"``)."""
+    if control is None:
+        feats = {k: v.item() for k, v in swing_features(model, scene, traj, release).items()}
+        return {**feats, "events": "sampled"}, None
+    loc = locate_swing(model, np.asarray(scene.target_bar), float(scene.grasp_radius), traj,
+                       control, t_from=release)
+    upto = traj if loc["event"] is None else cut_at_event(model, traj, loc["event"], control)
+    feats = {k: v.item() for k, v in swing_features(model, scene, upto, release).items()}
+    feats.update({k: loc[k] for k in ("grasped", "grasp_time_s", "closest_approach_m",
+                                      "closest_approach_time_s")}, events="located")
+    if loc["event"] is not None:  # the trunk at the grasp's instant
+        feats["trunk_at_closest_deg"] = float(np.degrees(
+            absolute_angles(model, upto.q[-1])[model.trunk_link]))
+    return feats, loc["event"]
+
+
 def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
               method: str | None = None, thesis: str | None = None,
-              half_step: Trajectory | None = None) -> dict:
+              half_step: Trajectory | None = None, control: Control | None = None) -> dict:
     """Write the run directory: trajectory.npz, summary.json, plots, resolved config.
 
     ``method`` labels a run that is not the experiment itself (e.g. a search started from
@@ -301,8 +332,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 
     model, scene = cfg.model, cfg.scene
     out.mkdir(parents=True, exist_ok=True)
+    feats, event = located_features(model, scene, traj, cfg.release, control)
     traj = jax.device_get(traj)  # host arrays: cutting and indexing compile nothing
-    feats = {k: v.item() for k, v in swing_features(model, scene, traj, cfg.release).items()}
     grasp_t = float(feats["grasp_time_s"]) if feats["grasped"] else None
     n_sim = int(traj.t.shape[0] - 1)
     acc = {"solver": "rk4", "dt_s": cfg.dt, **work_energy_residual(model, traj, grasp_t)}
@@ -311,10 +342,18 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     e = energy_series(model, traj)
     dist = palm_distance_series(model, scene, traj)
     phases = phase_sequence(model, scene, traj.t, traj.q, traj.qd, cfg.release)
-    traj = cut_at_grasp(traj, grasp_t)
-    n = traj.t.shape[0]
-    e = {k: np.asarray(v)[:n] for k, v in e.items()}
-    dist, phases = np.asarray(dist)[:n], np.asarray(phases)[:n]
+    if event is not None:  # up to the sample before the grasp, then the grasp's instant
+        k = event[0]
+        traj = jax.device_get(cut_at_event(model, traj, event, control))
+        e = {key: np.append(np.asarray(v)[:k], val) for (key, v), val in zip(
+            e.items(), _energies_at(model, traj.q[-1], traj.qd[-1]), strict=True)}
+        dist = np.append(np.asarray(dist)[:k], float(scene.grasp_radius))
+        phases = np.append(np.asarray(phases)[:k], Phase.GRASPED)
+    else:
+        traj = cut_at_grasp(traj, grasp_t)
+        n = traj.t.shape[0]
+        e = {k: np.asarray(v)[:n] for k, v in e.items()}
+        dist, phases = np.asarray(dist)[:n], np.asarray(phases)[:n]
     row = run_thesis_row(cfg) if thesis is None else thesis
     label = {"experiment": cfg.name} if method is None else {
         "experiment": method, "method": method, "start_experiment": cfg.name}
@@ -330,8 +369,7 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
         "integration": acc,
     }
     if half_step is not None:
-        hf = {k: v.item() for k, v in swing_features(model, scene, half_step,
-                                                     cfg.release).items()}
+        hf, _ = located_features(model, scene, half_step, cfg.release, control)
         summary["half_step_check"] = {"dt_s": cfg.dt / 2, **half_step_check(feats, hf)}
     if warn:
         summary["warnings"] = [warn]
@@ -370,6 +408,12 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 #: playing with the palm free (a 9-link FHC run was reported climbing to ~106 J by 1 s),
 #: which is no part of the swing; every figure of Table 8.1 is taken up to the grasp.
 AFTER_GRASP = "cut at the grasp: samples after the first grasp are not kept"
+
+
+def _energies_at(model, q, qd):
+    """kinetic J, potential J and COM height m of one state (``energy_series``'s keys)."""
+    ke, pe = energy(model, q, qd)
+    return float(ke), float(pe), float(com_height(model, q))
 
 
 def cut_at_grasp(traj: Trajectory, grasp_time: float | None) -> Trajectory:
@@ -416,7 +460,7 @@ def run_experiment(cfg: FreeSwingConfig, out: str | Path) -> dict:
     traj = experiment_trajectory(cfg)
     what = "free swing" if cfg.kind == "free_swing" else "tailored control"
     return write_run(Path(out), cfg, traj, title=f"{what}: {cfg.name} ({cfg.model.name})",
-                     half_step=half_step_trajectory(cfg))
+                     half_step=half_step_trajectory(cfg), control=experiment_control(cfg))
 
 
 ExperimentConfig = FreeSwingConfig

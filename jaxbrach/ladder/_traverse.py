@@ -43,8 +43,8 @@ from ..dynamics._dynamics import energy
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import link_frames, palm
 from ..search._problem import SearchProblem, load_problem
-from ..sim._events import closest_approach, first_crossing
-from ..sim._integrate import Trajectory, applied_torque, simulate
+from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
+from ..sim._integrate import Trajectory, simulate
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -209,22 +209,6 @@ def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, labe
     return x, evals, info
 
 
-def _with_event(model, traj: Trajectory, k: int, event, controller, params) -> Trajectory:
-    """``traj`` up to sample ``k - 1`` and then the event's state (its last sample)."""
-    _, t_e, q_e, qd_e, w_e, m_e = event
-    dtype = traj.q.dtype
-    t_e = jnp.asarray(t_e, dtype)
-    tau_e = applied_torque(model, controller, params, t_e, q_e, qd_e,
-                           None if traj.mode is None else jnp.asarray(m_e, jnp.int32))
-    cat = lambda a, b: jnp.concatenate([a[:k], jnp.asarray(b, a.dtype)[None]])  # noqa: E731
-    return Trajectory(t=cat(traj.t, t_e), q=cat(traj.q, q_e), qd=cat(traj.qd, qd_e),
-                      tau=cat(traj.tau, tau_e), work=cat(traj.work, w_e),
-                      failed_at=traj.failed_at,
-                      mode=None if traj.mode is None else cat(traj.mode, m_e),
-                      switches=None if traj.switches is None else cat(traj.switches, 0),
-                      unlocated=traj.unlocated)
-
-
 def _diagnose(model, scene, traj, closest) -> str:
     if float(traj.failed_at) != float("inf"):
         return f"the state became non-finite at {float(traj.failed_at):.3f} s"
@@ -324,12 +308,12 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     release = plan.release
     traj = play_swing(cfg, k, start, points)
     target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
-    ctl = dict(controller=controller, params=params, hold=hold)
-    event = first_crossing(model, traj, target, radius, t_from=release, **ctl)
+    ctl = Control(controller, params, hold)
+    event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())
     grasped = event is not None
     if grasped:
-        traj = _with_event(model, traj, event[0], event, controller, params)
-    closest = closest_approach(model, traj, target, t_from=release, **ctl)
+        traj = cut_at_event(model, traj, event, ctl)
+    closest = closest_approach(model, traj, target, t_from=release, **ctl._asdict())
     ke = np.asarray(jax.vmap(lambda a, b: energy(model, a, b)[0])(traj.q, traj.qd))
     qd_abs = np.abs(np.asarray(traj.qd))
     fi = np.unravel_index(int(np.argmax(qd_abs)), qd_abs.shape)

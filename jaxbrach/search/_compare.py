@@ -62,17 +62,18 @@ from ..control._points import fit_control_points, save_control_points
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
 from ..experiments._free_swing import (
     FreeSwingConfig,
+    experiment_control,
     experiment_trajectory,
     half_step_trajectory,
     load_experiment,
+    located_features,
     write_run,
 )
-from ..experiments._metrics import swing_features
 from ..experiments._report import TABLE_81, format_beyond, joint_report, spin_note
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._batch import gradient_runs, greedy_runs
 from ._greedy import stop_on_signals
-from ._objectives import rollout
+from ._objectives import rollout, rollout_control
 from ._problem import STRATEGIES, SearchProblem, load_problem
 from ._progress import Reporter
 from ._run import RunResult, load_checkpoint
@@ -265,15 +266,19 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
                                scene=start.scene, q0=start.q0, qd0=start.qd0)
 
 
-def _features(problem: SearchProblem, traj) -> dict:
-    return run_features(problem.model, problem.scene, traj, 0.0)
+def _features(problem: SearchProblem, traj, points) -> dict:
+    return run_features(problem.model, problem.scene, traj, 0.0,
+                        rollout_control(problem, points))
 
 
-def run_features(model, scene, traj, release: float) -> dict:
+def run_features(model, scene, traj, release: float, control=None) -> dict:
     """Table 8.1 figures of a rollout plus its fastest joint and excursions beyond the
-    joint ranges (``experiments._report.joint_report``), from the release to the grasp."""
-    f = swing_features(model, scene, traj, release)
-    out = {k: (bool(v) if k == "grasped" else float(v)) for k, v in f.items()}
+    joint ranges (``experiments._report.joint_report``), from the release to the grasp;
+    with ``control`` (what ``traj`` was simulated with) the grasp and closest approach
+    are located between samples (``experiments._free_swing.located_features``)."""
+    f, _ = located_features(model, scene, traj, release, control)
+    out = {k: (v if k == "events" else bool(v) if k == "grasped" else float(v))
+           for k, v in f.items()}
     t_end = out["grasp_time_s"] if out["grasped"] else float(traj.t[-1])
     return {**out, **joint_report(model, traj, release, t_end)}
 
@@ -317,7 +322,8 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
     limits = " with joint limits" if problem.limits is not None else ""
     summary = write_run(d, problem.experiment, traj,
                         title=f"{label}{limits} ({problem.model.name})", method=label,
-                        thesis=row, half_step=half_step_rollout(problem, res.points))
+                        thesis=row, half_step=half_step_rollout(problem, res.points),
+                        control=rollout_control(problem, res.points))
     if problem.limits is not None:  # what the rollout ran with (animate re-simulates it)
         lim = problem.limits
         summary["joint_limits"] = {
@@ -331,7 +337,7 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
     rec = res.to_json()
     for st in rec["stages"]:  # the history is for plotting: at most HISTORY_POINTS entries
         st["history"] = _thin(st["history"])
-    rec = {**rec, "label": label, "features": _features(problem, traj),
+    rec = {**rec, "label": label, "features": _features(problem, traj, res.points),
            "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
            "final_cost": res.final_cost,
            **{k: summary[k] for k in ("integration", "half_step_check", "warnings")
@@ -387,10 +393,12 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
         reporter.phase(f"{key}: rollout and figures")
         t = time.perf_counter()
         traj = experiment_trajectory(cfg)
+        ctl = experiment_control(cfg)
         summ = write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
-                         thesis=thesis_row(model, key, key), half_step=half_step_trajectory(cfg))
+                         thesis=thesis_row(model, key, key), half_step=half_step_trajectory(cfg),
+                         control=ctl)
         rows.append({"label": key, "key": key, "strategy": "-", "method": key,
-                     "features": run_features(cfg.model, cfg.scene, traj, cfg.release),
+                     "features": run_features(cfg.model, cfg.scene, traj, cfg.release, ctl),
                      "final_cost": float("nan"), "rollouts": 1,
                      "wall_time_s": time.perf_counter() - t, "history": [],
                      **{k: summ[k] for k in ("integration", "half_step_check") if k in summ}})

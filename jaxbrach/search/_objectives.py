@@ -73,6 +73,7 @@ from ..control._points import open_loop
 from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
 from ..dynamics._kinematics import link_frames, palm
+from ..sim._events import Control
 from ..sim._integrate import Trajectory, _vector_field, rk4_step, simulate
 from ..sim._solvers import RK4
 from ._problem import SearchProblem, Stage
@@ -244,6 +245,11 @@ def stage_cost(problem: SearchProblem, stage: Stage, traj: Trajectory) -> Array:
 
 
 # ---------------------------------------------------------------- rollouts
+
+def rollout_control(problem: SearchProblem, points) -> Control:
+    """What :func:`rollout` simulates ``points`` with (to locate its events)."""
+    return Control(open_loop, problem.control_points(points), problem.hold, problem.limits)
+
 
 def rollout(problem: SearchProblem, points, n_steps: int | None = None, *,
             remat: bool = False) -> Trajectory:

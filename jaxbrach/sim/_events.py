@@ -21,17 +21,27 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..dynamics._kinematics import palm
-from ._integrate import Trajectory, _mode_fn, _vector_field
+from ._integrate import Trajectory, _mode_fn, _vector_field, applied_torque
 from ._switched import switched_step
 
 N_ITER = 48  # bisection / golden-section iterations: the step's fraction to ~1e-10
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+class Control(NamedTuple):
+    """What a trajectory was simulated with, for locating its events again."""
+
+    controller: object = None
+    params: object = None
+    hold: object = None
+    limits: object = None
 
 
 def _advance(model, controller, params, hold, limits, t, y, m, h):
@@ -168,3 +178,39 @@ def closest_approach(model, traj: Trajectory, target, *, controller=None, params
     if float(dist) > d[j]:  # never worse than the sample (a kink at the window's edge)
         return float(t[j]), float(d[j]), traj.q[j]
     return t0 + float(h), float(dist), q
+
+
+def cut_at_event(model, traj: Trajectory, event, control: Control) -> Trajectory:
+    """``traj`` up to the sample before the event, then the event's state as its last sample
+    (``event`` from :func:`first_crossing`)."""
+    k, t_e, q_e, qd_e, w_e, m_e = event
+    dtype = traj.q.dtype
+    t_e = jnp.asarray(t_e, dtype)
+    tau_e = applied_torque(model, control.controller, control.params, t_e, q_e, qd_e,
+                           None if traj.mode is None else jnp.asarray(m_e, jnp.int32))
+
+    def cat(a, b):
+        return jnp.concatenate([a[:k], jnp.asarray(b, a.dtype)[None]])
+
+    return Trajectory(t=cat(traj.t, t_e), q=cat(traj.q, q_e), qd=cat(traj.qd, qd_e),
+                      tau=cat(traj.tau, tau_e), work=cat(traj.work, w_e),
+                      failed_at=traj.failed_at,
+                      mode=None if traj.mode is None else cat(traj.mode, m_e),
+                      switches=None if traj.switches is None else cat(traj.switches, 0),
+                      unlocated=traj.unlocated)
+
+
+def locate_swing(model, target, radius: float, traj: Trajectory, control: Control,
+                 t_from: float = 0.0) -> dict:
+    """A swing's grasp and closest approach, located: ``{"grasped", "grasp_time_s",
+    "closest_approach_m", "closest_approach_time_s", "event"}`` (``event`` for
+    :func:`cut_at_event`, None on a miss). The closest approach is taken up to the grasp
+    (where it is the grasp radius) or over the whole run after ``t_from``."""
+    kw = control._asdict()
+    ev = first_crossing(model, traj, target, radius, t_from=t_from, **kw)
+    if ev is not None:
+        return {"grasped": True, "grasp_time_s": ev[1], "closest_approach_m": float(radius),
+                "closest_approach_time_s": ev[1], "event": ev}
+    t_c, d_c, _ = closest_approach(model, traj, target, t_from=t_from, **kw)
+    return {"grasped": False, "grasp_time_s": float("nan"), "closest_approach_m": d_c,
+            "closest_approach_time_s": t_c, "event": None}

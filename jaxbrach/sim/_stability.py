@@ -84,21 +84,27 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
     dt : the RK4 step, s.
     stride : check every ``stride``-th sample (the first always).
 
-    Returns a JSON-ready dict: ``max_abs_lambda_dt``, ``min_real_lambda_dt`` (over all
-    eigenvalues), ``max_amplification`` (``|R(λ dt)|``, all eigenvalues) at
-    ``worst_time_s`` (s); ``max_amplification_damped`` over the eigenvalues the verdict
-    uses (``Re λ <= NEUTRAL_REL |λ|``) at ``worst_damped_time_s``; ``stable`` (bool);
-    ``dt_stable_s``, the largest ``dt / 2^k`` (k <= MAX_HALVINGS) that would put every
-    such sampled eigenvalue inside the region (None if none does); ``dt_s``, ``bound``,
-    ``samples`` (checked) and ``skipped`` (non-finite Jacobians, excluded).
+    Returns a JSON-ready dict:
+
+    * ``stable`` (bool): the verdict, ``max_amplification_damped <= 1 + AMPLIFICATION_TOL``;
+    * ``max_amplification_damped``: max ``|R(λ dt)|`` over the eigenvalues the verdict uses
+      (``Re λ <= NEUTRAL_REL |λ|``), at ``worst_damped_time_s`` (s);
+      ``first_unstable_time_s``: the first sample above the bound (None if stable);
+    * ``max_amplification``: max ``|R(λ dt)|`` over all eigenvalues (growing modes too),
+      at ``worst_time_s``; ``max_abs_lambda_dt``; ``min_real_lambda_dt`` (most negative);
+    * ``dt_stable_s``: the largest ``dt / 2^k`` (k <= MAX_HALVINGS) putting every sampled
+      eigenvalue of the verdict inside the region, the trajectory held fixed (None: none);
+    * ``dt_s``, ``failed_at_s`` (None if the run stayed finite), ``bound`` (the criterion),
+      ``samples`` (checked), ``skipped`` (non-finite Jacobians, left out).
     """
     stride = int(stride)
     if stride < 1:
         raise ValueError(f"stride: expected a positive integer, got {stride}")
     dt = float(dt)
+    failed_at = float(traj.failed_at)
     t_all = np.asarray(traj.t)
     idx = np.arange(0, t_all.shape[0], stride)
-    idx = idx[t_all[idx] < float(traj.failed_at)]
+    idx = idx[t_all[idx] < failed_at]
     mode = None if traj.mode is None else jnp.asarray(traj.mode)[idx]
     jac = np.asarray(_jacobians(model, params, hold, limits, jnp.asarray(traj.t)[idx],
                                 jnp.asarray(traj.q)[idx], jnp.asarray(traj.qd)[idx], mode,
@@ -110,27 +116,26 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
     z = np.linalg.eigvals(jac) * dt                  # (K, 2n) λ dt
     amp = np.abs(rk4_amplification(z))
     counted = z.real <= NEUTRAL_REL * np.abs(z)
-    amp_d = np.where(counted, amp, -np.inf)
-    k_all = int(np.argmax(amp.max(axis=1)))
-    k_d = int(np.argmax(amp_d.max(axis=1)))
-    worst_d = float(amp_d.max())
-    stable = bool(worst_d <= 1.0 + AMPLIFICATION_TOL)
-    dt_stable = None
-    zc = z[counted]
+    amp_d = np.where(counted, amp, 0.0).max(axis=1)  # (K,)
+    bad = np.flatnonzero(amp_d > 1.0 + AMPLIFICATION_TOL)
+    dt_stable, zc = None, z[counted]
     for k in range(MAX_HALVINGS + 1):
         if zc.size == 0 or np.abs(rk4_amplification(zc / 2**k)).max() <= 1 + AMPLIFICATION_TOL:
             dt_stable = dt / 2**k
             break
+    k_all, k_d = int(np.argmax(amp.max(axis=1))), int(np.argmax(amp_d))
     return {
-        "stable": stable,
+        "stable": bool(bad.size == 0),
         "dt_s": dt,
-        "max_abs_lambda_dt": float(np.abs(z).max()),
-        "min_real_lambda_dt": float(z.real.min()),
+        "max_amplification_damped": float(amp_d[k_d]),
+        "worst_damped_time_s": float(t[k_d]),
+        "first_unstable_time_s": float(t[bad[0]]) if bad.size else None,
         "max_amplification": float(amp.max()),
         "worst_time_s": float(t[k_all]),
-        "max_amplification_damped": worst_d if math.isfinite(worst_d) else 0.0,
-        "worst_damped_time_s": float(t[k_d]),
+        "max_abs_lambda_dt": float(np.abs(z).max()),
+        "min_real_lambda_dt": float(z.real.min()),
         "dt_stable_s": dt_stable,
+        "failed_at_s": failed_at if math.isfinite(failed_at) else None,
         "bound": BOUND,
         "samples": int(jac.shape[0]),
         "skipped": int((~finite).sum()),
@@ -142,14 +147,16 @@ def stability_warning(report: dict, run: str) -> str | None:
     region, else None."""
     if report["stable"]:
         return None
-    dt = report["dt_s"]
-    s = report.get("dt_stable_s")
-    if s is None:
+    dt, s = report["dt_s"], report["dt_stable_s"]
+    if report["failed_at_s"] is not None:
+        advice = f"the state became non-finite at t = {report['failed_at_s']:.3g} s; reduce dt_s"
+    elif s is None:
         advice = f"reduce dt_s by more than 2^{MAX_HALVINGS}"
     else:
         k = round(math.log2(dt / s))
         advice = "halve dt_s" if k == 1 else f"divide dt_s by {2**k} (to {s * 1e3:g} ms)"
     return (f"WARNING: {run}: RK4 at dt = {dt * 1e3:g} ms left its stability region "
             f"(|R(λ dt)| up to {report['max_amplification_damped']:.3g} at "
-            f"t = {report['worst_damped_time_s']:.3g} s, Re(λ) dt down to "
-            f"{report['min_real_lambda_dt']:.3g}; bound -{RK4_REAL_BOUND:.3f}): {advice}")
+            f"t = {report['worst_damped_time_s']:.3g} s, first at "
+            f"{report['first_unstable_time_s']:.3g} s; Re(λ) dt down to "
+            f"{report['min_real_lambda_dt']:.3g}, bound -{RK4_REAL_BOUND:.3f}): {advice}")
