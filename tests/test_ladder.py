@@ -302,7 +302,8 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
 @pytest.mark.slow
 def test_batched_traverse_matches_the_python_traverse():
     """ladder._batch.traverse_tailored (one traced function, vmappable) gives the swings of
-    the Python traverse: same grasp samples, closest approaches and catch losses."""
+    the Python traverse: the same located grasps, closest approaches and catch losses (the
+    same bisection, compiled in another program: equal to rounding)."""
     import dataclasses
 
     from jaxbrach.control._tailored_config import load_tailored
@@ -321,7 +322,7 @@ def test_batched_traverse_matches_the_python_traverse():
                             grasp_radius=float(cfg.scene.grasp_radius))
     assert [s.grasped for s in tr.swings] == list(np.asarray(out["caught"]))
     np.testing.assert_allclose(out["grasp_time_s"], [s.grasp_time for s in tr.swings],
-                               atol=1e-12)
+                               atol=1e-9)
     np.testing.assert_allclose(out["closest_m"], [s.closest for s in tr.swings], atol=1e-9)
     np.testing.assert_allclose(out["energy_lost_J"], [s.catch.energy_lost for s in tr.swings],
                                atol=1e-8)

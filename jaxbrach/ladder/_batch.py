@@ -1,10 +1,11 @@
 """Whole traverses as one traced function: tailored control over many swings, vmappable.
 
 :func:`traverse_tailored` plays a tailored controller swing after swing along a ladder in
-pure JAX: each swing is a fixed-length rollout (``n_steps`` of ``dt``), its grasp the first
-sample within the grasp radius of its bar after the release, the catch
-(``_reroot._catch_core``) applied to that sample's state, and the next swing starts there
-(its pivot where the palm caught the bar). Everything a candidate controller changes —
+pure JAX: each swing is a fixed-length rollout (``n_steps`` of ``dt``), its grasp the
+instant the palm enters the grasp radius of its bar after the release (located between
+samples as ``sim._events`` does), the catch (``_reroot._catch_core``) applied to the state
+at that instant, and the next swing starts there (its pivot where the palm caught the
+bar); a miss's closest approach is the located minimum too. Everything a candidate controller changes —
 gains, desired angles, release time, the bars themselves — is an array, so ``jax.vmap``
 runs thousands of candidate traverses (or scenes) in one call: the ladder counterpart of
 the tailored tuner's batched trials (thesis §8.2.4). The Python traverse of ``_traverse``
@@ -24,6 +25,7 @@ from ..dynamics._dynamics import energy
 from ..dynamics._forces import HoldingBar
 from ..dynamics._kinematics import palm
 from ..model._model import Model
+from ..sim._events import _bisect_entry, _golden_min
 from ..sim._integrate import _simulate
 from ._reroot import _catch_core, mirror_map, reroot
 
@@ -59,19 +61,36 @@ def traverse_tailored(model: Model, params: TailoredParams, bars, q0, qd0, rear,
                        jnp.asarray(0.0, dtype), n_steps=n_steps,
                        controller=tailored_controller)
         d = jnp.linalg.norm(jax.vmap(lambda a: palm(m, a))(tr.q) - bars[k + 1], axis=1)
-        ok = (d < grasp_radius) & (t >= rel - 1e-12) & (t < tr.failed_at)
+        after = (t >= rel - 1e-12) & (t < tr.failed_at)
+        ok = (d < grasp_radius) & after
         hit = jnp.any(ok) & alive
         i = jnp.where(jnp.any(ok), jnp.argmax(ok), n_steps)
-        upto = jnp.arange(n_steps + 1) <= i
-        closest = jnp.min(jnp.where(upto & (t >= rel - 1e-12), d, jnp.inf))
+        ctl = ((m, p), hold, None)
+        # the grasp's instant: from the sample before the first one inside (sim._events)
+        j = jnp.maximum(i - 1, 0)
+        y = (tr.q[j], tr.qd[j], tr.work[j])
+        inside_first = (i == 0) | ~after[j]
+        h, qe, qde, _, _ = _bisect_entry(m, tailored_controller, *ctl, t[j], y, tr.mode[j],
+                                         t[i] - t[j], bars[k + 1], grasp_radius)
+        t_hit = jnp.where(inside_first, t[i], t[j] + h)
+        qi = jnp.where(inside_first, tr.q[i], qe)
+        qdi = jnp.where(inside_first, tr.qd[i], qde)
+        # a miss: the located minimum around the closest sample after the release
+        jm = jnp.argmin(jnp.where(after, d, jnp.inf))
+        lo = jnp.clip(jm - 1, 0, n_steps - 1)
+        hm, dm, *_ = _golden_min(m, tailored_controller, *ctl, t[lo],
+                                 (tr.q[lo], tr.qd[lo], tr.work[lo]), tr.mode[lo],
+                                 t[jnp.minimum(lo + 2, n_steps)] - t[lo], bars[k + 1])
+        closest = jnp.where(jnp.any(ok), grasp_radius, jnp.minimum(dm, d[jm]))
+        upto = jnp.arange(n_steps + 1) < i
         ke = jax.vmap(lambda a, b: energy(m, a, b)[0])(tr.q, tr.qd)
-        peak = jnp.max(jnp.where(upto, ke, -jnp.inf))
-        qi, qdi = tr.q[i], tr.qd[i]
+        ke_hit = energy(m, qi, qdi)[0]
+        peak = jnp.maximum(jnp.max(jnp.where(upto, ke, -jnp.inf)), ke_hit)
         a2, q2, qd2, _, _ = _catch_core(m, rr, perm, model, qi, qdi)
-        lost = ke[i] - energy(model.replace(anchor=a2), q2, qd2)[0]
+        lost = ke_hit - energy(model.replace(anchor=a2), q2, qd2)[0]
         nxt = (jnp.where(hit, a2, anchor), jnp.where(hit, anchor, rear_k),
                jnp.where(hit, q2, qi), jnp.where(hit, qd2, qdi), hit)
-        return nxt, (hit, jnp.where(hit, t[i], jnp.nan), closest, peak,
+        return nxt, (hit, jnp.where(hit, t_hit, jnp.nan), closest, peak,
                      jnp.where(hit, lost, jnp.nan))
 
     init = (bars[0], jnp.asarray(rear, dtype), jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype),

@@ -1,0 +1,199 @@
+"""Is every shipped result converged in its step? Writes ``results/convergence.md``.
+
+Each shipped run is simulated at its own step and again at half of it, and compared by
+``jaxbrach.experiments._convergence`` (verdicts, located grasp times and closest
+approaches, the energy each catch removes, peak E_k, the work-energy residual; bounds in
+its ``TOLERANCES``):
+
+* the free swings and tailored experiments of ``configs/experiments/``;
+* every ladder of ``configs/ladders/`` (each swing re-run at half the step: a tailored
+  swing is its controller, so the whole traverse is simulated again);
+* the searched rows of ``results/compare/*/``: each row's committed control points
+  replayed open loop at the search's step and at half of it (a search's result is its
+  control; the search itself is not repeated).
+
+Usage: ``python scripts/convergence.py [--only experiments,ladders,compare]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+from jaxbrach.control._points import load_control_points  # noqa: E402
+from jaxbrach.experiments._convergence import (  # noqa: E402
+    TOLERANCES,
+    compare,
+    measure,
+    measure_traverse,
+)
+from jaxbrach.experiments._free_swing import (  # noqa: E402
+    experiment_control,
+    experiment_trajectory,
+    load_experiment,
+)
+from jaxbrach.io._files import atomic_write_text  # noqa: E402
+from jaxbrach.ladder import load_ladder, run_traverse  # noqa: E402
+from jaxbrach.search._objectives import rollout, rollout_control  # noqa: E402
+from jaxbrach.search._problem import load_problem  # noqa: E402
+from jaxbrach.sim._solvers import RK4  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "convergence.md"
+HEAD = ("| run | dt [s] | verdict at dt | at dt/2 | Δ grasp time [s] | Δ closest [m] | "
+        "Δ lost at catch [J] | Δ peak E_k | residual at dt | converged |")
+NOT_COVERED = [
+    ("sweep/three_link_phc", "a sweep point's control replays like a compare row; not yet "
+     "wired into this script"),
+    ("integrate/*", "a recipe stitches intervals of different controllers; its events are "
+     "sampled (summary: events = sampled) and it is not re-run here yet"),
+    ("interactive/*", "not re-run here yet"),
+    ("robustness/*", "not re-run here yet (each cell is a search)"),
+    ("ladders/gait_*", "not re-run here yet (the 9-link gait never converged: see the "
+     "gaits issue)"),
+]
+
+
+def _g(v, spec=".2g"):
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def _verdict(m: dict) -> str:
+    return (f"grasp {m['grasp_time_s']:.4f} s" if m["grasped"]
+            else f"miss ({m['closest_approach_m']:.4f} m)")
+
+
+def _row(name: str, dt: float, a: dict, b: dict, c: dict) -> str:
+    ok = "yes" if c["ok"] else "**no**: " + ", ".join(c["fails"])
+    return (f"| {name} | {dt:g} | {_verdict(a)} | {_verdict(b)} | {_g(c['d_grasp_time_s'])} | "
+            f"{_g(c['d_closest_m'])} | {_g(c['d_energy_lost_J'])} | "
+            f"{_g(100 * c['d_peak_rel'], '.2g')} % | {_g(c['residual'])} | {ok} |")
+
+
+def experiments(say) -> list[str]:
+    rows = []
+    for path in sorted((ROOT / "configs" / "experiments").glob("*.toml")):
+        cfg = load_experiment(path)
+        ctl = experiment_control(cfg)
+        a = measure(cfg.model, cfg.scene, experiment_trajectory(cfg), cfg.release, ctl)
+        b = measure(cfg.model, cfg.scene, experiment_trajectory(cfg, refine=2), cfg.release,
+                    ctl)
+        c = compare(a, b)
+        rows.append((_row(path.stem, cfg.dt, a, b, c), c["ok"]))
+        say(f"experiment {path.stem}: {'ok' if c['ok'] else c['fails']}")
+    return rows
+
+
+def ladders(say) -> list[str]:
+    rows = []
+    for path in sorted((ROOT / "configs" / "ladders").glob("*.toml")):
+        cfg = load_ladder(path)
+        t0 = time.perf_counter()
+        tra = measure_traverse(run_traverse(cfg))
+        trb = measure_traverse(run_traverse(cfg.with_solver(cfg.solver.halved())))
+        say(f"ladder {path.stem}: both steps in {time.perf_counter() - t0:.0f} s")
+        for k in range(max(len(tra), len(trb))):
+            if k >= len(tra) or k >= len(trb):
+                rows.append((f"| {path.stem} swing {k + 1} | {cfg.dt:g} | "
+                             f"{'-' if k >= len(tra) else _verdict(tra[k])} | "
+                             f"{'-' if k >= len(trb) else _verdict(trb[k])} | - | - | - | - "
+                             "| - | **no**: the traverses stop at different swings |", False))
+                continue
+            c = compare(tra[k], trb[k])
+            rows.append((_row(f"{path.stem} swing {k + 1}", cfg.dt, tra[k], trb[k], c),
+                         c["ok"]))
+    return rows
+
+
+def compares(say) -> list[str]:
+    rows = []
+    for d in sorted((ROOT / "results" / "compare").iterdir()):
+        settings = json.loads((d / "settings.json").read_text())
+        config = ROOT / settings["config"]
+        with open(d / "table.csv", newline="") as f:
+            table = list(csv.DictReader(f))
+        problems = {}
+        for r in table:
+            label, strategy = r["method"], r["strategy"]
+            cp_path = d / label / "control_points.json"
+            if strategy == "-" or not cp_path.exists():
+                continue  # free swing and tailored: the experiments' own section
+            if strategy not in problems:
+                problems[strategy] = load_problem(config, strategy)
+            prob = problems[strategy]
+            cp, _ = load_control_points(cp_path, prob.model)
+            pts = np.asarray(cp.points)
+            ctl = rollout_control(prob, pts)
+            a = measure(prob.model, prob.scene, rollout(prob, pts), 0.0, ctl)
+            half = jax.device_get(_half(prob, pts))
+            b = measure(prob.model, prob.scene, half, 0.0, ctl)
+            c = compare(a, b)
+            rows.append((_row(f"compare/{d.name} {label}", prob.dt, a, b, c), c["ok"]))
+        say(f"compare {d.name}: {len(table)} rows")
+    return rows
+
+
+def _half(prob, pts):
+    from jaxbrach.control._points import open_loop
+    from jaxbrach.sim._integrate import simulate
+
+    return simulate(prob.model, prob.q0, prob.qd0, solver=RK4(prob.dt / 2),
+                    n_steps=2 * prob.n_steps, chunks=2, controller=open_loop,
+                    params=prob.control_points(pts), hold=prob.hold, limits=prob.limits)
+
+
+SECTIONS = {"experiments": ("Experiments (`configs/experiments/`)", experiments),
+            "ladders": ("Ladders (`configs/ladders/`), swing by swing", ladders),
+            "compare": ("Searched compare rows (`results/compare/*/`), control replayed",
+                        compares)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--only", default=",".join(SECTIONS),
+                    help=f"comma-separated sections ({', '.join(SECTIONS)})")
+    args = ap.parse_args(argv)
+    only = [s for s in args.only.split(",") if s]
+    bad = [s for s in only if s not in SECTIONS]
+    if bad:
+        ap.error(f"--only: unknown section(s) {bad}; expected some of {list(SECTIONS)}")
+    t0 = time.perf_counter()
+    lines = ["# Convergence of the shipped results", "",
+             "Made by `python scripts/convergence.py`: every shipped run at its own step and "
+             "again at half of it (`jaxbrach.experiments._convergence`). Converged means: the "
+             "same grasp/miss verdicts, grasp times within "
+             f"{TOLERANCES['grasp_time_s'] * 1e3:g} ms, closest approaches within "
+             f"{TOLERANCES['closest_approach_m'] * 1e3:g} mm, the energy a catch removes "
+             f"within {TOLERANCES['energy_lost_J']:g} J, the peak kinetic energy within "
+             f"{TOLERANCES['peak_kinetic_rel'] * 100:g} %, and a work-energy residual at the "
+             f"run's step of at most {TOLERANCES['residual']:g} of its peak kinetic energy. "
+             "Grasps and closest approaches are located between samples (a grasped run's "
+             "closest approach is the grasp radius).", ""]
+    failed = 0
+    for key in only:
+        title, fn = SECTIONS[key]
+        rows = fn(lambda m: print(m, flush=True))
+        failed += sum(not ok for _, ok in rows)
+        lines += [f"## {title}", "", HEAD, "|" + "---|" * 10, *(r for r, _ in rows), ""]
+    lines += ["## Not checked by this script yet", "",
+              *(f"- `{name}`: {why}." for name, why in NOT_COVERED), "",
+              f"{failed} row(s) not converged; {time.perf_counter() - t0:.0f} s "
+              f"(jax {jax.__version__}).", ""]
+    atomic_write_text(OUT, "\n".join(lines))
+    print(f"wrote {OUT.relative_to(ROOT)}: {failed} row(s) not converged")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
