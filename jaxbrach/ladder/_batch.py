@@ -5,11 +5,12 @@ pure JAX: each swing is a fixed-length rollout (``n_steps`` of ``dt``), its gras
 instant the palm enters the grasp radius of its bar after the release (located between
 samples as ``sim._events`` does), the catch (``_reroot._catch_core``) applied to the state
 at that instant, and the next swing starts there (its pivot where the palm caught the
-bar); a miss's closest approach is the located minimum too. Everything a candidate controller changes —
-gains, desired angles, release time, the bars themselves — is an array, so ``jax.vmap``
-runs thousands of candidate traverses (or scenes) in one call: the ladder counterpart of
-the tailored tuner's batched trials (thesis §8.2.4). The Python traverse of ``_traverse``
-gives the same swings (tested); this form returns only what a score needs.
+bar); a miss's closest approach is the located minimum too. Everything a candidate
+controller changes — gains, desired angles, release time, the bars themselves — is an
+array, so ``jax.vmap`` runs thousands of candidate traverses (or scenes) in one call: the
+ladder counterpart of the tailored tuner's batched trials (thesis §8.2.4). The Python
+traverse of ``_traverse`` gives the same swings (tested); this form returns only what a
+score needs.
 """
 
 from __future__ import annotations

@@ -104,13 +104,16 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
     failed_at = float(traj.failed_at)
     t_all = np.asarray(traj.t)
     idx = np.arange(0, t_all.shape[0], stride)
-    idx = idx[t_all[idx] < failed_at]
+    # every strided sample is linearised (one program per run length, whatever failed_at);
+    # those from the blow-up on (the frozen state) are dropped here
     mode = None if traj.mode is None else jnp.asarray(traj.mode)[idx]
     jac = np.asarray(_jacobians(model, params, hold, limits, jnp.asarray(traj.t)[idx],
                                 jnp.asarray(traj.q)[idx], jnp.asarray(traj.qd)[idx], mode,
                                 controller=controller), dtype=np.float64)
+    alive = t_all[idx] < failed_at
+    jac, t = jac[alive], t_all[idx][alive]
     finite = np.all(np.isfinite(jac), axis=(1, 2))
-    jac, t = jac[finite], t_all[idx][finite]
+    jac, t = jac[finite], t[finite]
     if jac.shape[0] == 0:
         raise ValueError("stability: no sample with a finite Jacobian to check")
     z = np.linalg.eigvals(jac) * dt                  # (K, 2n) λ dt
