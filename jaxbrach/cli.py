@@ -295,6 +295,13 @@ def cmd_brachiate(args) -> int:
     from .ladder import brachiate, load_ladder
 
     cfg = load_ladder(path)
+    if args.dt is not None:
+        from ._errors import ConfigError
+        from .sim import RK4
+
+        if not 1e-5 <= args.dt <= 0.05:
+            raise ConfigError("command line", "--dt", "a step in [1e-5, 0.05] s", args.dt)
+        cfg = cfg.with_solver(RK4(args.dt))
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
     from .io import check_output_dir
@@ -474,6 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--resume", action="store_true", help="continue the traverse checkpointed "
                     "in the run directory")
     br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
+    br.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
+                    "config's [solver] dt_s (e.g. half of it, to check convergence)")
     br.add_argument("--out", help="run directory (default: results/runs/brachiate_<name>)")
     br.set_defaults(func=cmd_brachiate)
     ga = sub.add_parser("gait", help="a periodic gait on a regular ladder: one swing whose "

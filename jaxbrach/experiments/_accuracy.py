@@ -134,6 +134,11 @@ def summary_lines(summary: dict) -> list[str]:
     if acc:
         out.append(f"  {accuracy_line(acc)}, {acc.get('solver', 'rk4')} dt "
                    f"{acc.get('dt_s')} s")
+        st = acc.get("stability")
+        if st:
+            out.append(f"  RK4 stability: |R(λ dt)| up to {st['max_amplification_damped']:.6g} "
+                       f"on the damped modes, Re(λ) dt down to {st['min_real_lambda_dt']:.3g} "
+                       f"({'inside' if st['stable'] else 'OUTSIDE'} the region)")
     chk = summary.get("half_step_check")
     if chk:
         out.append(f"  at dt/2 ({chk['dt_s']} s): {half_step_cell(chk)} (closest "

@@ -54,6 +54,7 @@ from ..sim._events import Control, cut_at_event, locate_swing
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import Phase, phase_sequence
 from ..sim._solvers import RK4
+from ..sim._stability import stability, stability_warning
 from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, joint_report, table81_row, thesis_figures
@@ -336,8 +337,13 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     traj = jax.device_get(traj)  # host arrays: cutting and indexing compile nothing
     grasp_t = float(feats["grasp_time_s"]) if feats["grasped"] else None
     n_sim = int(traj.t.shape[0] - 1)
+    run = method or cfg.name
     acc = {"solver": "rk4", "dt_s": cfg.dt, **work_energy_residual(model, traj, grasp_t)}
-    warn = accuracy_warning(acc, f"{cfg.name}")
+    warns = [w for w in [accuracy_warning(acc, run)] if w]
+    if control is not None:  # up to the grasp: RK4 inside its stability region?
+        acc["stability"] = stability(model, control.controller, control.params, traj, cfg.dt,
+                                     hold=control.hold, limits=control.limits, t_end=grasp_t)
+        warns += [w for w in [stability_warning(acc["stability"], run)] if w]
     # the series of the whole run, then cut: one compiled program per run length
     e = energy_series(model, traj)
     dist = palm_distance_series(model, scene, traj)
@@ -371,8 +377,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     if half_step is not None:
         hf, _ = located_features(model, scene, half_step, cfg.release, control)
         summary["half_step_check"] = {"dt_s": cfg.dt / 2, **half_step_check(feats, hf)}
-    if warn:
-        summary["warnings"] = [warn]
+    if warns:
+        summary["warnings"] = warns
     t_end = float(feats["grasp_time_s"]) if feats["grasped"] else float(traj.t[-1])
     summary.update(joint_report(model, traj, cfg.release, t_end))  # release to grasp
     save_npz(out / "trajectory.npz", t=traj.t, q=traj.q, qd=traj.qd, tau=traj.tau,

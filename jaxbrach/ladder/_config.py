@@ -139,8 +139,10 @@ class LadderConfig:
         return dataclasses.replace(self, solver=solver)
 
     def digest(self) -> str:
-        """sha256 of the config's contents and every file it names (for --resume)."""
+        """sha256 of the config's contents, its solver (a command-line step too) and every
+        file it names (for --resume)."""
         h = hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode())
+        h.update(json.dumps(self.solver.describe(), sort_keys=True).encode())
         files = {self.start_ref} | {p.search for p in self.plans} | \
             {p.controller for p in self.plans}
         for f in sorted(x for x in files if x):

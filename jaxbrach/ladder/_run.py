@@ -42,6 +42,7 @@ from ..experiments._accuracy import (
     worst_of,
 )
 from ..io._files import atomic_write_text, save_npz, to_toml, write_json
+from ..sim._stability import stability_warning
 from ._config import LadderConfig
 from ._traverse import (
     CHECKPOINT_FORMAT,
@@ -152,11 +153,23 @@ def traverse_series(tr: Traverse) -> dict[str, np.ndarray]:
 
 def traverse_accuracy(tr: Traverse) -> dict:
     """``{"integration": ..., ["warnings": [...]]}``: every swing's work-energy residual
-    up to its catch (its own re-rooted model), the worst of them against the tolerance."""
+    up to its catch (its own re-rooted model), the worst of them against the tolerance,
+    and the RK4 stability check of every swing (``sim._stability``; the worst swing's
+    report, a warning for each swing outside the region)."""
     accs = [work_energy_residual(swing_model(tr.config, s)[0], s.traj) for s in tr.swings]
     rec = {"solver": "rk4", "dt_s": tr.config.dt, **worst_of(accs)}
-    warn = accuracy_warning(rec, f"swing {rec['worst_swing']}") if accs else None
-    return {"integration": rec, **({"warnings": [warn]} if warn else {})}
+    name = tr.config.name
+    warns = [w for w in [accuracy_warning(rec, f"{name} swing {rec['worst_swing']}")
+                         if accs else None] if w]
+    stabs = [s for s in tr.swings if s.stability]
+    if stabs:
+        worst = max(stabs, key=lambda s: s.stability["max_amplification_damped"])
+        rec["stability"] = {"worst_swing": worst.index, **worst.stability,
+                            "stable_swings": sum(s.stability["stable"] for s in stabs),
+                            "checked_swings": len(stabs)}
+        warns += [w for s in stabs
+                  if (w := stability_warning(s.stability, f"{name} swing {s.index}"))]
+    return {"integration": rec, **({"warnings": warns} if warns else {})}
 
 
 def swing_rows(tr: Traverse) -> list[dict]:
@@ -176,10 +189,11 @@ def write_tables(out: Path, tr: Traverse) -> None:
     lines = [f"# jaxbrach brachiate: {cfg.name}", "",
              f"{cfg.description}. Config `{_rel(cfg.source)}`, {len(cfg.bars)} bars, "
              f"{cfg.n_swings} swings, dt {cfg.dt} s{', --quick budgets' if tr.quick else ''}.",
-             "Grasp: the first sample with the palm within "
-             f"{float(cfg.scene.grasp_radius)} m of the target bar; the catch stops the palm "
-             "there (angular momentum about it kept) and the next swing hangs from that "
-             "point. Times are each swing's own clock (0 at its start).", "",
+             "Grasp: the instant the palm enters the grasp radius "
+             f"({float(cfg.scene.grasp_radius)} m) of the target bar, located between "
+             "samples; the catch stops the palm there (angular momentum about it kept) and "
+             "the next swing hangs from that point. Times are each swing's own clock (0 at "
+             "its start).", "",
              head, "|" + "---|" * 13]
     for r in rows:
         lines.append(
@@ -202,6 +216,13 @@ def write_tables(out: Path, tr: Traverse) -> None:
     if tr.swings:
         lines += ["", accuracy_line(acc["integration"]) + " — the worst swing's "
                   "work-energy residual up to its catch (jaxbrach.experiments._accuracy)"]
+        st = acc["integration"].get("stability")
+        if st:
+            lines += ["", f"RK4 stability (jaxbrach.sim._stability): {st['stable_swings']} of "
+                      f"{st['checked_swings']} swings inside the region up to their catch; "
+                      f"the worst, swing {st['worst_swing']}: |R(λ dt)| up to "
+                      f"{st['max_amplification_damped']:.6g}, Re(λ) dt down to "
+                      f"{st['min_real_lambda_dt']:.3g}."]
     lines += acc.get("warnings", [])
     atomic_write_text(out / "swings.md", "\n".join(lines) + "\n")
     keys = list(rows[0]) if rows else ["swing"]

@@ -45,6 +45,7 @@ from ..dynamics._kinematics import link_frames, palm
 from ..search._problem import SearchProblem, load_problem
 from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
 from ..sim._integrate import Trajectory, simulate
+from ..sim._stability import stability
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -77,6 +78,7 @@ class SwingResult:
     wall_time: float              # s
     search: dict = field(default_factory=dict)
     why: str = ""
+    stability: dict = field(default_factory=dict)  # sim._stability.stability up to the catch
 
     def row(self) -> dict:
         c = self.catch
@@ -311,6 +313,8 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     ctl = Control(controller, params, hold)
     event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())
     grasped = event is not None
+    stab = stability(model, controller, params, traj, cfg.dt, hold=hold,
+                     t_end=event[1] if grasped else None)
     if grasped:
         traj = cut_at_event(model, traj, event, ctl)
     closest = closest_approach(model, traj, target, t_from=release, **ctl._asdict())
@@ -327,7 +331,8 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
         closest=closest[1], closest_time=closest[0],
         closest_offset=np.asarray(palm(model, closest[2])) - target,
         peak_kinetic=float(ke.max()), fastest_joint=(model.names[fi[1]], float(qd_abs[fi])),
-        catch=c, rollouts=rollouts, wall_time=wall_time, search=search or {})
+        catch=c, rollouts=rollouts, wall_time=wall_time, search=search or {},
+        stability=stab)
     if not grasped:
         res.why = _diagnose(model, scene, traj, closest)
     return res

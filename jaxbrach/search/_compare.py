@@ -402,6 +402,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                      "final_cost": float("nan"), "rollouts": 1,
                      "wall_time_s": time.perf_counter() - t, "history": [],
                      **{k: summ[k] for k in ("integration", "half_step_check") if k in summ}})
+        for w in summ.get("warnings", []):
+            print(f"  {w}", flush=True)
 
     x_tail, prov_tail = tailored_points(p0, tailored)
     with stop_on_signals() as stop, reporter:
@@ -461,6 +463,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             print(f"{label}: closest {f['closest_approach_m']:.4f} m, grasped {f['grasped']}, "
                   f"final objective {rec['final_cost']:.4g}, {rec['rollouts']} rollouts, "
                   f"{rec['wall_time_s']:.1f} s", flush=True)
+            for w in rec.get("warnings", []):  # every warning on the console, named
+                print(f"  {w}", flush=True)
     if stopped:
         raise KeyboardInterrupt(
             f"interrupted: {', '.join(stopped)} unfinished (best control points so far in "

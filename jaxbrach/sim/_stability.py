@@ -73,7 +73,7 @@ def _jacobians(model, params, hold, limits, t, q, qd, mode, *, controller):
 
 
 def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
-              stride: int = 1) -> dict:
+              stride: int = 1, t_end: float | None = None) -> dict:
     """Linear stability of the RK4 steps of ``traj`` (module docstring).
 
     Parameters
@@ -83,6 +83,7 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
         skipped, a switched controller's mode is taken from ``traj.mode``.
     dt : the RK4 step, s.
     stride : check every ``stride``-th sample (the first always).
+    t_end : s, samples after it are not checked (e.g. after the grasp; default: all).
 
     Returns a JSON-ready dict:
 
@@ -111,6 +112,8 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
                                 jnp.asarray(traj.q)[idx], jnp.asarray(traj.qd)[idx], mode,
                                 controller=controller), dtype=np.float64)
     alive = t_all[idx] < failed_at
+    if t_end is not None:
+        alive &= t_all[idx] <= t_end + 1e-12
     jac, t = jac[alive], t_all[idx][alive]
     finite = np.all(np.isfinite(jac), axis=(1, 2))
     jac, t = jac[finite], t[finite]
