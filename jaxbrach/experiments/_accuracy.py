@@ -102,9 +102,9 @@ def half_step_check(features: dict, half: dict) -> dict:
                     ("com_upswing_max_m", "com_upswing_max_change_m")):
         a, b = features.get(k), half.get(k)
         out[name] = (abs(float(a) - float(b)) if a is not None and b is not None else None)
-    both = bool(features["grasped"]) and bool(half["grasped"])
-    out["grasp_time_change_s"] = (abs(float(features["grasp_time_s"])
-                                      - float(half["grasp_time_s"])) if both else None)
+    t_a, t_b = features.get("grasp_time_s"), half.get("grasp_time_s")
+    both = bool(features["grasped"]) and bool(half["grasped"]) and None not in (t_a, t_b)
+    out["grasp_time_change_s"] = abs(float(t_a) - float(t_b)) if both else None
     out["half_step"] = {k: half.get(k) for k in FIGURES + ("grasped", "grasp_time_s")}
     return out
 
