@@ -250,6 +250,28 @@ def test_fast_evaluator_matches_plain(problems, rng, strategy, name):
         fast(np.zeros((3, 2, 5)), 0)
 
 
+@pytest.mark.slow  # ~15 s: two evaluators compiled
+def test_fast_evaluator_splits_an_off_grid_release_like_the_rollout(problems, rng):
+    """With a holding bar released inside a step, the fast evaluator's steps split there as
+    ``simulate``'s do: its costs equal the plain evaluator's (a rollout) and the rollout's
+    own stage cost."""
+    import jaxbrach as jb
+
+    pr = problems["fhc"]
+    rel = 3.4 * pr.dt  # inside the fourth step
+    pr = dataclasses.replace(pr, hold=jb.HoldingBar(
+        bar=pr.scene.rear_bar, kp=jnp.array([800.0, 800.0]), kd=jnp.array([15.0, 15.0]),
+        release=jnp.asarray(rel)))
+    st = pr.stage("ALL")
+    fast, plain = ob.make_evaluator(pr, st), ob.make_evaluator(pr, st, fast=False)
+    cands = rng.normal(0.0, 4.0, (3, *pr.shape))
+    a, b = fast(cands, 0), plain(cands, 0)
+    assert np.all(np.isfinite(a))
+    np.testing.assert_allclose(a, b, rtol=1e-9)
+    np.testing.assert_allclose(a[0], float(ob.stage_cost(pr, st, ob.rollout(pr, cands[0]))),
+                               rtol=1e-9)
+
+
 def test_gradient_baselines_exact_cost_is_the_greedy_ruler(problems, rng):
     """The exact cost the gradient baselines report (``_gradient.staged_costs``, the stage
     as traced numbers, one compiled program for every stage) equals ``stage_cost`` (the

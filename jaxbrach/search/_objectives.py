@@ -74,7 +74,7 @@ from ..control._tailored import desired_angles
 from ..dynamics._dynamics import energy
 from ..dynamics._kinematics import link_frames, palm
 from ..sim._events import Control
-from ..sim._integrate import Trajectory, _vector_field, rk4_step, simulate
+from ..sim._integrate import Trajectory, _vector_field, held_rk4_step, simulate
 from ..sim._solvers import RK4
 from ._problem import SearchProblem, Stage
 
@@ -361,8 +361,8 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
 
 
 def measured_step(problem: SearchProblem, f, dt, i_end, window, need_d: bool = True):
-    """The ``fori_loop`` body of an exact-cost rollout: one RK4 step of ``f`` (the palm
-    held while ``t + dt/2`` is before the release) on the carry
+    """The ``fori_loop`` body of an exact-cost rollout: one RK4 step of ``f`` (the step
+    holding the release split there, as ``simulate`` steps) on the carry
     ``(q, qd, q_end, qd_end, d_min, q_closest, bad)``, keeping the state at step
     ``i_end``, the closest approach (and its pose) within the steps ``window = (i0, i1)``
     when ``need_d``, and whether the rollout blew up. ``i_end``/``window`` may be traced."""
@@ -371,8 +371,7 @@ def measured_step(problem: SearchProblem, f, dt, i_end, window, need_d: bool = T
     def body(k, carry):
         q, qd, q_e, qd_e, dmin, qbest, bad = carry
         t = k.astype(dtype) * dt
-        holding = None if hold is None else (t + dt / 2 < hold.release)
-        dq, dv, _, _ = rk4_step(f, t, q, qd, dt, holding)
+        dq, dv, _, _ = held_rk4_step(f, t, q, qd, dt, None if hold is None else hold.release)
         q1, qd1 = q + dq, qd + dv
         i = k + 1
         at_end = i == i_end

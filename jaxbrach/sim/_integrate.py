@@ -160,6 +160,27 @@ def _release_pieces(t0, dt, n_steps, release):
     return start, stop - start, valid, k_r
 
 
+def held_rk4_step(f, t, q, qd, dt, release):
+    """:func:`rk4_step` of a plain controller with the holding bar released at ``release``
+    (None: no hold): a step that contains the release is two RK4 pieces split there (as
+    :func:`simulate` steps), any other one step with the palm held or free throughout."""
+    if release is None:
+        return rk4_step(f, t, q, qd, dt, None)
+    eps = dt * 1e-9
+
+    def split(_):
+        h1 = release - t
+        dq1, dv1, dw1, tau = rk4_step(f, t, q, qd, h1, True)
+        dq2, dv2, dw2, _ = rk4_step(f, release, q + dq1, qd + dv1, dt - h1, False)
+        return dq1 + dq2, dv1 + dv2, dw1 + dw2, tau
+
+    def whole(_):
+        return rk4_step(f, t, q, qd, dt, t + dt / 2 < release)
+
+    inside = (t < release - eps) & (release < t + dt - eps)
+    return jax.lax.cond(inside, split, whole, None)
+
+
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller", "remat"))
 def _simulate(model, q0, qd0, dt, params, hold, t0, limits=None, mode0=None, *, n_steps,
               controller, remat=False):
