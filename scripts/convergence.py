@@ -10,7 +10,12 @@ its ``TOLERANCES``):
   swing is its controller, so the whole traverse is simulated again);
 * the searched rows of ``results/compare/*/``: each row's committed control points
   replayed open loop at the search's step and at half of it (a search's result is its
-  control; the search itself is not repeated).
+  control; the search itself is not repeated);
+* the sweep, integrate and interactive runs of ``results/``, from the half-step check
+  each run recorded when it was made (its summary's ``half_step_check`` and
+  ``integration``; a sweep point keeps no control points to replay). Their events are
+  as the run recorded them: located, or sampled where its summary says ``events`` is
+  ``sampled`` or says nothing (made before events were located).
 
 Usage: ``python scripts/convergence.py [--only experiments,ladders,compare]``.
 """
@@ -54,12 +59,8 @@ OUT = ROOT / "results" / "convergence.md"
 HEAD = ("| run | dt [s] | verdict at dt | at dt/2 | Δ grasp time [s] | Δ closest [m] | "
         "Δ lost at catch [J] | Δ peak E_k | residual at dt | converged |")
 NOT_COVERED = [
-    ("sweep/three_link_phc", "a sweep point's control replays like a compare row; not yet "
-     "wired into this script"),
-    ("integrate/*", "a recipe stitches intervals of different controllers; its events are "
-     "sampled (summary: events = sampled) and it is not re-run here yet"),
-    ("interactive/*", "not re-run here yet"),
-    ("robustness/*", "not re-run here yet (each cell is a search)"),
+    ("robustness/*", "not re-run here yet (each cell is a search; its cells' events are "
+     "sampled)"),
     ("ladders/gait_*", "not re-run here yet (the 9-link gait never converged: see the "
      "gaits issue)"),
 ]
@@ -153,10 +154,81 @@ def _half(prob, pts):
                     params=prob.control_points(pts), hold=prob.hold, limits=prob.limits)
 
 
+def _from_check(integration: dict, check: dict, grasped: bool) -> tuple[dict, dict, dict]:
+    """(at dt, at dt/2, comparison) from a run's recorded half-step check: its deltas as
+    the run measured them, judged by the same bounds as :func:`compare`."""
+    half = check["half_step"]
+    nan = float("nan")
+
+    def num(v):
+        return nan if v is None else float(v)
+
+    res = num(integration.get("relative_to_peak_kinetic"))
+    a = {"grasped": grasped, "grasp_time_s": nan, "closest_approach_m": nan,
+         "peak_kinetic_J": nan, "residual": res}
+    b = {"grasped": bool(half["grasped"]), "grasp_time_s": num(half.get("grasp_time_s")),
+         "closest_approach_m": num(half["closest_approach_m"]),
+         "peak_kinetic_J": num(half["peak_kinetic_J"]), "residual": res}
+    peak = b["peak_kinetic_J"]
+    c = {"verdict_kept": bool(check["grasp_kept"]),
+         "d_grasp_time_s": num(check.get("grasp_time_change_s")),
+         "d_closest_m": num(check.get("closest_approach_change_m")), "d_energy_lost_J": nan,
+         "d_peak_rel": num(check.get("peak_kinetic_change_J")) / peak, "residual": res}
+    fails = [] if c["verdict_kept"] else ["verdict"]
+    for name, key, bound in (("grasp time", "d_grasp_time_s", TOLERANCES["grasp_time_s"]),
+                             ("closest approach", "d_closest_m",
+                              TOLERANCES["closest_approach_m"]),
+                             ("peak E_k", "d_peak_rel", TOLERANCES["peak_kinetic_rel"])):
+        if not (math.isnan(c[key]) or c[key] <= bound):
+            fails.append(name)
+    if not res <= TOLERANCES["residual"]:
+        fails.append("residual")
+    c.update(fails=fails, ok=not fails)
+    return a, b, c
+
+
+def _verdict_only(m: dict) -> str:
+    if not math.isnan(m["grasp_time_s"]):
+        return _verdict(m)
+    if m["grasped"]:
+        return "grasp"
+    return "miss" if math.isnan(m["closest_approach_m"]) else _verdict(m)
+
+
+def _recorded_row(name, dt, a, b, c) -> str:
+    ok = "yes" if c["ok"] else "**no**: " + ", ".join(c["fails"])
+    return (f"| {name} | {dt:g} | {_verdict_only(a)} | {_verdict_only(b)} | "
+            f"{_g(c['d_grasp_time_s'])} | {_g(c['d_closest_m'])} | - | "
+            f"{_g(100 * c['d_peak_rel'], '.2g')} % | {_g(c['residual'])} | {ok} |")
+
+
+def recorded(say) -> list[str]:
+    rows = []
+    res = ROOT / "results"
+    runs = []
+    for kind in ("integrate", "interactive"):
+        for f in sorted((res / kind).glob("*/summary.json")):
+            s = json.loads(f.read_text())
+            runs.append((f"{kind}/{f.parent.name} (events {s.get('events', 'sampled')})", s))
+    for f in sorted((res / "sweep").glob("*/sweep.json")):
+        for r in json.loads(f.read_text())["rows"]:
+            runs.append((f"sweep/{f.parent.name} energy {r['energy']:g} gesture "
+                         f"{r['gesture']:g} {r['method']}", r))
+    for name, r in runs:
+        if "half_step_check" not in r:
+            continue
+        a, b, c = _from_check(r["integration"], r["half_step_check"], bool(r["grasped"]))
+        rows.append((_recorded_row(name, r["integration"]["dt_s"], a, b, c), c["ok"]))
+    say(f"recorded: {len(rows)} runs")
+    return rows
+
+
 SECTIONS = {"experiments": ("Experiments (`configs/experiments/`)", experiments),
             "ladders": ("Ladders (`configs/ladders/`), swing by swing", ladders),
             "compare": ("Searched compare rows (`results/compare/*/`), control replayed",
-                        compares)}
+                        compares),
+            "recorded": ("Sweep, integrate and interactive runs, from their recorded "
+                         "half-step checks", recorded)}
 
 
 def main(argv=None) -> int:
