@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from jaxbrach import ConfigError
+from jaxbrach import energy as jb_energy
 from jaxbrach.dynamics import palm
 from jaxbrach.search import _objectives as ob
 from jaxbrach.search._problem import greville_abscissae, load_problem, phase_columns
@@ -121,17 +122,36 @@ def hand_gesture(problem, phase, q):
     return abs(-a - b) + abs(la - c)
 
 
-def constructed_trajectory(problem, omega=1.3):
+def constructed_trajectory(problem, omega=1.3, resolved=True):
     """A Trajectory on the problem's grid with q moving linearly and the velocity of a rigid
-    turn about the bar (not a solution of the dynamics: the terms only read the samples)."""
+    turn about the bar (not a solution of the dynamics: the terms only read the samples).
+    Its work is the energy change (``resolved``: the work-energy identity holds exactly,
+    as the searches' accuracy guard asks) or zero (the guard refuses it)."""
     n = problem.n_steps + 1
     t = np.arange(n) * problem.dt
     s = t / t[-1]
     q = np.stack([-0.9 + 1.6 * s, 0.4 - 0.5 * s, 0.3 + 1.2 * s], axis=1)
     qd = np.tile([omega, 0.0, 0.0], (n, 1))
     z = jnp.zeros((n, 3))
+    ke, pe = jax.vmap(lambda a, b: jb_energy(problem.model, a, b))(jnp.asarray(q),
+                                                                   jnp.asarray(qd))
+    work = (ke + pe) - (ke[0] + pe[0]) if resolved else jnp.zeros(n)
     return Trajectory(t=jnp.asarray(t), q=jnp.asarray(q), qd=jnp.asarray(qd), tau=z,
-                      work=jnp.zeros(n), failed_at=jnp.asarray(jnp.inf))
+                      work=work, failed_at=jnp.asarray(jnp.inf))
+
+
+def test_unresolved_rollouts_are_refused(problems):
+    """A rollout whose work-energy residual exceeds 1e-3 of its peak kinetic energy (the
+    same constructed motion with no work recorded) costs inf in every stage, exact and
+    smooth; with the identity kept it costs a finite number."""
+    pr = problems["fhc"]
+    st = pr.stages[0]
+    good = constructed_trajectory(pr)
+    bad = constructed_trajectory(pr, resolved=False)
+    assert np.isfinite(float(ob.stage_cost(pr, st, good)))
+    assert float(ob.stage_cost(pr, st, bad)) == math.inf
+    r, ke = ob.residual_upto(pr.model, bad.q, bad.qd, bad.work, jnp.ones(bad.t.shape, bool))
+    assert float(r) > 1e-3 * float(ke) and bool(ob.unresolved(r, ke))
 
 
 def test_terms_by_hand(problems):
@@ -188,7 +208,7 @@ def test_sign_convention(problems):
     tr = constructed_trajectory(pr, 1.0)
     sfd, grp = pr.stage("SFD"), pr.stage("GRP")
     assert sfd.w_energy > 0 and grp.w_distance > 0 and sfd.w_gesture > 0
-    faster = dataclasses.replace(tr, qd=tr.qd * 2.0)            # 4x the kinetic energy
+    faster = constructed_trajectory(pr, 2.0)                    # 4x the kinetic energy
     k1 = hand_kinetic_rigid(pr.model, tr.q[sfd.i_end], 1.0)
     drop = float(ob.stage_cost(pr, sfd, tr)) - float(ob.stage_cost(pr, sfd, faster))
     np.testing.assert_allclose(drop, sfd.w_energy * 3 * k1, rtol=1e-12)  # more K: lower cost

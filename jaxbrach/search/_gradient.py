@@ -49,7 +49,15 @@ from .._startup import release_memory
 from ..control._tailored import PHASES
 from ..dynamics._dynamics import energy
 from ._linesearch import one_point_zoom
-from ._objectives import BLOWUP_SPEED, gesture, margin_term, palm_distance, rollout
+from ._objectives import (
+    BLOWUP_SPEED,
+    gesture,
+    margin_term,
+    palm_distance,
+    residual_upto,
+    rollout,
+    unresolved,
+)
 from ._problem import SearchProblem, Stage
 
 GESTURE_ROWS = ("SFD", "SFU", "GRP")
@@ -170,7 +178,9 @@ def staged_costs(problem: SearchProblem, sp: StageParams, points, *, remat: bool
     finite = jnp.all(jnp.where(upto[:, None], jnp.isfinite(traj.q) & jnp.isfinite(traj.qd),
                                True))
     spin = jnp.any(jnp.where(upto[:, None], jnp.abs(traj.qd) > BLOWUP_SPEED, False))
-    bad = (traj.failed_at <= (sp.i_stop + 0.5) * problem.dt) | spin | ~finite
+    r, ke = residual_upto(problem.model, traj.q, traj.qd, traj.work, upto)
+    bad = ((traj.failed_at <= (sp.i_stop + 0.5) * problem.dt) | spin | ~finite
+           | jax.lax.stop_gradient(unresolved(r, ke)))
     inf = jnp.asarray(jnp.inf, dtype)
     return (jnp.where(bad | ~jnp.isfinite(smooth), inf, smooth),
             jnp.where(bad | ~jnp.isfinite(exact), inf, exact))

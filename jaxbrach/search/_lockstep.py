@@ -47,7 +47,16 @@ import numpy as np
 from ..control._points import open_loop
 from ..sim._integrate import _vector_field
 from ._gradient import GESTURE_ROWS, PHASE_ROW, StageParams, _physics_key, stage_params
-from ._objectives import BLOWUP_SPEED, gesture, margin_term, measured_step, palm_distance, rollout
+from ._objectives import (
+    BLOWUP_SPEED,
+    gesture,
+    margin_term,
+    measured_bad,
+    measured_prefix_accuracy,
+    measured_step,
+    palm_distance,
+    rollout,
+)
 from ._problem import SearchProblem, Stage
 
 #: padded batch sizes of one call (rows); a larger batch is split into calls of the last
@@ -115,7 +124,7 @@ class PhysicsEngine:
     def prefix(self, sp: StageParams, points: np.ndarray, s: int):
         """The carry of a search's shared prefix up to step ``s`` (module docstring)."""
         tr = self._base(jnp.asarray(points, self.dtype))
-        return self._prefix(sp, jnp.asarray(s, jnp.int32), tr.q, tr.qd, tr.failed_at)
+        return self._prefix(sp, jnp.asarray(s, jnp.int32), tr.q, tr.qd, tr.failed_at, tr.work)
 
     def evaluate(self, requests):
         """Every request's rows in calls of the bucket sizes: ``rows.prepare`` gives a
@@ -204,10 +213,11 @@ def _gesture_at(problem: SearchProblem, sp: StageParams, q):
 
 
 def _prefix_fn(problem: SearchProblem):
-    """``(sp, s, base q, base qd, base failed_at) -> carry`` on the base samples 0..s."""
+    """``(sp, s, base q, base qd, base failed_at, base work) -> carry`` on the base samples
+    0..s."""
     dt = problem.dt
 
-    def prefix(sp, s, base_q, base_qd, base_failed_at):
+    def prefix(sp, s, base_q, base_qd, base_failed_at, base_work):
         idx = jnp.arange(base_q.shape[0])
         before = idx <= s
         bad = (base_failed_at <= (s + 0.5) * dt) | jnp.any(
@@ -216,7 +226,7 @@ def _prefix_fn(problem: SearchProblem):
         d = jnp.where(before & (idx >= sp.win[0]) & (idx <= sp.win[1]), d, jnp.inf)
         j = jnp.argmin(d)
         return (base_q[s], base_qd[s], base_q[sp.i_end], base_qd[sp.i_end], d[j], base_q[j],
-                bad)
+                bad, measured_prefix_accuracy(problem.model, base_q, base_qd, base_work, s))
     return prefix
 
 
@@ -236,7 +246,9 @@ def _row_fn(problem: SearchProblem):
         body = measured_step(problem, f, dt, sp.i_end, sp.win)
 
         i_stop = sp.i_stop.astype(s.dtype)
-        _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, i_stop, body, carry)
+        out = jax.lax.fori_loop(s, i_stop, body, carry)
+        _, _, q_e, qd_e, dmin, qbest, _, _ = out
+        bad = measured_bad(out)
         ke, pe = energy(model, q_e, qd_e)
         E = jnp.where(sp.kinetic > 0, ke, pe)
         G = _gesture_at(problem, sp, jnp.where(sp.at_closest > 0, qbest, q_e))

@@ -54,7 +54,12 @@ that their gradient stays finite when the target is out of the arm's reach (the 
 inverse kinematics has an infinite derivative there).
 
 A rollout whose state becomes non-finite, or any joint speed exceeds
-:data:`BLOWUP_SPEED` (rad/s), before the last sample a stage needs costs ``+inf``.
+:data:`BLOWUP_SPEED` (rad/s), before the last sample a stage needs costs ``+inf``; so does
+one the integrator did not resolve: a work–energy residual ``max |E(t) - E(0) - W(t)|``
+over those samples above :data:`RESIDUAL_BOUND` of their peak kinetic energy (the
+reports' ``experiments._accuracy.ENERGY_TOLERANCE``). A search otherwise finds motions
+whose cost the step's error makes (a whip that gains energy from the integrator), which
+are artefacts of ``dt``, not swings.
 """
 
 from __future__ import annotations
@@ -79,6 +84,23 @@ from ..sim._solvers import RK4
 from ._problem import SearchProblem, Stage
 
 BLOWUP_SPEED = 1.0e3  # rad/s; far above any swing (tens of rad/s), well before overflow
+RESIDUAL_BOUND = 1e-3  # work-energy residual / peak E_k beyond which a rollout is refused
+_KE_FLOOR = 1e-9  # J: the residual bound of a rollout that barely moves
+
+
+def unresolved(resid_max, ke_max) -> Array:
+    """() bool: the rollout's work-energy residual (J, the max over its samples) is above
+    :data:`RESIDUAL_BOUND` of its peak kinetic energy (J) (module docstring)."""
+    return ~(resid_max <= RESIDUAL_BOUND * jnp.maximum(ke_max, _KE_FLOOR))
+
+
+def residual_upto(model, q, qd, work, upto) -> tuple[Array, Array]:
+    """``(max |E - E(0) - W|, max E_k)`` (J) over the samples where ``upto`` (T,) holds;
+    ``q``, ``qd`` (T, n), ``work`` (T,). Non-finite samples give nan (refused)."""
+    ke, pe = jax.vmap(lambda a, b: energy(model, a, b))(q, qd)
+    e = ke + pe
+    r = jnp.abs(e - e[0] - work)
+    return (jnp.max(jnp.where(upto, r, 0.0)), jnp.max(jnp.where(upto, ke, 0.0)))
 
 
 # ---------------------------------------------------------------- terms
@@ -201,7 +223,8 @@ def _bad_until(problem: SearchProblem, stage: Stage, traj: Trajectory) -> Array:
     finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(qd))
     fast = jnp.any(jnp.abs(qd) > BLOWUP_SPEED)
     failed = traj.failed_at <= (stage.i_stop + 0.5) * problem.dt
-    return failed | fast | ~finite
+    r, ke = residual_upto(problem.model, q, qd, traj.work[:n], jnp.ones(n, bool))
+    return failed | fast | ~finite | jax.lax.stop_gradient(unresolved(r, ke))
 
 
 def _window(stage: Stage) -> slice:
@@ -342,7 +365,7 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
         return evaluate_plain
 
     base_fn = jax.jit(lambda p: rollout(problem, p, stage.i_stop))
-    batch_fn = shard_batch(_fast_costs(problem, stage), (None, None, None, None, 0))
+    batch_fn = shard_batch(_fast_costs(problem, stage), (None, None, None, None, None, 0))
     cache: dict = {}
 
     def evaluate(candidates, column: int) -> np.ndarray:
@@ -353,9 +376,10 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
         hit = cache.get("points")
         if hit is None or not np.array_equal(hit[:, :col], ref[:, :col]):
             tr = base_fn(jnp.asarray(ref, problem.model.mass.dtype))
-            cache.update(points=ref.copy(), q=tr.q, qd=tr.qd, failed_at=tr.failed_at)
-        out = batch_fn(cache["q"], cache["qd"], cache["failed_at"], jnp.asarray(s, jnp.int32),
-                       jnp.asarray(c, problem.model.mass.dtype))
+            cache.update(points=ref.copy(), q=tr.q, qd=tr.qd, failed_at=tr.failed_at,
+                         work=tr.work)
+        out = batch_fn(cache["q"], cache["qd"], cache["failed_at"], cache["work"],
+                       jnp.asarray(s, jnp.int32), jnp.asarray(c, problem.model.mass.dtype))
         return np.asarray(out)
     return evaluate
 
@@ -363,16 +387,22 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
 def measured_step(problem: SearchProblem, f, dt, i_end, window, need_d: bool = True):
     """The ``fori_loop`` body of an exact-cost rollout: one RK4 step of ``f`` (the step
     holding the release split there, as ``simulate`` steps) on the carry
-    ``(q, qd, q_end, qd_end, d_min, q_closest, bad)``, keeping the state at step
-    ``i_end``, the closest approach (and its pose) within the steps ``window = (i0, i1)``
-    when ``need_d``, and whether the rollout blew up. ``i_end``/``window`` may be traced."""
+    ``(q, qd, q_end, qd_end, d_min, q_closest, bad, (w, e0, resid_max, ke_max))``, keeping
+    the state at step ``i_end``, the closest approach (and its pose) within the steps
+    ``window = (i0, i1)`` when ``need_d``, whether the rollout blew up, and the work done,
+    the start's energy and the running maxima of the work-energy residual and the kinetic
+    energy (for :func:`measured_bad`). ``i_end``/``window`` may be traced."""
     hold, dtype = problem.hold, jnp.asarray(dt).dtype
+    model = problem.model
 
     def body(k, carry):
-        q, qd, q_e, qd_e, dmin, qbest, bad = carry
+        q, qd, q_e, qd_e, dmin, qbest, bad, (w, e0, rmax, kmax) = carry
         t = k.astype(dtype) * dt
-        dq, dv, _, _ = held_rk4_step(f, t, q, qd, dt, None if hold is None else hold.release)
-        q1, qd1 = q + dq, qd + dv
+        dq, dv, dw, _ = held_rk4_step(f, t, q, qd, dt, None if hold is None else hold.release)
+        q1, qd1, w1 = q + dq, qd + dv, w + dw
+        ke1, pe1 = energy(model, q1, qd1)
+        rmax = jnp.maximum(rmax, jnp.abs(ke1 + pe1 - e0 - w1))
+        kmax = jnp.maximum(kmax, ke1)
         i = k + 1
         at_end = i == i_end
         q_e = jnp.where(at_end, q1, q_e)
@@ -384,8 +414,23 @@ def measured_step(problem: SearchProblem, f, dt, i_end, window, need_d: bool = T
             qbest = jnp.where(better, q1, qbest)
         blown = ~(jnp.all(jnp.isfinite(q1)) & jnp.all(jnp.isfinite(qd1))) | jnp.any(
             jnp.abs(qd1) > BLOWUP_SPEED)
-        return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown
+        return q1, qd1, q_e, qd_e, dmin, qbest, bad | blown, (w1, e0, rmax, kmax)
     return body
+
+
+def measured_prefix_accuracy(model, base_q, base_qd, base_work, s):
+    """The accuracy part of a :func:`measured_step` carry on the base samples 0..``s``:
+    ``(w_s, e0, resid_max, ke_max)``."""
+    idx = jnp.arange(base_q.shape[0])
+    r, kmax = residual_upto(model, base_q, base_qd, base_work, idx <= s)
+    ke0, pe0 = energy(model, base_q[0], base_qd[0])
+    return base_work[s], ke0 + pe0, r, kmax
+
+
+def measured_bad(carry) -> Array:
+    """() bool: a finished :func:`measured_step` carry blew up or was not resolved."""
+    bad, (_, _, rmax, kmax) = carry[6], carry[7]
+    return bad | unresolved(rmax, kmax)
 
 
 def _fast_costs(problem: SearchProblem, stage: Stage):
@@ -395,7 +440,7 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
     i_end, (i0, i1) = stage.i_end, stage.window
     need_d = stage.needs_distance
 
-    def costs(base_q, base_qd, base_failed_at, s, candidates):
+    def costs(base_q, base_qd, base_failed_at, base_work, s, candidates):
         dtype = base_q.dtype
         dt = jnp.asarray(problem.dt, dtype)
         idx = jnp.arange(base_q.shape[0])
@@ -410,7 +455,8 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
             dmin0, qbest0 = d0[j0], base_q[j0]
         else:
             dmin0, qbest0 = jnp.asarray(jnp.inf, dtype), base_q[0]
-        init = (base_q[s], base_qd[s], base_q[i_end], base_qd[i_end], dmin0, qbest0, bad0)
+        init = (base_q[s], base_qd[s], base_q[i_end], base_qd[i_end], dmin0, qbest0, bad0,
+                measured_prefix_accuracy(model, base_q, base_qd, base_work, s))
 
         def one(points):
             f = _vector_field(model, open_loop, problem.control_points(points), hold,
@@ -418,7 +464,9 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
 
             body = measured_step(problem, f, dt, i_end, (i0, i1), need_d)
 
-            _, _, q_e, qd_e, dmin, qbest, bad = jax.lax.fori_loop(s, i_stop, body, init)
+            out = jax.lax.fori_loop(s, i_stop, body, init)
+            _, _, q_e, qd_e, dmin, qbest, _, _ = out
+            bad = measured_bad(out)
             if not need_d:
                 dmin = jnp.zeros((), dtype)
             return _exact_from(problem, stage, q_e, qd_e, dmin, qbest, bad)

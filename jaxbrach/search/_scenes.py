@@ -75,8 +75,8 @@ class ScenePhysicsEngine(PhysicsEngine):
         def base(data, p):
             return rollout(with_scene(template, data), p)
 
-        def prefix(data, sp, s, q, qd, failed_at):
-            return _prefix_fn(with_scene(template, data))(sp, s, q, qd, failed_at)
+        def prefix(data, sp, s, q, qd, failed_at, work):
+            return _prefix_fn(with_scene(template, data))(sp, s, q, qd, failed_at, work)
 
         def row(data, sp, s, carry, points):
             return _row_fn(with_scene(template, data))(sp, s, carry, points)
@@ -89,7 +89,7 @@ class ScenePhysicsEngine(PhysicsEngine):
         """The carry of a search's shared prefix up to step ``s`` on scene ``data``."""
         tr = self._base(data, jnp.asarray(points, self.dtype))
         return self._prefix_scene(data, sp, jnp.asarray(s, jnp.int32), tr.q, tr.qd,
-                                  tr.failed_at)
+                                  tr.failed_at, tr.work)
 
 
 _ENGINES: dict = {}
