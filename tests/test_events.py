@@ -41,23 +41,26 @@ def _memoryless(t, q, qd, p):  # the same law read from the state at every RK4 s
     return _bang_torque(t, q, qd, p, _bang_mode(t, q, qd, p, -1))
 
 
-def _end_error(controller, dts, T=0.6):
-    ref = jb.simulate(M, THREE.q0, solver=jb.RK4(T / 4800), duration=T, controller=controller,
-                      params=jnp.asarray(12.0)).check()
-    return [float(np.max(np.abs(np.asarray(jb.simulate(
-        M, THREE.q0, solver=jb.RK4(dt), duration=T, controller=controller,
-        params=jnp.asarray(12.0)).check().q[-1] - ref.q[-1])))) for dt in dts]
+def _end_error(controller, ns, T=0.6):
+    """End-state errors at ``T / n`` for each ``n`` of ``ns`` against ``T / 4800``: every
+    run is chunks of the program of ``ns[0]`` steps (one compilation)."""
+    def run(n):
+        return jb.simulate(M, THREE.q0, solver=jb.RK4(T / n), n_steps=n, chunks=n // ns[0],
+                           controller=controller, params=jnp.asarray(12.0)).check()
+
+    ref = run(4800)
+    return [float(np.max(np.abs(np.asarray(run(n).q[-1] - ref.q[-1])))) for n in ns]
 
 
 def test_switch_is_located_and_rk4_keeps_its_order():
-    dts = (0.6 / 150, 0.6 / 300)
-    tr = jb.simulate(M, THREE.q0, solver=jb.RK4(dts[0]), duration=0.6, controller=BANG,
+    ns = (150, 300)
+    tr = jb.simulate(M, THREE.q0, solver=jb.RK4(0.6 / ns[0]), n_steps=ns[0], controller=BANG,
                      params=jnp.asarray(12.0)).check()
     assert int(np.asarray(tr.switches).sum()) == 2 and int(tr.unlocated) == 0
     k = int(np.argmax(np.asarray(tr.mode) == 1))
     assert np.asarray(tr.q)[k - 1, 1] < 0.64 < np.asarray(tr.q)[k, 1]  # the switch is inside
-    located = _end_error(BANG, dts)
-    sampled = _end_error(_memoryless, dts)
+    located = _end_error(BANG, ns)
+    sampled = _end_error(_memoryless, ns)
     assert located[0] / located[1] > 12.0, located  # fourth order (or better): >= 16
     assert max(located) < 1e-5, located
     # the same law with its jump inside a step: errors of 1e-3..1e-1 rad (measured), erratic
@@ -71,11 +74,12 @@ def test_off_grid_release_keeps_fourth_order():
                          kd=jnp.array([20.0, 20.0]), release=jnp.asarray(0.1013))
     T = 0.3
 
-    def run(dt):
-        return jb.simulate(M, THREE.q0, solver=jb.RK4(dt), duration=T, hold=hold).check()
+    def run(n):  # chunks of one program of 150 steps
+        return jb.simulate(M, THREE.q0, solver=jb.RK4(T / n), n_steps=n, chunks=n // 150,
+                           hold=hold).check()
 
-    ref = run(T / 4800)
-    err = [float(np.max(np.abs(np.asarray(run(T / n).q[-1] - ref.q[-1])))) for n in (150, 300)]
+    ref = run(4800)
+    err = [float(np.max(np.abs(np.asarray(run(n).q[-1] - ref.q[-1])))) for n in (150, 300)]
     assert err[0] / err[1] > 12.0, err
 
 
