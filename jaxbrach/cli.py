@@ -44,6 +44,21 @@ def _experiment_path(ref: str, prefix: str) -> Path:
                           f"{prefix} config")
 
 
+DT_HELP = ("RK4 step in s, instead of the config's dt_s (e.g. half of it, to check that a "
+           "result is converged)")
+
+
+def _dt_override(args):
+    """``args.dt`` checked (a step in [1e-5, 0.05] s), or None."""
+    if getattr(args, "dt", None) is None:
+        return None
+    from ._errors import ConfigError
+
+    if not 1e-5 <= args.dt <= 0.05:
+        raise ConfigError("command line", "--dt", "a step in [1e-5, 0.05] s", args.dt)
+    return float(args.dt)
+
+
 def _run(args, prefix: str, what: str) -> int:
     from .experiments import load_experiment, run_experiment
     from .experiments._free_swing import peek_dtype, set_precision
@@ -51,6 +66,16 @@ def _run(args, prefix: str, what: str) -> int:
     path = _experiment_path(args.config, prefix)
     set_precision(peek_dtype(path))  # before any array is made
     cfg = load_experiment(path)
+    if (dt := _dt_override(args)) is not None:
+        import dataclasses
+
+        from ._errors import ConfigError
+        from ._toml import MAX_STEPS
+
+        if cfg.duration / dt > MAX_STEPS:
+            raise ConfigError("command line", "--dt", f"a step giving at most {MAX_STEPS} "
+                              f"steps over the run's {cfg.duration} s", args.dt)
+        cfg = dataclasses.replace(cfg, dt=dt)
     if cfg.kind != prefix:
         from ._errors import ConfigError
 
@@ -295,13 +320,10 @@ def cmd_brachiate(args) -> int:
     from .ladder import brachiate, load_ladder
 
     cfg = load_ladder(path)
-    if args.dt is not None:
-        from ._errors import ConfigError
+    if (dt := _dt_override(args)) is not None:
         from .sim import RK4
 
-        if not 1e-5 <= args.dt <= 0.05:
-            raise ConfigError("command line", "--dt", "a step in [1e-5, 0.05] s", args.dt)
-        cfg = cfg.with_solver(RK4(args.dt))
+        cfg = cfg.with_solver(RK4(dt))
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
     from .io import check_output_dir
@@ -347,6 +369,10 @@ def cmd_gait(args) -> int:
     from .ladder._gait import find_gait, write_gait
 
     cfg = load_ladder(path)
+    if (dt := _dt_override(args)) is not None:
+        from .sim import RK4
+
+        cfg = cfg.with_solver(RK4(dt))
     if not 1 <= args.from_swing <= cfg.n_swings:
         raise ConfigError("command line", "--from-swing", f"a swing in 1..{cfg.n_swings}",
                           args.from_swing)
@@ -389,12 +415,14 @@ def build_parser() -> argparse.ArgumentParser:
     fs.add_argument("config", nargs="?", default="nine_link",
                     help="experiment config (.toml) or model name (default: nine_link)")
     fs.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    fs.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     fs.set_defaults(func=cmd_free_swing)
     tl = sub.add_parser("tailored", help="thesis §8.2: tailored phase-based PD control")
     tl.add_argument("config", nargs="?", default="nine_link",
                     help="experiment config (.toml) or one of three_link, nine_link, "
                     "nine_link_hold_arm (default: nine_link)")
     tl.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    tl.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     tl.set_defaults(func=cmd_tailored)
     cp = sub.add_parser("compare", help="thesis Table 8.1: free swing, tailored, PHC/FHC/PFHC "
                         "greedy search and the gradient baselines side by side")
@@ -501,6 +529,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "segment length in s (default: %(default)s)")
     ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
     ga.add_argument("--out", help="output directory (default: results/runs/gait_<name>)")
+    ga.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
+                    "ladder's [solver] dt_s")
     ga.set_defaults(func=cmd_gait)
     an = sub.add_parser("animate", help="stick-figure animation (GIF, and MP4 when ffmpeg is "
                         "installed) of a run directory, or of each run of a compare directory")
