@@ -37,6 +37,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from jaxbrach.control._points import load_control_points  # noqa: E402
+from jaxbrach.experiments._accuracy import half_step_rollout  # noqa: E402
 from jaxbrach.experiments._convergence import (  # noqa: E402
     TOLERANCES,
     compare,
@@ -52,7 +53,6 @@ from jaxbrach.io._files import atomic_write_text  # noqa: E402
 from jaxbrach.ladder import load_ladder, run_traverse  # noqa: E402
 from jaxbrach.search._objectives import rollout, rollout_control  # noqa: E402
 from jaxbrach.search._problem import load_problem  # noqa: E402
-from jaxbrach.sim._solvers import RK4  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "convergence.md"
@@ -75,9 +75,10 @@ def _verdict(m: dict) -> str:
             else f"miss ({m['closest_approach_m']:.4f} m)")
 
 
-def _row(name: str, dt: float, a: dict, b: dict, c: dict) -> str:
+def _row(name: str, dt: float, a: dict, b: dict, c: dict, verdict=None) -> str:
+    verdict = verdict or _verdict
     ok = "yes" if c["ok"] else "**no**: " + ", ".join(c["fails"])
-    return (f"| {name} | {dt:g} | {_verdict(a)} | {_verdict(b)} | {_g(c['d_grasp_time_s'])} | "
+    return (f"| {name} | {dt:g} | {verdict(a)} | {verdict(b)} | {_g(c['d_grasp_time_s'])} | "
             f"{_g(c['d_closest_m'])} | {_g(c['d_energy_lost_J'])} | "
             f"{_g(100 * c['d_peak_rel'], '.2g')} % | {_g(c['residual'])} | {ok} |")
 
@@ -137,21 +138,12 @@ def compares(say) -> list[str]:
             pts = np.asarray(cp.points)
             ctl = rollout_control(prob, pts)
             a = measure(prob.model, prob.scene, rollout(prob, pts), 0.0, ctl)
-            half = jax.device_get(_half(prob, pts))
+            half = jax.device_get(half_step_rollout(prob, pts))
             b = measure(prob.model, prob.scene, half, 0.0, ctl)
             c = compare(a, b)
             rows.append((_row(f"compare/{d.name} {label}", prob.dt, a, b, c), c["ok"]))
         say(f"compare {d.name}: {len(table)} rows")
     return rows
-
-
-def _half(prob, pts):
-    from jaxbrach.control._points import open_loop
-    from jaxbrach.sim._integrate import simulate
-
-    return simulate(prob.model, prob.q0, prob.qd0, solver=RK4(prob.dt / 2),
-                    n_steps=2 * prob.n_steps, chunks=2, controller=open_loop,
-                    params=prob.control_points(pts), hold=prob.hold, limits=prob.limits)
 
 
 def _from_check(integration: dict, check: dict, grasped: bool) -> tuple[dict, dict, dict]:
@@ -195,13 +187,6 @@ def _verdict_only(m: dict) -> str:
     return "miss" if math.isnan(m["closest_approach_m"]) else _verdict(m)
 
 
-def _recorded_row(name, dt, a, b, c) -> str:
-    ok = "yes" if c["ok"] else "**no**: " + ", ".join(c["fails"])
-    return (f"| {name} | {dt:g} | {_verdict_only(a)} | {_verdict_only(b)} | "
-            f"{_g(c['d_grasp_time_s'])} | {_g(c['d_closest_m'])} | - | "
-            f"{_g(100 * c['d_peak_rel'], '.2g')} % | {_g(c['residual'])} | {ok} |")
-
-
 def recorded(say) -> list[str]:
     rows = []
     res = ROOT / "results"
@@ -218,7 +203,7 @@ def recorded(say) -> list[str]:
         if "half_step_check" not in r:
             continue
         a, b, c = _from_check(r["integration"], r["half_step_check"], bool(r["grasped"]))
-        rows.append((_recorded_row(name, r["integration"]["dt_s"], a, b, c), c["ok"]))
+        rows.append((_row(name, r["integration"]["dt_s"], a, b, c, _verdict_only), c["ok"]))
     say(f"recorded: {len(rows)} runs")
     return rows
 
