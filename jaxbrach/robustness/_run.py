@@ -18,10 +18,10 @@ runs of every scene are one ``vmap``-ed batch (``_batch.gradient_runs``).
 :func:`run_searches` with ``lockstep=False`` runs them scene by scene instead (the
 reference of ``scripts/bench_robustness.py``).
 
-Measured per method x scene: grasped (palm within the grasp radius R after the release),
-the grasp time, the closest approach over the whole rollout (not stopped at the grasp, so a
-miss shows by how much and a grasp how deep), the margin achieved = closest / R, the peak
-kinetic energy up to the grasp, the trunk's angle from the vertical at the grasp, and
+Measured per method x scene (events located between samples, ``sim._events``): grasped
+(palm within the grasp radius R after the release), the grasp time, the closest approach
+over the whole rollout (not stopped at the grasp, so a miss shows by how much and a
+grasp how deep), the margin achieved = closest / R, the peak kinetic energy up to the grasp, the trunk's angle from the vertical at the grasp, and
 whether the grasp came on the first pass (before the swing first turns back: the COM's
 horizontal velocity negative after it was positive).
 Success = grasped with margin <= f, f the required margin (``--margin``, else the search
@@ -71,6 +71,7 @@ from ..search._greedy import stop_on_signals
 from ..search._problem import STRATEGIES, load_problem
 from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
+from ..sim._events import Control, closest_approach, locate_swing
 from ..sim._integrate import _simulate
 from ._perturb import Perturbation, parse_perturbations, perturbed_start
 
@@ -128,25 +129,39 @@ def plan_run(problem, points) -> tuple:
 
 # ---------------------------------------------------------------- measurements
 
-def measure(model, scene, traj, release: float = 0.0) -> dict:
-    """The per-cell measurements of the module docstring (floats and bools)."""
+def run_control(run: tuple) -> Control:
+    """What a :func:`batch_simulate` run is simulated with (to locate its events)."""
+    return Control(run[5], run[6], run[7])
+
+
+def measure(model, scene, traj, release: float = 0.0, control: Control | None = None
+            ) -> dict:
+    """The per-cell measurements of the module docstring (floats and bools); with
+    ``control`` (what ``traj`` was simulated with) the grasp and the closest approach over
+    the whole rollout are located between samples (``sim._events``)."""
     f = swing_features(model, scene, traj, release)
     t = np.asarray(traj.t)
     d = np.asarray(palm_distance_series(model, scene, traj))
     after = t >= release - 1e-12
     dd = np.where(after & np.isfinite(d), d, np.inf)
     i = int(np.argmin(dd))
+    closest, t_closest = float(dd[i]), float(t[i])
+    grasped, tg = bool(f["grasped"]), float(f["grasp_time_s"])
+    if control is not None:
+        target, radius = np.asarray(scene.target_bar), float(scene.grasp_radius)
+        loc = locate_swing(model, target, radius, traj, control, t_from=release)
+        grasped, tg = loc["grasped"], loc["grasp_time_s"]
+        t_closest, closest, _ = closest_approach(model, traj, target, t_from=release,
+                                                 **control._asdict())
     vx = np.asarray(jax.vmap(lambda q, qd: center_of_mass_velocity(model, q, qd)[0])(
         traj.q, traj.qd))
     on = np.cumsum((t > release) & (vx > 0)) > 0
     back = on & (vx < 0)
     t_back = float(t[np.argmax(back)]) if back.any() else math.inf
     radius = float(scene.grasp_radius)
-    grasped = bool(f["grasped"])
-    tg = float(f["grasp_time_s"])
     return {"grasped": grasped, "grasp_time_s": tg if grasped else None,
-            "closest_m": float(dd[i]), "closest_time_s": float(t[i]),
-            "margin": float(dd[i]) / radius,
+            "closest_m": closest, "closest_time_s": t_closest,
+            "margin": closest / radius,
             "peak_kinetic_J": float(f["peak_kinetic_J"]),
             "trunk_deg": float(f["trunk_at_closest_deg"]),
             "first_pass": bool(grasped and tg < t_back),
@@ -297,10 +312,11 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
         if method not in chosen or all(lab in cells.get(method, {}) for lab in labels):
             continue
         t = time.perf_counter()
-        trajs = batch_simulate([experiment_run(c) for c in cfgs])
+        runs = [experiment_run(c) for c in cfgs]
+        trajs = batch_simulate(runs)
         wall = time.perf_counter() - t
-        for lab, c, tr in zip(labels, cfgs, trajs, strict=True):
-            record(method, lab, {**measure(c.model, c.scene, tr, c.release),
+        for lab, c, tr, r in zip(labels, cfgs, trajs, runs, strict=True):
+            record(method, lab, {**measure(c.model, c.scene, tr, c.release, run_control(r)),
                                  "wall_time_s": wall / len(cfgs), "batched": True})
     # the searches: in lockstep across scenes (or scene by scene); then every search's
     # nominal points replayed on every scene (batched)
@@ -327,8 +343,9 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 stopped.append(f"{method} on {lab}")
                 continue
             prob = jobs[(method, lab)][0]
-            tr = batch_simulate([plan_run(prob, res.points)])[0]
-            record(method, lab, {**measure(prob.model, prob.scene, tr),
+            run = plan_run(prob, res.points)
+            tr = batch_simulate([run])[0]
+            record(method, lab, {**measure(prob.model, prob.scene, tr, 0.0, run_control(run)),
                                  "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
                                  "final_cost": res.final_cost,
                                  "points": np.asarray(res.points).tolist()})
@@ -343,10 +360,11 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 pts = np.asarray(cells[method]["nominal"]["points"])
                 probs = problems[s]
                 t = time.perf_counter()
-                trajs = batch_simulate([plan_run(p, pts) for p in probs])
+                runs = [plan_run(p, pts) for p in probs]
+                trajs = batch_simulate(runs)
                 wall = time.perf_counter() - t
-                for lab, p, tr in zip(labels, probs, trajs, strict=True):
-                    record(plan, lab, {**measure(p.model, p.scene, tr),
+                for lab, p, tr, r in zip(labels, probs, trajs, runs, strict=True):
+                    record(plan, lab, {**measure(p.model, p.scene, tr, 0.0, run_control(r)),
                                        "wall_time_s": wall / len(probs), "batched": True})
     timing["whole_run_s"] = time.perf_counter() - t_all
     if resume and (out / "timing.json").exists():  # the times of the sessions before
