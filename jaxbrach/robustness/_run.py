@@ -21,9 +21,10 @@ reference of ``scripts/bench_robustness.py``).
 Measured per method x scene (events located between samples, ``sim._events``): grasped
 (palm within the grasp radius R after the release), the grasp time, the closest approach
 over the whole rollout (not stopped at the grasp, so a miss shows by how much and a
-grasp how deep), the margin achieved = closest / R, the peak kinetic energy up to the grasp, the trunk's angle from the vertical at the grasp, and
-whether the grasp came on the first pass (before the swing first turns back: the COM's
-horizontal velocity negative after it was positive).
+grasp how deep), the margin achieved = closest / R, the peak kinetic energy up to the
+grasp, the trunk's angle from the vertical at the grasp, and whether the grasp came on the
+first pass (before the swing first turns back: the COM's horizontal velocity negative
+after it was positive).
 Success = grasped with margin <= f, f the required margin (``--margin``, else the search
 config's ``grasp_margin``, else 1). With ``--margin f`` the search copies require it too
 (``[search] grasp_margin``).
