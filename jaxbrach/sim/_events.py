@@ -62,11 +62,11 @@ def _advance(model, controller, params, hold, limits, t, y, m, h):
 
 @functools.partial(jax.jit, static_argnames=("controller",))
 def advance(model, controller, params, hold, limits, t, q, qd, w, mode, h):
-    """``(q, qd, w, mode)`` ``h`` s after the state ``(t, q, qd, w, mode)`` under the run's
-    stepping (module docstring); ``h`` at most a few steps."""
+    """``(q, qd, w, mode, palm)`` ``h`` s after the state ``(t, q, qd, w, mode)`` under the
+    run's stepping (module docstring); ``h`` at most a few steps; ``palm`` (2,) m."""
     (q1, qd1, w1), m1 = _advance(model, controller, params, hold, limits, t, (q, qd, w),
                                  mode, h)
-    return q1, qd1, w1, m1
+    return q1, qd1, w1, m1, palm(model, q1)
 
 
 @functools.partial(jax.jit, static_argnames=("controller",))
@@ -110,16 +110,64 @@ def _golden_min(model, controller, params, hold, limits, t, y, m, h_max, target)
     return h, jnp.minimum(f1, f2), q, qd, w, m1
 
 
+def _host_bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, target,
+                       radius):
+    """:func:`_bisect_entry` as a host loop over the one compiled :func:`advance` (a
+    search's other programs are not compiled for it)."""
+    ctl = (model, controller, params, hold, limits)
+    target = np.asarray(target, float)
+    lo, hi = 0.0, float(h_max)
+    for _ in range(N_ITER):
+        mid = 0.5 * (lo + hi)
+        p = advance(*ctl, t, *y, m, jnp.asarray(mid, y[0].dtype))[4]
+        if np.linalg.norm(np.asarray(p) - target) < radius:
+            hi = mid
+        else:
+            lo = mid
+    q, qd, w, m1, _ = advance(*ctl, t, *y, m, jnp.asarray(hi, y[0].dtype))
+    return hi, q, qd, w, m1
+
+
+def _host_golden_min(model, controller, params, hold, limits, t, y, m, h_max, target):
+    """:func:`_golden_min` as a host loop over :func:`advance`."""
+    ctl = (model, controller, params, hold, limits)
+    target = np.asarray(target, float)
+
+    def dist(h):
+        p = advance(*ctl, t, *y, m, jnp.asarray(h, y[0].dtype))[4]
+        return float(np.linalg.norm(np.asarray(p) - target))
+
+    a, b = 0.0, float(h_max)
+    x1, x2 = b - _GOLD * (b - a), a + _GOLD * (b - a)
+    f1, f2 = dist(x1), dist(x2)
+    for _ in range(N_ITER):
+        if f1 < f2:
+            b, x2, f2 = x2, x1, f1
+            x1 = b - _GOLD * (b - a)
+            f1 = dist(x1)
+        else:
+            a, x1, f1 = x1, x2, f2
+            x2 = a + _GOLD * (b - a)
+            f2 = dist(x2)
+    h = x1 if f1 < f2 else x2
+    q, qd, w, m1, _ = advance(*ctl, t, *y, m, jnp.asarray(h, y[0].dtype))
+    return h, min(f1, f2), q, qd, w, m1
+
+
 def _sample(traj: Trajectory, k: int):
     mode = 0 if traj.mode is None else int(traj.mode[k])
     return (float(traj.t[k]), (traj.q[k], traj.qd[k], traj.work[k]),
             jnp.asarray(mode, jnp.int32))
 
 
+@jax.jit
+def _palms(model, q):
+    return jax.vmap(lambda a: palm(model, a))(q)
+
+
 def palm_distances(model, traj: Trajectory, target) -> np.ndarray:
     """(T,) m, the palm's distance to ``target`` at every sample."""
-    p = jax.vmap(lambda q: palm(model, q))(traj.q)
-    return np.linalg.norm(np.asarray(p) - np.asarray(target), axis=1)
+    return np.linalg.norm(np.asarray(_palms(model, traj.q)) - np.asarray(target), axis=1)
 
 
 def first_crossing(model, traj: Trajectory, target, radius: float, *, controller=None,
@@ -144,10 +192,9 @@ def first_crossing(model, traj: Trajectory, target, radius: float, *, controller
                 0 if traj.mode is None else int(traj.mode[k]))
     t0, y, m = _sample(traj, k - 1)
     dtype = traj.q.dtype
-    h, q, qd, w, m1 = _bisect_entry(model, controller, params, hold, limits,
-                                    jnp.asarray(t0, dtype), y, m,
-                                    jnp.asarray(t[k] - t0, dtype), jnp.asarray(target, dtype),
-                                    jnp.asarray(radius, dtype))
+    h, q, qd, w, m1 = _host_bisect_entry(model, controller, params, hold, limits,
+                                         jnp.asarray(t0, dtype), y, m, t[k] - t0, target,
+                                         radius)
     return k, t0 + float(h), q, qd, w, int(m1)
 
 
@@ -172,9 +219,8 @@ def closest_approach(model, traj: Trajectory, target, *, controller=None, params
         return float(t[j]), float(d[j]), traj.q[j]
     t0, y, m = _sample(traj, lo)
     dtype = traj.q.dtype
-    h, dist, q, _, _, _ = _golden_min(model, controller, params, hold, limits,
-                                      jnp.asarray(t0, dtype), y, m,
-                                      jnp.asarray(t[hi] - t0, dtype), jnp.asarray(target, dtype))
+    h, dist, q, _, _, _ = _host_golden_min(model, controller, params, hold, limits,
+                                           jnp.asarray(t0, dtype), y, m, t[hi] - t0, target)
     if float(dist) > d[j]:  # never worse than the sample (a kink at the window's edge)
         return float(t[j]), float(d[j]), traj.q[j]
     return t0 + float(h), float(dist), q

@@ -53,21 +53,34 @@ def rk4_amplification(z):
     return 1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0)))
 
 
+#: relative step of the central differences of :func:`_jacobians`
+FD_STEP = 1e-6
+
+
 @functools.partial(jax.jit, static_argnames=("controller",))
 def _jacobians(model, params, hold, limits, t, q, qd, mode, *, controller):
     """``(K, 2n, 2n)`` Jacobians of ``(q, qd) -> (qd, qdd)`` at ``K`` samples (``t`` (K,) s,
-    ``q``/``qd`` (K, n), ``mode`` (K,) int32 or None)."""
+    ``q``/``qd`` (K, n), ``mode`` (K,) int32 or None), by central differences with the
+    relative step :data:`FD_STEP` (error ~1e-10 relative in float64: the verdict needs
+    three digits). Differences, not ``jacfwd``: the program is the vector field's, which
+    compiles in a fraction of the time of its forward-mode derivative (the 9-link's
+    ``jacfwd`` program took ~9 s to compile, once per controller of every run)."""
     f = _vector_field(model, controller, params, hold, limits)
     n = q.shape[-1]
+    eye = jnp.eye(2 * n, dtype=q.dtype)
 
     def one(t, q, qd, mode):
         holding = None if hold is None else t < hold.release
+        x = jnp.concatenate([q, qd])
+        h = FD_STEP * jnp.maximum(1.0, jnp.abs(x))
 
         def g(x):
             v, a, _, _ = f(t, x[:n], x[n:], holding, mode)
             return jnp.concatenate([v, a])
 
-        return jax.jacfwd(g)(jnp.concatenate([q, qd]))
+        plus = jax.vmap(g)(x + h[:, None] * eye)    # (2n, 2n): row i = f(x + h_i e_i)
+        minus = jax.vmap(g)(x - h[:, None] * eye)
+        return ((plus - minus) / (2 * h[:, None])).T  # column i = df/dx_i
 
     return jax.vmap(one)(t, q, qd, mode)
 
