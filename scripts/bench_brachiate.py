@@ -36,7 +36,7 @@ LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 GAITS = (("three_link_regular", "gait_three_link", []),
          ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
                                                   "--max-steps", "120"]))
-GOAL_S = 600.0  # a 10-bar 9-link traverse under 10 minutes
+GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 
 
 def timed(cmd: list[str]) -> dict:
@@ -104,7 +104,7 @@ def main() -> int:
     lines += [f"- {k}: {v}" for k, v in m.items()]
     lines += ["", "## Runs", "",
               "| run | swings caught | completed | wall s (compile included) | cpu/wall | "
-              "largest process so far, peak RSS MB | load at start | goal (9-link < 600 s) |",
+              "largest process so far, peak RSS MB | load at start | goal (9-link < 60 s cold) |",
               "|---|---:|---|---:|---:|---:|---|---|"]
     for r in rows + gaits:
         s = r.get("summary", {})
