@@ -96,6 +96,7 @@ def test_work_energy_identity_with_limits_on():  # 3-minute limit; CI runs the s
     assert resid[0] / resid[1] > 8.0, resid
 
 
+@pytest.mark.slow  # ~15 s: the default suite keeps to its budget
 def test_adaptive_honours_joint_limits():
     """The limit springs act under the adaptive solver (they were silently dropped before):
     the narrowed 3-link pushed past its ends agrees with RK4 at a small step, differs from

@@ -122,6 +122,11 @@ def hand_gesture(problem, phase, q):
     return abs(-a - b) + abs(la - c)
 
 
+@jax.jit
+def _energies(model, q, qd):
+    return jax.vmap(lambda a, b: jb_energy(model, a, b))(q, qd)
+
+
 def constructed_trajectory(problem, omega=1.3, resolved=True):
     """A Trajectory on the problem's grid with q moving linearly and the velocity of a rigid
     turn about the bar (not a solution of the dynamics: the terms only read the samples).
@@ -133,8 +138,7 @@ def constructed_trajectory(problem, omega=1.3, resolved=True):
     q = np.stack([-0.9 + 1.6 * s, 0.4 - 0.5 * s, 0.3 + 1.2 * s], axis=1)
     qd = np.tile([omega, 0.0, 0.0], (n, 1))
     z = jnp.zeros((n, 3))
-    ke, pe = jax.vmap(lambda a, b: jb_energy(problem.model, a, b))(jnp.asarray(q),
-                                                                   jnp.asarray(qd))
+    ke, pe = _energies(problem.model, jnp.asarray(q), jnp.asarray(qd))
     work = (ke + pe) - (ke[0] + pe[0]) if resolved else jnp.zeros(n)
     return Trajectory(t=jnp.asarray(t), q=jnp.asarray(q), qd=jnp.asarray(qd), tau=z,
                       work=work, failed_at=jnp.asarray(jnp.inf))
@@ -150,7 +154,8 @@ def test_unresolved_rollouts_are_refused(problems):
     bad = constructed_trajectory(pr, resolved=False)
     assert np.isfinite(float(ob.stage_cost(pr, st, good)))
     assert float(ob.stage_cost(pr, st, bad)) == math.inf
-    r, ke = ob.residual_upto(pr.model, bad.q, bad.qd, bad.work, jnp.ones(bad.t.shape, bool))
+    r, ke = jax.jit(ob.residual_upto)(pr.model, bad.q, bad.qd, bad.work,
+                                      jnp.ones(bad.t.shape, bool))
     assert float(r) > 1e-3 * float(ke) and bool(ob.unresolved(r, ke))
 
 

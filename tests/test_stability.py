@@ -209,6 +209,7 @@ def test_nine_link_hold_arm_is_outside_at_2_5_ms_and_inside_at_1_25_ms():
     assert fine["max_amplification"] > 1.0
 
 
+@pytest.mark.slow  # ~8 s: the default suite keeps to its budget
 def test_switched_mode_is_the_trajectorys():
     """A Switched controller is linearised in the mode the trajectory carries: with the
     mode forced to another phase the Jacobian changes (other gains)."""
