@@ -61,8 +61,8 @@ HEAD = ("| run | dt [s] | verdict at dt | at dt/2 | Δ grasp time [s] | Δ close
 NOT_COVERED = [
     ("robustness/*", "not re-run here yet (each cell is a search; its cells' events are "
      "sampled)"),
-    ("ladders/gait_*", "not re-run here yet (the 9-link gait never converged: see the "
-     "gaits issue)"),
+    ("ladders/gait_*", "not re-run here, and not regenerated under the located events and "
+     "split release steps (the 9-link gait never converged: see the gaits issue)"),
 ]
 
 
