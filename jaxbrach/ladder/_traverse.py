@@ -96,6 +96,8 @@ class SwingResult:
                 else float("nan"),
                 "fastest_joint": self.fastest_joint[0],
                 "fastest_joint_rad_s": self.fastest_joint[1],
+                "rk4_stable": self.stability.get("stable"),
+                "rk4_max_amplification": self.stability.get("max_amplification_damped"),
                 "rollouts": self.rollouts, "wall_time_s": self.wall_time, "why": self.why}
 
 
