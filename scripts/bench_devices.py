@@ -73,8 +73,8 @@ def main() -> None:
     for b in (10, 40):
         c = np.repeat(x[None], b, 0)
         c[:, :, col] += np.linspace(-3, 3, b)[:, None]
-        cases.append((f"greedy candidates, 9-link FHC, B = {b}", fast, (None,) * 4 + (0,),
-                      (base.q, base.qd, base.failed_at, s, c)))
+        cases.append((f"greedy candidates, 9-link FHC, B = {b}", fast, (None,) * 5 + (0,),
+                      (base.q, base.qd, base.failed_at, base.work, s, c)))
     q0 = np.asarray(p.q0)[None] + rng.normal(0, 0.05, (256, m.n))
     cases.append(("free rollouts, 9-link, 400 steps, B = 256", sim, 0, (q0,)))
     rows = []

@@ -44,8 +44,8 @@ c = np.repeat(x[None], 6, 0)
 c[:, :, col] += np.linspace(-2, 2, 6)[:, None]
 out["eval_2"] = np.asarray(make_evaluator(p, st)(c, col)).tolist()
 base = jax.jit(lambda q: rollout(p, q, st.i_stop))(np.where(np.arange(p.n_points) == col, 0, x))
-one = shard_batch(_fast_costs(p, st), (None,) * 4 + (0,), n_devices=1)
-out["eval_1"] = np.asarray(one(base.q, base.qd, base.failed_at,
+one = shard_batch(_fast_costs(p, st), (None,) * 5 + (0,), n_devices=1)
+out["eval_1"] = np.asarray(one(base.q, base.qd, base.failed_at, base.work,
                                np.int32(min(p.support_start_step(col), st.i_stop)), c)).tolist()
 print(json.dumps(out))
 """
