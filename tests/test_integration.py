@@ -181,8 +181,8 @@ def test_chunks_equal_one_call_and_reuse_its_program():
 def test_chunks_equal_one_call_through_the_release_with_a_controller():
     cfg = load_free_swing("configs/experiments/tailored_nine_link_hold_arm.toml")
     controller, params = cfg.controller_params()
-    assert 0 < cfg.release < 300 * cfg.dt  # the palm lets go inside the first chunk
-    _chunks_match(cfg, 300, hold=cfg.hold(), controller=controller, params=params)
+    assert 0 < cfg.release < 1000 * cfg.dt  # the palm lets go inside the first chunk
+    _chunks_match(cfg, 1000, hold=cfg.hold(), controller=controller, params=params)
 
 
 @SLOW  # ~11 s: two compilations

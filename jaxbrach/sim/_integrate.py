@@ -310,8 +310,14 @@ def simulate(model: Model, q0, qd0=None, *, solver: RK4 | Adaptive | None = None
         return _chunked(model, q0, qd0, dt, params, hold, t0, limits, int(n_steps), int(chunks),
                         controller, bool(remat))
     return _simulate(model, q0, qd0, _scalar(dt, dtype), params, hold,
-                     _scalar(t0, dtype), limits, None, n_steps=int(n_steps),
+                     _scalar(t0, dtype), limits, _no_mode(controller), n_steps=int(n_steps),
                      controller=controller, remat=bool(remat))
+
+
+def _no_mode(controller):
+    """``mode0`` of a run without history: -1 for a switched controller (an array, as the
+    mode a chunk hands to the next, so both share one program), None otherwise."""
+    return np.asarray(-1, np.int32) if isinstance(controller, Switched) else None
 
 
 def _chunked(model, q0, qd0, dt, params, hold, t0, limits, n_steps, chunks, controller, remat
@@ -326,7 +332,7 @@ def _chunked(model, q0, qd0, dt, params, hold, t0, limits, n_steps, chunks, cont
     m = n_steps // chunks
     switched = isinstance(controller, Switched)
     fields = ("t", "q", "qd", "tau", "work") + (("mode", "switches") if switched else ())
-    pieces, q, qd, w0, mode, unlocated = [], q0, qd0, 0.0, None, 0
+    pieces, q, qd, w0, mode, unlocated = [], q0, qd0, 0.0, _no_mode(controller), 0
     for c in range(chunks):
         tr = jax.device_get(_simulate(model, q, qd, _scalar(dt, dtype), params, hold,
                                       _scalar(t0 + c * m * dt, dtype), limits, mode, n_steps=m,
@@ -334,7 +340,8 @@ def _chunked(model, q0, qd0, dt, params, hold, t0, limits, n_steps, chunks, cont
         piece = dict(zip(fields, (tr.t, tr.q, tr.qd, tr.tau, tr.work + w0, tr.mode,
                                   tr.switches), strict=False))
         if switched:
-            mode, unlocated = jax.device_put(tr.mode[-1]), unlocated + int(tr.unlocated)
+            mode = np.asarray(tr.mode[-1], np.int32)  # a host array like _no_mode's
+            unlocated += int(tr.unlocated)
         failed_at = tr.failed_at
         if np.isfinite(failed_at) or c == chunks - 1:
             pieces.append(piece)  # all m + 1 samples
