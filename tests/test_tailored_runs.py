@@ -61,5 +61,7 @@ def test_cli_tailored_writes_run_directory(tmp_path, capsys):
               "energy_distance.png", "strobe.png"):
         assert (out / f).stat().st_size > 0, f
     s = json.loads((out / "summary.json").read_text())
-    assert s["grasped"] is True and s["closest_approach_m"] < 0.04
+    # located: a grasp's closest approach is the grasp radius itself
+    assert s["grasped"] is True and s["closest_approach_m"] == pytest.approx(0.04, abs=1e-12)
+    assert s["events"] == "located"
     assert "grasped: True" in capsys.readouterr().out

@@ -32,7 +32,9 @@ def transfer():
     assert bool(f["grasped"])
     t_end = float(f["grasp_time_s"])
     joints = [j for j in range(m.n) if m.actuated[j]]
-    cp = fit_control_points(src.t, src.tau[:, joints], 12, (0.0, t_end), joints, m.name)
+    # 16 points: at the converged 1.25 ms step the tailored run grasps at 0.869 s, and 12
+    # points over it replay to a miss (0.076 m, measured); 16 reproduce the grasp
+    cp = fit_control_points(src.t, src.tau[:, joints], 16, (0.0, t_end), joints, m.name)
     return cfg, src, f, cp, t_end
 
 
@@ -42,7 +44,7 @@ def test_fit_beats_the_best_constant(transfer):
     cfg, src, _, cp, t_end = transfer
     m = cfg.model
     joints = list(cp.joints)
-    assert joints == [j for j in range(m.n) if m.actuated[j]] and cp.points.shape == (8, 12)
+    assert joints == [j for j in range(m.n) if m.actuated[j]] and cp.points.shape == (8, 16)
     assert float(cp.t0) == 0.0 and float(cp.t1) == t_end
     k_end = int(round(t_end / cfg.dt))
     tau = np.asarray(src.tau[: k_end + 1])[:, joints]
