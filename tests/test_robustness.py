@@ -226,7 +226,9 @@ def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
     tail = json.loads((out / "tailored" / "summary.json").read_text())
     shipped = json.loads((ROOT / "results/tailored/tailored_three_link/summary.json")
                          .read_text())
-    assert tail["closest_approach_m"] != pytest.approx(shipped["closest_approach_m"])
+    # (both grasp: a located grasp's closest approach is the radius; the times differ)
+    key = "grasp_time_s" if tail["grasped"] and shipped["grasped"] else "closest_approach_m"
+    assert tail[key] != pytest.approx(shipped[key])
     # the tailored start of the *_tailored searches is the transfer of that moved run
     p = load_problem(c / "search" / "three_link.toml", "phc")
     x_moved, _ = _compare.tailored_points(p, _compare.tailored_experiment(p))
