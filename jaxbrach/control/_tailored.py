@@ -57,7 +57,7 @@ from ..dynamics._kinematics import (
     palm,
 )
 from ..model._model import Model
-from ..sim._sensors import Phase, holding_arm_angle
+from ..sim._sensors import Phase, holding_arm_angle, swing_phase
 from ..sim._switched import Switched
 
 PHASES = (Phase.HLD, Phase.SFD, Phase.SFU, Phase.SBD, Phase.SBU, Phase.GRP)
@@ -129,15 +129,13 @@ def tailored_phase(model: Model, p: TailoredParams, t, q: Array, qd: Array,
     else:
         passed = holding_arm_angle(model, q) >= p.alert_angle
     alert = (d < p.alert_radius) | passed
-    behind = center_of_mass(model, q)[0] < model.anchor[0]
-    vx = center_of_mass_velocity(model, q, qd)[0]
+    com, v = center_of_mass(model, q), center_of_mass_velocity(model, q, qd)
     prev = jnp.asarray(prev, jnp.int32)
     was_fwd = (prev == Phase.SFD) | (prev == Phase.SFU)
     was_back = (prev == Phase.SBD) | (prev == Phase.SBU)
-    forward = jnp.where(was_fwd, vx > -p.hysteresis,
-                        jnp.where(was_back, vx > p.hysteresis, vx >= 0))
-    swing = jnp.where(behind, jnp.where(forward, Phase.SFD, Phase.SBU),
-                      jnp.where(forward, Phase.SFU, Phase.SBD))
+    forward = jnp.where(was_fwd, v[0] > -p.hysteresis,
+                        jnp.where(was_back, v[0] > p.hysteresis, v[0] >= 0))
+    swing = swing_phase(model, com, v, forward)
     row = jnp.where(alert, PHASES.index(Phase.GRP), swing)  # SFD..SBU are rows 1..4
     return jnp.where(t < p.release, PHASES.index(Phase.HLD), row).astype(jnp.int32)
 

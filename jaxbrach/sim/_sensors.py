@@ -56,10 +56,14 @@ def read_sensors(model: Model, scene: Scene, q: Array, qd: Array) -> dict[str, A
     }
 
 
-def swing_phase(model: Model, com: Array, com_velocity: Array) -> Array:
-    """SFD/SFU/SBD/SBU from the COM's side of the bar and its horizontal velocity (Fig. 4.2)."""
+def swing_phase(model: Model, com: Array, com_velocity: Array, forward=None) -> Array:
+    """SFD/SFU/SBD/SBU from the COM's side of the bar and its horizontal velocity (Fig. 4.2).
+
+    ``forward`` (bool) overrides the direction read from the velocity (the tailored
+    controller's, with hysteresis)."""
     behind = com[0] < model.anchor[0]
-    forward = com_velocity[0] >= 0  # at rest counts as forward: a release starts SFD
+    if forward is None:
+        forward = com_velocity[0] >= 0  # at rest counts as forward: a release starts SFD
     return jnp.where(behind, jnp.where(forward, Phase.SFD, Phase.SBU),
                      jnp.where(forward, Phase.SFU, Phase.SBD)).astype(jnp.int32)
 
