@@ -140,3 +140,60 @@ def solver_from_table(t, *, default_dt: float = DEFAULT_DT) -> Solver:
     atol = t.number("atol", rtol, positive=True, hi=1e-2)
     max_steps = t.integer("max_steps", 1_000_000, lo=1)
     return Adaptive(rtol, atol, dt=dt, method=method, max_steps=max_steps)
+
+
+class Step:
+    """The RK4 step of a config and where it was given (:func:`rk4_step`): ``source`` a
+    file or ``"command line"``, ``field`` e.g. ``"solver.dt_s"``, ``"experiment.dt_s"`` or
+    ``"--dt"`` (``""``: inherited, e.g. from the experiment the config starts from)."""
+
+    __slots__ = ("dt", "source", "field")
+
+    def __init__(self, dt: float, source: str, field: str = ""):
+        self.dt, self.source, self.field = float(dt), source, field
+
+    @property
+    def given(self) -> bool:
+        return bool(self.field)
+
+    @property
+    def solver(self) -> RK4:
+        return RK4(self.dt)
+
+    def error(self, expected: str):
+        """A :class:`~jaxbrach.ConfigError` on the step, named where it was given."""
+        from .._errors import ConfigError
+
+        return ConfigError(self.source, self.field or "dt_s", expected, self.dt)
+
+    def __repr__(self) -> str:
+        return f"Step({self.dt!r}, {self.source!r}, {self.field!r})"
+
+
+def rk4_step(top, short=None, *, default_dt: float, why: str, override: float | None = None,
+             short_hi: float = 0.1) -> Step:
+    """The RK4 step of a config (``top``: its whole ``Table``) that takes it in a
+    ``[solver]`` table (:func:`solver_from_table`, method ``"rk4"`` only: ``why`` says why
+    an adaptive method is refused) or, the short form, as ``dt_s`` of the table ``short``
+    (e.g. ``[experiment]``); both given is refused naming both. Neither: ``default_dt``
+    (inherited). ``override`` (a checked ``--dt``) replaces it, after the config's own
+    step is validated."""
+    has_short = short is not None and "dt_s" in short
+    if "solver" in top:
+        st = top.table("solver")
+        if has_short:
+            raise short.error("dt_s", f"the step given once: [solver] dt_s or "
+                              f"{short.path('dt_s')}, not both (a [solver] table is given)",
+                              short.data["dt_s"])
+        s = solver_from_table(st, default_dt=default_dt)
+        if not isinstance(s, RK4):
+            raise st.error("method", f'"rk4" ({why})', s.method)
+        step = Step(s.dt, top.source, st.path("dt_s") if "dt_s" in st else "")
+    elif has_short:
+        step = Step(short.number("dt_s", positive=True, hi=short_hi, unit="s"), top.source,
+                    short.path("dt_s"))
+    else:
+        step = Step(default_dt, top.source)
+    if override is not None:
+        return Step(_positive("--dt", override, "a positive step in s"), "command line", "--dt")
+    return step
