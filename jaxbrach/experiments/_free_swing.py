@@ -13,7 +13,7 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     kind = "free_swing"
     model = "nine_link"        # shipped name, or a path relative to this file
     duration_s = 1.2
-    dt_s = 0.002               # default: jaxbrach.DEFAULT_DT
+    dt_s = 0.002               # the RK4 step (short form of [solver]); default DEFAULT_DT
     release_s = 0.0            # the palm holds the rear bar until this time
     dtype = "float64"          # or "float32"
     table81 = "9-Link FreeSwing"   # optional: its thesis Table 8.1 row (default: the
@@ -24,10 +24,17 @@ Experiment config (TOML, e.g. configs/experiments/free_swing_nine_link.toml)::
     [hold]                     # holding-bar PD of eq. 4.9 while t < release_s
     kp = [3000.0, 3000.0]      # N/m
     kd = [15.0, 15.0]          # N s/m (a light palm: a much larger kd is stiff for RK4)
+    [solver]                   # optional, instead of [experiment] dt_s (not both)
+    method = "rk4"             # RK4 only: the grasp and closest approach are located by
+                               # re-stepping RK4 between samples, and the tailored phase
+                               # machine is a switched controller (Adaptive refuses it)
+    dt_s = 0.00125             # the RK4 step, s (up to 0.05)
 
-Bounds: ``dt_s`` up to 0.1 s; a run of at most ``jaxbrach._toml.MAX_STEPS`` steps (and
-``MAX_RUN_BYTES`` of trajectory); pose within +-720 deg, velocities within +-36000 deg/s;
-hold gains ``0 <= kp <= 1e7`` N/m, ``0 <= kd <= 1e5`` N s/m.
+Bounds: ``dt_s`` up to 0.1 s (``[solver] dt_s`` up to 0.05 s); a run of at most
+``jaxbrach._toml.MAX_STEPS`` steps (and ``MAX_RUN_BYTES`` of trajectory); pose within
++-720 deg, velocities within +-36000 deg/s; hold gains ``0 <= kp <= 1e7`` N/m,
+``0 <= kd <= 1e5`` N s/m. The resolved config of a run (``config.toml``) gives the step
+as ``[experiment] dt_s``.
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import MAX_DT, check_run_length, existing_file, read_toml
+from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml
 from ..control._tailored import tailored_controller
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..dynamics._dynamics import com_height, energy
@@ -53,12 +60,16 @@ from ..model._scene import Scene, scene_from_table
 from ..sim._events import Control, cut_at_event, locate_swing
 from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
 from ..sim._sensors import Phase, phase_sequence
-from ..sim._solvers import RK4
+from ..sim._solvers import RK4, rk4_step
 from ..sim._stability import stability, stability_warning
 from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, joint_report, table81_row, thesis_figures
 
+#: why an experiment's ``[solver]`` must be RK4
+STEP_WHY = ("an experiment's grasp and closest approach are located by re-stepping RK4 "
+            "between samples, and a tailored controller switches phases, which only RK4 "
+            "locates; Adaptive refuses a switched controller")
 _EXP_KEYS = {"kind", "name", "model", "controller", "duration_s", "dt_s", "release_s", "dtype",
              "description", "start_from", "table81"}
 KINDS = {"free_swing", "tailored"}
@@ -86,6 +97,11 @@ class FreeSwingConfig:
     controller: TailoredConfig | None = None
     controller_path: str = ""
     table81: str = ""   # thesis Table 8.1 row ("" none; free swings default to theirs)
+
+    @property
+    def solver(self) -> RK4:
+        """What the run integrates with: RK4 at ``dt`` (the only method of an experiment)."""
+        return RK4(self.dt)
 
     def controller_params(self):
         """``(controller, params)`` for :func:`jaxbrach.simulate` (``(None, None)`` if free)."""
@@ -143,7 +159,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
     """Read and validate a free-swing experiment config (see module docstring)."""
     path = Path(path)
     t = read_toml(path)
-    t.check_keys({"experiment", "initial", "scene", "hold"})
+    t.check_keys({"experiment", "initial", "scene", "hold", "solver"})
     e = t.table("experiment")
     e.check_keys(_EXP_KEYS)
     kind = e.string("kind", choices=KINDS)
@@ -163,10 +179,11 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
             raise e.error("model", f"{exc.expected} (a shipped model name or a path relative "
                           "to this file)", f"{mref}: {exc.got}") from None
         raise
-    dt = e.number("dt_s", DEFAULT_DT, positive=True, hi=MAX_DT, unit="s")
+    step = rk4_step(t, e, default_dt=DEFAULT_DT, short_hi=MAX_DT, why=STEP_WHY)
+    dt = step.dt
     duration = e.number("duration_s", 1.2, positive=True, unit="s")
-    check_run_length(e, "duration_s", duration, dt, model.n,
-                     dt_key="dt_s" if "dt_s" in e else None)
+    check_run_length(Table({}, str(path), ""), e.path("duration_s"), duration, dt, model.n,
+                     dt_key=step.field or None)
     controller, cpath = None, ""
     if kind == "tailored":
         if "release_s" in e:
@@ -181,7 +198,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
                 "controller"])
         release = e.number("release_s", 0.0, nonneg=True)
     if duration < 5 * dt:
-        raise e.error("duration_s", f"at least 5 steps of dt_s = {dt}", duration)
+        raise e.error("duration_s", f"at least 5 steps of dt_s = {dt} s", duration)
     base = t
     if "start_from" in e:  # take [initial] and [scene] from another experiment file
         base = read_toml(existing_file(e, "start_from", path, "experiment file"))
