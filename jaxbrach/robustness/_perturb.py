@@ -13,8 +13,9 @@ others nominal). Names and units:
   rear bar moves to the new starting palm: the start is on both bars);
 * ``mass`` (every segment) or ``mass_<LINK>`` — scale the segment's mass by ``1 + v/100``
   (percent); its inertia scales alike (same shape, denser);
-* ``dt`` — the time step, s (replaces every run's step; searches keep their control
-  interval and phase times).
+* ``dt`` — the time step, s (replaces every run's step: the experiment copies'
+  ``dt_s`` and a search copy's ``[solver]``; searches keep their control interval and
+  phase times).
 
 A perturbed scene is a directory with ``experiment.toml`` (the resolved start config)
 and, for a mass change, ``model.toml``; the search config copy points at them, so every

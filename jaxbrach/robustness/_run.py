@@ -25,6 +25,12 @@ grasp how deep), the margin achieved = closest / R, the peak kinetic energy up t
 grasp, the trunk's angle from the vertical at the grasp, and whether the grasp came on the
 first pass (before the swing first turns back: the COM's horizontal velocity negative
 after it was positive).
+The step: every run of a scene is at its search config's step (``[solver]``, else its
+start experiment's; the tailored replay at it too when the search config gives one) or,
+given an experiment config, that experiment's; ``--dt`` (``robustness(..., dt=)``)
+replaces it for every scene and a ``dt`` perturbation for its own scene, and the scene's
+config copies record it.
+
 Success = grasped with margin <= f, f the required margin (``--margin``, else the search
 config's ``grasp_margin``, else 1). With ``--margin f`` the search copies require it too
 (``[search] grasp_margin``).
@@ -46,6 +52,7 @@ Run directory::
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import time
@@ -57,7 +64,7 @@ import numpy as np
 
 from .._devices import device_count
 from .._errors import ConfigError
-from .._toml import read_json, read_toml, resolve_config
+from .._toml import MAX_STEPS, read_json, read_toml, resolve_config
 from ..control._points import open_loop
 from ..control._tailored_config import load_tailored
 from ..dynamics._kinematics import center_of_mass_velocity
@@ -69,7 +76,7 @@ from ..model._load import model_to_dict
 from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
-from ..search._problem import STRATEGIES, load_problem
+from ..search._problem import STRATEGIES, load_problem, search_as_run
 from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
 from ..sim._events import Control, closest_approach, locate_swing
@@ -214,6 +221,8 @@ def write_scene(d: Path, p: Perturbation | None, *, search_path: Path | None, se
                  tailored="tailored.toml")
         if margin is not None:
             s["grasp_margin"] = margin
+        if p is not None and p.kind == "dt" and "solver" in data:  # the search's own step
+            data["solver"] = {"method": "rk4", "dt_s": p.value}
         atomic_write_text(d / "search.toml", to_toml(data, header=f"{head} (of {search_path})"))
         out["search"] = d / "search.toml"
     return out
@@ -240,10 +249,11 @@ def _methods(strategies: list[str], kind: str | None, methods: list[str] | None)
 def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                methods: list[str] | None = None, quick: bool = False,
                margin: float | None = None, resume: bool = False, progress: bool = True,
-               budget: Budget | None = None, lockstep: bool = True) -> dict:
+               budget: Budget | None = None, lockstep: bool = True,
+               dt: float | None = None) -> dict:
     """Run every method on every scene and write the run directory (module docstring);
-    returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``. Every
-    input is checked before any work."""
+    returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``; ``dt``
+    (s, ``--dt``) replaces the config's step. Every input is checked before any work."""
     path = _config_path(str(config))
     data = read_toml(path).data
     if margin is not None and not (isinstance(margin, float | int) and 0 < margin <= 1):
@@ -253,13 +263,19 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
         strategies = strategies_in(path)
         if not strategies:
             raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}")
-        p0 = load_problem(path, strategies[0])
+        p0 = load_problem(path, strategies[0], dt=dt)
+        data = search_as_run(path, dt)[1]  # the scenes' copies: with --dt as [solver]
         start, kind, search_path = p0.experiment, None, path
         tailored = tailored_experiment(p0)
         gestures = p0.controller_path
         f_req = margin or p0.grasp_margin or 1.0
     else:
         start = load_experiment(path)
+        if dt is not None:
+            if start.duration / dt > MAX_STEPS:
+                raise ConfigError("command line", "--dt", f"a step giving at most {MAX_STEPS} "
+                                  f"steps over the run's {start.duration} s", dt)
+            start = dataclasses.replace(start, dt=dt)
         strategies, kind, search_path, gestures = [], start.kind, None, ""
         tailored = start if start.kind == "tailored" else None
         if margin is not None:
@@ -276,6 +292,8 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 "gradient_max_steps": budget.max_steps, "margin": margin,
                 "required_margin": f_req, "scenes": labels,
                 "devices": device_count()}  # the gradient batches' rounding depends on it
+    if dt is not None:
+        settings["dt_s"] = dt
     for p in perts:  # a perturbation the start cannot take (a rear bar out of reach) fails now
         perturbed_start(start.resolved("model.toml"), model_to_dict(start.model), start.model, p)
     out = prepare_output_dir(Path(out))
@@ -397,7 +415,7 @@ def check_resume_settings(source: str, was: dict, now: dict) -> None:
     old = {k: v for k, v in was.items() if k not in skip}
     if old != same:
         raise ConfigError(source, "settings", "the settings of this run to resume it (same "
-                          "config, --perturb, --quick, --margin, device count)", old)
+                          "config, --perturb, --quick, --margin, --dt, device count)", old)
 
 
 def _render(out: Path, cells: dict, settings: dict, model: str, wall: float) -> list[str]:

@@ -57,7 +57,7 @@ import numpy as np
 from .._devices import device_count
 from .._errors import ConfigError
 from .._startup import drop_compiled_programs
-from .._toml import read_json, read_text, read_toml, resolve_config
+from .._toml import MAX_STEPS, read_json, read_toml, resolve_config
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
 from ..experiments._free_swing import (
@@ -74,7 +74,7 @@ from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._batch import gradient_runs, greedy_runs
 from ._greedy import stop_on_signals
 from ._objectives import rollout, rollout_control
-from ._problem import STRATEGIES, SearchProblem, load_problem
+from ._problem import STRATEGIES, SearchProblem, load_problem, search_as_run
 from ._progress import Reporter
 from ._run import RunResult, load_checkpoint
 
@@ -156,15 +156,16 @@ def _diff(old, new, prefix: str = "") -> list[tuple[str, object, object]]:
 _BUDGET_KEYS = ("quick", "greedy_max_rounds", "gradient_max_steps")
 
 
-def check_resume(out: Path, path: Path, settings: dict, *, force: bool = False) -> None:
-    """Refuse to resume the run in ``out`` with a changed search config, input file
-    (unless ``force``) or budget; module docstring."""
+def check_resume(out: Path, path: Path, settings: dict, *, force: bool = False,
+                 dt: float | None = None) -> None:
+    """Refuse to resume the run in ``out`` with a changed search config (as run with the
+    step ``dt``, ``--dt``), input file (unless ``force``) or budget; module docstring."""
     old_cfg = out / "search.toml"
     if not old_cfg.exists():
         return  # nothing was started here: a fresh run
     hint = f"as in the run being resumed ({old_cfg}); --force-resume resumes anyway"
     if not force:
-        diffs = _diff(read_toml(old_cfg).data, read_toml(path).data)
+        diffs = _diff(read_toml(old_cfg).data, search_as_run(path, dt)[1])
         if diffs:
             key, a, b = diffs[0]
             more = f"; also changed: {[d[0] for d in diffs[1:]]}" if diffs[1:] else ""
@@ -250,7 +251,9 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
     ``[search] tailored`` given: that experiment, refused (:class:`ConfigError`) unless it
     starts on the search's scene with its pose and model. Otherwise the shipped
     ``configs/experiments/tailored_<model>.toml`` (its controller, duration and dt) played
-    from the search's start: its model, pose, velocities and scene (bars, radii).
+    from the search's start: its model, pose, velocities and scene (bars, radii). A
+    search config's step (``[solver]`` or ``--dt``: ``problem.step_given``) replaces the
+    tailored run's too.
     """
     start = problem.experiment
     if problem.tailored_path:
@@ -260,10 +263,18 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
             raise ConfigError(problem.source, "search.tailored", f"a tailored experiment on "
                               f"the scene and start of search.start_from ({start.source}); "
                               f"{Path(cfg.source).name} has {diff}", Path(cfg.source).name)
-        return cfg
-    cfg = load_experiment(ROOT / "configs" / "experiments" / f"tailored_{start.model.name}.toml")
-    return dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
-                               scene=start.scene, q0=start.q0, qd0=start.qd0)
+    else:
+        cfg = load_experiment(ROOT / "configs" / "experiments" /
+                              f"tailored_{start.model.name}.toml")
+        cfg = dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
+                                  scene=start.scene, q0=start.q0, qd0=start.qd0)
+    if problem.step_given and cfg.dt != problem.dt:
+        if cfg.duration / problem.dt > MAX_STEPS:
+            raise ConfigError(problem.source, "solver.dt_s", f"a step giving at most "
+                              f"{MAX_STEPS} steps over the tailored run's {cfg.duration} s",
+                              problem.dt)
+        cfg = dataclasses.replace(cfg, dt=problem.dt)
+    return cfg
 
 
 def _features(problem: SearchProblem, traj, points) -> dict:
@@ -347,17 +358,18 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
 
 
 def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume: bool = False,
-            force_resume: bool = False, progress: bool = True, budget: Budget | None = None
-            ) -> dict:
+            force_resume: bool = False, progress: bool = True, budget: Budget | None = None,
+            dt: float | None = None) -> dict:
     """Run every method (module docstring) and write the run directory; returns the rows.
-    ``budget`` overrides the quick/full budgets (tests use a tiny one). Every config and
-    the output place are checked before any work."""
+    ``budget`` overrides the quick/full budgets (tests use a tiny one); ``dt`` (s,
+    ``--dt``) replaces the search config's step for every method (``search.toml`` records
+    it as ``[solver]``). Every config and the output place are checked before any work."""
     path = search_config_path(str(config))
     strategies = strategies_in(path)
     if not strategies:
         raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}",
                           "none")
-    problems = {s: load_problem(path, s) for s in strategies}
+    problems = {s: load_problem(path, s, dt=dt) for s in strategies}
     p0 = problems[strategies[0]]
     model = p0.model.name
     budget = budget or Budget.of(quick)
@@ -374,7 +386,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                  (f"{s}_lbfgsb_tailored", s, "lbfgsb", "tailored")]
     out = Path(out)
     if resume:  # every check before any work
-        check_resume(out, path, settings, force=force_resume)
+        check_resume(out, path, settings, force=force_resume, dt=dt)
         for label, s, method, _ in runs:
             if (out / label / "result.json").exists():
                 _load_result(out / label / "result.json")
@@ -382,7 +394,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                 load_checkpoint(out / "checkpoints" / f"{label}.json", problems[s],
                                 budget.max_rounds)
     prepare_output_dir(out)
-    atomic_write_text(out / "search.toml", read_text(path))
+    atomic_write_text(out / "search.toml", search_as_run(path, dt)[0])
     write_json(out / "settings.json", settings)
     rows: list[dict] = []
     t_all = time.perf_counter()

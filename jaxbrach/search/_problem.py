@@ -1,11 +1,11 @@
 """A heuristic-control search problem from TOML (thesis §5.2–5.6, §8.3).
 
 The config names where the swing starts (an experiment file: model, pose, bars, dt,
-holding bar), which tailored controller supplies the desired gestures (its phase rows,
-Tables 4.2–4.4), the control interval and its control points, when each phase ends, and
-the weights of every stage of every strategy. :func:`load_problem` validates it into a
-frozen :class:`SearchProblem` whose :attr:`SearchProblem.stages` are the stages of one
-strategy.
+holding bar; an optional ``[solver]`` table replaces its step), which tailored
+controller supplies the desired gestures (its phase rows, Tables 4.2–4.4), the control
+interval and its control points, when each phase ends, and the weights of every stage of
+every strategy. :func:`load_problem` validates it into a frozen :class:`SearchProblem`
+whose :attr:`SearchProblem.stages` are the stages of one strategy.
 
 Config (``configs/search/nine_link.toml``; times in s, torques in N m)::
 
@@ -21,6 +21,10 @@ Config (``configs/search/nine_link.toml``; times in s, torques in N m)::
                            # grasp radius (0 < f <= 1); default: no margin term
     margin_weight = 1000.0 # 1/m, weight of the margin term (default 10 x the largest
                            # distance weight of the file, or 1000)
+
+    [solver]               # optional: the RK4 step of the search and of compare's
+    method = "rk4"         # replays (default: start_from's dt); RK4 only, the greedy
+    dt_s = 0.0025          # search compares rollouts on one fixed grid of samples
 
     [phases]               # phase end times; GRP ends at duration_s
     SFD_end_s = 0.50
@@ -53,6 +57,13 @@ default to 0. ``energy_kind = "kinetic" | "potential"`` overrides the energy mea
 (default kinetic for SFD, potential otherwise). A strategy without a table in the file
 cannot be loaded (the 3-link file configures PHC only, as the thesis ran it).
 
+The step. ``[solver] dt_s`` (or ``jaxbrach compare/sweep/robustness --dt``, which
+replaces it; ``load_problem(..., dt=)``) is the step of every rollout of the search and
+of compare's free-swing and tailored replays (:attr:`SearchProblem.step_given`); every
+check below uses it. Without it the search runs at ``start_from``'s step and the tailored
+replay at its own experiment's. The search config a run directory holds
+(``search.toml``, :func:`search_as_run`) records a ``--dt`` as its ``[solver]`` table.
+
 Staging. Samples of the rollout are ``t_i = i dt``; a phase end time is rounded to the
 nearest sample. Control point ``j`` belongs to the phase whose time span contains its
 Greville abscissa ``xi_j = (u_{j+1} + ... + u_{j+k}) / k`` (``u`` the clamped knot
@@ -82,6 +93,7 @@ the shared run-length limit (``jaxbrach._toml.check_run_length``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,7 +102,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import Table, check_run_length, existing_file, read_toml
+from .._toml import MAX_STEPS, Table, check_run_length, existing_file, read_text, read_toml
 from ..control._bspline import degree, knots
 from ..control._points import ControlPoints
 from ..control._tailored import PHASES, TailoredParams
@@ -99,6 +111,7 @@ from ..dynamics._forces import HoldingBar, JointLimits, limit_frequency, scaled_
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..model._model import Model
 from ..model._scene import Scene
+from ..sim._solvers import RK4, rk4_step
 
 PHASE_NAMES = ("SFD", "SFU", "GRP")
 MAX_WEIGHT = 1e9  # larger weights make costs overflow, not searches better
@@ -108,6 +121,9 @@ STRATEGIES = {"phc": ("SFD", "SFU", "GRP"), "fhc": ("ALL",), "pfhc": ("SFD", "SF
 TERMS = ("energy", "gesture", "distance")
 ENERGY_KINDS = ("kinetic", "potential")
 MAX_LIMIT_OMEGA_DT = 1.5  # RK4 is stable to 2.8; near 1 it still follows the bounce
+#: why a search config's ``[solver]`` must be RK4
+STEP_WHY = ("the greedy search compares rollouts on one fixed grid of samples, and the "
+            "searches, their accuracy guard and compare's tailored replay run fixed-step RK4")
 _EQUATIONS = {  # (strategy, stage, three-link?) -> thesis equation
     ("phc", "SFD", True): "5.2", ("phc", "SFU", True): "5.3", ("phc", "GRP", True): "5.4",
     ("phc", "SFD", False): "5.5", ("phc", "SFU", False): "5.6", ("phc", "GRP", False): "5.7",
@@ -187,6 +203,7 @@ class SearchProblem:
     tailored_path: str = ""       # [search] tailored, "" if not given
     grasp_margin: float = 0.0     # f of the margin term, 0 = none
     margin_weight: float = 0.0    # w_M, 1/m
+    step_given: bool = False      # dt from [solver] or --dt (compare's replays run at it)
 
     @property
     def margin_radius(self):
@@ -194,6 +211,11 @@ class SearchProblem:
         f = self.grasp_margin or 1.0
         return f * self.scene.grasp_radius
     limits: JointLimits | None = None  # joint-range springs ([joint_limits]), None: off
+
+    @property
+    def solver(self) -> RK4:
+        """What every rollout of the search integrates with: RK4 at ``dt``."""
+        return RK4(self.dt)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -286,11 +308,14 @@ def _stage_table(t: Table, strategy: str, name: str, three: bool) -> dict:
     return {"weights": w, "energy_kind": kind, "equation": eq}
 
 
-def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProblem:
-    """Validate a parsed search config (see module docstring) for ``strategy``."""
+def problem_from_table(t: Table, path: str | Path, strategy: str, *, dt: float | None = None
+                       ) -> SearchProblem:
+    """Validate a parsed search config (see module docstring) for ``strategy``; ``dt``
+    (s, a checked ``--dt``) replaces its step."""
     path = Path(path)
     src = t.source
-    t.check_keys({"search", "phases", "surrogate", "greedy", "joint_limits", *STRATEGIES})
+    t.check_keys({"search", "phases", "surrogate", "greedy", "joint_limits", "solver",
+                  *STRATEGIES})
     if strategy not in STRATEGIES:
         raise ConfigError(src, "strategy", f"one of {sorted(STRATEGIES)}", strategy)
     configured = [s for s in STRATEGIES if s in t]
@@ -304,11 +329,17 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
     model, scene = exp.model, exp.scene
     cpath = existing_file(s, "controller", path, "tailored-controller file")
     gesture_params = load_tailored(cpath, model).params(model, scene)
-    dt = exp.dt
+    given = rk4_step(t, None, default_dt=exp.dt, why=STEP_WHY, override=dt)
+    dt = given.dt
+    if given.given and dt != exp.dt:  # the free-swing replay (and start) at the same step
+        if exp.duration / dt > MAX_STEPS:
+            raise given.error(f"a step giving at most {MAX_STEPS} steps over start_from's "
+                             f"{exp.duration} s")
+        exp = dataclasses.replace(exp, dt=dt)
     duration = s.number("duration_s", positive=True, unit="s")
     n_steps = check_run_length(s, "duration_s", duration, dt, model.n)
     if n_steps < 3:
-        raise s.error("duration_s", f"at least 3 steps of the start's dt = {dt} s", duration)
+        raise s.error("duration_s", f"at least 3 steps of dt = {dt} s", duration)
     n_points = s.integer("n_points", lo=2)
     if n_points > n_steps + 1:
         raise s.error("n_points", f"at most one control point per rollout sample "
@@ -409,7 +440,8 @@ def problem_from_table(t: Table, path: str | Path, strategy: str) -> SearchProbl
         n_points=n_points, joints=joints,
         phase_ends=(("SFD", e_sfd, i_sfd), ("SFU", e_sfu, i_sfu), ("GRP", duration, n_steps)),
         stages=tuple(stages), temperature=temperature, gesture_eps=eps, greedy=greedy,
-        tailored_path=tailored, grasp_margin=margin, margin_weight=w_margin, limits=limits)
+        tailored_path=tailored, grasp_margin=margin, margin_weight=w_margin, limits=limits,
+        step_given=given.given)
 
 
 def _joint_limits(t: Table, model: Model, q0, dt: float) -> JointLimits | None:
@@ -431,7 +463,30 @@ def _joint_limits(t: Table, model: Model, q0, dt: float) -> JointLimits | None:
     return limits
 
 
-def load_problem(path: str | Path, strategy: str) -> SearchProblem:
+def load_problem(path: str | Path, strategy: str, *, dt: float | None = None
+                 ) -> SearchProblem:
     """Read and validate a search config (module docstring) for ``strategy``
-    (``"phc"``, ``"fhc"`` or ``"pfhc"``)."""
-    return problem_from_table(read_toml(path), path, strategy)
+    (``"phc"``, ``"fhc"`` or ``"pfhc"``); ``dt`` (s, a checked ``--dt``) replaces its
+    step."""
+    return problem_from_table(read_toml(path), path, strategy, dt=dt)
+
+
+def with_step(data: dict, dt: float) -> dict:
+    """A parsed search config ``data`` with its step replaced by ``dt`` s: its
+    ``[solver]`` table ``method = "rk4"``, ``dt_s = dt``."""
+    return {**data, "solver": {"method": "rk4", "dt_s": float(dt)}}
+
+
+def search_as_run(path: str | Path, dt: float | None = None) -> tuple[str, dict]:
+    """``(text, data)`` of the search config ``path`` as a run with step ``dt`` (``--dt``;
+    None: the config's own) runs it: the file itself, or its tables with the step as
+    ``[solver]`` (:func:`with_step`). A run directory's ``search.toml``; ``data`` is what
+    a resume compares it with."""
+    from ..io._files import to_toml
+
+    text = read_text(path)
+    if dt is None:
+        return text, read_toml(path).data
+    data = with_step(read_toml(path).data, dt)
+    return to_toml(data, header=f"{Path(path).name} with the command line's --dt {dt:g} s "
+                   "(as [solver])"), data

@@ -18,7 +18,8 @@ other weights stay as configured. Each grid point is optimised twice from zero t
 Reported per point and method: closest approach, the gesture error G at that moment
 (rad, eq. 5.1), grasped, and the exact objective of the last stage. Output: ``table.md``,
 ``table.csv``, ``tradeoff.png`` (closest approach against gesture error), ``sweep.json``
-(every row, the grid and the device count) and ``search.toml`` (the config as run).
+(every row, the grid and the device count) and ``search.toml`` (the config as run: a
+``--dt``, ``sweep(..., dt=)``, replaces its step and is recorded as its ``[solver]``).
 
 The greedy rows do not depend on how many devices the grid is split over (their candidate
 costs are bitwise equal, tests/test_devices.py). The LBFGSB rows do, at rounding level: a
@@ -46,14 +47,13 @@ import numpy as np
 from .._compile import gradient_options
 from .._devices import device_count, padded_size, shard_batch
 from .._errors import ConfigError
-from .._toml import read_text
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
 from ..io._files import atomic_write_text, prepare_output_dir, write_json
 from ._batch import greedy_runs
 from ._compare import _rel
 from ._gradient import _build, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
-from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem
+from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem, search_as_run
 from ._progress import Reporter
 
 _INDEX = {"energy": 0, "gesture": 1, "distance": 2}
@@ -128,11 +128,12 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
           strategy: str = "fhc", quick: bool = False, greedy: bool = True,
-          gradient: bool = True, progress: bool = True) -> list[dict]:
+          gradient: bool = True, progress: bool = True, dt: float | None = None
+          ) -> list[dict]:
     if not (greedy or gradient):
         raise ConfigError("sweep", "greedy, gradient", "at least one of them true (nothing "
                           "to run)", (greedy, gradient))
-    base = load_problem(config, strategy)
+    base = load_problem(config, strategy, dt=dt)
     out = prepare_output_dir(out)  # after the config is known good, before the work
     names = list(grid)
     points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
@@ -173,10 +174,10 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
                 flush=True)
     devices = device_count()
     _write(out, rows, names, base, strategy, last.name, quick, devices)
-    atomic_write_text(out / "search.toml", read_text(base.source))
+    atomic_write_text(out / "search.toml", search_as_run(base.source, dt)[0])
     write_json(out / "sweep.json", {"config": _rel(Path(config)), "strategy": strategy,
                                     "grid": grid, "quick": quick, "devices": devices,
-                                    "rows": rows})
+                                    "dt_s": base.dt, "rows": rows})
     return rows
 
 
