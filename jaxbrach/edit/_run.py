@@ -8,13 +8,18 @@ The config names them and the experiment they were edited on::
     experiment = "../experiments/free_swing_nine_link.toml"  # pose, bars, holding bar
     start_points = "nine_link_zero.json"    # control-point file (all zero: the free swing)
     edit_log = "nine_link_over_head.edits.json"
-    dt_s = 0.0025          # optional, default the experiment's
+    dt_s = 0.0025          # optional RK4 step, default the experiment's
     duration_s = 1.0       # optional, default the experiment's; must equal the log's
     table81 = "9-Link Interactive Over-Head"   # optional: the thesis Table 8.1 row
     description = "..."    # optional
+    [solver]               # optional, instead of [interactive] dt_s (not both)
+    method = "rk4"         # RK4 only: every edit re-simulates the run with fixed-step RK4
+    dt_s = 0.0025
 
-Paths are relative to the config. The log must have been made from exactly the start
-file's points (``start.points_sha256``) over the same run length (``duration_s``).
+Paths are relative to the config. ``--dt`` (``load_interactive(..., dt=)``) replaces the
+step; the resolved config (``config.toml``) records it as ``dt_s``. The log must have
+been made from exactly the start file's points (``start.points_sha256``) over the same
+run length (``duration_s``).
 ``jaxbrach edit <config>`` opens the same session in the editor to continue the log.
 
 The run directory (``write_run``'s files: ``summary.json``, ``energy_distance.png``,
@@ -36,7 +41,15 @@ import jax
 import numpy as np
 
 from .._errors import ConfigError
-from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, resolve_config
+from .._toml import (
+    MAX_DT,
+    MAX_STEPS,
+    Table,
+    check_run_length,
+    existing_file,
+    read_toml,
+    resolve_config,
+)
 from ..control._points import ControlPoints, load_control_points, open_loop, save_control_points
 from ..dynamics._kinematics import link_frames
 from ..experiments._free_swing import (
@@ -50,12 +63,15 @@ from ..experiments._metrics import swing_features
 from ..experiments._report import joint_report, table81_row
 from ..sim._events import Control
 from ..sim._integrate import Trajectory, simulate
-from ..sim._solvers import RK4
+from ..sim._solvers import RK4, rk4_step
 from ._session import EditSession, load_log, replay_state
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "configs" / "interactive"
 TOL_S = 1e-9
+#: why an interactive config's ``[solver]`` must be RK4
+STEP_WHY = ("an interactive run replays its edit log and re-simulates every edit with "
+            "fixed-step RK4 on one grid of samples (its duration a whole number of steps)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,12 +132,13 @@ def interactive_path(ref: str) -> Path:
 _file = existing_file
 
 
-def load_interactive(path) -> InteractiveConfig:
+def load_interactive(path, *, dt: float | None = None) -> InteractiveConfig:
     """Read and validate an interactive-control config (module docstring); the edit log
-    is checked against the start file here, before anything runs."""
+    is checked against the start file here, before anything runs. ``dt`` (s, a checked
+    ``--dt``) replaces its step."""
     path = Path(path)
     top = read_toml(path)
-    top.check_keys({"interactive"})
+    top.check_keys({"interactive", "solver"})
     t = top.table("interactive")
     t.check_keys({"experiment", "start_points", "edit_log", "dt_s", "duration_s", "table81",
                   "description"})
@@ -129,11 +146,18 @@ def load_interactive(path) -> InteractiveConfig:
     exp = load_experiment(exp_path)
     start = _file(t, "start_points", path, "control-point file")
     log_path = _file(t, "edit_log", path, "edit log (JSON)")
-    dt = t.number("dt_s", exp.dt, positive=True, hi=MAX_DT, unit="s")
+    step = rk4_step(top, t, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
+    dt = step.dt
     duration = t.number("duration_s", exp.duration, positive=True, unit="s")
-    n = check_run_length(t, "duration_s", duration, dt, exp.model.n,
-                         dt_key="dt_s" if "dt_s" in t else None)
+    if step.field == "--dt" and duration / dt > MAX_STEPS:
+        raise step.error(f"a step giving at most {MAX_STEPS} steps over the run's "
+                         f"{duration} s")
+    n = check_run_length(Table({}, str(path), ""), t.path("duration_s"), duration, dt,
+                         exp.model.n, dt_key=step.field if step.field != "--dt" else None)
     if n < 2 or abs(n * dt - duration) > TOL_S:
+        if step.field == "--dt":  # the config's own step divided it: the step is wrong
+            raise step.error(f"a step dividing the run's duration_s = {duration} s into a "
+                             "whole number (at least 2) of steps")
         raise t.error("duration_s", f"a whole number (at least 2) of dt_s = {dt} s steps",
                       duration)
     log = load_log(log_path)

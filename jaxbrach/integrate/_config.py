@@ -8,9 +8,12 @@ t = 0, each under one control (series) or one parallel pair::
     code = "TISC"                    # Table 7.1 name; first letter = control applied first
     start_from = "../experiments/free_swing_nine_link.toml"
     search = "../search/nine_link.toml"  # weights and greedy settings (heuristic control)
-    dt_s = 0.0025                    # default: the start's dt
+    dt_s = 0.0025                    # the RK4 step; default: the start's dt
     table81 = "9-Link Tail+Inter"    # optional: the thesis Table 8.1 row it reproduces
     n_points = 12                    # default control points per joint (zero starts, fits)
+    [solver]                         # optional, instead of [recipe] dt_s (not both)
+    method = "rk4"                   # RK4 only (tailored intervals switch phases, searches
+    dt_s = 0.00125                   #   and interval ends use one fixed grid)
     [quick]                          # search budgets of --quick (these are the defaults)
     max_rounds = 1
     max_moves = 1
@@ -40,7 +43,10 @@ t = 0, each under one control (series) or one parallel pair::
 An edit adds ``delta_Nm`` to control point(s) ``point`` (0-based index or list) of
 ``joint`` (an actuated joint the interval's points drive) and clamps them at the torque
 limit, as the editor does (the thesis's keyboard adjustment, §8.4). Paths are relative
-to the recipe file. Interval ends must be multiples of ``dt_s`` and increasing. The code
+to the recipe file. Interval ends must be multiples of ``dt_s`` and increasing. The step
+(``[solver]`` or ``dt_s``, else the start's; ``--dt``, ``load_recipe(..., dt=)``, replaces
+it) is every interval's, a heuristic interval's search too (its search config's own
+``[solver]`` is not used); the resolved recipe records it as ``dt_s``. The code
 must match the intervals: series recipes have single-control intervals whose controls
 (consecutive repeats merged) are exactly the code's two, in order; parallel recipes have
 one interval with the code's pair. Refused names raise :class:`ConfigError` quoting the
@@ -59,12 +65,16 @@ from ..experiments._free_swing import FreeSwingConfig, load_experiment
 from ..experiments._report import TABLE_81
 from ..model._model import Model
 from ..search._problem import MAX_ITER, STRATEGIES
+from ..sim._solvers import rk4_step
 from ._table import VERDICTS, Recipe, decode, encode, refusal
 
 CONTROLS = ("tailored", "interactive", "heuristic")
 INTERVAL_CONTROLS = CONTROLS + ("pseudo_parallel", "real_parallel")
 MODES = ("mask", "offset")
 TOL_S = 1e-6  # s, how close an interval end must be to the dt grid
+#: why a recipe's ``[solver]`` must be RK4
+STEP_WHY = ("a recipe's tailored intervals switch phases, which only RK4 locates, and its "
+            "interval ends, searches and control-point fits use one fixed grid of samples")
 
 _RECIPE_KEYS = {"code", "name", "description", "start_from", "search", "dt_s", "n_points",
                 "table81"}
@@ -306,17 +316,20 @@ def _controls(iv: Table, kind: str) -> tuple[str, str]:
     return a, b
 
 
-def recipe_from_table(t: Table, path: str | Path) -> IntegrateConfig:
-    """Validate a parsed recipe (module docstring)."""
+def recipe_from_table(t: Table, path: str | Path, *, dt: float | None = None
+                      ) -> IntegrateConfig:
+    """Validate a parsed recipe (module docstring); ``dt`` (s, a checked ``--dt``)
+    replaces its step."""
     path = Path(path)
-    t.check_keys({"recipe", "quick", "interval"})
+    t.check_keys({"recipe", "quick", "interval", "solver"})
     r = t.table("recipe")
     r.check_keys(_RECIPE_KEYS)
     rec = _code(r)
     start = _file(r, "start_from", path, "experiment file")
     exp = load_experiment(start)
     model = exp.model
-    dt = r.number("dt_s", exp.dt, positive=True, hi=MAX_DT, unit="s")
+    step = rk4_step(t, r, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
+    dt = step.dt
     n_default = r.integer("n_points", 12, lo=2)
     search = _file(r, "search", path, "search config") if "search" in r else None
     q = t.table("quick", {})
@@ -334,6 +347,9 @@ def recipe_from_table(t: Table, path: str | Path) -> IntegrateConfig:
         check_run_length(iv, "t_end_s", t1, dt, model.n)
         n_steps = int(round((t1 - t0) / dt))
         if abs(n_steps * dt - (t1 - t0)) > TOL_S or n_steps < 2:
+            if step.field == "--dt":  # the config's own grid held: the step is what is wrong
+                raise step.error(f"a step on whose grid every interval ends, at least 2 "
+                                 f"steps apart ({iv.path('t_end_s')} = {t1} s)")
             raise iv.error("t_end_s", f"a time on the dt_s = {dt} s grid, at least 2 steps "
                            f"after {t0} s", t1)
         control = iv.string("control", choices=set(INTERVAL_CONTROLS))
@@ -451,9 +467,10 @@ def _check_code(r: Table, rec: Recipe, ivs: list[IntervalSpec]) -> None:
                       f"code's order {[rec.first, rec.second]}", rec.code)
 
 
-def load_recipe(path: str | Path) -> IntegrateConfig:
-    """Read and validate an integrative-control recipe (module docstring)."""
-    return recipe_from_table(read_toml(path), path)
+def load_recipe(path: str | Path, *, dt: float | None = None) -> IntegrateConfig:
+    """Read and validate an integrative-control recipe (module docstring); ``dt`` (s, a
+    checked ``--dt``) replaces its step."""
+    return recipe_from_table(read_toml(path), path, dt=dt)
 
 
 
