@@ -44,8 +44,9 @@ def _experiment_path(ref: str, prefix: str) -> Path:
                           f"{prefix} config")
 
 
-DT_HELP = ("RK4 step in s, instead of the config's dt_s (e.g. half of it, to check that a "
-           "result is converged)")
+DT_HELP = ("RK4 step in s (1e-5 to 0.05) replacing the config's ([solver] dt_s or dt_s, "
+           "or the step it inherits) for the whole run, recorded in the run directory's "
+           "resolved config (e.g. half of it, to check that a result is converged)")
 
 
 def _dt_override(args):
@@ -164,11 +165,12 @@ def cmd_compare(args) -> int:
     from .search._compare import compare, search_config_path
 
     path = search_config_path(args.config)
+    dt = _dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"compare_{path.stem}" + ("_quick" if args.quick else ""))
     res = compare(path, out, quick=args.quick, resume=args.resume or args.force_resume,
-                  force_resume=args.force_resume, progress=not args.no_progress)
+                  force_resume=args.force_resume, progress=not args.no_progress, dt=dt)
     print(f"compare {path.stem}: {len(res['rows'])} methods in {res['wall_time_s']:.0f} s")
     print((out / "table.md").read_text())
     print(f"wrote {out}")
@@ -179,13 +181,15 @@ def cmd_robustness(args) -> int:
     from .experiments._free_swing import set_precision
     from .robustness import robustness
 
+    dt = _dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
     name = Path(args.config).stem
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"robustness_{name}" + ("_quick" if args.quick else ""))
     methods = [m for m in (args.methods or "").split(",") if m] or None
     res = robustness(args.config, out, args.perturb, methods=methods, quick=args.quick,
-                     margin=args.margin, resume=args.resume, progress=not args.no_progress)
+                     margin=args.margin, resume=args.resume, progress=not args.no_progress,
+                     dt=dt)
     print(f"robustness {name}: {len(res['methods'])} methods x {len(res['scenes'])} scenes "
           f"in {res['wall_time_s']:.0f} s")
     print((out / "table.md").read_text())
@@ -201,6 +205,7 @@ def cmd_sweep(args) -> int:
 
     path = search_config_path(args.config)
     grid = parse_grid(args.grid)
+    dt = _dt_override(args)
     set_precision("float64")
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         f"sweep_{path.stem}_{args.strategy}" + ("_quick" if args.quick else ""))
@@ -208,7 +213,7 @@ def cmd_sweep(args) -> int:
         raise ConfigError("command line", "--no-greedy, --no-gradient", "at most one of them "
                           "(both leave nothing to run)")
     sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy,
-          gradient=not args.no_gradient)
+          gradient=not args.no_gradient, dt=dt)
     print((out / "table.md").read_text())
     print(f"wrote {out}")
     return 0
@@ -227,11 +232,12 @@ def cmd_integrate(args) -> int:
     from .integrate._config import recipe_path
 
     path = recipe_path(args.config)
+    dt = _dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
     from .integrate import load_recipe, run_recipe, write_integrate_run
 
     t0 = time.perf_counter()
-    cfg = load_recipe(path)
+    cfg = load_recipe(path, dt=dt)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
         cfg.name + ("_quick" if args.quick else ""))
     from .io import prepare_output_dir
@@ -262,10 +268,11 @@ def cmd_interactive(args) -> int:
     from .experiments._free_swing import set_precision
 
     path = interactive_path(args.config)
+    dt = _dt_override(args)
     set_precision("float64")
     from .edit._run import load_interactive, run_interactive
 
-    cfg = load_interactive(path)
+    cfg = load_interactive(path, dt=dt)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
     from .io import prepare_output_dir
 
@@ -438,6 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "finished methods keep their old results; implies --resume)")
     cp.add_argument("--out", help="run directory (default: results/runs/compare_<config>)")
     cp.add_argument("--no-progress", action="store_true", help="no progress lines")
+    cp.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     cp.set_defaults(func=cmd_compare)
     rb = sub.add_parser("robustness", help="every method on perturbed scenes: success table, "
                         "rates and heat map")
@@ -453,6 +461,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--resume", action="store_true", help="reuse finished cells of --out")
     rb.add_argument("--out", help="run directory (default: results/runs/robustness_<config>)")
     rb.add_argument("--no-progress", action="store_true", help="no progress lines")
+    rb.add_argument("--dt", type=float, metavar="S", help=DT_HELP + "; a dt perturbation "
+                    "replaces it in its own scene")
     rb.set_defaults(func=cmd_robustness)
     sw = sub.add_parser("sweep", help="objective weights over a grid, each point optimised "
                         "(gradient runs vmapped over the grid)")
@@ -467,6 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--no-greedy", action="store_true", help="gradient runs only")
     sw.add_argument("--no-gradient", action="store_true", help="greedy runs only")
     sw.add_argument("--out", help="run directory (default: results/runs/sweep_<config>_<s>)")
+    sw.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     sw.set_defaults(func=cmd_sweep)
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
     ex.add_argument("model", help="model name or model .toml")
@@ -492,6 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
     it.add_argument("config", help="interactive config (.toml) or a shipped name "
                     "(configs/interactive/<name>.toml)")
     it.add_argument("--out", help="run directory (default: results/runs/<config name>)")
+    it.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     it.set_defaults(func=cmd_interactive)
     ig = sub.add_parser("integrate", help="thesis Chapter 7: integrative control, a Table 7.1 "
                         "recipe (e.g. TISC) over intervals")
@@ -499,6 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "e.g. nine_link_tisc")
     ig.add_argument("--quick", action="store_true", help="tiny search budgets (seconds)")
     ig.add_argument("--out", help="run directory (default: results/runs/<recipe name>)")
+    ig.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     ig.set_defaults(func=cmd_integrate)
     br = sub.add_parser("brachiate", help="locomotion along a ladder of bars: swing after "
                         "swing, each caught and handed over (configs/ladders)")
