@@ -145,7 +145,7 @@ def constructed_trajectory(problem, omega=1.3, resolved=True):
 
 
 def test_unresolved_rollouts_are_refused(problems):
-    """A rollout whose work-energy residual exceeds 1e-3 of its peak kinetic energy (the
+    """A rollout whose work-energy residual exceeds 1e-4 of its peak kinetic energy (the
     same constructed motion with no work recorded) costs inf in every stage, exact and
     smooth; with the identity kept it costs a finite number."""
     pr = problems["fhc"]
@@ -157,6 +157,8 @@ def test_unresolved_rollouts_are_refused(problems):
     r, ke = jax.jit(ob.residual_upto)(pr.model, bad.q, bad.qd, bad.work,
                                       jnp.ones(bad.t.shape, bool))
     assert float(r) > 1e-3 * float(ke) and bool(ob.unresolved(r, ke))
+    # the search's bound is a tenth of the reports' 1e-3: a residual between them is refused
+    assert bool(ob.unresolved(5e-4 * ke, ke)) and not bool(ob.unresolved(5e-5 * ke, ke))
 
 
 def test_terms_by_hand(problems):
@@ -199,12 +201,10 @@ def test_stage_costs_on_a_constructed_trajectory(problems):
             np.testing.assert_allclose(float(terms["distance_m"]), d[i_d], rtol=1e-12)
             np.testing.assert_allclose(float(terms["distance_time_s"]), i_d * pr.dt, atol=1e-12)
             assert float(terms["cost"]) == got
-            # a blow-up before the stage's last sample costs inf, one after it does not
-            early = dataclasses.replace(tr, failed_at=jnp.asarray(st.i_stop * pr.dt))
-            assert float(ob.stage_cost(pr, st, early)) == math.inf
-            if st.i_stop < pr.n_steps:
-                late = dataclasses.replace(tr, failed_at=jnp.asarray(pr.duration))
-                assert float(ob.stage_cost(pr, st, late)) == got
+            # a blow-up before T costs inf, also one after the stage's own phase end
+            for k in (st.i_end, min(st.i_end + 1, pr.n_steps), pr.n_steps):
+                failed = dataclasses.replace(tr, failed_at=jnp.asarray(k * pr.dt))
+                assert float(ob.stage_cost(pr, st, failed)) == math.inf, (st.name, k)
 
 
 def test_sign_convention(problems):
@@ -238,8 +238,8 @@ def test_columns_by_greville_abscissa(problems):
     pr = problems["pfhc"]
     assert [s.columns for s in pr.stages] == [(0, 3), (3, 4), (4, 6)]
     assert problems["fhc"].stages[0].columns == (0, 6)
-    # PHC SFD/SFU rollouts stop at their phase end, the PFHC ones (final D) run to T
-    assert [s.i_stop for s in problems["phc"].stages] == [30, 60, 80]
+    # every stage's rollouts run to T (the accuracy guard covers the whole interval)
+    assert [s.i_stop for s in problems["phc"].stages] == [80, 80, 80]
     assert [s.i_stop for s in pr.stages] == [80, 80, 80]
     assert pr.support_start_step(4) == math.floor(0.4 / 3 / pr.dt) - 1
 

@@ -90,7 +90,7 @@ def interval_problem(base: SearchProblem, q0, qd0, t0: float, t1: float, *, dt: 
         i_end = int(round(b / dt))
         stages.append(dataclasses.replace(
             st, columns=(cols[0], cols[-1] + 1), t_end=b, i_end=i_end, window=window,
-            i_stop=n if st.needs_distance else i_end))
+            i_stop=n))
         local_ends.append((st.name, b, i_end))
     if not stages:
         raise ConfigError(source, f"{field}.t_end_s", f"an interval overlapping a stage of "

@@ -216,6 +216,18 @@ def _load_result(path: Path) -> dict:
     return t.data
 
 
+def refused_note(row: dict) -> str:
+    """A plain-words flag for a search that ended on an infinite cost: its last stage
+    refused every control it tried (blown up, or not resolved by the step:
+    ``_objectives.unresolved``), so its row replays control points no objective accepted;
+    ``""`` otherwise (also for the free swing and tailored rows, whose cost is nan)."""
+    if float(row["final_cost"]) != float("inf"):
+        return ""
+    refused = [k for k, c in row.get("stage_costs", {}).items() if float(c) == float("inf")]
+    return (f"no accepted control: every rollout of {', '.join(refused) or 'its last stage'} "
+            "refused (blown up or unresolved by the step)")
+
+
 def tailored_points(problem: SearchProblem, tailored) -> tuple[np.ndarray, dict]:
     """The tailored run's torques fitted onto the problem's control points (§7.1);
     ``tailored`` an experiment (:func:`tailored_experiment`) or its file."""
@@ -477,6 +489,8 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                   f"{rec['wall_time_s']:.1f} s", flush=True)
             for w in rec.get("warnings", []):  # every warning on the console, named
                 print(f"  {w}", flush=True)
+            if refused_note(rows[-1]):
+                print(f"  WARNING: {label}: {refused_note(rows[-1])}", flush=True)
     if stopped:
         raise KeyboardInterrupt(
             f"interrupted: {', '.join(stopped)} unfinished (best control points so far in "
@@ -586,8 +600,9 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
                      f"{f['closest_approach_m']:.4f}", "yes" if f["grasped"] else "no",
                      f"{fj['joint']} {fj['rad_s']:.0f}" if fj else "-",
                      format_beyond(f["beyond_range_deg"]) if "beyond_range_deg" in f else "-",
-                     spin_note(f, free) if r["label"] != "free_swing" else "",
-                     "-" if not np.isfinite(r["final_cost"]) else f"{r['final_cost']:.4g}",
+                     "; ".join(n for n in (refused_note(r), spin_note(f, free) if
+                                           r["label"] != "free_swing" else "") if n),
+                     "-" if np.isnan(r["final_cost"]) else f"{r['final_cost']:.4g}",
                      str(r["rollouts"]), _needed(r), f"{r['wall_time_s']:.1f}"] + thesis
                     + table_cells(r))
     buf = io.StringIO()

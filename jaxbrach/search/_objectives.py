@@ -54,12 +54,18 @@ that their gradient stays finite when the target is out of the arm's reach (the 
 inverse kinematics has an infinite derivative there).
 
 A rollout whose state becomes non-finite, or any joint speed exceeds
-:data:`BLOWUP_SPEED` (rad/s), before the last sample a stage needs costs ``+inf``; so does
-one the integrator did not resolve: a work–energy residual ``max |E(t) - E(0) - W(t)|``
-over those samples above :data:`RESIDUAL_BOUND` of their peak kinetic energy (the
-reports' ``experiments._accuracy.ENERGY_TOLERANCE``). A search otherwise finds motions
+:data:`BLOWUP_SPEED` (rad/s), before the end of the control interval costs ``+inf``; so
+does one the integrator did not resolve: a work–energy residual ``max |E(t) - E(0) -
+W(t)|`` over those samples above :data:`RESIDUAL_BOUND` of their peak kinetic energy,
+a tenth of the reports' tolerance (``experiments._accuracy.ENERGY_TOLERANCE``): an
+optimiser drives its result to the edge of whatever it is allowed, and results at the
+reports' own bound were not converged in their closest approach (``scripts/convergence.py``
+measures that). A search otherwise finds motions
 whose cost the step's error makes (a whip that gains energy from the integrator), which
-are artefacts of ``dt``, not swings.
+are artefacts of ``dt``, not swings. Every stage rolls out to the end of the interval
+(``Stage.i_stop``), also SFD and SFU whose terms are measured earlier: a stage that
+checked only up to its own phase end accepted motions whose continuation no later stage
+could resolve (PHC's SFD maximising kinetic energy with a whip).
 """
 
 from __future__ import annotations
@@ -84,7 +90,7 @@ from ..sim._solvers import RK4
 from ._problem import SearchProblem, Stage
 
 BLOWUP_SPEED = 1.0e3  # rad/s; far above any swing (tens of rad/s), well before overflow
-RESIDUAL_BOUND = 1e-3  # work-energy residual / peak E_k beyond which a rollout is refused
+RESIDUAL_BOUND = 1e-4  # work-energy residual / peak E_k beyond which a rollout is refused
 _KE_FLOOR = 1e-9  # J: the residual bound of a rollout that barely moves
 
 

@@ -155,7 +155,9 @@ class Stage:
     t_end: float                  # s, end of the stage's phase (E, and G if at phase end)
     i_end: int                    # its sample
     window: tuple[int, int]       # samples [i0, i1] (inclusive) of the GRP window (D)
-    i_stop: int                   # last sample the stage needs
+    i_stop: int                   # last sample of its rollouts: the end of the control
+    #                               interval for every stage, so that the accuracy guard
+    #                               (``_objectives.unresolved``) covers what follows E and G
 
     @property
     def gesture_row(self) -> int:
@@ -411,14 +413,12 @@ def problem_from_table(t: Table, path: str | Path, strategy: str, *, dt: float |
         w = spec["weights"]
         t_end, i_end = phase_end[name]
         at = "closest_approach" if name in ("GRP", "ALL") else "phase_end"
-        needs_d = w["distance"] > 0 or at == "closest_approach"
         stages.append(Stage(
             strategy=strategy, name=name, equation=spec["equation"],
             columns=(0, n_points) if name == "ALL" else cols[name],
             w_energy=w["energy"], w_gesture=w["gesture"], w_distance=w["distance"],
             energy_kind=spec["energy_kind"], gesture_phase="GRP" if name == "ALL" else name,
-            gesture_at=at, t_end=t_end, i_end=i_end, window=grp_window,
-            i_stop=n_steps if needs_d else i_end))
+            gesture_at=at, t_end=t_end, i_end=i_end, window=grp_window, i_stop=n_steps))
 
     tailored = (str(existing_file(s, "tailored", path, "tailored experiment file"))
                 if "tailored" in s else "")
