@@ -18,6 +18,9 @@ sees the true time and control points live on ``[t_k, t_{k+1}]``:
 
 The intervals' trajectories are joined into one :class:`Trajectory` (a boundary sample
 appears once, the later interval's torque there; work accumulated across intervals).
+Each :class:`Segment` keeps the :class:`~jaxbrach.sim.Control` its trajectory was
+simulated with (controller, params, holding bar; in absolute time), so an event found
+in an interval is located again with that interval's own stepping (``_run``).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from ..control._points import ControlPoints, fit_control_points, load_control_po
 from ..control._state import state_at
 from ..control._tailored import tailored_controller
 from ..dynamics._forces import HoldingBar
+from ..sim._events import Control
 from ..sim._integrate import Trajectory, simulate
 from ..sim._solvers import RK4
 from ._config import IntegrateConfig, IntervalSpec, PointsSpec
@@ -47,8 +51,10 @@ class Segment:
     spec: IntervalSpec
     start: tuple[float, np.ndarray, np.ndarray]   # inherited (t, q, qd)
     traj: Trajectory
+    control: Control   # what traj was simulated with, from start[0] (simulate's t0)
     points: dict[str, ControlPoints] = field(default_factory=dict)  # sets made, by role
     reference: Trajectory | None = None   # pseudo-/real-parallel: the first control alone
+    reference_control: Control | None = None   # and what it was simulated with
     search: dict | None = None
 
 
@@ -77,15 +83,25 @@ def _hold(cfg: IntegrateConfig, iv: IntervalSpec, shift: float = 0.0) -> Holding
                       kd=jnp.asarray(kd, dtype), release=jnp.asarray(rel - shift, dtype))
 
 
-def _sim(cfg, iv, start, controller, params) -> Trajectory:
+def _control(cfg, iv, controller, params) -> Control:
+    """What interval ``iv`` plays: ``controller`` and ``params``, with the holding bar while
+    the palm still holds in it (no joint-range limits: recipes have none)."""
+    return Control(controller, params, _hold(cfg, iv))
+
+
+def _sim(cfg, iv, start, ctl: Control, refine: int = 1) -> Trajectory:
+    """``ctl`` played on ``iv`` from ``start = (t0, q0, qd0)`` at ``cfg.dt / refine``
+    (``refine`` chunks of one compiled program: ``simulate(..., chunks=)``)."""
     t0, q0, qd0 = start
-    return simulate(cfg.model, q0, qd0, solver=RK4(cfg.dt),
-                    n_steps=iv.n_steps, controller=controller,
-                    params=params, hold=_hold(cfg, iv), t0=t0)
+    return simulate(cfg.model, q0, qd0, solver=RK4(cfg.dt / refine),
+                    n_steps=refine * iv.n_steps, chunks=refine,
+                    controller=ctl.controller, params=ctl.params, hold=ctl.hold,
+                    limits=ctl.limits, t0=t0)
 
 
-def _tailored_params(cfg, iv):
-    return cfg.model, iv.controller.params(cfg.model, cfg.scene)
+def _tailored(cfg, iv) -> Control:
+    return _control(cfg, iv, tailored_controller,
+                    (cfg.model, iv.controller.params(cfg.model, cfg.scene)))
 
 
 def _actuated(cfg) -> list[int]:
@@ -155,35 +171,39 @@ def _search(cfg, iv, start, quick: bool) -> tuple[ControlPoints, dict]:
 def run_interval(cfg: IntegrateConfig, iv: IntervalSpec, start, *, quick: bool = False
                  ) -> Segment:
     """Run one interval from the inherited ``start = (t, q, qd)``."""
+    def played(ctl, **kw):
+        return Segment(iv, start, _sim(cfg, iv, start, ctl), ctl, **kw)
+
     if iv.control == "tailored":
-        return Segment(iv, start, _sim(cfg, iv, start, tailored_controller,
-                                       _tailored_params(cfg, iv)))
+        return played(_tailored(cfg, iv))
     if iv.control == "interactive":
         cp = _interactive(cfg, iv, iv.points, None)
-        return Segment(iv, start, _sim(cfg, iv, start, open_loop, cp), {"played": cp})
+        return played(_control(cfg, iv, open_loop, cp), points={"played": cp})
     if iv.control == "heuristic":
         cp, info = _search(cfg, iv, start, quick)
-        return Segment(iv, start, _sim(cfg, iv, start, open_loop, cp), {"searched": cp},
-                       search=info)
+        return played(_control(cfg, iv, open_loop, cp), points={"searched": cp}, search=info)
     if iv.control == "pseudo_parallel":
         first = iv.controls[0]
         info = None
         if first == "tailored":
-            ref = _sim(cfg, iv, start, tailored_controller, _tailored_params(cfg, iv))
+            ref_ctl = _tailored(cfg, iv)
+            ref = _sim(cfg, iv, start, ref_ctl)
             cp0 = _transfer(cfg, iv, ref, _actuated(cfg), iv.n_points)
             role = "transferred"
         else:
             cp0, info = _search(cfg, iv, start, quick)
-            ref = _sim(cfg, iv, start, open_loop, cp0)
+            ref_ctl = _control(cfg, iv, open_loop, cp0)
+            ref = _sim(cfg, iv, start, ref_ctl)
             role = "searched"
         cp = _interactive(cfg, iv, iv.points, cp0)
-        return Segment(iv, start, _sim(cfg, iv, start, open_loop, cp),
-                       {role: cp0, "played": cp}, reference=ref, search=info)
+        return played(_control(cfg, iv, open_loop, cp), points={role: cp0, "played": cp},
+                      reference=ref, reference_control=ref_ctl, search=info)
     # real_parallel
     model = cfg.model
     spec = iv.points
     tp = iv.controller.params(model, cfg.scene)
-    ref = _sim(cfg, iv, start, tailored_controller, (model, tp))
+    ref_ctl = _control(cfg, iv, tailored_controller, (model, tp))
+    ref = _sim(cfg, iv, start, ref_ctl)
     sets = {}
     base = None
     if spec.transfer:
@@ -192,8 +212,8 @@ def run_interval(cfg: IntegrateConfig, iv: IntervalSpec, start, *, quick: bool =
     cp = _interactive(cfg, iv, spec, base)
     sets["played"] = cp
     params = real_parallel(model, tp, cp, iv.mode, [model.index(j) for j in iv.tailored_joints])
-    return Segment(iv, start, _sim(cfg, iv, start, real_parallel_controller, params), sets,
-                   reference=ref)
+    return played(_control(cfg, iv, real_parallel_controller, params), points=sets,
+                  reference=ref, reference_control=ref_ctl)
 
 
 def join(trajs: list[Trajectory]) -> Trajectory:

@@ -1,42 +1,29 @@
-"""An integrative-control result played again at half the step (the half-step check of
-``experiments._accuracy``): every interval's control as it was played — the tailored PD,
-the played (or searched) control points, the real-parallel mix — from the state the
-previous half-step interval ended in, nothing searched again."""
+"""An integrative-control result played again at a fraction of its step (the half-step
+check of ``experiments._accuracy``): every interval's control as it was played (its
+segment's :class:`~jaxbrach.sim.Control`: the tailored PD, the played or searched
+control points, the real-parallel mix, with its holding bar) from the state the previous
+replayed interval ended in, nothing searched again."""
 
 from __future__ import annotations
 
-from ..control._points import open_loop
-from ..control._tailored import tailored_controller
-from ..sim._integrate import Trajectory, simulate
-from ..sim._solvers import RK4
-from ._controllers import real_parallel, real_parallel_controller
-from ._engine import IntegrateResult, _hold, join
+from ..sim._events import Control
+from ..sim._integrate import Trajectory
+from ._engine import IntegrateResult, _sim, join
 
 
-def _played(result: IntegrateResult, seg):
-    """``(controller, params)`` the segment played."""
-    cfg, iv = result.config, seg.spec
-    model = cfg.model
-    if iv.control == "tailored":
-        return tailored_controller, (model, iv.controller.params(model, cfg.scene))
-    if iv.control == "real_parallel":
-        tp = iv.controller.params(model, cfg.scene)
-        return real_parallel_controller, real_parallel(
-            model, tp, seg.points["played"], iv.mode,
-            [model.index(j) for j in iv.tailored_joints])
-    return open_loop, seg.points.get("played", seg.points.get("searched"))
+def replay(result: IntegrateResult, refine: int = 2) -> list[tuple[Trajectory, Control]]:
+    """Every interval of ``result`` played again at ``dt / refine`` (module docstring):
+    ``(trajectory, control)`` per interval, in order."""
+    cfg = result.config
+    q, qd = result.segments[0].start[1], result.segments[0].start[2]
+    parts = []
+    for seg in result.segments:
+        tr = _sim(cfg, seg.spec, (seg.spec.t0, q, qd), seg.control, refine=refine)
+        parts.append((tr, seg.control))
+        q, qd = tr.q[-1], tr.qd[-1]
+    return parts
 
 
 def half_step_replay(result: IntegrateResult) -> Trajectory:
     """The whole recipe's trajectory at ``dt / 2`` (module docstring)."""
-    cfg = result.config
-    q, qd = result.segments[0].start[1], result.segments[0].start[2]
-    trajs = []
-    for seg in result.segments:
-        iv = seg.spec
-        controller, params = _played(result, seg)
-        tr = simulate(cfg.model, q, qd, solver=RK4(cfg.dt / 2), n_steps=2 * iv.n_steps, chunks=2,
-                      controller=controller, params=params, hold=_hold(cfg, iv), t0=iv.t0)
-        trajs.append(tr)
-        q, qd = tr.q[-1], tr.qd[-1]
-    return join(trajs)
+    return join([tr for tr, _ in replay(result, 2)])
