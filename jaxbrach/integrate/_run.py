@@ -16,6 +16,11 @@ approach, grasp, ...), ``trajectory.npz``, ``energy_distance.png``, ``strobe.png
 ``summary.json`` adds the recipe (code, kind, Table 7.1 verdict), each interval's
 control, start state, search statistics and, for parallel intervals, the first
 control's own outcome on the interval (``reference``).
+
+The grasp and the closest approach are located between samples (``events =
+"located"``, :func:`locate_run`): each in the interval it happens in, by re-stepping
+that interval's own control (``Segment.control``) from the sample before; the half-step
+check locates them the same way in the recipe replayed at ``dt / 2`` (``_halfstep``).
 """
 
 from __future__ import annotations
@@ -23,41 +28,88 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from ..control._points import save_control_points
 from ..control._state import save_state
+from ..dynamics._kinematics import absolute_angles
+from ..experiments._accuracy import half_step_check
 from ..experiments._free_swing import write_run
-from ..experiments._metrics import energy_series, palm_distance_series
+from ..experiments._metrics import swing_features
 from ..io._files import atomic_write_text, to_toml, write_json
-from ._engine import IntegrateResult
-from ._halfstep import half_step_replay
+from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
+from ..sim._integrate import Trajectory
+from ._engine import IntegrateResult, join
+from ._halfstep import replay
+
+#: m, how far inside the grasp radius a located grasp's state is taken: the first
+#: crossing of ``radius - GRASP_MARGIN_M``, some 2e-13 s after that of the radius, so
+#: that every evaluation of the palm distance at it (they differ in the last bits) finds
+#: the palm inside, ``write_run``'s reading of the cut run's samples too
+GRASP_MARGIN_M = 1e-12
 
 
-@jax.jit
-def _series(model, scene, traj):
-    e = energy_series(model, traj)
-    return e["kinetic"], e["com_height"], palm_distance_series(model, scene, traj)
+def _bar(scene) -> tuple[np.ndarray, float]:
+    return np.asarray(scene.target_bar, float), float(scene.grasp_radius)
 
 
-def _features(model, scene, traj, release: float) -> dict:
-    """Outcome of one interval's trajectory on its samples (no refinement): peak kinetic
-    energy, highest COM after the lowest point, closest approach, grasp; up to the grasp."""
-    ke, com, d = (np.asarray(x) for x in _series(model, scene, traj))
-    t = np.asarray(traj.t)
-    caught = (t >= release) & (d < float(scene.grasp_radius))
-    grasped = bool(caught.any())
-    last = int(np.argmax(caught)) if grasped else len(t) - 1
-    free = (t >= release) & (np.arange(len(t)) <= last)
-    idx = np.flatnonzero(free)
-    lo = idx[np.argmin(com[idx])]
-    after = idx[idx > lo]
-    i_d = idx[np.argmin(d[idx])]
-    return {"peak_kinetic_J": float(ke[idx].max()),
-            "com_upswing_max_m": float(com[after].max()) if after.size else None,
-            "closest_approach_m": float(d[i_d]), "closest_approach_time_s": float(t[i_d]),
-            "grasped": grasped, "grasp_time_s": float(t[last]) if grasped else None}
+def locate_run(model, scene, parts: list[tuple[Trajectory, Control]], release: float
+               ) -> tuple[dict, Trajectory]:
+    """The run's grasp and closest approach, each located in the interval it happens in.
+
+    ``parts`` are the intervals' ``(trajectory, control)`` in order (consecutive: each
+    starts at the previous one's last sample). The grasp is the first interval's first
+    entry of the palm into the grasp radius after ``release``, located by
+    ``sim._events.first_crossing`` with that interval's control (the entry lies in
+    ``(t[k-1], t[k]]`` of that interval's samples, so no search crosses an interval's
+    end); a missed run's closest approach is the least of every interval's own
+    ``closest_approach`` (a minimum at an interval's end is that sample's: neither
+    interval's stepping is taken across it). Returns ``(feats, upto)``: the figures as
+    ``experiments._free_swing.located_features`` gives them (``events = "located"``)
+    and the joined run up to the sample before the grasp, then the grasp's state
+    (``cut_at_event``; the whole run on a miss)."""
+    target, radius = _bar(scene)
+    trajs = [tr for tr, _ in parts]
+    loc = None
+    for i, (tr, ctl) in enumerate(parts):
+        ev = first_crossing(model, tr, target, radius - GRASP_MARGIN_M, t_from=release,
+                            **ctl._asdict())
+        if ev is not None:
+            upto = join(trajs[:i] + [cut_at_event(model, tr, ev, ctl)])
+            loc = {"grasped": True, "grasp_time_s": ev[1], "closest_approach_m": radius,
+                   "closest_approach_time_s": ev[1]}
+            break
+    if loc is None:
+        upto = join(trajs)
+        t_c, d_c = float("nan"), float("inf")
+        for tr, ctl in parts:
+            t_i, d_i, _ = closest_approach(model, tr, target, t_from=release,
+                                           **ctl._asdict())
+            if d_i < d_c:
+                t_c, d_c = t_i, d_i
+        loc = {"grasped": False, "grasp_time_s": float("nan"),
+               "closest_approach_m": d_c if np.isfinite(d_c) else float("nan"),
+               "closest_approach_time_s": t_c}
+    feats = {k: v.item() for k, v in swing_features(model, scene, upto, release).items()}
+    feats.update(loc, events="located")
+    if loc["grasped"]:  # the trunk at the grasp's instant
+        feats["trunk_at_closest_deg"] = float(np.degrees(
+            absolute_angles(model, upto.q[-1])[model.trunk_link]))
+    return feats, upto
+
+
+def _features(model, scene, traj: Trajectory, control: Control, release: float) -> dict:
+    """Outcome of one interval's trajectory (:func:`locate_run` on it alone): peak kinetic
+    energy, highest COM after the lowest point, closest approach, grasp; up to the
+    grasp."""
+    f, _ = locate_run(model, scene, [(traj, control)], release)
+    com = f["com_upswing_max_m"]
+    return {"peak_kinetic_J": f["peak_kinetic_J"],
+            "com_upswing_max_m": com if np.isfinite(com) else None,
+            "closest_approach_m": f["closest_approach_m"],
+            "closest_approach_time_s": f["closest_approach_time_s"],
+            "grasped": bool(f["grasped"]),
+            "grasp_time_s": f["grasp_time_s"] if f["grasped"] else None}
 
 
 def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s=None
@@ -70,8 +122,17 @@ def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s
     exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="integrate", dt=cfg.dt,
                               release=result.release, controller=None, source=cfg.source)
     title = f"{rec.code} ({rec.kind} {rec.first} + {rec.second}): {cfg.name}"
-    summary = write_run(out, exp, result.traj, title=title, thesis=cfg.table81,
-                        half_step=half_step_replay(result))
+    parts = [(seg.traj, seg.control) for seg in result.segments]
+    feats, upto = locate_run(model, scene, parts, result.release)
+    half, _ = locate_run(model, scene, replay(result, 2), result.release)
+    # write_run reads the run up to the located grasp (its last sample the grasp's state,
+    # inside the radius by GRASP_MARGIN_M); the located figures replace its sampled ones
+    summary = write_run(out, exp, upto, title=title, thesis=cfg.table81)
+    summary.update(feats, n_steps=int(result.traj.t.shape[0] - 1))
+    items = list(summary.items())
+    at = list(summary).index("integration") + 1  # where write_run puts the check
+    summary = dict(items[:at] + [("half_step_check", {
+        "dt_s": cfg.dt / 2, **half_step_check(feats, half)})] + items[at:])
     atomic_write_text(out / "start.toml", to_toml(
         cfg.experiment.resolved("model.toml"), header=f"resolved from {cfg.start_path}"))
     atomic_write_text(out / "config.toml", to_toml(
@@ -117,8 +178,9 @@ def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s
         if seg.reference is not None:
             first = iv.controls[0] if iv.controls else "tailored"
             d["reference"] = {"control": f"{first} alone on the interval",
-                              **_features(model, scene, seg.reference, result.release)}
-        d["outcome"] = _features(model, scene, seg.traj, result.release)
+                              **_features(model, scene, seg.reference,
+                                          seg.reference_control, result.release)}
+        d["outcome"] = _features(model, scene, seg.traj, seg.control, result.release)
         intervals.append(d)
     tN = float(result.traj.t[-1])
     save_state(out / "states/final.json", model, tN, result.traj.q[-1], result.traj.qd[-1],
