@@ -35,6 +35,7 @@ def drift(model, traj):
     return float(np.max(np.abs(e - e[0] - np.asarray(traj.work))) / np.max(np.asarray(ke)))
 
 
+@pytest.mark.slow  # the adaptive limits and residual checks stay in the default suite
 def test_adaptive_free_swing_drift_below_1e9_from_random_poses():
     """The issue's goal: float64 energy drift below 1e-9 of the peak kinetic energy from
     a random pose, where RK4 at the default step drifts above 1e-9 (so the check can

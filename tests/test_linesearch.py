@@ -66,7 +66,8 @@ def _start(seed):
     return jnp.asarray(np.random.default_rng(seed).uniform(-1, 1, 6))
 
 
-@pytest.mark.parametrize("maxls, a", [(30, 1.0), (30, 100.0), (2, 100.0)])
+@pytest.mark.parametrize("maxls, a", [pytest.param(30, 1.0, marks=pytest.mark.slow),
+                                       (30, 100.0), (2, 100.0)])
 def test_one_point_zoom_takes_jaxopts_steps(maxls, a):
     ref = _run(maxls, False, _start(int(a)), a)
     new = _run(maxls, True, _start(int(a)), a)
@@ -79,6 +80,7 @@ def test_one_point_zoom_takes_jaxopts_steps(maxls, a):
         assert int(ref[2]) > 0  # the safe step was taken
 
 
+@pytest.mark.slow
 def test_one_point_zoom_under_vmap_equals_rows_alone():
     starts = jnp.stack([_start(s) for s in range(4)])
     weights = jnp.asarray([1.0, 30.0, 100.0, 100.0])

@@ -315,7 +315,7 @@ def test_gradient_baselines_exact_cost_is_the_greedy_ruler(problems, rng):
 
 
 @pytest.mark.parametrize("name, chunks", [
-    ("SFD", (None,)),
+    pytest.param("SFD", (None,), marks=pytest.mark.slow),  # compiles two evaluators
     pytest.param("SFD", (1, 10_000), marks=pytest.mark.slow),
     pytest.param("GRP", (None,), marks=pytest.mark.slow)])
 def test_staged_surrogate_is_surrogate_cost(problems, rng, monkeypatch, name, chunks):

@@ -58,6 +58,7 @@ def _same_search(a, b):
                                    rtol=1e-12)
 
 
+@pytest.mark.slow  # two greedy searches
 def test_scene_lockstep_equals_each_scene_alone(tmp_path):
     """Three scenes' FHC searches (nominal, target bar 5 cm closer, trunk 20 % heavier) in one
     batched call per round on one compiled program, against each alone on it."""

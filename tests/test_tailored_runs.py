@@ -26,7 +26,8 @@ def features(name):
 
 
 @pytest.mark.parametrize("name,free", [
-    ("tailored_three_link", "free_swing_three_link"),
+    # slow: the default suite keeps the located 3-link grasp (tests/test_events.py)
+    pytest.param("tailored_three_link", "free_swing_three_link", marks=pytest.mark.slow),
     pytest.param("tailored_nine_link", "free_swing_nine_link", marks=pytest.mark.slow),
     pytest.param("tailored_nine_link_hold_arm", "free_swing_nine_link", marks=pytest.mark.slow),
 ])
