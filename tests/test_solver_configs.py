@@ -97,8 +97,10 @@ def test_search_solver_changes_the_step(cfg):
     assert [e[2] for e in p.phase_ends] == [2 * e[2] for e in base.phase_ends]
     q = load_problem(path, "phc", dt=0.00125)  # --dt
     assert q.dt == 0.00125 and q.experiment.dt == 0.00125 and q.step_given
-    assert tailored_experiment(base).dt == load_experiment(
-        cfg / "experiments" / "tailored_three_link.toml").dt  # no [solver]: its own step
+    own = load_experiment(cfg / "experiments" / "tailored_three_link.toml").dt
+    assert tailored_experiment(base).dt == own  # no [solver]: its own step
+    coarse = load_problem(spoil(path, add=f"[solver]\ndt_s = {2 * own}\n"), "phc")
+    assert coarse.dt == 2 * own and tailored_experiment(coarse).dt == own  # never coarser
 
 
 def test_search_solver_refusals(cfg):

@@ -265,7 +265,9 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
     ``configs/experiments/tailored_<model>.toml`` (its controller, duration and dt) played
     from the search's start: its model, pose, velocities and scene (bars, radii). A
     search config's step (``[solver]`` or ``--dt``: ``problem.step_given``) replaces the
-    tailored run's too.
+    tailored run's where it is the finer one: the tailored run never steps coarser than
+    its own experiment, at whose step its phase machine and PD gains are converged
+    (``results/convergence.md``).
     """
     start = problem.experiment
     if problem.tailored_path:
@@ -280,7 +282,7 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
                               f"tailored_{start.model.name}.toml")
         cfg = dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
                                   scene=start.scene, q0=start.q0, qd0=start.qd0)
-    if problem.step_given and cfg.dt != problem.dt:
+    if problem.step_given and problem.dt < cfg.dt:
         if cfg.duration / problem.dt > MAX_STEPS:
             raise ConfigError(problem.source, "solver.dt_s", f"a step giving at most "
                               f"{MAX_STEPS} steps over the tailored run's {cfg.duration} s",
@@ -612,7 +614,8 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
     md = [f"# jaxbrach compare: {model}{' with joint limits' if limits else ''}"
           f"{' (quick)' if quick else ''}", "",
           f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
-          f"{p0.n_points} control points per actuated joint, dt {p0.dt} s. Every search is "
+          f"{p0.n_points} control points per actuated joint, dt {p0.dt} s (the tailored "
+          f"row: {tailored_experiment(p0).dt} s, its experiment's step). Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
           "last stage; lower is better). Rollouts: greedy candidates evaluated (paired mode: "
           "2 per call, lockstep batches); gradient function+gradient evaluations. Rollouts "

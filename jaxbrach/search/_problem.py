@@ -59,9 +59,10 @@ cannot be loaded (the 3-link file configures PHC only, as the thesis ran it).
 
 The step. ``[solver] dt_s`` (or ``jaxbrach compare/sweep/robustness --dt``, which
 replaces it; ``load_problem(..., dt=)``) is the step of every rollout of the search and
-of compare's free-swing and tailored replays (:attr:`SearchProblem.step_given`); every
-check below uses it. Without it the search runs at ``start_from``'s step and the tailored
-replay at its own experiment's. The search config a run directory holds
+of compare's free-swing replay, and of its tailored replay where it is finer than that
+experiment's own (:attr:`SearchProblem.step_given`); every check below uses it. Without
+it the search runs at ``start_from``'s step and the tailored replay at its own
+experiment's. The search config a run directory holds
 (``search.toml``, :func:`search_as_run`) records a ``--dt`` as its ``[solver]`` table.
 
 Staging. Samples of the rollout are ``t_i = i dt``; a phase end time is rounded to the
