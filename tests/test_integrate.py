@@ -401,8 +401,11 @@ def test_cli_integrate(tmp_path, capsys):  # directory: test_recipe_quick_run_di
     _run("three_link_itsc")  # compiled already: the CLI run reuses it
     assert main(["integrate", "three_link_itsc", "--quick", "--out", str(tmp_path / "run")]) == 0
     out = capsys.readouterr().out
-    assert "ITSC" in out and "grasped" in out
-    assert (tmp_path / "run" / "summary.json").exists()
+    assert "ITSC" in out and "grasped" in out and "RK4 stability" in out
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # both intervals checked with their own controls (ITSC grasps in the second)
+    st = summary["integration"]["stability"]
+    assert st["pieces"] == 2 and st["stable"] and st["samples"] > 2
 
 
 def test_cli_integrate_refuses_bad_recipes(tmp_path, capsys):

@@ -14,6 +14,7 @@ from jaxbrach.sim._integrate import _vector_field
 from jaxbrach.sim._solvers import RK4_IMAG_BOUND, RK4_REAL_BOUND
 from jaxbrach.sim._stability import (
     _jacobians,
+    merge_stability,
     rk4_amplification,
     stability,
     stability_warning,
@@ -225,3 +226,24 @@ def test_switched_mode_is_the_trajectorys():
     own = np.asarray(_jacobians(*args, tr.mode, controller=ctrl))
     other = np.asarray(_jacobians(*args, (tr.mode + 1) % 6, controller=ctrl))
     assert not np.allclose(own, other)
+
+
+def test_merged_report_takes_the_worst_piece():
+    """A run of pieces (integrate's intervals) is stable only if every piece is; the worst
+    amplification keeps its time, dt_stable_s is the smallest (None if one has none)."""
+    def rep(stable, amp, t, dts, first=None):
+        return {"stable": stable, "dt_s": 0.005, "max_amplification_damped": amp,
+                "worst_damped_time_s": t, "first_unstable_time_s": first,
+                "max_amplification": amp, "worst_time_s": t, "max_abs_lambda_dt": amp,
+                "min_real_lambda_dt": -amp, "dt_stable_s": dts, "failed_at_s": None,
+                "bound": "b", "samples": 10, "skipped": 0}
+    a, b = rep(True, 0.99, 0.1, 0.005), rep(False, 1.7, 0.8, 0.00125, first=0.7)
+    m = merge_stability([a, b])
+    assert not m["stable"] and m["max_amplification_damped"] == 1.7
+    assert m["worst_damped_time_s"] == 0.8 and m["first_unstable_time_s"] == 0.7
+    assert m["dt_stable_s"] == 0.00125 and m["samples"] == 20 and m["pieces"] == 2
+    assert merge_stability([a, a])["stable"]
+    assert merge_stability([a])["first_unstable_time_s"] is None
+    assert merge_stability([a, rep(False, 3.0, 0.2, None, 0.2)])["dt_stable_s"] is None
+    with pytest.raises(ValueError, match="reports"):
+        merge_stability([])

@@ -39,6 +39,7 @@ from ..experiments._metrics import swing_features
 from ..io._files import atomic_write_text, to_toml, write_json
 from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
 from ..sim._integrate import Trajectory
+from ..sim._stability import merge_stability, stability, stability_warning
 from ._engine import IntegrateResult, join
 from ._halfstep import replay
 
@@ -129,6 +130,16 @@ def write_integrate_run(out: str | Path, result: IntegrateResult, *, wall_time_s
     # inside the radius by GRASP_MARGIN_M); the located figures replace its sampled ones
     summary = write_run(out, exp, upto, title=title, thesis=cfg.table81)
     summary.update(feats, n_steps=int(result.traj.t.shape[0] - 1))
+    # RK4 stability, interval by interval with each interval's control, up to the grasp
+    grasp_t = feats["grasp_time_s"] if feats["grasped"] else None
+    st = merge_stability([
+        stability(model, ctl.controller, ctl.params, tr, cfg.dt, hold=ctl.hold,
+                  limits=ctl.limits, t_end=grasp_t)
+        for tr, ctl in parts if grasp_t is None or float(tr.t[0]) < grasp_t])
+    summary["integration"]["stability"] = st
+    warn = stability_warning(st, cfg.name)
+    if warn:
+        summary["warnings"] = [*summary.get("warnings", []), warn]
     items = list(summary.items())
     at = list(summary).index("integration") + 1  # where write_run puts the check
     summary = dict(items[:at] + [("half_step_check", {

@@ -161,6 +161,35 @@ def stability(model, controller, params, traj, dt, *, hold=None, limits=None,
     }
 
 
+def merge_stability(reports: list[dict]) -> dict:
+    """One :func:`stability` report for a run made of consecutive pieces (e.g. the
+    intervals of an integrative recipe, each checked with its own control): stable if
+    every piece is, the worst amplifications with their times, the earliest instability
+    and blow-up, the smallest ``dt_stable_s`` (None if a piece has none), samples summed."""
+    if not reports:
+        raise ValueError("reports: expected at least one stability report")
+    damped = max(reports, key=lambda r: r["max_amplification_damped"])
+    worst = max(reports, key=lambda r: r["max_amplification"])
+
+    def first(key):
+        vals = [r[key] for r in reports if r[key] is not None]
+        return min(vals) if vals else None
+    return {
+        "stable": all(r["stable"] for r in reports), "dt_s": reports[0]["dt_s"],
+        "max_amplification_damped": damped["max_amplification_damped"],
+        "worst_damped_time_s": damped["worst_damped_time_s"],
+        "first_unstable_time_s": first("first_unstable_time_s"),
+        "max_amplification": worst["max_amplification"], "worst_time_s": worst["worst_time_s"],
+        "max_abs_lambda_dt": max(r["max_abs_lambda_dt"] for r in reports),
+        "min_real_lambda_dt": min(r["min_real_lambda_dt"] for r in reports),
+        "dt_stable_s": (None if any(r["dt_stable_s"] is None for r in reports)
+                        else min(r["dt_stable_s"] for r in reports)),
+        "failed_at_s": first("failed_at_s"), "bound": reports[0]["bound"],
+        "samples": sum(r["samples"] for r in reports),
+        "skipped": sum(r["skipped"] for r in reports),
+        "pieces": len(reports)}
+
+
 def stability_warning(report: dict, run: str) -> str | None:
     """A one-line warning naming ``run`` if :func:`stability` found the run outside RK4's
     region, else None."""
