@@ -369,7 +369,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                                  "final_cost": res.final_cost,
                                  "points": np.asarray(res.points).tolist()})
         if stopped or stop():
-            raise KeyboardInterrupt(f"interrupted: {', '.join(stopped) or 'the searches'} "
+            raise KeyboardInterrupt(f"{', '.join(stopped) or 'the searches'} "
                                     f"unfinished; finished cells in {rfile}, greedy "
                                     f"checkpoints in {out / 'checkpoints'}; rerun with --resume")
         for method in searches:

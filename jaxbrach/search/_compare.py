@@ -495,7 +495,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                 print(f"  WARNING: {label}: {refused_note(rows[-1])}", flush=True)
     if stopped:
         raise KeyboardInterrupt(
-            f"interrupted: {', '.join(stopped)} unfinished (best control points so far in "
+            f"{', '.join(stopped)} unfinished (best control points so far in "
             f"<method>/best_so_far.json where one exists); rerun with --resume")
     wall = time.perf_counter() - t_all
     write_tables(out, model, rows, p0, wall, quick)
