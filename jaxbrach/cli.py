@@ -385,6 +385,9 @@ def cmd_gait(args) -> int:
                           args.from_swing)
     if not 1 <= args.swings <= 1000:
         raise ConfigError("command line", "--swings", "1..1000 open-loop swings", args.swings)
+    if not 4 <= args.points <= 100:
+        raise ConfigError("command line", "--points", "4..100 control points per joint",
+                          args.points)
     out = Path(args.out) if args.out else ROOT / "results" / "runs" / f"gait_{cfg.name}"
     from .io import prepare_output_dir
 
@@ -397,9 +400,6 @@ def cmd_gait(args) -> int:
         f = tr.failure
         raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
                           f"{f.index} missed: {f.why})", k)
-    if not 4 <= args.points <= 100:
-        raise ConfigError("command line", "--points", "4..100 control points per joint",
-                          args.points)
     res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                     progress=show, n_points=args.points, segment_s=args.segment)
     write_gait(out, cfg, res, source_swing=k)

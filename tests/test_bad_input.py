@@ -348,6 +348,12 @@ def _(c, t):
     return ["integrate", r], r, "interval[1].t_end_s"
 
 
+@case("gait --points 2")  # refused before the traverse the gait starts from
+def _(c, t):
+    return (["gait", c / "ladders" / "three_link_regular.toml", "--points", "2", "--out",
+             t / "out"], "command line", "--points")
+
+
 # an output place that cannot be written, refused before the work
 @case("free-swing --out a file")
 def _(c, t):
