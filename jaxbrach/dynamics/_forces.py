@@ -92,6 +92,7 @@ def scaled_joint_limits(model: Model, q0: Array, deflection: float, damping_rati
 
 def limit_frequency(model: Model, limits: JointLimits, q0: Array) -> Array:
     """(n,) rad/s, each joint's natural frequency against its limit spring at ``q0``,
-    ``sqrt(k_i (M^-1)_ii)``: RK4 resolves the bounce while ``omega dt`` stays near 1."""
+    ``sqrt(k_i (M^-1)_ii)``: RK4 is stable for ``omega dt`` up to 2.8 but accurate only
+    well below 1 (``search._problem.MAX_LIMIT_OMEGA_DT``)."""
     minv = jnp.diag(jnp.linalg.inv(mass_matrix(model, jnp.asarray(q0))))
     return jnp.sqrt(limits.stiffness * minv)

@@ -121,7 +121,11 @@ MAX_ITER = 10**6  # max_moves, max_rounds
 STRATEGIES = {"phc": ("SFD", "SFU", "GRP"), "fhc": ("ALL",), "pfhc": ("SFD", "SFU", "GRP")}
 TERMS = ("energy", "gesture", "distance")
 ENERGY_KINDS = ("kinetic", "potential")
-MAX_LIMIT_OMEGA_DT = 1.5  # RK4 is stable to 2.8; near 1 it still follows the bounce
+#: the stiffest joint-limit bounce's omega dt allowed (accuracy, not stability: RK4 is
+#: stable to 2.8, but its phase error per step on an oscillator is (omega dt)^5 / 120,
+#: about 2e-4 rad per bounce period at 0.25; the whole-interval residual guard is the
+#: real test, this refuses a step that cannot pass it before any search runs)
+MAX_LIMIT_OMEGA_DT = 0.25
 #: why a search config's ``[solver]`` must be RK4
 STEP_WHY = ("the greedy search compares rollouts on one fixed grid of samples, and the "
             "searches, their accuracy guard and compare's tailored replay run fixed-step RK4")
