@@ -209,21 +209,6 @@ class Table:
         return [Table(x, self.source, f"{self.path(key)}[{i}]") for i, x in enumerate(v)]
 
 
-def resolve_config(ref: str, folder: Path, *, prefix: str = "", field: str, expected: str
-                   ) -> Path:
-    """``ref`` itself if it names a ``.toml`` file, else the shipped
-    ``folder/<prefix><ref>.toml``; an unknown name raises :class:`ConfigError` with
-    ``field``, ``expected`` and the shipped names."""
-    p = Path(ref)
-    if p.suffix == ".toml":
-        return p
-    cand = folder / f"{prefix}{ref}.toml"
-    if cand.exists():
-        return cand
-    known = sorted(f.stem.removeprefix(prefix) for f in folder.glob(f"{prefix}*.toml"))
-    raise ConfigError(ref, field, f"{expected}, one of {known}")
-
-
 def existing_file(t: Table, key: str, config: str | Path, what: str) -> str:
     """The absolute path of the file that field ``key`` of ``t`` names, relative to the
     ``config`` file it was read from; a missing, unreadable or non-text file raises

@@ -17,8 +17,8 @@ from pathlib import Path
 from ._defaults import DEFAULT_DT
 from ._interrupt import Watchdog, acknowledge  # light: no JAX
 
-ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = ROOT / "configs" / "experiments"
+#: where a command writes by default: ``results/runs/<name>`` under the current directory
+RUNS = Path("results") / "runs"
 
 
 def positive_float(text: str) -> float:
@@ -37,9 +37,9 @@ def positive_float(text: str) -> float:
 
 def _experiment_path(ref: str, prefix: str) -> Path:
     """An experiment config path, or a model name resolved to ``<prefix>_<name>.toml``."""
-    from ._toml import resolve_config
+    from ._configs import resolve_config
 
-    return resolve_config(ref, EXPERIMENTS, prefix=f"{prefix}_", field="<experiment>",
+    return resolve_config(ref, "experiments", prefix=f"{prefix}_", field="<experiment>",
                           expected="an experiment .toml file or a model name with a shipped "
                           f"{prefix} config")
 
@@ -82,7 +82,7 @@ def _run(args, prefix: str, what: str) -> int:
 
         raise ConfigError(cfg.source, "experiment.kind", f'"{prefix}" for `jaxbrach {what}`',
                           cfg.kind)
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    out = Path(args.out) if args.out else RUNS / cfg.name
     from .io import prepare_output_dir
 
     prepare_output_dir(out)  # before the run, not after it
@@ -167,7 +167,7 @@ def cmd_compare(args) -> int:
     path = search_config_path(args.config)
     dt = _dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+    out = Path(args.out) if args.out else RUNS / (
         f"compare_{path.stem}" + ("_quick" if args.quick else ""))
     res = compare(path, out, quick=args.quick, resume=args.resume or args.force_resume,
                   force_resume=args.force_resume, progress=not args.no_progress, dt=dt)
@@ -184,7 +184,7 @@ def cmd_robustness(args) -> int:
     dt = _dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
     name = Path(args.config).stem
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+    out = Path(args.out) if args.out else RUNS / (
         f"robustness_{name}" + ("_quick" if args.quick else ""))
     methods = [m for m in (args.methods or "").split(",") if m] or None
     res = robustness(args.config, out, args.perturb, methods=methods, quick=args.quick,
@@ -207,7 +207,7 @@ def cmd_sweep(args) -> int:
     grid = parse_grid(args.grid)
     dt = _dt_override(args)
     set_precision("float64")
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+    out = Path(args.out) if args.out else RUNS / (
         f"sweep_{path.stem}_{args.strategy}" + ("_quick" if args.quick else ""))
     if args.no_greedy and args.no_gradient:
         raise ConfigError("command line", "--no-greedy, --no-gradient", "at most one of them "
@@ -238,7 +238,7 @@ def cmd_integrate(args) -> int:
 
     t0 = time.perf_counter()
     cfg = load_recipe(path, dt=dt)
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+    out = Path(args.out) if args.out else RUNS / (
         cfg.name + ("_quick" if args.quick else ""))
     from .io import prepare_output_dir
 
@@ -273,7 +273,7 @@ def cmd_interactive(args) -> int:
     from .edit._run import load_interactive, run_interactive
 
     cfg = load_interactive(path, dt=dt)
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / cfg.name
+    out = Path(args.out) if args.out else RUNS / cfg.name
     from .io import prepare_output_dir
 
     prepare_output_dir(out)
@@ -331,7 +331,7 @@ def cmd_brachiate(args) -> int:
         from .sim import RK4
 
         cfg = cfg.with_solver(RK4(dt))
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / (
+    out = Path(args.out) if args.out else RUNS / (
         f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
     from .io import check_output_dir
 
@@ -388,7 +388,7 @@ def cmd_gait(args) -> int:
     if not 4 <= args.points <= 100:
         raise ConfigError("command line", "--points", "4..100 control points per joint",
                           args.points)
-    out = Path(args.out) if args.out else ROOT / "results" / "runs" / f"gait_{cfg.name}"
+    out = Path(args.out) if args.out else RUNS / f"gait_{cfg.name}"
     from .io import prepare_output_dir
 
     prepare_output_dir(out)  # before the solve, not after it
@@ -421,14 +421,14 @@ def build_parser() -> argparse.ArgumentParser:
     fs = sub.add_parser("free-swing", help="thesis §8.1: release the grasping hand, no torque")
     fs.add_argument("config", nargs="?", default="nine_link",
                     help="experiment config (.toml) or model name (default: nine_link)")
-    fs.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    fs.add_argument("--out", help="run directory (default: ./results/runs/<experiment name>)")
     fs.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     fs.set_defaults(func=cmd_free_swing)
     tl = sub.add_parser("tailored", help="thesis §8.2: tailored phase-based PD control")
     tl.add_argument("config", nargs="?", default="nine_link",
                     help="experiment config (.toml) or one of three_link, nine_link, "
                     "nine_link_hold_arm (default: nine_link)")
-    tl.add_argument("--out", help="run directory (default: results/runs/<experiment name>)")
+    tl.add_argument("--out", help="run directory (default: ./results/runs/<experiment name>)")
     tl.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     tl.set_defaults(func=cmd_tailored)
     cp = sub.add_parser("compare", help="thesis Table 8.1: free swing, tailored, PHC/FHC/PFHC "
@@ -443,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--force-resume", action="store_true",
                     help="--resume even though the config or its input files changed (the "
                     "finished methods keep their old results; implies --resume)")
-    cp.add_argument("--out", help="run directory (default: results/runs/compare_<config>)")
+    cp.add_argument("--out", help="run directory (default: ./results/runs/compare_<config>)")
     cp.add_argument("--no-progress", action="store_true", help="no progress lines")
     cp.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     cp.set_defaults(func=cmd_compare)
@@ -459,7 +459,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "of the grasp radius (the searches require it too)")
     rb.add_argument("--quick", action="store_true", help="small search budgets")
     rb.add_argument("--resume", action="store_true", help="reuse finished cells of --out")
-    rb.add_argument("--out", help="run directory (default: results/runs/robustness_<config>)")
+    rb.add_argument("--out", help="run directory (default: ./results/runs/robustness_<config>)")
     rb.add_argument("--no-progress", action="store_true", help="no progress lines")
     rb.add_argument("--dt", type=float, metavar="S", help=DT_HELP + "; a dt perturbation "
                     "replaces it in its own scene")
@@ -476,7 +476,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quick", action="store_true", help="small budgets")
     sw.add_argument("--no-greedy", action="store_true", help="gradient runs only")
     sw.add_argument("--no-gradient", action="store_true", help="greedy runs only")
-    sw.add_argument("--out", help="run directory (default: results/runs/sweep_<config>_<s>)")
+    sw.add_argument("--out", help="run directory (default: ./results/runs/sweep_<config>_<s>)")
     sw.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     sw.set_defaults(func=cmd_sweep)
     ex = sub.add_parser("export-mjcf", help="write a model as MuJoCo MJCF XML")
@@ -502,7 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "control-point file plus its edit log, replayed and simulated")
     it.add_argument("config", help="interactive config (.toml) or a shipped name "
                     "(configs/interactive/<name>.toml)")
-    it.add_argument("--out", help="run directory (default: results/runs/<config name>)")
+    it.add_argument("--out", help="run directory (default: ./results/runs/<config name>)")
     it.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     it.set_defaults(func=cmd_interactive)
     ig = sub.add_parser("integrate", help="thesis Chapter 7: integrative control, a Table 7.1 "
@@ -510,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     ig.add_argument("config", help="recipe (.toml) or a shipped name in configs/integrate, "
                     "e.g. nine_link_tisc")
     ig.add_argument("--quick", action="store_true", help="tiny search budgets (seconds)")
-    ig.add_argument("--out", help="run directory (default: results/runs/<recipe name>)")
+    ig.add_argument("--out", help="run directory (default: ./results/runs/<recipe name>)")
     ig.add_argument("--dt", type=float, metavar="S", help=DT_HELP)
     ig.set_defaults(func=cmd_integrate)
     br = sub.add_parser("brachiate", help="locomotion along a ladder of bars: swing after "
@@ -524,7 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
     br.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
                     "config's [solver] dt_s (e.g. half of it, to check convergence)")
-    br.add_argument("--out", help="run directory (default: results/runs/brachiate_<name>)")
+    br.add_argument("--out", help="run directory (default: ./results/runs/brachiate_<name>)")
     br.set_defaults(func=cmd_brachiate)
     ga = sub.add_parser("gait", help="a periodic gait on a regular ladder: one swing whose "
                         "catch hands over its own start (Levenberg-Marquardt), its return-map "
@@ -541,7 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     ga.add_argument("--segment", type=positive_float, default=0.1, help="multiple-shooting "
                     "segment length in s (default: %(default)s)")
     ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
-    ga.add_argument("--out", help="output directory (default: results/runs/gait_<name>)")
+    ga.add_argument("--out", help="output directory (default: ./results/runs/gait_<name>)")
     ga.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
                     "ladder's [solver] dt_s")
     ga.set_defaults(func=cmd_gait)

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from jaxbrach import ConfigError
+from jaxbrach._configs import shipped_dir
 from jaxbrach.cli import main
 from jaxbrach.control import load_control_points, make_control_points, save_control_points
 from jaxbrach.edit import EditSession, replay
 from jaxbrach.edit._run import (
-    SHIPPED,
     arm_path,
     load_interactive,
     open_interactive_session,
@@ -137,6 +137,7 @@ def test_arm_path_by_hand():
     assert not r["over_head"] and r["palm_above_shoulder_min_m"] < 0
 
 
+SHIPPED = shipped_dir("interactive")
 SHIPPED_RUNS = sorted(p.stem for p in SHIPPED.glob("*.toml"))
 
 

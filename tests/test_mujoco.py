@@ -207,10 +207,9 @@ def test_trajectories_match(pair, rng):
         tau = np.where(model.actuated, rng.uniform(-0.02, 0.02, n), 0.0) * lim
         cases.append((q0, qd0, tau))
     if model.name == "nine_link":
-        from jaxbrach.cli import EXPERIMENTS
         from jaxbrach.experiments import load_free_swing
 
-        cfg = load_free_swing(EXPERIMENTS / "free_swing_nine_link.toml")
+        cfg = load_free_swing("free_swing_nine_link")  # a shipped name
         cases.append((cfg.q0, cfg.qd0, np.zeros(n)))
     worst = 0.0
     for q0, qd0, tau in cases:

@@ -40,6 +40,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from .._configs import config_file
 from .._toml import Table, read_toml
 from ..model._model import Model
 from ..model._scene import Scene
@@ -192,5 +193,6 @@ def tailored_from_table(t: Table, model: Model) -> TailoredConfig:
 
 
 def load_tailored(path: str | Path, model: Model) -> TailoredConfig:
-    """Read and validate a tailored-controller TOML for ``model``."""
-    return tailored_from_table(read_toml(path), model)
+    """Read and validate a tailored-controller TOML for ``model``; ``path`` may be a
+    shipped name (``"nine_link_tailored"``)."""
+    return tailored_from_table(read_toml(config_file(path, "controllers")), model)

@@ -68,12 +68,11 @@ from matplotlib.collections import LineCollection
 from matplotlib.text import Text
 from matplotlib.transforms import Bbox, BboxBase, IdentityTransform, ScaledTranslation
 
+from .._configs import as_file, shipped_dir, shipped_names, writable_default
 from .._errors import ConfigError
 from ..sim._sensors import Phase
 from ._session import EditSession, control_point_span
 
-_ROOT = Path(__file__).resolve().parents[2]
-_EXPERIMENTS = _ROOT / "configs" / "experiments"
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 HELP = ("keys: a/z raise/lower   [ ] joint   < > point   - + speed\n"
         "      b backup   r restore   i repetition   s save")
@@ -831,10 +830,9 @@ def open_session(cp_path, experiment=None, log_path=None) -> EditSession:
     head = read_json(cp_path, "control-point file")
     if experiment is None:
         mname = head.data.get("model")
-        cand = _EXPERIMENTS / f"free_swing_{mname}.toml"
+        cand = shipped_dir("experiments") / f"free_swing_{mname}.toml"
         if not isinstance(mname, str) or not cand.exists():
-            known = sorted(f.stem.removeprefix("free_swing_")
-                           for f in _EXPERIMENTS.glob("free_swing_*.toml"))
+            known = shipped_names("experiments", "free_swing_")
             raise ConfigError(src, "model", f"a model with a shipped free-swing experiment "
                               f"{known}, or pass --experiment", mname)
         experiment = cand
@@ -852,7 +850,11 @@ def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
     """:func:`open_session` plus the figure; ``s`` saves to ``out_path`` / ``log_path``
     (defaults: :func:`default_paths`). ``cp_path`` may instead be an interactive-control
     config (``.toml``, :mod:`jaxbrach.edit._run`): its start points on its run, its log
-    continued, ``s`` saving to that log (default) and ``<config>.edited.json``."""
+    continued, ``s`` saving to that log (default) and ``<config>.edited.json``. A default
+    output that would land in an installed package's configs goes to the current
+    directory instead (:func:`jaxbrach._configs.writable_default`)."""
+    cp_path = as_file(cp_path)
+    experiment = as_file(experiment) if experiment is not None else None
     if Path(cp_path).suffix == ".toml":
         from ._run import load_interactive, open_interactive_session
 
@@ -860,14 +862,15 @@ def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
             raise ConfigError(str(cp_path), "--experiment", "no --experiment with an "
                               "interactive config (it names its own)", str(experiment))
         cfg = load_interactive(cp_path)
-        log_path = Path(log_path) if log_path else Path(cfg.log_path)
-        out_path = Path(out_path) if out_path else Path(cp_path).with_suffix(".edited.json")
+        log_path = Path(log_path) if log_path else writable_default(cfg.log_path)
+        out_path = Path(out_path) if out_path else writable_default(
+            Path(cp_path).with_suffix(".edited.json"))
         _check_outputs(out_path, log_path)
         return Editor(open_interactive_session(cfg), out_path=out_path, log_path=log_path,
                       animate=animate)
     d_out, d_log = default_paths(cp_path)
-    out_path = Path(out_path) if out_path else d_out
-    log_path = Path(log_path) if log_path else d_log
+    out_path = Path(out_path) if out_path else writable_default(d_out)
+    log_path = Path(log_path) if log_path else writable_default(d_log)
     if out_path.resolve() == Path(cp_path).resolve():
         raise ConfigError(str(out_path), "--out", "a file other than the starting "
                           "control-point file (the edit log refers to it)")

@@ -40,6 +40,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from .._configs import config_file, display_path, resolve_config
 from .._errors import ConfigError
 from .._toml import (
     MAX_DT,
@@ -48,7 +49,6 @@ from .._toml import (
     check_run_length,
     existing_file,
     read_toml,
-    resolve_config,
 )
 from ..control._points import ControlPoints, load_control_points, open_loop, save_control_points
 from ..dynamics._kinematics import link_frames
@@ -66,8 +66,6 @@ from ..sim._integrate import Trajectory, simulate
 from ..sim._solvers import RK4, rk4_step
 from ._session import EditSession, load_log, replay_state
 
-ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = ROOT / "configs" / "interactive"
 TOL_S = 1e-9
 #: why an interactive config's ``[solver]`` must be RK4
 STEP_WHY = ("an interactive run replays its edit log and re-simulates every edit with "
@@ -114,18 +112,12 @@ class InteractiveConfig:
         return {"interactive": d}
 
 
-def rel(path) -> str:
-    """``path`` relative to the project root if it lies inside it (run files stay portable)."""
-    p = Path(path).resolve()
-    try:
-        return str(p.relative_to(ROOT))
-    except ValueError:
-        return str(p)
+rel = display_path  # run files stay portable: shipped configs as configs/<kind>/<file>
 
 
 def interactive_path(ref: str) -> Path:
     """A config path, or a shipped name resolved to ``configs/interactive/<name>.toml``."""
-    return resolve_config(ref, SHIPPED, field="<config>",
+    return resolve_config(ref, "interactive", field="<config>",
                           expected="an interactive-control .toml file or a shipped name")
 
 
@@ -135,8 +127,8 @@ _file = existing_file
 def load_interactive(path, *, dt: float | None = None) -> InteractiveConfig:
     """Read and validate an interactive-control config (module docstring); the edit log
     is checked against the start file here, before anything runs. ``dt`` (s, a checked
-    ``--dt``) replaces its step."""
-    path = Path(path)
+    ``--dt``) replaces its step. ``path`` may be a shipped name (``"nine_link_normal"``)."""
+    path = config_file(path, "interactive")
     top = read_toml(path)
     top.check_keys({"interactive", "solver"})
     t = top.table("interactive")

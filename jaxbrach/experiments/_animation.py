@@ -33,10 +33,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._configs import recorded_file
 from .._errors import ConfigError
 from .._toml import read_toml
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass
@@ -150,7 +149,7 @@ def _experiment_of(run: Path):
         if table in t.data:
             tb = t.table(table)
             ref = Path(tb.string(key))
-            cands = [ref] if ref.is_absolute() else [ROOT / ref, run / ref]
+            cands = [ref] if ref.is_absolute() else [recorded_file(ref), run / ref]
             for c in cands:
                 if c.is_file():
                     return load_experiment(c), False

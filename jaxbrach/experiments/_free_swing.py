@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._configs import config_file
 from .._errors import ConfigError
 from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml
 from ..control._tailored import tailored_controller
@@ -156,8 +157,9 @@ def peek_dtype(path: str | Path) -> str:
 
 
 def load_free_swing(path: str | Path) -> FreeSwingConfig:
-    """Read and validate a free-swing experiment config (see module docstring)."""
-    path = Path(path)
+    """Read and validate a free-swing experiment config (see module docstring); ``path``
+    may be a shipped name (``"free_swing_nine_link"``)."""
+    path = config_file(path, "experiments")
     t = read_toml(path)
     t.check_keys({"experiment", "initial", "scene", "hold", "solver"})
     e = t.table("experiment")

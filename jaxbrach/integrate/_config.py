@@ -58,7 +58,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml, resolve_config
+from .._configs import config_file, resolve_config
+from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml
 from ..control._points import load_control_points
 from ..control._tailored_config import TailoredConfig, load_tailored
 from ..experiments._free_swing import FreeSwingConfig, load_experiment
@@ -469,15 +470,13 @@ def _check_code(r: Table, rec: Recipe, ivs: list[IntervalSpec]) -> None:
 
 def load_recipe(path: str | Path, *, dt: float | None = None) -> IntegrateConfig:
     """Read and validate an integrative-control recipe (module docstring); ``dt`` (s, a
-    checked ``--dt``) replaces its step."""
+    checked ``--dt``) replaces its step; ``path`` may be a shipped name
+    (``"three_link_itsc"``)."""
+    path = config_file(path, "integrate")
     return recipe_from_table(read_toml(path), path, dt=dt)
-
-
-
-SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "integrate"
 
 
 def recipe_path(ref: str) -> Path:
     """A recipe path, or a shipped name resolved to ``configs/integrate/<name>.toml``."""
-    return resolve_config(ref, SHIPPED, field="<recipe>",
+    return resolve_config(ref, "integrate", field="<recipe>",
                           expected="a recipe .toml file or a shipped recipe name")

@@ -55,8 +55,9 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
+from .._configs import config_file, resolve_config
 from .._errors import ConfigError
-from .._toml import Table, existing_file, read_toml, resolve_config
+from .._toml import Table, existing_file, read_toml
 from ..experiments._free_swing import load_experiment
 from ..model._load import load_model, resolve_model_path
 from ..model._model import Model
@@ -64,8 +65,6 @@ from ..model._scene import Scene
 from ..search._problem import STRATEGIES
 from ..sim._solvers import RK4, solver_from_table
 
-ROOT = Path(__file__).resolve().parents[2]
-LADDERS = ROOT / "configs" / "ladders"
 GREEDY = ("phc", "fhc", "pfhc")
 GRADIENT = ("lbfgsb", "bfgs")
 STRATEGY_NAMES = ("tailored", *GREEDY, *GRADIENT)
@@ -152,7 +151,7 @@ class LadderConfig:
 
 
 def ladder_path(ref: str) -> Path:
-    return resolve_config(ref, LADDERS, field="<ladder>",
+    return resolve_config(ref, "ladders", field="<ladder>",
                           expected="a ladder .toml file or a shipped ladder name")
 
 
@@ -212,8 +211,9 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
 
 
 def load_ladder(path: str | Path) -> LadderConfig:
-    """Read and validate a ladder config (module docstring)."""
-    path = Path(path)
+    """Read and validate a ladder config (module docstring); ``path`` may be a shipped
+    name (``"nine_link_regular"``)."""
+    path = config_file(path, "ladders")
     t = read_toml(path)
     t.check_keys({"ladder", "plan", "quick", "swing", "solver"})
     lt = t.table("ladder")

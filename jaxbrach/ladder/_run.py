@@ -231,13 +231,9 @@ def write_tables(out: Path, tr: Traverse) -> None:
 
 
 def _rel(path) -> str:
-    from ._config import ROOT
+    from .._configs import display_path
 
-    p = Path(path).resolve()
-    try:
-        return str(p.relative_to(ROOT))
-    except ValueError:
-        return str(p)
+    return display_path(path)
 
 
 def resolved_config(cfg: LadderConfig) -> dict:

@@ -35,11 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import ConfigError
+from .._configs import resolve_config
 from .._toml import Table, read_toml
 from ._model import Model, to_device
-
-MODELS_DIR = Path(__file__).resolve().parents[2] / "configs" / "models"
 
 _TOP_KEYS = {"name", "description", "gravity", "anchor", "sensors", "links"}
 _LINK_KEYS = {"name", "parent", "attach", "length", "mass", "com", "inertia", "radius",
@@ -62,14 +60,10 @@ def _bounded(t: Table, key: str, default=None) -> float:
 
 def resolve_model_path(name_or_path: str | Path) -> Path:
     """A shipped model name (``"nine_link"``) or a path to a TOML file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        return p
-    shipped = MODELS_DIR / f"{name_or_path}.toml"
-    if shipped.exists():
-        return shipped
-    known = sorted(f.stem for f in MODELS_DIR.glob("*.toml"))
-    raise ConfigError(str(name_or_path), "<model>", f"a model file or one of {known}")
+    if Path(name_or_path).exists():
+        return Path(name_or_path)
+    return resolve_config(name_or_path, "models", field="<model>",
+                          expected="a model file or a shipped model name")
 
 
 def load_model(name_or_path: str | Path) -> Model:

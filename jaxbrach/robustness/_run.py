@@ -62,9 +62,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._configs import as_file, display_path, resolve_config
 from .._devices import device_count
 from .._errors import ConfigError
-from .._toml import MAX_STEPS, read_json, read_toml, resolve_config
+from .._toml import MAX_STEPS, read_json, read_toml
 from ..control._points import open_loop
 from ..control._tailored_config import load_tailored
 from ..dynamics._kinematics import center_of_mass_velocity
@@ -83,7 +84,6 @@ from ..sim._events import Control, closest_approach, locate_swing
 from ..sim._integrate import _simulate
 from ._perturb import Perturbation, parse_perturbations, perturbed_start
 
-ROOT = Path(__file__).resolve().parents[2]
 SEARCHES = ("greedy", "bfgs", "lbfgsb", "greedy_tailored", "lbfgsb_tailored")
 DEFAULT_SEARCHES = ("greedy", "lbfgsb")
 
@@ -179,12 +179,12 @@ def measure(model, scene, traj, release: float = 0.0, control: Control | None = 
 # ---------------------------------------------------------------- scenes
 
 def _config_path(ref: str) -> Path:
-    p = Path(ref)
+    p = as_file(ref)
     if p.suffix == ".toml":
         if not p.exists():
             raise ConfigError(ref, "<config>", "an existing search or experiment .toml file")
         return p
-    return resolve_config(ref, ROOT / "configs" / "search", field="<config>",
+    return resolve_config(ref, "search", field="<config>",
                           expected="a search config, an experiment .toml file or a model name")
 
 
@@ -554,11 +554,7 @@ def write_tables(out: Path, cells: dict, rows: list[str], labels: list[str], set
     atomic_write_text(out / "table.md", "\n".join(md))
 
 
-def _rel(path) -> str:
-    try:
-        return str(Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
+_rel = display_path
 
 
 def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_req: float,

@@ -54,10 +54,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .._configs import display_path, resolve_config, shipped_dir
 from .._devices import device_count
 from .._errors import ConfigError
 from .._startup import drop_compiled_programs
-from .._toml import MAX_STEPS, read_json, read_toml, resolve_config
+from .._toml import MAX_STEPS, read_json, read_toml
 from ..control._points import fit_control_points, save_control_points
 from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
 from ..experiments._free_swing import (
@@ -77,8 +78,6 @@ from ._objectives import rollout, rollout_control
 from ._problem import STRATEGIES, SearchProblem, load_problem, search_as_run
 from ._progress import Reporter
 from ._run import RunResult, load_checkpoint
-
-ROOT = Path(__file__).resolve().parents[2]
 
 _THESIS_ROWS = {  # (model, method key) -> Table 8.1 row (experiments._report.TABLE_81)
     ("three_link", "free_swing"): "3-Link FreeSwing", ("three_link", "tailored"):
@@ -114,7 +113,7 @@ class Budget:
 
 def search_config_path(ref: str) -> Path:
     """A search config path, or a model name resolved to configs/search/<name>.toml."""
-    return resolve_config(ref, ROOT / "configs" / "search", field="<config>",
+    return resolve_config(ref, "search", field="<config>",
                           expected="a search .toml file or a model name")
 
 
@@ -278,8 +277,7 @@ def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
                               f"the scene and start of search.start_from ({start.source}); "
                               f"{Path(cfg.source).name} has {diff}", Path(cfg.source).name)
     else:
-        cfg = load_experiment(ROOT / "configs" / "experiments" /
-                              f"tailored_{start.model.name}.toml")
+        cfg = load_experiment(shipped_dir("experiments") / f"tailored_{start.model.name}.toml")
         cfg = dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
                                   scene=start.scene, q0=start.q0, qd0=start.qd0)
     if problem.step_given and problem.dt < cfg.dt:
@@ -331,11 +329,7 @@ def _thin(history: list) -> list:
     return [history[i] for i in idx]
 
 
-def _rel(path: Path) -> str:
-    try:
-        return str(Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
+_rel = display_path
 
 
 def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
