@@ -101,6 +101,38 @@ def test_tailored_grasp_is_located_against_a_fine_step_reference():
     assert abs(sampled - fine[1]) > 1e-5  # what a sample would have said
 
 
+def test_a_pass_through_the_disc_between_samples_is_a_grasp():
+    """A target placed so that the palm crosses its disc within one 5 ms step, both samples
+    outside: the grasp is found there (inside that step, on the radius), at the entry of
+    the same step re-run at dt/64 to 1e-6 s."""
+    cfg = THREE
+    ctl = experiment_control(cfg)
+    tr = experiment_trajectory(cfg)
+    t, q, qd = np.asarray(tr.t), tr.q, tr.qd
+    j = int(np.argmax(np.linalg.norm(np.diff(np.asarray(
+        jb.sim._events._palms(M, q)), axis=0), axis=1))) + 1  # the fastest step: j-1 -> j
+    fine = jb.simulate(M, q[j - 1], qd[j - 1], solver=jb.RK4(cfg.dt / 64), n_steps=64,
+                       controller=ctl.controller, params=ctl.params, hold=ctl.hold,
+                       t0=float(t[j - 1]))
+    path = np.asarray(jb.sim._events._palms(M, fine.q))
+    r = float(cfg.scene.grasp_radius)
+    chord = float(np.linalg.norm(path[-1] - path[0]))
+    tangent = (path[33] - path[31]) / np.linalg.norm(path[33] - path[31])
+    normal = np.array([-tangent[1], tangent[0]])
+    target = path[32] + normal * np.sqrt(r ** 2 - (0.3 * chord) ** 2)
+    assert palm_distances(M, tr, target).min() > r  # no sample inside
+    df = np.linalg.norm(path - target, axis=1) - r
+    assert df.min() < 0  # but the palm's path between samples j-1 and j is
+    ev = first_crossing(M, tr, target, r, t_from=cfg.release, **ctl._asdict())
+    assert ev is not None and ev[0] == j and t[j - 1] < ev[1] < t[j]
+    d = float(np.linalg.norm(np.asarray(jb.palm(M, ev[2])) - target))
+    assert d == pytest.approx(r, abs=1e-9)
+    i = int(np.argmax(df < 0))
+    tf = np.asarray(fine.t)
+    t_ref = tf[i - 1] + (tf[i] - tf[i - 1]) * df[i - 1] / (df[i - 1] - df[i])
+    assert abs(ev[1] - t_ref) < 1e-6, (ev[1], t_ref)
+
+
 @pytest.mark.parametrize("cfg", [THREE], ids=["free_swing_three_link"])
 def test_closest_approach_is_a_true_minimum(cfg):
     """The free swing's miss: the located closest approach agrees with dt/8's within 1e-5 m

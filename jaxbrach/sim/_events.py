@@ -173,28 +173,47 @@ def palm_distances(model, traj: Trajectory, target) -> np.ndarray:
 def first_crossing(model, traj: Trajectory, target, radius: float, *, controller=None,
                    params=None, hold=None, limits=None, t_from: float = 0.0):
     """The first instant in ``[t_from, failure)`` the palm is within ``radius`` m of
-    ``target`` (module docstring), or None.
+    ``target`` (module docstring), or None. A pass through the disc between two samples,
+    neither of them inside, counts too: every interior minimum of the sampled distance
+    that the palm's travel over the two steps around it could bring inside the radius
+    (within twice the longer step's chord) is refined (:func:`_host_golden_min`), and an
+    entry found there is bisected between the step's start and that minimum.
 
-    Returns ``(k, t, q, qd, w, mode)``: ``k`` the first sample inside (the event lies in
-    ``(t[k-1], t[k]]``), then the event's time (s) and state."""
+    Returns ``(k, t, q, qd, w, mode)``: the event lies in ``(t[k-1], t[k]]``, then the
+    event's time (s) and state."""
     d = palm_distances(model, traj, target)
     t = np.asarray(traj.t)
-    ok = (d < radius) & (t >= t_from - 1e-12)
+    win = t >= t_from - 1e-12
     if np.isfinite(float(traj.failed_at)):
-        ok &= t < float(traj.failed_at)
-    idx = np.nonzero(ok)[0]
-    if not len(idx):
+        win &= t < float(traj.failed_at)
+    idx = np.nonzero(win & (d < radius))[0]
+    k_in = int(idx[0]) if len(idx) else len(t)
+    ctl = (model, controller, params, hold, limits)
+    dtype = traj.q.dtype
+    chord = np.linalg.norm(np.diff(np.asarray(_palms(model, traj.q)), axis=0), axis=1)
+    for j in range(1, min(k_in, len(t) - 1)):  # fly-throughs before the first sample inside
+        if not (win[j - 1] and win[j + 1] and d[j] <= d[j - 1] and d[j] <= d[j + 1]):
+            continue
+        if d[j] - radius >= 2.0 * max(chord[j - 1], chord[j]):
+            continue
+        t0, y, m = _sample(traj, j - 1)
+        h, dist, *_ = _host_golden_min(*ctl, jnp.asarray(t0, dtype), y, m, t[j + 1] - t0,
+                                       target)
+        if dist < radius:
+            he, q, qd, w, m1 = _host_bisect_entry(*ctl, jnp.asarray(t0, dtype), y, m, h,
+                                                  target, radius)
+            t_e = t0 + float(he)
+            return (j if t_e <= t[j] else j + 1), t_e, q, qd, w, int(m1)
+    if k_in == len(t):
         return None
-    k = int(idx[0])
+    k = k_in
     if k == 0 or t[k - 1] < t_from - 1e-12:  # inside from the first sample it may count
         tk = float(t[k])
         return (k, tk, traj.q[k], traj.qd[k], traj.work[k],
                 0 if traj.mode is None else int(traj.mode[k]))
     t0, y, m = _sample(traj, k - 1)
-    dtype = traj.q.dtype
-    h, q, qd, w, m1 = _host_bisect_entry(model, controller, params, hold, limits,
-                                         jnp.asarray(t0, dtype), y, m, t[k] - t0, target,
-                                         radius)
+    h, q, qd, w, m1 = _host_bisect_entry(*ctl, jnp.asarray(t0, dtype), y, m, t[k] - t0,
+                                         target, radius)
     return k, t0 + float(h), q, qd, w, int(m1)
 
 
