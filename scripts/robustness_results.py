@@ -40,6 +40,7 @@ from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.robustness import robustness  # noqa: E402
 from jaxbrach.robustness._run import rewrite  # noqa: E402
 from jaxbrach.search._compare import Budget  # noqa: E402
+from jaxbrach.search._objectives import RESIDUAL_BOUND  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "robustness"
@@ -167,13 +168,19 @@ def summary() -> str:
         if plain is None:
             continue
         md += [f"## {model}", ""]
-        stale = [r for r in (plain, strict) if r and not r["timing"]]  # before timing.json
+        # made before the cells' events were located and the searches refused rollouts
+        # unresolved over the whole interval (settings.json says how a run was made)
+        stale = [r for r in (plain, strict) if r and (
+            r["settings"].get("events") != "located"
+            or r["settings"].get("search_residual_bound") != RESIDUAL_BOUND)]
         if stale:
-            md += [f"**Not regenerated with this version**: the {model} tailored controller "
-                   "is being re-tuned (issue 13 §3). The tables linked below are an earlier "
-                   "quick run with fewer methods; regenerate with `python "
-                   f"scripts/robustness_results.py --only {model} {model}_margin_0.75` once "
-                   "the re-tuned controller is merged.", ""]
+            md += [f"**Stale**: the {model} tables below were made before the cells' events "
+                   "were located and before the searches refused rollouts unresolved by "
+                   "their step over the whole control interval (their settings.json has no "
+                   "`events`/`search_residual_bound`); `results/convergence.md` replays "
+                   "their cells at half the step. Regenerate with `python "
+                   f"scripts/robustness_results.py --only {model} {model}_margin_0.75 "
+                   "--fresh`.", ""]
         for run, r in ((model, plain), (f"{model}_margin_0.75", strict)):
             if r is None:
                 continue

@@ -77,6 +77,7 @@ from ..model._load import model_to_dict
 from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
+from ..search._objectives import RESIDUAL_BOUND
 from ..search._problem import STRATEGIES, load_problem, search_as_run
 from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
@@ -291,7 +292,9 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 "quick": quick, "greedy_max_rounds": budget.max_rounds,
                 "gradient_max_steps": budget.max_steps, "margin": margin,
                 "required_margin": f_req, "scenes": labels,
-                "devices": device_count()}  # the gradient batches' rounding depends on it
+                "devices": device_count(),  # the gradient batches' rounding depends on it
+                # how its cells were measured and searched: a run made otherwise is stale
+                "events": "located", "search_residual_bound": RESIDUAL_BOUND}
     if dt is not None:
         settings["dt_s"] = dt
     for p in perts:  # a perturbation the start cannot take (a rear bar out of reach) fails now
