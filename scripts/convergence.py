@@ -11,13 +11,15 @@ its ``TOLERANCES``):
 * the searched rows of ``results/compare/*/``: each row's committed control points
   replayed open loop at the search's step and at half of it (a search's result is its
   control; the search itself is not repeated);
+* every searched cell (and nominal plan) of ``results/robustness/*/``, its control
+  points replayed on its scene at the step and at half of it;
 * the sweep, integrate and interactive runs of ``results/``, from the half-step check
   each run recorded when it was made (its summary's ``half_step_check`` and
   ``integration``; a sweep point keeps no control points to replay). Their events are
   as the run recorded them: located, or sampled where its summary says ``events`` is
   ``sampled`` or says nothing (made before events were located).
 
-Usage: ``python scripts/convergence.py [--only experiments,ladders,compare]``.
+Usage: ``python scripts/convergence.py [--only experiments,ladders,compare,robustness,recorded]``.
 """
 
 from __future__ import annotations
@@ -59,8 +61,9 @@ OUT = ROOT / "results" / "convergence.md"
 HEAD = ("| run | dt [s] | verdict at dt | at dt/2 | Δ grasp time [s] | Δ closest [m] | "
         "Δ lost at catch [J] | Δ peak E_k | residual at dt | converged |")
 NOT_COVERED = [
-    ("robustness/*", "not re-run here yet (each cell is a search; its cells' events are "
-     "sampled)"),
+    ("robustness/*", "the free swing and tailored cells (no control points; their "
+     "controllers are checked on the nominal scene above); the cells' searches are not "
+     "repeated, only their results replayed"),
     ("ladders/gait_*", "not re-run here, and not regenerated under the located events and "
      "split release steps (the 9-link gait never converged: see the gaits issue)"),
 ]
@@ -146,6 +149,41 @@ def compares(say) -> list[str]:
     return rows
 
 
+def robustness(say) -> list[str]:
+    """Every searched cell of ``results/robustness/*/`` (and every ``<method>_plan`` cell:
+    the nominal scene's points on a moved one), its committed control points replayed on
+    its scene's search config (``scenes/<scene>/search.toml``) at the step and at half of
+    it. The free swing and tailored cells have no points to replay."""
+    rows = []
+    for d in sorted((ROOT / "results" / "robustness").iterdir()):
+        if not (d / "results.json").exists():
+            continue
+        cells = json.loads((d / "results.json").read_text())["cells"]
+        problems = {}
+        for method, by_scene in cells.items():
+            own = method.removesuffix("_plan")
+            if "points" not in cells[own].get("nominal", {}):
+                continue  # the free swing, tailored control: no control points
+            strategy = own.split("_")[0]
+            for scene in by_scene:
+                cell = cells[own]["nominal" if method.endswith("_plan") else scene]
+                key = (scene, strategy)
+                if key not in problems:
+                    problems[key] = load_problem(d / "scenes" / scene / "search.toml",
+                                                 strategy)
+                prob = problems[key]
+                pts = np.asarray(cell["points"], float)
+                ctl = rollout_control(prob, pts)
+                a = measure(prob.model, prob.scene, rollout(prob, pts), 0.0, ctl)
+                half = jax.device_get(half_step_rollout(prob, pts))
+                b = measure(prob.model, prob.scene, half, 0.0, ctl)
+                c = compare(a, b)
+                rows.append((_row(f"robustness/{d.name} {method} @{scene}", prob.dt, a, b, c),
+                             c["ok"]))
+        say(f"robustness {d.name}: {len(problems)} scene problems")
+    return rows
+
+
 def _from_check(integration: dict, check: dict, grasped: bool) -> tuple[dict, dict, dict]:
     """(at dt, at dt/2, comparison) from a run's recorded half-step check: its deltas as
     the run measured them, judged by the same bounds as :func:`compare`."""
@@ -212,6 +250,8 @@ SECTIONS = {"experiments": ("Experiments (`configs/experiments/`)", experiments)
             "ladders": ("Ladders (`configs/ladders/`), swing by swing", ladders),
             "compare": ("Searched compare rows (`results/compare/*/`), control replayed",
                         compares),
+            "robustness": ("Robustness cells (`results/robustness/*/`), control replayed on "
+                           "their scenes", robustness),
             "recorded": ("Sweep, integrate and interactive runs, from their recorded "
                          "half-step checks", recorded)}
 
