@@ -105,6 +105,9 @@ def test_every_load_accepts_shipped_names():
     assert load_recipe("three_link_itsc").name == "three_link_itsc"
     assert load_ladder("three_link_regular").name == "three_link_regular"
     assert load_interactive("three_link").name == "three_link"
+    from jaxbrach.search._problem import load_problem
+
+    assert load_problem("three_link", "phc").source.endswith("three_link.toml")
 
 
 @pytest.mark.parametrize("argv, name", [

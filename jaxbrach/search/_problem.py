@@ -471,8 +471,11 @@ def _joint_limits(t: Table, model: Model, q0, dt: float) -> JointLimits | None:
 def load_problem(path: str | Path, strategy: str, *, dt: float | None = None
                  ) -> SearchProblem:
     """Read and validate a search config (module docstring) for ``strategy``
-    (``"phc"``, ``"fhc"`` or ``"pfhc"``); ``dt`` (s, a checked ``--dt``) replaces its
-    step."""
+    (``"phc"``, ``"fhc"`` or ``"pfhc"``); ``path`` a file or a shipped name
+    (``configs/search/``); ``dt`` (s, a checked ``--dt``) replaces its step."""
+    from .._configs import config_file
+
+    path = config_file(path, "search")
     return problem_from_table(read_toml(path), path, strategy, dt=dt)
 
 
