@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ..sim._events import Control
 from ..sim._integrate import Trajectory
-from ._engine import IntegrateResult, _sim, join
+from ._engine import IntegrateResult, _sim
 
 
 def replay(result: IntegrateResult, refine: int = 2) -> list[tuple[Trajectory, Control]]:
@@ -23,7 +23,3 @@ def replay(result: IntegrateResult, refine: int = 2) -> list[tuple[Trajectory, C
         q, qd = tr.q[-1], tr.qd[-1]
     return parts
 
-
-def half_step_replay(result: IntegrateResult) -> Trajectory:
-    """The whole recipe's trajectory at ``dt / 2`` (module docstring)."""
-    return join([tr for tr, _ in replay(result, 2)])

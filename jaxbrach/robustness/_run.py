@@ -78,7 +78,7 @@ from ..search._batch import gradient_runs, greedy_runs
 from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
 from ..search._greedy import stop_on_signals
 from ..search._objectives import RESIDUAL_BOUND
-from ..search._problem import STRATEGIES, load_problem, search_as_run
+from ..search._problem import STRATEGIES, load_problem, search_as_run, with_step
 from ..search._progress import Reporter
 from ..search._run import run_gradient, run_greedy
 from ..sim._events import Control, closest_approach, locate_swing
@@ -223,7 +223,7 @@ def write_scene(d: Path, p: Perturbation | None, *, search_path: Path | None, se
         if margin is not None:
             s["grasp_margin"] = margin
         if p is not None and p.kind == "dt" and "solver" in data:  # the search's own step
-            data["solver"] = {"method": "rk4", "dt_s": p.value}
+            data = with_step(data, p.value)
         atomic_write_text(d / "search.toml", to_toml(data, header=f"{head} (of {search_path})"))
         out["search"] = d / "search.toml"
     return out

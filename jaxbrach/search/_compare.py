@@ -485,14 +485,14 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                   f"{rec['wall_time_s']:.1f} s", flush=True)
             for w in rec.get("warnings", []):  # every warning on the console, named
                 print(f"  {w}", flush=True)
-            if refused_note(rows[-1]):
-                print(f"  WARNING: {label}: {refused_note(rows[-1])}", flush=True)
+            if note := refused_note(rows[-1]):
+                print(f"  WARNING: {label}: {note}", flush=True)
     if stopped:
         raise KeyboardInterrupt(
             f"{', '.join(stopped)} unfinished (best control points so far in "
             f"<method>/best_so_far.json where one exists); rerun with --resume")
     wall = time.perf_counter() - t_all
-    write_tables(out, model, rows, p0, wall, quick)
+    write_tables(out, model, rows, p0, wall, quick, tailored.dt)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
     return {"rows": rows, "wall_time_s": wall}
 
@@ -576,7 +576,7 @@ def _needed(r: dict) -> str:
 
 
 def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wall: float,
-                 quick: bool) -> None:
+                 quick: bool, tailored_dt: float) -> None:
     head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
             "point (thesis E_p) [m]", "closest approach [m]", "grasped", "fastest joint "
             "[rad/s]", "beyond joint range [deg]", "note", "final objective", "rollouts",
@@ -609,7 +609,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           f"{' (quick)' if quick else ''}", "",
           f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
           f"{p0.n_points} control points per actuated joint, dt {p0.dt} s (the tailored "
-          f"row: {tailored_experiment(p0).dt} s, its experiment's step). Every search is "
+          f"row: {tailored_dt} s, its experiment's step). Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
           "last stage; lower is better). Rollouts: greedy candidates evaluated (paired mode: "
           "2 per call, lockstep batches); gradient function+gradient evaluations. Rollouts "
