@@ -136,7 +136,7 @@ def main(argv=None) -> int:
                  if args.model == "nine_link" and not args.quick else
                  f"(issue 11 sets a target, {TARGET_S:.0f} s, for the full 9-link run only)")
              + "; greedy searches in "
-             "lockstep, gradient runs batched per method (their wall times overlap: each "
+             "lockstep, gradient runs as one batch (their wall times overlap: each "
              "is the time from its batch's start to its end)", "",
              "| method | wall time [s] | rollouts / evaluations | closest approach [m] | "
              "grasped |", "|---|---:|---:|---:|---|"]

@@ -148,27 +148,38 @@ def test_physics_lockstep_equals_alone():
     assert batched.rollouts > alone.rollouts
 
 
-@pytest.mark.slow  # ~1-3 min each: compiles the optimiser alone and vmapped (3-link)
-@pytest.mark.parametrize("method", ["lbfgsb", "bfgs"])
-def test_gradient_batch_agrees_with_runs_alone(method):
-    """Two staged runs (different starts) as one vmapped batch, whose objective is
-    evaluated outside the optimiser's step (``_gradient._build_split``; the LBFGSB line
-    search driven from Python), end where each run alone (``run_gradient``: the fused
-    step) ends, to rounding, with the same evaluation counts."""
+@pytest.mark.slow  # ~2-4 min: compiles both optimisers alone and vmapped (3-link)
+def test_gradient_batch_agrees_with_runs_alone():
+    """Staged runs of both methods, with different starts and stage counts (PHC's three,
+    a GRP stage alone), as one batch: each run goes through its stages at its own pace (the
+    shared evaluation outside the optimisers' steps, ``_gradient._build_split``; LBFGSB's
+    line search driven from Python) and ends where it ends alone (``run_gradient``: the
+    fused step), to rounding, with the same evaluation counts."""
+    import dataclasses
+
     from jaxbrach.search._batch import gradient_runs
     from jaxbrach.search._run import run_gradient
 
     p = load_problem(CFG, "phc")
+    f = dataclasses.replace(p, stages=p.stages[2:])  # its GRP stage alone
+    assert len(p.stages) == 3 and len(f.stages) == 1
     lim = np.asarray([float(p.model.torque_limit[j]) for j in p.joints])[:, None]
     x1 = np.clip(np.random.default_rng(1).normal(0, 1, p.shape), -lim, lim)
-    jobs = {"zeros": (p, method, p.initial_points()), "random": (p, method, x1)}
+    jobs = {"lbfgsb_zeros": (p, "lbfgsb", p.initial_points()),
+            "lbfgsb_random": (p, "lbfgsb", x1), "lbfgsb_grp": (f, "lbfgsb", x1),
+            "bfgs_zeros": (p, "bfgs", p.initial_points()), "bfgs_grp": (f, "bfgs", x1)}
     batch = gradient_runs(jobs, max_steps=3)
-    for label, (_, method, x0) in jobs.items():
-        alone = run_gradient(p, x0, method=method, max_steps=3)
-        np.testing.assert_allclose(batch[label].points, alone.points, rtol=1e-7, atol=1e-7)
+    for label, (prob, method, x0) in jobs.items():
+        alone = run_gradient(prob, x0, method=method, max_steps=3)
+        assert [s.name for s in batch[label].stages] == [s.name for s in alone.stages]
+        np.testing.assert_allclose(batch[label].points, alone.points, rtol=1e-7, atol=1e-7,
+                                   err_msg=label)
         assert [s.rollouts for s in batch[label].stages] == [s.rollouts for s in alone.stages]
         np.testing.assert_allclose([s.cost for s in batch[label].stages],
-                                   [s.cost for s in alone.stages], rtol=1e-7)
+                                   [s.cost for s in alone.stages], rtol=1e-7, err_msg=label)
+    # line searches of different lengths: the rows went their own way
+    assert ([s.rollouts for s in batch["lbfgsb_zeros"].stages]
+            != [s.rollouts for s in batch["lbfgsb_random"].stages])
 
 
 @pytest.mark.slow  # ~20-40 s: compiles the 3-link physics rows with springs and margin

@@ -1,31 +1,24 @@
 """Many searches of one config at once: greedy runs in lockstep, gradient runs as one batch
-(issue 11 §3; used by ``compare`` and ``sweep``).
+(used by ``compare``, ``sweep`` and ``robustness``).
 
 * :func:`greedy_runs` — staged greedy runs (``_run.greedy_run_steps``) advanced together
   by ``_lockstep.run_lockstep``: one batched physics call per round answers every live
   run's candidates, and each run decides exactly what it decides alone.
-* :func:`gradient_runs` — staged gradient runs of one method (``_gradient``): the runs'
-  stage ``k`` optimised together, every batch padded to the largest one's rows (start
-  points, frozen columns and stage weights are data), so that each program compiles once.
-  The objective is evaluated *outside* the optimisers' steps (``_gradient._build_split``):
-  one batched rollout-with-gradient ``vg``, split over the devices
-  (``_devices.shard_batch``), serves BFGS's steps, LBFGSB's start and every iteration of
-  LBFGSB's line search (driven from here, :func:`_lbfgsb_step`), so the 9-link rollout
-  with its gradient compiles once per compare instead of three times (BFGS's step,
-  LBFGSB's init and step), and the optimisers' own programs hold no rollout. LBFGSB's
-  steps are split over the devices too; optimistix's BFGS state has non-array leaves, so
-  its steps run on one device (they are small). A row that converged is held: its record
-  stops there, as ``gradient_search`` alone stops. Rows of a batch start as the run alone
-  does (``gradient_search``, the fused step) but are not bitwise equal to it (the batch
-  rounds differently, and the line search amplifies it: the 3-link runs agree to ~1e-7
-  after 3 steps, tests/test_lockstep.py; after 60 steps per stage the 9-link compare's
-  rows end at different points, with the same grasps).
-
-  Measured on ``jaxbrach --no-cache compare nine_link`` (process wall, 2 host devices,
-  one after the other in one hour): 142 s and 1145 MB peak with the evaluation outside
-  the steps, against 173 s and 1386 MB with the fused steps; the batches compiled one
-  rollout-with-gradient program (tracing 6.8 s, XLA 12.5 s; ``JAX_LOG_COMPILES``)
-  against three (BFGS step 5.6 + 11.5 s, LBFGSB init 6.6 + 12.3 s, step 2.6 + 15.8 s).
+* :func:`gradient_runs` — staged gradient runs (``_gradient``) of every method on one
+  physics as one batch (start points, frozen columns and stage weights are data, so each
+  program compiles once). The objective is evaluated *outside* the optimisers' steps
+  (``_gradient._build_split``): one batched rollout-with-gradient ``vg``, split over the
+  devices (``_devices.shard_batch``), answers in each call every run's next point —
+  a BFGS step's, an LBFGSB line-search iteration's (the search driven from here) or an
+  LBFGSB stage start's — and each run then goes on by itself (:class:`_Batch`): a run
+  whose line search ended takes its step while another's search goes on, and a run that
+  finished a stage starts its next one, so the batch takes as many evaluations as its
+  longest run, not the sum over steps of the longest line search. The optimisers' own
+  programs hold no rollout; LBFGSB's steps are split over the devices too (optimistix's
+  BFGS state has non-array leaves, so its steps run on one device: they are small).
+  Every run takes the steps it takes alone (``gradient_search``, the fused step) but not
+  bitwise (the batch rounds differently, and the line search amplifies it: the 3-link
+  runs agree to ~1e-7 after 3 steps, tests/test_lockstep.py).
 """
 
 from __future__ import annotations
@@ -76,24 +69,22 @@ def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max
                   should_stop: Callable[[], bool] | None = None,
                   reporter: Reporter | None = None, scenes: bool = False,
                   drop_programs: bool = False) -> dict[str, RunResult]:
-    """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``; the runs of one method
-    (and one physics) are batched (module docstring), every batch padded to the largest
-    one's rows, so that all batches of one physics share one compiled evaluation.
-    ``scenes``: the problems' scenes are data (``_scenes.scene_split``), so runs on
-    different scenes share a batch. ``drop_programs``: every compiled program is dropped
-    before the batches (``_startup.drop_compiled_programs``; ``compare``: its greedy
-    phase's programs)."""
+    """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``. The runs of one physics
+    (every method) share each batched evaluation, and each run goes its own way through its
+    stages (module docstring). ``scenes``: the problems' scenes are data
+    (``_scenes.scene_split``), so runs on different scenes share a batch. ``drop_programs``:
+    every compiled program is dropped before the batches (``_startup.drop_compiled_programs``;
+    ``compare``: its greedy phase's programs)."""
     reporter = reporter or Reporter(False)
     groups = _groups(jobs, scenes)
     if not groups:
         return {}
-    size = max(len(labels) for labels in groups.values())
     if drop_programs:
         drop_compiled_programs()
     out: dict[str, RunResult] = {}
-    for (method, _), labels in groups.items():
-        out.update(_group(method, {lab: jobs[lab] for lab in labels}, max_steps, should_stop,
-                          reporter, scenes, size))
+    for labels in groups.values():
+        out.update(_Batch({lab: jobs[lab] for lab in labels}, max_steps, scenes,
+                          reporter).run(should_stop))
         if should_stop is not None and should_stop():
             break
     return out
@@ -109,15 +100,16 @@ def _split(prob: SearchProblem, method: str, scenes: bool):
     return split_steps(prob, method, GRAD_RTOL, GRAD_ATOL)
 
 
-def _groups(jobs, scenes: bool) -> dict[tuple, list[str]]:
-    """The batches of ``jobs``: ``{(method, physics): labels}``, in the jobs' order."""
-    groups: dict[tuple, list[str]] = {}
+def _groups(jobs, scenes: bool) -> dict[int, list[str]]:
+    """The batches of ``jobs``: ``{physics: labels}`` (one shared evaluation ``vg`` per
+    physics, whichever the method), in the jobs' order."""
+    groups: dict[int, list[str]] = {}
     for label, (prob, method, _) in jobs.items():
-        groups.setdefault((method, id(_split(prob, method, scenes)[1])), []).append(label)
+        groups.setdefault(id(_split(prob, method, scenes)[1]), []).append(label)
     return groups
 
 
-_BATCHED: dict = {}  # (method, steps) -> batched steps; (vg,) -> batched vg
+_BATCHED: dict = {}  # method -> (steps, batched steps); "vg" -> (vg, batched vg)
 
 
 def _batched(method: str, steps: dict, vg):
@@ -149,114 +141,250 @@ def _clipped_starts(jobs) -> dict[str, np.ndarray]:
     return {lab: np.clip(np.asarray(job[2], float), -lim, lim) for lab, job in jobs.items()}
 
 
-def _stage_inputs(jobs, x, k: int, size: int, dtype, scenes: bool):
-    """Stage ``k``'s batch of ``size`` rows (the active runs, padded with the first):
-    ``(active labels, stages by label, base (size, J, n), mask, per-row stage arguments,
-    stacked)``."""
-    labels = list(jobs)
-    active = [lab for lab in labels if k < len(jobs[lab][0].stages)]
-    rows = active + [active[0]] * (size - len(active))  # pad: one compiled size
-    pst = {lab: jobs[lab][0].stages[k] for lab in active}
-    base = np.stack([x[lab] for lab in rows])
-    mask = np.zeros(base.shape, bool)
-    for i, lab in enumerate(rows):
-        a, b = pst[lab].columns
-        mask[i, :, a:b] = True
-    if scenes:
-        from ._scenes import scene_data
+@eqx.filter_jit
+def _keep(rows, new, old):
+    """``new`` in the rows where ``rows`` (m,) is true, ``old`` elsewhere, leaf by leaf
+    (array leaves; the others are ``new``'s)."""
+    def pick(a, b):
+        if not eqx.is_array(a):
+            return a
+        return jnp.where(rows.reshape(rows.shape + (1,) * (a.ndim - 1)), a, b)
 
-        sps = [(stage_params(pst[lab], dtype=dtype), scene_data(jobs[lab][0])) for lab in rows]
-    else:
-        sps = [stage_params(pst[lab], dtype=dtype) for lab in rows]
-    sp = jax.tree.map(lambda *xs: jnp.stack(xs), *sps)
-    return active, pst, base, mask, sps, sp
+    return jax.tree.map(pick, new, old)
 
 
-def _group(method, jobs, max_steps, should_stop, reporter, scenes=False, size=None
-           ) -> dict[str, RunResult]:
-    """The runs of one batch (``size`` rows, default one per run), stage by stage."""
-    labels = list(jobs)
-    probs = [jobs[lab][0] for lab in labels]
-    p0 = probs[0]
-    dtype = p0.model.mass.dtype
-    steps, vg, exact = _split(p0, method, scenes)
-    f, vg = _batched(method, steps, vg)
-    x = _clipped_starts(jobs)
-    stages: dict[str, list[StageResult]] = {lab: [] for lab in labels}
-    size = size or len(labels)
-    n_stages = max(len(p.stages) for p in probs)
-    stopped = False
-    for k in range(n_stages):
-        if stopped or not any(k < len(p.stages) for p in probs):
-            break
-        active, pst, base, mask, sps, sp = _stage_inputs(jobs, x, k, size, dtype, scenes)
-        reporter.phase(f"{method} batch: stage {k + 1}/{n_stages} of {len(active)} runs "
-                       f"({', '.join(active)})")
-        t0 = time.perf_counter()
-        base_j, mask_j = jnp.asarray(base, dtype), jnp.asarray(mask)
-        start = {lab: float(exact(sps[i], jnp.asarray(base[i], dtype)))
-                 for i, lab in enumerate(active)}
-        best = {lab: [start[lab], x[lab].copy()] for lab in active}
-        hist = {lab: [(0, start[lab])] for lab in active}
-        evals = {lab: 0 for lab in active}
-        conv = {lab: False for lab in active}
-        if method == "lbfgsb":
-            y, state = f["init"](base_j, base_j, mask_j, sp, *vg(base, sp))
-        else:
-            y, state = f["init"](base_j, base_j, mask_j, sp)
-        release_memory()  # the compilation's garbage, before the next program compiles
-        for it in range(1, max_steps + 1):
-            live = [lab for lab in active if not conv[lab]]
-            if not live:
-                break
-            if method == "lbfgsb":
-                y, state, aux, evaluated, done = _lbfgsb_step(f, vg, y, state, base_j, mask_j,
-                                                              sp, steps["live"])
-            else:
-                pts = np.asarray(f["ask"](y, state, base_j, mask_j))
-                ev = [np.asarray(a) for a in vg(pts, sp)]
-                y, state, aux, evaluated, done = f["tell"](y, state, base_j, mask_j, sp, *ev)
+class _Row:
+    """One staged run's progress through its stages (host side)."""
+
+    def __init__(self, label: str, prob: SearchProblem, x0: np.ndarray):
+        self.label, self.prob, self.x = label, prob, x0
+        self.k = -1            # stage index
+        self.mode = "idle"     # "start": its next evaluation is the stage's start (LBFGSB)
+        self.stages: list[StageResult] = []
+
+    def begin_stage(self, exact, arg_of) -> bool:
+        """Enter the next stage (False: no stage left); ``arg_of(row)`` is the stage's
+        argument of ``exact(arg, points)``, the exact cost of its start."""
+        self.k += 1
+        self.mode = "idle"
+        if self.k >= len(self.prob.stages):
+            return False
+        self.stage = self.prob.stages[self.k]
+        self.t0 = time.perf_counter()
+        self.start = float(exact(arg_of(self), jnp.asarray(self.x, self.prob.model.mass.dtype)))
+        self.best = [self.start, self.x.copy()]
+        self.hist = [(0, self.start)]
+        self.evals, self.steps, self.conv = 0, 0, False
+        return True
+
+    def record(self, evals: int, cost: float, evaluated: Callable[[], np.ndarray],
+               done: bool, max_steps: int) -> bool:
+        """One optimiser step's outcome; True when the stage is over (converged, or
+        ``max_steps`` steps)."""
+        self.evals, self.steps = evals, self.steps + 1
+        if np.isfinite(cost) and cost < self.best[0]:
+            self.best = [cost, evaluated().copy()]
+        self.hist.append((self.evals, self.best[0]))
+        self.conv = bool(done)
+        return self.conv or self.steps >= max_steps
+
+    def end_stage(self) -> None:
+        st = self.stage
+        self.stages.append(StageResult(st.name, st.columns, self.start, self.best[0],
+                                       self.evals, self.hist, time.perf_counter() - self.t0,
+                                       self.conv))
+        self.x = self.best[1]
+
+    def status(self) -> str:
+        if self.mode == "idle":
+            return f"{self.label} done"
+        return (f"{self.label} {self.stage.name} {self.steps} "
+                f"{self.best[0]:.4g}")
+
+
+class _Lane:
+    """The runs of one method in a batch: their optimiser states stacked (m rows), advanced
+    by the method's vmapped steps (``_gradient._build_split``); a row's update is kept
+    only where that row is due (``_keep``), so every run takes its own steps."""
+
+    def __init__(self, method, rows: list[_Row], steps, f, dtype, stage_arg):
+        self.method, self.rows, self.steps, self.f = method, rows, steps, f
+        self.dtype, self.stage_arg = dtype, stage_arg
+        m = len(rows)
+        shape = rows[0].x.shape
+        self.base = np.zeros((m, *shape))
+        self.mask = np.zeros((m, *shape), bool)
+        self.args: list = [None] * m
+        self.y = self.state = self.stepsize = self.ls = self.finished = None
+
+    def place(self, i: int) -> None:
+        """Row ``i``'s current stage as its base, mask and stage argument."""
+        r = self.rows[i]
+        a, b = r.stage.columns
+        self.base[i] = r.x
+        self.mask[i] = False
+        self.mask[i, :, a:b] = True
+        self.args[i] = self.stage_arg(r)
+
+    def inputs(self):
+        sp = jax.tree.map(lambda *xs: jnp.stack(xs), *self.args)
+        return jnp.asarray(self.base, self.dtype), jnp.asarray(self.mask), sp
+
+    def due(self, mode: str) -> np.ndarray:
+        return np.asarray([r.mode == mode for r in self.rows])
+
+    def restart(self, starting: np.ndarray) -> None:
+        """BFGS: the optimiser's state for the rows ``starting`` at their stage's start."""
+        base, mask, sp = self.inputs()
+        new = self.f["init"](base, base, mask, sp)
+        self.y, self.state = new if self.y is None else _keep(jnp.asarray(starting), new,
+                                                              (self.y, self.state))
+
+    def points(self) -> np.ndarray:
+        """Every row's next evaluation point (m, J, n): the line search's (LBFGSB) or the
+        step's (BFGS); a starting LBFGSB row's stage start."""
+        base, mask, sp = self.inputs()
+        if self.method == "bfgs":
+            return np.asarray(self.f["ask"](self.y, self.state, base, mask))
+        if self.ls is None:
+            return self.base.copy()
+        pts = np.asarray(self.f["ask"](self.stepsize, self.ls, base, mask, sp))
+        return np.where(self.due("start")[:, None, None], self.base, pts)
+
+    def tell(self, ev, max_steps: int) -> list[int]:
+        """The evaluation ``ev`` (smooth, exact, grad) of :meth:`points`; returns the rows
+        whose stage ended."""
+        return self._tell_bfgs(ev, max_steps) if self.method == "bfgs" else \
+            self._tell_lbfgsb(ev, max_steps)
+
+    def _tell_bfgs(self, ev, max_steps):
+        base, mask, sp = self.inputs()
+        searching = self.due("search")
+        y, state, aux, evaluated, done = self.f["tell"](self.y, self.state, base, mask, sp, *ev)
+        self.y, self.state = _keep(jnp.asarray(searching), (y, state), (self.y, self.state))
+        aux, done = np.asarray(aux), np.asarray(done)
+        ended = []
+        for i in np.flatnonzero(searching):
+            r = self.rows[i]
+            if r.record(r.evals + 1, float(aux[i]), lambda i=i: np.asarray(evaluated[i]),
+                        done[i], max_steps):
+                ended.append(i)
+        return ended
+
+    def _tell_lbfgsb(self, ev, max_steps):
+        f = self.f
+        base, mask, sp = self.inputs()
+        starting, searching = self.due("start"), self.due("search")
+        if starting.any():  # the stage's start evaluated: the optimiser's state
+            new = f["init"](base, base, mask, sp, *ev)
+            self.y, self.state = new if self.y is None else _keep(
+                jnp.asarray(starting), new, (self.y, self.state))
+        ended, stepped = [], np.zeros(len(self.rows), bool)
+        if searching.any():
+            new = f["tell"](self.stepsize, self.ls, self.finished, base, mask, sp, *ev)
+            self.stepsize, self.ls, self.finished = _keep(
+                jnp.asarray(searching), new, (self.stepsize, self.ls, self.finished))
+            stepped = searching & ~np.asarray(self.steps["live"](np.asarray(self.ls.done),
+                                                                 np.asarray(self.finished)))
+        if stepped.any():  # a line search ended: its step
+            x1, state, aux, evaluated, done = f["finish"](self.y, self.state, base, mask, sp,
+                                                          self.stepsize, self.ls)
+            self.y, self.state = _keep(jnp.asarray(stepped), (x1, state), (self.y, self.state))
             aux, done = np.asarray(aux), np.asarray(done)
-            nfe = np.asarray(state.num_fun_eval) if method == "lbfgsb" else None
-            ev_pts = None
-            for i, lab in enumerate(active):
-                if conv[lab]:
-                    continue
-                evals[lab] = int(nfe[i]) if nfe is not None else evals[lab] + 1
-                c = float(aux[i])
-                if np.isfinite(c) and c < best[lab][0]:
-                    if ev_pts is None:
-                        ev_pts = np.asarray(evaluated)
-                    best[lab] = [c, ev_pts[i].copy()]
-                hist[lab].append((evals[lab], best[lab][0]))
-                if bool(done[i]):
-                    conv[lab] = True
-            reporter.status(f"{method} batch stage {k + 1}: step {it}/{max_steps} | " +
-                            " | ".join(f"{lab} {best[lab][0]:.4g}" for lab in active))
+            nfe = np.asarray(self.state.num_fun_eval)
+            for i in np.flatnonzero(stepped):
+                r = self.rows[i]
+                if r.record(int(nfe[i]), float(aux[i]), lambda i=i: np.asarray(evaluated[i]),
+                            done[i], max_steps):
+                    ended.append(i)
+        begin = starting | (stepped & ~np.isin(np.arange(len(self.rows)), ended))
+        for i in np.flatnonzero(starting):
+            self.rows[i].mode = "search"
+        if begin.any():  # the next line search
+            new = f["begin"](self.y, self.state, base, mask, sp)
+            fresh = (*new, np.zeros(len(self.rows), bool))
+            keep = jnp.asarray(begin)
+            self.stepsize, self.ls, self.finished = fresh if self.ls is None else _keep(
+                keep, fresh, (self.stepsize, self.ls, self.finished))
+            self.finished = np.asarray(self.finished)
+        return ended
+
+
+class _Batch:
+    """The staged gradient runs of one physics (every method) as one batch: each call of
+    the shared evaluation ``vg`` answers every run's next point, whether it is a BFGS step,
+    an LBFGSB line-search iteration or an LBFGSB stage start, and each run then goes on by
+    itself (its next iteration, step or stage), so no run waits for another's line search
+    or stages. Every run takes the steps it takes alone; only the batch's rounding differs
+    (``gradient_search`` alone calls the fused step)."""
+
+    def __init__(self, jobs, max_steps: int, scenes: bool, reporter: Reporter):
+        self.jobs, self.max_steps, self.scenes, self.reporter = jobs, max_steps, scenes, reporter
+        labels = list(jobs)
+        p0 = jobs[labels[0]][0]
+        self.dtype = p0.model.mass.dtype
+        x = _clipped_starts(jobs)
+        self.rows = {lab: _Row(lab, jobs[lab][0], x[lab]) for lab in labels}
+        self.lanes: list[_Lane] = []
+        for method in dict.fromkeys(jobs[lab][1] for lab in labels):
+            steps, vg, exact = _split(p0, method, scenes)
+            f, self.vg = _batched(method, steps, vg)
+            self.exact = exact
+            rows = [self.rows[lab] for lab in labels if jobs[lab][1] == method]
+            self.lanes.append(_Lane(method, rows, steps, f, self.dtype, self._stage_arg))
+
+    def _stage_arg(self, row: _Row):
+        sp = stage_params(row.stage, dtype=self.dtype)
+        if self.scenes:
+            from ._scenes import scene_data
+
+            return sp, scene_data(row.prob)
+        return sp
+
+    def _enter(self, lane: _Lane, i: int) -> bool:
+        """Row ``i`` of ``lane`` into its next stage; False when it has none left."""
+        r = lane.rows[i]
+        if not r.begin_stage(self.exact, self._stage_arg):
+            return False
+        lane.place(i)
+        r.mode = "start" if lane.method == "lbfgsb" else "search"
+        return True
+
+    def run(self, should_stop) -> dict[str, RunResult]:
+        names = ", ".join(self.rows)
+        self.reporter.phase(f"gradient batch: {len(self.rows)} runs ({names})")
+        for lane in self.lanes:
+            entered = np.asarray([self._enter(lane, i) for i in range(len(lane.rows))])
+            if lane.method == "bfgs" and entered.any():
+                lane.restart(entered)
+        stopped, first = False, True
+        while any(r.mode != "idle" for r in self.rows.values()):
+            pts = [lane.points() for lane in self.lanes]
+            sps = [lane.inputs()[2] for lane in self.lanes]
+            sp = jax.tree.map(lambda *xs: jnp.concatenate(xs), *sps)
+            ev = [np.asarray(a) for a in self.vg(np.concatenate(pts).astype(self.dtype),
+                                                 sp)]
+            if first:
+                release_memory()  # the compilation's garbage, before the next program
+                first = False
+            at = 0
+            for lane, p in zip(self.lanes, pts, strict=True):
+                part = [a[at:at + len(p)] for a in ev]
+                at += len(p)
+                entered = np.zeros(len(lane.rows), bool)
+                for i in lane.tell(part, self.max_steps):
+                    lane.rows[i].end_stage()
+                    entered[i] = self._enter(lane, i)
+                if lane.method == "bfgs" and entered.any():
+                    lane.restart(entered)
+            self.reporter.status("gradient batch: " + " | ".join(
+                r.status() for r in self.rows.values()))
             if should_stop is not None and should_stop():
                 stopped = True
                 break
-        wall = time.perf_counter() - t0
-        for lab in active:
-            st = pst[lab]
-            stages[lab].append(StageResult(st.name, st.columns, start[lab], best[lab][0],
-                                           evals[lab], hist[lab], wall, conv[lab]))
-            x[lab] = best[lab][1]
-    return {lab: RunResult(method, jobs[lab][0].strategy, x[lab], stages[lab],
-                           interrupted=stopped) for lab in labels}
-
-
-def _lbfgsb_step(f, vg, x, state, base, mask, sp, live):
-    """One batched LBFGSB iteration (``_gradient._build_split``): the line search driven
-    from here, every row's evaluation in one ``vg`` call per search iteration, until no
-    row's search goes on (as ``vmap`` of its ``while_loop`` runs)."""
-    stepsize, ls = f["begin"](x, state, base, mask, sp)
-    finished = np.zeros(base.shape[0], bool)
-    while np.any(live(np.asarray(ls.done), finished)):
-        pts = np.asarray(f["ask"](stepsize, ls, base, mask, sp))  # as BFGS passes them:
-        # one compiled vg for both (an argument's placement is part of a program's key)
-        stepsize, ls, finished = f["tell"](stepsize, ls, finished, base, mask, sp,
-                                           *vg(pts, sp))
-        finished = np.asarray(finished)
-    return f["finish"](x, state, base, mask, sp, stepsize, ls)
-
+        if stopped:
+            for r in self.rows.values():
+                if r.mode != "idle":
+                    r.end_stage()
+        return {lab: RunResult(self.jobs[lab][1], self.jobs[lab][0].strategy, r.x, r.stages,
+                               interrupted=stopped) for lab, r in self.rows.items()}

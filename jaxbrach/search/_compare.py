@@ -17,8 +17,9 @@ search config with a ``[joint_limits]`` table runs every search with joint-range
 Execution (issue 11 §3): every greedy search runs in lockstep with the others
 (``_batch.greedy_runs``: one batched physics call per round answers all their candidates;
 each decides exactly what it decides alone, in the paired mode), then the gradient runs
-of each optimiser run as one vmapped batch (``_batch.gradient_runs``). A method's wall
-time is the span of its search inside its batch, so the wall times overlap. Progress
+of both optimisers as one vmapped batch (``_batch.gradient_runs``: each run at its own
+pace). A method's wall time is the span of its search inside its batch, so the wall times
+overlap. Progress
 lines go to stderr throughout (``_progress``: a heartbeat while a program compiles).
 
 Run directory::
@@ -437,7 +438,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                     checkpoint_path=out / "checkpoints" / f"{label}.json"))
             else:
                 grad_jobs[label] = (problems[s], method, x0)
-        # every greedy run in lockstep, then the gradient runs batched per method
+        # every greedy run in lockstep, then the gradient runs as one batch
         # the greedy phase's programs are dropped before the gradient batches compile
         # (_startup.drop_compiled_programs; the batches share their evaluation program);
         # not after the last: writing the methods' runs then compiled ~9 s of programs
