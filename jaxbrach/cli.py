@@ -401,10 +401,19 @@ def cmd_gait(args) -> int:
         raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
                           f"{f.index} missed: {f.why})", k)
     res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
-                    progress=show, n_points=args.points, segment_s=args.segment)
+                    progress=show, n_points=args.points, segment_s=args.segment,
+                    dt=args.gait_dt)
     write_gait(out, cfg, res, source_swing=k)
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
+    r = res.residual
+    figures = (f"catch miss {r['catch_miss_m']:.2e} m, state residual {r['state_norm']:.2e}, "
+               f"segment gaps {r['segment_gap']:.2e}")
+    if not res.converged:
+        print(f"gait: NOT converged after {res.steps} Levenberg-Marquardt steps ({figures}; "
+              "all must be under 1e-10): no gait found")
+        return 1
+    print(f"gait: converged in {res.steps} steps ({figures})")
     return 0
 
 
@@ -544,6 +553,8 @@ def build_parser() -> argparse.ArgumentParser:
     ga.add_argument("--out", help="output directory (default: ./results/runs/gait_<name>)")
     ga.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
                     "ladder's [solver] dt_s")
+    ga.add_argument("--gait-dt", type=positive_float, metavar="S", help="RK4 step in s of the "
+                    "gait's own open-loop swing (default: 0.0025; checked at half of it)")
     ga.set_defaults(func=cmd_gait)
     an = sub.add_parser("animate", help="stick-figure animation (GIF, and MP4 when ffmpeg is "
                         "installed) of a run directory, or of each run of a compare directory")

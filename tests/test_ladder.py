@@ -368,14 +368,61 @@ def test_gait_segments_chain_into_the_single_shot():
     np.testing.assert_allclose(R[:2], np.asarray(palm(gp.model, qT)) - gp.step, atol=1e-9)
 
 
-@pytest.mark.slow
-def test_gait_three_link_is_periodic(tmp_path):
-    """jaxbrach gait on the shipped 3-link ladder: the periodicity residual below 1e-9 and
-    the first open-loop swing caught at the bar."""
-    assert main(["gait", "three_link_regular", "--out", str(tmp_path), "--swings", "2"]) == 0
-    g = json.loads((tmp_path / "gait.json").read_text())
-    assert g["residual"]["state_norm"] < 1e-9 and g["residual"]["catch_miss_m"] < 1e-9
+@pytest.mark.slow  # ~2 min: the 3-link traverse to swing 5, the gait solve, jacfwd and FD
+def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_path):
+    """jaxbrach gait on the shipped 3-link ladder converges (every residual part under
+    1e-10, ``"converged": true``) and its first open-loop swing is caught at the bar; the
+    return map's Jacobian by ``jax.jacfwd`` at the gait equals central finite differences
+    to 1e-4 (the catch is strictly inside the control points' interval, so the map is
+    differentiable there: at its end the clamped spline's torque has a kink)."""
+    import dataclasses
+
+    from jaxbrach.ladder import run_traverse
+    from jaxbrach.ladder._config import ladder_path
+    from jaxbrach.ladder._gait import find_gait, return_map, write_gait
+
+    cfg = load_ladder(ladder_path("three_link_regular"))
+    short = dataclasses.replace(cfg, bars=cfg.bars[:6], plans=cfg.plans[:5])
+    tr = run_traverse(short)
+    assert tr.completed
+    res = find_gait(short, tr.swings[-1], n_swings=2)
+    g = write_gait(tmp_path, cfg, res, source_swing=5)
+    assert res.converged and g["converged"] is True
+    assert g["residual"]["state_norm"] < 1e-10 and g["residual"]["catch_miss_m"] < 1e-10
     assert g["open_loop"][0]["caught"] and g["open_loop"][0]["closest_m"] < 1e-8
+    gp = res.problem
+    points, q0, qd0, r, tc = res.unpacked()
+    assert float(tc) + 1e-3 < float(tc) + gp.tail_s  # the catch inside the interval
+    x = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
+    f = jax.jit(lambda y: return_map(y, points, r, tc, gp))
+    J = np.asarray(jax.jacfwd(f)(x))
+    h = 1e-6
+    eye = np.eye(x.shape[0])
+    fd = np.stack([(np.asarray(f(x + h * e)) - np.asarray(f(x - h * e))) / (2 * h)
+                   for e in eye], axis=1)
+    np.testing.assert_allclose(J, fd, atol=1e-4, rtol=0)
+    lam = np.sort(np.abs(np.linalg.eigvals(fd)))[::-1]
+    # the multipliers that matter (|lambda| > 0.01); the cluster near 0 (~1e-6) is
+    # defective, so its eigenvalues move as (perturbation)^(1/3): 1e-3 for FD's 1e-9
+    big = np.abs(res.multipliers) > 1e-2
+    assert big.sum() >= 4
+    np.testing.assert_allclose(np.abs(res.multipliers)[big], lam[big], atol=1e-4)
+
+
+@pytest.mark.slow  # ~1 min: the 3-link traverse to swing 5 and one solver step
+def test_gait_that_does_not_converge_says_so_and_exits_1(tmp_path, capsys):
+    """A gait solve stopped short of the tolerance is reported as no gait: exit 1, the
+    last line says so, ``gait.json`` has ``"converged": false`` and no multipliers, and
+    ``gait.md``'s first line says NOT CONVERGED."""
+    rc = main(["gait", "three_link_regular", "--out", str(tmp_path), "--max-steps", "1"])
+    assert rc == 1
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("gait: NOT converged after 1 ")
+    g = json.loads((tmp_path / "gait.json").read_text())
+    assert g["converged"] is False and "multipliers" not in g and "open_loop" not in g
+    md = (tmp_path / "gait.md").read_text().splitlines()
+    assert "NOT CONVERGED" in md[0]
+    assert not (tmp_path / "multipliers.png").exists()
 
 
 @pytest.mark.slow

@@ -2,7 +2,7 @@
 
 On a regular ladder (bars ``b_k = b_0 + k s``) a gait is a swing that repeats itself bar
 after bar. Its unknowns ``z``: the control points ``P`` (J, n) N m played open loop over
-``[0, T_c]``, the start state ``(q0, qd0)`` (the state just after a catch, hanging from
+``[0, T_c + tail_s]`` (the catch strictly inside their interval), the start state ``(q0, qd0)`` (the state just after a catch, hanging from
 ``b_k`` with the old hand on ``b_{k-1}``), the release time ``r`` (s; the old hand holds its
 bar with the holding-bar force of eqs 4.8-4.9 until then) and the catch time ``T_c`` (s).
 One swing is two fixed-step RK4 runs, ``[0, r]`` holding and ``[r, T_c]`` free, with
@@ -29,6 +29,10 @@ Jacobian at the gait (``jax.jacfwd``) has eigenvalues ``lambda``: all ``|lambda|
 means small errors die out swing by swing without feedback. :func:`run_open_loop` plays
 the gait over many swings from the found state, catching at the closest approach when it
 is inside the grasp radius, and reports where it falls off.
+
+A solve counts as a gait only when every part of the residual (catch miss, periodicity,
+segment gaps) is under :data:`TOLERANCE`; otherwise :func:`find_gait` reports the last
+iterate as what it is, with no multipliers, open loop or half-step check.
 """
 
 from __future__ import annotations
@@ -73,6 +77,10 @@ class GaitProblem:
     hold_kd: tuple[float, float]
     grasp_radius: float       # m
     velocity_scale: float = 0.1   # residual weight of rad/s against rad and m
+    #: s, the control points live on [0, T_c + tail_s]: the catch (and the return map's
+    #: closest approach near it) strictly inside the clamped B-spline's interval, whose end
+    #: is a kink of the torque (its slope jumps to 0), so the map is differentiable there
+    tail_s: float = 0.1
 
     @property
     def n(self) -> int:
@@ -109,9 +117,10 @@ class GaitProblem:
 
 
 def _cp(gp: GaitProblem, points, t_catch) -> ControlPoints:
+    """The control points over ``[0, t_catch + gp.tail_s]``."""
     dtype = gp.model.mass.dtype
     return ControlPoints(points=jnp.asarray(points, dtype), t0=jnp.asarray(0.0, dtype),
-                         t1=jnp.asarray(t_catch, dtype), joints=gp.joints,
+                         t1=jnp.asarray(t_catch + gp.tail_s, dtype), joints=gp.joints,
                          model_name=gp.model.name)
 
 
@@ -123,7 +132,7 @@ def _hold(gp: GaitProblem, q0) -> HoldingBar:
 
 def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
     """(q, qd, hold part, free part) at ``t_end`` (s) of the swing from ``(q0, qd0)`` in one
-    shot: the control points live on ``[0, t_catch]``, the old hand holds its bar (where
+    shot: the control points live on ``[0, t_catch + tail_s]``, the old hand holds its bar (where
     its palm starts) until ``release``."""
     m = gp.model
     dtype = m.mass.dtype
@@ -272,8 +281,21 @@ def _swing_report(x, points, r, tc, gp):
 
 # ------------------------------------------------------------ solve
 
+#: s, the gait's RK4 step unless one is given: its swing is open loop (smooth B-spline
+#: torques, no PD gains whose stiffness sets the traverse's step), and every solve checks its
+#: swing in one shot at half the step (:func:`half_step_check`, judged by
+#: ``scripts/convergence.py``)
+GAIT_DT_S = 0.0025
+#: a gait is found when the catch miss (m), the periodicity of the state (rad, rad/s) and
+#: every gap between shooting segments are all below this
+TOLERANCE = 1e-10
+
+
 @dataclass
 class GaitResult:
+    """A gait solve. Multipliers, open loop and the half-step check only of a converged
+    one (``converged``: every residual part below :data:`TOLERANCE`); otherwise empty."""
+
     z: np.ndarray
     problem: GaitProblem
     residual_start: dict
@@ -284,10 +306,12 @@ class GaitResult:
     open_loop: list[dict]
     history: list[float]
     n_swings: int = 20        # open-loop swings asked for (the run stops at the first miss)
+    converged: bool = False
+    half_step: dict | None = None
 
     @property
     def stable(self) -> bool:
-        return bool(np.all(np.abs(self.multipliers) < 1.0))
+        return self.converged and bool(np.all(np.abs(self.multipliers) < 1.0))
 
     def unpacked(self):
         return self.problem.unpack(jnp.asarray(self.z))
@@ -358,8 +382,9 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
     joints = tuple(j for j in range(model.n) if model.actuated[j])
     if n_points is None:
         n_points = 12
-    cp = fit_control_points(t, np.asarray(traj.tau)[:, list(joints)], n_points, (0.0, tc),
-                            joints, model.name)
+    tail = GaitProblem.tail_s
+    cp = fit_control_points(t, np.asarray(traj.tau)[:, list(joints)], n_points,
+                            (0.0, tc + tail), joints, model.name)
     m0 = model.replace(anchor=jnp.zeros(2, model.mass.dtype))
     r = plan.release
     seg_hold = max(1, int(round(r / segment_s)))
@@ -380,23 +405,74 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
 
 
 def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=None,
-              n_points: int | None = None, segment_s: float = 0.1) -> GaitResult:
-    """Find a periodic gait near the caught swing ``res`` (:func:`gait_from_swing`), its
-    multipliers and its open-loop run."""
+              n_points: int | None = None, segment_s: float = 0.1,
+              dt: float | None = None) -> GaitResult:
+    """Find a periodic gait near the caught swing ``res`` (:func:`gait_from_swing`; ``dt``
+    s its RK4 step, default :data:`GAIT_DT_S`) and, if found, its multipliers, its
+    open-loop run and its half-step check."""
     t0 = time.perf_counter()
-    gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s)
+    gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s,
+                             dt=dt or GAIT_DT_S)
     r0 = state_residual(z0, gp)
     z, steps, hist = solve_gait(gp, z0, max_steps=max_steps, progress=progress)
     r1 = state_residual(jnp.asarray(z), gp)
-    if progress is not None:
-        progress("gait: multipliers of the return map (jacfwd)")
-    lam = multipliers(gp, jnp.asarray(z))
-    if progress is not None:
-        progress(f"gait: open loop over {n_swings} swings")
-    ol = run_open_loop(gp, jnp.asarray(z), n_swings)
+    ok = is_converged(r1)
+    lam, ol, half = np.zeros(0, complex), [], None
+    if ok:
+        if progress is not None:
+            progress("gait: multipliers of the return map (jacfwd)")
+        lam = multipliers(gp, jnp.asarray(z))
+        if progress is not None:
+            progress(f"gait: open loop over {n_swings} swings")
+        ol = run_open_loop(gp, jnp.asarray(z), n_swings)
+        half = half_step_check(gp, z)
     return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,
                       steps=steps, wall_time_s=time.perf_counter() - t0, multipliers=lam,
-                      open_loop=ol, history=hist, n_swings=n_swings)
+                      open_loop=ol, history=hist, n_swings=n_swings, converged=ok,
+                      half_step=half)
+
+
+def is_converged(res: dict) -> bool:
+    """Every part of a :func:`state_residual` below :data:`TOLERANCE`."""
+    return all(res[k] < TOLERANCE for k in ("catch_miss_m", "state_norm", "segment_gap"))
+
+
+def _single_shot(gp: GaitProblem, z) -> dict:
+    """The gait's swing in one shot from its start (no shooting nodes): the catch miss (m),
+    the periodicity of the caught state (rad and rad/s, as :func:`state_residual`'s
+    ``state_norm``) and the energy the catch removes (J)."""
+    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
+    m, n = gp.model, gp.n
+    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
+    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
+    gap = np.asarray(_state_gap(gp, jnp.concatenate([q1, qd1]), jnp.concatenate([q0, qd0])))
+    e = gait_energy(gp, z)
+    return {"catch_miss_m": float(np.linalg.norm(np.asarray(palm(m, qT)) - gp.step)),
+            "state_norm": float(np.linalg.norm(np.concatenate([gap[:n],
+                                                                gap[n:] / gp.velocity_scale]))),
+            "energy_lost_J": e["kinetic_before_catch_J"] - e["kinetic_after_catch_J"]}
+
+
+def half_step_check(gp: GaitProblem, z) -> dict:
+    """The found gait's swing in one shot from its start at its step and at half of it
+    (:func:`_single_shot`): the catch miss and periodicity at both, and how far the energy
+    the catch removes moves (J). A gait of the integrator rather than of the body would not
+    hold at dt/2; in one shot the swing's own growth of errors (the multipliers) counts
+    too."""
+    import dataclasses
+
+    half = dataclasses.replace(gp, steps_hold=2 * gp.steps_hold, steps_free=2 * gp.steps_free)
+    a, b = _single_shot(gp, z), _single_shot(half, z)
+    return {"dt_s": float(gp_dt(gp, z) / 2), "catch_miss_m": b["catch_miss_m"],
+            "state_norm": b["state_norm"], "catch_miss_at_dt_m": a["catch_miss_m"],
+            "state_norm_at_dt": a["state_norm"], "energy_lost_J": b["energy_lost_J"],
+            "energy_lost_change_J": abs(b["energy_lost_J"] - a["energy_lost_J"])}
+
+
+def gp_dt(gp: GaitProblem, z) -> float:
+    """s, the longest RK4 step of the gait's swing (hold and free parts)."""
+    _, _, r, tc = gp.unpack_nodes(jnp.asarray(z))
+    return max(float(r) / gp.n_hold, float(tc - r) / gp.n_free)
 
 
 def gait_energy(gp: GaitProblem, z) -> dict:
@@ -410,20 +486,22 @@ def gait_energy(gp: GaitProblem, z) -> dict:
             "kinetic_after_catch_J": float(energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0])}
 
 
-__all__ = ["GaitProblem", "GaitResult", "find_gait", "gait_from_swing", "multipliers",
-           "residual", "return_map", "run_open_loop", "solve_gait", "state_residual"]
+__all__ = ["GAIT_DT_S", "TOLERANCE", "GaitProblem", "GaitResult", "find_gait", "gait_from_swing",
+           "half_step_check", "is_converged", "multipliers", "residual", "return_map",
+           "run_open_loop", "solve_gait", "state_residual"]
 
 
 # ------------------------------------------------------------ jaxbrach gait
 
 def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
-    """``gait.md``, ``gait.json`` (the unknowns and figures), ``points.json``, ``strobe.png``
-    (one swing of the gait) and ``multipliers.png`` (eigenvalues and the unit circle)."""
+    """``gait.md``, ``gait.json`` (the unknowns and figures) and ``points.json``; of a
+    converged gait also ``strobe.png`` (one swing) and ``multipliers.png`` (eigenvalues and
+    the unit circle). A solve that did not converge says so in ``gait.md``'s first line and
+    ``gait.json``'s ``"converged"``, and reports no multipliers or open loop."""
     from pathlib import Path
 
     from ..control._points import save_control_points
     from ..io._files import atomic_write_text, write_json
-    from ..io._plots import _save, subplots
     from ._run import _rel
 
     out = Path(out)
@@ -436,38 +514,64 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
     fell = next((s for s in res.open_loop if not s["caught"]), None)
     summary = {
         "config": _rel(cfg.source), "from_swing": source_swing, "model": gp.model.name,
+        "converged": res.converged, "tolerance": TOLERANCE, "dt_s": gp_dt(gp, res.z),
         "step_m": np.asarray(gp.step).tolist(), "release_s": float(r), "catch_time_s": float(tc),
+        "control_interval_s": [0.0, float(tc) + gp.tail_s],
         "n_points": gp.n_points, "steps": res.steps, "wall_time_s": res.wall_time_s,
-        "residual_start": res.residual_start, "residual": res.residual,
-        "multipliers_abs": np.abs(lam).tolist(),
-        "multipliers": [[float(x.real), float(x.imag)] for x in lam],
-        "stable": res.stable, "open_loop": res.open_loop,
-        "open_loop_swings_caught": len(caught),
-        "open_loop_falls_at": fell["swing"] if fell else None, **en,
-        "q0_deg": np.degrees(np.asarray(q0)).tolist(),
-        "qd0_deg_s": np.degrees(np.asarray(qd0)).tolist(), "z": np.asarray(res.z).tolist()}
+        "residual_start": res.residual_start, "residual": res.residual}
+    if res.converged:
+        summary.update({
+            "multipliers_abs": np.abs(lam).tolist(),
+            "multipliers": [[float(x.real), float(x.imag)] for x in lam],
+            "stable": res.stable, "open_loop": res.open_loop,
+            "open_loop_swings_caught": len(caught),
+            "open_loop_falls_at": fell["swing"] if fell else None,
+            "half_step": res.half_step, **en})
+    summary.update({"q0_deg": np.degrees(np.asarray(q0)).tolist(),
+                    "qd0_deg_s": np.degrees(np.asarray(qd0)).tolist(),
+                    "z": np.asarray(res.z).tolist()})
     write_json(out / "gait.json", summary)
     cp = _cp(gp, points, tc)
     save_control_points(out / "points.json", cp, gp.model,
                         {"made_by": "jaxbrach gait (Levenberg-Marquardt on the periodicity "
-                         "residual)", "config": _rel(cfg.source)})
-    lines = [
-        f"# Periodic gait: {cfg.name}", "",
+                         "residual)" + ("" if res.converged else ": NOT CONVERGED, the last "
+                                        "iterate, not a gait"), "config": _rel(cfg.source)})
+    res_rows = [f"| {k} | {res.residual_start[k]:.3e} | {res.residual[k]:.3e} |"
+                for k in ("catch_miss_m", "angles_rad", "velocities_rad_s", "state_norm",
+                          "segment_gap")]
+    head = [
+        f"# Periodic gait: {cfg.name}" + ("" if res.converged else " — NOT CONVERGED"), "",
         f"Generated by `jaxbrach gait {_rel(cfg.source)}` — do not edit. One swing whose "
         f"catch hands over its own start: control points ({len(gp.joints)} joints x "
-        f"{gp.n_points}) played open loop over [0, T_c], start angles and velocities, release "
-        "time and catch time, found by Levenberg-Marquardt (optimistix) on the periodicity "
-        f"residual from swing {source_swing} of the ladder's tailored traverse "
-        "(jaxbrach/ladder/_gait.py).", "",
-        "| | start | found |", "|---|---:|---:|",
-        *(f"| {k} | {res.residual_start[k]:.3e} | {res.residual[k]:.3e} |"
-          for k in ("catch_miss_m", "angles_rad", "velocities_rad_s", "state_norm")),
+        f"{gp.n_points} over [0, T_c + {gp.tail_s:g} s]) played open loop, start angles and "
+        "velocities, release time and catch time, solved by Levenberg-Marquardt (optimistix) "
+        f"on the periodicity residual from swing {source_swing} of the ladder's tailored "
+        f"traverse (jaxbrach/ladder/_gait.py), RK4 at {gp_dt(gp, res.z) * 1e3:.3g} ms.", "",
+        "| | start | " + ("found" if res.converged else "last iterate") + " |",
+        "|---|---:|---:|", *res_rows,
         f"| Levenberg-Marquardt steps | | {res.steps} |",
-        f"| wall time, compile included [s] | | {res.wall_time_s:.0f} |", "",
+        f"| wall time, compile included [s] | | {res.wall_time_s:.0f} |", ""]
+    if not res.converged:
+        lines = head + [
+            f"**Not converged**: after {res.steps} steps the residual is still above "
+            f"{TOLERANCE:g} (catch miss m, state norm rad and rad/s, segment gaps), so this "
+            "is not a periodic gait and no multipliers or open-loop run are reported for it.",
+            ""]
+        atomic_write_text(out / "gait.md", "\n".join(lines))
+        for stale in ("multipliers.png", "strobe.png"):
+            (out / stale).unlink(missing_ok=True)
+        return summary
+    hs = res.half_step
+    lines = head + [
         f"Release {float(r):.4f} s, catch {float(tc):.4f} s; kinetic energy at the start "
         f"{en['kinetic_start_J']:.2f} J, before the catch {en['kinetic_before_catch_J']:.2f} J, "
         f"after it {en['kinetic_after_catch_J']:.2f} J (the catch removes "
         f"{en['kinetic_before_catch_J'] - en['kinetic_after_catch_J']:.2f} J every swing).", "",
+        "Played in one shot from its start (no shooting nodes), the swing misses the bar by "
+        f"{hs['catch_miss_at_dt_m']:.2e} m (periodicity {hs['state_norm_at_dt']:.2e}) at its "
+        f"step and by {hs['catch_miss_m']:.2e} m (periodicity {hs['state_norm']:.2e}) at half "
+        f"of it ({hs['dt_s'] * 1e3:.3g} ms); the energy the catch removes moves by "
+        f"{hs['energy_lost_change_J']:.2e} J.", "",
         "## Multipliers of the return map", "",
         "Eigenvalues of the Jacobian (`jax.jacfwd`) of one open-loop swing's map of the state "
         "(angles, velocities, pivot offset) with the catch at the palm's closest approach. "
@@ -494,6 +598,15 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
         (f"**Falls off at swing {fell['swing']}** (closest approach {fell['closest_m']:.3f} m)."
          if fell else f"**All {len(res.open_loop)} swings caught** open loop."), ""]
     atomic_write_text(out / "gait.md", "\n".join(lines))
+    _gait_plots(out, gp, res, points, q0, qd0, r, tc)
+    return summary
+
+
+def _gait_plots(out, gp, res, points, q0, qd0, r, tc) -> None:
+    from ..dynamics._kinematics import link_frames
+    from ..io._plots import _save, plot_strobe, subplots
+
+    lam = res.multipliers
     fig, ax = subplots(figsize=(4.5, 4.5))
     th = np.linspace(0, 2 * np.pi, 200)
     ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
@@ -505,9 +618,6 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
     ax.set_title(f"return-map multipliers (max |lambda| {np.abs(lam).max():.3g})", fontsize=9)
     _save(fig, out / "multipliers.png")
     _, _, a, b = swing_to(gp, points, q0, qd0, r, tc, tc)
-    from ..dynamics._kinematics import link_frames
-    from ..io._plots import plot_strobe
-
     qs = np.concatenate([np.asarray(a.q), np.asarray(b.q)[1:]])
     idx = np.linspace(0, len(qs) - 1, 11).round().astype(int)
     fr = jax.vmap(lambda q: link_frames(gp.model, q))(jnp.asarray(qs[idx]))
@@ -518,4 +628,3 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
                                              "rear bar": -step, "target bar": step},
                 title=f"periodic gait, one swing ({float(tc):.3f} s)",
                 grasp_radius=gp.grasp_radius, times=np.linspace(0, float(tc), len(idx)))
-    return summary
