@@ -34,8 +34,7 @@ from jaxbrach.io._machine import machine_info  # noqa: E402
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 # (ladder, folder, extra arguments of `jaxbrach gait`)
 GAITS = (("three_link_regular", "gait_three_link", []),
-         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
-                                                  "--max-steps", "120"]))
+         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05"]))
 GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 
 

@@ -13,13 +13,18 @@ its ``TOLERANCES``):
   control; the search itself is not repeated);
 * every searched cell (and nominal plan) of ``results/robustness/*/``, its control
   points replayed on its scene at the step and at half of it;
+* the gaits of ``results/ladders/gait_*/``, from the half-step check ``jaxbrach gait``
+  records (the found unknowns played at half the step: catch miss and the change of the
+  energy the catch removes); a solve that did not converge is no gait and fails here;
 * the sweep, integrate and interactive runs of ``results/``, from the half-step check
   each run recorded when it was made (its summary's ``half_step_check`` and
   ``integration``; a sweep point keeps no control points to replay). Their events are
   as the run recorded them: located, or sampled where its summary says ``events`` is
   ``sampled`` or says nothing (made before events were located).
 
-Usage: ``python scripts/convergence.py [--only experiments,ladders,compare,robustness,recorded]``.
+Usage: ``python scripts/convergence.py [--only SECTION,...]`` with sections experiments,
+ladders, compare, robustness, gaits, recorded (``--only`` re-runs those and keeps the
+others from the current file).
 """
 
 from __future__ import annotations
@@ -64,8 +69,8 @@ NOT_COVERED = [
     ("robustness/*", "the free swing and tailored cells (no control points; their "
      "controllers are checked on the nominal scene above); the cells' searches are not "
      "repeated, only their results replayed"),
-    ("ladders/gait_*", "not re-run here, and not regenerated under the located events and "
-     "split release steps (the 9-link gait never converged: see the gaits issue)"),
+    ("ladders/gait_*", "the solve is not repeated: the half-step check `jaxbrach gait` "
+     "recorded is judged (its catch miss at dt/2 as the closest approach's change)"),
 ]
 
 
@@ -217,6 +222,32 @@ def _from_check(integration: dict, check: dict, grasped: bool) -> tuple[dict, di
     return a, b, c
 
 
+def gaits(say) -> list[str]:
+    """Every ``results/ladders/gait_*/gait.json``: the found swing played at half the step
+    (recorded by ``jaxbrach gait``), its catch miss there against the closest-approach
+    bound and the change of the energy the catch removes against the per-catch bound."""
+    rows = []
+    for f in sorted((ROOT / "results" / "ladders").glob("gait_*/gait.json")):
+        g = json.loads(f.read_text())
+        name = f"ladders/{f.parent.name}"
+        if not g.get("converged"):
+            rows.append((f"| {name} | {_g(g.get('dt_s'), '.3g')} | no gait (state residual "
+                         f"{g['residual']['state_norm']:.1e}) | - | - | - | - | - | - | "
+                         "**no**: the solve did not converge |", False))
+            continue
+        h = g["half_step"]
+        fails = [k for k, v, bound in (
+            ("closest approach", h["catch_miss_m"], TOLERANCES["closest_approach_m"]),
+            ("lost at catch", h["energy_lost_change_J"], TOLERANCES["energy_lost_J"]))
+            if not v <= bound]
+        ok = "yes" if not fails else "**no**: " + ", ".join(fails)
+        rows.append((f"| {name} | {g['dt_s']:.3g} | gait (catch {g['catch_time_s']:.4f} s) | "
+                     f"misses by {h['catch_miss_m']:.1e} m | - | {_g(h['catch_miss_m'])} | "
+                     f"{_g(h['energy_lost_change_J'])} | - | - | {ok} |", not fails))
+    say(f"gaits: {len(rows)}")
+    return rows
+
+
 def _verdict_only(m: dict) -> str:
     if not math.isnan(m["grasp_time_s"]):
         return _verdict(m)
@@ -252,6 +283,8 @@ SECTIONS = {"experiments": ("Experiments (`configs/experiments/`)", experiments)
                         compares),
             "robustness": ("Robustness cells (`results/robustness/*/`), control replayed on "
                            "their scenes", robustness),
+            "gaits": ("Gaits (`results/ladders/gait_*/`), from their recorded half-step "
+                      "checks", gaits),
             "recorded": ("Sweep, integrate and interactive runs, from their recorded "
                          "half-step checks", recorded)}
 
@@ -277,19 +310,42 @@ def main(argv=None) -> int:
              f"run's step of at most {TOLERANCES['residual']:g} of its peak kinetic energy. "
              "Grasps and closest approaches are located between samples (a grasped run's "
              "closest approach is the grasp radius).", ""]
-    failed = 0
+    sections = _existing_sections() if set(only) != set(SECTIONS) else {}
     for key in only:
         title, fn = SECTIONS[key]
         rows = fn(lambda m: print(m, flush=True))
-        failed += sum(not ok for _, ok in rows)
-        lines += [f"## {title}", "", HEAD, "|" + "---|" * 10, *(r for r, _ in rows), ""]
+        sections[title] = [f"## {title}", "", HEAD, "|" + "---|" * 10, *(r for r, _ in rows),
+                           ""]
+    body = [line for title, _ in SECTIONS.values() if title in sections
+            for line in sections[title]]
+    failed = sum(line.startswith("| ") and "| **no**" in line for line in body)
+    kept = [SECTIONS[k][0] for k in SECTIONS if k not in only and SECTIONS[k][0] in sections]
+    lines += body
     lines += ["## Not checked by this script yet", "",
               *(f"- `{name}`: {why}." for name, why in NOT_COVERED), "",
-              f"{failed} row(s) not converged; {time.perf_counter() - t0:.0f} s "
-              f"(jax {jax.__version__}).", ""]
+              f"{failed} row(s) not converged; this run ({', '.join(only)}) "
+              f"{time.perf_counter() - t0:.0f} s (jax {jax.__version__})" +
+              (f"; kept from the previous run: {', '.join(kept)}" if kept else "") + ".", ""]
     atomic_write_text(OUT, "\n".join(lines))
     print(f"wrote {OUT.relative_to(ROOT)}: {failed} row(s) not converged")
     return 0
+
+
+def _existing_sections() -> dict[str, list[str]]:
+    """The sections of the current ``results/convergence.md`` by title (``--only`` keeps
+    the sections it does not run)."""
+    if not OUT.exists():
+        return {}
+    out: dict[str, list[str]] = {}
+    title = None
+    for line in OUT.read_text().splitlines():
+        if line.startswith("## "):
+            title = line[3:]
+            out[title] = []
+        if title is not None:
+            out[title].append(line)
+    titles = {t for t, _ in SECTIONS.values()}
+    return {t: lines for t, lines in out.items() if t in titles}
 
 
 if __name__ == "__main__":
