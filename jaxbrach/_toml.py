@@ -247,7 +247,7 @@ def check_run_length(t: Table, key: str, duration: float, dt: float, n_links: in
     limit = int(min(MAX_STEPS, MAX_RUN_BYTES / ((n_links * _ARRAYS_PER_LINK + 8) * 8) - 1))
     what = (f"(run-length limit: {MAX_STEPS} RK4 steps and {MAX_RUN_BYTES // 2**20} MiB of "
             f"trajectory, {limit} steps for {n_links} links)")
-    from .sim._integrate import DEFAULT_DT
+    from .sim import DEFAULT_DT
 
     if dt_key is not None and duration <= limit * DEFAULT_DT:
         raise t.error(dt_key, f"a step of at least {duration / limit:.3g} s for {key} = "

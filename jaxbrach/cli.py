@@ -61,8 +61,7 @@ def _dt_override(args):
 
 
 def _run(args, prefix: str, what: str) -> int:
-    from .experiments import load_experiment, run_experiment
-    from .experiments._free_swing import peek_dtype, set_precision
+    from .experiments import load_experiment, peek_dtype, run_experiment, set_precision
 
     path = _experiment_path(args.config, prefix)
     set_precision(peek_dtype(path))  # before any array is made
@@ -124,7 +123,7 @@ def _run(args, prefix: str, what: str) -> int:
 
 def _print_accuracy(summary: dict) -> None:
     """The run's integration error, half-step check and warnings (``_accuracy``)."""
-    from .experiments._accuracy import summary_lines
+    from .experiments import summary_lines
 
     for line in summary_lines(summary):
         print(line)
@@ -138,7 +137,7 @@ def cmd_tailored(args) -> int:
 
 
 def cmd_export_mjcf(args) -> int:
-    from .experiments._free_swing import set_precision
+    from .experiments import set_precision
 
     set_precision("float64")  # before the model is loaded: the TOML's numbers, exactly
     from .mjcf import export_mjcf
@@ -161,8 +160,8 @@ def cmd_export_mjcf(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .experiments._free_swing import set_precision
-    from .search._compare import compare, search_config_path
+    from .experiments import set_precision
+    from .search import compare, search_config_path
 
     path = search_config_path(args.config)
     dt = _dt_override(args)
@@ -178,7 +177,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_robustness(args) -> int:
-    from .experiments._free_swing import set_precision
+    from .experiments import set_precision
     from .robustness import robustness
 
     dt = _dt_override(args)
@@ -199,9 +198,8 @@ def cmd_robustness(args) -> int:
 
 def cmd_sweep(args) -> int:
     from ._errors import ConfigError
-    from .experiments._free_swing import set_precision
-    from .search._compare import search_config_path
-    from .search._sweep import parse_grid, sweep
+    from .experiments import set_precision
+    from .search import parse_grid, search_config_path, sweep
 
     path = search_config_path(args.config)
     grid = parse_grid(args.grid)
@@ -220,7 +218,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_edit(args) -> int:
-    from .edit._editor import run_editor
+    from .edit import run_editor
 
     return run_editor(args.control_points, args.experiment, args.log, args.out, keys=args.keys)
 
@@ -228,8 +226,8 @@ def cmd_edit(args) -> int:
 def cmd_integrate(args) -> int:
     import time
 
-    from .experiments._free_swing import set_precision
-    from .integrate._config import recipe_path
+    from .experiments import set_precision
+    from .integrate import recipe_path
 
     path = recipe_path(args.config)
     dt = _dt_override(args)
@@ -264,13 +262,13 @@ def cmd_integrate(args) -> int:
 
 
 def cmd_interactive(args) -> int:
-    from .edit._run import interactive_path
-    from .experiments._free_swing import set_precision
+    from .edit import interactive_path
+    from .experiments import set_precision
 
     path = interactive_path(args.config)
     dt = _dt_override(args)
     set_precision("float64")
-    from .edit._run import load_interactive, run_interactive
+    from .edit import load_interactive, run_interactive
 
     cfg = load_interactive(path, dt=dt)
     out = Path(args.out) if args.out else RUNS / cfg.name
@@ -319,8 +317,8 @@ def _progress_printer():
 
 
 def cmd_brachiate(args) -> int:
-    from .experiments._free_swing import set_precision
-    from .ladder._config import ladder_path
+    from .experiments import set_precision
+    from .ladder import ladder_path
 
     path = ladder_path(args.config)
     set_precision("float64")  # searches and their physics run in float64
@@ -347,7 +345,7 @@ def cmd_brachiate(args) -> int:
 
 def cmd_animate(args) -> int:
     from ._errors import ConfigError
-    from .experiments._free_swing import set_precision
+    from .experiments import set_precision
 
     if args.fps <= 0:
         raise ConfigError("command line", "--fps", "a positive number of frames per second",
@@ -356,7 +354,7 @@ def cmd_animate(args) -> int:
         raise ConfigError("command line", "--speed", "a positive playback speed factor",
                           args.speed)
     set_precision("float64")  # before the model is loaded
-    from .experiments._animation import animate_run
+    from .experiments import animate_run
 
     animate_run(args.run_dir, args.out, method=args.method, fps=args.fps, speed=args.speed,
                 mp4=not args.no_mp4)
@@ -367,13 +365,12 @@ def cmd_gait(args) -> int:
     import dataclasses
 
     from ._errors import ConfigError
-    from .experiments._free_swing import set_precision
-    from .ladder._config import ladder_path
+    from .experiments import set_precision
+    from .ladder import ladder_path
 
     path = ladder_path(args.config)
     set_precision("float64")
-    from .ladder import load_ladder, run_traverse
-    from .ladder._gait import find_gait, write_gait
+    from .ladder import find_gait, load_ladder, run_traverse, write_gait
 
     cfg = load_ladder(path)
     if (dt := _dt_override(args)) is not None:

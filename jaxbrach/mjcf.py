@@ -47,7 +47,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .model._model import Model
+from .model import Model
 
 _OFF_AXIS_FRACTION = 1e-3  # body-z inertia as a fraction of the planar one (thin rod)
 
@@ -112,7 +112,7 @@ def export_mjcf(model: Model, dt: float | None = None) -> str:
     the same order restricted to actuated links, ``ctrlrange`` the torque limits.
     """
     if dt is None:
-        from .sim._integrate import DEFAULT_DT
+        from .sim import DEFAULT_DT
 
         dt = DEFAULT_DT
     dt = float(dt)

@@ -45,19 +45,14 @@ import numpy as np  # noqa: E402
 
 from jaxbrach.control._points import load_control_points  # noqa: E402
 from jaxbrach.experiments._accuracy import half_step_rollout  # noqa: E402
-from jaxbrach.experiments._convergence import (  # noqa: E402
-    TOLERANCES,
-    compare,
-    measure,
-    measure_traverse,
-)
+from jaxbrach.experiments._convergence import TOLERANCES, compare, measure  # noqa: E402
 from jaxbrach.experiments._free_swing import (  # noqa: E402
     experiment_control,
     experiment_trajectory,
     load_experiment,
 )
 from jaxbrach.io._files import atomic_write_text  # noqa: E402
-from jaxbrach.ladder import load_ladder, run_traverse  # noqa: E402
+from jaxbrach.ladder import load_ladder, measure_traverse, run_traverse  # noqa: E402
 from jaxbrach.search._objectives import rollout, rollout_control  # noqa: E402
 from jaxbrach.search._problem import load_problem  # noqa: E402
 

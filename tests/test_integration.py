@@ -7,7 +7,7 @@ import pytest
 
 import jaxbrach as jb
 from jaxbrach.experiments import load_free_swing
-from jaxbrach.sim._integrate import _simulate
+from jaxbrach.sim._integrate import simulate_steps
 
 CONFIGS = {name: load_free_swing(f"configs/experiments/free_swing_{name}.toml")
            for name in ("three_link", "nine_link")}
@@ -130,11 +130,11 @@ def test_vmap_matches_loop_and_jit_does_not_retrace(rng):
     batched = run(q0s)
     looped = jnp.stack([jb.simulate(cfg.model, q0, n_steps=n).q[-1] for q0 in q0s])
     np.testing.assert_allclose(batched, looped, atol=1e-10)
-    before = _simulate._cache_size()
+    before = simulate_steps._cache_size()
     for q0 in q0s[:2]:
         jb.simulate(cfg.model, q0, n_steps=n)
     jb.simulate(cfg.model.replace(mass=cfg.model.mass * 1.1), cfg.q0, n_steps=n)
-    assert _simulate._cache_size() == before
+    assert simulate_steps._cache_size() == before
 
 
 def test_gradient_through_rollout_matches_finite_differences():
@@ -158,9 +158,9 @@ def _chunks_match(cfg, m, **kw):
     rk4 = jb.RK4(cfg.dt)
     one = jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=2 * m, **kw)
     jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=m, **kw)
-    before = _simulate._cache_size()
+    before = simulate_steps._cache_size()
     two = jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=rk4, n_steps=2 * m, chunks=2, **kw)
-    assert _simulate._cache_size() == before  # no program of its own
+    assert simulate_steps._cache_size() == before  # no program of its own
     for k in ("t", "q", "qd", "tau", "work"):
         a, b = np.asarray(getattr(one, k)), np.asarray(getattr(two, k))
         assert a.shape == b.shape, k

@@ -10,7 +10,7 @@ import pytest
 
 import jaxbrach as jb
 from jaxbrach.experiments import load_free_swing
-from jaxbrach.sim._integrate import _vector_field
+from jaxbrach.sim._integrate import vector_field
 from jaxbrach.sim._solvers import RK4_IMAG_BOUND, RK4_REAL_BOUND
 from jaxbrach.sim._stability import (
     _jacobians,
@@ -81,7 +81,7 @@ def test_jacobian_is_the_closed_loop_one():
     tr = _pd_run(MODEL, 0.002)
     k = 10
     J = _jacs(MODEL, pd, PD, tr)[k]
-    f = _vector_field(MODEL, pd, PD, None)
+    f = vector_field(MODEL, pd, PD, None)
     x0 = np.concatenate([np.asarray(tr.q[k]), np.asarray(tr.qd[k])])
     n, h = MODEL.n, 1e-6
 

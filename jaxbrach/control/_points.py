@@ -33,7 +33,7 @@ from jax import Array
 
 from .._errors import ConfigError
 from .._toml import finite, read_json
-from ..model._model import Model
+from ..model import Model
 from ._bspline import basis, basis_matrix, degree
 
 FORMAT = "jaxbrach-control-points"
@@ -138,7 +138,7 @@ def control_points_to_dict(cp: ControlPoints, model: Model, provenance: dict | N
 def save_control_points(path, cp: ControlPoints, model: Model, provenance: dict | None = None
                         ) -> None:
     """Write ``cp`` atomically as a control-point file (format in the module docstring)."""
-    from ..io._files import atomic_write_text
+    from ..io import atomic_write_text
 
     atomic_write_text(path, json.dumps(control_points_to_dict(cp, model, provenance),
                                        indent=2) + "\n")

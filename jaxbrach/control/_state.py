@@ -12,8 +12,8 @@ import json
 import numpy as np
 
 from .._toml import read_json
-from ..model._model import Model
-from ..sim._integrate import Trajectory
+from ..model import Model
+from ..sim import Trajectory
 
 STATE_FORMAT = "jaxbrach-state"
 
@@ -30,7 +30,7 @@ def state_at(traj: Trajectory, t: float) -> tuple[float, np.ndarray, np.ndarray]
 
 
 def save_state(path, model: Model, t: float, q, qd, source: dict | None = None) -> None:
-    from ..io._files import atomic_write_text
+    from ..io import atomic_write_text
 
     data = {"format": STATE_FORMAT, "version": 1, "model": model.name, "t_s": float(t),
             "q_rad": np.asarray(q, float).tolist(), "qd_rad_s": np.asarray(qd, float).tolist(),

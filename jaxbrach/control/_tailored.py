@@ -49,16 +49,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jax import Array
 
-from ..dynamics._kinematics import (
-    absolute_angles,
-    center_of_mass,
-    center_of_mass_velocity,
-    link_frames,
-    palm,
-)
-from ..model._model import Model
-from ..sim._sensors import Phase, holding_arm_angle, swing_phase
-from ..sim._switched import Switched
+from ..dynamics import absolute_angles, center_of_mass, center_of_mass_velocity, link_frames, palm
+from ..model import Model
+from ..sim import Phase, Switched, holding_arm_angle, swing_phase
 
 PHASES = (Phase.HLD, Phase.SFD, Phase.SFU, Phase.SBD, Phase.SBU, Phase.GRP)
 RULES = ("fixed", "trunk_vertical", "point_at_target", "reach_target")

@@ -42,8 +42,7 @@ import numpy as np
 
 from .._configs import config_file
 from .._toml import Table, read_toml
-from ..model._model import Model
-from ..model._scene import Scene
+from ..model import Model, Scene
 from ._tailored import ALERT_RULES, PHASES, RULES, TailoredParams
 
 _NAMES = [p.name for p in PHASES]

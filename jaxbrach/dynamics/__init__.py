@@ -8,18 +8,24 @@ from ._dynamics import (
     forward_dynamics,
     gravity_forces,
     mass_matrix,
+    parent_difference,
 )
 from ._forces import (
     HoldingBar,
     JointLimits,
     holding_force,
     holding_generalised_force,
+    limit_frequency,
+    limit_generalised_force,
     limit_torque,
+    scaled_joint_limits,
 )
 from ._kinematics import (
     absolute_angles,
+    ancestor_matrix,
     center_of_mass,
     center_of_mass_velocity,
+    com_coefficients,
     link_frames,
     palm,
     palm_velocity,
@@ -27,11 +33,14 @@ from ._kinematics import (
     point_position,
     point_velocity,
     shoulder,
+    unit_perp,
 )
+from ._linalg import cholesky_solve
 
-__all__ = ["HoldingBar", "JointLimits", "limit_torque",
-           "absolute_angles", "bias_forces", "center_of_mass",
-           "center_of_mass_velocity", "com_height", "energy", "external_force",
-           "forward_dynamics", "gravity_forces", "holding_force", "holding_generalised_force",
-           "link_frames", "mass_matrix", "palm", "palm_velocity", "point_jacobian",
-           "point_position", "point_velocity", "shoulder"]
+__all__ = ["HoldingBar", "JointLimits", "absolute_angles", "ancestor_matrix", "bias_forces",
+           "center_of_mass", "center_of_mass_velocity", "cholesky_solve", "com_coefficients",
+           "com_height", "energy", "external_force", "forward_dynamics", "gravity_forces",
+           "holding_force", "holding_generalised_force", "limit_frequency",
+           "limit_generalised_force", "limit_torque", "link_frames", "mass_matrix", "palm",
+           "palm_velocity", "parent_difference", "point_jacobian", "point_position",
+           "point_velocity", "scaled_joint_limits", "shoulder", "unit_perp"]

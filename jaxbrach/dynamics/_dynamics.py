@@ -72,7 +72,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..model._model import Model
+from ..model import Model
 from ._kinematics import ancestor_matrix, com_coefficients, point_coefficients, unit, unit_perp
 from ._linalg import tree_paths, tree_solve
 from ._trig import computed_once, sincos
@@ -141,7 +141,7 @@ def gravity_forces(model: Model, q: Array) -> Array:
     return _A(model, q.dtype).T @ (model.gravity * w * sincos(phi)[0])
 
 
-def _parent_difference(model: Model, x: Array) -> Array:
+def parent_difference(model: Model, x: Array) -> Array:
     """``A^{-1} x``: each entry minus its parent's (relative from absolute)."""
     par = np.asarray(model.parents)
     has = par >= 0

@@ -6,7 +6,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jax import Array
 
-from ..model._model import Model
+from ..model import Model
 from ._dynamics import external_force, mass_matrix
 from ._kinematics import palm, palm_velocity
 

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..model._model import Model, topology
+from ..model import Model, topology
 from ._trig import sincos
 
 

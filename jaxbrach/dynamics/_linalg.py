@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ..model._model import topology
+from ..model import topology
 
 
 def cholesky_solve(H: Array, b: Array) -> Array:

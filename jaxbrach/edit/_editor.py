@@ -70,7 +70,7 @@ from matplotlib.transforms import Bbox, BboxBase, IdentityTransform, ScaledTrans
 
 from .._configs import as_file, shipped_dir, shipped_names, writable_default
 from .._errors import ConfigError
-from ..sim._sensors import Phase
+from ..sim import Phase
 from ._session import EditSession, control_point_span
 
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
@@ -345,7 +345,7 @@ class Editor:
         cp = session.start_cp
         self._t_end = session.duration
         self._t_curve = np.linspace(0.0, max(self._t_end, float(cp.t1)), 300)
-        from ..control._bspline import basis_matrix
+        from ..control import basis_matrix
 
         self._B = np.asarray(basis_matrix(self._t_curve, cp.n_points, cp.t0, cp.t1))
         self._tk = session.point_times
@@ -822,8 +822,8 @@ def open_session(cp_path, experiment=None, log_path=None) -> EditSession:
     free-swing config of the file's model (configs/experiments/free_swing_<model>.toml).
     Float64 must be enabled if the experiment asks for it (the CLI does)."""
     from .._toml import read_json
-    from ..control._points import load_control_points
-    from ..experiments._free_swing import load_experiment
+    from ..control import load_control_points
+    from ..experiments import load_experiment
     from ._session import load_log
 
     src = str(cp_path)
@@ -881,7 +881,7 @@ def open_editor(cp_path, experiment=None, log_path=None, out_path=None, *,
 
 def _check_outputs(out_path: Path, log_path: Path) -> None:
     """Where ``s`` saves must be writable: refused now, not after the editing."""
-    from ..io._files import check_output_file
+    from ..io import check_output_file
 
     check_output_file(out_path, "--out")
     check_output_file(log_path, "--log")
@@ -893,7 +893,7 @@ def run_editor(cp_path, experiment=None, log_path=None, out_path=None,
     keys sent headless with the Agg backend), then a summary line."""
     import matplotlib
 
-    from ..experiments._free_swing import set_precision
+    from ..experiments import set_precision
 
     set_precision("float64")  # before any array is made
     if keys is not None:

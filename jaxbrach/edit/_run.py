@@ -50,20 +50,19 @@ from .._toml import (
     existing_file,
     read_toml,
 )
-from ..control._points import ControlPoints, load_control_points, open_loop, save_control_points
-from ..dynamics._kinematics import link_frames
-from ..experiments._free_swing import (
+from ..control import ControlPoints, load_control_points, open_loop, save_control_points
+from ..dynamics import link_frames
+from ..experiments import (
     ExperimentConfig,
+    joint_report,
     load_experiment,
     scene_bars,
     strobe_frames,
+    swing_features,
+    table81_row,
     write_run,
 )
-from ..experiments._metrics import swing_features
-from ..experiments._report import joint_report, table81_row
-from ..sim._events import Control
-from ..sim._integrate import Trajectory, simulate
-from ..sim._solvers import RK4, rk4_step
+from ..sim import RK4, Control, Trajectory, simulate, step_from_table
 from ._session import EditSession, load_log, replay_state
 
 TOL_S = 1e-9
@@ -138,7 +137,7 @@ def load_interactive(path, *, dt: float | None = None) -> InteractiveConfig:
     exp = load_experiment(exp_path)
     start = _file(t, "start_points", path, "control-point file")
     log_path = _file(t, "edit_log", path, "edit log (JSON)")
-    step = rk4_step(top, t, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
+    step = step_from_table(top, t, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
     dt = step.dt
     duration = t.number("duration_s", exp.duration, positive=True, unit="s")
     if step.field == "--dt" and duration / dt > MAX_STEPS:
@@ -247,8 +246,7 @@ def _edit_counts(log: dict) -> dict:
 def run_interactive(cfg: InteractiveConfig, out) -> dict:
     """Replay the log, simulate every stage and the result, write the run directory
     (module docstring); returns the summary."""
-    from ..io._files import atomic_write_text, to_toml, write_json
-    from ..io._plots import plot_strobe_stages
+    from ..io import atomic_write_text, plot_strobe_stages, to_toml, write_json
 
     out = Path(out)
     session = open_interactive_session(cfg)

@@ -69,15 +69,11 @@ import numpy as np
 
 from .._errors import ConfigError
 from .._toml import Table, read_json
-from ..control._bspline import degree, knots
-from ..control._points import ControlPoints, open_loop, save_control_points
-from ..dynamics._kinematics import link_frames
-from ..experiments._metrics import energy_series, palm_distance_series
-from ..model._model import Model
-from ..model._scene import Scene
-from ..sim._integrate import Trajectory, simulate
-from ..sim._sensors import phase_sequence
-from ..sim._solvers import RK4
+from ..control import ControlPoints, degree, knots, open_loop, save_control_points
+from ..dynamics import link_frames
+from ..experiments import energy_series, palm_distance_series
+from ..model import Model, Scene
+from ..sim import RK4, Trajectory, phase_sequence, simulate
 
 LOG_FORMAT = "jaxbrach-edit-log"
 LOG_VERSION = 1
@@ -307,7 +303,7 @@ def load_log(path) -> dict:
 
 def save_log(path, log: dict) -> None:
     """Write an edit log atomically (validated first)."""
-    from ..io._files import atomic_write_text
+    from ..io import atomic_write_text
 
     _check_log(log, str(path))
     atomic_write_text(path, json.dumps(log, indent=2) + "\n")

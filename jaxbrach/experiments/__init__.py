@@ -1,17 +1,44 @@
 """Experiments of thesis Chapter 8: free swing (§8.1), tailored control (§8.2)."""
 
+from ._accuracy import (
+    TABLE_HEAD,
+    TABLE_NOTE,
+    accuracy_line,
+    accuracy_warning,
+    half_step_check,
+    half_step_rollout,
+    run_accuracy,
+    summary_lines,
+    table_cells,
+    work_energy_residual,
+    worst_of,
+)
 from ._animation import animate_run
 from ._free_swing import (
     ExperimentConfig,
     FreeSwingConfig,
+    experiment_control,
     experiment_trajectory,
+    half_step_trajectory,
     load_experiment,
     load_free_swing,
+    located_features,
+    peek_dtype,
     run_experiment,
     run_free_swing,
+    scene_bars,
+    set_precision,
+    strobe_frames,
+    write_run,
 )
 from ._metrics import energy_series, palm_distance_series, swing_features
+from ._report import TABLE_81, format_beyond, format_energy, joint_report, spin_note, table81_row
 
-__all__ = ["ExperimentConfig", "FreeSwingConfig", "animate_run", "energy_series",
-           "experiment_trajectory", "load_experiment", "load_free_swing",
-           "palm_distance_series", "run_experiment", "run_free_swing", "swing_features"]
+__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "ExperimentConfig", "FreeSwingConfig",
+           "accuracy_line", "accuracy_warning", "animate_run", "energy_series",
+           "experiment_control", "experiment_trajectory", "format_beyond", "format_energy",
+           "half_step_check", "half_step_rollout", "half_step_trajectory", "joint_report",
+           "load_experiment", "load_free_swing", "located_features", "palm_distance_series",
+           "peek_dtype", "run_accuracy", "run_experiment", "run_free_swing", "scene_bars",
+           "set_precision", "spin_note", "strobe_frames", "summary_lines", "swing_features",
+           "table81_row", "table_cells", "work_energy_residual", "worst_of", "write_run"]

@@ -36,9 +36,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics._dynamics import energy
-from ..model._model import Model
-from ..sim._integrate import Trajectory
+from ..dynamics import energy
+from ..model import Model
+from ..sim import Trajectory
 
 ENERGY_TOLERANCE = 1e-3  # work-energy residual / peak kinetic energy (module docstring)
 
@@ -150,9 +150,8 @@ def summary_lines(summary: dict) -> list[str]:
 def half_step_rollout(problem, points) -> Trajectory:
     """A search problem's open-loop rollout of ``points`` (J, n) N m over the same
     ``[0, T]`` at half the problem's step (``search._objectives.rollout`` at dt / 2)."""
-    from ..control._points import open_loop
-    from ..sim._integrate import simulate
-    from ..sim._solvers import RK4
+    from ..control import open_loop
+    from ..sim import RK4, simulate
 
     return simulate(problem.model, problem.q0, problem.qd0, solver=RK4(problem.dt / 2),
                     n_steps=2 * problem.n_steps, chunks=2, controller=open_loop,
@@ -189,8 +188,8 @@ def run_accuracy(problem, points, traj: Trajectory) -> dict:
     """``{"integration", "half_step_check"}`` of a search problem's rollout ``traj`` of
     ``points`` (J, n): the residual up to the grasp and the half-step check (it simulates
     the points again at dt / 2)."""
-    from ..control._points import open_loop
-    from ..sim._events import Control
+    from ..control import open_loop
+    from ..sim import Control
     from ._free_swing import located_features
 
     ctl = Control(open_loop, problem.control_points(points), problem.hold, problem.limits)

@@ -160,10 +160,9 @@ def _experiment_of(run: Path):
 
 def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
     """Simulate the run again from its experiment (and control points), as written."""
-    from ..control._points import load_control_points, open_loop
-    from ..dynamics._forces import JointLimits
-    from ..sim._integrate import simulate
-    from ..sim._solvers import RK4
+    from ..control import load_control_points, open_loop
+    from ..dynamics import JointLimits
+    from ..sim import RK4, simulate
     from ._metrics import swing_features
 
     n = summary.get("n_steps")
@@ -197,7 +196,7 @@ def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
 @jax.jit
 def _frames(model, q):
     """Every sample's link frames (:func:`link_frames`, each (T, n, 2) m) of ``q`` (T, n)."""
-    from ..dynamics._kinematics import link_frames
+    from ..dynamics import link_frames
 
     return jax.vmap(lambda qq: link_frames(model, qq))(q)
 
@@ -205,7 +204,7 @@ def _frames(model, q):
 def load_animation_data(run: str | Path, name: str | None = None,
                  say: Callable[[str], None] = print) -> AnimationData:
     """What :func:`jaxbrach.io.animate` needs, from one run directory (module docstring)."""
-    from ..model._load import load_model
+    from ..model import load_model
     from ._free_swing import scene_bars
 
     run = Path(run)
@@ -283,7 +282,7 @@ def animate_run(run_dir: str | Path, out: str | Path | None = None, *, method: s
     """Animate a run directory, or each run of a directory of them (module docstring).
     ``out`` (.gif) defaults to ``<run>/animation.gif``; it names one file, so it needs a
     single run (``method`` picks one of a compare run). Returns the files written."""
-    from ..io._animate import animate
+    from ..io import animate
 
     runs = run_directories(run_dir, method)
     if out is not None:

@@ -10,7 +10,7 @@ tolerances 100 times) changes none of what is reported beyond :data:`TOLERANCES`
   of its peak kinetic energy.
 
 :func:`measure` reads one trajectory (located grasp and closest approach, peak E_k,
-residual), :func:`measure_traverse` every swing of a ladder traverse, :func:`compare`
+residual; ``ladder.measure_traverse`` every swing of a ladder traverse), :func:`compare`
 turns two measures into deltas and a verdict. ``scripts/convergence.py`` runs every
 shipped result through them and writes ``results/convergence.md``.
 """
@@ -40,23 +40,6 @@ def measure(model, scene, traj, release: float, control) -> dict:
             "closest_approach_m": float(f["closest_approach_m"]),
             "peak_kinetic_J": float(f["peak_kinetic_J"]),
             "residual": float(acc["relative_to_peak_kinetic"])}
-
-
-def measure_traverse(tr) -> list[dict]:
-    """:func:`measure`'s figures for every swing of a ladder traverse (``ladder.Traverse``),
-    with the energy each catch removes (``energy_lost_J``, nan for a miss)."""
-    from ..ladder._traverse import swing_model
-
-    out = []
-    for s in tr.swings:
-        model, _ = swing_model(tr.config, s)
-        acc = work_energy_residual(model, s.traj)
-        out.append({"swing": s.index, "grasped": bool(s.grasped),
-                    "grasp_time_s": float(s.grasp_time), "closest_approach_m": float(s.closest),
-                    "peak_kinetic_J": float(s.peak_kinetic),
-                    "energy_lost_J": float(s.catch.energy_lost) if s.catch else float("nan"),
-                    "residual": float(acc["relative_to_peak_kinetic"])})
-    return out
 
 
 def _delta(a, b) -> float:

@@ -50,19 +50,31 @@ import numpy as np
 from .._configs import config_file
 from .._errors import ConfigError
 from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml
-from ..control._tailored import tailored_controller
-from ..control._tailored_config import TailoredConfig, load_tailored
-from ..dynamics._dynamics import com_height, energy
-from ..dynamics._forces import HoldingBar
-from ..dynamics._kinematics import absolute_angles, link_frames, palm
-from ..model._load import load_model, model_to_dict, resolve_model_path
-from ..model._model import Model, to_device
-from ..model._scene import Scene, scene_from_table
-from ..sim._events import Control, cut_at_event, locate_swing
-from ..sim._integrate import DEFAULT_DT, Trajectory, simulate
-from ..sim._sensors import Phase, phase_sequence
-from ..sim._solvers import RK4, rk4_step
-from ..sim._stability import stability, stability_warning
+from ..control import TailoredConfig, load_tailored, tailored_controller
+from ..dynamics import HoldingBar, absolute_angles, com_height, energy, link_frames, palm
+from ..model import (
+    Model,
+    Scene,
+    load_model,
+    model_to_dict,
+    resolve_model_path,
+    scene_from_table,
+    to_device,
+)
+from ..sim import (
+    DEFAULT_DT,
+    RK4,
+    Control,
+    Phase,
+    Trajectory,
+    cut_at_event,
+    locate_swing,
+    phase_sequence,
+    simulate,
+    stability,
+    stability_warning,
+    step_from_table,
+)
 from ._accuracy import accuracy_warning, half_step_check, work_energy_residual
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, joint_report, table81_row, thesis_figures
@@ -181,7 +193,7 @@ def load_free_swing(path: str | Path) -> FreeSwingConfig:
             raise e.error("model", f"{exc.expected} (a shipped model name or a path relative "
                           "to this file)", f"{mref}: {exc.got}") from None
         raise
-    step = rk4_step(t, e, default_dt=DEFAULT_DT, short_hi=MAX_DT, why=STEP_WHY)
+    step = step_from_table(t, e, default_dt=DEFAULT_DT, short_hi=MAX_DT, why=STEP_WHY)
     dt = step.dt
     duration = e.number("duration_s", 1.2, positive=True, unit="s")
     check_run_length(Table({}, str(path), ""), e.path("duration_s"), duration, dt, model.n,
@@ -347,8 +359,14 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     ``summary["half_step_check"]``. The grasp rule (:data:`AFTER_GRASP`): the rollout
     is cut at the grasp, so ``trajectory.npz`` and the plots end there (the grasp is
     marked on each); ``summary["n_steps"]`` stays the number simulated."""
-    from ..io._files import atomic_write_text, save_npz, to_toml, write_json
-    from ..io._plots import plot_energy_distance, plot_strobe
+    from ..io import (
+        atomic_write_text,
+        plot_energy_distance,
+        plot_strobe,
+        save_npz,
+        to_toml,
+        write_json,
+    )
 
     model, scene = cfg.model, cfg.scene
     out.mkdir(parents=True, exist_ok=True)

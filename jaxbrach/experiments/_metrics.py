@@ -16,11 +16,9 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ..dynamics._dynamics import com_height, energy
-from ..dynamics._kinematics import absolute_angles, palm
-from ..model._model import Model
-from ..model._scene import Scene
-from ..sim._integrate import Trajectory
+from ..dynamics import absolute_angles, com_height, energy, palm
+from ..model import Model, Scene
+from ..sim import Trajectory
 
 
 def _refine(t: Array, y: Array, i: Array, mask: Array) -> tuple[Array, Array]:

@@ -11,7 +11,7 @@ blended over intervals, by kinematic-data inheritance and control-point transfer
 * ``interval_problem`` / ``run_search`` — heuristic control on an interval (``_search``).
 """
 
-from ._config import Edit, IntegrateConfig, IntervalSpec, PointsSpec, load_recipe
+from ._config import Edit, IntegrateConfig, IntervalSpec, PointsSpec, load_recipe, recipe_path
 from ._controllers import (
     RealParallel,
     apply_edits,
@@ -23,8 +23,8 @@ from ._run import write_integrate_run
 from ._search import interval_problem, run_search
 from ._table import REASONS, RUNNABLE, VERDICTS, Recipe, decode, encode, refusal
 
-__all__ = ["Edit", "IntegrateConfig", "IntegrateResult", "IntervalSpec", "PointsSpec",
-           "REASONS", "RUNNABLE", "RealParallel", "Recipe", "Segment", "VERDICTS",
-           "apply_edits", "decode", "encode", "interval_problem", "join", "load_recipe",
-           "real_parallel", "real_parallel_controller", "refusal", "run_interval",
-           "run_recipe", "run_search", "write_integrate_run"]
+__all__ = ["REASONS", "RUNNABLE", "VERDICTS", "Edit", "IntegrateConfig", "IntegrateResult",
+           "IntervalSpec", "PointsSpec", "RealParallel", "Recipe", "Segment", "apply_edits",
+           "decode", "encode", "interval_problem", "join", "load_recipe", "real_parallel",
+           "real_parallel_controller", "recipe_path", "refusal", "run_interval", "run_recipe",
+           "run_search", "write_integrate_run"]

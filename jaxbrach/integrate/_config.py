@@ -60,13 +60,11 @@ from pathlib import Path
 
 from .._configs import config_file, resolve_config
 from .._toml import MAX_DT, Table, check_run_length, existing_file, read_toml
-from ..control._points import load_control_points
-from ..control._tailored_config import TailoredConfig, load_tailored
-from ..experiments._free_swing import FreeSwingConfig, load_experiment
-from ..experiments._report import TABLE_81
-from ..model._model import Model
-from ..search._problem import MAX_ITER, STRATEGIES
-from ..sim._solvers import rk4_step
+from ..control import TailoredConfig, load_control_points, load_tailored
+from ..experiments import TABLE_81, FreeSwingConfig, load_experiment
+from ..model import Model
+from ..search import MAX_ITER, STRATEGIES
+from ..sim import step_from_table
 from ._table import VERDICTS, Recipe, decode, encode, refusal
 
 CONTROLS = ("tailored", "interactive", "heuristic")
@@ -329,7 +327,7 @@ def recipe_from_table(t: Table, path: str | Path, *, dt: float | None = None
     start = _file(r, "start_from", path, "experiment file")
     exp = load_experiment(start)
     model = exp.model
-    step = rk4_step(t, r, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
+    step = step_from_table(t, r, default_dt=exp.dt, short_hi=MAX_DT, why=STEP_WHY, override=dt)
     dt = step.dt
     n_default = r.integer("n_points", 12, lo=2)
     search = _file(r, "search", path, "search config") if "search" in r else None

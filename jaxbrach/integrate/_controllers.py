@@ -26,10 +26,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jax import Array
 
-from ..control._points import ControlPoints, curve_torque
-from ..control._tailored import TailoredParams, tailored, tailored_phase
-from ..model._model import Model
-from ..sim._switched import Switched
+from ..control import ControlPoints, TailoredParams, curve_torque, tailored, tailored_phase
+from ..model import Model
+from ..sim import Switched
 
 
 class RealParallel(eqx.Module):

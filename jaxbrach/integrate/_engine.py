@@ -32,13 +32,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError, SimulationError
-from ..control._points import ControlPoints, fit_control_points, load_control_points, open_loop
-from ..control._state import state_at
-from ..control._tailored import tailored_controller
-from ..dynamics._forces import HoldingBar
-from ..sim._events import Control
-from ..sim._integrate import Trajectory, simulate
-from ..sim._solvers import RK4
+from ..control import (
+    ControlPoints,
+    fit_control_points,
+    load_control_points,
+    open_loop,
+    state_at,
+    tailored_controller,
+)
+from ..dynamics import HoldingBar
+from ..sim import RK4, Control, Trajectory, simulate
 from ._config import IntegrateConfig, IntervalSpec, PointsSpec
 from ._controllers import apply_edits, expand, real_parallel, real_parallel_controller
 from ._search import absolute_points, base_problem, interval_problem, run_search

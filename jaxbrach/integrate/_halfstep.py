@@ -6,8 +6,7 @@ replayed interval ended in, nothing searched again."""
 
 from __future__ import annotations
 
-from ..sim._events import Control
-from ..sim._integrate import Trajectory
+from ..sim import Control, Trajectory
 from ._engine import IntegrateResult, _sim
 
 

@@ -30,16 +30,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control._points import save_control_points
-from ..control._state import save_state
-from ..dynamics._kinematics import absolute_angles
-from ..experiments._accuracy import half_step_check
-from ..experiments._free_swing import write_run
-from ..experiments._metrics import swing_features
-from ..io._files import atomic_write_text, to_toml, write_json
-from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
-from ..sim._integrate import Trajectory
-from ..sim._stability import merge_stability, stability, stability_warning
+from ..control import save_control_points, save_state
+from ..dynamics import absolute_angles
+from ..experiments import half_step_check, swing_features, write_run
+from ..io import atomic_write_text, to_toml, write_json
+from ..sim import (
+    Control,
+    Trajectory,
+    closest_approach,
+    cut_at_event,
+    first_crossing,
+    merge_stability,
+    stability,
+    stability_warning,
+)
 from ._engine import IntegrateResult, join
 from ._halfstep import replay
 

@@ -40,11 +40,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from ..control._points import ControlPoints
-from ..dynamics._forces import HoldingBar
-from ..search._gradient import stage_params, staged_costs
-from ..search._greedy import GreedySettings, greedy_search
-from ..search._problem import SearchProblem, greville_abscissae, load_problem
+from ..control import ControlPoints
+from ..dynamics import HoldingBar
+from ..search import (
+    GreedySettings,
+    SearchProblem,
+    greedy_search,
+    greville_abscissae,
+    load_problem,
+    stage_params,
+    staged_costs,
+)
 
 
 def base_problem(search_path: str, strategy: str, model, scene, source: str) -> SearchProblem:

@@ -1,8 +1,9 @@
 """Run directories: atomic writes, output checks, resolved configs, plots, animations.
 
-``animate`` and ``frame_times`` load matplotlib with its non-interactive Agg backend, so
-they are imported on first use: importing ``jaxbrach.io`` (as the interactive editor does)
-must leave the backend choice to the caller.
+The plots (``save_figure``, ``subplots``, ``plot_*``), ``animate`` and ``frame_times``
+load matplotlib with its non-interactive Agg backend, so they are imported on first use:
+importing ``jaxbrach.io`` (as the interactive editor does) must leave the backend choice
+to the caller.
 """
 
 from ._files import (
@@ -18,15 +19,22 @@ from ._files import (
     write_json,
 )
 
+_LAZY = {  # name -> module, imported on first use (module docstring)
+    **{n: "_animate" for n in ("animate", "frame_times")},
+    **{n: "_plots" for n in ("Circle", "colormaps", "place_labels", "plot_energy_distance",
+                             "plot_strobe", "plot_strobe_stages", "save_figure", "subplots")},
+}
+
 
 def __getattr__(name: str):
-    if name in ("animate", "frame_times"):
-        from . import _animate
+    if name in _LAZY:
+        import importlib
 
-        return getattr(_animate, name)
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'jaxbrach.io' has no attribute {name!r}")
 
 
-__all__ = ["animate", "atomic_path", "atomic_write_bytes", "atomic_write_text",
-           "check_output_dir", "check_output_file", "frame_times", "prepare_output_dir",
-           "remove_orphans", "save_npz", "to_toml", "write_json"]
+__all__ = ["Circle", "animate", "atomic_path", "atomic_write_bytes", "atomic_write_text",
+           "check_output_dir", "check_output_file", "colormaps", "frame_times", "place_labels",
+           "plot_energy_distance", "plot_strobe", "plot_strobe_stages", "prepare_output_dir",
+           "remove_orphans", "save_figure", "save_npz", "subplots", "to_toml", "write_json"]

@@ -27,7 +27,7 @@ def subplots(*args, figsize=None, layout=None, **kwargs):
     return fig, fig.subplots(*args, **kwargs)
 
 
-def _save(fig, path: str | Path, *, trim: bool = True) -> None:
+def save_figure(fig, path: str | Path, *, trim: bool = True) -> None:
     """Write ``fig`` as a PNG, atomically. ``trim`` crops the white margin
     (``bbox_inches="tight"``), which draws the figure twice: the two figures of every run
     directory skip it (measured ~0.6 s each of a CLI run), summary figures keep it."""
@@ -81,7 +81,7 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     mark_grasp(ax, grasp_time)
     if title:
         ax[0].set_title(title)
-    _save(fig, path, trim=False)
+    save_figure(fig, path, trim=False)
 
 
 def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
@@ -159,7 +159,7 @@ def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, 
             cb.ax.axhline(grasp_time, color="tab:purple", lw=2)
     if title:
         ax.set_title(title)
-    _save(fig, path, trim=False)
+    save_figure(fig, path, trim=False)
 
 
 def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
@@ -182,7 +182,7 @@ def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def place_labels(ax, points, texts, *, fontsize=7) -> list:

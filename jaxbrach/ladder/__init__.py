@@ -8,6 +8,7 @@
 """
 
 from ._config import LadderConfig, SwingPlan, ladder_path, load_ladder
+from ._gait import find_gait, write_gait
 from ._reroot import (
     Catch,
     Rerooted,
@@ -21,9 +22,10 @@ from ._reroot import (
     reroot,
 )
 from ._run import brachiate, traverse_series
-from ._traverse import SwingResult, Traverse, run_swing, run_traverse
+from ._traverse import SwingResult, Traverse, measure_traverse, run_swing, run_traverse
 
 __all__ = ["Catch", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse",
-           "angular_momentum", "brachiate", "catch", "catch_state", "kinetic_energy",
-           "ladder_path", "load_ladder", "map_state", "mirror_map", "permuted", "reroot",
-           "run_swing", "run_traverse", "traverse_series"]
+           "angular_momentum", "brachiate", "catch", "catch_state", "find_gait",
+           "kinetic_energy", "ladder_path", "load_ladder", "map_state", "measure_traverse",
+           "mirror_map", "permuted", "reroot", "run_swing", "run_traverse", "traverse_series",
+           "write_gait"]

@@ -21,13 +21,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..control._tailored import TailoredParams, tailored_controller
-from ..dynamics._dynamics import energy
-from ..dynamics._forces import HoldingBar
-from ..dynamics._kinematics import palm
-from ..model._model import Model
-from ..sim._events import _bisect_entry, _golden_min
-from ..sim._integrate import _simulate
+from ..control import TailoredParams, tailored_controller
+from ..dynamics import HoldingBar, energy, palm
+from ..model import Model
+from ..sim import bisect_entry, golden_min, simulate_steps
 from ._reroot import _catch_core, mirror_map, reroot
 
 
@@ -58,7 +55,7 @@ def traverse_tailored(model: Model, params: TailoredParams, bars, q0, qd0, rear,
         p = dataclasses.replace(params, target=bars[k + 1], release=rel)
         hold = HoldingBar(bar=rear_k, kp=jnp.asarray(hold_kp, dtype),
                           kd=jnp.asarray(hold_kd, dtype), release=rel)
-        tr = _simulate(m, q, qd, jnp.asarray(dt, dtype), (m, p), hold,
+        tr = simulate_steps(m, q, qd, jnp.asarray(dt, dtype), (m, p), hold,
                        jnp.asarray(0.0, dtype), n_steps=n_steps,
                        controller=tailored_controller)
         d = jnp.linalg.norm(jax.vmap(lambda a: palm(m, a))(tr.q) - bars[k + 1], axis=1)
@@ -71,7 +68,7 @@ def traverse_tailored(model: Model, params: TailoredParams, bars, q0, qd0, rear,
         j = jnp.maximum(i - 1, 0)
         y = (tr.q[j], tr.qd[j], tr.work[j])
         inside_first = (i == 0) | ~after[j]
-        h, qe, qde, _, _ = _bisect_entry(m, tailored_controller, *ctl, t[j], y, tr.mode[j],
+        h, qe, qde, _, _ = bisect_entry(m, tailored_controller, *ctl, t[j], y, tr.mode[j],
                                          t[i] - t[j], bars[k + 1], grasp_radius)
         t_hit = jnp.where(inside_first, t[i], t[j] + h)
         qi = jnp.where(inside_first, tr.q[i], qe)
@@ -79,7 +76,7 @@ def traverse_tailored(model: Model, params: TailoredParams, bars, q0, qd0, rear,
         # a miss: the located minimum around the closest sample after the release
         jm = jnp.argmin(jnp.where(after, d, jnp.inf))
         lo = jnp.clip(jm - 1, 0, n_steps - 1)
-        hm, dm, *_ = _golden_min(m, tailored_controller, *ctl, t[lo],
+        hm, dm, *_ = golden_min(m, tailored_controller, *ctl, t[lo],
                                  (tr.q[lo], tr.qd[lo], tr.work[lo]), tr.mode[lo],
                                  t[jnp.minimum(lo + 2, n_steps)] - t[lo], bars[k + 1])
         closest = jnp.where(jnp.any(ok), grasp_radius, jnp.minimum(dm, d[jm]))

@@ -58,12 +58,10 @@ import numpy as np
 from .._configs import config_file, resolve_config
 from .._errors import ConfigError
 from .._toml import Table, existing_file, read_toml
-from ..experiments._free_swing import load_experiment
-from ..model._load import load_model, resolve_model_path
-from ..model._model import Model
-from ..model._scene import Scene
-from ..search._problem import STRATEGIES
-from ..sim._solvers import RK4, solver_from_table
+from ..experiments import load_experiment
+from ..model import Model, Scene, load_model, resolve_model_path
+from ..search import STRATEGIES
+from ..sim import RK4, solver_from_table
 
 GREEDY = ("phc", "fhc", "pfhc")
 GRADIENT = ("lbfgsb", "bfgs")
@@ -263,7 +261,7 @@ def load_ladder(path: str | Path) -> LadderConfig:
         model = model.astype(jnp.float64)
         q0 = np.radians(lt.numbers("pose_deg", length=model.n))
         qd0 = np.radians(lt.numbers("velocity_deg_s", (0.0,) * model.n, length=model.n))
-        from ..sim._integrate import DEFAULT_DT
+        from ..sim import DEFAULT_DT
 
         dt = DEFAULT_DT
         release, hold = 0.0, ((3000.0, 3000.0), (15.0, 15.0))

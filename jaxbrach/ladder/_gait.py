@@ -2,8 +2,9 @@
 
 On a regular ladder (bars ``b_k = b_0 + k s``) a gait is a swing that repeats itself bar
 after bar. Its unknowns ``z``: the control points ``P`` (J, n) N m played open loop over
-``[0, T_c + tail_s]`` (the catch strictly inside their interval), the start state ``(q0, qd0)`` (the state just after a catch, hanging from
-``b_k`` with the old hand on ``b_{k-1}``), the release time ``r`` (s; the old hand holds its
+``[0, T_c + tail_s]`` (the catch strictly inside their interval), the start state
+``(q0, qd0)`` (the state just after a catch, hanging from ``b_k`` with the old hand on
+``b_{k-1}``), the release time ``r`` (s; the old hand holds its
 bar with the holding-bar force of eqs 4.8-4.9 until then) and the catch time ``T_c`` (s).
 One swing is two fixed-step RK4 runs, ``[0, r]`` holding and ``[r, T_c]`` free, with
 ``n_1`` and ``n_2`` steps of ``r / n_1`` and ``(T_c - r) / n_2`` s, so the state at the
@@ -46,12 +47,10 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ..control._points import ControlPoints, open_loop
-from ..dynamics._dynamics import energy
-from ..dynamics._forces import HoldingBar
-from ..dynamics._kinematics import palm, palm_velocity
-from ..model._model import Model
-from ..sim._integrate import _simulate
+from ..control import ControlPoints, open_loop
+from ..dynamics import HoldingBar, energy, palm, palm_velocity
+from ..model import Model
+from ..sim import simulate_steps
 from ._reroot import catch_state, wrap_into
 
 
@@ -137,9 +136,9 @@ def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
     m = gp.model
     dtype = m.mass.dtype
     cp = _cp(gp, points, t_catch)
-    a = _simulate(m, q0, qd0, release / gp.n_hold, cp, _hold(gp, q0), jnp.asarray(0.0, dtype),
+    a = simulate_steps(m, q0, qd0, release / gp.n_hold, cp, _hold(gp, q0), jnp.asarray(0.0, dtype),
                   n_steps=gp.n_hold, controller=open_loop)
-    b = _simulate(m, a.q[-1], a.qd[-1], (t_end - release) / gp.n_free, cp, None, release,
+    b = simulate_steps(m, a.q[-1], a.qd[-1], (t_end - release) / gp.n_free, cp, None, release,
                   n_steps=gp.n_free, controller=open_loop)
     return b.q[-1], b.qd[-1], a, b
 
@@ -159,7 +158,7 @@ def _segment_ends(gp: GaitProblem, points, X, r, tc):
     t0 = node_times(gp, r, tc)
 
     def run(x, t, dt, h, steps):
-        tr = _simulate(m, x[:n], x[n:], dt, cp, h, t, n_steps=steps, controller=open_loop)
+        tr = simulate_steps(m, x[:n], x[n:], dt, cp, h, t, n_steps=steps, controller=open_loop)
         return jnp.concatenate([tr.q[-1], tr.qd[-1]])
 
     ha = gp.seg_hold
@@ -362,7 +361,7 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
     traverse of ``cfg`` (a regular ladder): its start state and states at the segment
     starts (segments of about ``segment_s`` s), its release and its (tailored) applied
     torque fitted onto control points over ``[0, T_c]``, ``T_c`` its closest approach."""
-    from ..control._points import fit_control_points
+    from ..control import fit_control_points
     from ._traverse import play_swing, swing_model
 
     bars = np.asarray(cfg.bars)
@@ -500,8 +499,8 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
     ``gait.json``'s ``"converged"``, and reports no multipliers or open loop."""
     from pathlib import Path
 
-    from ..control._points import save_control_points
-    from ..io._files import atomic_write_text, write_json
+    from ..control import save_control_points
+    from ..io import atomic_write_text, write_json
     from ._run import _rel
 
     out = Path(out)
@@ -603,8 +602,8 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
 
 
 def _gait_plots(out, gp, res, points, q0, qd0, r, tc) -> None:
-    from ..dynamics._kinematics import link_frames
-    from ..io._plots import _save, plot_strobe, subplots
+    from ..dynamics import link_frames
+    from ..io import plot_strobe, save_figure, subplots
 
     lam = res.multipliers
     fig, ax = subplots(figsize=(4.5, 4.5))
@@ -616,7 +615,7 @@ def _gait_plots(out, gp, res, points, q0, qd0, r, tc) -> None:
     ax.set_ylabel("Im lambda")
     ax.grid(alpha=0.3)
     ax.set_title(f"return-map multipliers (max |lambda| {np.abs(lam).max():.3g})", fontsize=9)
-    _save(fig, out / "multipliers.png")
+    save_figure(fig, out / "multipliers.png")
     _, _, a, b = swing_to(gp, points, q0, qd0, r, tc, tc)
     qs = np.concatenate([np.asarray(a.q), np.asarray(b.q)[1:]])
     idx = np.linspace(0, len(qs) - 1, 11).round().astype(int)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..io._plots import Circle, _save, colormaps, subplots
+from ..io import Circle, colormaps, save_figure, subplots
 
 
 def plot_traverse_strobe(path, ser: dict, *, title: str = "", grasp_radius=None,
@@ -38,7 +38,7 @@ def plot_traverse_strobe(path, ser: dict, *, title: str = "", grasp_radius=None,
     ax.set_ylabel("y (up) [m]")
     ax.grid(alpha=0.3)
     ax.set_title(title + f" (a posture every {every_s:g} s, one colour per swing)", fontsize=10)
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_traverse_energy(path, ser: dict, catches: list, *, title: str = "") -> None:
@@ -65,4 +65,4 @@ def plot_traverse_energy(path, ser: dict, catches: list, *, title: str = "") -> 
         a.grid(alpha=0.3)
     if title:
         ax[0].set_title(title)
-    _save(fig, path)
+    save_figure(fig, path)

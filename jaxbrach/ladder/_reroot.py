@@ -40,18 +40,19 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..dynamics._dynamics import _parent_difference, mass_matrix
-from ..dynamics._kinematics import (
+from ..dynamics import (
     absolute_angles,
     ancestor_matrix,
+    cholesky_solve,
     com_coefficients,
     link_frames,
+    mass_matrix,
+    parent_difference,
     point_position,
     point_velocity,
     unit_perp,
 )
-from ..dynamics._linalg import cholesky_solve
-from ..model._model import Model
+from ..model import Model
 
 
 @dataclass(frozen=True)
@@ -264,7 +265,7 @@ def map_state(model: Model, rr: Rerooted, q: Array, qd: Array):
     s = model.length[root_old] if rr.flipped[0] else 0.0
     anchor = point_position(model, q, root_old, s)
     v = point_velocity(model, q, qd, root_old, s)
-    return anchor, _parent_difference(new, phi_n), _parent_difference(new, phid_n), v
+    return anchor, parent_difference(new, phi_n), parent_difference(new, phid_n), v
 
 
 def catch_velocity(new: Model, q: Array, qd: Array, anchor_velocity: Array) -> Array:

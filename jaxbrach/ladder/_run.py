@@ -33,16 +33,10 @@ import jax
 import numpy as np
 
 from .._errors import ConfigError
-from ..dynamics._dynamics import com_height, energy
-from ..dynamics._kinematics import palm
-from ..experiments._accuracy import (
-    accuracy_line,
-    accuracy_warning,
-    work_energy_residual,
-    worst_of,
-)
-from ..io._files import atomic_write_text, save_npz, to_toml, write_json
-from ..sim._stability import stability_warning
+from ..dynamics import com_height, energy, palm
+from ..experiments import accuracy_line, accuracy_warning, work_energy_residual, worst_of
+from ..io import atomic_write_text, save_npz, to_toml, write_json
+from ..sim import stability_warning
 from ._config import LadderConfig
 from ._traverse import (
     CHECKPOINT_FORMAT,
@@ -261,7 +255,7 @@ def resolved_config(cfg: LadderConfig) -> dict:
 def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = True,
                   progress=None) -> dict:
     """Every file of the run directory but the checkpoint; returns the summary."""
-    from ..control._points import make_control_points, save_control_points
+    from ..control import make_control_points, save_control_points
     from ._plots import plot_traverse_energy, plot_traverse_strobe
 
     cfg = tr.config
@@ -308,7 +302,7 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
 
 
 def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]:
-    from ..io._animate import animate
+    from ..io import animate
 
     marks = [(float(t), f"catch {k + 1}") for k, t in enumerate(ser["catch_times_s"])]
     if progress is not None:

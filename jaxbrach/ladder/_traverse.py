@@ -36,16 +36,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from ..control._points import ControlPoints, fit_control_points, open_loop
-from ..control._tailored import tailored_controller
-from ..control._tailored_config import load_tailored
-from ..dynamics._dynamics import energy
-from ..dynamics._forces import HoldingBar
-from ..dynamics._kinematics import link_frames, palm
-from ..search._problem import SearchProblem, load_problem
-from ..sim._events import Control, closest_approach, cut_at_event, first_crossing
-from ..sim._integrate import Trajectory, simulate
-from ..sim._stability import stability
+from ..control import (
+    ControlPoints,
+    fit_control_points,
+    load_tailored,
+    open_loop,
+    tailored_controller,
+)
+from ..dynamics import HoldingBar, energy, link_frames, palm
+from ..search import SearchProblem, load_problem
+from ..sim import (
+    Control,
+    Trajectory,
+    closest_approach,
+    cut_at_event,
+    first_crossing,
+    simulate,
+    stability,
+)
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -156,7 +164,7 @@ def _base_problem(plan: SwingPlan, model) -> SearchProblem:
 def swing_problem(plan: SwingPlan, model, scene, q0, qd0, hold, dt: float,
                   max_moves: int | None) -> SearchProblem:
     """The plan's search problem re-targeted at this swing's start, scene and timing."""
-    from ..integrate._search import interval_problem
+    from ..integrate import interval_problem
 
     base = _base_problem(plan, model)
     ends = dict((n, t) for n, t, _ in base.phase_ends)
@@ -182,7 +190,7 @@ def _tailored_params(plan: SwingPlan, model, scene, release: float):
 
 
 def _greedy(prob: SearchProblem, x0, budget: dict, progress, label: str):
-    from ..integrate._search import run_search
+    from ..integrate import run_search
 
     def prog(stage, state, d):
         if progress is not None:
@@ -194,7 +202,7 @@ def _greedy(prob: SearchProblem, x0, budget: dict, progress, label: str):
 
 
 def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, label: str):
-    from ..search._gradient import gradient_search
+    from ..search import gradient_search
 
     x = np.asarray(x0, float)
     info, evals = [], 0
@@ -403,3 +411,19 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
         previous = res.points
     tr.wall_time = time.perf_counter() - t0
     return tr
+def measure_traverse(tr) -> list[dict]:
+    """``experiments._convergence.measure``'s figures for every swing of a ladder traverse
+    ``tr`` (:class:`Traverse`), with the energy each catch removes (``energy_lost_J``, nan
+    for a miss)."""
+    from ..experiments import work_energy_residual
+
+    out = []
+    for s in tr.swings:
+        model, _ = swing_model(tr.config, s)
+        acc = work_energy_residual(model, s.traj)
+        out.append({"swing": s.index, "grasped": bool(s.grasped),
+                    "grasp_time_s": float(s.grasp_time), "closest_approach_m": float(s.closest),
+                    "peak_kinetic_J": float(s.peak_kinetic),
+                    "energy_lost_J": float(s.catch.energy_lost) if s.catch else float("nan"),
+                    "residual": float(acc["relative_to_peak_kinetic"])})
+    return out

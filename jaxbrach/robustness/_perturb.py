@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
-from ..dynamics._kinematics import absolute_angles, link_frames, palm
+from ..dynamics import absolute_angles, link_frames, palm
 
 #: spec name -> (unit, bound on |value|)
 FIELDS = {"target_x": ("m", 1.0), "target_y": ("m", 1.0), "rear_x": ("m", 0.5),

@@ -66,23 +66,35 @@ from .._configs import as_file, display_path, resolve_config
 from .._devices import device_count
 from .._errors import ConfigError
 from .._toml import MAX_STEPS, read_json, read_toml
-from ..control._points import open_loop
-from ..control._tailored_config import load_tailored
-from ..dynamics._kinematics import center_of_mass_velocity
-from ..experiments._free_swing import FreeSwingConfig, load_experiment
-from ..experiments._metrics import palm_distance_series, swing_features
-from ..experiments._report import format_energy
-from ..io._files import atomic_write_text, prepare_output_dir, to_toml, write_json
-from ..model._load import model_to_dict
-from ..search._batch import gradient_runs, greedy_runs
-from ..search._compare import Budget, strategies_in, tailored_experiment, tailored_points
-from ..search._greedy import stop_on_signals
-from ..search._objectives import RESIDUAL_BOUND
-from ..search._problem import STRATEGIES, load_problem, search_as_run, with_step
-from ..search._progress import Reporter
-from ..search._run import run_gradient, run_greedy
-from ..sim._events import Control, closest_approach, locate_swing
-from ..sim._integrate import _simulate
+from ..control import load_tailored, open_loop
+from ..dynamics import center_of_mass_velocity
+from ..experiments import (
+    FreeSwingConfig,
+    format_energy,
+    load_experiment,
+    palm_distance_series,
+    swing_features,
+)
+from ..io import atomic_write_text, prepare_output_dir, to_toml, write_json
+from ..model import model_to_dict
+from ..search import (
+    RESIDUAL_BOUND,
+    STRATEGIES,
+    Budget,
+    Reporter,
+    gradient_runs,
+    greedy_runs,
+    load_problem,
+    run_gradient,
+    run_greedy,
+    search_as_run,
+    stop_on_signals,
+    strategies_in,
+    tailored_experiment,
+    tailored_points,
+    with_step,
+)
+from ..sim import Control, closest_approach, locate_swing, simulate_steps
 from ._perturb import Perturbation, parse_perturbations, perturbed_start
 
 SEARCHES = ("greedy", "bfgs", "lbfgsb", "greedy_tailored", "lbfgsb_tailored")
@@ -114,7 +126,7 @@ def batch_simulate(runs: list[tuple]) -> list:
                         jnp.asarray(runs[i][2], dtype), runs[i][6], runs[i][7]) for i in idx])
 
         def one(m, q0, qd0, params, hold, _dt=dt, _n=n_steps, _c=controller, _d=dtype):
-            return _simulate(m, q0, qd0, jnp.asarray(_dt, _d), params, hold,
+            return simulate_steps(m, q0, qd0, jnp.asarray(_dt, _d), params, hold,
                              jnp.asarray(0.0, _d), n_steps=_n, controller=_c)
 
         trajs = jax.vmap(one)(*args)
@@ -567,7 +579,7 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     shows the margin, a check mark for a success; rows are labelled with their successes."""
     from matplotlib.colors import TwoSlopeNorm
 
-    from ..io._plots import _save, subplots
+    from ..io import save_figure, subplots
 
     main = [m for m in rows if not m.endswith("_plan")]
     plans = [f"{m}_plan" if f"{m}_plan" in rows else None for m in main]
@@ -618,7 +630,7 @@ def plot_heatmap(path: Path, cells: dict, rows: list[str], labels: list[str], f_
     fig.suptitle(title, fontsize=9.5)
     cb = fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03, pad=0.02)
     cb.set_label("closest approach / grasp radius (clipped at 3; ✓ = success)", fontsize=8)
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def rewrite(out: str | Path) -> dict:

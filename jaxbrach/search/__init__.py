@@ -10,15 +10,43 @@
 * ``compare`` / ``sweep`` — the ``jaxbrach compare`` and ``jaxbrach sweep`` commands.
 """
 
-from ._compare import compare
+from ._batch import gradient_runs, greedy_runs
+from ._compare import (
+           Budget,
+           compare,
+           search_config_path,
+           strategies_in,
+           tailored_experiment,
+           tailored_points,
+)
 from ._gradient import gradient_search, stage_params, staged_costs
-from ._greedy import GreedySettings, SearchState, greedy_search, load_search_state
-from ._objectives import make_evaluator, rollout, stage_cost, stage_terms, surrogate_cost
-from ._problem import SearchProblem, Stage, load_problem
+from ._greedy import GreedySettings, SearchState, greedy_search, load_search_state, stop_on_signals
+from ._objectives import (
+           RESIDUAL_BOUND,
+           make_evaluator,
+           rollout,
+           stage_cost,
+           stage_terms,
+           surrogate_cost,
+)
+from ._problem import (
+           MAX_ITER,
+           STRATEGIES,
+           SearchProblem,
+           Stage,
+           greville_abscissae,
+           load_problem,
+           search_as_run,
+           with_step,
+)
+from ._progress import Reporter
 from ._run import RunResult, run_gradient, run_greedy
-from ._sweep import sweep
+from ._sweep import parse_grid, sweep
 
-__all__ = ["GreedySettings", "RunResult", "SearchProblem", "SearchState", "Stage", "compare",
-           "gradient_search", "greedy_search", "load_problem", "load_search_state",
-           "make_evaluator", "rollout", "run_greedy", "run_gradient", "stage_cost",
-           "stage_params", "stage_terms", "staged_costs", "surrogate_cost", "sweep"]
+__all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "Budget", "GreedySettings", "Reporter",
+           "RunResult", "SearchProblem", "SearchState", "Stage", "compare", "gradient_runs",
+           "gradient_search", "greedy_runs", "greedy_search", "greville_abscissae",
+           "load_problem", "load_search_state", "make_evaluator", "parse_grid", "rollout",
+           "run_gradient", "run_greedy", "search_as_run", "search_config_path", "stage_cost",
+           "stage_params", "stage_terms", "staged_costs", "stop_on_signals", "strategies_in",
+           "surrogate_cost", "sweep", "tailored_experiment", "tailored_points", "with_step"]

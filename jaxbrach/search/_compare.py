@@ -60,19 +60,25 @@ from .._devices import device_count
 from .._errors import ConfigError
 from .._startup import drop_compiled_programs
 from .._toml import MAX_STEPS, read_json, read_toml
-from ..control._points import fit_control_points, save_control_points
-from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, half_step_rollout, table_cells
-from ..experiments._free_swing import (
+from ..control import fit_control_points, save_control_points
+from ..experiments import (
+    TABLE_81,
+    TABLE_HEAD,
+    TABLE_NOTE,
     FreeSwingConfig,
     experiment_control,
     experiment_trajectory,
+    format_beyond,
+    half_step_rollout,
     half_step_trajectory,
+    joint_report,
     load_experiment,
     located_features,
+    spin_note,
+    table_cells,
     write_run,
 )
-from ..experiments._report import TABLE_81, format_beyond, joint_report, spin_note
-from ..io._files import atomic_write_text, prepare_output_dir, write_json
+from ..io import atomic_write_text, prepare_output_dir, write_json
 from ._batch import gradient_runs, greedy_runs
 from ._greedy import stop_on_signals
 from ._objectives import rollout, rollout_control
@@ -645,7 +651,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
 
 def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: str) -> None:
 
-    from ..io._plots import _save, subplots
+    from ..io import save_figure, subplots
 
     fig, axes = subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.4),
                              squeeze=False)
@@ -675,4 +681,4 @@ def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: s
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)

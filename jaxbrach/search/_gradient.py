@@ -46,8 +46,8 @@ from jax import Array
 
 from .._compile import gradient_options
 from .._startup import release_memory
-from ..control._tailored import PHASES
-from ..dynamics._dynamics import energy
+from ..control import PHASES
+from ..dynamics import energy
 from ._linesearch import one_point_zoom
 from ._objectives import (
     BLOWUP_SPEED,

@@ -348,7 +348,7 @@ def state_from_json(d: dict, source: str = "greedy search state", prefix: str = 
 
 def save_search_state(path: str | Path, state: SearchState) -> None:
     """Write ``state`` as strict JSON to ``path`` atomically (temporary file + rename)."""
-    from ..io._files import atomic_write_text
+    from ..io import atomic_write_text
 
     d = state_to_json(state)
     body = ",\n".join(f"  {json.dumps(k)}: {json.dumps(v, allow_nan=False)}"

@@ -44,8 +44,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..control._points import open_loop
-from ..sim._integrate import _vector_field
+from ..control import open_loop
+from ..sim import vector_field
 from ._gradient import GESTURE_ROWS, PHASE_ROW, StageParams, _physics_key, stage_params
 from ._objectives import (
     BLOWUP_SPEED,
@@ -235,12 +235,12 @@ def _row_fn(problem: SearchProblem):
     the stage's ``i_stop`` keeping the measurements; the cost as ``staged_costs``'s exact
     one (``-w_E E + w_G G + w_D D``, ``inf`` for a blown-up rollout)."""
     model, hold = problem.model, problem.hold
-    from ..dynamics._dynamics import energy
+    from ..dynamics import energy
 
     def one(sp, s, carry, points):
         dtype = carry[0].dtype
         dt = jnp.asarray(problem.dt, dtype)
-        f = _vector_field(model, open_loop, problem.control_points(points), hold,
+        f = vector_field(model, open_loop, problem.control_points(points), hold,
                           problem.limits)
 
         body = measured_step(problem, f, dt, sp.i_end, sp.win)

@@ -80,13 +80,9 @@ from jax import Array
 
 from .._devices import shard_batch
 from .._startup import release_memory
-from ..control._points import open_loop
-from ..control._tailored import desired_angles
-from ..dynamics._dynamics import energy
-from ..dynamics._kinematics import link_frames, palm
-from ..sim._events import Control
-from ..sim._integrate import Trajectory, _vector_field, held_rk4_step, simulate
-from ..sim._solvers import RK4
+from ..control import desired_angles, open_loop
+from ..dynamics import energy, link_frames, palm
+from ..sim import RK4, Control, Trajectory, held_rk4_step, simulate, vector_field
 from ._problem import SearchProblem, Stage
 
 BLOWUP_SPEED = 1.0e3  # rad/s; far above any swing (tens of rad/s), well before overflow
@@ -465,7 +461,7 @@ def _fast_costs(problem: SearchProblem, stage: Stage):
                 measured_prefix_accuracy(model, base_q, base_qd, base_work, s))
 
         def one(points):
-            f = _vector_field(model, open_loop, problem.control_points(points), hold,
+            f = vector_field(model, open_loop, problem.control_points(points), hold,
                               problem.limits)
 
             body = measured_step(problem, f, dt, i_end, (i0, i1), need_d)

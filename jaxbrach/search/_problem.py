@@ -104,15 +104,11 @@ import numpy as np
 
 from .._errors import ConfigError
 from .._toml import MAX_STEPS, Table, check_run_length, existing_file, read_text, read_toml
-from ..control._bspline import degree, knots
-from ..control._points import ControlPoints
-from ..control._tailored import PHASES, TailoredParams
-from ..control._tailored_config import load_tailored
-from ..dynamics._forces import HoldingBar, JointLimits, limit_frequency, scaled_joint_limits
-from ..experiments._free_swing import FreeSwingConfig, load_experiment
-from ..model._model import Model
-from ..model._scene import Scene
-from ..sim._solvers import RK4, rk4_step
+from ..control import PHASES, ControlPoints, TailoredParams, degree, knots, load_tailored
+from ..dynamics import HoldingBar, JointLimits, limit_frequency, scaled_joint_limits
+from ..experiments import FreeSwingConfig, load_experiment
+from ..model import Model, Scene
+from ..sim import RK4, step_from_table
 
 PHASE_NAMES = ("SFD", "SFU", "GRP")
 MAX_WEIGHT = 1e9  # larger weights make costs overflow, not searches better
@@ -336,7 +332,7 @@ def problem_from_table(t: Table, path: str | Path, strategy: str, *, dt: float |
     model, scene = exp.model, exp.scene
     cpath = existing_file(s, "controller", path, "tailored-controller file")
     gesture_params = load_tailored(cpath, model).params(model, scene)
-    given = rk4_step(t, None, default_dt=exp.dt, why=STEP_WHY, override=dt)
+    given = step_from_table(t, None, default_dt=exp.dt, why=STEP_WHY, override=dt)
     dt = given.dt
     if given.given and dt != exp.dt:  # the free-swing replay (and start) at the same step
         if exp.duration / dt > MAX_STEPS:
@@ -490,7 +486,7 @@ def search_as_run(path: str | Path, dt: float | None = None) -> tuple[str, dict]
     None: the config's own) runs it: the file itself, or its tables with the step as
     ``[solver]`` (:func:`with_step`). A run directory's ``search.toml``; ``data`` is what
     a resume compares it with."""
-    from ..io._files import to_toml
+    from ..io import to_toml
 
     text = read_text(path)
     if dt is None:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .._toml import finite, read_json
-from ..io._files import write_json
+from ..io import write_json
 from ._gradient import gradient_search
 from ._greedy import (
     GreedySettings,

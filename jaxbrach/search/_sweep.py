@@ -47,8 +47,8 @@ import numpy as np
 from .._compile import gradient_options
 from .._devices import device_count, padded_size, shard_batch
 from .._errors import ConfigError
-from ..experiments._accuracy import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
-from ..io._files import atomic_write_text, prepare_output_dir, write_json
+from ..experiments import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
+from ..io import atomic_write_text, prepare_output_dir, write_json
 from ._batch import greedy_runs
 from ._compare import _rel
 from ._gradient import _build, stage_params, staged_costs
@@ -214,7 +214,7 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices
     atomic_write_text(out / "table.md", "\n".join(md))
 
 
-    from ..io._plots import _save, place_labels, subplots
+    from ..io import place_labels, save_figure, subplots
 
     fig, ax = subplots(figsize=(7.0, 5.2))
     cap = _axis_cap([r["gesture_rad"] for r in rows])
@@ -245,7 +245,7 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     place_labels(ax, shown, texts)  # after the limits are final: no two labels overlap
-    _save(fig, out / "tradeoff.png")
+    save_figure(fig, out / "tradeoff.png")
 
 
 def _axis_cap(values: list[float]) -> float:

@@ -28,9 +28,9 @@ import diffrax
 import jax
 import jax.numpy as jnp
 
-from ..dynamics._forces import HoldingBar
-from ..model._model import Model
-from ._integrate import Trajectory, _vector_field, applied_torque
+from ..dynamics import HoldingBar
+from ..model import Model
+from ._integrate import Trajectory, applied_torque, vector_field
 
 SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5}
 
@@ -39,7 +39,7 @@ SOLVERS = {"dopri8": diffrax.Dopri8, "tsit5": diffrax.Tsit5, "dopri5": diffrax.D
 def _simulate_adaptive(model: Model, q0, qd0, dt, params, hold: HoldingBar | None, t0,
                        rtol, atol, limits=None, *, n_steps: int, controller, method: str,
                        max_steps: int) -> Trajectory:
-    f = _vector_field(model, controller, params, hold, limits)
+    f = vector_field(model, controller, params, hold, limits)
     dtype = q0.dtype
     ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dtype)
 

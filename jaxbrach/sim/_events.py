@@ -27,8 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics._kinematics import palm
-from ._integrate import Trajectory, _mode_fn, _vector_field, applied_torque
+from ..dynamics import palm
+from ._integrate import Trajectory, _mode_fn, applied_torque, vector_field
 from ._switched import switched_step
 
 N_ITER = 48  # bisection / golden-section iterations: the step's fraction to ~1e-10
@@ -46,7 +46,7 @@ class Control(NamedTuple):
 
 def _advance(model, controller, params, hold, limits, t, y, m, h):
     """The state ``h`` s (0 <= h, a step or two) after ``(t, y = (q, qd, w), m)``."""
-    f = _vector_field(model, controller, params, hold, limits)
+    f = vector_field(model, controller, params, hold, limits)
     mode_fn = _mode_fn(controller, params)
     if mode_fn is None:
         def mode_fn(t, q, qd, m):  # a plain controller: one mode, never switching
@@ -70,7 +70,7 @@ def advance(model, controller, params, hold, limits, t, q, qd, w, mode, h):
 
 
 @functools.partial(jax.jit, static_argnames=("controller",))
-def _bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, target, radius):
+def bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, target, radius):
     def inside(h):
         (q, _, _), _ = _advance(model, controller, params, hold, limits, t, y, m, h)
         return jnp.linalg.norm(palm(model, q) - target) < radius
@@ -87,7 +87,7 @@ def _bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, targe
 
 
 @functools.partial(jax.jit, static_argnames=("controller",))
-def _golden_min(model, controller, params, hold, limits, t, y, m, h_max, target):
+def golden_min(model, controller, params, hold, limits, t, y, m, h_max, target):
     def dist(h):
         (q, _, _), _ = _advance(model, controller, params, hold, limits, t, y, m, h)
         return jnp.linalg.norm(palm(model, q) - target)
@@ -112,7 +112,7 @@ def _golden_min(model, controller, params, hold, limits, t, y, m, h_max, target)
 
 def _host_bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, target,
                        radius):
-    """:func:`_bisect_entry` as a host loop over the one compiled :func:`advance` (a
+    """:func:`bisect_entry` as a host loop over the one compiled :func:`advance` (a
     search's other programs are not compiled for it)."""
     ctl = (model, controller, params, hold, limits)
     target = np.asarray(target, float)
@@ -129,7 +129,7 @@ def _host_bisect_entry(model, controller, params, hold, limits, t, y, m, h_max, 
 
 
 def _host_golden_min(model, controller, params, hold, limits, t, y, m, h_max, target):
-    """:func:`_golden_min` as a host loop over :func:`advance`."""
+    """:func:`golden_min` as a host loop over :func:`advance`."""
     ctl = (model, controller, params, hold, limits)
     target = np.asarray(target, float)
 

@@ -35,14 +35,14 @@ from jax import Array
 
 from .._defaults import DEFAULT_DT  # 0.0025 s (scripts/dt_convergence.py)
 from .._errors import SimulationError
-from ..dynamics._dynamics import forward_dynamics
-from ..dynamics._forces import (
+from ..dynamics import (
     HoldingBar,
     JointLimits,
+    forward_dynamics,
     holding_generalised_force,
     limit_generalised_force,
 )
-from ..model._model import Model
+from ..model import Model
 from ._solvers import RK4, Adaptive, as_solver
 from ._switched import Switched, rk4_stages, switched_step
 
@@ -90,7 +90,7 @@ def applied_torque(model: Model, controller: Controller | None, params, t, q, qd
     return jnp.clip(tau, -model.torque_limit, model.torque_limit)
 
 
-def _vector_field(model, controller, params, hold, limits=None):
+def vector_field(model, controller, params, hold, limits=None):
     """``f(t, q, qd, holding, mode=None) -> (qd, qdd, power, tau)``; ``holding`` switches the
     palm force, ``mode`` is a switched controller's, ``limits`` (optional
     :class:`JointLimits`) adds the joint-range springs."""
@@ -182,9 +182,9 @@ def held_rk4_step(f, t, q, qd, dt, release):
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller", "remat"))
-def _simulate(model, q0, qd0, dt, params, hold, t0, limits=None, mode0=None, *, n_steps,
+def simulate_steps(model, q0, qd0, dt, params, hold, t0, limits=None, mode0=None, *, n_steps,
               controller, remat=False):
-    f = _vector_field(model, controller, params, hold, limits)
+    f = vector_field(model, controller, params, hold, limits)
     mode_fn = _mode_fn(controller, params)
     dtype = q0.dtype
     dt = jnp.asarray(dt, dtype)
@@ -309,7 +309,7 @@ def simulate(model: Model, q0, qd0=None, *, solver: RK4 | Adaptive | None = None
     if chunks != 1:
         return _chunked(model, q0, qd0, dt, params, hold, t0, limits, int(n_steps), int(chunks),
                         controller, bool(remat))
-    return _simulate(model, q0, qd0, _scalar(dt, dtype), params, hold,
+    return simulate_steps(model, q0, qd0, _scalar(dt, dtype), params, hold,
                      _scalar(t0, dtype), limits, _no_mode(controller), n_steps=int(n_steps),
                      controller=controller, remat=bool(remat))
 
@@ -334,7 +334,7 @@ def _chunked(model, q0, qd0, dt, params, hold, t0, limits, n_steps, chunks, cont
     fields = ("t", "q", "qd", "tau", "work") + (("mode", "switches") if switched else ())
     pieces, q, qd, w0, mode, unlocated = [], q0, qd0, 0.0, _no_mode(controller), 0
     for c in range(chunks):
-        tr = jax.device_get(_simulate(model, q, qd, _scalar(dt, dtype), params, hold,
+        tr = jax.device_get(simulate_steps(model, q, qd, _scalar(dt, dtype), params, hold,
                                       _scalar(t0 + c * m * dt, dtype), limits, mode, n_steps=m,
                                       controller=controller, remat=remat))
         piece = dict(zip(fields, (tr.t, tr.q, tr.qd, tr.tau, tr.work + w0, tr.mode,

@@ -13,15 +13,8 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from ..dynamics._kinematics import (
-    absolute_angles,
-    center_of_mass,
-    center_of_mass_velocity,
-    palm,
-    shoulder,
-)
-from ..model._model import Model
-from ..model._scene import Scene
+from ..dynamics import absolute_angles, center_of_mass, center_of_mass_velocity, palm, shoulder
+from ..model import Model, Scene
 
 
 class Phase(IntEnum):

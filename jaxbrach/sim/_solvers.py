@@ -143,7 +143,7 @@ def solver_from_table(t, *, default_dt: float = DEFAULT_DT) -> Solver:
 
 
 class Step:
-    """The RK4 step of a config and where it was given (:func:`rk4_step`): ``source`` a
+    """The RK4 step of a config and where it was given (:func:`step_from_table`): ``source`` a
     file or ``"command line"``, ``field`` e.g. ``"solver.dt_s"``, ``"experiment.dt_s"`` or
     ``"--dt"`` (``""``: inherited, e.g. from the experiment the config starts from)."""
 
@@ -170,7 +170,7 @@ class Step:
         return f"Step({self.dt!r}, {self.source!r}, {self.field!r})"
 
 
-def rk4_step(top, short=None, *, default_dt: float, why: str, override: float | None = None,
+def step_from_table(top, short=None, *, default_dt: float, why: str, override: float | None = None,
              short_hi: float = 0.1) -> Step:
     """The RK4 step of a config (``top``: its whole ``Table``) that takes it in a
     ``[solver]`` table (:func:`solver_from_table`, method ``"rk4"`` only: ``why`` says why

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._integrate import _vector_field
+from ._integrate import vector_field
 from ._solvers import RK4_IMAG_BOUND, RK4_REAL_BOUND
 
 #: eigenvalues with Re λ <= NEUTRAL_REL |λ| enter the verdict (damped or undamped)
@@ -65,7 +65,7 @@ def _jacobians(model, params, hold, limits, t, q, qd, mode, *, controller):
     three digits). Differences, not ``jacfwd``: the program is the vector field's, which
     compiles in a fraction of the time of its forward-mode derivative (the 9-link's
     ``jacfwd`` program took ~9 s to compile, once per controller of every run)."""
-    f = _vector_field(model, controller, params, hold, limits)
+    f = vector_field(model, controller, params, hold, limits)
     n = q.shape[-1]
     eye = jnp.eye(2 * n, dtype=q.dtype)
 

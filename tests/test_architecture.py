@@ -1,0 +1,54 @@
+"""The package's layering, read from its source: every subpackage is used through its
+``__init__`` (no import of another subpackage's private ``_module``), and the subpackages
+import each other without a cycle (function-level imports included)."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "jaxbrach"
+SUBPACKAGES = {p.name for p in PKG.iterdir() if (p / "__init__.py").exists()}
+
+
+def _imports():
+    """(file, line, importing subpackage or None, imported module path as a list)."""
+    for f in sorted(PKG.rglob("*.py")):
+        rel = f.relative_to(PKG).parts
+        here = rel[0] if len(rel) > 1 else None
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                base = list(rel[:-1])
+                up = node.level - 1
+                base = base[:len(base) - up] if up else base
+                target = base + (node.module.split(".") if node.module else [])
+                yield f, node.lineno, here, target
+
+
+def test_no_subpackage_reaches_into_another_ones_private_modules():
+    reach = [f"{f.relative_to(PKG.parent)}:{line} imports {'.'.join(t)}"
+             for f, line, here, t in _imports()
+             if len(t) >= 2 and t[0] in SUBPACKAGES and t[0] != here and t[1].startswith("_")]
+    assert not reach, "\n".join(reach)
+
+
+def test_subpackages_import_each_other_without_a_cycle():
+    edges: dict[str, set[str]] = {p: set() for p in SUBPACKAGES}
+    for _, _, here, t in _imports():
+        if here in SUBPACKAGES and t and t[0] in SUBPACKAGES and t[0] != here:
+            edges[here].add(t[0])
+    state: dict[str, int] = {}
+
+    def visit(p, path):
+        state[p] = 1
+        for q in sorted(edges[p]):
+            if state.get(q) == 1:
+                raise AssertionError("import cycle: " + " -> ".join([*path, p, q]))
+            if q not in state:
+                visit(q, [*path, p])
+        state[p] = 2
+
+    for p in sorted(edges):
+        if p not in state:
+            visit(p, [])
+    assert edges["model"] <= set() and "search" not in edges["sim"]  # the floors' order
