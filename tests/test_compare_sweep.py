@@ -97,6 +97,44 @@ def test_greedy_run_resumes_to_the_same_points(tmp_path, monkeypatch, physics):
     assert not np.array_equal(full.points, p.initial_points())  # the search moved points
 
 
+@pytest.mark.parametrize("stop_at", range(1, 80, 6))
+def test_lockstep_runs_resume_with_every_rollout_counted(tmp_path, monkeypatch, stop_at):
+    """Greedy searches in lockstep (as compare runs them), interrupted and resumed from
+    their checkpoints, end with the points, costs and rollout counts of an uninterrupted
+    lockstep run (a resumed search once reported fewer rollouts than it had made)."""
+    from jaxbrach.search._batch import greedy_runs
+
+    monkeypatch.setattr("jaxbrach.search._run.stage_rows",
+                        lambda p, st: CallRows(_quadratic_evaluator(p, st)))
+    p = load_problem(CFG, "phc")
+    rng = np.random.default_rng(3)
+    starts = {"zeros": p.initial_points(), "random": rng.uniform(-5, 5, p.shape)}
+
+    def jobs(**kw):
+        return {lab: (p, x0, dict(max_rounds=2, mode="paired",
+                                  checkpoint_path=tmp_path / f"{lab}.json", **kw))
+                for lab, x0 in starts.items()}
+
+    full = greedy_runs({lab: (p, x0, dict(max_rounds=2, mode="paired"))
+                        for lab, x0 in starts.items()})
+    calls = {"n": 0}
+
+    def stop():
+        calls["n"] += 1
+        return calls["n"] >= stop_at
+
+    part = greedy_runs(jobs(should_stop=stop))
+    assert any(r.interrupted for r in part.values())
+    again = greedy_runs(jobs(resume=True))
+    for lab in starts:
+        assert not again[lab].interrupted
+        np.testing.assert_array_equal(again[lab].points, full[lab].points)
+        assert [s.cost for s in again[lab].stages] == [s.cost for s in full[lab].stages]
+        assert [s.rollouts for s in again[lab].stages] == \
+            [s.rollouts for s in full[lab].stages], lab
+        assert again[lab].rollouts == full[lab].rollouts
+
+
 @pytest.mark.slow  # ~1 min: compiles the vmapped optimiser
 def test_sweep_writes_table_and_tradeoff(tmp_path):
     grid = parse_grid(["distance=30,100", "gesture=1"])
