@@ -4,6 +4,7 @@ package, and the wheel carries the configs (pyproject's force-include; the slow 
 builds the wheel)."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -209,3 +210,22 @@ def test_the_wheel_carries_every_config(tmp_path):
     assert want and want <= names, sorted(want - names)
     assert "jaxbrach/_configs.py" in names
     assert not [n for n in names if n.startswith(("results/", "tests/", "configs/"))]
+
+
+@pytest.mark.slow  # ~40 s: a free swing, a 3-link greedy search and a 3-link ladder
+def test_the_readme_python_examples_run(tmp_path):
+    """Every ``python`` block of the README runs as written, from another directory
+    (shipped names only), and the search and ladder example prints what it says."""
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    env = {**os.environ, "JAXBRACH_CACHE": "off"}
+    outs = []
+    for code in blocks:
+        r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        outs.append(r.stdout)
+    lines = outs[1].strip().splitlines()
+    assert lines[0].startswith("(2, 12) ['SFD ")
+    assert [ln.split()[:2] for ln in lines[1:]] == [["1", "True"], ["2", "True"], ["3", "True"]]
+    assert not list(tmp_path.iterdir())  # nothing written where it ran
