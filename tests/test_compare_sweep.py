@@ -227,3 +227,18 @@ def test_resume_refreshes_a_result_without_the_integration_check(tmp_path):
     rec = {"features": {"fastest_joint": {"joint": "LA", "rad_s": 1.0}}}
     assert _stale(tmp_path, prob, rec)
     assert not _stale(tmp_path, prob, {**rec, "integration": {"tolerance": 1e-3}})
+
+
+def test_compare_stops_its_heartbeat_when_an_experiment_raises(tmp_path, monkeypatch):
+    """The progress heartbeat (a thread) ends with compare also when the free swing
+    raises before any search: it once kept running."""
+    import threading
+
+    def boom(cfg):
+        raise RuntimeError("free swing failed")
+
+    monkeypatch.setattr("jaxbrach.search._compare.experiment_trajectory", boom)
+    before = threading.active_count()
+    with pytest.raises(RuntimeError, match="free swing failed"):
+        compare(CFG, tmp_path / "run", budget=Budget(max_rounds=1, max_steps=1))
+    assert threading.active_count() == before

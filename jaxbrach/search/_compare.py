@@ -372,6 +372,28 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
     return rec
 
 
+def _experiment_rows(out: Path, p0: SearchProblem, tailored, model: str, reporter
+                     ) -> list[dict]:
+    """The free swing and tailored control, run as experiments into ``out``: their rows."""
+    rows = []
+    for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
+        reporter.phase(f"{key}: rollout and figures")
+        t = time.perf_counter()
+        traj = experiment_trajectory(cfg)
+        ctl = experiment_control(cfg)
+        summ = write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
+                         thesis=thesis_row(model, key, key), half_step=half_step_trajectory(cfg),
+                         control=ctl)
+        rows.append({"label": key, "key": key, "strategy": "-", "method": key,
+                     "features": run_features(cfg.model, cfg.scene, traj, cfg.release, ctl),
+                     "final_cost": float("nan"), "rollouts": 1,
+                     "wall_time_s": time.perf_counter() - t, "history": [],
+                     **{k: summ[k] for k in ("integration", "half_step_check") if k in summ}})
+        for w in summ.get("warnings", []):
+            print(f"  {w}", flush=True)
+    return rows
+
+
 def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume: bool = False,
             force_resume: bool = False, progress: bool = True, budget: Budget | None = None,
             dt: float | None = None) -> dict:
@@ -414,23 +436,9 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     rows: list[dict] = []
     t_all = time.perf_counter()
 
-    reporter = Reporter(progress).__enter__()  # progress lines (and heartbeat) from here
-    # free swing and tailored control: run as experiments
-    for key, cfg in (("free_swing", p0.experiment), ("tailored", tailored)):
-        reporter.phase(f"{key}: rollout and figures")
-        t = time.perf_counter()
-        traj = experiment_trajectory(cfg)
-        ctl = experiment_control(cfg)
-        summ = write_run(out / key, cfg, traj, title=f"{key} ({model})", method=key,
-                         thesis=thesis_row(model, key, key), half_step=half_step_trajectory(cfg),
-                         control=ctl)
-        rows.append({"label": key, "key": key, "strategy": "-", "method": key,
-                     "features": run_features(cfg.model, cfg.scene, traj, cfg.release, ctl),
-                     "final_cost": float("nan"), "rollouts": 1,
-                     "wall_time_s": time.perf_counter() - t, "history": [],
-                     **{k: summ[k] for k in ("integration", "half_step_check") if k in summ}})
-        for w in summ.get("warnings", []):
-            print(f"  {w}", flush=True)
+    reporter = Reporter(progress)  # progress lines (and heartbeat) from here
+    with reporter:  # its heartbeat stops also when an experiment below raises
+        rows += _experiment_rows(out, p0, tailored, model, reporter)
 
     x_tail, prov_tail = tailored_points(p0, tailored)
     with stop_on_signals() as stop, reporter:

@@ -64,7 +64,9 @@ class Reporter:
                             f"[{self.elapsed():.0f} s]")
 
     def __enter__(self) -> Reporter:
-        if self.enabled:
+        """Start the heartbeat; a reporter can be entered again after it was left."""
+        if self.enabled and (self._thread is None or not self._thread.is_alive()):
+            self._stop.clear()
             self._thread = threading.Thread(target=self._beat, daemon=True)
             self._thread.start()
         return self
@@ -73,6 +75,7 @@ class Reporter:
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+            self._thread = None
         if self.enabled and self.tty:
             self.stream.write("\n")
             self.stream.flush()
