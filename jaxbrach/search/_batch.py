@@ -215,6 +215,7 @@ class _Lane:
         self.base = np.zeros((m, *shape))
         self.mask = np.zeros((m, *shape), bool)
         self.args: list = [None] * m
+        self._inputs = None   # (base, mask, stage arguments) as device arrays, until a place
         self.y = self.state = self.stepsize = self.ls = self.finished = None
 
     def place(self, i: int) -> None:
@@ -225,16 +226,24 @@ class _Lane:
         self.mask[i] = False
         self.mask[i, :, a:b] = True
         self.args[i] = self.stage_arg(r)
+        self._inputs = None
 
     def inputs(self):
-        sp = jax.tree.map(lambda *xs: jnp.stack(xs), *self.args)
-        return jnp.asarray(self.base, self.dtype), jnp.asarray(self.mask), sp
+        """``(base, mask, stage arguments)`` of every row, stacked; rebuilt only after a
+        row's stage changed (:meth:`place`)."""
+        if self._inputs is None:
+            sp = jax.tree.map(lambda *xs: jnp.stack(xs), *self.args)
+            self._inputs = jnp.asarray(self.base, self.dtype), jnp.asarray(self.mask), sp
+        return self._inputs
 
     def due(self, mode: str) -> np.ndarray:
         return np.asarray([r.mode == mode for r in self.rows])
 
-    def restart(self, starting: np.ndarray) -> None:
-        """BFGS: the optimiser's state for the rows ``starting`` at their stage's start."""
+    def started(self, starting: np.ndarray) -> None:
+        """The rows ``starting`` entered a stage: BFGS's state for them at its start (an
+        LBFGSB row's state waits for its start's evaluation)."""
+        if self.method != "bfgs" or not starting.any():
+            return
         base, mask, sp = self.inputs()
         new = self.f["init"](base, base, mask, sp)
         self.y, self.state = new if self.y is None else _keep(jnp.asarray(starting), new,
@@ -354,9 +363,7 @@ class _Batch:
         names = ", ".join(self.rows)
         self.reporter.phase(f"gradient batch: {len(self.rows)} runs ({names})")
         for lane in self.lanes:
-            entered = np.asarray([self._enter(lane, i) for i in range(len(lane.rows))])
-            if lane.method == "bfgs" and entered.any():
-                lane.restart(entered)
+            lane.started(np.asarray([self._enter(lane, i) for i in range(len(lane.rows))]))
         stopped, first = False, True
         while any(r.mode != "idle" for r in self.rows.values()):
             pts = [lane.points() for lane in self.lanes]
@@ -375,8 +382,7 @@ class _Batch:
                 for i in lane.tell(part, self.max_steps):
                     lane.rows[i].end_stage()
                     entered[i] = self._enter(lane, i)
-                if lane.method == "bfgs" and entered.any():
-                    lane.restart(entered)
+                lane.started(entered)
             self.reporter.status("gradient batch: " + " | ".join(
                 r.status() for r in self.rows.values()))
             if should_stop is not None and should_stop():
