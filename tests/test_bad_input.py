@@ -601,7 +601,7 @@ def test_read_only_places_are_refused_for_another_user():
 
 
 def test_sigterm_outside_a_search_says_so_and_exits_143(monkeypatch, capsys):
-    import jaxbrach.cli as cli
+    import jaxbrach.commands.swing as swing
 
     def busy(args):
         os.kill(os.getpid(), signal.SIGTERM)
@@ -609,7 +609,7 @@ def test_sigterm_outside_a_search_says_so_and_exits_143(monkeypatch, capsys):
         return 0
 
     before = signal.getsignal(signal.SIGTERM)
-    monkeypatch.setattr(cli, "cmd_free_swing", busy)
+    monkeypatch.setattr(swing, "cmd_free_swing", busy)
     t0 = time.monotonic()
     assert main(["free-swing", "three_link"]) == 143
     assert time.monotonic() - t0 < 4

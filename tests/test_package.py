@@ -61,7 +61,7 @@ def test_every_shipped_config_resolves_by_name(kind):
 
 
 def test_command_resolvers_use_the_shipped_names():
-    from jaxbrach.cli import _experiment_path
+    from jaxbrach.commands._common import experiment_path as _experiment_path
     from jaxbrach.edit._run import interactive_path
     from jaxbrach.integrate._config import recipe_path
     from jaxbrach.ladder._config import ladder_path

@@ -1,0 +1,125 @@
+"""Locomotion along a ladder: brachiate and gait."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ._common import RUNS, dt_override, positive_float, progress_printer
+
+
+def cmd_brachiate(args) -> int:
+    from ..experiments import set_precision
+    from ..ladder import ladder_path
+
+    path = ladder_path(args.config)
+    set_precision("float64")  # searches and their physics run in float64
+    from ..ladder import brachiate, load_ladder
+
+    cfg = load_ladder(path)
+    if (dt := dt_override(args)) is not None:
+        from ..sim import RK4
+
+        cfg = cfg.with_solver(RK4(dt))
+    out = Path(args.out) if args.out else RUNS / (
+        f"brachiate_{cfg.name}" + ("_quick" if args.quick else ""))
+    from ..io import check_output_dir
+
+    check_output_dir(out)  # before the traverse, not after it
+    print(f"brachiate {cfg.name}: {len(cfg.bars)} bars, {cfg.n_swings} swings, model "
+          f"{cfg.model.name}{' [quick]' if args.quick else ''} -> {out}", flush=True)
+    tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
+                      animate=not args.no_animation, progress=progress_printer())
+    print((out / "swings.md").read_text())
+    print(f"wrote {out}")
+    return 0 if tr.completed else 1
+
+
+def cmd_gait(args) -> int:
+    import dataclasses
+
+    from .._errors import ConfigError
+    from ..experiments import set_precision
+    from ..ladder import ladder_path
+
+    path = ladder_path(args.config)
+    set_precision("float64")
+    from ..ladder import find_gait, load_ladder, run_traverse, write_gait
+
+    cfg = load_ladder(path)
+    if (dt := dt_override(args)) is not None:
+        from ..sim import RK4
+
+        cfg = cfg.with_solver(RK4(dt))
+    if not 1 <= args.from_swing <= cfg.n_swings:
+        raise ConfigError("command line", "--from-swing", f"a swing in 1..{cfg.n_swings}",
+                          args.from_swing)
+    if not 1 <= args.swings <= 1000:
+        raise ConfigError("command line", "--swings", "1..1000 open-loop swings", args.swings)
+    if not 4 <= args.points <= 100:
+        raise ConfigError("command line", "--points", "4..100 control points per joint",
+                          args.points)
+    out = Path(args.out) if args.out else RUNS / f"gait_{cfg.name}"
+    from ..io import prepare_output_dir
+
+    prepare_output_dir(out)  # before the solve, not after it
+    show = progress_printer()
+    k = args.from_swing
+    short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])
+    tr = run_traverse(short, quick=args.quick, progress=show)
+    if not tr.completed:
+        f = tr.failure
+        raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
+                          f"{f.index} missed: {f.why})", k)
+    res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
+                    progress=show, n_points=args.points, segment_s=args.segment,
+                    dt=args.gait_dt)
+    write_gait(out, cfg, res, source_swing=k)
+    print((out / "gait.md").read_text())
+    print(f"wrote {out}")
+    r = res.residual
+    figures = (f"catch miss {r['catch_miss_m']:.2e} m, state residual {r['state_norm']:.2e}, "
+               f"segment gaps {r['segment_gap']:.2e}")
+    if not res.converged:
+        print(f"gait: NOT converged after {res.steps} Levenberg-Marquardt steps ({figures}; "
+              "all must be under 1e-10): no gait found")
+        return 1
+    print(f"gait: converged in {res.steps} steps ({figures})")
+    return 0
+
+
+def register(sub) -> None:
+    """Add this module's sub-commands to ``sub`` (argparse sub-parsers)."""
+    br = sub.add_parser("brachiate", help="locomotion along a ladder of bars: swing after "
+                        "swing, each caught and handed over (configs/ladders)")
+    br.add_argument("config", help="ladder config (.toml) or a shipped name in configs/ladders,"
+                    " e.g. nine_link_regular")
+    br.add_argument("--quick", action="store_true", help="small search budgets (the config's "
+                    "[quick] table)")
+    br.add_argument("--resume", action="store_true", help="continue the traverse checkpointed "
+                    "in the run directory")
+    br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
+    br.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
+                    "config's [solver] dt_s (e.g. half of it, to check convergence)")
+    br.add_argument("--out", help="run directory (default: ./results/runs/brachiate_<name>)")
+    br.set_defaults(func=cmd_brachiate)
+    ga = sub.add_parser("gait", help="a periodic gait on a regular ladder: one swing whose "
+                        "catch hands over its own start (Levenberg-Marquardt), its return-map "
+                        "multipliers and an open-loop run")
+    ga.add_argument("config", help="regular ladder config (.toml) or a shipped name, e.g. "
+                    "nine_link_regular")
+    ga.add_argument("--from-swing", type=int, default=5, help="start from this swing of the "
+                    "ladder's own traverse (default: %(default)s)")
+    ga.add_argument("--swings", type=int, default=20, help="open-loop swings to play "
+                    "(default: %(default)s)")
+    ga.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt steps")
+    ga.add_argument("--points", type=int, default=12, help="control points per joint "
+                    "(default: %(default)s)")
+    ga.add_argument("--segment", type=positive_float, default=0.1, help="multiple-shooting "
+                    "segment length in s (default: %(default)s)")
+    ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
+    ga.add_argument("--out", help="output directory (default: ./results/runs/gait_<name>)")
+    ga.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
+                    "ladder's [solver] dt_s")
+    ga.add_argument("--gait-dt", type=positive_float, metavar="S", help="RK4 step in s of the "
+                    "gait's own open-loop swing (default: 0.0025; checked at half of it)")
+    ga.set_defaults(func=cmd_gait)
