@@ -1,4 +1,5 @@
-"""Run directories: atomic writes, output checks, resolved configs, plots, animations.
+"""Run directories: atomic writes, output checks, resolved configs, results tables
+(``Table``: markdown and CSV from one description), plots, animations.
 
 The plots (``save_figure``, ``subplots``, ``plot_*``), ``animate`` and ``frame_times``
 load matplotlib with its non-interactive Agg backend, so they are imported on first use:
@@ -18,6 +19,7 @@ from ._files import (
     to_toml,
     write_json,
 )
+from ._table import Column, Table
 
 _LAZY = {  # name -> module, imported on first use (module docstring)
     **{n: "_animate" for n in ("animate", "frame_times")},
@@ -34,7 +36,8 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'jaxbrach.io' has no attribute {name!r}")
 
 
-__all__ = ["Circle", "animate", "atomic_path", "atomic_write_bytes", "atomic_write_text",
-           "check_output_dir", "check_output_file", "colormaps", "frame_times", "place_labels",
-           "plot_energy_distance", "plot_strobe", "plot_strobe_stages", "prepare_output_dir",
-           "remove_orphans", "save_figure", "save_npz", "subplots", "to_toml", "write_json"]
+__all__ = ["Circle", "Column", "Table", "animate", "atomic_path", "atomic_write_bytes",
+           "atomic_write_text", "check_output_dir", "check_output_file", "colormaps",
+           "frame_times", "place_labels", "plot_energy_distance", "plot_strobe",
+           "plot_strobe_stages", "prepare_output_dir", "remove_orphans", "save_figure",
+           "save_npz", "subplots", "to_toml", "write_json"]
