@@ -6,7 +6,7 @@ loop) a Ctrl-C waits for that call to return: 36 s were measured in a ``compare`
 :class:`Watchdog` closes that gap. The C-level handler still writes the signal's number
 to a wakeup file descriptor at once (``signal.set_wakeup_fd``); a daemon thread reads it.
 If no Python handler has *acknowledged* the signal (:func:`acknowledge`, called by the
-CLI's handlers and by ``search._greedy.stop_on_signals``) within ``grace_s``, the main
+CLI's handlers and by :func:`stop_on_signals`) within ``grace_s``, the main
 thread is stuck in compiled code: the thread prints one line and ends the process with
 130 (SIGINT) or 143 (SIGTERM). An acknowledged signal gets ``finish_s`` for the clean
 stop the handler started (a search writes its best points so far, a traverse its
@@ -26,6 +26,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 _ACKS = [0]  # Python-level handlings of a signal so far (a counter: no lost wake-ups)
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -117,3 +118,36 @@ def heartbeat(label: str, every_s: float = 10.0, stream=None, quiet=None) -> Ite
         yield
     finally:
         stop.set()
+
+
+class StopFlag:
+    """Callable as ``should_stop``: True once a signal arrived (``signum`` says which)."""
+
+    def __init__(self):
+        self.signum: int | None = None
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+
+@contextlib.contextmanager
+def stop_on_signals(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[StopFlag]:
+    """Within the block, SIGINT/SIGTERM set a :class:`StopFlag` instead of killing the
+    process (a second SIGINT raises KeyboardInterrupt, for a hung evaluator); the old
+    handlers are restored on exit. Main thread only (a Python restriction)."""
+    flag = StopFlag()
+
+    def handler(signum, frame):
+        acknowledge(signum)  # the CLI's watchdog: Python code has seen it
+        if flag.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        flag.signum = signum
+
+    old: dict[int, Any] = {}
+    try:
+        for sig in signals:
+            old[sig] = signal.signal(sig, handler)
+        yield flag
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, signal.SIG_DFL if h is None else h)

@@ -9,7 +9,7 @@ a Python program that has used JAX) nothing is changed.
 Host devices (``--devices N``, environment ``JAXBRACH_DEVICES``; default: the cores this
 process may run on). XLA's CPU backend is one device; it runs the batch of a ``vmap``
 on one core. ``--xla_force_host_platform_device_count=N`` (added to ``XLA_FLAGS``)
-splits the CPU into N devices, and batched work (``_devices.shard_batch``) is divided
+splits the CPU into N devices, and batched work (``backend.shard_batch``) is divided
 among them, one thread each. It changes nothing on GPU machines (their devices are the
 GPUs) and is left alone when ``XLA_FLAGS`` already sets it and no ``--devices`` is given.
 
@@ -102,34 +102,3 @@ def configure(devices: int | None, no_cache: bool) -> dict:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return {"devices": devices, "cache": cache, "applied": True}
-
-
-def release_memory() -> None:
-    """Hand freed heap memory back to the system (glibc ``malloc_trim``; elsewhere only a
-    garbage collection). XLA's compiler frees most of what it allocates (100-600 MB for
-    a search's programs) but glibc keeps the pages in its arenas, so the resident size of
-    a run that compiles program after program climbs by each compilation's peak;
-    the searches call this between stages, before the next stage compiles."""
-    import ctypes
-    import gc
-
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
-
-
-def drop_compiled_programs() -> None:
-    """Drop every compiled JAX program of this process (``jax.clear_caches``) and hand the
-    memory back (:func:`release_memory`). ``compare`` calls this before its greedy phase
-    and before each gradient method's batch, whose programs the earlier phases do not
-    share: the executables of a 9-link phase and what their compilation left in glibc's
-    arenas stay resident otherwise. Measured on ``compare nine_link`` back to back: peak
-    2072 MB with the drops against 2588 MB without (wall 380 s against 337 s, within
-    this shared machine's drift; results/bench/compare.md). A program needed again
-    compiles again (or comes from the persistent cache)."""
-    import jax
-
-    jax.clear_caches()
-    release_memory()

@@ -37,8 +37,8 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from jaxbrach.commands._compare import compare  # noqa: E402
 from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.search._compare import compare  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0

@@ -50,7 +50,7 @@ def main() -> None:
     import numpy as np
 
     import jaxbrach as jb
-    from jaxbrach._devices import shard_batch
+    from jaxbrach.backend import shard_batch
     from jaxbrach.search._objectives import _fast_costs, rollout
     from jaxbrach.search._problem import load_problem
 

@@ -64,13 +64,13 @@ from jaxbrach.io._machine import (  # noqa: E402
     process_memory_mb,
     reset_peak_memory,
 )
-from jaxbrach.search import _gradient  # noqa: E402
-from jaxbrach.search._batch import gradient_runs  # noqa: E402
-from jaxbrach.search._compare import (  # noqa: E402
+from jaxbrach.search import (  # noqa: E402
+    _gradient,  # noqa: E402
     strategies_in,
     tailored_experiment,
     tailored_points,
 )
+from jaxbrach.search._batch import gradient_runs  # noqa: E402
 from jaxbrach.search._problem import load_problem  # noqa: E402
 from jaxbrach.search._run import run_gradient  # noqa: E402
 

@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 
 from jaxbrach.io import atomic_write_text  # noqa: E402
 from jaxbrach.io._machine import machine_info  # noqa: E402
-from jaxbrach.search._compare import tailored_points  # noqa: E402
+from jaxbrach.search import tailored_points  # noqa: E402
 from jaxbrach.search._greedy import GreedySettings, greedy_steps  # noqa: E402
 from jaxbrach.search._lockstep import StageRows, physics_engine, run_lockstep, tagged  # noqa: E402
 from jaxbrach.search._problem import load_problem  # noqa: E402

@@ -38,8 +38,7 @@ def child(config: str, batch: int, remat: bool, package_options: bool) -> dict:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from jaxbrach._compile import gradient_options
-    from jaxbrach._startup import release_memory
+    from jaxbrach.backend import gradient_options, release_memory
     from jaxbrach.search._gradient import stage_params, staged_costs
     from jaxbrach.search._problem import load_problem
 
@@ -116,7 +115,7 @@ def main() -> None:
              "the resident high-water mark through compilation; run peak: the high-water "
              "mark of the two runs (reset after the compilation); XLA temp: the compiled "
              "program's scratch buffers (`memory_analysis`). XLA options: `package`, "
-             "those the gradient searches compile with (`jaxbrach._compile."
+             "those the gradient searches compile with (`jaxbrach.backend."
              "gradient_options`: on CPU `xla_cpu_use_fusion_emitters=False`, XLA's LLVM IR "
              "emitters), or XLA's defaults (its MLIR fusion emitters).", "",
              "| B | remat | XLA options | RSS before [MB] | compile peak [MB] | run peak [MB] | "

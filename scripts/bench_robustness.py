@@ -43,8 +43,8 @@ def child(mode: str) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from jaxbrach.robustness import robustness
-    from jaxbrach.search._compare import Budget
+    from jaxbrach.commands._robustness import robustness
+    from jaxbrach.search import Budget
 
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()

@@ -39,7 +39,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxbrach._devices import shard_batch  # noqa: E402
+from jaxbrach.backend import shard_batch  # noqa: E402
 from jaxbrach.control._tailored_config import load_tailored  # noqa: E402
 from jaxbrach.io import atomic_write_text, to_toml  # noqa: E402
 from jaxbrach.ladder import load_ladder  # noqa: E402

@@ -13,7 +13,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from jaxbrach._startup import drop_compiled_programs  # noqa: E402
+from jaxbrach.backend import drop_compiled_programs  # noqa: E402
 from jaxbrach.io._machine import process_memory_mb  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)

@@ -52,3 +52,13 @@ def test_subpackages_import_each_other_without_a_cycle():
         if p not in state:
             visit(p, [])
     assert edges["model"] <= set() and "search" not in edges["sim"]  # the floors' order
+
+
+def test_the_library_leaves_the_process_to_the_commands():
+    """Below the commands layer nothing installs signal handlers or sets process-wide
+    options: no import of ``_startup``, ``_interrupt``, ``cli`` or ``commands``."""
+    process = {"_startup", "_interrupt", "cli", "commands"}
+    reach = [f"{f.relative_to(PKG.parent)}:{line} imports {'.'.join(t)}"
+             for f, line, here, t in _imports()
+             if here in SUBPACKAGES - {"commands"} and t and t[0] in process]
+    assert not reach, "\n".join(reach)

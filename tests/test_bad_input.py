@@ -456,7 +456,7 @@ def test_resume_refuses_a_changed_config(cfg, tmp_path, capsys):
 
 
 def test_force_resume_accepts_a_changed_config_but_not_a_changed_budget(cfg, tmp_path):
-    from jaxbrach.search._compare import check_resume
+    from jaxbrach.commands._compare import check_resume
 
     out = _started_run(cfg, tmp_path, quick=True, greedy_max_rounds=2, gradient_max_steps=10)
     edit(search(cfg), "distance = 100.0", "distance = 300.0")
@@ -469,7 +469,7 @@ def test_force_resume_accepts_a_changed_config_but_not_a_changed_budget(cfg, tmp
 
 
 def test_resume_refuses_a_changed_input_file(cfg, tmp_path):
-    from jaxbrach.search._compare import _inputs, check_resume
+    from jaxbrach.commands._compare import _inputs, check_resume
     from jaxbrach.search._problem import load_problem
 
     p = load_problem(search(cfg), "phc")
@@ -619,7 +619,8 @@ def test_sigterm_outside_a_search_says_so_and_exits_143(monkeypatch, capsys):
 
 @pytest.mark.slow  # ~1-2 min: compare end to end with a tiny budget
 def test_finished_resume_leaves_no_stale_files(tmp_path):
-    from jaxbrach.search._compare import Budget, compare
+    from jaxbrach.commands._compare import compare
+    from jaxbrach.search import Budget
 
     out = tmp_path / "run"
     stale = out / "phc_bfgs" / "best_so_far.json"

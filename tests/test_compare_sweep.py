@@ -12,7 +12,8 @@ import pytest
 
 from jaxbrach import ConfigError
 from jaxbrach.cli import main
-from jaxbrach.search._compare import Budget, compare
+from jaxbrach.commands._compare import compare
+from jaxbrach.search import Budget
 from jaxbrach.search._lockstep import CallRows
 from jaxbrach.search._problem import load_problem
 from jaxbrach.search._run import run_greedy
@@ -220,7 +221,7 @@ def test_sweep_with_nothing_to_run_is_refused(tmp_path, capsys):
 def test_resume_refreshes_a_result_without_the_integration_check(tmp_path):
     """A finished method written before the integration error was reported is rewritten
     on --resume (else its table row shows '-' for the error and the dt/2 check)."""
-    from jaxbrach.search._compare import _stale
+    from jaxbrach.commands._compare import _stale
 
     prob = load_problem(CFG, "phc")
     (tmp_path / "summary.json").write_text("{}")
@@ -237,7 +238,7 @@ def test_compare_stops_its_heartbeat_when_an_experiment_raises(tmp_path, monkeyp
     def boom(cfg):
         raise RuntimeError("free swing failed")
 
-    monkeypatch.setattr("jaxbrach.search._compare.experiment_trajectory", boom)
+    monkeypatch.setattr("jaxbrach.commands._compare.experiment_trajectory", boom)
     before = threading.active_count()
     with pytest.raises(RuntimeError, match="free swing failed"):
         compare(CFG, tmp_path / "run", budget=Budget(max_rounds=1, max_steps=1))

@@ -1,4 +1,4 @@
-"""Batched work split over several devices (``_devices.shard_batch``) gives the results
+"""Batched work split over several devices (``backend.shard_batch``) gives the results
 of one device, and the CLI's start-up settings (host devices, compilation cache).
 
 The multi-device checks run in a subprocess with 2 forced host devices (the device count
@@ -22,7 +22,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import numpy as np
 import jaxbrach as jb
-from jaxbrach._devices import shard_batch
+from jaxbrach.backend import shard_batch
 from jaxbrach.search._objectives import _fast_costs, make_evaluator, rollout
 from jaxbrach.search._problem import load_problem
 
@@ -80,7 +80,7 @@ import json, sys
 import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np
-import jaxbrach._devices as devices
+import jaxbrach.backend._devices as devices
 from jaxbrach.search._batch import gradient_runs
 from jaxbrach.search._problem import load_problem
 
@@ -118,7 +118,7 @@ def test_lbfgsb_batch_split_over_two_devices_gives_one_device_results():
 
 
 def test_shard_batch_checks_its_arguments():
-    from jaxbrach._devices import padded_size, shard_batch
+    from jaxbrach.backend import padded_size, shard_batch
 
     assert padded_size(5, 2) == 6 and padded_size(6, 2) == 6 and padded_size(1, 4) == 4
     f = shard_batch(lambda a, b: a + b, (0, None), n_devices=2)
@@ -134,8 +134,7 @@ def test_shard_batch_compiles_with_its_compiler_options():
     does not know is an error there), and ``gradient_options`` are valid ones."""
     import jax
 
-    from jaxbrach._compile import gradient_options
-    from jaxbrach._devices import shard_batch
+    from jaxbrach.backend import gradient_options, shard_batch
 
     x = np.arange(4.0)
     for n in (1, 2):

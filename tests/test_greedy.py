@@ -1,6 +1,5 @@
 """The §5.2 greedy control-point search on numpy objectives (no physics)."""
 
-import io
 import json
 import math
 import os
@@ -11,7 +10,6 @@ import pytest
 
 from jaxbrach.search._greedy import (
     GreedySettings,
-    ProgressLine,
     SearchState,
     checkpoint_every,
     greedy_search,
@@ -20,7 +18,6 @@ from jaxbrach.search._greedy import (
     save_search_state,
     state_from_json,
     state_to_json,
-    stop_on_signals,
 )
 
 MODES = ["sequential", "batched", "paired"]
@@ -299,6 +296,8 @@ def test_checkpoint_every_throttles(tmp_path):
 
 
 def test_stop_on_signals_restores_handlers():
+    from jaxbrach._interrupt import stop_on_signals
+
     before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     with stop_on_signals() as flag:
         assert not flag()
@@ -309,19 +308,3 @@ def test_stop_on_signals_restores_handlers():
     assert {sig: signal.getsignal(sig) for sig in before} == before
 
 
-def test_progress_line():
-    buf, now = io.StringIO(), [0.0]
-
-    def clock():
-        now[0] += 0.04
-        return now[0]
-
-    with ProgressLine(buf, joint_names=["TK", "LA", "RA"], force=True, clock=clock) as line:
-        st = greedy_search(coupled(1), np.zeros((3, 5)), settings(), progress=line)
-    out = buf.getvalue()
-    assert out.startswith("\rround 1  col 0 row TK  cost ") and out.endswith("done\n")
-    assert 1 < out.count("\r") < st.decisions  # throttled, final line always drawn
-    quiet = io.StringIO()  # not a TTY: disabled
-    with ProgressLine(quiet) as line:
-        greedy_search(coupled(1), np.zeros((3, 5)), settings(), progress=line)
-    assert quiet.getvalue() == ""

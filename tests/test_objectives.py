@@ -324,7 +324,7 @@ def test_staged_surrogate_is_surrogate_cost(problems, rng, monkeypatch, name, ch
     chunks of ``GESTURE_CHUNK`` samples, None: as shipped) equals ``surrogate_cost`` (the
     stage as Python constants, one vmap over the window), in value and gradient; SFD's
     gesture is at the closest approach, GRP's at the stage's end."""
-    from jaxbrach._compile import gradient_options
+    from jaxbrach.backend import gradient_options
     from jaxbrach.search import _gradient
     from jaxbrach.search._gradient import stage_params, staged_costs
 

@@ -66,7 +66,7 @@ def test_table81_row_is_checked(tmp_path):
 def test_compare_history_counts_rollouts_one_at_a_time_and_marks_stage_ends():
     """The plot's x is the count the sequential rule needs (each stage's own history),
     not the batched evaluations of ``rollouts``; each stage's end is on the same axis."""
-    from jaxbrach.search._compare import _history
+    from jaxbrach.commands._compare import _history
 
     rec = {"stages": [
         {"name": "SFD", "rollouts": 100, "history": [[1, 5.0], [7, 4.0], [12, 3.0]]},

@@ -66,7 +66,7 @@ def test_command_resolvers_use_the_shipped_names():
     from jaxbrach.integrate._config import recipe_path
     from jaxbrach.ladder._config import ladder_path
     from jaxbrach.model._load import resolve_model_path
-    from jaxbrach.search._compare import search_config_path
+    from jaxbrach.search import search_config_path
 
     for prefix in ("free_swing", "tailored"):  # jaxbrach free-swing / tailored <model>
         for f in sorted((CONFIGS / "experiments").glob(f"{prefix}_*.toml")):

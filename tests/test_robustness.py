@@ -14,8 +14,13 @@ import jaxbrach as jb
 from jaxbrach import ConfigError
 from jaxbrach.cli import main
 from jaxbrach.experiments import load_experiment
-from jaxbrach.robustness import Perturbation, batch_simulate, parse_perturbations, perturbed_start
-from jaxbrach.robustness._run import experiment_run
+from jaxbrach.robustness import (
+    Perturbation,
+    batch_simulate,
+    experiment_run,
+    parse_perturbations,
+    perturbed_start,
+)
 from jaxbrach.search._problem import load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,7 +118,7 @@ def test_robustness_free_swing_end_to_end(tmp_path):
     assert timing["sessions"] == 2 and timing["whole_run_s"] >= first
     # a peak that was not a number is stored as null (io.write_json); the tables re-render
     # from results.json with it as nan (a 9-link LBFGSB cell of results/robustness has one)
-    from jaxbrach.robustness._run import rewrite
+    from jaxbrach.commands._robustness import rewrite
 
     data = json.loads((out / "results.json").read_text())
     data["cells"]["free_swing"]["mass+10%"]["peak_kinetic_J"] = None
@@ -148,7 +153,7 @@ def _stub_batches(monkeypatch, _compare, greedy, gradient):
 def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypatch):
     """Unit check (no long rollouts): the scene every row of compare is simulated and
     scored on, with the target bar of the search's start moved."""
-    from jaxbrach.search import _compare
+    from jaxbrach.commands import _compare
     from jaxbrach.search._run import RunResult, StageResult
 
     c, x = _moved_configs(tmp_path)
@@ -200,7 +205,7 @@ def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypat
 def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
     """Every row of compare (free swing, tailored, every search and the tailored start of
     the *_tailored searches) runs on the moved scene of the search config."""
-    from jaxbrach.search import _compare
+    from jaxbrach.commands import _compare
     from jaxbrach.search._run import RunResult, StageResult
 
     c, x = _moved_configs(tmp_path)
@@ -239,7 +244,7 @@ def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
 
 
 def test_compare_refuses_a_tailored_experiment_on_another_scene(tmp_path):
-    from jaxbrach.search._compare import compare
+    from jaxbrach.commands._compare import compare
 
     c, _ = _moved_configs(tmp_path)
     f = c / "search" / "three_link.toml"
@@ -291,7 +296,7 @@ def test_margin_term_adds_the_shortfall(tmp_path):
 
 
 def test_resume_settings_check_names_what_differs_and_accepts_older_runs():
-    from jaxbrach.robustness._run import check_resume_settings
+    from jaxbrach.commands._robustness import check_resume_settings
 
     now = {"config": "c.toml", "quick": True, "methods": ["a", "b"], "devices": 2}
     check_resume_settings("r.json", {**now, "methods": ["a"]}, now)  # a resume adds methods

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from jaxbrach._toml import read_toml
+from jaxbrach.commands._robustness import write_scene
 from jaxbrach.robustness import parse_perturbations
-from jaxbrach.robustness._run import write_scene
-from jaxbrach.search._compare import tailored_experiment
+from jaxbrach.search import tailored_experiment
 from jaxbrach.search._lockstep import run_lockstep
 from jaxbrach.search._problem import load_problem
 from jaxbrach.search._run import greedy_run_steps, run_greedy

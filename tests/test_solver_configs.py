@@ -12,10 +12,11 @@ import pytest
 
 from jaxbrach import ConfigError
 from jaxbrach.cli import build_parser, main
+from jaxbrach.commands._compare import check_resume
 from jaxbrach.edit._run import load_interactive
 from jaxbrach.experiments import load_experiment
 from jaxbrach.integrate import load_recipe
-from jaxbrach.search._compare import check_resume, tailored_experiment
+from jaxbrach.search import tailored_experiment
 from jaxbrach.search._problem import load_problem, search_as_run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,8 +145,8 @@ def test_dt_reaches_the_search_config_as_run(cfg, tmp_path):
 
 
 def test_robustness_scene_copies_carry_the_step(cfg, tmp_path):
+    from jaxbrach.commands._robustness import write_scene
     from jaxbrach.robustness._perturb import Perturbation
-    from jaxbrach.robustness._run import write_scene
 
     path = cfg / "search" / "three_link.toml"
     p0 = load_problem(path, "phc", dt=0.0025)  # --dt 0.0025

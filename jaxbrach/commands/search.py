@@ -9,7 +9,8 @@ from ._common import DT_HELP, RUNS, dt_override, positive_float
 
 def cmd_compare(args) -> int:
     from ..experiments import set_precision
-    from ..search import compare, search_config_path
+    from ..search import search_config_path
+    from ._compare import compare
 
     path = search_config_path(args.config)
     dt = dt_override(args)
@@ -26,7 +27,7 @@ def cmd_compare(args) -> int:
 
 def cmd_robustness(args) -> int:
     from ..experiments import set_precision
-    from ..robustness import robustness
+    from ._robustness import robustness
 
     dt = dt_override(args)
     set_precision("float64")  # searches and their physics run in float64

@@ -39,7 +39,7 @@ scripts/bench_compile.py, same-process ratios on a shared machine):
   the arrays (bench_compile.py, separate runs, both before the ``jnp.unstack`` calls in
   :func:`forward_dynamics`, which cut its traced ops from 532 to 299 per call, and with
   XLA's default emitters); 1.22x after them, compiled as the package compiles gradients
-  (``jaxbrach._compile``; results/bench/compile.md).
+  (``jaxbrach.backend.gradient_options``; results/bench/compile.md).
 * ``2n`` trigonometric evaluations per stage instead of ``2n^2``: on XLA's CPU backend
   ``sin``/``cos`` were scalar libm calls, 45-80 % of the rollout's time before issue 11.
 * :func:`computed_once` on ``cos phi`` and ``sin phi``: without it XLA copies each

@@ -7,24 +7,31 @@
 * ``gradient_search`` — optimistix BFGS / jaxopt LBFGSB on the smooth surrogate (LBFGSB's
   zoom line search evaluating once per iteration: ``_linesearch``);
 * ``run_greedy`` / ``run_gradient`` — a whole strategy, stage after stage;
-* ``compare`` / ``sweep`` — the ``jaxbrach compare`` and ``jaxbrach sweep`` commands.
+* ``tailored_experiment`` / ``tailored_points`` / ``run_features`` — the methods of thesis
+  Chapter 8 side by side (Table 8.1), as ``jaxbrach compare`` runs them;
+* ``sweep`` — objective weights over a grid (``jaxbrach sweep``).
 """
 
 from ._batch import gradient_runs, greedy_runs
-from ._compare import (
+from ._gradient import gradient_search, stage_params, staged_costs
+from ._greedy import GreedySettings, SearchState, greedy_search, load_search_state
+from ._methods import (
+           THESIS_TABLE,
            Budget,
-           compare,
+           method_features,
+           refused_note,
+           run_features,
            search_config_path,
            strategies_in,
            tailored_experiment,
            tailored_points,
+           thesis_row,
 )
-from ._gradient import gradient_search, stage_params, staged_costs
-from ._greedy import GreedySettings, SearchState, greedy_search, load_search_state, stop_on_signals
 from ._objectives import (
            RESIDUAL_BOUND,
            make_evaluator,
            rollout,
+           rollout_control,
            stage_cost,
            stage_terms,
            surrogate_cost,
@@ -40,13 +47,15 @@ from ._problem import (
            with_step,
 )
 from ._progress import Reporter
-from ._run import RunResult, run_gradient, run_greedy
+from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
 from ._sweep import parse_grid, sweep
 
-__all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "Budget", "GreedySettings", "Reporter",
-           "RunResult", "SearchProblem", "SearchState", "Stage", "compare", "gradient_runs",
+__all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "THESIS_TABLE", "Budget", "GreedySettings",
+           "Reporter", "RunResult", "SearchProblem", "SearchState", "Stage", "gradient_runs",
            "gradient_search", "greedy_runs", "greedy_search", "greville_abscissae",
-           "load_problem", "load_search_state", "make_evaluator", "parse_grid", "rollout",
-           "run_gradient", "run_greedy", "search_as_run", "search_config_path", "stage_cost",
-           "stage_params", "stage_terms", "staged_costs", "stop_on_signals", "strategies_in",
-           "surrogate_cost", "sweep", "tailored_experiment", "tailored_points", "with_step"]
+           "load_checkpoint", "load_problem", "load_search_state", "make_evaluator",
+           "method_features", "parse_grid", "refused_note", "rollout", "rollout_control",
+           "run_features", "run_gradient", "run_greedy", "search_as_run", "search_config_path",
+           "stage_cost", "stage_params", "stage_terms", "staged_costs", "strategies_in",
+           "surrogate_cost", "sweep", "tailored_experiment", "tailored_points", "thesis_row",
+           "with_step"]

@@ -8,7 +8,7 @@
   physics as one batch (start points, frozen columns and stage weights are data, so each
   program compiles once). The objective is evaluated *outside* the optimisers' steps
   (``_gradient._build_split``): one batched rollout-with-gradient ``vg``, split over the
-  devices (``_devices.shard_batch``), answers in each call every run's next point —
+  devices (``backend.shard_batch``), answers in each call every run's next point —
   a BFGS step's, an LBFGSB line-search iteration's (the search driven from here) or an
   LBFGSB stage start's — and each run then goes on by itself (:class:`_Batch`): a run
   whose line search ended takes its step while another's search goes on, and a run that
@@ -31,9 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import gradient_options
-from .._devices import shard_batch
-from .._startup import drop_compiled_programs, release_memory
+from ..backend import drop_compiled_programs, gradient_options, release_memory, shard_batch
 from ._gradient import split_steps, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
@@ -73,7 +71,7 @@ def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max
     (every method) share each batched evaluation, and each run goes its own way through its
     stages (module docstring). ``scenes``: the problems' scenes are data
     (``_scenes.scene_split``), so runs on different scenes share a batch. ``drop_programs``:
-    every compiled program is dropped before the batches (``_startup.drop_compiled_programs``;
+    every compiled program is dropped before the batches (``backend.drop_compiled_programs``;
     ``compare``: its greedy phase's programs)."""
     reporter = reporter or Reporter(False)
     groups = _groups(jobs, scenes)
@@ -118,7 +116,7 @@ def _batched(method: str, steps: dict, vg):
     another ``gradient_runs`` call on the same config reuses their programs instead of
     compiling them again; one set per method, so that a process going through many
     configs does not keep every config's programs. The evaluation's batch is split over
-    the devices (``_devices.shard_batch``), and so are LBFGSB's steps (arrays only);
+    the devices (``backend.shard_batch``), and so are LBFGSB's steps (arrays only);
     optimistix's BFGS state holds non-array leaves: its steps run on one device."""
     kept = _BATCHED.get(method)
     if kept is None or kept[0] is not steps:

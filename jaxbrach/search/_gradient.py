@@ -44,8 +44,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
-from .._compile import gradient_options
-from .._startup import release_memory
+from ..backend import gradient_options, release_memory
 from ..control import PHASES
 from ..dynamics import energy
 from ._linesearch import one_point_zoom

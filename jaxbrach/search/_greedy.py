@@ -71,15 +71,12 @@ comparable to the thesis's one-at-a-time loop.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import json
 import math
 import operator
-import signal
-import sys
 import time
-from collections.abc import Callable, Generator, Iterator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -644,91 +641,3 @@ def checkpoint_every(target: str | Path | Callable[[SearchState], None],
     return _Throttled(lambda st: save_search_state(path, st), float(every_s), clock)
 
 
-class StopFlag:
-    """Callable as ``should_stop``: True once a signal arrived (``signum`` says which)."""
-
-    def __init__(self):
-        self.signum: int | None = None
-
-    def __call__(self) -> bool:
-        return self.signum is not None
-
-
-@contextlib.contextmanager
-def stop_on_signals(signals=(signal.SIGINT, signal.SIGTERM)) -> Iterator[StopFlag]:
-    """Within the block, SIGINT/SIGTERM set a :class:`StopFlag` instead of killing the
-    process (a second SIGINT raises KeyboardInterrupt, for a hung evaluator); the old
-    handlers are restored on exit. Main thread only (a Python restriction)."""
-    flag = StopFlag()
-
-    def handler(signum, frame):
-        from .._interrupt import acknowledge
-
-        acknowledge(signum)  # the CLI's watchdog: Python code has seen it
-        if flag.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        flag.signum = signum
-
-    old: dict[int, Any] = {}
-    try:
-        for sig in signals:
-            old[sig] = signal.signal(sig, handler)
-        yield flag
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, signal.SIG_DFL if h is None else h)
-
-
-class ProgressLine:
-    """A one-line stderr progress display, usable as ``progress``.
-
-    Shows round, column/row (joint name if ``joint_names`` is given), current cost,
-    rollouts and elapsed seconds, redrawn with "\\r" at most every ``interval_s`` (the
-    final state is always drawn); :meth:`close` ends the line. Disabled when the stream
-    is not a TTY unless ``force``.
-    """
-
-    def __init__(self, stream=None, *, joint_names=None, interval_s: float = 0.1,
-                 force: bool = False, clock: Callable[[], float] = time.monotonic):
-        self.stream = sys.stderr if stream is None else stream
-        self.joint_names = None if joint_names is None else list(joint_names)
-        self.interval_s, self.clock = interval_s, clock
-        isatty = getattr(self.stream, "isatty", None)
-        self.enabled = bool(force or (callable(isatty) and isatty()))
-        self._last: float | None = None
-        self._width = 0
-        self._open = False
-
-    def format(self, state: SearchState, info: dict) -> str:
-        row = info["row"]
-        names = self.joint_names
-        joint = names[row] if names is not None and row < len(names) else str(row)
-        end = "  done" if state.done else ("  interrupted" if state.interrupted else "")
-        return (f"round {info['round']}  col {info['col']} row {joint}  "
-                f"cost {state.cost:.6g}  rollouts {state.rollouts}  "
-                f"{state.wall_time_s:.1f} s{end}")
-
-    def __call__(self, state: SearchState, info: dict) -> None:
-        if not self.enabled:
-            return
-        now = self.clock()
-        final = state.done or state.interrupted
-        if not final and self._last is not None and now - self._last < self.interval_s:
-            return
-        self._last = now
-        text = self.format(state, info)
-        self.stream.write("\r" + text + " " * max(0, self._width - len(text)))
-        self.stream.flush()
-        self._width, self._open = len(text), True
-
-    def close(self) -> None:
-        if self._open:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._open = False
-
-    def __enter__(self) -> ProgressLine:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

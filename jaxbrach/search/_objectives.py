@@ -78,8 +78,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from .._devices import shard_batch
-from .._startup import release_memory
+from ..backend import release_memory, shard_batch
 from ..control import desired_angles, open_loop
 from ..dynamics import energy, link_frames, palm
 from ..sim import RK4, Control, Trajectory, held_rk4_step, simulate, vector_field
@@ -338,7 +337,7 @@ def make_evaluator(problem: SearchProblem, stage: Stage, *, fast: bool = True) -
     (the greedy protocol: one point adjusted by several steps). Non-finite or blown-up
     rollouts cost ``+inf``. The batch is vmapped under one jit, compiled once per batch
     size B (keep B constant in a search), and split over the devices
-    (``_devices.shard_batch``).
+    (``backend.shard_batch``).
 
     ``fast=False`` rolls every candidate out from t = 0 and applies :func:`stage_cost`.
     ``fast=True`` uses that the column's B-spline basis is zero before its first knot:

@@ -44,13 +44,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compile import gradient_options
-from .._devices import device_count, padded_size, shard_batch
+from .._configs import display_path as _rel
 from .._errors import ConfigError
+from ..backend import device_count, gradient_options, padded_size, shard_batch
 from ..experiments import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
 from ..io import atomic_write_text, prepare_output_dir, write_json
 from ._batch import greedy_runs
-from ._compare import _rel
 from ._gradient import _build, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
 from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem, search_as_run
@@ -91,7 +90,7 @@ def _weights(stage, point: dict[str, float]) -> tuple[float, float, float]:
 def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int,
                       reporter: Reporter | None = None):
     """LBFGSB over every grid point at once, stage after stage; (G, J, n) points. The
-    grid is split over the devices (``_devices.shard_batch``; padded with copies of its
+    grid is split over the devices (``backend.shard_batch``; padded with copies of its
     last point, dropped at the end)."""
     init, step, _ = _build(problem, "lbfgsb", 1e-6, 1e-6)  # jitted below, options and all
     n_grid = len(points)

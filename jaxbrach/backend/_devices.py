@@ -17,8 +17,8 @@ result. One device: the function is called as it is. The same code therefore use
 
 Each device runs the single-device program on a narrower batch, so results equal the
 single-device ones to rounding: bitwise for the greedy search's candidate costs
-(tests/test_devices.py), while XLA may vectorise another batch width differently (a free
-9-link rollout of 400 steps at B = 256 differed by 1.2e-13 rad, scripts/bench_devices.py).
+(tests/test_devices.py), while XLA may vectorise another batch width differently
+(scripts/bench_devices.py measures it).
 """
 
 from __future__ import annotations

@@ -45,88 +45,56 @@ config or input file (not a changed budget).
 from __future__ import annotations
 
 import csv
-import dataclasses
 import hashlib
 import io
 import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .._configs import display_path, resolve_config, shipped_dir
-from .._devices import device_count
+from .._configs import display_path
 from .._errors import ConfigError
-from .._startup import drop_compiled_programs
-from .._toml import MAX_STEPS, read_json, read_toml
-from ..control import fit_control_points, save_control_points
+from .._interrupt import stop_on_signals
+from .._toml import read_json, read_toml
+from ..backend import device_count, drop_compiled_programs
+from ..control import save_control_points
 from ..experiments import (
     TABLE_81,
     TABLE_HEAD,
     TABLE_NOTE,
-    FreeSwingConfig,
     experiment_control,
     experiment_trajectory,
     format_beyond,
     half_step_rollout,
     half_step_trajectory,
-    joint_report,
-    load_experiment,
-    located_features,
     spin_note,
     table_cells,
     write_run,
 )
 from ..io import atomic_write_text, prepare_output_dir, write_json
-from ._batch import gradient_runs, greedy_runs
-from ._greedy import stop_on_signals
-from ._objectives import rollout, rollout_control
-from ._problem import STRATEGIES, SearchProblem, load_problem, search_as_run
-from ._progress import Reporter
-from ._run import RunResult, load_checkpoint
-
-_THESIS_ROWS = {  # (model, method key) -> Table 8.1 row (experiments._report.TABLE_81)
-    ("three_link", "free_swing"): "3-Link FreeSwing", ("three_link", "tailored"):
-    "3-Link Tailored", ("three_link", "phc"): "3-Link Heuristic",
-    ("nine_link", "free_swing"): "9-Link FreeSwing", ("nine_link", "tailored"):
-    "9-Link Tailored Normal", ("nine_link", "phc"): "9-Link Heuristic PHC",
-    ("nine_link", "fhc"): "9-Link Heuristic FHC", ("nine_link", "pfhc"): "9-Link Heuristic PFHC",
-}
-#: Table 8.1 rows: (model, method key) -> (thesis row, E_k [J], E_p [m])
-THESIS_TABLE = {k: (row.split(" ", 1)[1], *TABLE_81[row][:2])
-                for k, row in _THESIS_ROWS.items()}
-
-
-def thesis_row(model: str, label: str, key: str, start: str = "zeros") -> str:
-    """The Table 8.1 row of a compare method: the free swing, tailored control and the
-    greedy searches from zero torque (the thesis's own runs, §8.3); ``""`` for the rest."""
-    if label in ("free_swing", "tailored") or (label.endswith("_greedy") and start == "zeros"):
-        return _THESIS_ROWS.get((model, key), "")
-    return ""
-
-
-@dataclass(frozen=True)
-class Budget:
-    """Search budgets: greedy rounds per stage, gradient steps per stage."""
-
-    max_rounds: int | None   # None: the config's max_rounds
-    max_steps: int
-
-    @staticmethod
-    def of(quick: bool) -> Budget:
-        return Budget(max_rounds=2, max_steps=10) if quick else Budget(None, 60)
-
-
-def search_config_path(ref: str) -> Path:
-    """A search config path, or a model name resolved to configs/search/<name>.toml."""
-    return resolve_config(ref, "search", field="<config>",
-                          expected="a search .toml file or a model name")
-
-
-def strategies_in(path: Path) -> list[str]:
-    data = read_toml(path).data
-    return [s for s in STRATEGIES if s in data]
+from ..search import (
+    STRATEGIES,
+    Budget,
+    Reporter,
+    RunResult,
+    SearchProblem,
+    gradient_runs,
+    greedy_runs,
+    load_checkpoint,
+    load_problem,
+    method_features,
+    refused_note,
+    rollout,
+    rollout_control,
+    run_features,
+    search_as_run,
+    search_config_path,
+    strategies_in,
+    tailored_experiment,
+    tailored_points,
+    thesis_row,
+)
 
 
 def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:
@@ -140,8 +108,8 @@ def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:
             files.append(str(Path(cfg.source).parent / sref))
     out = {}
     for f in files:
-        if f and _rel(Path(f)) not in out:
-            out[_rel(Path(f))] = hashlib.sha256(Path(f).read_bytes()).hexdigest()
+        if f and display_path(Path(f)) not in out:
+            out[display_path(Path(f))] = hashlib.sha256(Path(f).read_bytes()).hexdigest()
     return out
 
 
@@ -222,97 +190,6 @@ def _load_result(path: Path) -> dict:
     return t.data
 
 
-def refused_note(row: dict) -> str:
-    """A plain-words flag for a search that ended on an infinite cost: its last stage
-    refused every control it tried (blown up, or not resolved by the step:
-    ``_objectives.unresolved``), so its row replays control points no objective accepted;
-    ``""`` otherwise (also for the free swing and tailored rows, whose cost is nan)."""
-    if float(row["final_cost"]) != float("inf"):
-        return ""
-    refused = [k for k, c in row.get("stage_costs", {}).items() if float(c) == float("inf")]
-    return (f"no accepted control: every rollout of {', '.join(refused) or 'its last stage'} "
-            "refused (blown up or unresolved by the step)")
-
-
-def tailored_points(problem: SearchProblem, tailored) -> tuple[np.ndarray, dict]:
-    """The tailored run's torques fitted onto the problem's control points (§7.1);
-    ``tailored`` an experiment (:func:`tailored_experiment`) or its file."""
-    cfg = tailored if isinstance(tailored, FreeSwingConfig) else load_experiment(tailored)
-    traj = experiment_trajectory(cfg)
-    cp = fit_control_points(traj.t, traj.tau[:, list(problem.joints)], problem.n_points,
-                            (0.0, problem.duration), problem.joints, problem.model.name)
-    lim = np.asarray([float(problem.model.torque_limit[j]) for j in problem.joints])
-    pts = np.clip(np.asarray(cp.points, float), -lim[:, None], lim[:, None])
-    return pts, {"made_by": "control-point transfer of the tailored run (thesis §7.1)",
-                 "config": _rel(Path(cfg.source))}
-
-
-def _same_start(a: FreeSwingConfig, b: FreeSwingConfig) -> str:
-    """"" if ``a`` and ``b`` start alike on the same scene, else the first difference."""
-    sa, sb = a.scene, b.scene
-    for name in ("target_bar", "rear_bar", "grasp_radius", "alert_radius", "alert_angle"):
-        x, y = np.asarray(getattr(sa, name)), np.asarray(getattr(sb, name))
-        if x.shape != y.shape or not np.allclose(x, y, rtol=0, atol=1e-9):
-            return f"scene.{name} {np.round(x, 6).tolist()} (search: {np.round(y, 6).tolist()})"
-    for name in ("q0", "qd0"):
-        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
-        if not np.allclose(x, y, rtol=0, atol=1e-9):
-            return f"initial pose/velocity {np.round(np.degrees(x), 4).tolist()} deg"
-    if a.model.name != b.model.name:
-        return f"model {a.model.name}"
-    return ""
-
-
-def tailored_experiment(problem: SearchProblem) -> FreeSwingConfig:
-    """The experiment of compare's ``tailored`` row, on the search config's scene.
-
-    ``[search] tailored`` given: that experiment, refused (:class:`ConfigError`) unless it
-    starts on the search's scene with its pose and model. Otherwise the shipped
-    ``configs/experiments/tailored_<model>.toml`` (its controller, duration and dt) played
-    from the search's start: its model, pose, velocities and scene (bars, radii). A
-    search config's step (``[solver]`` or ``--dt``: ``problem.step_given``) replaces the
-    tailored run's where it is the finer one: the tailored run never steps coarser than
-    its own experiment, at whose step its phase machine and PD gains are converged
-    (``results/convergence.md``).
-    """
-    start = problem.experiment
-    if problem.tailored_path:
-        cfg = load_experiment(problem.tailored_path)
-        diff = _same_start(cfg, start)
-        if diff:
-            raise ConfigError(problem.source, "search.tailored", f"a tailored experiment on "
-                              f"the scene and start of search.start_from ({start.source}); "
-                              f"{Path(cfg.source).name} has {diff}", Path(cfg.source).name)
-    else:
-        cfg = load_experiment(shipped_dir("experiments") / f"tailored_{start.model.name}.toml")
-        cfg = dataclasses.replace(cfg, model=start.model, model_path=start.model_path,
-                                  scene=start.scene, q0=start.q0, qd0=start.qd0)
-    if problem.step_given and problem.dt < cfg.dt:
-        if cfg.duration / problem.dt > MAX_STEPS:
-            raise ConfigError(problem.source, "solver.dt_s", f"a step giving at most "
-                              f"{MAX_STEPS} steps over the tailored run's {cfg.duration} s",
-                              problem.dt)
-        cfg = dataclasses.replace(cfg, dt=problem.dt)
-    return cfg
-
-
-def _features(problem: SearchProblem, traj, points) -> dict:
-    return run_features(problem.model, problem.scene, traj, 0.0,
-                        rollout_control(problem, points))
-
-
-def run_features(model, scene, traj, release: float, control=None) -> dict:
-    """Table 8.1 figures of a rollout plus its fastest joint and excursions beyond the
-    joint ranges (``experiments._report.joint_report``), from the release to the grasp;
-    with ``control`` (what ``traj`` was simulated with) the grasp and closest approach
-    are located between samples (``experiments._free_swing.located_features``)."""
-    f, _ = located_features(model, scene, traj, release, control)
-    out = {k: (v if k == "events" else bool(v) if k == "grasped" else float(v))
-           for k, v in f.items()}
-    t_end = out["grasp_time_s"] if out["grasped"] else float(traj.t[-1])
-    return {**out, **joint_report(model, traj, release, t_end)}
-
-
 def _history(rec: dict) -> tuple[list, list]:
     """A method's objective history over its stages, on one x axis, and the x of each
     stage's end: greedy x counts the rollouts the one-at-a-time rule needs (its history's
@@ -334,9 +211,6 @@ def _thin(history: list) -> list:
         return history
     idx = np.unique(np.linspace(0, len(history) - 1, HISTORY_POINTS).round().astype(int))
     return [history[i] for i in idx]
-
-
-_rel = display_path
 
 
 def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
@@ -363,7 +237,7 @@ def _write_method(out: Path, problem: SearchProblem, label: str, res: RunResult,
     rec = res.to_json()
     for st in rec["stages"]:  # the history is for plotting: at most HISTORY_POINTS entries
         st["history"] = _thin(st["history"])
-    rec = {**rec, "label": label, "features": _features(problem, traj, res.points),
+    rec = {**rec, "label": label, "features": method_features(problem, traj, res.points),
            "rollouts": res.rollouts, "wall_time_s": res.wall_time_s,
            "final_cost": res.final_cost,
            **{k: summary[k] for k in ("integration", "half_step_check", "warnings")
@@ -411,7 +285,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     model = p0.model.name
     budget = budget or Budget.of(quick)
     tailored = tailored_experiment(p0)  # on the search's scene (issue 13)
-    settings = {"config": _rel(path), "quick": quick,
+    settings = {"config": display_path(path), "quick": quick,
                 "greedy_max_rounds": budget.max_rounds or p0.greedy.max_rounds,
                 "gradient_max_steps": budget.max_steps, "inputs": _inputs(p0, tailored),
                 "devices": device_count()}  # the gradient batches' rounding depends on it
@@ -454,7 +328,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                 grad_jobs[label] = (problems[s], method, x0)
         # every greedy run in lockstep, then the gradient runs as one batch
         # the greedy phase's programs are dropped before the gradient batches compile
-        # (_startup.drop_compiled_programs; the batches share their evaluation program);
+        # (backend.drop_compiled_programs; the batches share their evaluation program);
         # not after the last: writing the methods' runs then compiled ~9 s of programs
         # again for no lower peak
         drop_compiled_programs()
@@ -474,7 +348,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                     rec = _refresh(out, prob, label, rec, start)
             else:
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
-                        "config": _rel(path), "start": start,
+                        "config": display_path(path), "start": start,
                         **({"start_from": prov_tail} if start == "tailored" else {})}
                 res = results.get(label)
                 if res is None or res.interrupted:
@@ -528,7 +402,7 @@ def _refresh(out: Path, prob: SearchProblem, label: str, rec: dict, start: str) 
     reporting (labels, thesis row, joint report); the search is not rerun."""
     prov = {"made_by": f"jaxbrach compare: {rec['method']} search, strategy {prob.strategy} "
             "(run directory refreshed on --resume from its result.json)",
-            "config": _rel(prob.source), "start": start}
+            "config": display_path(prob.source), "start": start}
     res = RunResult.from_json(rec)
     return _write_method(out, prob, label, res, prov)
 
@@ -622,7 +496,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
     limits = p0.limits is not None
     md = [f"# jaxbrach compare: {model}{' with joint limits' if limits else ''}"
           f"{' (quick)' if quick else ''}", "",
-          f"Search config `{_rel(p0.source)}`; control interval [0, {p0.duration}] s with "
+          f"Search config `{display_path(p0.source)}`; control interval [0, {p0.duration}] s with "
           f"{p0.n_points} control points per actuated joint, dt {p0.dt} s (the tailored "
           f"row: {tailored_dt} s, its experiment's step). Every search is "
           "scored on its strategy's exact objective (final objective: the exact cost of its "
