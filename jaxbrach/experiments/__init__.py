@@ -15,6 +15,7 @@ from ._accuracy import (
 )
 from ._animation import animate_run
 from ._free_swing import (
+    THESIS_FREE_SWING,
     ExperimentConfig,
     FreeSwingConfig,
     experiment_control,
@@ -34,8 +35,8 @@ from ._free_swing import (
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, format_beyond, format_energy, joint_report, spin_note, table81_row
 
-__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "ExperimentConfig", "FreeSwingConfig",
-           "accuracy_line", "accuracy_warning", "animate_run", "energy_series",
+__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING", "ExperimentConfig",
+           "FreeSwingConfig", "accuracy_line", "accuracy_warning", "animate_run", "energy_series",
            "experiment_control", "experiment_trajectory", "format_beyond", "format_energy",
            "half_step_check", "half_step_rollout", "half_step_trajectory", "joint_report",
            "load_experiment", "load_free_swing", "located_features", "palm_distance_series",

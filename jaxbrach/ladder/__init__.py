@@ -7,6 +7,7 @@
 * ``find_gait`` — a periodic gait by least squares on the return map (``_gait``).
 """
 
+from ._batch import traverse_tailored
 from ._config import LadderConfig, SwingPlan, ladder_path, load_ladder
 from ._gait import find_gait, write_gait
 from ._reroot import (
@@ -28,4 +29,4 @@ __all__ = ["Catch", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Tra
            "angular_momentum", "brachiate", "catch", "catch_state", "find_gait",
            "kinetic_energy", "ladder_path", "load_ladder", "map_state", "measure_traverse",
            "mirror_map", "permuted", "reroot", "run_swing", "run_traverse", "traverse_series",
-           "write_gait"]
+           "traverse_tailored", "write_gait"]
