@@ -4,7 +4,7 @@ greedy FHC ``jaxbrach sweep``.
 
 Runs ``compare`` with the shipped search config in a fresh process (so every
 compilation is counted), then writes results/bench/compare.md: the whole run's wall time
-against the target (issue 11: the full 9-link compare, compile included, under 3 minutes
+against the target (the full 9-link compare, compile included, under 3 minutes
 on 2 cores), each method's share, the machine's load and the process's cpu/wall (a run
 that got less than its cores is slower than the machine allows: re-run it on a quiet
 machine) and its peak resident memory (target under 1.5 GB). Progress lines go to stderr
@@ -13,7 +13,7 @@ throughout, as for a user.
 ``--sweep``: ``sweep(nine_link, distance=30,100,300,1000 x gesture=0.3,1,3,10,
 strategy="fhc", gradient=False)`` (the 16 greedy searches in lockstep, as
 ``jaxbrach sweep --no-gradient``), written to results/bench/sweep.md against the target
-(issue 11: a 4x4 greedy FHC sweep under 2 minutes).
+(a 4x4 greedy FHC sweep under 2 minutes).
 
 Devices: as ``jaxbrach compare`` runs by default, the CPU split into one host device per
 core (``--devices N`` to choose; ``_startup.configure``), with the persistent compilation
@@ -27,10 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import resource
 import sys
-import time
 from pathlib import Path
 
 import jax
@@ -38,47 +35,35 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 from jaxbrach.commands._compare import compare  # noqa: E402
-from jaxbrach.io import atomic_write_text  # noqa: E402
+from jaxbrach.io import Timed, atomic_write_text, got_cores, machine_lines  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0
 SWEEP_TARGET_S = 120.0
-PEAK_TARGET_MB = 1536.0  # issue 11 §4: the full compare under 1.5 GB
+PEAK_TARGET_MB = 1536.0  # the full compare under 1.5 GB
 SWEEP_GRID = {"distance": [30.0, 100.0, 300.0, 1000.0], "gesture": [0.3, 1.0, 3.0, 10.0]}
 
 
-def peak_mb() -> float:
-    """This process's peak resident memory so far, MB (Linux reports ru_maxrss in KB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
-def cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-
-
-def machine_line(load0, load1, cpu_wall) -> str:
-    return (f"- machine: {os.cpu_count()} logical cores, {platform.platform()}, "
-            f"jax {jax.__version__}, {jax.device_count()} device(s); load average (1 min) "
-            f"at start {load0[0]:.2f}, at end {load1[0]:.2f}; this process's cpu/wall "
-            f"{cpu_wall:.2f}"
-            + ("" if load0[0] < 2.5 else
-               " (the machine was loaded at the start: this time is slower than the "
-               "machine allows; re-run on a quiet machine)")
-            + (f" (a cpu/wall below {min(2, os.cpu_count() or 1)}: part of the run kept "
-               "fewer cores busy)" if cpu_wall < 0.9 * min(2, os.cpu_count() or 1) else ""))
+def machine_text(t: Timed) -> str:
+    """The machine, its load and the run's cpu/wall (lines of markdown)."""
+    cores = min(2, os.cpu_count() or 1)
+    return "\n".join(machine_lines(t.load_start, t.load_end)) + (
+        f"\n- {jax.device_count()} device(s); this process's cpu/wall {t.cpu_wall:.2f}"
+        + ("" if t.load_start[0] < 2.5 else
+           " (the machine was loaded at the start: this time is slower than the "
+           "machine allows; re-run on a quiet machine)")
+        + ("" if got_cores(t.cpu_wall, cores, 0.9) else
+           f" (below {cores}: part of the run kept fewer cores busy)"))
 
 
 def bench_sweep(quick: bool) -> int:
     from jaxbrach.search._sweep import sweep
 
     out = ROOT / "results" / "runs" / ("bench_sweep" + ("_quick" if quick else ""))
-    load0, c0, t0 = os.getloadavg(), cpu_s(), time.perf_counter()
-    rows = sweep(ROOT / "configs" / "search" / "nine_link.toml", out, SWEEP_GRID,
-                 strategy="fhc", quick=quick, gradient=False)
-    wall = time.perf_counter() - t0
-    cw = (cpu_s() - c0) / wall
-    load1 = os.getloadavg()
+    with Timed() as t:
+        rows = sweep(ROOT / "configs" / "search" / "nine_link.toml", out, SWEEP_GRID,
+                     strategy="fhc", quick=quick, gradient=False)
+    wall = t.wall_s
     grasped = sum(r["grasped"] for r in rows if r["method"] == "greedy")
     tag = ", quick" if quick else ""
     lines = [f"# `jaxbrach sweep` wall time: 4x4 greedy FHC (nine_link{tag})",
@@ -86,7 +71,7 @@ def bench_sweep(quick: bool) -> int:
              f"{' --quick' if quick else ''}` — do not edit. One fresh process, every "
              "compilation included; grid " + ", ".join(f"{k} = {v}" for k, v in
                                                       SWEEP_GRID.items()) + ".", "",
-             machine_line(load0, load1, cw),
+             machine_text(t),
              f"- whole sweep: **{wall:.0f} s** (target: under {SWEEP_TARGET_S:.0f} s) — "
              f"{'MET' if wall < SWEEP_TARGET_S else 'NOT MET'}; greedy grasps at "
              f"{grasped}/16 grid points", ""]
@@ -111,13 +96,10 @@ def main(argv=None) -> int:
     if args.sweep:
         return bench_sweep(args.quick)
     out = ROOT / "results" / "compare" / (args.model + ("_quick" if args.quick else ""))
-    load0 = os.getloadavg()
-    c0, t0 = cpu_s(), time.perf_counter()
-    res = compare(ROOT / "configs" / "search" / f"{args.model}.toml", out, quick=args.quick,
-                  progress=True)
-    wall = time.perf_counter() - t0
-    cw = (cpu_s() - c0) / wall
-    load1 = os.getloadavg()
+    with Timed() as t:
+        res = compare(ROOT / "configs" / "search" / f"{args.model}.toml", out,
+                      quick=args.quick, progress=True)
+    wall, peak = t.wall_s, t.peak_mb
     for npz in out.rglob("*.npz"):  # trajectories stay out of git (see .gitignore)
         npz.unlink()
     rows = res["rows"]
@@ -127,14 +109,14 @@ def main(argv=None) -> int:
              f"{' --quick' if args.quick else ''}` — do not edit. One fresh process, every "
              "compilation included; tables in "
              f"`results/compare/{out.name}/table.md`.", "",
-             machine_line(load0, load1, cw),
-             f"- peak memory (resident, this process): **{peak_mb():.0f} MB** (target: under "
-             f"{PEAK_TARGET_MB:.0f} MB) — {'MET' if peak_mb() < PEAK_TARGET_MB else 'NOT MET'}",
+             machine_text(t),
+             f"- peak memory (resident, this process): **{peak:.0f} MB** (target: under "
+             f"{PEAK_TARGET_MB:.0f} MB) — {'MET' if peak < PEAK_TARGET_MB else 'NOT MET'}",
              f"- whole run: **{wall:.0f} s** " + (
                  f"(target: under {TARGET_S:.0f} s for the full 9-link run) — "
                  f"{'MET' if wall < TARGET_S else 'NOT MET'}"
                  if args.model == "nine_link" and not args.quick else
-                 f"(issue 11 sets a target, {TARGET_S:.0f} s, for the full 9-link run only)")
+                 f"(the target, {TARGET_S:.0f} s, is for the full 9-link run only)")
              + "; greedy searches in "
              "lockstep, gradient runs as one batch (their wall times overlap: each "
              "is the time from its batch's start to its end)", "",

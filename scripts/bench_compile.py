@@ -7,7 +7,7 @@ from the shipped free-swing pose (float64):
 * ``vag``: ``jit(value_and_grad(loss))`` of one rollout with ``remat=True``, ``loss`` the
   sum of squares of the final state, differentiated with respect to the initial pose;
   ``vag b64``: the same vmapped over 64 poses. The ``vag`` cases compile with the options of
-  the package's gradient programs (``jaxbrach._compile.gradient_options``: XLA's LLVM IR
+  the package's gradient programs (``jaxbrach.backend.gradient_options``: XLA's LLVM IR
   emitters on CPU), the ``fwd`` cases with XLA's defaults, as the package does.
 
 Each is traced and lowered (``jax.jit(f).lower``), compiled (``Lowered.compile``) and run
@@ -15,7 +15,9 @@ Each is traced and lowered (``jax.jit(f).lower``), compiled (``Lowered.compile``
 compile, and the program's size: ops in the lowered StableHLO, instructions and fused
 kernels in the optimized HLO. Variants (formulations of ``forward_dynamics``), applied
 while tracing only, interleaved in the same rounds: ``today`` (the package) and ``prev``
-(the dynamics before issue 11: ``scripts/_previous_dynamics.py``); on request
+(the n x n formulation of libm sin/cos at revision ``--previous REV``, default
+``PREVIOUS``, checked out from git by ``jaxbrach.io.module_at_revision``; skipped with a
+note where the checkout lacks it, e.g. a shallow clone); on request
 (``--variants today,prev,no jvp,no solve jvp``) also ``no jvp`` (today's without the
 ``custom_jvp`` of ``link_trig``) and ``no solve jvp`` (today's without that of the tree
 solve).
@@ -31,9 +33,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -46,20 +46,20 @@ import numpy as np  # noqa: E402
 
 import jaxbrach  # noqa: E402
 import jaxbrach.sim._integrate as integ  # noqa: E402
-from jaxbrach._compile import gradient_options  # noqa: E402
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import machine_info  # noqa: E402
+from jaxbrach.backend import gradient_options  # noqa: E402
+from jaxbrach.io import (  # noqa: E402
+    Timed,
+    atomic_write_text,
+    machine_lines,
+    md_table,
+    module_at_revision,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
 N_STEPS = 240
 BATCH = 64
 CASES = ("fwd", "fwd b64", "vag", "vag b64")
-
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+PREVIOUS = "5a9824b"  # the last revision with the n x n formulation of libm sin/cos
 
 
 def _patched(module: str, attr: str, *args, **kwargs):
@@ -86,11 +86,15 @@ def _without_solve_jvp(*args, **kwargs):
     return _patched("jaxbrach.dynamics._linalg", "_tree_solve", *args, **kwargs)
 
 
-def variants() -> dict:
-    from _previous_dynamics import previous_forward_dynamics
-
-    return {"today": None, "prev": previous_forward_dynamics, "no jvp": _without_custom_jvp,
-            "no solve jvp": _without_solve_jvp}
+def variants(previous: str) -> dict:
+    """Name -> ``forward_dynamics`` replacement (None: today's); ``prev`` only if
+    revision ``previous`` is in this checkout."""
+    out = {"today": None, "no jvp": _without_custom_jvp, "no solve jvp": _without_solve_jvp}
+    mod, note = module_at_revision(previous, "dynamics._dynamics")
+    print(f"prev: {note}", flush=True)
+    if mod is not None:
+        out["prev"] = mod.forward_dynamics
+    return out
 
 
 def program(model, case: str):
@@ -129,12 +133,11 @@ def measure(model, case: str, fd) -> dict:
     if fd is not None:
         integ.forward_dynamics = fd
     try:
-        c0, t0 = _cpu(), time.perf_counter()
         opts = gradient_options() if case.startswith("vag") else {}
-        lowered = jax.jit(fn, compiler_options=opts).lower(x)
-        c1, t1 = _cpu(), time.perf_counter()
-        compiled = lowered.compile()
-        c2, t2 = _cpu(), time.perf_counter()
+        with Timed() as lower:
+            lowered = jax.jit(fn, compiler_options=opts).lower(x)
+        with Timed() as comp:
+            compiled = lowered.compile()
     finally:
         integ.forward_dynamics = orig
         jax.clear_caches()
@@ -145,8 +148,8 @@ def measure(model, case: str, fd) -> dict:
         jax.block_until_ready(compiled(x))
         runs.append(time.perf_counter() - t)
     hlo = compiled.as_text()
-    return {"lower_s": t1 - t0, "lower_cpu": c1 - c0, "compile_s": t2 - t1,
-            "compile_cpu": c2 - c1, "run_s": statistics.median(runs),
+    return {"lower_s": lower.wall_s, "lower_cpu": lower.cpu_s, "compile_s": comp.wall_s,
+            "compile_cpu": comp.cpu_s, "run_s": statistics.median(runs),
             "stablehlo_ops": sum(1 for line in lowered.as_text().splitlines() if " = " in line),
             "hlo_instr": sum(1 for line in hlo.splitlines() if " = " in line),
             "fusions": len(re.findall(r"= \S+ fusion\(", hlo)),
@@ -159,18 +162,20 @@ def main(argv=None) -> int:
     ap.add_argument("--models", default="three_link,nine_link")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--variants", default="today,prev")
+    ap.add_argument("--previous", default=PREVIOUS, metavar="REV",
+                    help=f"revision of the 'prev' variant (default {PREVIOUS})")
     ap.add_argument("--extra", action="append", default=[], metavar="NAME=MODULE:FUNC",
                     help="one more forward_dynamics to compare (an importable function)")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "compile.md"))
     args = ap.parse_args(argv)
-    allv = variants()
+    allv = variants(args.previous)
     for spec in args.extra:
         import importlib
 
         name, target = spec.split("=")
         mod, func = target.split(":")
         allv[name] = getattr(importlib.import_module(mod), func)
-    names = args.variants.split(",")
+    names = [v for v in args.variants.split(",") if v in allv or v != "prev"]
     models = {m: jaxbrach.load_model(m) for m in args.models.split(",")}
     cases = args.cases.split(",")
     load0 = os.getloadavg()
@@ -194,23 +199,23 @@ def main(argv=None) -> int:
     def mn(key, m, case, v):
         return min(d[key] for d in res[m, case, v])
 
-    rows = ["| model | case | variant | lower s (min / med) | compile s (min / med) "
-            "| compile cpu s (med) | run ms (med) | StableHLO ops | HLO instr | fusions |",
-            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = []
     for m in models:
         for case in cases:
             for v in names:
                 d = res[m, case, v][0]
-                rows.append(
-                    f"| {m} | {case} | {v} | {mn('lower_s', m, case, v):.2f} / "
-                    f"{med('lower_s', m, case, v):.2f} | {mn('compile_s', m, case, v):.2f} / "
-                    f"{med('compile_s', m, case, v):.2f} | {med('compile_cpu', m, case, v):.2f} "
-                    f"| {med('run_s', m, case, v) * 1e3:.1f} | {d['stablehlo_ops']} | "
-                    f"{d['hlo_instr']} | {d['fusions']} |")
+                rows.append([m, case, v, f"{mn('lower_s', m, case, v):.2f} / "
+                             f"{med('lower_s', m, case, v):.2f}",
+                             f"{mn('compile_s', m, case, v):.2f} / "
+                             f"{med('compile_s', m, case, v):.2f}",
+                             f"{med('compile_cpu', m, case, v):.2f}",
+                             f"{med('run_s', m, case, v) * 1e3:.1f}", d["stablehlo_ops"],
+                             d["hlo_instr"], d["fusions"]])
+    table = md_table(["model", "case", "variant", "lower s (min / med)", "compile s (min / med)",
+                      "compile cpu s (med)", "run ms (med)", "StableHLO ops", "HLO instr",
+                      "fusions"], rows, left=3)
     ratio = []
     if "prev" in names and "today" in names:
-        ratio = ["| model | case | (lower + compile) today / prev, med | run today / prev, med "
-                 "| max abs diff of outputs |", "|---|---|---:|---:|---:|"]
         for m in models:
             for case in cases:
                 tot = {v: med("lower_s", m, case, v) + med("compile_s", m, case, v)
@@ -221,27 +226,29 @@ def main(argv=None) -> int:
                 diff = max(float(np.max(np.abs(np.asarray(x) - np.asarray(y))))
                            for x, y in zip(a, b) if np.asarray(x).dtype.kind == "f"
                            and np.all(np.isfinite(np.asarray(y))))
-                ratio.append(f"| {m} | {case} | {tot['today'] / tot['prev']:.2f} | {run:.2f} "
-                             f"| {diff:.1e} |")
-    info = machine_info()
+                ratio.append([m, case, f"{tot['today'] / tot['prev']:.2f}", f"{run:.2f}",
+                              f"{diff:.1e}"])
+    ratio_table = md_table(["model", "case", "(lower + compile) today / prev, med",
+                            "run today / prev, med", "max abs diff of outputs"], ratio,
+                           left=2) if ratio else (
+        f"(no `prev` rows: revision {args.previous} is not in this checkout)"
+        if "prev" not in allv else "")
     opts_text = _options_text(gradient_options())
     md = f"""# Compile and run time of jit(simulate): today's dynamics vs the previous ones
 
 Generated by `python scripts/bench_compile.py` — do not edit. {N_STEPS} RK4 steps, float64,
 batch {BATCH} for the `b64` cases; `vag` = `value_and_grad` with `remat=True`, compiled with
-the package's gradient options (`jaxbrach._compile.gradient_options`: {opts_text}),
+the package's gradient options (`jaxbrach.backend.gradient_options`: {opts_text}),
 the `fwd` cases with XLA's defaults. Variants
 interleaved in {args.rounds} rounds in one process (order alternating per round); `today` is
-the package's `forward_dynamics`, `prev` the one before issue 11 (n x n matrices of libm
-sin/cos). Compile cpu = process CPU time (all threads) during `Lowered.compile()`.
+the package's `forward_dynamics`, `prev` the one at revision {args.previous} (n x n matrices
+of libm sin/cos). Compile cpu = process CPU time (all threads) during `Lowered.compile()`.
 
-- CPU: {info['cpu']}, {info['cores']} logical cores; jax {info['jax']}, jaxlib {info['jaxlib']}
-- load average (1, 5, 15 min) at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end
-  {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} (shared machine)
+{chr(10).join(machine_lines(load0, load1))}
 
-{chr(10).join(rows)}
+{table}
 
-{chr(10).join(ratio)}
+{ratio_table}
 """
     atomic_write_text(args.out, md)
     print(md)

@@ -1,5 +1,5 @@
 """Batched work on one device against the same work split over N host devices
-(``_devices.shard_batch``; issue 11 §2), written to ``results/bench/devices.md``.
+(``jaxbrach.backend.shard_batch``), written to ``results/bench/devices.md``.
 
 One process with ``--xla_force_host_platform_device_count=N``: each case is compiled for
 one device (the reference) and for N, and the two are timed interleaved, ``--repeats``
@@ -10,8 +10,7 @@ min(ref) / min(N), and each side's cpu/wall; a speed-up whose sharded side did n
 its cores (cpu/wall below 0.8 N) or whose reference did not get one (below 0.8) is
 printed as invalid. The machine's load average is printed beside, and the largest
 difference between the two results (the devices' programs see batches of another width,
-which XLA may vectorise differently: a free 9-link rollout of 400 steps differed by
-1.2e-13 rad at B = 256, the candidates' costs not at all at B = 10).
+which XLA may vectorise differently).
 
     python scripts/bench_devices.py [--devices 2] [--repeats 7]
 """
@@ -21,19 +20,10 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "bench" / "devices.md"
-
-
-def _time(f, args) -> tuple[float, float]:
-    import jax
-
-    w, c = time.perf_counter(), time.process_time()
-    jax.block_until_ready(f(*args))
-    return time.perf_counter() - w, time.process_time() - c
 
 
 def main() -> None:
@@ -51,6 +41,7 @@ def main() -> None:
 
     import jaxbrach as jb
     from jaxbrach.backend import shard_batch
+    from jaxbrach.io import atomic_write_text, got_cores, md_table, timed_call
     from jaxbrach.search._objectives import _fast_costs, rollout
     from jaxbrach.search._problem import load_problem
 
@@ -84,12 +75,12 @@ def main() -> None:
         r = {1: [], n: []}
         for _ in range(a.repeats):
             for k, g in ((1, one), (n, many)):
-                r[k].append(_time(g, args))
+                r[k].append(timed_call(lambda g=g: jax.block_until_ready(g(*args)))[1])
         row = {"case": name, "load": os.getloadavg()[0], "diff": diff}
         for k in (1, n):
-            w = sorted(t for t, _ in r[k])
-            row[k] = (w[0], w[len(w) // 2], float(np.median([c / t for t, c in r[k]])))
-        valid = row[1][2] >= 0.8 and row[n][2] >= 0.8 * n
+            w = sorted(t.wall_s for t in r[k])
+            row[k] = (w[0], w[len(w) // 2], float(np.median([t.cpu_wall for t in r[k]])))
+        valid = got_cores(row[1][2]) and got_cores(row[n][2], n)
         row["speedup"] = row[1][0] / row[n][0]
         row["valid"] = valid
         rows.append(row)
@@ -97,18 +88,16 @@ def main() -> None:
     lines = ["# One device against N host devices (scripts/bench_devices.py)", "",
              f"CPU, float64, {n} forced host devices in one process, {a.repeats} interleaved "
              f"repeats. Wall times in s; max |N devices - 1 device| of the results.", "",
-             f"| case | 1 device min / median | cpu/wall | {n} devices min / median | "
-             "cpu/wall | speed-up | max difference | load avg |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        sp = f"{r['speedup']:.2f}" + ("" if r["valid"] else " **invalid** (cores not got)")
-        lines.append(f"| {r['case']} | {r[1][0]:.4f} / {r[1][1]:.4f} | {r[1][2]:.2f} | "
-                     f"{r[n][0]:.4f} / {r[n][1]:.4f} | {r[n][2]:.2f} | {sp} | "
-                     f"{r['diff']:.1e} | {r['load']:.1f} |")
-    lines += ["", "Re-run on a quiet machine: under load a speed-up is marked invalid when "
-              "a side did not get its cores.", ""]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines))
+             md_table(["case", "1 device min / median", "cpu/wall",
+                       f"{n} devices min / median", "cpu/wall", "speed-up", "max difference",
+                       "load avg"],
+                      [[r["case"], f"{r[1][0]:.4f} / {r[1][1]:.4f}", f"{r[1][2]:.2f}",
+                        f"{r[n][0]:.4f} / {r[n][1]:.4f}", f"{r[n][2]:.2f}",
+                        f"{r['speedup']:.2f}" + ("" if r["valid"] else " **invalid**"),
+                        f"{r['diff']:.1e}", f"{r['load']:.1f}"] for r in rows]),
+             "", "A speed-up is **invalid** when a side did not get its cores (re-run on a "
+             "quiet machine).", ""]
+    atomic_write_text(OUT, "\n".join(lines))
     print("\n".join(lines))
 
 

@@ -1,6 +1,6 @@
 """The gradient runs of the 9-link compare: one vmapped batch against runs one after
-another and runs spread over two host devices, rematerialisation on and off (issue 11
-§3-4), written to results/bench/gradient_runs.md.
+another and runs spread over two host devices, rematerialisation on and off, written
+to results/bench/gradient_runs.md.
 
 Problem: configs/search/nine_link.toml, the LBFGSB stage 1 of every LBFGSB run of
 ``jaxbrach compare nine_link`` (PHC SFD, FHC, PFHC SFD; each from zero torque and from
@@ -46,10 +46,8 @@ os.environ["XLA_FLAGS"] = " ".join(
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
-import resource  # noqa: E402
 import statistics  # noqa: E402
 import threading  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import jax  # noqa: E402
@@ -58,11 +56,15 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import (  # noqa: E402
-    machine_info,
+from jaxbrach.io import (  # noqa: E402
+    Timed,
+    atomic_write_text,
+    got_cores,
+    machine_lines,
+    md_table,
     process_memory_mb,
     reset_peak_memory,
+    rotated,
 )
 from jaxbrach.search import (  # noqa: E402
     _gradient,  # noqa: E402
@@ -81,16 +83,6 @@ VARIANTS = (("2 devices, remat", "devices", True, 2), ("2 devices, no remat", "d
             ("vmap, remat", "vmap", True, 2), ("alone, remat", "alone", True, 1),
             ("alone, no remat", "alone", False, 1))
 
-
-def cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-
-
-def peak_mb() -> float:
-    """The resident high-water mark, MB (``ru_maxrss`` where /proc is not available)."""
-    hwm = process_memory_mb("VmHWM")
-    return hwm if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def jobs_of(config: Path) -> dict:
@@ -164,19 +156,15 @@ def main(argv=None) -> int:
     first, peak, results, evals = {}, {}, {}, {}
     load0 = os.getloadavg()
     for r in range(args.rounds):
-        order = list(VARIANTS) if r == 0 else [VARIANTS[(i + r) % len(VARIANTS)]
-                                               for i in range(len(VARIANTS))]
-        for name, kind, remat, _ in order:
+        for name, kind, remat, _ in rotated(VARIANTS, r):
             if r == 0:
                 reset_peak_memory()
-            load = os.getloadavg()[0]
-            c0, t0 = cpu_s(), time.perf_counter()
-            res = run_variant(kind, remat, jobs, args.steps)
-            wall = time.perf_counter() - t0
-            cw = (cpu_s() - c0) / wall
+            with Timed() as t:
+                res = run_variant(kind, remat, jobs, args.steps)
+            wall, cw, load = t.wall_s, t.cpu_wall, t.load_start[0]
             if r == 0:
                 first[name] = (wall, cw, load)
-                peak[name] = peak_mb()
+                peak[name] = process_memory_mb("VmHWM") or t.peak_mb
                 results[name] = {lab: (np.asarray(x.points), x.stages[0].cost)
                                  for lab, x in res.items()}
                 evals[name] = sum(x.rollouts for x in res.values())
@@ -199,29 +187,30 @@ def main(argv=None) -> int:
              f"edit. {len(jobs)} LBFGSB runs (stage 1 of every strategy, from zero torque "
              f"and from the tailored transfer), {args.steps} LBFGSB steps each; the "
              "script's docstring says how each figure is measured.", "",
-             f"- machine: {machine_info()['cpu']}, {os.cpu_count()} cores, jax "
-             f"{jax.__version__}, 2 host devices; load average (1 min) at start "
-             f"{load0[0]:.2f}, at end {load1[0]:.2f}", "",
-             "| variant | round-1 wall (compile + run) [s] | compile [s] | run: median / min "
-             "[s] | per LBFGSB step [s] | function+gradient evaluations | cpu/wall | load "
-             "| speed-up vs reference: median / min | peak RSS after compile [MB] |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             *machine_lines(load0, load1), "- 2 host devices", ""]
+    table = []
     ref = walls[REFERENCE]
     for name, _, _, _ in VARIANTS:
         w = walls[name]
         med = statistics.median(w) if w else float("nan")
         comp = first[name][0] - med if w else float("nan")
         ratios = [a / b for a, b in zip(ref, w, strict=True)] if w else []
-        valid = all(cws[REFERENCE][i] >= 0.8 * cores[REFERENCE] and
-                    cws[name][i] >= 0.8 * cores[name] for i in range(len(w)))
+        valid = all(got_cores(cws[REFERENCE][i], cores[REFERENCE]) and
+                    got_cores(cws[name][i], cores[name]) for i in range(len(w)))
         rtext = (f"{statistics.median(ratios):.2f} / {min(ratios):.2f}" if ratios else "-")
         if ratios and not valid:
             rtext += " **invalid**"
         cw = statistics.median(cws[name]) if w else first[name][1]
         ld = statistics.median(loads[name]) if w else first[name][2]
-        lines.append(f"| {name} | {first[name][0]:.1f} | {comp:.0f} | {med:.1f} / "
-                     f"{min(w) if w else float('nan'):.1f} | {med / (len(jobs) * args.steps):.2f}"
-                     f" | {evals[name]} | {cw:.2f} | {ld:.2f} | {rtext} | {peak[name]:.0f} |")
+        table.append([name, f"{first[name][0]:.1f}", f"{comp:.0f}",
+                      f"{med:.1f} / {min(w) if w else float('nan'):.1f}",
+                      f"{med / (len(jobs) * args.steps):.2f}", evals[name], f"{cw:.2f}",
+                      f"{ld:.2f}", rtext, f"{peak[name]:.0f}"])
+    lines += [md_table(["variant", "round-1 wall (compile + run) [s]", "compile [s]",
+                        "run: median / min [s]", "per LBFGSB step [s]",
+                        "function+gradient evaluations", "cpu/wall", "load",
+                        "speed-up vs reference: median / min", "peak RSS after compile [MB]"],
+                       table)]
     lines += ["", "Per LBFGSB step: the median run wall over (runs x steps). Results "
               "after the steps (max over the runs):", "",
               "| variant | vs the runs alone (same remat): max abs Δ points [N m] / max rel Δ "

@@ -1,4 +1,4 @@
-"""Greedy searches in lockstep against the same searches one after another (issue 11 §3).
+"""Greedy searches in lockstep against the same searches one after another.
 
 Problem: configs/search/nine_link.toml (thesis §5.2-5.6, §8.3.2). Six independent greedy
 searches, the first stage of each greedy run of ``jaxbrach compare`` (PHC SFD, FHC,
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
 import time
 from pathlib import Path
@@ -37,8 +36,14 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import machine_info  # noqa: E402
+from jaxbrach.io import (  # noqa: E402
+    Timed,
+    atomic_write_text,
+    got_cores,
+    machine_lines,
+    md_table,
+    rotated,
+)
 from jaxbrach.search import tailored_points  # noqa: E402
 from jaxbrach.search._greedy import GreedySettings, greedy_steps  # noqa: E402
 from jaxbrach.search._lockstep import StageRows, physics_engine, run_lockstep, tagged  # noqa: E402
@@ -50,11 +55,6 @@ TAILORED = ROOT / "configs" / "experiments" / "tailored_nine_link.toml"
 REFERENCE = "alone, batched"
 VARIANTS = (("alone, batched", False, "batched"), ("alone, paired", False, "paired"),
             ("lockstep, batched", True, "batched"), ("lockstep, paired", True, "paired"))
-
-
-def cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def stopper(n):
@@ -112,19 +112,18 @@ def main(argv=None) -> int:
     calls = {}
     finals = {}
     for r in range(args.rounds):
-        order = VARIANTS[r % len(VARIANTS):] + VARIANTS[:r % len(VARIANTS)]
-        for name, lock, mode in order:
-            c0, t0, k0 = cpu_s(), time.perf_counter(), engine.calls
-            if lock:
-                out = run_lockstep(searches(jobs, mode, args.decisions))
-            else:
-                out = {}
-                for label in jobs:
-                    out.update(run_lockstep(searches({label: jobs[label]}, mode,
-                                                     args.decisions)))
-            wall = time.perf_counter() - t0
-            walls[name].append(wall)
-            cpus[name].append((cpu_s() - c0) / wall)
+        for name, lock, mode in rotated(VARIANTS, r):
+            k0 = engine.calls
+            with Timed() as t:
+                if lock:
+                    out = run_lockstep(searches(jobs, mode, args.decisions))
+                else:
+                    out = {}
+                    for label in jobs:
+                        out.update(run_lockstep(searches({label: jobs[label]}, mode,
+                                                         args.decisions)))
+            walls[name].append(t.wall_s)
+            cpus[name].append(t.cpu_wall)
             calls[name] = engine.calls - k0
             finals[name] = out
         print(f"round {r + 1}/{args.rounds}: " + ", ".join(
@@ -142,20 +141,21 @@ def main(argv=None) -> int:
     load1 = os.getloadavg()
 
     ref_w, ref_cpu = walls[REFERENCE], statistics.median(cpus[REFERENCE])
-    lines = ["| variant | calls | rollouts evaluated | min s | median s | cpu/wall (median) "
-             "| speed-up vs reference, min | median |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    ok = got_cores(ref_cpu, 1, 0.9)
+    lines = []
     for name, _, _ in VARIANTS:
         ratios = [a / b for a, b in zip(ref_w, walls[name], strict=True)]
         ev = sum(st.rollouts for st in finals[name].values())
-        valid = "" if ref_cpu >= 0.9 else " (invalid: the reference got < 0.9 of a core)"
-        lines.append(f"| {name} | {calls[name]} | {ev} | {min(walls[name]):.2f} | "
-                     f"{statistics.median(walls[name]):.2f} | "
-                     f"{statistics.median(cpus[name]):.2f} | {min(ratios):.2f}x | "
-                     f"{statistics.median(ratios):.2f}x{valid} |")
+        valid = "" if ok else " (invalid: the reference got < 0.9 of a core)"
+        lines.append([name, calls[name], ev, f"{min(walls[name]):.2f}",
+                      f"{statistics.median(walls[name]):.2f}",
+                      f"{statistics.median(cpus[name]):.2f}", f"{min(ratios):.2f}x",
+                      f"{statistics.median(ratios):.2f}x{valid}"])
+    table = md_table(["variant", "calls", "rollouts evaluated", "min s", "median s",
+                      "cpu/wall (median)", "speed-up vs reference, min", "median"], lines)
     needed = sum(st.rollouts_needed for st in finals[REFERENCE].values())
     decisions = sum(st.decisions for st in finals[REFERENCE].values())
-    info = machine_info()
-    warn = ("" if ref_cpu >= 0.9 else " — below 0.9: the machine was loaded, the ratios are "
+    warn = ("" if ok else " — below 0.9: the machine was loaded, the ratios are "
             "invalid; re-run on a quiet machine")
     extra = sorted(set(engine.compiled) - set(warm))
     late = (f"; **buckets {extra} compiled during the timed rounds** (their rounds include "
@@ -172,12 +172,11 @@ the same accepted moves and rollout counts as its mode alone, and at the same po
 reference. {args.rounds} interleaved rounds, buckets {warm} compiled
 before timing ({compile_s:.0f} s warm-up){late}.
 
-- machine: {info.get('cpu', '?')}, {os.cpu_count()} logical cores; load average (1 min) at
-  start {load0[0]:.2f}, at end {load1[0]:.2f}; whole benchmark
-  {time.perf_counter() - t_all:.0f} s
+{chr(10).join(machine_lines(load0, load1))}
+- whole benchmark {time.perf_counter() - t_all:.0f} s
 - reference cpu/wall {ref_cpu:.2f}{warn}
 
-{chr(10).join(lines)}
+{table}
 """
     atomic_write_text(args.out, md)
     print(md)

@@ -1,5 +1,5 @@
 """Peak memory of a vmapped ``value_and_grad`` of the search objective, with and without
-rematerialised RK4 steps (issue 11 §4), written to ``results/bench/memory.md``.
+rematerialised RK4 steps, written to ``results/bench/memory.md``.
 
 Each case runs in its own process (peak RSS is per process): load the 9-link search
 problem, then one compiled ``jax.vmap(jax.value_and_grad(surrogate))`` over B random
@@ -20,13 +20,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from jaxbrach.io import atomic_write_text
-from jaxbrach.io._machine import process_memory_mb, reset_peak_memory
+from jaxbrach.io import (
+    atomic_write_text,
+    md_table,
+    process_memory_mb,
+    reset_peak_memory,
+    time_child,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "bench" / "memory.md"
@@ -99,9 +103,8 @@ def main() -> None:
     cases = [(b, remat, "package") for b in a.batch for remat in (False, True)]
     cases += [(b, True, "default") for b in a.batch if b == 1024]
     for b, remat, opts in ([] if a.rows else cases):
-        r = subprocess.run([sys.executable, __file__, "--config", a.config, "--child",
-                            str(b), "1" if remat else "0", opts], capture_output=True,
-                           text=True, env=env, check=True)
+        r = time_child([sys.executable, __file__, "--config", a.config, "--child", str(b),
+                        "1" if remat else "0", opts], env=env, check=True)
         rows.append(json.loads(r.stdout.strip().splitlines()[-1]))
         print({k: v for k, v in rows[-1].items() if k not in ("value", "grad")}, flush=True)
     lines = ["# Peak memory of a vmapped value_and_grad (scripts/bench_memory.py)", "",
@@ -118,22 +121,20 @@ def main() -> None:
              "those the gradient searches compile with (`jaxbrach.backend."
              "gradient_options`: on CPU `xla_cpu_use_fusion_emitters=False`, XLA's LLVM IR "
              "emitters), or XLA's defaults (its MLIR fusion emitters).", "",
-             "| B | remat | XLA options | RSS before [MB] | compile peak [MB] | run peak [MB] | "
-             "process peak [MB] | XLA temp [MB] | compile [s] | 1st run [s] | 2nd run [s] | "
-             "load avg |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['batch']} | {'yes' if r['remat'] else 'no'} | "
-                     f"{r.get('options', 'XLA default')} | {r['base_mb']:.0f} | "
-                     f"{r['compile_peak_mb']:.0f} | "
-                     f"{r['run_peak_mb']:.0f} | **{r['peak_mb']:.0f}** | {r['temp_mb']:.0f} | "
-                     f"{r['compile_s']:.1f} | {r['first_s']:.2f} | {r['second_s']:.2f} | "
-                     f"{r['load']:.1f} |")
+             md_table(["B", "remat", "XLA options", "RSS before [MB]", "compile peak [MB]",
+                       "run peak [MB]", "process peak [MB]", "XLA temp [MB]", "compile [s]",
+                       "1st run [s]", "2nd run [s]", "load avg"],
+                      [[r["batch"], "yes" if r["remat"] else "no",
+                        r.get("options", "XLA default"), f"{r['base_mb']:.0f}",
+                        f"{r['compile_peak_mb']:.0f}", f"{r['run_peak_mb']:.0f}",
+                        f"**{r['peak_mb']:.0f}**", f"{r['temp_mb']:.0f}", f"{r['compile_s']:.1f}",
+                        f"{r['first_s']:.2f}", f"{r['second_s']:.2f}", f"{r['load']:.1f}"]
+                       for r in rows], left=3)]
     big = [r for r in rows if r["batch"] == 1024 and r["remat"]
            and r.get("options") == "package"]
     if big:
         pk = big[0]["peak_mb"]
-        lines += ["", f"Goal (issue 11 §4): a vmapped value_and_grad over 1024 candidates under "
+        lines += ["", f"Goal: a vmapped value_and_grad over 1024 candidates under "
                   f"1 GB — read as 1 GiB (1024 MB here: MB = 2^20 bytes throughout): "
                   f"{'MET' if pk < 1024 else 'NOT MET'}, process peak {pk:.0f} MB "
                   f"({pk * 2**20 / 1e9:.2f} x 10^9 bytes) with remat and the package's "
@@ -155,7 +156,6 @@ def main() -> None:
                          f"values differ by at most {dvd:.2e}, gradients by {dgd:.2e} "
                          f"relative.")
     lines += ["", "Timings under a load above ~2 are indicative only.", ""]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(OUT, "\n".join(lines))
     print("\n".join(lines))
 

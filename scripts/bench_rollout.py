@@ -13,16 +13,17 @@ shared machine's noise falls on all of them alike:
 * ``jax f32`` / ``jax f64``: ``jax.jit(jax.vmap(simulate))`` over the initial
   poses, the model cast with ``Model.astype`` (x64 is on; the f32 program is
   checked to contain no f64 value after compilation);
-* formulation study (batch 1024, in the same rounds): ``prev f64``, the
-  dynamics as they were before issue 11 (n x n matrices of ``jnp.sin``/``jnp.cos`` of
-  angle differences, kept in scripts/_previous_dynamics.py as the reference the rollout must
-  reproduce within 1e-12 rad in float64); ``f64 matrix`` / ``f32 matrix``: issue 11's
-  earlier formulation, with ``H`` and ``C sin(phi_k - phi_l)`` as n x n arrays (today's
-  works on their nonzero entries one by one); ``f64 no once``: today's formulation without
-  ``computed_once`` (the trick that keeps XLA from copying each ``sin``/``cos`` into
-  every fused consumer); ``f64 libm`` / ``f32 libm``: today's with XLA's libm
+* formulation study (batch 1024, in the same rounds): ``prev f64``, the dynamics before
+  the entry-wise formulation (``--previous REV``, default ``PREVIOUS``: n x n matrices of
+  ``jnp.sin``/``jnp.cos`` of angle differences), checked out from git
+  (``jaxbrach.io.module_at_revision``) and patched into today's integrator; the reference
+  today's rollout must reproduce within 1e-12 rad in float64; ``f64 matrix`` / ``f32
+  matrix``: the intermediate formulation (``--matrix REV``, default ``MATRIX``: today's
+  trigonometry, ``H`` and ``C sin(phi_k - phi_l)`` as n x n arrays); ``f64 no once``:
+  today's without ``computed_once``; ``f64 libm`` / ``f32 libm``: today's with XLA's libm
   ``sin``/``cos`` in place of ``dynamics._trig``'s polynomial. Each patch is applied while
-  tracing only;
+  tracing only; a revision missing from the checkout (a shallow clone) is reported and its
+  rows skipped;
 * ``jax f32 2 dev`` / ``jax f64 2 dev`` (batch >= 64): the same program with the
   batch sharded over two host devices (``--xla_force_host_platform_device_count=2``),
   because one XLA CPU program runs this scan on one core while MuJoCo's pool uses
@@ -32,7 +33,7 @@ shared machine's noise falls on all of them alike:
 
 Reported: min and median rollouts/s over all timed calls (each call is one batch;
 rollouts/s = batch / seconds), the ratio jax / ``mujoco 2 thr`` (by median), and
-compile time = first call minus median steady call. Goals (issue 11 §1, batch 1024,
+compile time = first call minus median steady call. Goals (batch 1024,
 against ``mujoco 2 thr``): on two devices f32 >= 15x, f64 >= 10x; on one device f32 >= 8x,
 f64 >= 5x. A ratio is printed **invalid** when the 2-thread MuJoCo reference did not get its
 two cores (its median cpu/wall below ``MIN_REF_CPU``); a goal is then "not shown", never met.
@@ -47,9 +48,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -70,12 +69,15 @@ import jaxbrach  # noqa: E402
 import jaxbrach.dynamics._dynamics as dyn  # noqa: E402
 import jaxbrach.dynamics._trig as trig  # noqa: E402
 import jaxbrach.sim._integrate as integ  # noqa: E402
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
+from jaxbrach.io import (  # noqa: E402  # noqa: E402
+    Timed,
+    atomic_write_text,
+    machine_lines,
+    md_table,
+    module_at_revision,
+    rotated,
+)
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _previous_dynamics import matrix_forward_dynamics, previous_forward_dynamics  # noqa: E402,I001
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "experiments" / "free_swing_nine_link.toml"
@@ -85,10 +87,8 @@ MIN_CALL_S = 0.3  # each timed sample repeats small batches up to about this lon
 MIN_REF_CPU = 1.6  # the 2-thread MuJoCo reference must reach this cpu/wall for a valid ratio
 GOAL_BATCH = 1024
 GOALS = (("jax f32 2 dev", 15.0), ("jax f64 2 dev", 10.0), ("jax f32", 8.0), ("jax f64", 5.0))
-
-
-def machine_info() -> dict:
-    return _machine_info(mujoco=mujoco.__version__)
+PREVIOUS = "5a9824b"  # the last revision with the n x n formulation of libm sin/cos
+MATRIX = "79491fc"  # the last revision with H and h as n x n arrays
 
 
 def load_pose() -> np.ndarray:
@@ -110,26 +110,28 @@ class Engine:
         self.result = None
 
     def call(self) -> float:
-        """Run once; returns wall seconds and records process CPU seconds / wall seconds
-        (all threads: ~2 when two cores really worked, ~1 when one did)."""
-        r0 = resource.getrusage(resource.RUSAGE_SELF)
-        t = time.perf_counter()
-        self.result = self.run()
-        wall = time.perf_counter() - t
-        r1 = resource.getrusage(resource.RUSAGE_SELF)
-        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-        self.cpu_ratio.append(cpu / wall)
-        return wall
+        """Run once; returns wall seconds and records cpu/wall (all threads)."""
+        with Timed() as t:
+            self.result = self.run()
+        self.cpu_ratio.append(t.cpu_wall)
+        return t.wall_s
 
 
 # variant name -> {(module, attribute): replacement} applied while tracing
 VARIANTS = {
     None: {},
-    "prev": {(integ, "forward_dynamics"): previous_forward_dynamics},
-    "matrix": {(integ, "forward_dynamics"): matrix_forward_dynamics},
     "no once": {(dyn, "computed_once"): lambda x: x},
     "libm": {(trig, "_sincos"): lambda x: (jnp.sin(x), jnp.cos(x))},
 }
+
+
+def add_revision(name: str, rev: str, log) -> bool:
+    """VARIANTS[name]: the ``forward_dynamics`` of revision ``rev``; False if unavailable."""
+    mod, note = module_at_revision(rev, "dynamics._dynamics")
+    log(f"{name}: {note}")
+    if mod is not None:
+        VARIANTS[name] = {(integ, "forward_dynamics"): mod.forward_dynamics}
+    return mod is not None
 
 
 def jax_engine(model, q0: np.ndarray, n_steps: int, dtype, name: str, variant=None,
@@ -204,8 +206,7 @@ def mujoco_engine(mj, q0: np.ndarray, n_steps: int, nthread: int, name: str) -> 
 def timed_rounds(engines: list[Engine], rounds: int, log) -> None:
     """Each round calls every engine in turn (order rotated per round)."""
     for r in range(rounds):
-        order = engines[r % len(engines):] + engines[:r % len(engines)]
-        for e in order:
+        for e in rotated(engines, r):
             est = statistics.median(e.times) if e.times else e.first
             reps = max(1, int(MIN_CALL_S / max(est, 1e-6))) if e.batch < 1024 else 1
             for _ in range(reps):
@@ -237,6 +238,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run: batches 1, 64; 2 rounds")
     ap.add_argument("--rounds", type=int, default=None, help="timed rounds (default 5, quick 2)")
+    ap.add_argument("--previous", default=PREVIOUS, metavar="REV",
+                    help=f"revision of the 'prev' formulation (default {PREVIOUS})")
+    ap.add_argument("--matrix", default=MATRIX, metavar="REV",
+                    help=f"revision of the 'matrix' formulation (default {MATRIX})")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench" / "rollout.md"))
     args = ap.parse_args(argv)
     batches = (1, 64) if args.quick else (1, 64, 1024)
@@ -246,8 +251,9 @@ def main(argv=None) -> int:
     def log(msg):
         print(msg, flush=True)
 
-    info = machine_info()
     load0 = os.getloadavg()
+    has_prev = add_revision("prev", args.previous, log)
+    has_matrix = add_revision("matrix", args.matrix, log)
     dt = jaxbrach.DEFAULT_DT
     n_steps = int(round(DURATION / dt))
     model = jaxbrach.load_model("nine_link")
@@ -273,10 +279,12 @@ def main(argv=None) -> int:
             for dtype, label in ((jnp.float32, "jax f32 2 dev"), (jnp.float64, "jax f64 2 dev")):
                 add(q0, dtype, label, shard=True)
         if b == big:  # the formulation study
-            add(q0, jnp.float64, "prev f64", variant="prev")
-            add(q0, jnp.float64, "f64 matrix", variant="matrix")
-            add(q0, jnp.float32, "f32 matrix", variant="matrix")
-            if len(jax.devices()) >= 2:
+            if has_prev:
+                add(q0, jnp.float64, "prev f64", variant="prev")
+            if has_matrix:
+                add(q0, jnp.float64, "f64 matrix", variant="matrix")
+                add(q0, jnp.float32, "f32 matrix", variant="matrix")
+            if has_matrix and len(jax.devices()) >= 2:
                 add(q0, jnp.float64, "f64 matrix 2 dev", variant="matrix", shard=True)
                 add(q0, jnp.float32, "f32 matrix 2 dev", variant="matrix", shard=True)
             add(q0, jnp.float64, "f64 no once", variant="no once")
@@ -299,10 +307,6 @@ def main(argv=None) -> int:
     q_mj = find("mujoco 2 thr").result[:, -1, 1:1 + model.n]
     agree = float(np.abs(q_jax - q_mj).max())
     f32_err = float(np.abs(np.asarray(find("jax f32").result.q[:, -1], np.float64) - q_jax).max())
-    prev = find("prev f64").result
-    new = find("jax f64").result
-    prev_err = float(np.abs(np.asarray(new.q) - np.asarray(prev.q)).max())
-    prev_err_qd = float(np.abs(np.asarray(new.qd) - np.asarray(prev.qd)).max())
 
     def cpu(e):
         return statistics.median(e.cpu_ratio)
@@ -314,22 +318,20 @@ def main(argv=None) -> int:
         return e.first - statistics.median(e.times)
 
     # ---- table: every ratio with its reference's cpu/wall beside it
-    lines = ["| batch | engine | min rollouts/s | median rollouts/s | max rollouts/s "
-             "| median / mujoco 2 thr | mujoco 2 thr cpu/wall | cpu/wall | first call s "
-             "| compile s |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = []
     for e in engines:
         lo, md_, hi = rates(e)
         ref = find("mujoco 2 thr", e.batch)
         ratio = md_ / rates(ref)[1]
         rtxt = f"{ratio:.2f}" if ref_ok(e.batch) else f"invalid ({ratio:.2f})"
         comp = f"{compile_s(e):.2f}" if e.kind == "jax" else "-"
-        lines.append(f"| {e.batch} | {e.name} | {fmt_rate(lo)} | {fmt_rate(md_)} | "
-                     f"{fmt_rate(hi)} | {rtxt} | {cpu(ref):.2f} | {cpu(e):.2f} | "
-                     f"{e.first:.2f} | {comp} |")
-    table = "\n".join(lines)
+        lines.append([e.batch, e.name, fmt_rate(lo), fmt_rate(md_), fmt_rate(hi), rtxt,
+                      f"{cpu(ref):.2f}", f"{cpu(e):.2f}", f"{e.first:.2f}", comp])
+    table = md_table(["batch", "engine", "min rollouts/s", "median rollouts/s",
+                      "max rollouts/s", "median / mujoco 2 thr", "mujoco 2 thr cpu/wall",
+                      "cpu/wall", "first call s", "compile s"], lines, left=0)
 
-    # ---- goals (issue 11 §1) at the goal batch
+    # ---- goals at the goal batch
     vlines = []
     if big == GOAL_BATCH:
         ref = find("mujoco 2 thr")
@@ -349,10 +351,17 @@ def main(argv=None) -> int:
                       f"{cpu(find('mujoco 1 thr')):.2f}): " + ", ".join(
                           f"{label} {rates(find(label))[1] / (2 * mj1):.2f}x"
                           for label, _ in GOALS))
-    vlines.append(f"- **{'MET' if prev_err <= 1e-12 else 'NOT MET'}**: float64 batch-{big} "
-                  f"rollout agrees with the previous formulation within 1e-12 rad — max |q - "
-                  f"q_prev| over all {n_steps + 1} samples {prev_err:.1e} rad "
-                  f"(|qd - qd_prev| {prev_err_qd:.1e} rad/s)")
+    if has_prev:
+        prev, new = find("prev f64").result, find("jax f64").result
+        err = float(np.abs(np.asarray(new.q) - np.asarray(prev.q)).max())
+        err_qd = float(np.abs(np.asarray(new.qd) - np.asarray(prev.qd)).max())
+        vlines.append(f"- **{'MET' if err <= 1e-12 else 'NOT MET'}**: float64 batch-{big} "
+                      f"rollout agrees with the previous formulation ({args.previous}) within "
+                      f"1e-12 rad — max |q - q_prev| over all {n_steps + 1} samples "
+                      f"{err:.1e} rad (|qd - qd_prev| {err_qd:.1e} rad/s)")
+    else:
+        vlines.append(f"- agreement with the previous formulation not shown: revision "
+                      f"{args.previous} is not in this checkout")
     jx = [e for e in engines if e.kind == "jax"]
     worst = max(jx, key=lambda e: e.first)
     vlines.append(f"- first call (trace + compile + one run), worst: {worst.first:.2f} s "
@@ -360,9 +369,7 @@ def main(argv=None) -> int:
                   f"{max(compile_s(e) for e in jx):.2f} s")
 
     # ---- formulation study
-    flines = [f"| engine (batch {big}) | median rollouts/s | vs jax f64 | cpu/wall "
-              "| fused kernels | sin/cos ops in program | compile s |",
-              "|---|---:|---:|---:|---:|---:|---:|"]
+    flines = []
     base = rates(find("jax f64"))[1]
     for name in ("jax f64", "f64 matrix", "f64 libm", "f64 no once", "prev f64", "jax f32",
                  "f32 matrix", "f32 libm", "jax f64 2 dev", "f64 matrix 2 dev", "jax f32 2 dev",
@@ -371,8 +378,10 @@ def main(argv=None) -> int:
             continue
         e = find(name)
         k, trig = hlo_stats(e.hlo)
-        flines.append(f"| {name} | {fmt_rate(rates(e)[1])} | {rates(e)[1] / base:.2f} | "
-                      f"{cpu(e):.2f} | {k} | {trig} | {compile_s(e):.2f} |")
+        flines.append([name, fmt_rate(rates(e)[1]), f"{rates(e)[1] / base:.2f}",
+                       f"{cpu(e):.2f}", k, trig, f"{compile_s(e):.2f}"])
+    ftable = md_table([f"engine (batch {big})", "median rollouts/s", "vs jax f64", "cpu/wall",
+                       "fused kernels", "sin/cos ops in program", "compile s"], flines)
 
     md = f"""# Rollout throughput: jaxbrach vs MuJoCo (9-link free swing)
 
@@ -394,11 +403,7 @@ A ratio is **invalid** when the 2-thread MuJoCo reference of its batch ran below
 
 ## Machine
 
-- CPU: {info['cpu']}, {info['cores']} logical cores, backend {info['jax_backend']}
-- {info['platform']}, Python {info['python']}
-- jax {info['jax']}, jaxlib {info['jaxlib']}, mujoco {info['mujoco']}, numpy {info['numpy']}
-- load average (1, 5, 15 min) at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end
-  {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} (shared machine: other jobs were running)
+{chr(10).join(machine_lines(load0, load1, mujoco=mujoco.__version__))}
 
 ## Results
 
@@ -407,21 +412,21 @@ A ratio is **invalid** when the 2-thread MuJoCo reference of its batch ran below
 Sanity: after {DURATION} s, max |q_jax f64 − q_mujoco| over the batch of {big} =
 {agree:.1e} rad; max |q_jax f32 − q_jax f64| = {f32_err:.1e} rad.
 
-## Goals (issue 11 §1)
+## Goals
 
 {chr(10).join(vlines)}
 
 ## Formulation: what each trick buys (batch {big}, same rounds)
 
-`prev`: the dynamics before issue 11 (scripts/_previous_dynamics.py: n x n
-matrices of `jnp.sin`/`jnp.cos` of angle differences). `jax f64`: today's
+`prev`: the dynamics at revision {args.previous} (n x n matrices of `jnp.sin`/`jnp.cos`
+of angle differences), checked out from git. `jax f64`: today's
 `forward_dynamics` (sin and cos of the n absolute angles by `dynamics._trig.sincos`, a
 polynomial XLA vectorises, `computed_once`; then entry by entry on the tree's nonzero
 entries: the cos/sin of the 24 ancestor pairs' differences by angle addition, `H`, the
-right-hand side and the tree Cholesky). `f64 matrix` / `f32 matrix`: the formulation of
-issue 11's earlier stops (the same trigonometry, but the n x n matrices `H` and
-`C sin(phi_k - phi_l)` as arrays, the Cholesky reading `H`'s entries from the array;
-scripts/_previous_dynamics.py), also on 2 devices. `f64 libm` / `f32 libm`:
+right-hand side and the tree Cholesky). `f64 matrix` / `f32 matrix`: the dynamics at
+revision {args.matrix} (the same trigonometry, but the n x n matrices `H` and
+`C sin(phi_k - phi_l)` as arrays, the Cholesky reading `H`'s entries from the array),
+also on 2 devices. `f64 libm` / `f32 libm`:
 today's with `jnp.sin`/`jnp.cos` (XLA's scalar libm calls) in place of the polynomial.
 `f64 no once`: today's without `computed_once`. Fused kernels and sin/cos ops are
 counted in the compiled program's text (`compile().as_text()`, whole program, i.e. the 4
@@ -429,7 +434,7 @@ RK4 stages of the loop body): each sin/cos op is one array-wide libm `sine`/`cos
 XLA's copies of the same values into several kernels included (0 with the polynomial;
 with libm the lean count is 8, one cos and one sin of the n angles per stage).
 
-{chr(10).join(flines)}
+{ftable}
 """
     atomic_write_text(args.out, md)
     print(md)

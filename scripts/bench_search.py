@@ -20,7 +20,7 @@ a) Search speed. The same greedy FHC search (thesis §5.2, eq. 5.8: one stage ov
    control points with the same accepted moves. "rollouts evaluated" counts candidates
    actually rolled out (batched: 2K per decision, padding included); "rollouts needed"
    those the sequential rule needs. Factors: batching = sequential / batched (same
-   evaluator), prefix reuse = plain / fast (same mode). Target (issue): batched greedy
+   evaluator), prefix reuse = plain / fast (same mode). Target: batched greedy
    search >= 5x the one-at-a-time loop; judged for batched + fast against the baseline.
    A short study of single evaluator calls (B = 1 vs B = 2K) explains the batching factor.
 
@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import statistics
 import time
 from pathlib import Path
@@ -65,8 +64,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxbrach.experiments import swing_features  # noqa: E402
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.io._machine import machine_info as _machine_info  # noqa: E402
+from jaxbrach.io import Timed, atomic_write_text, machine_lines, md_table, rotated  # noqa: E402
 from jaxbrach.search._gradient import (  # noqa: E402
     REMAT_ALONE,
     _compiled,
@@ -87,10 +85,6 @@ TARGET = 5.0
 GRAD_METHOD, GRAD_RTOL, GRAD_ATOL = "lbfgsb", 1e-6, 1e-6  # gradient_search's defaults
 GRAD_STEPS = 150
 CALL_REPS = 20  # single evaluator calls per variant and round in the call study
-
-
-def machine_info() -> dict:
-    return _machine_info()
 
 
 def stop_after(n: int | None):
@@ -130,16 +124,12 @@ def speed_study(problem, rounds: int, decisions: int | None, log) -> dict:
     runs: dict[str, list] = {name: [] for name, _, _ in VARIANTS}
     cpu: dict[str, list] = {name: [] for name, _, _ in VARIANTS}
     for r in range(rounds):
-        order = VARIANTS[r % len(VARIANTS):] + VARIANTS[:r % len(VARIANTS)]
-        for name, mode, _fast in order:
-            r0 = resource.getrusage(resource.RUSAGE_SELF)
-            t = time.perf_counter()
-            st = greedy_search(evals[name], x0, settings, mode=mode,
-                               should_stop=stop_after(decisions))
-            wall = time.perf_counter() - t
-            r1 = resource.getrusage(resource.RUSAGE_SELF)
-            runs[name].append((wall, st))
-            cpu[name].append((r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime) / wall)
+        for name, mode, _fast in rotated(VARIANTS, r):
+            with Timed() as t:
+                st = greedy_search(evals[name], x0, settings, mode=mode,
+                                   should_stop=stop_after(decisions))
+            runs[name].append((t.wall_s, st))
+            cpu[name].append(t.cpu_wall)
         log(f"  round {r + 1}/{rounds}: " + ", ".join(
             f"{n} {runs[n][-1][0]:.2f} s" for n, _, _ in VARIANTS))
 
@@ -352,7 +342,6 @@ def main(argv=None) -> int:
     def log(msg):
         print(msg, flush=True)
 
-    info = machine_info()
     load0 = os.getloadavg()
     t_all = time.perf_counter()
     log("b) time to grasp")
@@ -371,22 +360,21 @@ def main(argv=None) -> int:
         return [w for w, _ in runs[name]]
 
     base_min, base_med = min(walls(BASELINE)), statistics.median(walls(BASELINE))
-    lines = ["| variant | B per call | min s | median s | rollouts evaluated | rollouts needed "
-             "| rollouts/s (median) | ms / decision | speed-up, median | speed-up, min "
-             "| cpu/wall | compile s |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = []
     speed = {}
     for name, mode, _fast in VARIANTS:
         w = walls(name)
         st = runs[name][0][1]
         lo, md = min(w), statistics.median(w)
         speed[name] = (base_med / md, base_min / lo)
-        lines.append(f"| {name} | {2 * K if mode == 'batched' else 1} | {lo:.3f} | {md:.3f} | "
-                     f"{st.rollouts} | {st.rollouts_needed} | {st.rollouts / md:,.0f} | "
-                     f"{1000 * md / st.decisions:.1f} | {speed[name][0]:.2f}x | "
-                     f"{speed[name][1]:.2f}x | {statistics.median(sp['cpu'][name]):.2f} | "
-                     f"{sp['compile'][name]:.2f} |")
-    table_a = "\n".join(lines)
+        lines.append([name, 2 * K if mode == "batched" else 1, f"{lo:.3f}", f"{md:.3f}",
+                      st.rollouts, st.rollouts_needed, f"{st.rollouts / md:,.0f}",
+                      f"{1000 * md / st.decisions:.1f}", f"{speed[name][0]:.2f}x",
+                      f"{speed[name][1]:.2f}x", f"{statistics.median(sp['cpu'][name]):.2f}",
+                      f"{sp['compile'][name]:.2f}"])
+    table_a = md_table(["variant", "B per call", "min s", "median s", "rollouts evaluated",
+                        "rollouts needed", "rollouts/s (median)", "ms / decision",
+                        "speed-up, median", "speed-up, min", "cpu/wall", "compile s"], lines)
 
     def ratio(num, den):
         return statistics.median(walls(num)) / statistics.median(walls(den))
@@ -397,10 +385,9 @@ def main(argv=None) -> int:
               ratio("batched + plain", "batched + fast"))
     calls = sp["calls"]
     per_dec = (ref.rollouts_needed - 1) / ref.decisions  # without the initial point
-    call_lines = ["| evaluator | B | median ms / call (mean over columns) | ms / rollout |",
-                  "|---|---:|---:|---:|"]
-    for name, (B, t) in calls.items():
-        call_lines.append(f"| {name} | {B} | {1000 * t:.2f} | {1000 * t / B:.2f} |")
+    call_table = md_table(["evaluator", "B", "median ms / call (mean over columns)",
+                           "ms / rollout"], [[name, B, f"{1000 * t:.2f}", f"{1000 * t / B:.2f}"]
+                                             for name, (B, t) in calls.items()])
     vm = {kind: calls[f"sequential + {kind}"][1] * 2 * K / calls[f"batched + {kind}"][1]
           for kind in ("plain", "fast")}
     ceiling = {kind: calls[f"sequential + {kind}"][1] * per_dec / calls[f"batched + {kind}"][1]
@@ -442,16 +429,16 @@ def main(argv=None) -> int:
                   f"needed / {h['evaluated']} evaluated")
         return fmt_s(h["time_s"]), "", at, f"{h['closest_m']:.4f}"
 
-    glines = ["| method | to grasp, incl. compile (cold, 1 run) s "
-              f"| to grasp, excl. compile (warm, min / median of {WARM_REPEATS}) s "
-              "| first grasp at | closest approach there m |", "|---|---:|---:|---|---:|"]
+    glines = []
     for row in grasp:
         g = row["method"].startswith("gradient")
         c_t, c_note, at, closest = when(row["cold"], g)
         w_t, w_note, _, _ = when(row["warm"], g)
-        glines.append(f"| {row['method']} | {f'{c_t} {c_note}'.strip()} | "
-                      f"{f'{w_t} {w_note}'.strip()} | {at} | {closest} |")
-    table_b = "\n".join(glines)
+        glines.append([row["method"], f"{c_t} {c_note}".strip(), f"{w_t} {w_note}".strip(), at,
+                       closest])
+    table_b = md_table(["method", "to grasp, incl. compile (cold, 1 run) s",
+                        f"to grasp, excl. compile (warm, min / median of {WARM_REPEATS}) s",
+                        "first grasp at", "closest approach there m"], glines)
     radius = float(problem.scene.grasp_radius)
     n_dec = ref.decisions
     what_a = (f"the first {n_dec} decisions of round 1" if decisions is not None
@@ -468,11 +455,7 @@ config: K = max_moves = {K}, per-joint steps {list(settings.step)} N m.
 
 ## Machine
 
-- CPU: {info['cpu']}, {info['cores']} logical cores, backend {info['jax_backend']}
-- {info['platform']}, Python {info['python']}
-- jax {info['jax']}, jaxlib {info['jaxlib']}, numpy {info['numpy']}
-- load average (1, 5, 15 min) at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at end
-  {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} (shared machine: other jobs may be running)
+{chr(10).join(machine_lines(load0, load1))}
 - whole benchmark {total:.0f} s
 
 ## a) Greedy search speed: FHC, {what_a}, from zeros
@@ -514,7 +497,7 @@ Single calls (median over {CALL_REPS // 4} calls per column, mean over the
 {settings.columns[1] - settings.columns[0]} columns, at the final points of the search;
 fast: prefix cached):
 
-{chr(10).join(call_lines)}
+{call_table}
 
 ### Target
 
