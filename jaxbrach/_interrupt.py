@@ -2,7 +2,7 @@
 
 A Python signal handler runs only when the main thread executes Python bytecode. While
 it sits inside one compiled call (an XLA compilation of a long rollout, a long jitted
-loop) a Ctrl-C waits for that call to return: 36 s were measured in a ``compare`` run.
+loop) a Ctrl-C waits for that call to return, tens of seconds in a long ``compare``.
 :class:`Watchdog` closes that gap. The C-level handler still writes the signal's number
 to a wakeup file descriptor at once (``signal.set_wakeup_fd``); a daemon thread reads it.
 If no Python handler has *acknowledged* the signal (:func:`acknowledge`, called by the
@@ -13,8 +13,9 @@ stop the handler started (a search writes its best points so far, a traverse its
 partial outputs). Files are never left half-written by the hard exit: every output is
 written atomically (``io._files``), and orphaned temporaries are removed by the next run.
 
-:func:`heartbeat` prints ``label: still working, N s`` every ``every_s`` seconds while
-a block runs (a compilation shows no other progress).
+Inside a search, :func:`stop_on_signals` turns SIGINT/SIGTERM into a stop flag the
+search polls (``should_stop``), so it ends after its current decision with its best
+points written.
 """
 
 from __future__ import annotations
@@ -94,30 +95,6 @@ class Watchdog:
         for fd in (self._w, self._r):
             with contextlib.suppress(OSError):
                 os.close(fd)
-
-
-@contextlib.contextmanager
-def heartbeat(label: str, every_s: float = 10.0, stream=None, quiet=None) -> Iterator[None]:
-    """Print ``label: still working, N s`` to stderr every ``every_s`` s within the block
-    (skipped while ``quiet()`` is true, e.g. when other progress was printed lately)."""
-    stream = sys.stderr if stream is None else stream
-    stop = threading.Event()
-    t0 = time.monotonic()
-
-    def beat():
-        while not stop.wait(every_s):
-            if quiet is not None and quiet():
-                continue
-            with contextlib.suppress(Exception):
-                stream.write(f"  {label}: still working, {time.monotonic() - t0:.0f} s\n")
-                stream.flush()
-
-    th = threading.Thread(target=beat, name="jaxbrach-heartbeat", daemon=True)
-    th.start()
-    try:
-        yield
-    finally:
-        stop.set()
 
 
 class StopFlag:

@@ -62,3 +62,43 @@ def test_the_library_leaves_the_process_to_the_commands():
              for f, line, here, t in _imports()
              if here in SUBPACKAGES - {"commands"} and t and t[0] in process]
     assert not reach, "\n".join(reach)
+
+
+def test_the_library_prints_nothing():
+    """Below the commands layer nothing writes to the console: progress goes to a meter
+    (``jaxbrach._progress``), results are returned."""
+    skip = {"commands", "cli.py", "_interrupt.py", "__main__.py"}
+    found = []
+    for f in sorted(PKG.rglob("*.py")):
+        if f.relative_to(PKG).parts[0] in skip:
+            continue
+        for n in ast.walk(ast.parse(f.read_text())):
+            if (isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+                    and n.func.id == "print") or (
+                    isinstance(n, ast.Attribute) and n.attr in ("stdout", "stderr")
+                    and isinstance(n.value, ast.Name) and n.value.id == "sys"):
+                found.append(f"{f.relative_to(PKG.parent)}:{n.lineno}")
+    assert not found, "\n".join(found)
+
+
+def test_meter_refuses_what_is_not_one():
+    import pytest
+
+    from jaxbrach._progress import SILENT, meter
+
+    assert meter(None) is SILENT and meter(False) is SILENT
+    with pytest.raises(TypeError, match="progress: expected a meter"):
+        meter(True)
+
+    class Recorder:
+        def __init__(self):
+            self.seen = []
+
+        def phase(self, text):
+            self.seen.append(("phase", text))
+
+        def status(self, text):
+            self.seen.append(("status", text))
+
+    r = Recorder()
+    assert meter(r) is r

@@ -59,19 +59,3 @@ def print_accuracy(summary: dict) -> None:
 
     for line in summary_lines(summary):
         print(line)
-
-
-def progress_printer():
-    """A progress callback printing ``[elapsed] message`` lines, greedy rounds at most every
-    5 s."""
-    import time
-
-    t0, last = time.monotonic(), [0.0]
-
-    def show(msg: str) -> None:
-        now = time.monotonic()
-        if (" round " in msg or " step " in msg) and now - last[0] < 5.0:
-            return
-        last[0] = now
-        print(f"  [{now - t0:6.1f} s] {msg}", flush=True)
-    return show

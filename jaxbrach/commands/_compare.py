@@ -20,7 +20,7 @@ each decides exactly what it decides alone, in the paired mode), then the gradie
 of both optimisers as one vmapped batch (``_batch.gradient_runs``: each run at its own
 pace). A method's wall time is the span of its search inside its batch, so the wall times
 overlap. Progress
-lines go to stderr throughout (``_progress``: a heartbeat while a program compiles).
+lines go to stderr throughout (``_console``: a heartbeat while a program compiles).
 
 Run directory::
 
@@ -76,7 +76,6 @@ from ..io import atomic_write_text, prepare_output_dir, write_json
 from ..search import (
     STRATEGIES,
     Budget,
-    Reporter,
     RunResult,
     SearchProblem,
     gradient_runs,
@@ -95,6 +94,7 @@ from ..search import (
     tailored_points,
     thesis_row,
 )
+from ._console import Console
 
 
 def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:
@@ -310,7 +310,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
     rows: list[dict] = []
     t_all = time.perf_counter()
 
-    reporter = Reporter(progress)  # progress lines (and heartbeat) from here
+    reporter = Console(progress)  # progress lines (and heartbeat) from here
     with reporter:  # its heartbeat stops also when an experiment below raises
         rows += _experiment_rows(out, p0, tailored, model, reporter)
 

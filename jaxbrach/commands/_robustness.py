@@ -91,7 +91,6 @@ from ..search import (
     RESIDUAL_BOUND,
     STRATEGIES,
     Budget,
-    Reporter,
     load_problem,
     search_as_run,
     strategies_in,
@@ -99,6 +98,7 @@ from ..search import (
     tailored_points,
     with_step,
 )
+from ._console import Console
 
 _rel = display_path
 
@@ -266,7 +266,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     # nominal points replayed on every scene (batched)
     searches = [m for m in chosen if m not in ("free_swing", "tailored")]
     timing: dict = {"lockstep": lockstep}
-    with stop_on_signals() as stop, Reporter(progress) as reporter:
+    with stop_on_signals() as stop, Console(progress) as reporter:
         jobs: dict = {}
         x_tail: dict = {}  # per scene: the tailored run's torques on the control points
         for method in searches:

@@ -3,16 +3,48 @@ integrate."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from ._common import DT_HELP, RUNS, dt_override, print_accuracy
 
 
 def cmd_edit(args) -> int:
-    from ..edit import run_editor
+    """``jaxbrach edit``: float64, the editor window (or, with ``--keys``, those keys sent
+    headless with the Agg backend), then a summary line."""
+    import matplotlib
 
-    return run_editor(args.control_points, args.experiment, args.log, args.out, keys=args.keys)
+    from .._errors import ConfigError
+    from ..experiments import set_precision
+
+    set_precision("float64")  # before any array is made
+    if args.keys is not None:
+        matplotlib.use("Agg")
+    from ..edit import HELP, NON_INTERACTIVE_BACKENDS, open_editor
+
+    if args.keys is None and matplotlib.get_backend().lower() in NON_INTERACTIVE_BACKENDS:
+        raise ConfigError("<display>", "matplotlib backend", "an interactive backend (a "
+                          "display); without one send keys with --keys",
+                          matplotlib.get_backend())
+    cp_path = args.control_points
+    ed = open_editor(cp_path, args.experiment, args.log, args.out, animate=args.keys is None)
+    s = ed.session
+    if args.keys is not None:
+        for k in args.keys:
+            ed.handle_key(k)
+        ed.close()
+    else:
+        import matplotlib.pyplot as plt
+
+        print(f"editing {cp_path} on {s.model.name}; {HELP}")
+        plt.show()
+    n = len(s.ops)
+    if ed.n_saved is None:
+        print(f"edit {cp_path}: {n} edits, not saved (s saves)")
+    else:
+        print(f"edit {cp_path}: {n} edits; saved {ed.n_saved} to {ed.out_path} and "
+              f"{ed.log_path}" + (f" ({n - ed.n_saved} later edits not saved)"
+                                  if n > ed.n_saved else ""))
+    return 0
 
 
 def cmd_interactive(args) -> int:
@@ -29,11 +61,11 @@ def cmd_interactive(args) -> int:
     from ..io import prepare_output_dir
 
     prepare_output_dir(out)
-    from .._interrupt import heartbeat
+    from ._console import Console
 
-    print(f"interactive {cfg.name}: replaying {len(cfg.log['ops'])} edits and simulating "
-          "every stage ...", file=sys.stderr, flush=True)
-    with heartbeat("interactive"):
+    with Console(quiet_s=10.0) as console:
+        console.phase(f"interactive {cfg.name}: replaying {len(cfg.log['ops'])} edits and "
+                      "simulating every stage ...")
         s = run_interactive(cfg, out)
     e = s["edits"]
     print(f"interactive {cfg.name}: {e['raise_lower']} point edits in {e['ops']} ops "
@@ -72,7 +104,10 @@ def cmd_integrate(args) -> int:
     from ..io import prepare_output_dir
 
     prepare_output_dir(out)
-    res = run_recipe(cfg, quick=args.quick, progress=lambda m: print(f"  {m}", flush=True))
+    from ._console import Console
+
+    with Console() as console:
+        res = run_recipe(cfg, quick=args.quick, progress=console)
     s = write_integrate_run(out, res, wall_time_s=time.perf_counter() - t0)
     r = s["recipe"]
     print(f"integrate {cfg.name}: {r['code']} ({r['kind']}, {r['first']} then {r['second']}; "

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._common import RUNS, dt_override, positive_float, progress_printer
+from ._common import RUNS, dt_override, positive_float
+from ._console import Console
 
 
 def cmd_brachiate(args) -> int:
@@ -27,8 +28,9 @@ def cmd_brachiate(args) -> int:
     check_output_dir(out)  # before the traverse, not after it
     print(f"brachiate {cfg.name}: {len(cfg.bars)} bars, {cfg.n_swings} swings, model "
           f"{cfg.model.name}{' [quick]' if args.quick else ''} -> {out}", flush=True)
-    tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
-                      animate=not args.no_animation, progress=progress_printer())
+    with Console() as console:
+        tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
+                          animate=not args.no_animation, progress=console)
     print((out / "swings.md").read_text())
     print(f"wrote {out}")
     return 0 if tr.completed else 1
@@ -62,17 +64,17 @@ def cmd_gait(args) -> int:
     from ..io import prepare_output_dir
 
     prepare_output_dir(out)  # before the solve, not after it
-    show = progress_printer()
     k = args.from_swing
     short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])
-    tr = run_traverse(short, quick=args.quick, progress=show)
-    if not tr.completed:
-        f = tr.failure
-        raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches (swing "
-                          f"{f.index} missed: {f.why})", k)
-    res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
-                    progress=show, n_points=args.points, segment_s=args.segment,
-                    dt=args.gait_dt)
+    with Console() as console:
+        tr = run_traverse(short, quick=args.quick, progress=console)
+        if not tr.completed:
+            f = tr.failure
+            raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches "
+                              f"(swing {f.index} missed: {f.why})", k)
+        res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
+                        progress=console, n_points=args.points, segment_s=args.segment,
+                        dt=args.gait_dt)
     write_gait(out, cfg, res, source_swing=k)
     print((out / "gait.md").read_text())
     print(f"wrote {out}")

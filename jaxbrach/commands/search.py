@@ -59,8 +59,12 @@ def cmd_sweep(args) -> int:
     if args.no_greedy and args.no_gradient:
         raise ConfigError("command line", "--no-greedy, --no-gradient", "at most one of them "
                           "(both leave nothing to run)")
-    sweep(path, out, grid, strategy=args.strategy, quick=args.quick, greedy=not args.no_greedy,
-          gradient=not args.no_gradient, dt=dt)
+    from ._console import Console
+
+    with Console() as console:
+        sweep(path, out, grid, strategy=args.strategy, quick=args.quick,
+              greedy=not args.no_greedy, gradient=not args.no_gradient, dt=dt,
+              progress=console)
     print((out / "table.md").read_text())
     print(f"wrote {out}")
     return 0

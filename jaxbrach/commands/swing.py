@@ -34,11 +34,11 @@ def _run(args, prefix: str, what: str) -> int:
     from ..io import prepare_output_dir
 
     prepare_output_dir(out)  # before the run, not after it
-    from .._interrupt import heartbeat
+    from ._console import Console
 
-    print(f"{what} {cfg.name}: simulating {cfg.duration} s at dt {cfg.dt} s (compiling "
-          "first) ...", file=sys.stderr, flush=True)
-    with heartbeat(what):
+    with Console(quiet_s=10.0) as console:
+        console.phase(f"{what} {cfg.name}: simulating {cfg.duration} s at dt {cfg.dt} s "
+                      "(compiling first) ...")
         summary = run_experiment(cfg, out)
     th = summary["thesis"]
     print(f"{what} {cfg.name}, model {summary['model']} ({summary['total_mass_kg']:.2f} kg), "

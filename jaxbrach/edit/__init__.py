@@ -5,7 +5,6 @@ The editor (:class:`Editor`, :func:`open_editor`) is imported on first use, so t
 ``import jaxbrach.edit`` does not load matplotlib.
 """
 
-from ._editor import run_editor
 from ._run import interactive_path, load_interactive, run_interactive
 from ._session import (
     LOG_FORMAT,
@@ -22,13 +21,13 @@ from ._session import (
 )
 
 __all__ = ["LOG_FORMAT", "LOG_VERSION", "SPEEDS", "STEPS_PER_LIMIT", "EditSession", "Editor",
-           "control_point_span", "control_point_times", "interactive_path", "load_interactive",
-           "load_log", "open_editor", "points_hash", "replay", "run_editor", "run_interactive",
-           "save_log"]
+           "HELP", "NON_INTERACTIVE_BACKENDS", "control_point_span", "control_point_times",
+           "interactive_path", "load_interactive", "load_log", "open_editor", "points_hash",
+           "replay", "run_interactive", "save_log"]
 
 
 def __getattr__(name):
-    if name in ("Editor", "open_editor"):
+    if name in ("Editor", "open_editor", "HELP", "NON_INTERACTIVE_BACKENDS"):
         from . import _editor
 
         return getattr(_editor, name)

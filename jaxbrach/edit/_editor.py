@@ -73,7 +73,7 @@ from .._errors import ConfigError
 from ..sim import Phase
 from ._session import EditSession, control_point_span
 
-_NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
+NON_INTERACTIVE_BACKENDS = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template"}
 HELP = ("keys: a/z raise/lower   [ ] joint   < > point   - + speed\n"
         "      b backup   r restore   i repetition   s save")
 STALL_S = 0.5  # a longer gap between two frames is played as this long (module docstring)
@@ -885,39 +885,3 @@ def _check_outputs(out_path: Path, log_path: Path) -> None:
 
     check_output_file(out_path, "--out")
     check_output_file(log_path, "--log")
-
-
-def run_editor(cp_path, experiment=None, log_path=None, out_path=None,
-               keys: str | None = None) -> int:
-    """The ``jaxbrach edit`` command: float64, the editor window (or, with ``keys``, those
-    keys sent headless with the Agg backend), then a summary line."""
-    import matplotlib
-
-    from ..experiments import set_precision
-
-    set_precision("float64")  # before any array is made
-    if keys is not None:
-        matplotlib.use("Agg")
-    elif matplotlib.get_backend().lower() in _NON_INTERACTIVE:
-        raise ConfigError("<display>", "matplotlib backend", "an interactive backend (a "
-                          "display); without one send keys with --keys",
-                          matplotlib.get_backend())
-    ed = open_editor(cp_path, experiment, log_path, out_path, animate=keys is None)
-    s = ed.session
-    if keys is not None:
-        for k in keys:
-            ed.handle_key(k)
-        ed.close()
-    else:
-        import matplotlib.pyplot as plt
-
-        print(f"editing {cp_path} on {s.model.name}; {HELP}")
-        plt.show()
-    n = len(s.ops)
-    if ed.n_saved is None:
-        print(f"edit {cp_path}: {n} edits, not saved (s saves)")
-    else:
-        print(f"edit {cp_path}: {n} edits; saved {ed.n_saved} to {ed.out_path} and "
-              f"{ed.log_path}" + (f" ({n - ed.n_saved} later edits not saved)"
-                                  if n > ed.n_saved else ""))
-    return 0

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError, SimulationError
+from .._progress import meter
 from ..control import (
     ControlPoints,
     fit_control_points,
@@ -238,12 +239,12 @@ def join(trajs: list[Trajectory]) -> Trajectory:
 
 def run_recipe(cfg: IntegrateConfig, *, quick: bool = False, progress=None) -> IntegrateResult:
     """Run every interval of ``cfg`` in order (module docstring)."""
+    progress = meter(progress)
     dtype = cfg.model.mass.dtype
     start = (0.0, np.asarray(cfg.experiment.q0, float), np.asarray(cfg.experiment.qd0, float))
     segments = []
     for iv in cfg.intervals:
-        if progress is not None:
-            progress(f"{iv.field} [{iv.t0:g}, {iv.t1:g}] s: {iv.label}")
+        progress.phase(f"{iv.field} [{iv.t0:g}, {iv.t1:g}] s: {iv.label}")
         q0 = jnp.asarray(start[1], dtype)
         qd0 = jnp.asarray(start[2], dtype)
         seg = run_interval(cfg, iv, (iv.t0, q0, qd0), quick=quick)

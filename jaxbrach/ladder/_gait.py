@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._progress import meter
 from ..control import ControlPoints, open_loop
 from ..dynamics import HoldingBar, energy, palm, palm_velocity
 from ..model import Model
@@ -320,6 +321,7 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
                atol: float = 1e-13, progress=None) -> tuple[np.ndarray, int, list[float]]:
     """``optimistix.LevenbergMarquardt`` on :func:`residual` from ``z0``, one compiled step
     at a time (progress per step); ``(z, steps, history of |R|)``."""
+    progress = meter(progress)
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
     def fn(y, _):
@@ -348,8 +350,7 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
         if np.isfinite(r) and r < best[0]:
             best = (r, z)
         hist.append(best[0])
-        if progress is not None:
-            progress(f"gait: Levenberg-Marquardt step {steps}: |R| = {best[0]:.3e}")
+        progress.status(f"gait: Levenberg-Marquardt step {steps}: |R| = {best[0]:.3e}")
         if bool(done) or best[0] < 1e-12:
             break
     return np.asarray(best[1]), steps, hist
@@ -409,6 +410,7 @@ def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=No
     """Find a periodic gait near the caught swing ``res`` (:func:`gait_from_swing`; ``dt``
     s its RK4 step, default :data:`GAIT_DT_S`) and, if found, its multipliers, its
     open-loop run and its half-step check."""
+    progress = meter(progress)
     t0 = time.perf_counter()
     gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s,
                              dt=dt or GAIT_DT_S)
@@ -418,11 +420,9 @@ def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=No
     ok = is_converged(r1)
     lam, ol, half = np.zeros(0, complex), [], None
     if ok:
-        if progress is not None:
-            progress("gait: multipliers of the return map (jacfwd)")
+        progress.phase("gait: multipliers of the return map (jacfwd)")
         lam = multipliers(gp, jnp.asarray(z))
-        if progress is not None:
-            progress(f"gait: open loop over {n_swings} swings")
+        progress.phase(f"gait: open loop over {n_swings} swings")
         ol = run_open_loop(gp, jnp.asarray(z), n_swings)
         half = half_step_check(gp, z)
     return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,

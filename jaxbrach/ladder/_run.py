@@ -33,6 +33,7 @@ import jax
 import numpy as np
 
 from .._errors import ConfigError
+from .._progress import meter
 from ..dynamics import com_height, energy, palm
 from ..experiments import accuracy_line, accuracy_warning, work_energy_residual, worst_of
 from ..io import atomic_write_text, save_npz, to_toml, write_json
@@ -255,6 +256,7 @@ def resolved_config(cfg: LadderConfig) -> dict:
 def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = True,
                   progress=None) -> dict:
     """Every file of the run directory but the checkpoint; returns the summary."""
+    progress = meter(progress)
     from ..control import make_control_points, save_control_points
     from ._plots import plot_traverse_energy, plot_traverse_strobe
 
@@ -305,8 +307,7 @@ def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]
     from ..io import animate
 
     marks = [(float(t), f"catch {k + 1}") for k, t in enumerate(ser["catch_times_s"])]
-    if progress is not None:
-        progress(f"animation: {ser['t'][-1]:.1f} s of traverse")
+    progress.phase(f"animation: {ser['t'][-1]:.1f} s of traverse")
     paths = animate(out / "animation.gif", ser["segments"], ser["t"], ser["bars"],
                     marks=marks, catches=[float(t) for t in ser["catch_times_s"]],
                     title=title, mp4=mp4)
@@ -316,13 +317,13 @@ def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]
 def brachiate(cfg: LadderConfig, out: str | Path, *, quick: bool = False, resume: bool = False,
               animate: bool = True, progress=None) -> tuple[Traverse, dict]:
     """Run (or resume) the traverse of ``cfg`` into the run directory ``out``."""
+    progress = meter(progress)
     out = Path(out)
     ck = out / "checkpoint.json"
     done = None
     if resume and ck.exists():
         done = load_checkpoint(ck, cfg, quick)
-        if progress is not None:
-            progress(f"resumed {len(done)} finished swing(s) from {ck}")
+        progress.phase(f"resumed {len(done)} finished swing(s) from {ck}")
     elif not resume and ck.exists():
         raise ConfigError(str(out), "--out", "a new run directory, or --resume to continue "
                           "the traverse checkpointed there", "a directory with a checkpoint")

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ConfigError
+from .._progress import meter
 from ..control import (
     ControlPoints,
     fit_control_points,
@@ -193,9 +194,8 @@ def _greedy(prob: SearchProblem, x0, budget: dict, progress, label: str):
     from ..integrate import run_search
 
     def prog(stage, state, d):
-        if progress is not None:
-            progress(f"{label} stage {stage} round {d['round']}: objective {state.cost:.5g}, "
-                     f"{state.rollouts} rollouts")
+        progress.status(f"{label} stage {stage} round {d['round']}: objective {state.cost:.5g}, "
+                        f"{state.rollouts} rollouts")
 
     x, info = run_search(prob, x0, max_rounds=budget.get("max_rounds"), progress=prog)
     return x, info["rollouts"], info["stages"]
@@ -208,9 +208,8 @@ def _gradient(prob: SearchProblem, method: str, x0, budget: dict, progress, labe
     info, evals = [], 0
     for stage in prob.stages:
         def prog(d, _s=stage.name):
-            if progress is not None:
-                progress(f"{label} stage {_s} step {d['iteration']}: objective "
-                         f"{d['cost']:.5g}, {d['evaluations']} evaluations")
+            progress.status(f"{label} stage {_s} step {d['iteration']}: objective "
+                            f"{d['cost']:.5g}, {d['evaluations']} evaluations")
 
         r = gradient_search(prob, stage, x, method=method, max_steps=budget["max_steps"],
                             progress=prog)
@@ -239,6 +238,7 @@ def _diagnose(model, scene, traj, closest) -> str:
 def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | None, *,
               quick: bool = False, progress=None) -> SwingResult:
     """Swing ``k`` from ``start = (anchor, rear, q0, qd0)`` (module docstring)."""
+    progress = meter(progress)
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
     model, scene = swing_scene(cfg, k, anchor, rear)
@@ -382,6 +382,7 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
     ``done`` are swings finished earlier (a resumed run); ``on_swing(traverse)`` is called
     after every swing (e.g. to checkpoint).
     """
+    progress = meter(progress)
     t0 = time.perf_counter()
     swings = list(done or [])
     tr = Traverse(cfg, swings, quick)
@@ -390,27 +391,27 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
     start = next_start(swings[-1]) if swings else first_start(cfg)
     previous = swings[-1].points if swings else None
     for k in range(len(swings) + 1, cfg.n_swings + 1):
-        if progress is not None:
-            progress(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} "
-                     f"({cfg.plans[k - 1].strategy}, init {cfg.plans[k - 1].init})")
+        progress.phase(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} "
+                       f"({cfg.plans[k - 1].strategy}, init {cfg.plans[k - 1].init})")
         res = run_swing(cfg, k, start, previous, quick=quick, progress=progress)
         swings.append(res)
         tr.wall_time = time.perf_counter() - t0
         if on_swing is not None:
             on_swing(tr)
-        if progress is not None:
-            if res.grasped:
-                progress(f"swing {k}: caught bar {k} at {res.grasp_time:.3f} s "
-                         f"(closest {res.closest:.4f} m, {res.catch.energy_lost:.2f} J lost "
-                         f"at the catch), {res.wall_time:.1f} s")
-            else:
-                progress(f"swing {k}: missed bar {k}: {res.why}")
+        if res.grasped:
+            progress.phase(f"swing {k}: caught bar {k} at {res.grasp_time:.3f} s "
+                           f"(closest {res.closest:.4f} m, {res.catch.energy_lost:.2f} J lost "
+                           f"at the catch), {res.wall_time:.1f} s")
+        else:
+            progress.phase(f"swing {k}: missed bar {k}: {res.why}")
         if not res.grasped:
             break
         start = next_start(res)
         previous = res.points
     tr.wall_time = time.perf_counter() - t0
     return tr
+
+
 def measure_traverse(tr) -> list[dict]:
     """``experiments._convergence.measure``'s figures for every swing of a ladder traverse
     ``tr`` (:class:`Traverse`), with the energy each catch removes (``energy_lost_J``, nan

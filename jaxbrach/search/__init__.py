@@ -46,12 +46,11 @@ from ._problem import (
            search_as_run,
            with_step,
 )
-from ._progress import Reporter
 from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
 from ._sweep import parse_grid, sweep
 
 __all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "THESIS_TABLE", "Budget", "GreedySettings",
-           "Reporter", "RunResult", "SearchProblem", "SearchState", "Stage", "gradient_runs",
+           "RunResult", "SearchProblem", "SearchState", "Stage", "gradient_runs",
            "gradient_search", "greedy_runs", "greedy_search", "greville_abscissae",
            "load_checkpoint", "load_problem", "load_search_state", "make_evaluator",
            "method_features", "parse_grid", "refused_note", "rollout", "rollout_control",

@@ -31,18 +31,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._progress import Meter, meter
 from ..backend import drop_compiled_programs, gradient_options, release_memory, shard_batch
 from ._gradient import split_steps, stage_params
 from ._lockstep import run_lockstep
 from ._problem import SearchProblem
-from ._progress import LockstepStatus, Reporter
+from ._progress import LockstepStatus
 from ._run import RunResult, StageResult, greedy_run_steps
 
 GRAD_RTOL = GRAD_ATOL = 1e-6  # gradient_search's defaults
 
 
 def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
-                reporter: Reporter | None = None, *, scenes: bool = False
+                reporter: Meter | None = None, *, scenes: bool = False
                 ) -> dict[str, RunResult]:
     """``{label: (problem, x0, run_greedy keyword arguments)}`` -> ``{label: RunResult}``,
     all in lockstep. ``scenes``: the problems' scenes are data (``_scenes``), so runs on
@@ -52,7 +53,7 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
         jobs = {lab: (p, x0, {"rows_of": scene_rows, **kw}) for lab, (p, x0, kw) in
                 jobs.items()}
-    reporter = reporter or Reporter(False)
+    reporter = meter(reporter)
     status = LockstepStatus(reporter)
     gens = {}
     for label, (prob, x0, kw) in jobs.items():
@@ -65,7 +66,7 @@ def greedy_runs(jobs: dict[str, tuple[SearchProblem, np.ndarray, dict]],
 
 def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max_steps: int,
                   should_stop: Callable[[], bool] | None = None,
-                  reporter: Reporter | None = None, scenes: bool = False,
+                  reporter: Meter | None = None, scenes: bool = False,
                   drop_programs: bool = False) -> dict[str, RunResult]:
     """``{label: (problem, method, x0)}`` -> ``{label: RunResult}``. The runs of one physics
     (every method) share each batched evaluation, and each run goes its own way through its
@@ -73,7 +74,7 @@ def gradient_runs(jobs: dict[str, tuple[SearchProblem, str, np.ndarray]], *, max
     (``_scenes.scene_split``), so runs on different scenes share a batch. ``drop_programs``:
     every compiled program is dropped before the batches (``backend.drop_compiled_programs``;
     ``compare``: its greedy phase's programs)."""
-    reporter = reporter or Reporter(False)
+    reporter = meter(reporter)
     groups = _groups(jobs, scenes)
     if not groups:
         return {}
@@ -325,7 +326,7 @@ class _Batch:
     or stages. Every run takes the steps it takes alone; only the batch's rounding differs
     (``gradient_search`` alone calls the fused step)."""
 
-    def __init__(self, jobs, max_steps: int, scenes: bool, reporter: Reporter):
+    def __init__(self, jobs, max_steps: int, scenes: bool, reporter: Meter):
         self.jobs, self.max_steps, self.scenes, self.reporter = jobs, max_steps, scenes, reporter
         labels = list(jobs)
         p0 = jobs[labels[0]][0]

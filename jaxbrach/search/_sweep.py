@@ -46,6 +46,7 @@ import numpy as np
 
 from .._configs import display_path as _rel
 from .._errors import ConfigError
+from .._progress import Meter, meter
 from ..backend import device_count, gradient_options, padded_size, shard_batch
 from ..experiments import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
 from ..io import atomic_write_text, prepare_output_dir, write_json
@@ -53,7 +54,6 @@ from ._batch import greedy_runs
 from ._gradient import _build, stage_params, staged_costs
 from ._objectives import rollout, stage_terms
 from ._problem import MAX_WEIGHT, TERMS, SearchProblem, load_problem, search_as_run
-from ._progress import Reporter
 
 _INDEX = {"energy": 0, "gesture": 1, "distance": 2}
 
@@ -88,7 +88,7 @@ def _weights(stage, point: dict[str, float]) -> tuple[float, float, float]:
 
 
 def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int,
-                      reporter: Reporter | None = None):
+                      reporter: Meter | None = None):
     """LBFGSB over every grid point at once, stage after stage; (G, J, n) points. The
     grid is split over the devices (``backend.shard_batch``; padded with copies of its
     last point, dropped at the end)."""
@@ -127,7 +127,7 @@ def _vmapped_gradient(problem: SearchProblem, points: list[dict], max_steps: int
 
 def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
           strategy: str = "fhc", quick: bool = False, greedy: bool = True,
-          gradient: bool = True, progress: bool = True, dt: float | None = None
+          gradient: bool = True, progress: Meter | None = None, dt: float | None = None
           ) -> list[dict]:
     if not (greedy or gradient):
         raise ConfigError("sweep", "greedy, gradient", "at least one of them true (nothing "
@@ -138,39 +138,38 @@ def sweep(config: str | Path, out: str | Path, grid: dict[str, list[float]], *,
     points = [dict(zip(names, vals)) for vals in itertools.product(*grid.values())]
     max_steps = 10 if quick else 60
     max_rounds = 1 if quick else None
-    with Reporter(progress) as reporter:
-        if gradient:
-            reporter.phase(f"lbfgsb vmapped over {len(points)} grid points")
-            t0 = time.perf_counter()
-            xg = _vmapped_gradient(base, points, max_steps, reporter)
-            t_grad = time.perf_counter() - t0
-        greedy_res = {}
-        if greedy:  # every grid point's greedy search in lockstep
-            jobs = {f"point {i + 1}": (_with_weights(base, pt), base.initial_points(),
-                                       {"max_rounds": max_rounds, "mode": "paired"})
-                    for i, pt in enumerate(points)}
-            greedy_res = greedy_runs(jobs, reporter)
-        reporter.phase("scoring the grid points")
-        rows = []
-        last = base.stages[-1]
-        for i, pt in enumerate(points):
-            runs = [("lbfgsb (vmapped)", xg[i], t_grad)] if gradient else []
-            if greedy:
-                r = greedy_res[f"point {i + 1}"]
-                runs.append(("greedy", r.points, r.wall_time_s))
-            for method, pts, wall in runs:
-                prob = _with_weights(base, pt)
-                traj = rollout(prob, pts)
-                terms = stage_terms(prob, prob.stages[-1], traj)
-                d = float(terms["distance_m"])
-                rows.append({**pt, "method": method, "closest_m": d,
-                             "gesture_rad": float(terms["gesture_rad"]),
-                             "grasped": d < float(base.scene.grasp_radius),
-                             "cost": float(terms["cost"]), "wall_s": wall,
-                             **run_accuracy(prob, pts, traj)})
-            print(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
-                f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]),
-                flush=True)
+    reporter = meter(progress)
+    if gradient:
+        reporter.phase(f"lbfgsb vmapped over {len(points)} grid points")
+        t0 = time.perf_counter()
+        xg = _vmapped_gradient(base, points, max_steps, reporter)
+        t_grad = time.perf_counter() - t0
+    greedy_res = {}
+    if greedy:  # every grid point's greedy search in lockstep
+        jobs = {f"point {i + 1}": (_with_weights(base, pt), base.initial_points(),
+                                   {"max_rounds": max_rounds, "mode": "paired"})
+                for i, pt in enumerate(points)}
+        greedy_res = greedy_runs(jobs, reporter)
+    reporter.phase("scoring the grid points")
+    rows = []
+    last = base.stages[-1]
+    for i, pt in enumerate(points):
+        runs = [("lbfgsb (vmapped)", xg[i], t_grad)] if gradient else []
+        if greedy:
+            r = greedy_res[f"point {i + 1}"]
+            runs.append(("greedy", r.points, r.wall_time_s))
+        for method, pts, wall in runs:
+            prob = _with_weights(base, pt)
+            traj = rollout(prob, pts)
+            terms = stage_terms(prob, prob.stages[-1], traj)
+            d = float(terms["distance_m"])
+            rows.append({**pt, "method": method, "closest_m": d,
+                         "gesture_rad": float(terms["gesture_rad"]),
+                         "grasped": d < float(base.scene.grasp_radius),
+                         "cost": float(terms["cost"]), "wall_s": wall,
+                         **run_accuracy(prob, pts, traj)})
+        reporter.phase(f"grid point {i + 1}/{len(points)} {pt}: " + ", ".join(
+            f"{r['method']} closest {r['closest_m']:.4f} m" for r in rows[-len(runs):]))
     devices = device_count()
     _write(out, rows, names, base, strategy, last.name, quick, devices)
     atomic_write_text(out / "search.toml", search_as_run(base.source, dt)[0])
