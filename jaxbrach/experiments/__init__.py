@@ -14,6 +14,9 @@ from ._accuracy import (
     worst_of,
 )
 from ._animation import animate_run
+from ._convergence import TOLERANCES
+from ._convergence import compare as half_step_compare
+from ._convergence import measure as convergence_measure
 from ._free_swing import (
     THESIS_FREE_SWING,
     ExperimentConfig,
@@ -35,10 +38,11 @@ from ._free_swing import (
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, format_beyond, format_energy, joint_report, spin_note, table81_row
 
-__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING", "ExperimentConfig",
-           "FreeSwingConfig", "accuracy_line", "accuracy_warning", "animate_run", "energy_series",
-           "experiment_control", "experiment_trajectory", "format_beyond", "format_energy",
-           "half_step_check", "half_step_rollout", "half_step_trajectory", "joint_report",
+__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING", "TOLERANCES",
+           "ExperimentConfig", "FreeSwingConfig", "accuracy_line", "accuracy_warning",
+           "animate_run", "convergence_measure", "energy_series", "experiment_control",
+           "experiment_trajectory", "format_beyond", "format_energy", "half_step_check",
+           "half_step_compare", "half_step_rollout", "half_step_trajectory", "joint_report",
            "load_experiment", "load_free_swing", "located_features", "palm_distance_series",
            "peek_dtype", "run_accuracy", "run_experiment", "run_free_swing", "scene_bars",
            "set_precision", "spin_note", "strobe_frames", "summary_lines", "swing_features",
