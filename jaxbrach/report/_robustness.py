@@ -1,66 +1,60 @@
-"""The committed robustness results (issue 13): every method of ``jaxbrach compare``
-(free swing, tailored, and for every strategy greedy and LBFGSB from zero torque and from
-the tailored run's torques) on the target bar moved by -0.10, -0.05, +0.05, +0.10 m in x
-and +0.05 m in y, for the 9-link and the 3-link, without and with a required grasp margin
-of 0.75 (the searches then require it too). Each run is ``jaxbrach robustness``
-(jaxbrach.robustness.robustness: the searches of all scenes in lockstep, the scene as
-data) into results/robustness/<run>/; a summary is results/robustness/README.md.
+"""The committed robustness runs and their summary: every method of ``jaxbrach compare``
+(free swing, tailored control, every strategy's greedy search and LBFGSB from zero torque
+and from the tailored run's torques, thesis Chapter 5 and Table 8.1) on the target bar
+moved, for the 9-link and the 3-link, without and with a required grasp margin.
 
-Usage: python scripts/robustness_results.py [--only RUN ...] [--quick] [--gradient-steps N]
-[--summary-only] [--fresh]
-(``--fresh``: each chosen run's directory is deleted first; without it a run resumes, and
-a finished run stays as it is)
-(``--quick``: greedy 2 rounds per stage, gradient 10 steps per stage; default: the full
-budget of ``compare``, the config's greedy rounds and 60 gradient steps per stage;
-``--gradient-steps N``: N gradient steps per stage instead; ``--no-gradient``: without the
-LBFGSB rows. Every committed run is the full budget with its LBFGSB rows, made with
-``--fresh``: the 9-link runs took 573 s and 673 s, the 3-link runs 82 s and 69 s (with the
-gradient batches' shared evaluation, ``_batch``; 621 s and 1181 s, 93 s and 76 s with
-the fused steps). Before LBFGSB's line search evaluated once per iteration
-(``jaxbrach/search/_linesearch.py``), the 9-link's vmapped LBFGSB batch of 36 runs (3
-strategies x 2 starts x 6 scenes) took ~15 min to compile and ~2.5 min per step on a
-loaded machine, and the 9-link runs were committed without their LBFGSB rows.)
+Each run is ``jaxbrach robustness`` (:func:`robustness_run`: its config and options) into
+``<out>/<run>/``; :func:`robustness_summary` renders ``README.md`` from the runs'
+``results.json``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import shutil
-import sys
 from pathlib import Path
 
-import jax
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+from .._configs import shipped_dir
+from ..experiments import format_energy
+from ..io import Column, Table
 
-from jaxbrach.experiments._report import format_energy  # noqa: E402
-from jaxbrach.io import atomic_write_text  # noqa: E402
-from jaxbrach.robustness import robustness  # noqa: E402
-from jaxbrach.robustness._run import rewrite  # noqa: E402
-from jaxbrach.search._compare import Budget  # noqa: E402
-from jaxbrach.search._objectives import RESIDUAL_BOUND  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "results" / "robustness"
 PERTURB = ["target_x=-0.1,-0.05,0.05,0.1", "target_y=0.05"]
 SEARCHES = ("greedy", "lbfgsb", "greedy_tailored", "lbfgsb_tailored")
 NINE = ["free_swing", "tailored"] + [f"{s}_{m}" for s in ("phc", "fhc", "pfhc")
                                      for m in SEARCHES]
 THREE = ["free_swing", "tailored"] + [f"phc_{m}" for m in SEARCHES]  # the 3-link: PHC only
-#: run name -> (search config, required margin or None, methods)
+#: run name -> (search config in configs/search/, required margin or None, methods)
 RUNS = {
-    "nine_link": ("configs/search/nine_link.toml", None, NINE),
-    "nine_link_margin_0.75": ("configs/search/nine_link.toml", 0.75, NINE),
-    "three_link": ("configs/search/three_link.toml", None, THREE),
-    "three_link_margin_0.75": ("configs/search/three_link.toml", 0.75, THREE),
+    "nine_link": ("nine_link.toml", None, NINE),
+    "nine_link_margin_0.75": ("nine_link.toml", 0.75, NINE),
+    "three_link": ("three_link.toml", None, THREE),
+    "three_link_margin_0.75": ("three_link.toml", 0.75, THREE),
 }
 
 
-def _load(run: str) -> dict | None:
+def robustness_run(run: str, *, quick: bool = False, gradient_steps: int | None = None,
+                   gradient: bool = True) -> tuple[Path, dict]:
+    """The search config and the ``jaxbrach robustness`` options of one run of
+    :data:`RUNS`: the full budget of ``compare`` (``quick``: its quick one;
+    ``gradient_steps``: gradient steps per stage instead; ``gradient=False``: without the
+    LBFGSB rows), resuming what the run directory holds."""
+    from ..search import Budget
+
+    cfg, margin, methods = RUNS[run]
+    budget = Budget.of(quick)
+    if gradient_steps:
+        budget = Budget(budget.max_rounds, gradient_steps)
+    if not gradient:
+        methods = [m for m in methods if "lbfgsb" not in m]
+    return shipped_dir("search") / cfg, {"perturb": PERTURB, "methods": methods,
+                                         "quick": quick, "margin": margin, "resume": True,
+                                         "budget": budget}
+
+
+def _load(out: Path, run: str) -> dict | None:
     """A run's results.json and timing.json, or None if it has not run."""
-    d = OUT / run
+    d = out / run
     if not (d / "results.json").exists():
         return None
     res = json.loads((d / "results.json").read_text())
@@ -74,8 +68,8 @@ def _budget(settings: dict) -> str:
         return "quick budget (greedy 2 rounds per stage, gradient 10 steps per stage)"
     if not any("lbfgsb" in m or "bfgs" in m for m in settings["methods"]):
         return ("the full greedy budget (at most the config's max_rounds, 20, per stage); "
-                "no gradient rows (see scripts/robustness_results.py: the LBFGSB batch did "
-                "not fit in the time on the loaded machine)")
+                "no gradient rows (made with `jaxbrach report robustness --no-gradient`: "
+                "the LBFGSB batch did not fit in the time on the loaded machine)")
     if settings["gradient_max_steps"] != 60:
         return (f"the full greedy budget (at most the config's max_rounds, 20, per stage) "
                 f"with {settings['gradient_max_steps']} gradient steps per stage (the full "
@@ -98,8 +92,17 @@ def _stats(cells: dict, m: str, f: float) -> dict:
             "rollouts": sum(int(r.get("rollouts") or 0) for r in rs)}
 
 
+MARGIN_COLUMNS = [  # x_: the run without a margin term, y_: the searches requiring one
+    Column("method"), Column("x_grasped", "grasped"), Column("x_within", "within 0.75"),
+    Column("y_grasped", "grasped, requiring"), Column("y_within", "within 0.75, requiring"),
+    Column("x_mean", "mean margin", ".2f"), Column("y_mean", "mean, requiring", ".2f"),
+    Column("x_worst", "worst", ".2f"), Column("y_worst", "worst, requiring", ".2f"),
+    Column("x_peak", "peak E_k [J]"), Column("y_peak", "peak E_k, requiring"),
+    Column("x_rollouts", "rollouts"), Column("y_rollouts", "rollouts, requiring")]
+
+
 def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
-    """What requiring a margin of 0.75 of the searches changes, measured (issue 13 §4)."""
+    """What requiring a margin of 0.75 of the searches changes, measured."""
     f = 0.75
     a, b = plain["cells"], strict["cells"]
     methods = [m for m in a if m in b]
@@ -108,21 +111,18 @@ def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
           f"(`[search] grasp_margin = {f}`: every stage with a distance weight pays "
           f"`w_M max(0, D - {f} R)`). Within {f} = grasped with the closest approach "
           f"<= {f} R = {f * 0.04:.3f} m. Mean/worst margin over the six scenes; peak E_k "
-          "averaged over the scenes; rollouts summed over the scenes.", "",
-          "| method | grasped | within 0.75 | grasped, requiring | within 0.75, requiring | "
-          "mean margin | mean, requiring | worst | worst, requiring | peak E_k [J] | "
-          "peak E_k, requiring | rollouts | rollouts, requiring |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "averaged over the scenes; rollouts summed over the scenes.", ""]
     tot = {"plain": [0, 0, 0], "strict": [0, 0, 0]}
-    up, down = [], []
+    up, down, rows = [], [], []
     for m in methods:
         x, y = _stats(a, m, f), _stats(b, m, f)
         n = x["n"]
-        md.append(f"| {m} | {x['grasped']}/{n} | {x['within']}/{n} | {y['grasped']}/{n} | "
-                  f"{y['within']}/{n} | {x['mean']:.2f} | {y['mean']:.2f} | "
-                  f"{x['worst']:.2f} | {y['worst']:.2f} | {format_energy(x['peak'])} | "
-                  f"{format_energy(y['peak'])} | "
-                  f"{x['rollouts'] or '-'} | {y['rollouts'] or '-'} |")
+        rows.append({"method": m, "x_grasped": f"{x['grasped']}/{n}",
+                     "x_within": f"{x['within']}/{n}", "y_grasped": f"{y['grasped']}/{n}",
+                     "y_within": f"{y['within']}/{n}", "x_mean": x["mean"],
+                     "y_mean": y["mean"], "x_worst": x["worst"], "y_worst": y["worst"],
+                     "x_peak": format_energy(x["peak"]), "y_peak": format_energy(y["peak"]),
+                     "x_rollouts": x["rollouts"] or "-", "y_rollouts": y["rollouts"] or "-"})
         if m in ("free_swing", "tailored") or m.endswith("_plan"):
             continue
         for k, st in (("plain", x), ("strict", y)):
@@ -131,6 +131,8 @@ def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
             up.append(f"{m} ({x['within']} -> {y['within']})")
         elif y["within"] < x["within"]:
             down.append(f"{m} ({x['within']} -> {y['within']})")
+    md += Table(MARGIN_COLUMNS, rows).markdown_lines()
+
     def measured(c):  # a cell's measurements (its wall time aside)
         return {lab: {k: v for k, v in r.items() if k != "wall_time_s"} for lab, r in c.items()}
 
@@ -147,9 +149,18 @@ def _margin_section(model: str, plain: dict, strict: dict) -> list[str]:
     return md
 
 
-def summary() -> str:
+SUCCESS_COLUMNS = [Column("method"), Column("success"), Column("worst", "worst margin", ".2f"),
+                   Column("success_req", "success, requiring 0.75"),
+                   Column("worst_req", "worst margin, requiring 0.75")]
+
+
+def robustness_summary(out: Path) -> str:
+    """``README.md`` of the robustness runs under ``out``, from their results."""
+    from ..search import RESIDUAL_BOUND
+
+    out = Path(out)
     md = ["# Robustness: every method on moved target bars", "",
-          "Generated by `python scripts/robustness_results.py` — do not edit. Each run is "
+          "Generated by `jaxbrach report robustness` — do not edit. Each run is "
           "`jaxbrach robustness <config> --perturb " + " ".join(PERTURB) +
           " [--margin 0.75]` (its directory holds the table, rates, heat map, timing and "
           "every scene's configs). The searches of all scenes run together with the scene "
@@ -163,8 +174,8 @@ def summary() -> str:
           "nominal scene replayed on each scene. Methods: the free swing, tailored control, "
           "and for every strategy of the config the greedy search and LBFGSB, each from "
           "zero torque and from the tailored run's torques.", ""]
-    for model, methods in (("nine_link", NINE), ("three_link", THREE)):
-        plain, strict = _load(model), _load(f"{model}_margin_0.75")
+    for model in ("nine_link", "three_link"):
+        plain, strict = _load(out, model), _load(out, f"{model}_margin_0.75")
         if plain is None:
             continue
         md += [f"## {model}", ""]
@@ -178,9 +189,8 @@ def summary() -> str:
                    "were located and before the searches refused rollouts unresolved by "
                    "their step over the whole control interval (their settings.json has no "
                    "`events`/`search_residual_bound`); `results/convergence.md` replays "
-                   "their cells at half the step. Regenerate with `python "
-                   f"scripts/robustness_results.py --only {model} {model}_margin_0.75 "
-                   "--fresh`.", ""]
+                   "their cells at half the step. Regenerate with `jaxbrach report "
+                   f"robustness --only {model} {model}_margin_0.75 --fresh`.", ""]
         for run, r in ((model, plain), (f"{model}_margin_0.75", strict)):
             if r is None:
                 continue
@@ -194,54 +204,17 @@ def summary() -> str:
                          "searches continued from their checkpoints, so these times cover "
                          "the last part only")
             md.append(f"- [{run}]({run}/table.md): {_budget(r['settings'])}{wall}.")
-        md += ["", "| method | success | worst margin | success, requiring 0.75 | worst "
-               "margin, requiring 0.75 |", "|---|---|---|---|---|"]
+        rows = []
         for m in plain["cells"]:
             x = _stats(plain["cells"], m, plain["settings"]["required_margin"])
             y = _stats(strict["cells"], m, 0.75) if strict and m in strict["cells"] else None
-            md.append(f"| {m} | {x['within']}/{x['n']} | {x['worst']:.2f} | "
-                      + (f"{y['within']}/{y['n']} | {y['worst']:.2f} |" if y else "- | - |"))
+            rows.append({"method": m, "success": f"{x['within']}/{x['n']}", "worst": x["worst"],
+                         "success_req": f"{y['within']}/{y['n']}" if y else "-",
+                         "worst_req": f"{y['worst']:.2f}" if y else "-"})
+        md += ["", *Table(SUCCESS_COLUMNS, rows).markdown_lines()]
         md += ["", f"![{model}]({model}/heatmap.png)", ""]
         if strict is not None:
             md += [f"![{model}, requiring 0.75]({model}_margin_0.75/heatmap.png)", ""]
             if not stale:
                 md += _margin_section(model, plain, strict)
     return "\n".join(md)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", choices=sorted(RUNS))
-    ap.add_argument("--quick", action="store_true", help="the quick search budget")
-    ap.add_argument("--no-gradient", action="store_true", help="leave out the LBFGSB rows")
-    ap.add_argument("--gradient-steps", type=int, help="gradient steps per stage (default: "
-                    "the budget's, 60 or 10 with --quick); the greedy rounds stay the budget's")
-    ap.add_argument("--summary-only", action="store_true")
-    ap.add_argument("--fresh", action="store_true", help="delete each chosen run's directory "
-                    "first (without it a finished run is only resumed, which changes nothing)")
-    args = ap.parse_args(argv)
-    if args.summary_only:  # re-render every run's tables and heat map from its results
-        for run in args.only or RUNS:
-            if (OUT / run / "results.json").exists():
-                rewrite(OUT / run)
-    else:
-        for run in args.only or RUNS:
-            cfg, margin, methods = RUNS[run]
-            budget = Budget.of(args.quick)
-            if args.gradient_steps:
-                budget = Budget(budget.max_rounds, args.gradient_steps)
-            if args.no_gradient:
-                methods = [m for m in methods if "lbfgsb" not in m]
-            if args.fresh and (OUT / run).exists():
-                shutil.rmtree(OUT / run)
-            res = robustness(ROOT / cfg, OUT / run, PERTURB, methods=methods,
-                             quick=args.quick, margin=margin, resume=True, budget=budget)
-            print(f"{run}: {len(res['methods'])} methods x {len(res['scenes'])} scenes in "
-                  f"{res['wall_time_s']:.0f} s", flush=True)
-    atomic_write_text(OUT / "README.md", summary())
-    print(f"wrote {OUT / 'README.md'}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,63 +1,50 @@
-"""Is every shipped result converged in its step? Writes ``results/convergence.md``.
+"""Is every shipped result converged in its step? (thesis §3.3 integrates with fixed-step
+RK4.) Each shipped run at its own step and again at half of it, compared by
+``jaxbrach.experiments`` (``convergence_measure``, ``half_step_compare``; bounds in
+``TOLERANCES``): verdicts, located grasp times and closest approaches, the energy each
+catch removes, peak E_k, the work-energy residual.
 
-Each shipped run is simulated at its own step and again at half of it, and compared by
-``jaxbrach.experiments._convergence`` (verdicts, located grasp times and closest
-approaches, the energy each catch removes, peak E_k, the work-energy residual; bounds in
-its ``TOLERANCES``):
+Sections (:data:`SECTIONS`), each a function of the results directory giving table rows:
 
-* the free swings and tailored experiments of ``configs/experiments/``;
-* every ladder of ``configs/ladders/`` (each swing re-run at half the step: a tailored
-  swing is its controller, so the whole traverse is simulated again);
-* the searched rows of ``results/compare/*/``: each row's committed control points
-  replayed open loop at the search's step and at half of it (a search's result is its
-  control; the search itself is not repeated);
-* every searched cell (and nominal plan) of ``results/robustness/*/``, its control
-  points replayed on its scene at the step and at half of it;
-* the gaits of ``results/ladders/gait_*/``, from the half-step check ``jaxbrach gait``
-  records (the found unknowns played at half the step: catch miss and the change of the
-  energy the catch removes); a solve that did not converge is no gait and fails here;
-* the sweep, integrate and interactive runs of ``results/``, from the half-step check
-  each run recorded when it was made (its summary's ``half_step_check`` and
-  ``integration``; a sweep point keeps no control points to replay). Their events are
-  as the run recorded them: located, or sampled where its summary says ``events`` is
-  ``sampled`` or says nothing (made before events were located).
-
-Usage: ``python scripts/convergence.py [--only SECTION,...]`` with sections experiments,
-ladders, compare, robustness, gaits, recorded (``--only`` re-runs those and keeps the
-others from the current file).
+* ``experiments``: the free swings and tailored experiments of ``configs/experiments/``;
+* ``ladders``: every ladder of ``configs/ladders/``, the whole traverse simulated again at
+  half the step (a tailored swing is its controller);
+* ``compare``: each searched row of ``<results>/compare/*/``, its committed control
+  points replayed open loop at the search's step and at half of it (the search itself
+  is not repeated);
+* ``robustness``: every searched cell (and nominal plan) of ``<results>/robustness/*/``,
+  its control points replayed on its scene;
+* ``gaits``: ``<results>/ladders/gait_*/``, from the half-step check ``jaxbrach gait``
+  records; a solve that did not converge is no gait and fails here;
+* ``recorded``: the sweep, integrate and interactive runs, from the half-step check each
+  run recorded when it was made (their events as the run recorded them).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import jax
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import numpy as np  # noqa: E402
-
-from jaxbrach.control._points import load_control_points  # noqa: E402
-from jaxbrach.experiments._accuracy import half_step_rollout  # noqa: E402
-from jaxbrach.experiments._convergence import TOLERANCES, compare, measure  # noqa: E402
-from jaxbrach.experiments._free_swing import (  # noqa: E402
+from .._configs import as_file, shipped_dir
+from ..control import load_control_points
+from ..experiments import (
+    TOLERANCES,
     experiment_control,
     experiment_trajectory,
+    half_step_rollout,
     load_experiment,
 )
-from jaxbrach.io._files import atomic_write_text  # noqa: E402
-from jaxbrach.ladder import load_ladder, measure_traverse, run_traverse  # noqa: E402
-from jaxbrach.search._objectives import rollout, rollout_control  # noqa: E402
-from jaxbrach.search._problem import load_problem  # noqa: E402
+from ..experiments import convergence_measure as measure
+from ..experiments import half_step_compare as compare
+from ..ladder import load_ladder, measure_traverse, run_traverse
+from ..search import load_problem, rollout, rollout_control
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "results" / "convergence.md"
 HEAD = ("| run | dt [s] | verdict at dt | at dt/2 | Δ grasp time [s] | Δ closest [m] | "
         "Δ lost at catch [J] | Δ peak E_k | residual at dt | converged |")
 NOT_COVERED = [
@@ -86,9 +73,9 @@ def _row(name: str, dt: float, a: dict, b: dict, c: dict, verdict=None) -> str:
             f"{_g(100 * c['d_peak_rel'], '.2g')} % | {_g(c['residual'])} | {ok} |")
 
 
-def experiments(say) -> list[str]:
+def experiments(results: Path, say) -> list[str]:
     rows = []
-    for path in sorted((ROOT / "configs" / "experiments").glob("*.toml")):
+    for path in sorted((shipped_dir("experiments")).glob("*.toml")):
         cfg = load_experiment(path)
         ctl = experiment_control(cfg)
         a = measure(cfg.model, cfg.scene, experiment_trajectory(cfg), cfg.release, ctl)
@@ -100,9 +87,9 @@ def experiments(say) -> list[str]:
     return rows
 
 
-def ladders(say) -> list[str]:
+def ladders(results: Path, say) -> list[str]:
     rows = []
-    for path in sorted((ROOT / "configs" / "ladders").glob("*.toml")):
+    for path in sorted((shipped_dir("ladders")).glob("*.toml")):
         cfg = load_ladder(path)
         t0 = time.perf_counter()
         tra = measure_traverse(run_traverse(cfg))
@@ -121,11 +108,11 @@ def ladders(say) -> list[str]:
     return rows
 
 
-def compares(say) -> list[str]:
+def compares(results: Path, say) -> list[str]:
     rows = []
-    for d in sorted((ROOT / "results" / "compare").iterdir()):
+    for d in sorted((results / "compare").iterdir()):
         settings = json.loads((d / "settings.json").read_text())
-        config = ROOT / settings["config"]
+        config = as_file(settings["config"])
         with open(d / "table.csv", newline="") as f:
             table = list(csv.DictReader(f))
         problems = {}
@@ -149,13 +136,13 @@ def compares(say) -> list[str]:
     return rows
 
 
-def robustness(say) -> list[str]:
+def robustness(results: Path, say) -> list[str]:
     """Every searched cell of ``results/robustness/*/`` (and every ``<method>_plan`` cell:
     the nominal scene's points on a moved one), its committed control points replayed on
     its scene's search config (``scenes/<scene>/search.toml``) at the step and at half of
     it. The free swing and tailored cells have no points to replay."""
     rows = []
-    for d in sorted((ROOT / "results" / "robustness").iterdir()):
+    for d in sorted((results / "robustness").iterdir()):
         if not (d / "results.json").exists():
             continue
         cells = json.loads((d / "results.json").read_text())["cells"]
@@ -217,12 +204,12 @@ def _from_check(integration: dict, check: dict, grasped: bool) -> tuple[dict, di
     return a, b, c
 
 
-def gaits(say) -> list[str]:
+def gaits(results: Path, say) -> list[str]:
     """Every ``results/ladders/gait_*/gait.json``: the found swing played at half the step
     (recorded by ``jaxbrach gait``), its catch miss there against the closest-approach
     bound and the change of the energy the catch removes against the per-catch bound."""
     rows = []
-    for f in sorted((ROOT / "results" / "ladders").glob("gait_*/gait.json")):
+    for f in sorted((results / "ladders").glob("gait_*/gait.json")):
         g = json.loads(f.read_text())
         name = f"ladders/{f.parent.name}"
         if not g.get("converged"):
@@ -251,9 +238,9 @@ def _verdict_only(m: dict) -> str:
     return "miss" if math.isnan(m["closest_approach_m"]) else _verdict(m)
 
 
-def recorded(say) -> list[str]:
+def recorded(results: Path, say) -> list[str]:
     rows = []
-    res = ROOT / "results"
+    res = results
     runs = []
     for kind in ("integrate", "interactive"):
         for f in sorted((res / kind).glob("*/summary.json")):
@@ -284,18 +271,14 @@ SECTIONS = {"experiments": ("Experiments (`configs/experiments/`)", experiments)
                          "half-step checks", recorded)}
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--only", default=",".join(SECTIONS),
-                    help=f"comma-separated sections ({', '.join(SECTIONS)})")
-    args = ap.parse_args(argv)
-    only = [s for s in args.only.split(",") if s]
-    bad = [s for s in only if s not in SECTIONS]
-    if bad:
-        ap.error(f"--only: unknown section(s) {bad}; expected some of {list(SECTIONS)}")
+def convergence_report(results: Path, only: list[str], previous: str | None = None,
+                       say=print) -> tuple[str, int]:
+    """``convergence.md`` with the sections ``only`` run afresh (``results``: the results
+    directory read), the others kept from ``previous`` (the current file's text); and
+    the number of rows not converged."""
     t0 = time.perf_counter()
     lines = ["# Convergence of the shipped results", "",
-             "Made by `python scripts/convergence.py`: every shipped run at its own step and "
+             "Made by `jaxbrach report convergence`: every shipped run at its own step and "
              "again at half of it (`jaxbrach.experiments._convergence`). Converged means: the "
              "same grasp/miss verdicts, grasp times within "
              f"{TOLERANCES['grasp_time_s'] * 1e3:g} ms, closest approaches within "
@@ -305,10 +288,10 @@ def main(argv=None) -> int:
              f"run's step of at most {TOLERANCES['residual']:g} of its peak kinetic energy. "
              "Grasps and closest approaches are located between samples (a grasped run's "
              "closest approach is the grasp radius).", ""]
-    sections = _existing_sections() if set(only) != set(SECTIONS) else {}
+    sections = _existing_sections(previous) if set(only) != set(SECTIONS) else {}
     for key in only:
         title, fn = SECTIONS[key]
-        rows = fn(lambda m: print(m, flush=True))
+        rows = fn(Path(results), say)
         sections[title] = [f"## {title}", "", HEAD, "|" + "---|" * 10, *(r for r, _ in rows),
                            ""]
     body = [line for title, _ in SECTIONS.values() if title in sections
@@ -316,24 +299,22 @@ def main(argv=None) -> int:
     failed = sum(line.startswith("| ") and "| **no**" in line for line in body)
     kept = [SECTIONS[k][0] for k in SECTIONS if k not in only and SECTIONS[k][0] in sections]
     lines += body
-    lines += ["## Not checked by this script yet", "",
+    lines += ["## Not checked by this report yet", "",
               *(f"- `{name}`: {why}." for name, why in NOT_COVERED), "",
               f"{failed} row(s) not converged; this run ({', '.join(only)}) "
               f"{time.perf_counter() - t0:.0f} s (jax {jax.__version__})" +
               (f"; kept from the previous run: {', '.join(kept)}" if kept else "") + ".", ""]
-    atomic_write_text(OUT, "\n".join(lines))
-    print(f"wrote {OUT.relative_to(ROOT)}: {failed} row(s) not converged")
-    return 0
+    return "\n".join(lines), failed
 
 
-def _existing_sections() -> dict[str, list[str]]:
-    """The sections of the current ``results/convergence.md`` by title (``--only`` keeps
-    the sections it does not run)."""
-    if not OUT.exists():
+def _existing_sections(previous: str | None) -> dict[str, list[str]]:
+    """The sections of the current ``convergence.md`` by title (the sections not run
+    are kept)."""
+    if not previous:
         return {}
     out: dict[str, list[str]] = {}
     title = None
-    for line in OUT.read_text().splitlines():
+    for line in previous.splitlines():
         if line.startswith("## "):
             title = line[3:]
             out[title] = []
@@ -341,7 +322,3 @@ def _existing_sections() -> dict[str, list[str]]:
             out[title].append(line)
     titles = {t for t, _ in SECTIONS.values()}
     return {t: lines for t, lines in out.items() if t in titles}
-
-
-if __name__ == "__main__":
-    sys.exit(main())
