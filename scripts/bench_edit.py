@@ -40,7 +40,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import shutil
@@ -155,10 +154,9 @@ def window_measure(seconds: float, say=print) -> dict:
     """Start Xvfb, run :func:`window_child` there; its numbers, or ``{"skipped": why}``."""
     if shutil.which("Xvfb") is None:
         return {"skipped": "Xvfb not installed (apt-get install xvfb)"}
-    spec = importlib.util.spec_from_file_location("editor_window_check",
-                                                  ROOT / "scripts" / "editor_window_check.py")
-    ewc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ewc)
+    sys.path.insert(0, str(ROOT / "tests"))  # the editor window check's Xvfb helpers
+    import _editor_window as ewc
+
     tmp = Path(tempfile.mkdtemp(prefix="bench_edit_"))
     xvfb, display = ewc.start_xvfb(tmp / "xvfb.log")
     try:
