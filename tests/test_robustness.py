@@ -127,6 +127,29 @@ def test_robustness_free_swing_end_to_end(tmp_path):
     assert "| nan J, " in (out / "table.md").read_text()
 
 
+def test_robustness_resume_refuses_a_changed_input_file(tmp_path, capsys):
+    """A resume checks the input files' contents as compare does: a changed file is
+    refused naming it, ``--force-resume`` accepts it (the old cells are kept)."""
+    c = tmp_path / "configs"
+    shutil.copytree(ROOT / "configs", c)
+    out = tmp_path / "r"
+    args = ["robustness", str(c / "experiments" / "free_swing_three_link.toml"), "--perturb",
+            "target_x=-0.5", "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    inputs = json.loads((out / "settings.json").read_text())["inputs"]
+    assert any(f.endswith("models/three_link.toml") for f in inputs), inputs  # its model too
+    exp = c / "experiments" / "free_swing_three_link.toml"
+    with open(exp, "a") as f:  # the same settings, other contents
+        f.write("\n# changed\n")
+    capsys.readouterr()
+    assert main([*args, "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert str(exp) in err and "--force-resume" in err and "<contents>" in err
+    cells = json.loads((out / "results.json").read_text())["cells"]
+    assert main([*args, "--force-resume"]) == 0
+    assert json.loads((out / "results.json").read_text())["cells"] == cells
+
+
 def _moved_configs(tmp_path, dx=-0.1):
     """A copy of configs/ whose 3-link free swing (the search's start) has the target bar
     moved by ``dx`` m."""

@@ -45,7 +45,6 @@ config or input file (not a changed budget).
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import math
 import time
@@ -80,6 +79,7 @@ from ..search import (
     SearchProblem,
     gradient_runs,
     greedy_runs,
+    input_files,
     load_checkpoint,
     load_problem,
     method_features,
@@ -95,22 +95,12 @@ from ..search import (
     thesis_row,
 )
 from ._console import Console
+from ._rundir import check_inputs, file_hashes
 
 
 def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:
-    """sha256 of every file the results depend on: the search config and the experiments,
-    models and controllers it and the tailored run load (relative path -> hex digest)."""
-    files = [problem.source, problem.controller_path]
-    for cfg in (problem.experiment, tailored):
-        files += [cfg.source, cfg.model_path, cfg.controller_path]
-        sref = cfg.raw.get("experiment", {}).get("start_from")
-        if isinstance(sref, str):
-            files.append(str(Path(cfg.source).parent / sref))
-    out = {}
-    for f in files:
-        if f and display_path(Path(f)) not in out:
-            out[display_path(Path(f))] = hashlib.sha256(Path(f).read_bytes()).hexdigest()
-    return out
+    """sha256 of every file the results depend on (:func:`search.input_files`)."""
+    return file_hashes(input_files(problem, tailored))
 
 
 def _diff(old, new, prefix: str = "") -> list[tuple[str, object, object]]:
@@ -154,14 +144,7 @@ def check_resume(out: Path, path: Path, settings: dict, *, force: bool = False,
                     "; resume without --quick") if key == "quick" else ""
             raise ConfigError(str(sfile), key, f"{old.data[key]!r}, the budget the run "
                               f"started with{flag}", settings[key])
-    if force:
-        return
-    before = old.data.get("inputs", {})
-    for f, h in settings["inputs"].items():
-        if isinstance(before, dict) and f in before and before[f] != h:
-            raise ConfigError(f, "<contents>", f"the contents the run in {out} started with "
-                              f"(sha256 {str(before[f])[:12]}...; --force-resume resumes "
-                              "anyway)", f"a changed file (sha256 {h[:12]}...)")
+    check_inputs(out, old.data.get("inputs", {}), settings["inputs"], force=force)
 
 
 def _load_result(path: Path) -> dict:

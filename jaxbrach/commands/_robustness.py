@@ -91,6 +91,7 @@ from ..search import (
     RESIDUAL_BOUND,
     STRATEGIES,
     Budget,
+    input_files,
     load_problem,
     search_as_run,
     strategies_in,
@@ -99,6 +100,7 @@ from ..search import (
     with_step,
 )
 from ._console import Console
+from ._rundir import check_inputs, file_hashes
 
 _rel = display_path
 
@@ -171,12 +173,16 @@ def _methods(strategies: list[str], kind: str | None, methods: list[str] | None)
 
 def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                methods: list[str] | None = None, quick: bool = False,
-               margin: float | None = None, resume: bool = False, progress: bool = True,
+               margin: float | None = None, resume: bool = False, force_resume: bool = False,
+               progress: bool = True,
                budget: Budget | None = None, lockstep: bool = True,
                dt: float | None = None) -> dict:
     """Run every method on every scene and write the run directory (module docstring);
     returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``; ``dt``
-    (s, ``--dt``) replaces the config's step. Every input is checked before any work."""
+    (s, ``--dt``) replaces the config's step. Every input is checked before any work.
+    ``resume`` follows the rules of every run directory (``_rundir``): refused when a setting
+    or an input file changed; ``force_resume`` accepts changed files (and implies resume)."""
+    resume = resume or force_resume
     path = _config_path(str(config))
     data = read_toml(path).data
     if margin is not None and not (isinstance(margin, float | int) and 0 < margin <= 1):
@@ -187,6 +193,7 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
         if not strategies:
             raise ConfigError(str(path), "<strategies>", f"at least one of {list(STRATEGIES)}")
         p0 = load_problem(path, strategies[0], dt=dt)
+        problems0 = [load_problem(path, s, dt=dt) for s in strategies]
         data = search_as_run(path, dt)[1]  # the scenes' copies: with --dt as [solver]
         start, kind, search_path = p0.experiment, None, path
         tailored = tailored_experiment(p0)
@@ -219,6 +226,13 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
                 "events": "located", "search_residual_bound": RESIDUAL_BOUND}
     if dt is not None:
         settings["dt_s"] = dt
+    if search_path is not None:
+        files = [f for p in problems0 for f in input_files(p, tailored)]
+    else:
+        sref = start.raw.get("experiment", {}).get("start_from")
+        files = [start.source, start.model_path, start.controller_path,
+                 str(Path(start.source).parent / sref) if isinstance(sref, str) else None]
+    inputs = file_hashes(files)
     for p in perts:  # a perturbation the start cannot take (a rear bar out of reach) fails now
         perturbed_start(start.resolved("model.toml"), model_to_dict(start.model), start.model, p)
     out = prepare_output_dir(Path(out))
@@ -226,9 +240,12 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     rfile = out / "results.json"
     if resume and rfile.exists():
         old = read_json(rfile, "robustness results").data
-        check_resume_settings(str(rfile), old.get("settings") or {}, settings)
+        was = old.get("settings") or {}
+        check_resume_settings(str(rfile), was, settings)
+        check_inputs(out, was.get("inputs"), inputs, force=force_resume)
         cells = {m: c for m, c in old.get("cells", {}).items()
                  if m in chosen or m.removesuffix("_plan") in chosen}
+    settings["inputs"] = inputs
     write_json(out / "settings.json", settings)
 
     # scene configs, then everything loaded (bad perturbations fail here, before any run)
@@ -335,7 +352,7 @@ def check_resume_settings(source: str, was: dict, now: dict) -> None:
     """Refuse (:class:`ConfigError`) to resume a run whose settings ``was`` differ from
     ``now`` in anything but the methods (a resume may add methods). A run written before
     the device count was recorded (no ``devices``) is not refused for it."""
-    skip = {"methods"} | ({"devices"} if "devices" not in was else set())
+    skip = {"methods", "inputs"} | ({"devices"} if "devices" not in was else set())
     same = {k: v for k, v in now.items() if k not in skip}
     old = {k: v for k, v in was.items() if k not in skip}
     if old != same:

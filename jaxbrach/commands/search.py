@@ -36,7 +36,8 @@ def cmd_robustness(args) -> int:
         f"robustness_{name}" + ("_quick" if args.quick else ""))
     methods = [m for m in (args.methods or "").split(",") if m] or None
     res = robustness(args.config, out, args.perturb, methods=methods, quick=args.quick,
-                     margin=args.margin, resume=args.resume, progress=not args.no_progress,
+                     margin=args.margin, resume=args.resume,
+                     force_resume=args.force_resume, progress=not args.no_progress,
                      dt=dt)
     print(f"robustness {name}: {len(res['methods'])} methods x {len(res['scenes'])} scenes "
           f"in {res['wall_time_s']:.0f} s")
@@ -99,7 +100,11 @@ def register(sub) -> None:
     rb.add_argument("--margin", type=positive_float, help="required grasp margin, a fraction "
                     "of the grasp radius (the searches require it too)")
     rb.add_argument("--quick", action="store_true", help="small search budgets")
-    rb.add_argument("--resume", action="store_true", help="reuse finished cells of --out")
+    rb.add_argument("--resume", action="store_true", help="reuse finished cells of --out; "
+                    "refused if the settings or an input file changed since the run started")
+    rb.add_argument("--force-resume", action="store_true", help="--resume even though an "
+                    "input file changed (the finished cells keep their old results; implies "
+                    "--resume)")
     rb.add_argument("--out", help="run directory (default: ./results/runs/robustness_<config>)")
     rb.add_argument("--no-progress", action="store_true", help="no progress lines")
     rb.add_argument("--dt", type=float, metavar="S", help=DT_HELP + "; a dt perturbation "

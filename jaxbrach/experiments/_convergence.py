@@ -11,7 +11,7 @@ tolerances 100 times) changes none of what is reported beyond :data:`TOLERANCES`
 
 :func:`measure` reads one trajectory (located grasp and closest approach, peak E_k,
 residual; ``ladder.measure_traverse`` every swing of a ladder traverse), :func:`compare`
-turns two measures into deltas and a verdict. ``scripts/convergence.py`` runs every
+turns two measures into deltas and a verdict. ``jaxbrach report convergence`` runs every
 shipped result through them and writes ``results/convergence.md``.
 """
 

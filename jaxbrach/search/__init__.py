@@ -18,6 +18,7 @@ from ._greedy import GreedySettings, SearchState, greedy_search, load_search_sta
 from ._methods import (
            THESIS_TABLE,
            Budget,
+           input_files,
            method_features,
            refused_note,
            run_features,
@@ -52,7 +53,7 @@ from ._sweep import parse_grid, sweep
 __all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "THESIS_TABLE", "Budget", "GreedySettings",
            "RunResult", "SearchProblem", "SearchState", "Stage", "gradient_runs",
            "gradient_search", "greedy_runs", "greedy_search", "greville_abscissae",
-           "load_checkpoint", "load_problem", "load_search_state", "make_evaluator",
+           "input_files", "load_checkpoint", "load_problem", "load_search_state", "make_evaluator",
            "method_features", "parse_grid", "refused_note", "rollout", "rollout_control",
            "run_features", "run_gradient", "run_greedy", "search_as_run", "search_config_path",
            "stage_cost", "stage_params", "stage_terms", "staged_costs", "strategies_in",

@@ -162,3 +162,15 @@ def run_features(model, scene, traj, release: float, control=None) -> dict:
     return {**out, **joint_report(model, traj, release, t_end)}
 
 
+def input_files(problem: SearchProblem, tailored: FreeSwingConfig | None) -> list[str]:
+    """Every file a method's results depend on: the search config and the experiments,
+    models and controllers it and the tailored run (``tailored``, or None) load."""
+    files = [problem.source, problem.controller_path]
+    for cfg in (problem.experiment, tailored):
+        if cfg is None:
+            continue
+        files += [cfg.source, cfg.model_path, cfg.controller_path]
+        sref = cfg.raw.get("experiment", {}).get("start_from")
+        if isinstance(sref, str):
+            files.append(str(Path(cfg.source).parent / sref))
+    return [f for f in files if f]

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from .._defaults import DEFAULT_DT  # 0.0025 s (scripts/dt_convergence.py)
+from .._defaults import DEFAULT_DT  # 0.0025 s (jaxbrach report dt-convergence)
 from .._errors import SimulationError
 from ..dynamics import (
     HoldingBar,
