@@ -182,9 +182,33 @@ def test_run_directory_stops_at_the_grasp_and_reports_its_accuracy(tmp_path):
     with np.load(tmp_path / "trajectory.npz") as z:
         assert z["t"][-1] == pytest.approx(s["grasp_time_s"]) and z["q"].shape[0] <= i + 1
         assert str(z["after_grasp"]) == AFTER_GRASP
+
     acc = s["integration"]
     assert acc["within_tolerance"] and 0 < acc["relative_to_peak_kinetic"] < 1e-3
     chk = s["half_step_check"]
     assert chk["dt_s"] == 0.0025 and chk["grasp_kept"]
     assert json.loads((tmp_path / "summary.json").read_text())["integration"] == acc
     assert (tmp_path / "energy_distance.png").stat().st_size > 0
+
+
+def test_run_directory_grasp_sample_carries_its_own_energies(tmp_path):
+    """A controlled run's grasp is located between samples and its state appended to the
+    series: each series gets its own value there (they were once appended in jit's sorted
+    key order, so E_k showed E_p and the COM height E_k at the grasp)."""
+    from jaxbrach.experiments import experiment_control, load_experiment
+    from jaxbrach.experiments._free_swing import experiment_trajectory, write_run
+
+    cfg = load_experiment("configs/experiments/tailored_three_link.toml")
+    traj = experiment_trajectory(cfg)
+    s = write_run(tmp_path, cfg, traj, title="t", control=experiment_control(cfg))
+    assert s["grasped"]
+    with np.load(tmp_path / "trajectory.npz") as z:
+        assert z["t"][-1] == pytest.approx(s["grasp_time_s"])
+        ke, pe = jb.energy(cfg.model, z["q"][-1], z["qd"][-1])
+        assert z["kinetic_J"][-1] == pytest.approx(float(ke), rel=1e-12)
+        assert z["potential_J"][-1] == pytest.approx(float(pe), rel=1e-12)
+        assert z["com_height_m"][-1] == pytest.approx(
+            float(jb.com_height(cfg.model, z["q"][-1])), rel=1e-12)
+        for key in ("kinetic_J", "potential_J", "com_height_m"):  # continuous into it
+            step = np.abs(np.diff(z[key]))
+            assert step[-1] <= 2 * step[:-1].max(), key

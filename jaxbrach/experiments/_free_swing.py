@@ -388,8 +388,8 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
     if event is not None:  # up to the sample before the grasp, then the grasp's instant
         k = event[0]
         traj = jax.device_get(cut_at_event(model, traj, event, control))
-        e = {key: np.append(np.asarray(v)[:k], val) for (key, v), val in zip(
-            e.items(), _energies_at(model, traj.q[-1], traj.qd[-1]), strict=True)}
+        at = _energies_at(model, traj.q[-1], traj.qd[-1])  # by key: jit sorts a dict's keys
+        e = {key: np.append(np.asarray(v)[:k], at[key]) for key, v in e.items()}
         dist = np.append(np.asarray(dist)[:k], float(scene.grasp_radius))
         phases = np.append(np.asarray(phases)[:k], Phase.GRASPED)
     else:
@@ -453,10 +453,11 @@ def write_run(out: Path, cfg: FreeSwingConfig, traj: Trajectory, *, title: str,
 AFTER_GRASP = "cut at the grasp: samples after the first grasp are not kept"
 
 
-def _energies_at(model, q, qd):
-    """kinetic J, potential J and COM height m of one state (``energy_series``'s keys)."""
+def _energies_at(model, q, qd) -> dict[str, float]:
+    """Kinetic J, potential J and COM height m of one state, by ``energy_series``'s keys."""
     ke, pe = energy(model, q, qd)
-    return float(ke), float(pe), float(com_height(model, q))
+    return {"kinetic": float(ke), "potential": float(pe),
+            "com_height": float(com_height(model, q))}
 
 
 def cut_at_grasp(traj: Trajectory, grasp_time: float | None) -> Trajectory:
