@@ -515,27 +515,32 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
 
 
 def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: str) -> None:
-
+    """Each strategy's objective against its rollouts (greedy) or evaluations (gradient),
+    one panel per strategy, one legend below them all (each method keeps its colour)."""
     from ..io import save_figure, subplots
 
-    fig, axes = subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.4),
-                             squeeze=False)
+    fig, axes = subplots(1, len(strategies), figsize=(5.6 * len(strategies), 4.8),
+                         squeeze=False)
+    names = list(dict.fromkeys(r["label"].removeprefix(f"{r['strategy']}_") for r in rows
+                               if r["history"]))
+    colour = {n: f"C{k}" for k, n in enumerate(names)}
+    handles: dict = {}
+    ends = None
     for ax, s in zip(axes[0], strategies):
-        marked = False
         for r in rows:
             if r["strategy"] != s or not r["history"]:
                 continue
             h = np.asarray(r["history"], float)
             ok = np.isfinite(h[:, 1])
-            (line,) = ax.plot(h[ok, 0], h[ok, 1], label=r["label"].removeprefix(f"{s}_"),
-                              drawstyle="steps-post")
-            for k, (name, x) in enumerate(r.get("stage_ends", [])[:-1]):
+            name = r["label"].removeprefix(f"{s}_")
+            (line,) = ax.plot(h[ok, 0], h[ok, 1], color=colour[name], drawstyle="steps-post")
+            handles.setdefault(name, line)
+            for name_end, x in r.get("stage_ends", [])[:-1]:
                 # the cost jumps at a stage end: the next stage measures its own objective
-                ax.axvline(x, color=line.get_color(), ls=":", lw=0.9, alpha=0.8,
-                           label=None if marked else "stage end (SFD|SFU, SFU|GRP)")
-                marked = True
+                mark = ax.axvline(x, color=line.get_color(), ls=":", lw=0.9, alpha=0.8)
+                ends = mark
                 if r["method"] == "greedy" and r.get("start") == "zeros":
-                    ax.annotate(f"{name} end", (x, 1.0), xycoords=("data", "axes fraction"),
+                    ax.annotate(f"{name_end} end", (x, 1.0), xycoords=("data", "axes fraction"),
                                 fontsize=7, rotation=90, va="top", ha="right")
         ax.set_title(f"{model} {s.upper()}")
         ax.set_xlabel("rollouts one at a time (greedy: what the sequential rule needs)\n"
@@ -544,6 +549,9 @@ def plot_histories(path: Path, rows: list[dict], strategies: list[str], model: s
         ax.set_xscale("symlog", linthresh=10)
         ax.set_xlim(left=0)  # symlog's margin would reach below zero evaluations
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    if ends is not None:
+        handles["stage end (dotted, the method's colour)"] = ends
+    fig.legend(list(handles.values()), list(handles), loc="lower center",
+               ncol=min(len(handles), 7), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.09, 1, 1))  # the legend's row below the panels
     save_figure(fig, path)

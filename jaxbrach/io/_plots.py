@@ -100,6 +100,9 @@ def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
 
 
 _BAR_COLORS = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
+#: a strobe's legend: one row below the axes, clear of the postures
+_BELOW = {"loc": "upper center", "bbox_to_anchor": (0.5, -0.12), "ncol": 2, "fontsize": 8,
+          "frameon": False}
 
 
 def draw_bars(ax, positions, labels=None, *, grasp_radius=None, ms=9) -> list:
@@ -134,7 +137,7 @@ def _draw_strobe(ax, frames, bars, grasp_radius, *, legend=True):
     ax.set_ylabel("y (up) [m]")
     ax.grid(alpha=0.3)
     if legend:
-        ax.legend(loc="lower left", fontsize=8)
+        ax.legend(**_BELOW)
     return cmap
 
 
@@ -150,7 +153,7 @@ def plot_strobe(path, frames: list[np.ndarray], bars: dict[str, np.ndarray], *, 
     if grasp_time is not None and np.isfinite(grasp_time) and grasp_point is not None:
         ax.plot(*np.asarray(grasp_point, float), "*", color="tab:purple", ms=14,
                 label=f"palm at the grasp ({grasp_time:.3f} s)")
-        ax.legend(loc="lower left", fontsize=8)
+        ax.legend(**_BELOW)
     if times is not None and len(times) > 1:
         sm = ScalarMappable(cmap=cmap, norm=Normalize(times[0], times[-1]))
         cb = fig.colorbar(sm, ax=ax, label="time [s]" + (
@@ -177,11 +180,13 @@ def plot_strobe_stages(path, panels: list[tuple[str, list[np.ndarray]]],
             ax.set_visible(False)
             continue
         caption, frames = panels[k]
-        _draw_strobe(ax, frames, bars, grasp_radius, legend=k == 0)
+        _draw_strobe(ax, frames, bars, grasp_radius, legend=False)
         ax.set_title(caption, fontsize=9)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=4,
+               fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.05, 1, 1))  # the legend's row below the panels
     save_figure(fig, path)
 
 
