@@ -225,7 +225,23 @@ def test_the_readme_python_examples_run(tmp_path):
                            capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr[-2000:]
         outs.append(r.stdout)
+    assert re.fullmatch(r"peak kinetic energy \d+\.\d J at 0\.\d\d s", outs[0].strip()), outs[0]
     lines = outs[1].strip().splitlines()
     assert lines[0].startswith("(2, 12) ['SFD ")
     assert [ln.split()[:2] for ln in lines[1:]] == [["1", "True"], ["2", "True"], ["3", "True"]]
     assert not list(tmp_path.iterdir())  # nothing written where it ran
+
+
+def test_the_readme_names_only_real_commands():
+    """Every ``jaxbrach <command>`` the README shows is a command of the parser, and every
+    command of the parser is in the README's table."""
+    from jaxbrach.cli import build_parser
+
+    text = (ROOT / "README.md").read_text()
+    shown = set(re.findall(r"`jaxbrach ([a-z][a-z-]+)", text))
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert shown <= set(sub.choices), shown - set(sub.choices)
+    table = text.split("## Commands", 1)[1].split("\n## ", 1)[0]
+    assert set(sub.choices) <= set(re.findall(r"`jaxbrach ([a-z][a-z-]+)", table)), (
+        set(sub.choices) - set(re.findall(r"`jaxbrach ([a-z][a-z-]+)", table)))
+
