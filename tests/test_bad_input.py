@@ -631,3 +631,11 @@ def test_finished_resume_leaves_no_stale_files(tmp_path):
             budget=Budget(max_rounds=1, max_steps=1), progress=False)
     assert not stale.exists() and not orphan.exists()
     assert not list(out.rglob("best_so_far.json")) and not list(out.rglob(f"*{TMP_SUFFIX}"))
+
+
+def test_compare_refresh_needs_resume(capsys):
+    assert main(["compare", "three_link", "--refresh"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("jaxbrach: error: command line: --refresh: expected --resume")
+    assert "\n" not in err
+

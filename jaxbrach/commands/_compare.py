@@ -252,12 +252,14 @@ def _experiment_rows(out: Path, p0: SearchProblem, tailored, model: str, reporte
 
 
 def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume: bool = False,
-            force_resume: bool = False, progress: bool = True, budget: Budget | None = None,
-            dt: float | None = None) -> dict:
+            force_resume: bool = False, refresh: bool = False, progress: bool = True,
+            budget: Budget | None = None, dt: float | None = None) -> dict:
     """Run every method (module docstring) and write the run directory; returns the rows.
     ``budget`` overrides the quick/full budgets (tests use a tiny one); ``dt`` (s,
     ``--dt``) replaces the search config's step for every method (``search.toml`` records
-    it as ``[solver]``). Every config and the output place are checked before any work."""
+    it as ``[solver]``). Every config and the output place are checked before any work.
+    ``refresh`` (with ``resume``) rewrites every finished method's run directory from its
+    ``result.json`` by this version's reporting; the searches are not rerun."""
     path = search_config_path(str(config))
     strategies = strategies_in(path)
     if not strategies:
@@ -321,13 +323,14 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
                                          should_stop=stop, reporter=reporter,
                                          drop_programs=True))
         reporter.phase("writing the methods' runs")
-        stopped = []
+        stopped, kept = [], 0
         for label, s, method, start in runs:
             prob = problems[s]
             rec_path = out / label / "result.json"
             if resume and rec_path.exists():
+                kept += 1
                 rec = _load_result(rec_path)
-                if _stale(out / label, prob, rec):  # written by an older jaxbrach
+                if refresh or _stale(out / label, prob, rec):  # or by an older jaxbrach
                     rec = _refresh(out, prob, label, rec, start)
             else:
                 prov = {"made_by": f"jaxbrach compare: {method} search, strategy {s}",
@@ -364,7 +367,7 @@ def compare(config: str | Path, out: str | Path, *, quick: bool = False, resume:
             f"{', '.join(stopped)} unfinished (best control points so far in "
             f"<method>/best_so_far.json where one exists); rerun with --resume")
     wall = time.perf_counter() - t_all
-    write_tables(out, model, rows, p0, wall, quick, tailored.dt)
+    write_tables(out, model, rows, p0, wall, quick, tailored.dt, kept=kept)
     plot_histories(out / "objective_vs_rollouts.png", rows, strategies, model)
     return {"rows": rows, "wall_time_s": wall}
 
@@ -448,7 +451,8 @@ def _needed(r: dict) -> str:
 
 
 def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wall: float,
-                 quick: bool, tailored_dt: float) -> None:
+                 quick: bool, tailored_dt: float, kept: int = 0) -> None:
+    """table.md and table.csv; ``kept`` finished methods came from an earlier session."""
     head = ["method", "strategy", "start", "peak E_k [J]", "highest COM after the lowest "
             "point (thesis E_p) [m]", "closest approach [m]", "grasped", "fastest joint "
             "[rad/s]", "beyond joint range [deg]", "note", "final objective", "rollouts",
@@ -493,7 +497,11 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           "angle_limits_deg, worst three) over the same span, as `jaxbrach interactive` "
           "reports them. Note: a peak E_k over 3x the free swing's or the COM above the "
           "holding bar marks a run that spins the body rather than swinging it. "
-          f"Whole run {wall:.0f} s (the methods' wall times overlap: they run in lockstep).",
+          (f"Whole run {wall:.0f} s (the methods' wall times overlap: they run in lockstep)."
+           if not kept else f"This session (a resume) {wall:.0f} s; {kept} finished methods "
+           "kept their searches and wall times from the session that ran them, the free "
+           "swing and tailored rows ran again (the methods' wall times overlap: they run "
+           "in lockstep)."),
           "", TABLE_NOTE, ""]
     if limits:
         k = np.asarray(p0.limits.stiffness)

@@ -14,11 +14,17 @@ def cmd_compare(args) -> int:
 
     path = search_config_path(args.config)
     dt = dt_override(args)
+    if args.refresh and not (args.resume or args.force_resume):
+        from .._errors import ConfigError
+
+        raise ConfigError("command line", "--refresh", "--resume or --force-resume with it "
+                          "(it rewrites the finished methods of a run)")
     set_precision("float64")  # searches and their physics run in float64
     out = Path(args.out) if args.out else RUNS / (
         f"compare_{path.stem}" + ("_quick" if args.quick else ""))
     res = compare(path, out, quick=args.quick, resume=args.resume or args.force_resume,
-                  force_resume=args.force_resume, progress=not args.no_progress, dt=dt)
+                  force_resume=args.force_resume, refresh=args.refresh,
+                  progress=not args.no_progress, dt=dt)
     print(f"compare {path.stem}: {len(res['rows'])} methods in {res['wall_time_s']:.0f} s")
     print((out / "table.md").read_text())
     print(f"wrote {out}")
@@ -85,6 +91,9 @@ def register(sub) -> None:
     cp.add_argument("--force-resume", action="store_true",
                     help="--resume even though the config or its input files changed (the "
                     "finished methods keep their old results; implies --resume)")
+    cp.add_argument("--refresh", action="store_true",
+                    help="with --resume: rewrite every finished method's run directory (plots, "
+                    "summary) from its result.json; the searches are not rerun")
     cp.add_argument("--out", help="run directory (default: ./results/runs/compare_<config>)")
     cp.add_argument("--no-progress", action="store_true", help="no progress lines")
     cp.add_argument("--dt", type=float, metavar="S", help=DT_HELP)

@@ -59,7 +59,6 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
     ax[2].set_xlabel("time [s]")
     if grasp_radius is not None:
         ax[2].axhline(grasp_radius, ls=":", color="k", lw=1, label="grasp radius")
-        ax[2].legend(loc="upper right", fontsize=8)
     if release > 0:
         for a in ax:
             a.axvline(release, ls="--", color="grey", lw=0.8)
@@ -75,19 +74,24 @@ def plot_energy_distance(path, t, kinetic, com_height, distance, *, weight_N, ti
         levels = any(tt is None for v in reference.values() if isinstance(v, list)
                      for tt, _ in v)
         ax[0].plot([], [], "k--" if levels else "kx", label=reference.get("label", "thesis"))
-        ax[0].legend(loc="upper right", fontsize=8)
     for a in ax:
         a.grid(alpha=0.3)
-    mark_grasp(ax, grasp_time)
+    mark_grasp(ax, grasp_time, legend=False)
     if title:
         ax[0].set_title(title)
+    # one legend below the panels, clear of the peaks; room for the twin axis' label
+    handles = [h for a in (ax[0], ax[2]) for h in zip(*a.get_legend_handles_labels())]
+    fig.legend(*zip(*handles), loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.subplots_adjust(left=0.14, right=0.86, bottom=0.12, top=0.94)
     save_figure(fig, path, trim=False)
 
 
-def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
+def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None, legend: bool = True
+               ) -> None:
     """The grasp as a solid vertical line on every time axis in ``axes``, labelled once
     (``grasp at 0.931 s``; the run's samples stop there); a miss says so in the first
-    axis' legend ("no grasp"). ``legend_ax`` (default the first axis) gets the entry."""
+    axis' legend ("no grasp"). ``legend_ax`` (default the first axis) gets the entry, and
+    draws its legend unless ``legend`` is false (the caller then places it)."""
     axes = list(np.ravel(axes))
     lab = axes[0] if legend_ax is None else legend_ax
     if grasp_time is None or not np.isfinite(grasp_time):
@@ -96,7 +100,8 @@ def mark_grasp(axes, grasp_time: float | None, *, legend_ax=None) -> None:
         for a in axes:
             a.axvline(grasp_time, color="tab:purple", lw=1.4)
         lab.plot([], [], color="tab:purple", lw=1.4, label=f"grasp at {grasp_time:.3f} s")
-    lab.legend(loc="upper right", fontsize=8)
+    if legend:
+        lab.legend(loc="upper right", fontsize=8)
 
 
 _BAR_COLORS = {"holding bar": "k", "rear bar": "tab:grey", "target bar": "tab:red"}
