@@ -102,3 +102,14 @@ def test_meter_refuses_what_is_not_one():
 
     r = Recorder()
     assert meter(r) is r
+
+
+def test_every_module_compiles_without_warnings():
+    """A SyntaxWarning (e.g. a string literal followed by a parenthesis: a call of a str)
+    is an error in waiting; every module of the package compiles cleanly."""
+    import warnings
+
+    for f in sorted(PKG.rglob("*.py")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            compile(f.read_text(), str(f), "exec")

@@ -497,7 +497,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
           "angle_limits_deg, worst three) over the same span, as `jaxbrach interactive` "
           "reports them. Note: a peak E_k over 3x the free swing's or the COM above the "
           "holding bar marks a run that spins the body rather than swinging it. "
-          (f"Whole run {wall:.0f} s (the methods' wall times overlap: they run in lockstep)."
+          + (f"Whole run {wall:.0f} s (the methods' wall times overlap: they run in lockstep)."
            if not kept else f"This session (a resume) {wall:.0f} s; {kept} finished methods "
            "kept their searches and wall times from the session that ran them, the free "
            "swing and tailored rows ran again (the methods' wall times overlap: they run "
