@@ -3,7 +3,7 @@
 Extrema are located on the samples and refined by a parabola through the three
 samples around them, so the values *and times* vary smoothly with the model
 parameters: the same function serves the run summary and the gradient-based
-calibration (scripts/calibrate.py).
+calibration (``jaxbrach calibrate``, :mod:`jaxbrach.tune`).
 
 Each function is one compiled program per model and trajectory length: called outside
 ``jit`` op by op, ``swing_features`` alone compiled ~100 small programs per run (a

@@ -78,7 +78,7 @@ phase's columns; FHC adjusts all of them.
 Grasp margin. With ``grasp_margin = f`` every stage that measures D (GRP, FHC, PFHC) adds
 ``w_M max(0, D - f R)`` (R the scene's grasp radius; smooth for gradients:
 ``tau softplus((D - f R) / tau)``, tau the surrogate temperature), the requirement the
-tailored tuner makes of a candidate (scripts/tune_tailored.py ``MARGIN``).
+tailored tuner makes of a candidate (``jaxbrach.tune`` ``MARGIN``).
 
 Joint limits: with a ``[joint_limits]`` table every rollout of the search (and its report)
 has a stiff, damped one-sided spring at both ends of every joint's range
