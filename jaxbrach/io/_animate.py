@@ -98,7 +98,7 @@ def animate(path: str | Path, segments, t, bars, *, bar_labels: Sequence[str] | 
             title: str = "", fps: int = 25,
             speed: float = 1.0, palm=None, grasp_radius: float | None = None,
             mp4: bool = True, window_m: float = 3.0, follow_above_m: float = 4.5,
-            width_px: int = 480, dpi: int = 80,
+            width_px: int = 640, dpi: int = 100,
             on_start: Callable[[int, float], None] | None = None) -> list[Path]:
     """Render a stick-figure animation; returns the paths written (GIF first).
 
@@ -148,34 +148,37 @@ def animate(path: str | Path, segments, t, bars, *, bar_labels: Sequence[str] | 
 
     width_m = xlim[0, 1] - xlim[0, 0]
     height_m = ylim[1] - ylim[0]
-    top_px, bottom_px = (32 if title else 12), 40  # title and caption; tick labels
-    axes_h = (width_px - 70) * height_m / width_m
-    h_px = 2 * round(min(max(axes_h + top_px + bottom_px, 200), 480) / 2)  # even for H.264
+    # title; tick labels, x label and the bars' legend below the axes
+    top_px, bottom_px = (34 if title else 12), (70 if bar_labels is not None else 50)
+    axes_h = (width_px - 90) * height_m / width_m
+    h_px = 2 * round(min(max(axes_h + top_px + bottom_px, 240), 600) / 2)  # even for H.264
     fig = plt.figure(figsize=(width_px / dpi, h_px / dpi), dpi=dpi)
     with plt.rc_context(_FLAT):
-        ax = fig.add_axes((60 / width_px, bottom_px / h_px, (width_px - 70) / width_px,
+        ax = fig.add_axes((78 / width_px, bottom_px / h_px, (width_px - 90) / width_px,
                            (h_px - top_px - bottom_px) / h_px))
         follow = np.ptp(xlim, axis=0).max() > 0
         ax.set_xlim(*xlim[0])
         ax.set_ylim(*ylim)
         ax.set_aspect("equal", adjustable="box")
-        ax.set_ylabel("y (up) [m]", fontsize=8)
-        ax.tick_params(labelsize=7)
+        ax.set_ylabel("y (up) [m]", fontsize=10)
+        ax.tick_params(labelsize=9)
         if title:
-            fig.text(0.5, 1 - 8 / h_px, title, ha="center", va="top", fontsize=9)
+            fig.text(0.5, 1 - 8 / h_px, title, ha="center", va="top", fontsize=11)
 
         def scene(a) -> None:  # bars, their legend and the x label: still or moving
-            a.set_xlabel("x (forward) [m]", fontsize=8)
+            a.set_xlabel("x (forward) [m]", fontsize=10, labelpad=2)
             draw_bars(a, bars, bar_labels, grasp_radius=grasp_radius, ms=8)
-            if bar_labels is not None:
-                a.legend(loc="lower left", fontsize=7, frameon=False)
+            if bar_labels is not None:  # a row below the x label, clear of the body
+                a.legend(loc="upper center", bbox_to_anchor=(0.5, -38 / (h_px - top_px
+                         - bottom_px)), ncol=4, fontsize=9, frameon=False,
+                         borderaxespad=0, handletextpad=0.3)
 
         if follow:  # the x axis and the bars move with the camera
             ax.tick_params(axis="x", bottom=False, labelbottom=False)
             top = _still_layer(fig, ax)
             top.set_frame_on(False)
             top.yaxis.set_visible(False)
-            top.tick_params(labelsize=7)
+            top.tick_params(labelsize=9)
             scene(top)
         else:
             scene(ax)
@@ -186,7 +189,7 @@ def animate(path: str | Path, segments, t, bars, *, bar_labels: Sequence[str] | 
         (hand,) = top.plot([], [], "o", color=PALM_COLOR, ms=6)
         (ring,) = top.plot([], [], "o", mfc="none", mec="r", mew=2, ms=14)
         caption = top.text(0.02, 0.97, "", transform=top.transAxes, ha="left", va="top",
-                           fontsize=9, family="monospace")
+                           fontsize=10, family="monospace")
 
         def draw(k: int) -> None:
             s = seg[k]  # (L, 2, 2)
