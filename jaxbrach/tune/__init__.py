@@ -1,7 +1,7 @@
 """Fitting and tuning what the package ships.
 
 * ``calibrate`` pieces — the models fitted to the thesis's free swing, §8.1
-  (``_calibrate``; ``jaxbrach calibrate``);
+  (``_calibrate``, its files and report ``_calibration_report``; ``jaxbrach calibrate``);
 * ``tune_tailored`` — a tailored controller's gains by batched random search, §8.2.4
   (``_tailored``; ``jaxbrach tune tailored``), and ``scene_checks``, its grasp on the six
   target-bar placements under the tuner's checks (``_scenes``; ``jaxbrach tune
@@ -23,13 +23,15 @@ from ._calibrate import (
     QUICK,
     Problem,
     Settings,
-    check_unsaved,
     command_line,
-    experiment_toml,
     fit,
+    problem,
+)
+from ._calibration_report import (
+    check_unsaved,
+    experiment_toml,
     model_toml,
     plot_png,
-    problem,
     report,
     table_lines,
     verify,
