@@ -20,7 +20,8 @@ def release_memory() -> None:
 
 
 def drop_compiled_programs() -> None:
-    """Drop every compiled JAX program of this process (``jax.clear_caches``) and hand the
+    """Drop every compiled JAX program of this process (``jax.clear_caches``, and the
+    package's cache of built programs) and hand the
     memory back (:func:`release_memory`). ``compare`` calls this before its greedy phase
     and before each gradient method's batch, whose programs the earlier phases do not
     share: the executables of a 9-link phase and what their compilation left in glibc's
@@ -28,5 +29,8 @@ def drop_compiled_programs() -> None:
     program needed again compiles again (or comes from the persistent cache)."""
     import jax
 
+    from ._programs import clear_programs
+
+    clear_programs()
     jax.clear_caches()
     release_memory()

@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ..backend import program, value_key
 from ..dynamics import (
     absolute_angles,
     ancestor_matrix,
@@ -315,21 +316,17 @@ def catch_state(model: Model, q, qd, target: Model | None = None):
     return _catch_core(model, rr, perm, target, q, qd)
 
 
-_JITTED: dict = {}
-
-
 def _model_key(m: Model) -> tuple:
-    leaves = [np.asarray(getattr(m, f)).tobytes() for f in (
-        "mass", "length", "com", "inertia", "attach", "torque_limit", "angle_lower",
-        "angle_upper", "gravity")]
-    return (m.name, m.names, m.parents, m.actuated, m.grasp_link, str(m.mass.dtype), *leaves)
+    """A model's structure and the values the compiled catch holds (not its anchor)."""
+    return (m.name, m.names, m.parents, m.actuated, m.grasp_link, value_key(
+        *(getattr(m, f) for f in ("mass", "length", "com", "inertia", "attach",
+                                  "torque_limit", "angle_lower", "angle_upper", "gravity"))))
 
 
 def _jitted_catch(model: Model, target: Model):
     """``(anchor, q, qd) -> (catch_state, kinetic before/after, momenta)`` compiled once per
     model (the pivot's position is an argument, so every swing of a ladder shares it)."""
-    key = (_model_key(model), _model_key(target))
-    if key not in _JITTED:
+    def build():
         rr = reroot(model, model.grasp_link, "distal")
         perm = np.asarray(mirror_map(rr, target))
 
@@ -341,8 +338,9 @@ def _jitted_catch(model: Model, target: Model):
                                angular_momentum(m, q, qd, a),
                                angular_momentum(nxt, qn, qd_after, a)])
             return a, qn, qd_after, qd_before, v, books
-        _JITTED[key] = jax.jit(f)
-    return _JITTED[key]
+        return jax.jit(f)
+
+    return program(("catch", _model_key(model), _model_key(target)), build)
 
 
 def catch(model: Model, q, qd, target: Model | None = None) -> Catch:

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import hashlib
 import time
 from collections.abc import Callable
 
@@ -44,7 +43,7 @@ import numpy as np
 import optimistix as optx
 from jax import Array
 
-from ..backend import gradient_options, release_memory
+from ..backend import gradient_options, program, release_memory, value_key
 from ..control import PHASES
 from ..dynamics import energy
 from ._linesearch import one_point_zoom
@@ -199,16 +198,13 @@ def _physics_key(problem: SearchProblem) -> tuple:
     gestures and holding bar are constants of the compiled program, so their values are
     part of the key (a problem re-targeted at another start, e.g. a later swing of a
     ladder, must not reuse another start's program)."""
-    leaves = jax.tree_util.tree_leaves((problem.q0, problem.qd0, problem.model, problem.scene,
-                                        problem.gesture_params, problem.hold,
-                                        problem.limits))
-    digest = hashlib.sha1(b"".join(np.asarray(x).tobytes() for x in leaves)).hexdigest()
-    return (problem.source, problem.dt, problem.n_steps, problem.n_points, problem.duration,
-            problem.temperature, problem.gesture_eps, problem.joints, problem.grasp_margin,
-            problem.margin_weight, digest)
+    digest = value_key(problem.q0, problem.qd0, problem.model, problem.scene,
+                       problem.gesture_params, problem.hold, problem.limits)
+    return ("search", problem.source, problem.dt, problem.n_steps, problem.n_points,
+            problem.duration, problem.temperature, problem.gesture_eps, problem.joints,
+            problem.grasp_margin, problem.margin_weight, digest)
 
 
-_CACHE: dict = {}
 #: whether the optimisers' rollouts are rematerialised under the gradient (``staged_costs``):
 #: :data:`REMAT` for the vmapped batches (compare's and robustness's ``_batch.gradient_runs``,
 #: the sweep's: a wide batch's stored RK4 stages cost GBs, results/bench/memory.md),
@@ -226,23 +222,20 @@ def _compiled(problem: SearchProblem, method: str, rtol: float, atol: float, *,
     strategy, start and weight of one config (they are traced arguments). ``remat``:
     rematerialise the rollout under the gradient (default :data:`REMAT`)."""
     remat = REMAT if remat is None else bool(remat)
-    key = (_physics_key(problem), method, rtol, atol, remat)
-    if key not in _CACHE:
+    def build():
         init, step, full = _build(problem, method, rtol, atol, remat=remat)
         # optimistix's BFGS state holds non-array leaves: eqx.filter_jit treats them as static
         jit = eqx.filter_jit if method == "bfgs" else jax.jit
         opts = gradient_options()
-        _CACHE[key] = (jit(init, compiler_options=opts), jit(step, compiler_options=opts),
-                       full)
-    return _CACHE[key]
+        return jit(init, compiler_options=opts), jit(step, compiler_options=opts), full
+
+    return program((_physics_key(problem), method, rtol, atol, remat), build)
 
 
 def _exact_cost(problem: SearchProblem):
     """Jitted ``(sp, points) -> exact cost``, compiled once per config like the steps."""
-    key = (_physics_key(problem), "exact")
-    if key not in _CACHE:
-        _CACHE[key] = jax.jit(lambda sp, p: staged_costs(problem, sp, p)[1])
-    return _CACHE[key]
+    return program((_physics_key(problem), "exact"),
+                   lambda: jax.jit(lambda sp, p: staged_costs(problem, sp, p)[1]))
 
 
 def _parts(problem: SearchProblem, method: str, bind, remat: bool, atol: float):
@@ -458,14 +451,10 @@ def split_steps(problem: SearchProblem, method: str, rtol: float, atol: float):
     """``(steps, vg, exact)``: :func:`_build_split`'s steps of ``method``, the evaluation
     they share (:func:`_build_vg`, one function object per config, whichever the method)
     and the jitted exact cost; built once per config (cached like :func:`_compiled`)."""
-    key = (_physics_key(problem), method, rtol, atol, REMAT, "split")
-    if key not in _CACHE:
-        vkey = (_physics_key(problem), REMAT, "vg")
-        if vkey not in _CACHE:
-            _CACHE[vkey] = _build_vg(problem)
-        _CACHE[key] = (_build_split(problem, method, rtol, atol), _CACHE[vkey],
-                       _exact_cost(problem))
-    return _CACHE[key]
+    vg = program((_physics_key(problem), REMAT, "vg"), lambda: _build_vg(problem))
+    return program((_physics_key(problem), method, rtol, atol, REMAT, "split"),
+                   lambda: (_build_split(problem, method, rtol, atol), vg,
+                            _exact_cost(problem)))
 
 
 def gradient_search(problem: SearchProblem, stage: Stage, x0, *, method: str = "lbfgsb",
