@@ -224,6 +224,34 @@ def test_compare_wires_every_row_to_the_search_configs_scene(tmp_path, monkeypat
     assert float(THREE.scene.target_bar[0]) != pytest.approx(x)
 
 
+def test_interrupted_compare_says_so_once_and_exits_130(tmp_path, monkeypatch, capsys):
+    """An interrupted search ends compare with exit 130 and one line naming the unfinished
+    methods (it once read "interrupted: interrupted: phc_greedy, ...")."""
+    from jaxbrach.cli import main as cli_main
+    from jaxbrach.commands import _compare
+    from jaxbrach.search._run import RunResult, StageResult
+
+    def short(cfg):
+        return jb.simulate(cfg.model, cfg.q0, cfg.qd0, solver=jb.RK4(cfg.dt), n_steps=4)
+
+    def stopped(prob, x0, **kw):
+        st = StageResult("SFD", (0, prob.n_points), 0.0, 0.0, 1, [(1, 0.0)], 0.0, False)
+        return RunResult("greedy", prob.strategy, np.asarray(x0), [st], interrupted=True)
+
+    monkeypatch.setattr(_compare, "experiment_trajectory", short)
+    monkeypatch.setattr(_compare, "write_run", lambda *a, **kw: {})
+    monkeypatch.setattr(_compare, "half_step_trajectory", lambda cfg: None)
+    monkeypatch.setattr(_compare, "tailored_points",
+                        lambda prob, cfg: (np.zeros(prob.shape), {"config": "x"}))
+    _stub_batches(monkeypatch, _compare, stopped, stopped)
+    capsys.readouterr()
+    assert cli_main(["compare", "three_link", "--out", str(tmp_path / "run"),
+                     "--no-progress"]) == 130
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("jaxbrach: interrupted: phc_greedy, ") and "--resume" in err
+    assert err.count("interrupted") == 1, err
+
+
 @pytest.mark.slow  # ~1-3 min: compare end to end (searches stubbed) on the moved scene
 def test_compare_rows_use_the_search_configs_scene(tmp_path, monkeypatch):
     """Every row of compare (free swing, tailored, every search and the tailored start of
