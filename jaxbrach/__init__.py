@@ -44,8 +44,9 @@ __all__ = ["Adaptive", "ConfigError", "DEFAULT_DT", "HoldingBar", "JointLimits",
            "point_position", "RK4", "read_sensors", "simulate", "Switched"]
 
 
-_SUBPACKAGES = {"cli", "control", "dynamics", "edit", "experiments", "integrate", "io",
-                "ladder", "mjcf", "model", "robustness", "search", "sim"}
+_SUBPACKAGES = {"backend", "cli", "commands", "control", "dynamics", "edit", "experiments",
+                "integrate", "io", "ladder", "mjcf", "model", "report", "robustness", "runs",
+                "search", "sim", "tune"}
 
 
 def __getattr__(name: str):

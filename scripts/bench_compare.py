@@ -57,7 +57,7 @@ def machine_text(t: Timed) -> str:
 
 
 def bench_sweep(quick: bool) -> int:
-    from jaxbrach.search._sweep import sweep
+    from jaxbrach.runs import sweep
 
     out = ROOT / "results" / "runs" / ("bench_sweep" + ("_quick" if quick else ""))
     with Timed() as t:

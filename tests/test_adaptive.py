@@ -164,12 +164,8 @@ def test_run_directory_stops_at_the_grasp_and_reports_its_accuracy(tmp_path):
 
     import equinox as eqx
 
-    from jaxbrach.experiments._free_swing import (
-        AFTER_GRASP,
-        experiment_trajectory,
-        half_step_trajectory,
-        write_run,
-    )
+    from jaxbrach.experiments import experiment_trajectory, half_step_trajectory
+    from jaxbrach.runs import AFTER_GRASP, write_run
 
     cfg = load_free_swing("configs/experiments/free_swing_three_link.toml")
     traj = experiment_trajectory(cfg)
@@ -195,8 +191,8 @@ def test_run_directory_grasp_sample_carries_its_own_energies(tmp_path):
     """A controlled run's grasp is located between samples and its state appended to the
     series: each series gets its own value there (they were once appended in jit's sorted
     key order, so E_k showed E_p and the COM height E_k at the grasp)."""
-    from jaxbrach.experiments import experiment_control, load_experiment
-    from jaxbrach.experiments._free_swing import experiment_trajectory, write_run
+    from jaxbrach.experiments import experiment_control, experiment_trajectory, load_experiment
+    from jaxbrach.runs import write_run
 
     cfg = load_experiment("configs/experiments/tailored_three_link.toml")
     traj = experiment_trajectory(cfg)

@@ -113,3 +113,24 @@ def test_every_module_compiles_without_warnings():
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             compile(f.read_text(), str(f), "exec")
+
+
+UPPER = {"commands", "runs", "report", "tune"}  # write run directories, reports and configs
+
+
+def test_the_library_writes_no_run_directory():
+    """The floors that compute (model ... ladder, io, backend) never import the ones that
+    write run directories and reports: ``runs``, ``report``, ``tune``, ``commands``."""
+    reach = [f"{f.relative_to(PKG.parent)}:{line} imports {'.'.join(t)}"
+             for f, line, here, t in _imports()
+             if here in SUBPACKAGES - UPPER and t and t[0] in UPPER]
+    assert not reach, "\n".join(reach)
+    assert UPPER <= SUBPACKAGES
+
+
+def test_every_subpackage_is_reachable_as_an_attribute():
+    """``jaxbrach.<subpackage>`` works for every subpackage (they load on first use)."""
+    import jaxbrach
+
+    for name in sorted(SUBPACKAGES):
+        assert getattr(jaxbrach, name).__name__ == f"jaxbrach.{name}"

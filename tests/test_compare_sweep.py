@@ -13,11 +13,11 @@ import pytest
 from jaxbrach import ConfigError
 from jaxbrach.cli import main
 from jaxbrach.commands._compare import compare
-from jaxbrach.search import Budget
+from jaxbrach.runs import sweep
+from jaxbrach.search import Budget, parse_grid
 from jaxbrach.search._lockstep import CallRows
 from jaxbrach.search._problem import load_problem
 from jaxbrach.search._run import run_greedy
-from jaxbrach.search._sweep import parse_grid, sweep
 
 CFG = "configs/search/three_link.toml"
 _P = load_problem(CFG, "phc")
@@ -194,7 +194,7 @@ def test_sweep_runs_greedy_points_in_lockstep(tmp_path, monkeypatch):
 
     def no_gradient(*args, **kwargs):
         raise AssertionError("gradient=False ran the gradient part")
-    monkeypatch.setattr("jaxbrach.search._sweep._vmapped_gradient", no_gradient)
+    monkeypatch.setattr("jaxbrach.runs._sweep.vmapped_gradient", no_gradient)
     grid = parse_grid(["distance=30,100", "gesture=1"])
     rows = sweep(CFG, tmp_path, grid, strategy="phc", quick=True, gradient=False,
                  progress=False)

@@ -37,8 +37,8 @@ from jaxbrach.integrate import (
     real_parallel_controller,
     run_interval,
     run_recipe,
-    write_integrate_run,
 )
+from jaxbrach.runs import write_integrate_run
 from jaxbrach.search import rollout
 
 ROOT = Path(__file__).resolve().parents[1]

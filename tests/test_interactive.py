@@ -11,15 +11,16 @@ from jaxbrach import ConfigError
 from jaxbrach._configs import shipped_dir
 from jaxbrach.cli import main
 from jaxbrach.control import load_control_points, make_control_points, save_control_points
-from jaxbrach.edit import EditSession, replay
-from jaxbrach.edit._run import (
+from jaxbrach.edit import (
+    EditSession,
     arm_path,
     load_interactive,
     open_interactive_session,
-    run_interactive,
+    replay,
     start_points,
 )
 from jaxbrach.experiments import load_experiment
+from jaxbrach.runs import run_interactive
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP3 = ROOT / "configs" / "experiments" / "free_swing_three_link.toml"

@@ -227,7 +227,7 @@ def test_shipped_ladders_load():
 def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
     """Two 3-link tailored swings; the traverse stops cleanly, an interrupted run resumes to
     the same end, and the run directory holds what the README promises."""
-    from jaxbrach.ladder import brachiate
+    from jaxbrach.runs import brachiate
 
     cfg = load_ladder(_write(tmp_path, ladder_text))
     out = tmp_path / "run"
@@ -379,7 +379,8 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
 
     from jaxbrach.ladder import run_traverse
     from jaxbrach.ladder._config import ladder_path
-    from jaxbrach.ladder._gait import find_gait, return_map, write_gait
+    from jaxbrach.ladder._gait import find_gait, return_map
+    from jaxbrach.runs import write_gait
 
     cfg = load_ladder(ladder_path("three_link_regular"))
     short = dataclasses.replace(cfg, bars=cfg.bars[:6], plans=cfg.plans[:5])
@@ -430,7 +431,7 @@ def test_gait_that_does_not_converge_says_so_and_exits_1(tmp_path, capsys):
 def test_searched_swing(tmp_path, ladder_text, strategy):
     """A swing whose control points are searched (greedy PHC / gradient LBFGSB, quick
     budgets, from the tailored transfer) runs, plays its points, and reports its search."""
-    from jaxbrach.ladder import brachiate
+    from jaxbrach.runs import brachiate
 
     text = ladder_text.replace('strategy = "tailored"', f'strategy = "{strategy}"\n'
                                f'search = "{ROOT}/configs/search/three_link.toml"\n'

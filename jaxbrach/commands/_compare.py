@@ -69,9 +69,9 @@ from ..experiments import (
     half_step_trajectory,
     spin_note,
     table_cells,
-    write_run,
 )
 from ..io import atomic_write_text, prepare_output_dir, write_json
+from ..runs import check_inputs, file_hashes, write_run
 from ..search import (
     STRATEGIES,
     Budget,
@@ -95,7 +95,6 @@ from ..search import (
     thesis_row,
 )
 from ._console import Console
-from ._rundir import check_inputs, file_hashes
 
 
 def _inputs(problem: SearchProblem, tailored) -> dict[str, str]:

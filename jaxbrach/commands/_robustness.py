@@ -87,6 +87,7 @@ from ..robustness import (
     run_searches,
     success,
 )
+from ..runs import check_inputs, file_hashes
 from ..search import (
     RESIDUAL_BOUND,
     STRATEGIES,
@@ -100,7 +101,6 @@ from ..search import (
     with_step,
 )
 from ._console import Console
-from ._rundir import check_inputs, file_hashes
 
 _rel = display_path
 
@@ -180,8 +180,9 @@ def robustness(config: str | Path, out: str | Path, perturb: list[str], *,
     """Run every method on every scene and write the run directory (module docstring);
     returns ``{"cells": {method: {scene: measurements}}, "scenes": [...], ...}``; ``dt``
     (s, ``--dt``) replaces the config's step. Every input is checked before any work.
-    ``resume`` follows the rules of every run directory (``_rundir``): refused when a setting
-    or an input file changed; ``force_resume`` accepts changed files (and implies resume)."""
+    ``resume`` follows the rules of every run directory (``runs.check_inputs``): refused
+    when a setting or an input file changed; ``force_resume`` accepts changed files (and
+    implies resume)."""
     resume = resume or force_resume
     path = _config_path(str(config))
     data = read_toml(path).data

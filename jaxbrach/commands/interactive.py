@@ -54,7 +54,8 @@ def cmd_interactive(args) -> int:
     path = interactive_path(args.config)
     dt = dt_override(args)
     set_precision("float64")
-    from ..edit import load_interactive, run_interactive
+    from ..edit import load_interactive
+    from ..runs import run_interactive
 
     cfg = load_interactive(path, dt=dt)
     out = Path(args.out) if args.out else RUNS / cfg.name
@@ -95,7 +96,8 @@ def cmd_integrate(args) -> int:
     path = recipe_path(args.config)
     dt = dt_override(args)
     set_precision("float64")  # searches and their physics run in float64
-    from ..integrate import load_recipe, run_recipe, write_integrate_run
+    from ..integrate import load_recipe, run_recipe
+    from ..runs import write_integrate_run
 
     t0 = time.perf_counter()
     cfg = load_recipe(path, dt=dt)

@@ -14,7 +14,8 @@ def cmd_brachiate(args) -> int:
 
     path = ladder_path(args.config)
     set_precision("float64")  # searches and their physics run in float64
-    from ..ladder import brachiate, load_ladder
+    from ..ladder import load_ladder
+    from ..runs import brachiate
 
     cfg = load_ladder(path)
     if (dt := dt_override(args)) is not None:
@@ -45,7 +46,8 @@ def cmd_gait(args) -> int:
 
     path = ladder_path(args.config)
     set_precision("float64")
-    from ..ladder import find_gait, load_ladder, run_traverse, write_gait
+    from ..ladder import find_gait, load_ladder, run_traverse
+    from ..runs import write_gait
 
     cfg = load_ladder(path)
     if (dt := dt_override(args)) is not None:

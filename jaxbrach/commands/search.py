@@ -55,7 +55,8 @@ def cmd_robustness(args) -> int:
 def cmd_sweep(args) -> int:
     from .._errors import ConfigError
     from ..experiments import set_precision
-    from ..search import parse_grid, search_config_path, sweep
+    from ..runs import sweep
+    from ..search import parse_grid, search_config_path
 
     path = search_config_path(args.config)
     grid = parse_grid(args.grid)

@@ -10,7 +10,8 @@ from ._common import DT_HELP, RUNS, dt_override, experiment_path, positive_float
 
 
 def _run(args, prefix: str, what: str) -> int:
-    from ..experiments import load_experiment, peek_dtype, run_experiment, set_precision
+    from ..experiments import load_experiment, peek_dtype, set_precision
+    from ..runs import run_experiment
 
     path = experiment_path(args.config, prefix)
     set_precision(peek_dtype(path))  # before any array is made
@@ -111,7 +112,7 @@ def cmd_animate(args) -> int:
         raise ConfigError("command line", "--speed", "a positive playback speed factor",
                           args.speed)
     set_precision("float64")  # before the model is loaded
-    from ..experiments import animate_run
+    from ..runs import animate_run
 
     animate_run(args.run_dir, args.out, method=args.method, fps=args.fps, speed=args.speed,
                 mp4=not args.no_mp4)

@@ -5,7 +5,16 @@ The editor (:class:`Editor`, :func:`open_editor`) is imported on first use, so t
 ``import jaxbrach.edit`` does not load matplotlib.
 """
 
-from ._run import interactive_path, load_interactive, run_interactive
+from ._run import (
+    InteractiveConfig,
+    arm_path,
+    interactive_features,
+    interactive_path,
+    load_interactive,
+    open_interactive_session,
+    stages,
+    start_points,
+)
 from ._session import (
     LOG_FORMAT,
     LOG_VERSION,
@@ -20,10 +29,12 @@ from ._session import (
     save_log,
 )
 
-__all__ = ["LOG_FORMAT", "LOG_VERSION", "SPEEDS", "STEPS_PER_LIMIT", "EditSession", "Editor",
-           "HELP", "NON_INTERACTIVE_BACKENDS", "control_point_span", "control_point_times",
-           "interactive_path", "load_interactive", "load_log", "open_editor", "points_hash",
-           "replay", "run_interactive", "save_log"]
+__all__ = ["HELP", "LOG_FORMAT", "LOG_VERSION", "NON_INTERACTIVE_BACKENDS", "SPEEDS",
+           "STEPS_PER_LIMIT", "EditSession", "Editor", "InteractiveConfig", "arm_path",
+           "control_point_span", "control_point_times", "interactive_features",
+           "interactive_path", "load_interactive", "load_log", "open_editor",
+           "open_interactive_session", "points_hash", "replay", "save_log", "stages",
+           "start_points"]
 
 
 def __getattr__(name):

@@ -22,19 +22,14 @@ been made from exactly the start file's points (``start.points_sha256``) over th
 run length (``duration_s``).
 ``jaxbrach edit <config>`` opens the same session in the editor to continue the log.
 
-The run directory (``write_run``'s files: ``summary.json``, ``energy_distance.png``,
-``strobe.png``, ``trajectory.npz``, ``config.toml``, ``model.toml``) adds
-``points/start.json`` and ``points/edited.json``, ``edit_log.json`` (a copy),
-``stages.png`` (a strobe after every backup of the log and at its end: the stages of
-thesis Figs 8.25-8.26) and in the summary the edit counts, each stage's outcome and the
-path of the grasping arm (:func:`arm_path`), the fastest joint and any joint beyond its
-range (:func:`joint_report`), all from the release to the grasp.
+What this module computes for a run: each backup stage's outcome (:func:`stages`), the
+path of the grasping arm (:func:`arm_path`) and the figures from the release to the grasp
+(:func:`interactive_features`); the run directory is ``jaxbrach.runs.run_interactive``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import jax
@@ -50,19 +45,15 @@ from .._toml import (
     existing_file,
     read_toml,
 )
-from ..control import ControlPoints, load_control_points, open_loop, save_control_points
+from ..control import ControlPoints, load_control_points
 from ..dynamics import link_frames
 from ..experiments import (
     ExperimentConfig,
     joint_report,
     load_experiment,
-    scene_bars,
-    strobe_frames,
     swing_features,
-    table81_row,
-    write_run,
 )
-from ..sim import RK4, Control, Trajectory, simulate, step_from_table
+from ..sim import Trajectory, step_from_table
 from ._session import EditSession, load_log, replay_state
 
 TOL_S = 1e-9
@@ -206,7 +197,7 @@ def arm_path(model, traj: Trajectory, release: float, t_end: float) -> dict:
             "over_head": bool(above > 0.0 and bool(crossed))}
 
 
-def _features(cfg: InteractiveConfig, traj: Trajectory) -> dict:
+def interactive_features(cfg: InteractiveConfig, traj: Trajectory) -> dict:
     f = {k: v.item() for k, v in jax.jit(swing_features)(
         cfg.model, cfg.scene, traj, cfg.experiment.release).items()}
     f["grasped"] = bool(f["grasped"])
@@ -233,67 +224,3 @@ def stages(cfg: InteractiveConfig) -> list[dict]:
     return out
 
 
-def _edit_counts(log: dict) -> dict:
-    per: dict[str, int] = {}
-    for op in log["ops"]:
-        if op["op"] in ("raise", "lower"):
-            per[op["joint"]] = per.get(op["joint"], 0) + 1
-    return {"ops": len(log["ops"]), "raise_lower": sum(per.values()), "per_joint": per,
-            "backups": sum(op["op"] == "backup" for op in log["ops"]),
-            "restores": sum(op["op"] == "restore" for op in log["ops"])}
-
-
-def run_interactive(cfg: InteractiveConfig, out) -> dict:
-    """Replay the log, simulate every stage and the result, write the run directory
-    (module docstring); returns the summary."""
-    from ..io import atomic_write_text, plot_strobe_stages, to_toml, write_json
-
-    out = Path(out)
-    session = open_interactive_session(cfg)
-    traj = session.trajectory
-    exp = dataclasses.replace(cfg.experiment, name=cfg.name, kind="interactive", dt=cfg.dt,
-                              duration=cfg.duration, controller=None, source=cfg.source)
-    title = f"interactive control: {cfg.name} ({cfg.model.name})"
-    half = simulate(session.model, session._q0, session._qd0, solver=RK4(session.dt / 2),
-                    n_steps=2 * session.n_steps, chunks=2, controller=open_loop,
-                    params=session.control_points, hold=session._hold)  # half-step check
-    summary = write_run(out, exp, traj, title=title, half_step=half,
-                        thesis=table81_row(cfg.model.name, cfg.table81),
-                        control=Control(open_loop, session.control_points, session._hold))
-    summary.update(_features(cfg, traj))
-    atomic_write_text(out / "config.toml", to_toml(cfg.resolved(),
-                                                   header=f"resolved from {rel(cfg.source)}"))
-    model, scene = cfg.model, cfg.scene
-    start = session.start_cp
-    save_control_points(out / "points/start.json", start, model,
-                        {"made_by": "jaxbrach interactive (the starting set)",
-                         "file": rel(cfg.start_path)})
-    save_control_points(out / "points/edited.json", session.control_points, model,
-                        {"made_by": "jaxbrach interactive (the edit log replayed)",
-                         "start": rel(cfg.start_path), "edit_log": rel(cfg.log_path)})
-    atomic_write_text(out / "edit_log.json", json.dumps(cfg.log, indent=2) + "\n")
-    st_rows, panels = [], []
-    for k, st in enumerate(stages(cfg)):
-        tr = session.run_points(st["points"])
-        f = _features(cfg, tr)
-        st_rows.append({"stage": k + 1, "after_ops": st["after_ops"], "note": st["note"],
-                        **{key: f[key] for key in ("peak_kinetic_J", "com_upswing_max_m",
-                                                   "closest_approach_m", "grasped",
-                                                   "grasp_time_s", "over_head")}})
-        t_last = f["grasp_time_s"] if f["grasped"] else float(tr.t[-1])
-        label = f"({chr(ord('a') + k)}) {st['note'] or 'stage ' + str(k + 1)}"
-        outcome = (f"grasp at {f['grasp_time_s']:.3f} s" if f["grasped"]
-                   else f"miss, closest {f['closest_approach_m']:.3f} m")
-        panels.append((f"{label}\n{st['after_ops']} ops; {outcome}",
-                       strobe_frames(model, tr, t_last)[0]))
-    plot_strobe_stages(out / "stages.png", panels, scene_bars(model, scene),
-                       grasp_radius=float(scene.grasp_radius), title=title)
-    summary.update({
-        "kind": "interactive", "config": rel(cfg.source), "table81": cfg.table81,
-        "description": cfg.description, "start_points": rel(cfg.start_path),
-        "edit_log": rel(cfg.log_path), "edits": _edit_counts(cfg.log), "stages": st_rows,
-        "duration_s": cfg.duration,
-        "control_point_files": ["points/start.json", "points/edited.json"],
-    })
-    write_json(out / "summary.json", summary)
-    return summary

@@ -13,7 +13,6 @@ from ._accuracy import (
     work_energy_residual,
     worst_of,
 )
-from ._animation import animate_run
 from ._convergence import TOLERANCES
 from ._convergence import compare as half_step_compare
 from ._convergence import measure as convergence_measure
@@ -28,22 +27,20 @@ from ._free_swing import (
     load_free_swing,
     located_features,
     peek_dtype,
-    run_experiment,
-    run_free_swing,
-    scene_bars,
+    reference_marks,
+    run_thesis_row,
     set_precision,
-    strobe_frames,
-    write_run,
+    thesis_summary,
 )
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, format_beyond, format_energy, joint_report, spin_note, table81_row
 
 __all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING", "TOLERANCES",
            "ExperimentConfig", "FreeSwingConfig", "accuracy_line", "accuracy_warning",
-           "animate_run", "convergence_measure", "energy_series", "experiment_control",
+           "convergence_measure", "energy_series", "experiment_control",
            "experiment_trajectory", "format_beyond", "format_energy", "half_step_check",
            "half_step_compare", "half_step_rollout", "half_step_trajectory", "joint_report",
            "load_experiment", "load_free_swing", "located_features", "palm_distance_series",
-           "peek_dtype", "run_accuracy", "run_experiment", "run_free_swing", "scene_bars",
-           "set_precision", "spin_note", "strobe_frames", "summary_lines", "swing_features",
-           "table81_row", "table_cells", "work_energy_residual", "worst_of", "write_run"]
+           "peek_dtype", "reference_marks", "run_accuracy", "run_thesis_row", "set_precision",
+           "spin_note", "summary_lines", "swing_features", "table81_row", "table_cells",
+           "thesis_summary", "work_energy_residual", "worst_of"]

@@ -2,14 +2,25 @@
 
 * ``reroot`` / ``catch`` — the grasp as a change of root with an inelastic catch (``_reroot``);
 * ``load_ladder`` — ``configs/ladders/*.toml`` (``_config``);
-* ``run_traverse`` / ``brachiate`` — swing after swing, run directory, resume (``_traverse``,
-  ``_run``); ``jaxbrach brachiate`` on the command line;
+* ``run_traverse`` — swing after swing (``_traverse``), its series and per-swing rows
+  (``_run``); the run directory and resume are ``jaxbrach.runs.brachiate``;
 * ``find_gait`` — a periodic gait by least squares on the return map (``_gait``).
 """
 
 from ._batch import traverse_tailored
 from ._config import LadderConfig, SwingPlan, ladder_path, load_ladder
-from ._gait import find_gait, write_gait
+from ._gait import (
+    GAIT_DT_S,
+    TOLERANCE,
+    GaitProblem,
+    GaitResult,
+    find_gait,
+    gait_control_points,
+    gait_energy,
+    gp_dt,
+    swing_to,
+)
+from ._plots import plot_traverse_energy, plot_traverse_strobe
 from ._reroot import (
     Catch,
     Rerooted,
@@ -22,11 +33,26 @@ from ._reroot import (
     permuted,
     reroot,
 )
-from ._run import brachiate, traverse_series
-from ._traverse import SwingResult, Traverse, measure_traverse, run_swing, run_traverse
+from ._run import swing_rows, traverse_accuracy, traverse_series
+from ._traverse import (
+    CHECKPOINT_FORMAT,
+    SwingResult,
+    Traverse,
+    finish_swing,
+    first_start,
+    measure_traverse,
+    next_start,
+    run_swing,
+    run_traverse,
+    swing_model,
+    world_segments,
+)
 
-__all__ = ["Catch", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse",
-           "angular_momentum", "brachiate", "catch", "catch_state", "find_gait",
-           "kinetic_energy", "ladder_path", "load_ladder", "map_state", "measure_traverse",
-           "mirror_map", "permuted", "reroot", "run_swing", "run_traverse", "traverse_series",
-           "traverse_tailored", "write_gait"]
+__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "TOLERANCE", "Catch", "GaitProblem", "GaitResult",
+           "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse", "angular_momentum",
+           "catch", "catch_state", "find_gait", "finish_swing", "first_start",
+           "gait_control_points", "gait_energy", "gp_dt", "kinetic_energy", "ladder_path",
+           "load_ladder", "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
+           "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_swing", "run_traverse",
+           "swing_model", "swing_rows", "swing_to", "traverse_accuracy", "traverse_series",
+           "traverse_tailored", "world_segments"]

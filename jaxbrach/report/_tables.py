@@ -170,7 +170,8 @@ TAILORED_COLUMNS = [
 def tailored_runs(out: Path, say=print) -> dict[str, dict]:
     """Run the free swings and the tailored experiments of :data:`TAILORED_ROWS` into
     ``<out>/<experiment>/``; their summaries by experiment."""
-    from ..experiments import load_experiment, peek_dtype, run_experiment, set_precision
+    from ..experiments import load_experiment, peek_dtype, set_precision
+    from ..runs import run_experiment
 
     exp = shipped_dir("experiments")
     set_precision(peek_dtype(exp / f"{TAILORED_ROWS[0][0]}.toml"))
@@ -324,8 +325,9 @@ def interactive_configs() -> list[str]:
 def run_interactive_config(name: str, out: Path) -> dict:
     """``jaxbrach interactive <name> --out <out>/<name>`` in this process, without its
     ``trajectory.npz``; its summary."""
-    from ..edit import load_interactive, run_interactive
+    from ..edit import load_interactive
     from ..experiments import set_precision
+    from ..runs import run_interactive
 
     set_precision("float64")
     run = Path(out) / name

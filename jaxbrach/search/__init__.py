@@ -9,7 +9,8 @@
 * ``run_greedy`` / ``run_gradient`` — a whole strategy, stage after stage;
 * ``tailored_experiment`` / ``tailored_points`` / ``run_features`` — the methods of thesis
   Chapter 8 side by side (Table 8.1), as ``jaxbrach compare`` runs them;
-* ``sweep`` — objective weights over a grid (``jaxbrach sweep``).
+* ``parse_grid`` / ``vmapped_gradient`` — objective weights over a grid, every point
+  optimised at once (``jaxbrach sweep``: ``jaxbrach.runs.sweep``).
 """
 
 from ._batch import gradient_runs, greedy_runs
@@ -39,7 +40,9 @@ from ._objectives import (
 )
 from ._problem import (
            MAX_ITER,
+           MAX_WEIGHT,
            STRATEGIES,
+           TERMS,
            SearchProblem,
            Stage,
            greville_abscissae,
@@ -48,14 +51,15 @@ from ._problem import (
            with_step,
 )
 from ._run import RunResult, load_checkpoint, run_gradient, run_greedy
-from ._sweep import parse_grid, sweep
+from ._sweep import parse_grid, sweep_point_problem, vmapped_gradient
 
-__all__ = ["MAX_ITER", "RESIDUAL_BOUND", "STRATEGIES", "THESIS_TABLE", "Budget", "GreedySettings",
-           "RunResult", "SearchProblem", "SearchState", "Stage", "gradient_runs",
-           "gradient_search", "greedy_runs", "greedy_search", "greville_abscissae",
-           "input_files", "load_checkpoint", "load_problem", "load_search_state", "make_evaluator",
-           "method_features", "parse_grid", "refused_note", "rollout", "rollout_control",
-           "run_features", "run_gradient", "run_greedy", "search_as_run", "search_config_path",
-           "stage_cost", "stage_params", "stage_terms", "staged_costs", "strategies_in",
-           "surrogate_cost", "sweep", "tailored_experiment", "tailored_points", "thesis_row",
+__all__ = ["MAX_ITER", "MAX_WEIGHT", "RESIDUAL_BOUND", "STRATEGIES", "TERMS", "THESIS_TABLE",
+           "Budget", "GreedySettings", "RunResult", "SearchProblem", "SearchState", "Stage",
+           "gradient_runs", "gradient_search", "greedy_runs", "greedy_search",
+           "greville_abscissae", "input_files", "load_checkpoint", "load_problem",
+           "load_search_state", "make_evaluator", "method_features", "parse_grid", "refused_note",
+           "rollout", "rollout_control", "run_features", "run_gradient", "run_greedy",
+           "search_as_run", "search_config_path", "stage_cost", "stage_params", "stage_terms",
+           "staged_costs", "strategies_in", "surrogate_cost", "sweep_point_problem",
+           "tailored_experiment", "tailored_points", "thesis_row", "vmapped_gradient",
            "with_step"]

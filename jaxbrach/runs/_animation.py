@@ -36,6 +36,7 @@ import numpy as np
 from .._configs import recorded_file
 from .._errors import ConfigError
 from .._toml import read_toml
+from ._experiment import scene_bars
 
 
 @dataclass
@@ -139,7 +140,7 @@ def _check_times(t: np.ndarray, src: Path) -> None:
 def _experiment_of(run: Path):
     """The experiment behind a run's ``config.toml``: itself, or the one an interactive
     (``[interactive] experiment``) or integrate (``[recipe] start_from``) config names."""
-    from ._free_swing import load_experiment
+    from ..experiments import load_experiment
 
     cpath = run / "config.toml"
     t = read_toml(cpath)
@@ -162,8 +163,8 @@ def _resimulate(run: Path, cfg, summary: dict, say: Callable[[str], None]):
     """Simulate the run again from its experiment (and control points), as written."""
     from ..control import load_control_points, open_loop
     from ..dynamics import JointLimits
+    from ..experiments import swing_features
     from ..sim import RK4, simulate
-    from ._metrics import swing_features
 
     n = summary.get("n_steps")
     if not isinstance(n, int) or n < 2:
@@ -205,7 +206,6 @@ def load_animation_data(run: str | Path, name: str | None = None,
                  say: Callable[[str], None] = print) -> AnimationData:
     """What :func:`jaxbrach.io.animate` needs, from one run directory (module docstring)."""
     from ..model import load_model
-    from ._free_swing import scene_bars
 
     run = Path(run)
     summary = _summary(run)

@@ -1,0 +1,279 @@
+"""``jaxbrach brachiate``: a traverse's run directory, checkpoint and resume.
+
+Run directory::
+
+    config.toml        the ladder config as resolved (every swing's plan, paths absolute)
+    swings.md / .csv   one row per swing: bars, strategy, closest approach, grasp time,
+                       peak E_k, energy lost at the catch, rollouts, wall time
+    summary.json       completed or not, the failing swing and why, totals
+    trajectory.npz     the whole traverse: t (s, one clock), swing (index per sample),
+                       q, qd, tau (each swing's model coordinates), kinetic_J,
+                       potential_J, com_height_m (world y = 0 zero), palm_distance_m,
+                       segments (T, n, 2, 2) m world [proximal, distal] of every link,
+                       bars (B, 2) m, anchors (K, 2) m, catch_times_s (K,)
+    strobe.png         the whole traverse, a posture every ``strobe_every_s``
+    energy.png         E_k, E_p and their sum across swings, the catches marked
+    animation.gif      (and .mp4 with ffmpeg) the traverse, when an animator is available
+    points/swing_KK.json   each searched swing's control points
+    checkpoint.json    finished swings (start state, control), for ``--resume``
+
+A checkpoint is written after every swing; ``resume`` replays its swings (each is
+deterministic given its start and control, so the replay is exact) and goes on. It refuses
+a checkpoint of another config (sha256 of the config and the files it names) or of the
+other budget (``--quick``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import ConfigError
+from .._progress import meter
+from ..experiments import accuracy_line
+from ..io import atomic_write_text, save_npz, to_toml, write_json
+from ..ladder import (
+    CHECKPOINT_FORMAT,
+    LadderConfig,
+    SwingResult,
+    Traverse,
+    finish_swing,
+    first_start,
+    next_start,
+    plot_traverse_energy,
+    plot_traverse_strobe,
+    run_traverse,
+    swing_model,
+    swing_rows,
+    traverse_accuracy,
+    traverse_series,
+)
+
+
+def _swing_record(s: SwingResult) -> dict:
+    return {"index": s.index, "anchor": s.anchor.tolist(), "rear_bar": s.rear_bar.tolist(),
+            "q0": s.q0.tolist(), "qd0": s.qd0.tolist(),
+            "points": None if s.points is None else s.points.tolist(),
+            "rollouts": s.rollouts, "wall_time_s": s.wall_time, "search": s.search}
+
+
+def write_checkpoint(path: Path, tr: Traverse) -> None:
+    write_json(path, {"format": CHECKPOINT_FORMAT, "version": 1, "config": tr.config.source,
+                      "digest": tr.config.digest(), "quick": tr.quick,
+                      "swings": [_swing_record(s) for s in tr.swings]})
+
+
+def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool) -> list[SwingResult]:
+    """The finished swings of a checkpoint, replayed (module docstring)."""
+    src = str(path)
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(src, "<file>", "a readable traverse checkpoint (delete it to start "
+                          "afresh)", type(exc).__name__) from None
+    if not isinstance(rec, dict) or rec.get("format") != CHECKPOINT_FORMAT:
+        raise ConfigError(src, "format", f'"{CHECKPOINT_FORMAT}" (a jaxbrach brachiate '
+                          "checkpoint)", rec.get("format") if isinstance(rec, dict) else rec)
+    if rec.get("digest") != cfg.digest():
+        raise ConfigError(src, "digest", f"the checkpoint of {cfg.source} as it is now (the "
+                          "config or a file it names changed since; start a new run "
+                          "directory or delete the checkpoint)", rec.get("config"))
+    if bool(rec.get("quick")) != quick:
+        raise ConfigError(src, "quick", f"a run with{'' if quick else 'out'} --quick, like "
+                          "this one", f"a run with{'' if rec.get('quick') else 'out'} --quick")
+    out: list[SwingResult] = []
+    start = first_start(cfg)
+    try:
+        for r in rec["swings"]:
+            k = int(r["index"])
+            if k != len(out) + 1:
+                raise ValueError("swings out of order")
+            saved = (np.asarray(r["anchor"], float), np.asarray(r["rear_bar"], float),
+                     np.asarray(r["q0"], float), np.asarray(r["qd0"], float))
+            if not all(np.allclose(a, b, rtol=0, atol=1e-12) for a, b in zip(saved, start,
+                                                                              strict=True)):
+                raise ValueError(f"swing {k}'s start differs from the state handed over")
+            pts = None if r["points"] is None else np.asarray(r["points"], float)
+            res = finish_swing(cfg, k, start, pts, rollouts=int(r["rollouts"]),
+                               wall_time=float(r["wall_time_s"]), search=r.get("search", {}))
+            out.append(res)
+            if not res.grasped:
+                break
+            start = next_start(res)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(src, "swings", "the swings of this config, each starting where the "
+                          "one before handed over", str(exc)) from None
+    return out
+
+
+def _fmt(v, spec):
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def write_tables(out: Path, tr: Traverse) -> None:
+    cfg = tr.config
+    rows = swing_rows(tr)
+    head = ("| swing | bars | strategy | init | closest approach [m] | grasp [s] | "
+            "peak E_k [J] | E_k at the catch [J] | lost at the catch [J] | catch offset [m] | "
+            "fastest joint [rad/s] | rollouts | wall [s] |")
+    lines = [f"# jaxbrach brachiate: {cfg.name}", "",
+             f"{cfg.description}. Config `{_rel(cfg.source)}`, {len(cfg.bars)} bars, "
+             f"{cfg.n_swings} swings, dt {cfg.dt} s{', --quick budgets' if tr.quick else ''}.",
+             "Grasp: the instant the palm enters the grasp radius "
+             f"({float(cfg.scene.grasp_radius)} m) of the target bar, located between "
+             "samples; the catch stops the palm there (angular momentum about it kept) and "
+             "the next swing hangs from that point. Times are each swing's own clock (0 at "
+             "its start).", "",
+             head, "|" + "---|" * 13]
+    for r in rows:
+        lines.append(
+            f"| {r['swing']} | {r['from_bar']} -> {r['to_bar']} | {r['strategy']} | "
+            f"{r['init']} | {r['closest_m']:.4f} | {_fmt(r['grasp_time_s'], '.3f')} | "
+            f"{r['peak_kinetic_J']:.1f} | {_fmt(r['catch_kinetic_before_J'], '.2f')} | "
+            f"{_fmt(r['catch_energy_lost_J'], '.2f')} | {_fmt(r['catch_offset_m'], '.4f')} | "
+            f"{r['fastest_joint']} {r['fastest_joint_rad_s']:.1f} | {r['rollouts']} | "
+            f"{r['wall_time_s']:.1f} |")
+    f = tr.failure
+    lines.append("")
+    if tr.completed:
+        lines.append(f"**Crossed all {len(cfg.bars)} bars** in {tr.wall_time:.0f} s.")
+    elif f is not None:
+        lines.append(f"**Stopped at swing {f.index}** (bar {f.index - 1} -> {f.index}): {f.why}.")
+    else:
+        lines.append(f"Interrupted after {len(tr.swings)} of {cfg.n_swings} swings "
+                     "(`--resume` continues).")
+    acc = traverse_accuracy(tr)
+    if tr.swings:
+        lines += ["", accuracy_line(acc["integration"]) + " — the worst swing's "
+                  "work-energy residual up to its catch (jaxbrach.experiments._accuracy)"]
+        st = acc["integration"].get("stability")
+        if st:
+            lines += ["", f"RK4 stability (jaxbrach.sim._stability): {st['stable_swings']} of "
+                      f"{st['checked_swings']} swings inside the region up to their catch; "
+                      f"the worst, swing {st['worst_swing']}: |R(λ dt)| up to "
+                      f"{st['max_amplification_damped']:.6g}, Re(λ) dt down to "
+                      f"{st['min_real_lambda_dt']:.3g}."]
+    lines += acc.get("warnings", [])
+    atomic_write_text(out / "swings.md", "\n".join(lines) + "\n")
+    keys = list(rows[0]) if rows else ["swing"]
+    csv = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
+    atomic_write_text(out / "swings.csv", "\n".join(csv) + "\n")
+
+
+def _rel(path) -> str:
+    from .._configs import display_path
+
+    return display_path(path)
+
+
+def resolved_config(cfg: LadderConfig) -> dict:
+    plans = []
+    for k, p in enumerate(cfg.plans, 1):
+        plans.append({"index": k, "strategy": p.strategy, "objective": p.objective,
+                      "search": _rel(p.search), "controller": _rel(p.controller),
+                      "init": p.init, "duration_s": p.duration,
+                      **({"SFD_end_s": p.sfd_end} if p.sfd_end is not None else {}),
+                      **({"SFU_end_s": p.sfu_end} if p.sfu_end is not None else {}),
+                      "release_s": p.release, "hold_kp": list(p.hold_kp),
+                      "hold_kd": list(p.hold_kd),
+                      **({"max_moves": p.max_moves} if p.max_moves is not None else {}),
+                      **({"max_rounds": p.max_rounds} if p.max_rounds is not None else {}),
+                      "max_steps": p.max_steps})
+    return {"ladder": {"name": cfg.name, "description": cfg.description,
+                       "start": _rel(cfg.start_ref) if cfg.start_ref != "pose" else "pose",
+                       "bars": np.asarray(cfg.bars).tolist(),
+                       "pose_deg": np.degrees(cfg.q0).tolist(),
+                       "velocity_deg_s": np.degrees(cfg.qd0).tolist()},
+            "solver": {"method": "rk4", "dt_s": cfg.dt},
+            "quick": cfg.quick, "swing": plans}
+
+
+def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = True,
+                  progress=None) -> dict:
+    """Every file of the run directory but the checkpoint; returns the summary."""
+    progress = meter(progress)
+    from ..control import make_control_points, save_control_points
+
+    cfg = tr.config
+    out.mkdir(parents=True, exist_ok=True)
+    write_tables(out, tr)
+    atomic_write_text(out / "config.toml", to_toml(resolved_config(cfg),
+                                                   header=f"resolved from {cfg.source}"))
+    f = tr.failure
+    summary = {"ladder": cfg.name, "model": cfg.model.name, "config": _rel(cfg.source),
+               "bars": len(cfg.bars), "swings_planned": cfg.n_swings,
+               "swings_caught": sum(s.grasped for s in tr.swings), "completed": tr.completed,
+               "failed_swing": f.index if f else None, "why": f.why if f else "",
+               "quick": tr.quick, "wall_time_s": tr.wall_time,
+               "rollouts": sum(s.rollouts for s in tr.swings),
+               "energy_lost_at_catches_J": sum(s.catch.energy_lost for s in tr.swings
+                                               if s.catch),
+               "swings": swing_rows(tr)}
+    summary.update(traverse_accuracy(tr))
+    write_json(out / "summary.json", summary)
+    if not tr.swings:
+        return summary
+    ser = traverse_series(tr)
+    save_npz(out / "trajectory.npz", **ser)
+    for s in tr.swings:
+        if s.points is None:
+            continue
+        model, _ = swing_model(cfg, s)
+        cp = make_control_points(model, [j for j in range(model.n) if model.actuated[j]],
+                                 s.points.shape[1], (0.0, s.plan.duration)).with_points(
+                                     s.points)
+        (out / "points").mkdir(exist_ok=True)
+        save_control_points(out / "points" / f"swing_{s.index:02d}.json", cp, model,
+                            {"made_by": f"jaxbrach brachiate, swing {s.index} "
+                             f"({s.plan.strategy}, init {s.plan.init})",
+                             "config": _rel(cfg.source)})
+    title = f"{cfg.name}: {summary['swings_caught']} of {cfg.n_swings} swings caught"
+    plot_traverse_strobe(out / "strobe.png", ser, title=title,
+                         grasp_radius=float(cfg.scene.grasp_radius))
+    plot_traverse_energy(out / "energy.png", ser, [s.catch for s in tr.swings if s.catch],
+                         title=title)
+    if animate:
+        summary["animation"] = _animate(out, ser, title, mp4, progress)
+    return summary
+
+
+def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]:
+    from ..io import animate
+
+    marks = [(float(t), f"catch {k + 1}") for k, t in enumerate(ser["catch_times_s"])]
+    progress.phase(f"animation: {ser['t'][-1]:.1f} s of traverse")
+    paths = animate(out / "animation.gif", ser["segments"], ser["t"], ser["bars"],
+                    marks=marks, catches=[float(t) for t in ser["catch_times_s"]],
+                    title=title, mp4=mp4)
+    return [str(Path(p).name) for p in paths]
+
+
+def brachiate(cfg: LadderConfig, out: str | Path, *, quick: bool = False, resume: bool = False,
+              animate: bool = True, progress=None) -> tuple[Traverse, dict]:
+    """Run (or resume) the traverse of ``cfg`` into the run directory ``out``."""
+    progress = meter(progress)
+    out = Path(out)
+    ck = out / "checkpoint.json"
+    done = None
+    if resume and ck.exists():
+        done = load_checkpoint(ck, cfg, quick)
+        progress.phase(f"resumed {len(done)} finished swing(s) from {ck}")
+    elif not resume and ck.exists():
+        raise ConfigError(str(out), "--out", "a new run directory, or --resume to continue "
+                          "the traverse checkpointed there", "a directory with a checkpoint")
+    from ..io import prepare_output_dir
+
+    prepare_output_dir(out)
+    try:
+        tr = run_traverse(cfg, quick=quick, done=done, progress=progress,
+                          on_swing=lambda t: write_checkpoint(ck, t))
+    except KeyboardInterrupt:
+        if ck.exists():
+            part = Traverse(cfg, load_checkpoint(ck, cfg, quick), quick)
+            write_outputs(out, part, animate=False)
+        raise
+    summary = write_outputs(out, tr, animate=animate, progress=progress)
+    return tr, summary
