@@ -43,3 +43,14 @@ def test_table_refuses_a_bad_description():
         Table([Column("a"), Column("a")])
     with pytest.raises(ValueError, match="csv"):
         Table(COLS, csv="markdown")
+
+
+def test_a_text_table_writes_the_same_cells_twice():
+    from jaxbrach.io import Table
+
+    t = Table.text(["a", "b, with a comma"], [["1", "x"], ["2.50", "y|z"]])
+    assert t.markdown_lines() == ["| a | b, with a comma |", "|---|---|", "| 1 | x |",
+                                  "| 2.50 | y|z |"]
+    assert t.to_csv() == 'a,"b, with a comma"\n1,x\n2.50,y|z\n'
+    with pytest.raises(ValueError):
+        Table.text(["a"], [["1", "2"]])  # a row longer than the headers

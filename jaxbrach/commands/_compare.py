@@ -44,8 +44,6 @@ config or input file (not a changed budget).
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 import time
 from pathlib import Path
@@ -70,7 +68,7 @@ from ..experiments import (
     spin_note,
     table_cells,
 )
-from ..io import atomic_write_text, prepare_output_dir, write_json
+from ..io import Table, atomic_write_text, prepare_output_dir, write_json
 from ..runs import check_inputs, file_hashes, write_run
 from ..search import (
     STRATEGIES,
@@ -476,9 +474,8 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
                      "-" if np.isnan(r["final_cost"]) else f"{r['final_cost']:.4g}",
                      str(r["rollouts"]), _needed(r), f"{r['wall_time_s']:.1f}"] + thesis
                     + table_cells(r))
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows([head] + body)
-    atomic_write_text(out / "table.csv", buf.getvalue())
+    table = Table.text(head, body)  # one description: the CSV and the markdown
+    atomic_write_text(out / "table.csv", table.to_csv())
     limits = p0.limits is not None
     md = [f"# jaxbrach compare: {model}{' with joint limits' if limits else ''}"
           f"{' (quick)' if quick else ''}", "",
@@ -509,8 +506,7 @@ def write_tables(out: Path, model: str, rows: list[dict], p0: SearchProblem, wal
                f"range (stiffness {k.min():.0f}-{k.max():.0f} N m/rad, "
                "`dynamics.JointLimits`); the free swing and tailored rows run without them, "
                "as in the thesis.", ""]
-    md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(b) + " |" for b in body]
+    md += table.markdown_lines()
     md += ["", "## The thesis's claims (§8.3), checked, not tuned for", "",
            "| claim | holds | measured |", "|---|---|---|"]
     checked = claims(model, rows, radius)

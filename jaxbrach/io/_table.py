@@ -61,6 +61,13 @@ class Table:
         if len(set(keys)) != len(keys):
             raise ValueError(f"Table: duplicate column keys in {keys}")
 
+    @classmethod
+    def text(cls, headers: Sequence[str], rows: Sequence[Sequence[str]]) -> Table:
+        """A table of ready-made cells: ``rows`` of strings under ``headers``, the same
+        cells in the markdown and the CSV (``csv="text"``)."""
+        cols = [Column(key=h, cell=(lambda r, _h=h: r[_h])) for h in headers]
+        return cls(cols, [dict(zip(headers, r, strict=True)) for r in rows], csv="text")
+
     def markdown_lines(self) -> list[str]:
         """The header, the alignment row and one line per row (no trailing blank)."""
         cols = [c for c in self.columns if c.md]

@@ -34,7 +34,7 @@ import numpy as np
 from .._errors import ConfigError
 from .._progress import meter
 from ..experiments import accuracy_line
-from ..io import atomic_write_text, save_npz, to_toml, write_json
+from ..io import Column, Table, atomic_write_text, save_npz, to_toml, write_json
 from ..ladder import (
     CHECKPOINT_FORMAT,
     LadderConfig,
@@ -113,12 +113,34 @@ def _fmt(v, spec):
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
+def swing_table(rows: list[dict]) -> Table:
+    """The per-swing table: formatted cells in the markdown, every field of the rows raw in
+    the CSV (one description of both)."""
+    def md(key, header, cell):
+        return Column(f"md:{key}", header, cell=cell, csv=False)
+
+    cols = [md("swing", "swing", lambda r: str(r["swing"])),
+            md("bars", "bars", lambda r: f"{r['from_bar']} -> {r['to_bar']}"),
+            md("strategy", "strategy", lambda r: str(r["strategy"])),
+            md("init", "init", lambda r: str(r["init"])),
+            md("closest", "closest approach [m]", lambda r: f"{r['closest_m']:.4f}"),
+            md("grasp", "grasp [s]", lambda r: _fmt(r["grasp_time_s"], ".3f")),
+            md("peak", "peak E_k [J]", lambda r: f"{r['peak_kinetic_J']:.1f}"),
+            md("before", "E_k at the catch [J]",
+               lambda r: _fmt(r["catch_kinetic_before_J"], ".2f")),
+            md("lost", "lost at the catch [J]", lambda r: _fmt(r["catch_energy_lost_J"], ".2f")),
+            md("offset", "catch offset [m]", lambda r: _fmt(r["catch_offset_m"], ".4f")),
+            md("fastest", "fastest joint [rad/s]",
+               lambda r: f"{r['fastest_joint']} {r['fastest_joint_rad_s']:.1f}"),
+            md("rollouts", "rollouts", lambda r: str(r["rollouts"])),
+            md("wall", "wall [s]", lambda r: f"{r['wall_time_s']:.1f}")]
+    cols += [Column(k, md=False) for k in (list(rows[0]) if rows else ["swing"])]
+    return Table(cols, rows)
+
+
 def write_tables(out: Path, tr: Traverse) -> None:
     cfg = tr.config
-    rows = swing_rows(tr)
-    head = ("| swing | bars | strategy | init | closest approach [m] | grasp [s] | "
-            "peak E_k [J] | E_k at the catch [J] | lost at the catch [J] | catch offset [m] | "
-            "fastest joint [rad/s] | rollouts | wall [s] |")
+    table = swing_table(swing_rows(tr))
     lines = [f"# jaxbrach brachiate: {cfg.name}", "",
              f"{cfg.description}. Config `{_rel(cfg.source)}`, {len(cfg.bars)} bars, "
              f"{cfg.n_swings} swings, dt {cfg.dt} s{', --quick budgets' if tr.quick else ''}.",
@@ -126,16 +148,7 @@ def write_tables(out: Path, tr: Traverse) -> None:
              f"({float(cfg.scene.grasp_radius)} m) of the target bar, located between "
              "samples; the catch stops the palm there (angular momentum about it kept) and "
              "the next swing hangs from that point. Times are each swing's own clock (0 at "
-             "its start).", "",
-             head, "|" + "---|" * 13]
-    for r in rows:
-        lines.append(
-            f"| {r['swing']} | {r['from_bar']} -> {r['to_bar']} | {r['strategy']} | "
-            f"{r['init']} | {r['closest_m']:.4f} | {_fmt(r['grasp_time_s'], '.3f')} | "
-            f"{r['peak_kinetic_J']:.1f} | {_fmt(r['catch_kinetic_before_J'], '.2f')} | "
-            f"{_fmt(r['catch_energy_lost_J'], '.2f')} | {_fmt(r['catch_offset_m'], '.4f')} | "
-            f"{r['fastest_joint']} {r['fastest_joint_rad_s']:.1f} | {r['rollouts']} | "
-            f"{r['wall_time_s']:.1f} |")
+             "its start).", "", *table.markdown_lines()]
     f = tr.failure
     lines.append("")
     if tr.completed:
@@ -158,9 +171,7 @@ def write_tables(out: Path, tr: Traverse) -> None:
                       f"{st['min_real_lambda_dt']:.3g}."]
     lines += acc.get("warnings", [])
     atomic_write_text(out / "swings.md", "\n".join(lines) + "\n")
-    keys = list(rows[0]) if rows else ["swing"]
-    csv = [",".join(keys)] + [",".join(str(r[k]) for k in keys) for r in rows]
-    atomic_write_text(out / "swings.csv", "\n".join(csv) + "\n")
+    atomic_write_text(out / "swings.csv", table.to_csv())
 
 
 def _rel(path) -> str:

@@ -30,8 +30,6 @@ bitwise equal rows, so the device count is recorded with the rows.
 
 from __future__ import annotations
 
-import csv
-import io
 import itertools
 import math
 import time
@@ -44,7 +42,7 @@ from .._errors import ConfigError
 from .._progress import Meter, meter
 from ..backend import device_count
 from ..experiments import TABLE_HEAD, TABLE_NOTE, run_accuracy, table_cells
-from ..io import atomic_write_text, prepare_output_dir, write_json
+from ..io import Table, atomic_write_text, prepare_output_dir, write_json
 from ..search import (
     greedy_runs,
     load_problem,
@@ -118,19 +116,16 @@ def _write(out: Path, rows, names, problem, strategy, stage_name, quick, devices
                                              "yes" if r["grasped"] else "no",
                                              f"{r['cost']:.4g}", f"{r['wall_s']:.1f}"]
             + table_cells(r) for r in rows]
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows([head] + body)
-    atomic_write_text(out / "table.csv", buf.getvalue())
+    table = Table.text(head, body)  # one description: the CSV and the markdown
+    atomic_write_text(out / "table.csv", table.to_csv())
     md = [f"# jaxbrach sweep: {problem.model.name} {strategy.upper()}"
           f"{' (quick)' if quick else ''}", "",
           f"Search config `{_rel(problem.source)}`. Weights of {', '.join(names)} replaced in "
           "every stage that uses the term; gradient runs (LBFGSB) vmapped over the grid; "
           f"the gesture error is G at the closest approach of the last stage ({stage_name}).",
           "", f"Run on {devices} device(s): the LBFGSB rows depend on the device count at "
-          "rounding level, which the optimiser amplifies (jaxbrach/search/_sweep.py); the "
-          "greedy rows do not.", "", TABLE_NOTE, "",
-          "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    md += ["| " + " | ".join(b) + " |" for b in body]
+          "rounding level, which the optimiser amplifies (jaxbrach/runs/_sweep.py); the "
+          "greedy rows do not.", "", TABLE_NOTE, "", *table.markdown_lines()]
     md += ["", "![trade-off](tradeoff.png)", ""]
     atomic_write_text(out / "table.md", "\n".join(md))
 
