@@ -1,27 +1,7 @@
-"""``jaxbrach brachiate``: a traverse's run directory, checkpoint and resume.
-
-Run directory::
-
-    config.toml        the ladder config as resolved (every swing's plan, paths absolute)
-    swings.md / .csv   one row per swing: bars, strategy, closest approach, grasp time,
-                       peak E_k, energy lost at the catch, rollouts, wall time
-    summary.json       completed or not, the failing swing and why, totals
-    trajectory.npz     the whole traverse: t (s, one clock), swing (index per sample),
-                       q, qd, tau (each swing's model coordinates), kinetic_J,
-                       potential_J, com_height_m (world y = 0 zero), palm_distance_m,
-                       segments (T, n, 2, 2) m world [proximal, distal] of every link,
-                       bars (B, 2) m, anchors (K, 2) m, catch_times_s (K,)
-    strobe.png         the whole traverse, a posture every ``strobe_every_s``
-    energy.png         E_k, E_p and their sum across swings, the catches marked
-    animation.gif      (and .mp4 with ffmpeg) the traverse, when an animator is available
-    points/swing_KK.json   each searched swing's control points
-    checkpoint.json    finished swings (start state, control), for ``--resume``
-
-A checkpoint is written after every swing; ``resume`` replays its swings (each is
-deterministic given its start and control, so the replay is exact) and goes on. It refuses
-a checkpoint of another config (sha256 of the config and the files it names) or of the
-other budget (``--quick``).
-"""
+"""What a traverse measured, for its run directory (``jaxbrach.runs.brachiate``): the
+whole traverse on one clock (:func:`traverse_series`), its integration error and RK4
+stability over every swing (:func:`traverse_accuracy`) and one row per swing
+(:func:`swing_rows`)."""
 
 from __future__ import annotations
 

@@ -1,35 +1,8 @@
-"""``jaxbrach sweep``: objective weights over a grid, each grid point optimised
-(thesis §5.7: "the relation between the energy term and the gesture term in the objective
-function is very sensitive" — this maps it).
-
-Two terms' weights (e.g. the collision weight w_D against the gesture weight w_G) take
-every combination of the given values. A weight given for a term replaces that term's
-weight in every stage of the strategy that uses the term (weight > 0 in the config); the
-other weights stay as configured. Each grid point is optimised twice from zero torque
-(either can be left out: ``gradient=False`` / ``--no-gradient``, ``greedy=False`` /
-``--no-greedy``):
-
-* the gradient baseline (``jaxopt.LBFGSB``, torque limits as bounds) — all grid points at
-  once: one ``vmap`` of the optimiser step over the weights, one compilation;
-* the greedy search of §5.2 — all grid points in lockstep (``_lockstep``: one batched
-  physics call per round answers every point's candidates; each point's search decides
-  exactly what it decides alone), in the paired mode.
-
-Reported per point and method: closest approach, the gesture error G at that moment
-(rad, eq. 5.1), grasped, and the exact objective of the last stage. Output: ``table.md``,
-``table.csv``, ``tradeoff.png`` (closest approach against gesture error), ``sweep.json``
-(every row, the grid and the device count) and ``search.toml`` (the config as run: a
-``--dt``, ``sweep(..., dt=)``, replaces its step and is recorded as its ``[solver]``).
-
-The greedy rows do not depend on how many devices the grid is split over (their candidate
-costs are bitwise equal, tests/test_devices.py). The LBFGSB rows do, at rounding level: a
-device runs a narrower batch, which XLA vectorises differently, and the optimiser's line
-searches amplify the difference. Measured (``--quick``, 3-link PHC, energy x gesture
-0.01,0.1,1 x 2,10): 1 device against 2 moved the closest approaches by up to 1.9e-4 m and
-the objective by up to 1.9 % of its value (the same device count twice: bitwise equal
-rows); at the full budget the paths can part further. The device count is therefore
-recorded with the rows.
-"""
+"""Objective weights over a grid (thesis §5.7: "the relation between the energy term and
+the gesture term in the objective function is very sensitive"): :func:`parse_grid` reads
+``--grid``, :func:`sweep_point_problem` is a problem with one grid point's weights, and
+:func:`vmapped_gradient` optimises every grid point at once (``jaxopt.LBFGSB``, one
+``vmap`` of the step over the weights). ``jaxbrach.runs.sweep`` runs and reports them."""
 
 from __future__ import annotations
 
