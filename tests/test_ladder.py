@@ -446,3 +446,26 @@ def test_searched_swing(tmp_path, ladder_text, strategy):
     assert [st["stage"] for st in sw.search["stages"]] == ["SFD", "SFU", "GRP"]
     assert (tmp_path / "run" / "points" / "swing_01.json").exists()
     assert np.isfinite(sw.closest) and (sw.grasped or sw.why)
+
+
+def test_a_changed_ladder_is_refused_on_resume_unless_forced(tmp_path):
+    """The resume rules of every run directory: a checkpoint of the config as it was is
+    refused naming the digest and --force-resume; ``force`` accepts it (the budget must
+    still match)."""
+    import json
+
+    from jaxbrach._errors import ConfigError
+    from jaxbrach.ladder import CHECKPOINT_FORMAT, load_ladder
+    from jaxbrach.runs._brachiate import load_checkpoint
+
+    cfg = load_ladder("three_link_regular")
+    ck = tmp_path / "checkpoint.json"
+    ck.write_text(json.dumps({"format": CHECKPOINT_FORMAT, "digest": "0" * 64, "quick": False,
+                              "config": str(cfg.source), "swings": []}))
+    with pytest.raises(ConfigError) as exc:
+        load_checkpoint(ck, cfg, False)
+    assert exc.value.field == "digest" and "--force-resume" in str(exc.value)
+    assert load_checkpoint(ck, cfg, False, force=True) == []
+    with pytest.raises(ConfigError) as exc:
+        load_checkpoint(ck, cfg, True, force=True)
+    assert exc.value.field == "quick"

@@ -31,6 +31,7 @@ def cmd_brachiate(args) -> int:
           f"{cfg.model.name}{' [quick]' if args.quick else ''} -> {out}", flush=True)
     with Console() as console:
         tr, s = brachiate(cfg, out, quick=args.quick, resume=args.resume,
+                          force_resume=args.force_resume,
                           animate=not args.no_animation, progress=console)
     print((out / "swings.md").read_text())
     print(f"wrote {out}")
@@ -101,6 +102,9 @@ def register(sub) -> None:
                     "[quick] table)")
     br.add_argument("--resume", action="store_true", help="continue the traverse checkpointed "
                     "in the run directory")
+    br.add_argument("--force-resume", action="store_true", help="--resume even though the "
+                    "config or a file it names changed (the finished swings are replayed on "
+                    "the config as it is; implies --resume)")
     br.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4")
     br.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "
                     "config's [solver] dt_s (e.g. half of it, to check convergence)")

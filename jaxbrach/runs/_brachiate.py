@@ -66,8 +66,10 @@ def write_checkpoint(path: Path, tr: Traverse) -> None:
                       "swings": [_swing_record(s) for s in tr.swings]})
 
 
-def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool) -> list[SwingResult]:
-    """The finished swings of a checkpoint, replayed (module docstring)."""
+def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool, *, force: bool = False
+                    ) -> list[SwingResult]:
+    """The finished swings of a checkpoint, replayed (module docstring); ``force`` accepts
+    a checkpoint of the config as it was (its swings replayed on the config as it is)."""
     src = str(path)
     try:
         rec = json.loads(path.read_text())
@@ -77,10 +79,10 @@ def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool) -> list[SwingRes
     if not isinstance(rec, dict) or rec.get("format") != CHECKPOINT_FORMAT:
         raise ConfigError(src, "format", f'"{CHECKPOINT_FORMAT}" (a jaxbrach brachiate '
                           "checkpoint)", rec.get("format") if isinstance(rec, dict) else rec)
-    if rec.get("digest") != cfg.digest():
+    if not force and rec.get("digest") != cfg.digest():
         raise ConfigError(src, "digest", f"the checkpoint of {cfg.source} as it is now (the "
-                          "config or a file it names changed since; start a new run "
-                          "directory or delete the checkpoint)", rec.get("config"))
+                          "config or a file it names changed since; --force-resume "
+                          "resumes anyway, or start a new run directory)", rec.get("config"))
     if bool(rec.get("quick")) != quick:
         raise ConfigError(src, "quick", f"a run with{'' if quick else 'out'} --quick, like "
                           "this one", f"a run with{'' if rec.get('quick') else 'out'} --quick")
@@ -263,14 +265,17 @@ def _animate(out: Path, ser: dict, title: str, mp4: bool, progress) -> list[str]
 
 
 def brachiate(cfg: LadderConfig, out: str | Path, *, quick: bool = False, resume: bool = False,
-              animate: bool = True, progress=None) -> tuple[Traverse, dict]:
-    """Run (or resume) the traverse of ``cfg`` into the run directory ``out``."""
+              force_resume: bool = False, animate: bool = True, progress=None
+              ) -> tuple[Traverse, dict]:
+    """Run (or resume) the traverse of ``cfg`` into the run directory ``out``;
+    ``force_resume`` (implies ``resume``) accepts a checkpoint of a changed config."""
+    resume = resume or force_resume
     progress = meter(progress)
     out = Path(out)
     ck = out / "checkpoint.json"
     done = None
     if resume and ck.exists():
-        done = load_checkpoint(ck, cfg, quick)
+        done = load_checkpoint(ck, cfg, quick, force=force_resume)
         progress.phase(f"resumed {len(done)} finished swing(s) from {ck}")
     elif not resume and ck.exists():
         raise ConfigError(str(out), "--out", "a new run directory, or --resume to continue "
@@ -283,7 +288,7 @@ def brachiate(cfg: LadderConfig, out: str | Path, *, quick: bool = False, resume
                           on_swing=lambda t: write_checkpoint(ck, t))
     except KeyboardInterrupt:
         if ck.exists():
-            part = Traverse(cfg, load_checkpoint(ck, cfg, quick), quick)
+            part = Traverse(cfg, load_checkpoint(ck, cfg, quick, force=True), quick)
             write_outputs(out, part, animate=False)
         raise
     summary = write_outputs(out, tr, animate=animate, progress=progress)
