@@ -34,7 +34,8 @@ from jaxbrach.edit import (  # noqa: E402
     replay,
     save_log,
 )
-from jaxbrach.edit._editor import STALL_S, _MonoText  # noqa: E402
+from jaxbrach.edit._artists import MonoText as _MonoText  # noqa: E402
+from jaxbrach.edit._editor import STALL_S  # noqa: E402
 from jaxbrach.experiments import load_experiment  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -473,14 +474,14 @@ def test_fast_text_falls_back_when_matplotlib_internals_change(editor, monkeypat
     """The editor's glyph-cached text reads matplotlib internals (Text._get_layout); if
     that breaks (here: the baseline lookup raises as a changed signature would), the
     figure still draws, with plain matplotlib text from then on."""
-    from jaxbrach.edit import _editor
+    from jaxbrach.edit import _artists
 
     def broken(self, *a, **k):
         raise TypeError("_get_layout() changed")
 
-    monkeypatch.setattr(_editor._MonoText, "_baselines", broken)
-    monkeypatch.setattr(_editor._MonoText, "disabled", False)
+    monkeypatch.setattr(_artists.MonoText, "_baselines", broken)
+    monkeypatch.setattr(_artists.MonoText, "disabled", False)
     editor.fig.canvas.draw()  # no exception
-    assert _editor._MonoText.disabled
-    texts = [t for t in editor.fig.findobj(_editor._MonoText) if t.get_text()]
+    assert _artists.MonoText.disabled
+    texts = [t for t in editor.fig.findobj(_artists.MonoText) if t.get_text()]
     assert texts and all(t.drawn_extent is None for t in texts)  # drawn the plain way
