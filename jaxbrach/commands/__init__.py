@@ -13,7 +13,7 @@ import argparse
 import importlib
 
 #: the command modules, in the order their commands are listed by ``jaxbrach --help``
-MODULES = ("swing", "search", "interactive", "ladder", "tune", "report")
+MODULES = ("swing", "search", "interactive", "ladder", "ladders", "tune", "report")
 
 
 def build_parser() -> argparse.ArgumentParser:

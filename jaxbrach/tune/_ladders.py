@@ -1,12 +1,25 @@
-"""The bars of the shipped ladders (``configs/ladders/*.toml``), generated.
+"""Ladders: the bars of the shipped ones, random ones, and how a set of them was crossed.
 
 Each model's regular ladder spaces ten bars at its calibrated bar spacing (the target bar
 of its shipped free swing, thesis §8.1), all at the holding bar's height. The irregular
 9-link ladder draws each gap within ±20 % of that spacing and each bar's height within
-±0.1 m (bar 0 at the origin) from a seeded generator.
+±0.1 m (bar 0 at the origin) from a seeded generator, :func:`random_bars`.
+
+A random ladder (:func:`random_bars`, :func:`random_ladder_toml`; ``jaxbrach ladder make``)
+puts bar 0 at the origin; each gap, the horizontal distance from one bar to the next, is
+uniform in ``[lo, hi]`` m and each later bar's height (its y, relative to bar 0) uniform in
+``[-h, h]`` m, all drawn from ``numpy.random.default_rng(seed)``: the gaps first, then the
+heights. Its start, solver and per-swing plans are those of the model's shipped regular
+ladder, so ``jaxbrach brachiate`` runs it as it is. :func:`crossing_report` summarises the
+traverses of many such ladders (``scripts/random_ladders.py``).
 """
 
 from __future__ import annotations
+
+import os
+import re
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
@@ -15,14 +28,32 @@ import numpy as np
 S9, S3 = 1.045512, 1.167722
 #: the irregular ladder's generator seed (``numpy.random.default_rng``)
 SEED = 2026
+#: the models a random ladder can be made for (each has a shipped ``<model>_regular``)
+MODELS = ("three_link", "nine_link")
+#: the random-ladder benchmark's ranges per model: (gap lo, gap hi) m, height half-range m
+RANGES = {"nine_link": ((0.85, 1.25), 0.12), "three_link": ((1.00, 1.35), 0.10)}
+#: bars of a benchmark ladder
+BENCH_BARS = 10
+#: fraction of random ladders a model's controllers should cross
+GOAL = 0.95
+#: the fields of a ladder config naming another file, relative to the config
+_PATH_KEYS = ("start", "search", "controller")
+
+
+def random_bars(n_bars: int, gaps: tuple[float, float], height: float,
+                seed: int) -> np.ndarray:
+    """``(n_bars, 2)`` bars in m (module docstring): bar 0 at the origin, gaps uniform in
+    ``gaps = (lo, hi)``, later bars' heights uniform in ``[-height, height]``."""
+    rng = np.random.default_rng(seed)
+    dx = rng.uniform(gaps[0], gaps[1], n_bars - 1)
+    ys = rng.uniform(-height, height, n_bars - 1)
+    return np.stack([np.concatenate([[0.0], np.cumsum(dx)]),
+                     np.concatenate([[0.0], ys])], axis=1)
 
 
 def ladders() -> dict[str, np.ndarray]:
     """Every shipped ladder's bars, ``(n_bars, 2)`` in m, by config name."""
-    rng = np.random.default_rng(SEED)
-    gaps = S9 * (1 + rng.uniform(-0.2, 0.2, 9))
-    ys = np.concatenate([[0.0], rng.uniform(-0.1, 0.1, 9)])
-    irr = np.stack([np.concatenate([[0.0], np.cumsum(gaps)]), ys], axis=1)
+    irr = random_bars(10, (0.8 * S9, 1.2 * S9), 0.1, SEED)
     return {"nine_link_regular": np.stack([S9 * np.arange(10), np.zeros(10)], axis=1),
             "nine_link_irregular": irr,
             "three_link_regular": np.stack([S3 * np.arange(10), np.zeros(10)], axis=1)}
@@ -38,3 +69,178 @@ def same_bars(shipped, bars: np.ndarray) -> bool:
     """Whether a config's ``bars`` are these (to the six decimals written)."""
     shipped = np.asarray(shipped)
     return shipped.shape == bars.shape and bool(np.allclose(shipped, bars, atol=5e-7))
+
+
+def _rebase(ref: str, src: Path, out_dir: Path | None) -> str:
+    """A path field of config ``src`` as seen from ``out_dir`` (absolute if None)."""
+    p = (src.parent / ref).resolve() if not Path(ref).is_absolute() else Path(ref)
+    if out_dir is None:
+        return str(p)
+    return Path(os.path.relpath(p, out_dir.resolve())).as_posix()
+
+
+def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
+                       out_dir: str | Path | None = None) -> str:
+    """A ladder config with these ``bars`` and everything else (start, solver, plans,
+    quick budgets) from ``configs/ladders/<model>_regular.toml``; the files it names are
+    relative to ``out_dir`` (where the config will be written), absolute without it."""
+    from .._configs import shipped_dir
+    from ..io import to_toml
+
+    src = shipped_dir("ladders") / f"{model}_regular.toml"
+    with open(src, "rb") as fh:
+        data = tomllib.load(fh)
+    out_dir = Path(out_dir) if out_dir is not None else None
+    tables = [data["ladder"], data.get("plan", {}), *data.get("swing", [])]
+    for t in tables:
+        for key in _PATH_KEYS:
+            if key in t:
+                t[key] = _rebase(t[key], src, out_dir)
+    gaps = np.diff(bars[:, 0])
+    lad = data["ladder"]
+    lad["description"] = (f"{model}, {len(bars)} random bars: gaps {gaps.min():.3f}-"
+                          f"{gaps.max():.3f} m, heights {bars[1:, 1].min():+.3f} to "
+                          f"{bars[1:, 1].max():+.3f} m (start and plans of {src.stem})")
+    lad["bars"] = [[round(float(x), 6), round(float(y), 6)] for x, y in bars]
+    data = {"ladder": lad, **{k: v for k, v in data.items() if k != "ladder"}}
+    lines = [*header.splitlines(),
+             f"Start, [solver], [plan] and [quick] as configs/ladders/{src.name}.",
+             "Gaps: " + ", ".join(f"{g:.3f}" for g in gaps) + " m."]
+    text = to_toml(data, header="\n".join(lines))
+    block = bars_block("", bars).split("\n", 1)[1]
+    return re.sub(r"^bars = .*$", lambda _: block, text, count=1, flags=re.M)
+
+
+# --------------------------------------------------------------------------- crossing them
+
+_OFFSET = re.compile(r"([\d.]+) m (short of|beyond) the bar, ([\d.]+) m (below|above)")
+
+
+def miss_offset(why: str) -> tuple[float, float] | None:
+    """The palm's (dx, dy) from the missed bar at its closest approach, m (negative: short
+    of it, below it), read from a traverse's failure reason; None if it has none."""
+    m = _OFFSET.search(why or "")
+    if not m:
+        return None
+    dx = float(m[1]) * (-1 if m[2] == "short of" else 1)
+    dy = float(m[3]) * (-1 if m[4] == "below" else 1)
+    return dx, dy
+
+
+def miss_kind(why: str) -> str:
+    """One word for why a swing missed: ``short``, ``beyond``, ``below``, ``above`` (the
+    larger of the palm's offsets at its closest approach), ``non-finite`` or ``other``."""
+    if "non-finite" in (why or ""):
+        return "non-finite"
+    off = miss_offset(why)
+    if off is None:
+        return "other"
+    dx, dy = off
+    if abs(dx) >= abs(dy):
+        return "short" if dx < 0 else "beyond"
+    return "below" if dy < 0 else "above"
+
+
+def ladder_row(model: str, seed: int, bars: np.ndarray, summary: dict | None,
+               wall_s: float = float("nan")) -> dict:
+    """One random ladder's line of the crossing table, from its traverse's summary.json
+    (None: the run left none)."""
+    s = summary or {}
+    k = s.get("failed_swing")
+    row = {"model": model, "seed": seed, "bars": len(bars),
+           "swings": len(bars) - 1, "caught": s.get("swings_caught", 0),
+           "crossed": bool(s.get("completed", False)), "failed_swing": k or "",
+           "gap_m": "", "step_m": "", "closest_m": "", "miss": "", "why": s.get("why", ""),
+           "wall_s": round(float(wall_s), 1)}
+    if summary is None:
+        row["miss"], row["why"] = "no-run", "the traverse left no summary.json"
+    elif k:
+        d = bars[k] - bars[k - 1]
+        row["gap_m"], row["step_m"] = round(float(d[0]), 4), round(float(d[1]), 4)
+        sw = next((x for x in s.get("swings", []) if x.get("swing") == k), {})
+        if "closest_m" in sw:
+            row["closest_m"] = round(float(sw["closest_m"]), 4)
+        row["miss"] = miss_kind(row["why"])
+    return row
+
+
+def _pct(a: int, n: int) -> str:
+    return f"{100 * a / n:.0f} %" if n else "-"
+
+
+def crossing_report(rows: list[dict], bars: dict, *, command: str, n_goal: int,
+                    machine: list[str] = (), note: str = "") -> str:
+    """``results/ladders/random.md``: per model the fraction of ladders crossed against
+    :data:`GOAL`, swings caught per ladder, and where and why the misses happened.
+    ``rows``: :func:`ladder_row` s; ``bars``: each row's bars by ``(model, seed)``;
+    ``n_goal``: the number of ladders per model the goal is to be measured over."""
+    from ..io import md_table
+
+    lines = ["# Ladders: random ladders crossed by today's controllers", "",
+             f"Generated by `{command}` — do not edit. Each ladder is made by "
+             "`jaxbrach ladder make --model M --gaps LO,HI --heights H --bars 10 --seed S` "
+             "(gaps, the horizontal bar-to-bar distances, uniform in [LO, HI] m; every bar "
+             "after the first at a height uniform in [-H, H] m relative to it) and crossed "
+             "by `jaxbrach brachiate` in a fresh process at the shipped regular ladder's "
+             "step, start and plans (tailored control with the hold-arm phase, thesis "
+             "§4.3.2, §8.2.3): the controllers are the ones tuned for the regular ladder, "
+             "and nothing here adapts them to the bars.", ""]
+    if note:
+        lines += [note, ""]
+    models = [m for m in MODELS[::-1] if any(r["model"] == m for r in rows)]
+    summary = []
+    for m in models:
+        rs = [r for r in rows if r["model"] == m]
+        n, ok = len(rs), sum(r["crossed"] for r in rs)
+        (lo, hi), h = RANGES[m]
+        caught = [r["caught"] for r in rs]
+        met = "met" if n >= n_goal and ok / n >= GOAL else (
+            "not met" if ok / n < GOAL else f"not measured (N = {n} < {n_goal})")
+        summary.append([m, f"{lo:.2f}-{hi:.2f}", f"±{h:.2f}", n, f"{ok} ({_pct(ok, n)})",
+                        f"{np.mean(caught):.1f} of {rs[0]['swings']}", min(caught),
+                        f"≥ {100 * GOAL:.0f} %: {met}"])
+    lines += ["## Crossing rate", "",
+              md_table(["model", "gaps m", "heights m", "ladders", "crossed",
+                        "swings caught, mean", "fewest", "goal"], summary), ""]
+    for m in models:
+        rs = [r for r in rows if r["model"] == m]
+        miss = [r for r in rs if not r["crossed"]]
+        lines += [f"## {m}", ""]
+        if miss:
+            kinds = {}
+            for r in miss:
+                kinds[r["miss"]] = kinds.get(r["miss"], 0) + 1
+            at = {}
+            for r in miss:
+                at[r["failed_swing"]] = at.get(r["failed_swing"], 0) + 1
+            lines += ["Misses by kind (the palm's larger offset from the bar at its closest "
+                      "approach): " + ", ".join(f"{k} {v}" for k, v in sorted(kinds.items()))
+                      + "; by swing: " + ", ".join(f"swing {k}: {v}" for k, v in
+                                                  sorted(at.items(), key=lambda x: str(x[0])))
+                      + "."]
+            caught_gaps, caught_steps = [], []
+            for r in rs:
+                b = bars[(m, r["seed"])]
+                n_ok = r["caught"]
+                caught_gaps += list(np.diff(b[:, 0])[:n_ok])
+                caught_steps += list(np.diff(b[:, 1])[:n_ok])
+            mg = [r["gap_m"] for r in miss if r["gap_m"] != ""]
+            ms = [r["step_m"] for r in miss if r["step_m"] != ""]
+            if caught_gaps and mg:
+                lines += ["", f"Swings caught had gaps {min(caught_gaps):.3f}-"
+                          f"{max(caught_gaps):.3f} m and height changes "
+                          f"{min(caught_steps):+.3f} to {max(caught_steps):+.3f} m; the "
+                          f"missed swings' gaps {min(mg):.3f}-{max(mg):.3f} m, height "
+                          f"changes {min(ms):+.3f} to {max(ms):+.3f} m."]
+            lines.append("")
+        table = [[r["seed"], f"{r['caught']} of {r['swings']}", "yes" if r["crossed"] else
+                  "no", r["failed_swing"] or "-", r["gap_m"] if r["gap_m"] != "" else "-",
+                  f"{r['step_m']:+.3f}" if r["step_m"] != "" else "-",
+                  r["closest_m"] if r["closest_m"] != "" else "-", r["miss"] or "-",
+                  f"{r['wall_s']:.0f}", r["why"] or "-"] for r in rs]
+        lines += [md_table(["seed", "swings caught", "crossed", "missed swing",
+                            "its gap m", "its height change m", "closest approach m",
+                            "miss", "wall s", "why (summary.json)"], table), ""]
+    if machine:
+        lines += ["## Machine", "", *machine, ""]
+    return "\n".join(lines)
