@@ -297,6 +297,11 @@ class Catch:
     momentum_before: float    # kg m^2/s, angular momentum about the new pivot
     momentum_after: float
 
+    @property
+    def palm_speed(self) -> float:
+        """m/s, the palm's speed just before the impulse (``|palm_velocity|``)."""
+        return float(np.linalg.norm(self.palm_velocity))
+
 
 def _catch_core(model: Model, rr: Rerooted, perm, target: Model, q, qd):
     anchor, qn, qdn, v = map_state(model, rr, q, qd)

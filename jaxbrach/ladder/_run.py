@@ -78,6 +78,10 @@ def traverse_accuracy(tr: Traverse) -> dict:
 
 
 def swing_rows(tr: Traverse) -> list[dict]:
+    """One dict per swing (:meth:`SwingResult.row`): its grasp and catch (energy lost J,
+    ``catch_palm_speed_m_s``), ``hold_drift_max_m`` (None without a hold),
+    ``positive_work_J``, ``bar_distance_m`` and ``cost_of_transport`` (dimensionless);
+    what a missed swing has no catch for is None (nan for the older catch fields)."""
     return [s.row() for s in tr.swings]
 
 

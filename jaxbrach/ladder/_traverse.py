@@ -19,6 +19,12 @@ palm there and hands the state at that instant to the next swing. A swing that n
 gets there ends the traverse; the result says which swing, why, and where its palm came
 closest (a located minimum, :func:`~jaxbrach.sim._events.closest_approach`).
 
+Beside its grasp, a swing reports what it cost: the palm's speed at the catch (just
+before the impulse), the holding hand's largest drift from the rear bar during the
+hand-over (:func:`hold_drift`), the positive actuator work (:func:`positive_work`) and the
+cost of transport ``(energy lost at the catch + positive work) / (m g d)``, ``d`` the
+horizontal distance from the bar it hung from to the bar it caught.
+
 Every finished swing is written to the checkpoint (``checkpoint.json``) at once, so an
 interrupted traverse keeps it and ``resume`` continues with the next swing (each swing is
 deterministic, so a resumed traverse ends where an uninterrupted one ends).
@@ -88,6 +94,23 @@ class SwingResult:
     search: dict = field(default_factory=dict)
     why: str = ""
     stability: dict = field(default_factory=dict)  # sim._stability.stability up to the catch
+    positive_work: float = 0.0    # J, positive actuator work up to the catch (positive_work)
+    hold_drift: float | None = None  # m, the holding palm's largest drift (hold_drift)
+    weight: float = float("nan")  # N, m g of the whole body
+    distance: float = float("nan")  # m, |x| from the bar it hung from to its target bar
+
+    @property
+    def catch_palm_speed(self) -> float | None:
+        """m/s, the palm's speed at the catch, just before the impulse (None if missed)."""
+        return self.catch.palm_speed if self.catch else None
+
+    @property
+    def cost_of_transport(self) -> float | None:
+        """``(catch energy lost + positive work) / (m g d)``, dimensionless (None if
+        missed)."""
+        if self.catch is None:
+            return None
+        return (self.catch.energy_lost + self.positive_work) / (self.weight * self.distance)
 
     def row(self) -> dict:
         c = self.catch
@@ -103,6 +126,10 @@ class SwingResult:
                 else float("nan"),
                 "catch_offset_m": float(np.linalg.norm(c.anchor - self.target)) if c
                 else float("nan"),
+                "catch_palm_speed_m_s": self.catch_palm_speed,
+                "hold_drift_max_m": self.hold_drift,
+                "positive_work_J": self.positive_work, "bar_distance_m": self.distance,
+                "cost_of_transport": self.cost_of_transport,
                 "fastest_joint": self.fastest_joint[0],
                 "fastest_joint_rad_s": self.fastest_joint[1],
                 "rk4_stable": self.stability.get("stable"),
@@ -183,6 +210,29 @@ def swing_problem(plan: SwingPlan, model, scene, q0, qd0, hold, dt: float,
                             model=model, scene=scene, max_moves=max_moves,
                             source=plan.field, field=plan.field)
     return dataclasses.replace(prob, gesture_params=gest)
+
+
+def positive_work(traj: Trajectory) -> float:
+    """J, the positive actuator work ``∫ max(0, τ·q̇) dt`` over the samples of ``traj``
+    (trapezoid on the recorded torques and velocities): the total joint power, counted
+    only while the actuators put energy in."""
+    t = np.asarray(traj.t, float)
+    p = np.maximum(0.0, np.sum(np.asarray(traj.tau, float) * np.asarray(traj.qd, float),
+                               axis=1))
+    return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
+
+
+def hold_drift(model, traj: Trajectory, hold: HoldingBar | None) -> float | None:
+    """m, the largest distance of the holding palm from its bar over the samples at
+    ``t <= hold.release`` (the hand-over: the holding-bar force of eqs 4.8-4.9 is a PD
+    spring, so the hand it holds moves off the bar); None for a swing without a hold. In a
+    swing's model that hand is the grasping palm: after the release it swings to the
+    target."""
+    if hold is None:
+        return None
+    held = np.asarray(traj.t) <= float(hold.release) + 1e-9
+    p = np.asarray(jax.vmap(lambda q: palm(model, q))(traj.q[held]))
+    return float(np.max(np.linalg.norm(p - np.asarray(hold.bar, float), axis=1)))
 
 
 def _tailored_params(plan: SwingPlan, model, scene, release: float):
@@ -342,7 +392,10 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
         closest_offset=np.asarray(palm(model, closest[2])) - target,
         peak_kinetic=float(ke.max()), fastest_joint=(model.names[fi[1]], float(qd_abs[fi])),
         catch=c, rollouts=rollouts, wall_time=wall_time, search=search or {},
-        stability=stab)
+        stability=stab, positive_work=positive_work(traj),
+        hold_drift=hold_drift(model, traj, hold),
+        weight=float(jnp.sum(model.mass) * model.gravity),
+        distance=float(abs(cfg.bars[k][0] - cfg.bars[k - 1][0])))
     if not grasped:
         res.why = _diagnose(model, scene, traj, closest)
     return res
