@@ -4,8 +4,10 @@ Run directory::
 
     config.toml        the ladder config as resolved (every swing's plan, paths absolute)
     swings.md / .csv   one row per swing: bars, strategy, closest approach, grasp time,
-                       peak E_k, energy lost at the catch, rollouts, wall time
-    summary.json       completed or not, the failing swing and why, totals
+                       peak E_k, energy lost at the catch, the palm's speed there, the
+                       holding hand's largest drift from its bar during the hand-over,
+                       positive actuator work, cost of transport, rollouts, wall time
+    summary.json       completed or not, the failing swing and why, totals (and the rows)
     trajectory.npz     the whole traverse: t (s, one clock), swing (index per sample),
                        q, qd, tau (each swing's model coordinates), kinetic_J,
                        potential_J, com_height_m (world y = 0 zero), palm_distance_m,
@@ -112,7 +114,7 @@ def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool, *, force: bool =
 
 
 def _fmt(v, spec):
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
 def swing_table(rows: list[dict]) -> Table:
@@ -132,6 +134,11 @@ def swing_table(rows: list[dict]) -> Table:
                lambda r: _fmt(r["catch_kinetic_before_J"], ".2f")),
             md("lost", "lost at the catch [J]", lambda r: _fmt(r["catch_energy_lost_J"], ".2f")),
             md("offset", "catch offset [m]", lambda r: _fmt(r["catch_offset_m"], ".4f")),
+            md("speed", "palm speed at the catch [m/s]",
+               lambda r: _fmt(r["catch_palm_speed_m_s"], ".2f")),
+            md("drift", "hold drift [m]", lambda r: _fmt(r["hold_drift_max_m"], ".4f")),
+            md("work", "positive work [J]", lambda r: _fmt(r["positive_work_J"], ".2f")),
+            md("cot", "cost of transport", lambda r: _fmt(r["cost_of_transport"], ".3f")),
             md("fastest", "fastest joint [rad/s]",
                lambda r: f"{r['fastest_joint']} {r['fastest_joint_rad_s']:.1f}"),
             md("rollouts", "rollouts", lambda r: str(r["rollouts"])),
@@ -150,7 +157,11 @@ def write_tables(out: Path, tr: Traverse) -> None:
              f"({float(cfg.scene.grasp_radius)} m) of the target bar, located between "
              "samples; the catch stops the palm there (angular momentum about it kept) and "
              "the next swing hangs from that point. Times are each swing's own clock (0 at "
-             "its start).", "", *table.markdown_lines()]
+             "its start). Hold drift: the largest distance of the holding hand from its "
+             "bar while the holding-bar force (eqs 4.8-4.9) holds it, up to the release. "
+             "Positive work: ∫ max(0, τ·q̇) dt up to the catch. Cost of transport: (lost at "
+             f"the catch + positive work) / (m g d), m g = {_weight(cfg):.2f} N, d the "
+             "horizontal distance between the two bars.", "", *table.markdown_lines()]
     f = tr.failure
     lines.append("")
     if tr.completed:
@@ -174,6 +185,10 @@ def write_tables(out: Path, tr: Traverse) -> None:
     lines += acc.get("warnings", [])
     atomic_write_text(out / "swings.md", "\n".join(lines) + "\n")
     atomic_write_text(out / "swings.csv", table.to_csv())
+
+
+def _weight(cfg: LadderConfig) -> float:
+    return float(np.sum(np.asarray(cfg.model.mass)) * float(cfg.model.gravity))
 
 
 def _rel(path) -> str:
@@ -204,6 +219,16 @@ def resolved_config(cfg: LadderConfig) -> dict:
             "quick": cfg.quick, "swing": plans}
 
 
+def _traverse_cot(tr: Traverse) -> float | None:
+    """The caught swings' cost of transport together: (catch losses + positive work) /
+    (m g x the distance they covered); None before the first catch."""
+    caught = [s for s in tr.swings if s.catch]
+    if not caught:
+        return None
+    spent = sum(s.catch.energy_lost + s.positive_work for s in caught)
+    return spent / (caught[0].weight * sum(s.distance for s in caught))
+
+
 def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = True,
                   progress=None) -> dict:
     """Every file of the run directory but the checkpoint; returns the summary."""
@@ -224,6 +249,9 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
                "rollouts": sum(s.rollouts for s in tr.swings),
                "energy_lost_at_catches_J": sum(s.catch.energy_lost for s in tr.swings
                                                if s.catch),
+               "positive_work_J": sum(s.positive_work for s in tr.swings),
+               "weight_N": _weight(cfg),
+               "cost_of_transport": _traverse_cot(tr),
                "swings": swing_rows(tr)}
     summary.update(traverse_accuracy(tr))
     write_json(out / "summary.json", summary)
