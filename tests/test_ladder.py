@@ -299,6 +299,157 @@ def test_traverse_checkpoint_and_resume(tmp_path, ladder_text):
         brachiate(cfg2, out, resume=True, animate=False)
 
 
+
+# ------------------------------------------------------------ what a swing cost
+
+def _trapezoid_positive_power(t, tau, qd):
+    """Independent of the library: a plain loop over the sample intervals."""
+    total = 0.0
+    for i in range(len(t) - 1):
+        p0 = max(0.0, float(np.dot(tau[i], qd[i])))
+        p1 = max(0.0, float(np.dot(tau[i + 1], qd[i + 1])))
+        total += 0.5 * (p0 + p1) * (t[i + 1] - t[i])
+    return total
+
+
+def test_swing_costs_on_a_synthetic_swing(tmp_path, ladder_text):
+    """positive_work, hold_drift, the catch's palm speed and the cost of transport of a
+    hand-made swing against sums written out here; a missed swing reports None for what
+    only a catch has, and the markdown shows a dash there."""
+    from jaxbrach.ladder._traverse import SwingResult, hold_drift, positive_work
+    from jaxbrach.runs._brachiate import swing_table
+
+    m = jb.load_model("three_link").astype(jnp.float64)
+    t = np.concatenate([np.arange(31) * 0.01, [0.3047]])        # a cut last interval
+    w = np.array([2.0, 3.0, 5.0])
+    q = np.array([-0.9, 0.6, -1.8]) + 0.3 * np.sin(np.outer(t, w))
+    qd = 0.3 * w * np.cos(np.outer(t, w))
+    tau = np.random.default_rng(7).uniform(-8.0, 8.0, (t.size, 3)) * [0.0, 1.0, 1.0]
+    traj = jb.Trajectory(t=jnp.asarray(t), q=jnp.asarray(q), qd=jnp.asarray(qd),
+                         tau=jnp.asarray(tau), work=jnp.zeros(t.size),
+                         failed_at=jnp.asarray(np.inf))
+    work = positive_work(traj)
+    assert work > 0
+    np.testing.assert_allclose(work, _trapezoid_positive_power(t, tau, qd), rtol=1e-13)
+    neg = jb.Trajectory(t=traj.t, q=traj.q, qd=traj.qd, tau=-jnp.abs(traj.tau) * jnp.sign(
+        traj.qd), work=traj.work, failed_at=traj.failed_at)
+    assert positive_work(neg) == 0.0                            # no power in, no work
+    # the holding palm: the grasp link's distal end (link_frames, not palm()), t <= release
+    bar = np.asarray(palm(m, jnp.asarray(q[0]))) + [0.01, 0.0]
+    hold = jb.HoldingBar(bar=jnp.asarray(bar), kp=jnp.full(2, 3000.0), kd=jnp.full(2, 15.0),
+                         release=jnp.asarray(0.1))
+    ends = np.stack([np.asarray(link_frames(m, jnp.asarray(x))["distal"][m.grasp_link])
+                     for x in q[t <= 0.1 + 1e-12]])
+    assert len(ends) == 11
+    np.testing.assert_allclose(hold_drift(m, traj, hold),
+                               np.linalg.norm(ends - bar, axis=1).max(), rtol=1e-12)
+    assert hold_drift(m, traj, None) is None
+    # a caught swing's row, and a missed one's
+    cfg = load_ladder(_write(tmp_path, ladder_text))
+    c = catch(m, traj.q[-1], traj.qd[-1])
+    weight = float(jnp.sum(m.mass)) * 9.81
+    kw = dict(plan=cfg.plans[0], anchor=np.zeros(2), rear_bar=bar, q0=q[0], qd0=qd[0],
+              release=0.1, points=None, traj=traj, closest=0.04, closest_time=0.3047,
+              closest_offset=np.zeros(2), peak_kinetic=1.0, fastest_joint=("LA", 1.0),
+              rollouts=1, wall_time=0.0, positive_work=work, hold_drift=0.012,
+              weight=weight, distance=1.167722)
+    hit = SwingResult(index=1, target=np.array([1.167722, 0.0]), grasped=True,
+                      grasp_time=0.3047, catch=c, **kw)
+    miss = SwingResult(index=2, target=np.array([2.335444, 0.0]), grasped=False,
+                       grasp_time=float("nan"), catch=None, why="missed", **kw)
+    r = hit.row()
+    np.testing.assert_allclose(r["catch_palm_speed_m_s"], np.linalg.norm(
+        np.asarray(palm_velocity(m, traj.q[-1], traj.qd[-1]))), rtol=1e-12)
+    np.testing.assert_allclose(r["cost_of_transport"], (r["catch_energy_lost_J"] + work) /
+                               (weight * 1.167722), rtol=1e-14)
+    assert (r["hold_drift_max_m"], r["positive_work_J"], r["bar_distance_m"]) == (
+        0.012, work, 1.167722)
+    r2 = miss.row()
+    assert r2["catch_palm_speed_m_s"] is None and r2["cost_of_transport"] is None
+    assert r2["positive_work_J"] == work and r2["hold_drift_max_m"] == 0.012
+    table = swing_table([r, r2])
+    md = table.markdown_lines()
+    heads = [h.strip() for h in md[0].strip("|").split("|")]
+    for h in ("palm speed at the catch [m/s]", "hold drift [m]", "positive work [J]",
+              "cost of transport"):
+        assert h in heads, h
+    cells = [dict(zip(heads, (x.strip() for x in line.strip("|").split("|")), strict=True))
+             for line in md[2:]]
+    assert cells[0]["cost of transport"] == f"{r['cost_of_transport']:.3f}"
+    assert cells[1]["palm speed at the catch [m/s]"] == "—" == cells[1]["cost of transport"]
+    assert cells[1]["hold drift [m]"] == "0.0120"
+    csv = table.to_csv().splitlines()
+    keys = csv[0].split(",")
+    for k in ("catch_palm_speed_m_s", "hold_drift_max_m", "positive_work_J",
+              "bar_distance_m", "cost_of_transport"):
+        assert k in keys, k
+    assert csv[2].split(",")[keys.index("cost_of_transport")] == ""
+
+
+@pytest.mark.slow  # ~50 s alone (compiling the tailored swing), seconds after the others
+def test_traverse_reports_palm_speed_hold_drift_and_cost_of_transport(tmp_path, ladder_text):
+    """A 3-link traverse whose second bar is out of reach (caught, then missed): the
+    swings' new columns from the record itself, in swings.md, swings.csv and summary.json.
+
+    The hold drift is bounded by the energy the hand-over can put into the holding spring:
+    with ``E = T + V_g + V_s`` (``V_s = 1/2 sum kp_i e_i^2 >= 1/2 kp_min |e|^2`` the spring
+    of eq. 4.9), ``dE/dt = tau.qd - sum kd_i v_i^2 <= max(0, tau.qd)``, so over the hold
+    ``1/2 kp_min d^2 <= V_s(0) + T(0) + max(V_g(0) - V_g) + W+``."""
+    import csv as csvmod
+
+    from jaxbrach.ladder._traverse import swing_model
+    from jaxbrach.runs import brachiate
+
+    text = ladder_text.replace("[2.335444, 0.0]]", "[3.0, 0.0]]")
+    cfg = load_ladder(_write(tmp_path, text))
+    out = tmp_path / "run"
+    tr, summary = brachiate(cfg, out, animate=False)
+    assert [s.grasped for s in tr.swings] == [True, False]
+    weight = float(jnp.sum(cfg.model.mass) * cfg.model.gravity)
+    for s in tr.swings:
+        model, _ = swing_model(cfg, s)
+        t, q, qd = (np.asarray(x) for x in (s.traj.t, s.traj.q, s.traj.qd))
+        tau = np.asarray(s.traj.tau)
+        work = _trapezoid_positive_power(t, tau, qd)
+        assert s.positive_work >= 0
+        np.testing.assert_allclose(s.positive_work, work, rtol=1e-12)
+        assert s.distance == abs(cfg.bars[s.index][0] - cfg.bars[s.index - 1][0])
+        # the hold: the palm holds the rear bar from t = 0 to the release
+        held = t <= s.release + 1e-9
+        kp = min(s.plan.hold_kp)
+        ke, pe = (np.asarray(x) for x in jax.vmap(lambda a, b, m=model: jb.energy(m, a, b))(
+            s.traj.q[held], s.traj.qd[held]))
+        e0 = np.asarray(palm(model, s.traj.q[0])) - s.rear_bar
+        budget = 0.5 * kp * float(e0 @ e0) + ke[0] + (pe[0] - pe.min()) + \
+            _trapezoid_positive_power(t[held], tau[held], qd[held])
+        assert 0 < s.hold_drift <= np.sqrt(2 * budget / kp)
+        if s.grasped:
+            speed = np.linalg.norm(np.asarray(palm_velocity(model, s.traj.q[-1],
+                                                            s.traj.qd[-1])))
+            np.testing.assert_allclose(s.catch_palm_speed, speed, rtol=1e-12)
+            np.testing.assert_allclose(s.cost_of_transport, (s.catch.energy_lost + work) /
+                                       (weight * s.distance), rtol=1e-12)
+        else:
+            assert s.catch_palm_speed is None and s.cost_of_transport is None
+    # swing 2 starts where swing 1's catch left the old hand: on its bar
+    np.testing.assert_allclose(palm(swing_model(cfg, tr.swings[1])[0], tr.swings[1].traj.q[0]),
+                               tr.swings[1].rear_bar, atol=1e-12)
+    with open(out / "swings.csv") as f:
+        rows = list(csvmod.DictReader(f))
+    for s, row in zip(tr.swings, rows, strict=True):
+        np.testing.assert_allclose(float(row["hold_drift_max_m"]), s.hold_drift, rtol=1e-12)
+        np.testing.assert_allclose(float(row["positive_work_J"]), s.positive_work, rtol=1e-12)
+    assert float(rows[0]["cost_of_transport"]) == tr.swings[0].cost_of_transport
+    assert rows[1]["cost_of_transport"] == "" == rows[1]["catch_palm_speed_m_s"]
+    md = (out / "swings.md").read_text()
+    assert "| palm speed at the catch [m/s] | hold drift [m] | positive work [J] | cost of " \
+           "transport |" in md
+    assert f"| {tr.swings[0].catch_palm_speed:.2f} | {tr.swings[0].hold_drift:.4f} |" in md
+    js = json.loads((out / "summary.json").read_text())
+    assert js["swings"][1]["cost_of_transport"] is None
+    np.testing.assert_allclose(js["cost_of_transport"], tr.swings[0].cost_of_transport)
+    np.testing.assert_allclose(js["weight_N"], weight)
+
 @pytest.mark.slow
 def test_batched_traverse_matches_the_python_traverse():
     """ladder._batch.traverse_tailored (one traced function, vmappable) gives the swings of
