@@ -17,16 +17,19 @@ from ..ladder import (
 )
 
 
-def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
+def write_gait(out, cfg, res: GaitResult, *, source_swing: int,
+               closed_loop: dict | None = None) -> dict:
     """``gait.md``, ``gait.json`` (the unknowns and figures) and ``points.json``; of a
     converged gait also ``strobe.png`` (one swing) and ``multipliers.png`` (eigenvalues and
     the unit circle). A solve that did not converge says so in ``gait.md``'s first line and
-    ``gait.json``'s ``"converged"``, and reports no multipliers or open loop."""
+    ``gait.json``'s ``"converged"``, and reports no multipliers or open loop.
+    ``closed_loop`` (``ladder.hold_gait``'s record) adds the feedback around the gait:
+    ``gait.json``'s ``"closed_loop"`` and a section of ``gait.md``."""
     from pathlib import Path
 
     from ..control import save_control_points
     from ..io import atomic_write_text, write_json
-    from ._run import _rel
+    from .._configs import display_path as _rel
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -51,6 +54,8 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
             "open_loop_swings_caught": len(caught),
             "open_loop_falls_at": fell["swing"] if fell else None,
             "half_step": res.half_step, **en})
+        if closed_loop is not None:
+            summary["closed_loop"] = closed_loop
     summary.update({"q0_deg": np.degrees(np.asarray(q0)).tolist(),
                     "qd0_deg_s": np.degrees(np.asarray(qd0)).tolist(),
                     "z": np.asarray(res.z).tolist()})
@@ -121,6 +126,8 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int) -> dict:
           f"{s.get('state_error', float('nan')):.3e} |" for s in res.open_loop), "",
         (f"**Falls off at swing {fell['swing']}** (closest approach {fell['closest_m']:.3f} m)."
          if fell else f"**All {len(res.open_loop)} swings caught** open loop."), ""]
+    if closed_loop is not None:
+        lines += _closed_loop_lines(closed_loop)
     atomic_write_text(out / "gait.md", "\n".join(lines))
     _gait_plots(out, gp, res, points, q0, qd0, r, tc)
     return summary
@@ -152,3 +159,41 @@ def _gait_plots(out, gp, res, points, q0, qd0, r, tc) -> None:
                                              "rear bar": -step, "target bar": step},
                 title=f"periodic gait, one swing ({float(tc):.3f} s)",
                 grasp_radius=gp.grasp_radius, times=np.linspace(0, float(tc), len(idx)))
+
+
+def _closed_loop_lines(c: dict) -> list[str]:
+    """gait.md's feedback section from ``ladder.hold_gait``'s record."""
+    w = c["weights"]
+    d, o, u, b = c["disturbed"], c["open_loop_disturbed"], c["undisturbed"], c["basin"]
+
+    def run(r):
+        return (f"{r['caught']} of {c['n_swings']}" + (" (held)" if r["held"] else
+                                                       " (**falls**)"))
+
+    ol, cl = c["open_loop_abs"], c["closed_loop_abs"]
+    lines = [
+        "## Feedback that holds the gait", "",
+        f"{c['controller']} (`jaxbrach/ladder/_feedback.py`): the gain of a discrete LQR on "
+        "the return map linearised by `jax.jacfwd` in the state and the control points, "
+        f"with Bryson weights (an error of {w['angle_rad']:g} rad, {w['velocity_rad_s']:g} "
+        f"rad/s, {w['offset_m']:g} m and a correction of {w['correction_of_torque_limit']:g} "
+        "of each torque limit cost alike). Torques are clipped at the limits.", "",
+        f"Largest multiplier: open loop {ol[0]:.4g}, closed loop **{cl[0]:.4g}**" + (
+            " — all inside |lambda| < 0.5." if cl[0] < 0.5 else
+            " — not all inside |lambda| < 0.5."), "",
+        "| # | open loop |lambda| | reach of B | closed loop |lambda| |", "|---:|---:|---:|---:|",
+        *(f"| {i + 1} | {a:.4g} | {r:.2g} | {x:.4g} |" for i, (a, r, x) in
+          enumerate(zip(ol, c["open_loop_reach"], cl, strict=True))), "",
+        "| run | swings caught | largest correction (of a torque limit) | swings clipped |",
+        "|---|---|---:|---:|",
+        f"| closed loop, undisturbed | {run(u)} | {u['largest_correction_of_limit']:.3g} | "
+        f"{u['clipped_swings']} |",
+        f"| closed loop, velocity noise {d['velocity_noise_rad_s']:g} rad/s and bars "
+        f"misplaced by up to {d['bar_error_m']:g} m | {run(d)} | "
+        f"{d['largest_correction_of_limit']:.3g} | {d['clipped_swings']} |",
+        f"| open loop, the same disturbances | {run(o)} | - | - |", "",
+        f"Basin over {b['n_swings']} swings (seed {b['seed']}, bisection): velocity noise up "
+        f"to **{b['velocity_noise_rad_s']:.3g} rad/s** (searched up to "
+        f"{b['searched_up_to'][0]:g}), bars misplaced by up to **{b['bar_error_m']:.3g} m** "
+        f"(searched up to {b['searched_up_to'][1]:g}).", ""]
+    return lines
