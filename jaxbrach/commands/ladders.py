@@ -84,7 +84,7 @@ def register(sub) -> None:
         "make", help="write a random ladder config", description="Write a random ladder "
         "config: bar 0 at the origin, each gap (the x distance from one bar to the next) "
         "uniform in [LO, HI] m, each later bar's height uniform in [-H, H] m relative to "
-        "bar 0, from numpy's default_rng(SEED) (the same seed, the same ladder). Start, "
+        "bar 0, from numpy's default_rng(S) (the same seed, the same ladder). Start, "
         "solver and per-swing plans are those of configs/ladders/<model>_regular.toml, so "
         "`jaxbrach brachiate FILE` crosses it as it is.")
     mk.add_argument("--model", required=True, metavar="{" + ",".join(MODELS) + "}",

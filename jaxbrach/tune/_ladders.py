@@ -234,9 +234,9 @@ def crossing_report(rows: list[dict], bars: dict, *, command: str, n_goal: int,
                           f"changes {min(ms):+.3f} to {max(ms):+.3f} m."]
             lines.append("")
         table = [[r["seed"], f"{r['caught']} of {r['swings']}", "yes" if r["crossed"] else
-                  "no", r["failed_swing"] or "-", r["gap_m"] if r["gap_m"] != "" else "-",
+                  "no", r["failed_swing"] or "-", f"{r['gap_m']:.3f}" if r["gap_m"] != "" else "-",
                   f"{r['step_m']:+.3f}" if r["step_m"] != "" else "-",
-                  r["closest_m"] if r["closest_m"] != "" else "-", r["miss"] or "-",
+                  f"{r['closest_m']:.3f}" if r["closest_m"] != "" else "-", r["miss"] or "-",
                   f"{r['wall_s']:.0f}", r["why"] or "-"] for r in rs]
         lines += [md_table(["seed", "swings caught", "crossed", "missed swing",
                             "its gap m", "its height change m", "closest approach m",
