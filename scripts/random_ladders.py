@@ -62,7 +62,7 @@ def cross(model: str, seed: int, work: Path, fresh: bool) -> dict:
     run = work / model / f"seed_{seed}"
     res = run / "result.json"
     if res.exists() and not fresh:
-        return json.loads(res.read_text())
+        return {**json.loads(res.read_text()), "earlier": True}
     if run.exists():
         shutil.rmtree(run)  # an interrupted or stale run: from the start
     cmd = [sys.executable, "-m", "jaxbrach", "brachiate", str(cfg), "--no-animation",
@@ -129,7 +129,9 @@ def main() -> int:
                 f"is marked met only over {N_GOAL}. " + note).strip()
     walls = [r["wall_s"] for r in results]
     machine = [*machine_lines(load0, os.getloadavg()),
-               f"- traverses: {len(results)}, {a.jobs} at a time, wall per traverse "
+               f"- traverses: {len(results)} ({sum(bool(r.get('earlier')) for r in results)}"
+               " of them run by an earlier, interrupted or smaller invocation, read from "
+               f"--work; the load above is this one's), {a.jobs} at a time, wall per traverse "
                f"{min(walls):.0f}-{max(walls):.0f} s (compile included, compilation cache "
                f"on), {sum(walls) / 60:.1f} min in all"]
     a.out.mkdir(parents=True, exist_ok=True)
