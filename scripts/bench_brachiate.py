@@ -29,8 +29,10 @@ from jaxbrach.io import atomic_write_text, machine_lines, md_table, time_child  
 
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 # (ladder, folder, extra arguments of `jaxbrach gait`)
-GAITS = (("three_link_regular", "gait_three_link", []),
-         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05"]))
+FEEDBACK = ["--feedback", "--swings", "100"]  # closed around the gait, 100 swings disturbed
+GAITS = (("three_link_regular", "gait_three_link", FEEDBACK),
+         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
+                                                  *FEEDBACK]))
 GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 
 

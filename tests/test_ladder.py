@@ -559,6 +559,31 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     big = np.abs(res.multipliers) > 1e-2
     assert big.sum() >= 4
     np.testing.assert_allclose(np.abs(res.multipliers)[big], lam[big], atol=1e-4)
+    # the gait keeps its torques inside the limits (its points are limit tanh(u / limit))
+    lim = np.asarray([float(gp.model.torque_limit[j]) for j in gp.joints])[:, None]
+    assert np.all(np.abs(np.asarray(points)) < lim)
+    # feedback: the linearisation in the control points and the bar by jacfwd equals
+    # central differences, the LQR pulls every multiplier inside 0.5, and the controlled
+    # gait holds undisturbed and with velocity noise
+    from jaxbrach.ladder import design_feedback, run_closed_loop
+    from jaxbrach.ladder._feedback import _swing
+
+    fb = design_feedback(gp, res.z)
+    g = jax.jit(lambda p, e: _swing(x, p.reshape(points.shape), e, r, tc, gp)[0])
+    p0, e0 = jnp.ravel(points), jnp.zeros(2, x.dtype)
+    for col in (0, 7, 23):
+        d = jnp.zeros_like(p0).at[col].set(1e-4)
+        fdB = (np.asarray(g(p0 + d, e0)) - np.asarray(g(p0 - d, e0))) / 2e-4
+        np.testing.assert_allclose(fb.lin.B[:, col], fdB, atol=1e-5, rtol=1e-4)
+    de = jnp.asarray([1e-6, 0.0])
+    fdE = (np.asarray(g(p0, de)) - np.asarray(g(p0, -de))) / 2e-6
+    np.testing.assert_allclose(fb.lin.E[:, 0], fdE, atol=1e-5, rtol=1e-4)
+    assert np.abs(fb.lin.multipliers).max() > 1 and np.abs(fb.closed_loop).max() < 0.5
+    np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(fb.lin.A - fb.lin.B @ fb.K))),
+                               np.sort(np.abs(fb.closed_loop)), atol=1e-12)
+    assert run_closed_loop(gp, res.z, fb, n_swings=20)["held"]
+    noisy = run_closed_loop(gp, res.z, fb, n_swings=20, velocity_noise=0.05, seed=3)
+    assert noisy["held"] and noisy["largest_correction_of_limit"] <= 1.0
 
 
 @pytest.mark.slow  # ~1 min: the 3-link traverse to swing 5 and one solver step

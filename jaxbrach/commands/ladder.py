@@ -63,6 +63,9 @@ def cmd_gait(args) -> int:
     if not 4 <= args.points <= 100:
         raise ConfigError("command line", "--points", "4..100 control points per joint",
                           args.points)
+    for name, v, hi in (("--noise", args.noise, 10.0), ("--bar-error", args.bar_error, 0.2)):
+        if not 0 <= v <= hi:
+            raise ConfigError("command line", name, f"a disturbance in [0, {hi:g}]", v)
     out = Path(args.out) if args.out else RUNS / f"gait_{cfg.name}"
     from ..io import prepare_output_dir
 
@@ -78,7 +81,14 @@ def cmd_gait(args) -> int:
         res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                         progress=console, n_points=args.points, segment_s=args.segment,
                         dt=args.gait_dt)
-    write_gait(out, cfg, res, source_swing=k)
+        closed = None
+        if args.feedback and res.converged:
+            from ..ladder import hold_gait
+
+            closed = hold_gait(res.problem, res.z, n_swings=args.swings,
+                               velocity_noise=args.noise, bar_error=args.bar_error,
+                               progress=console)
+    write_gait(out, cfg, res, source_swing=k, closed_loop=closed)
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
     r = res.residual
@@ -89,6 +99,13 @@ def cmd_gait(args) -> int:
               "all must be under 1e-10): no gait found")
         return 1
     print(f"gait: converged in {res.steps} steps ({figures})")
+    if closed is not None:
+        c = closed["disturbed"]
+        print(f"gait feedback: closed-loop |lambda| max {closed['closed_loop_abs'][0]:.3g}; "
+              f"{c['caught']} of {args.swings} swings caught with velocity noise "
+              f"{args.noise:g} rad/s and bars misplaced by up to {args.bar_error:g} m")
+        if not c["held"]:
+            return 1
     return 0
 
 
@@ -130,4 +147,14 @@ def register(sub) -> None:
                     "ladder's [solver] dt_s")
     ga.add_argument("--gait-dt", type=positive_float, metavar="S", help="RK4 step in s of the "
                     "gait's own open-loop swing (default: 0.0025; checked at half of it)")
+    ga.add_argument("--feedback", action="store_true", help="close the loop around the gait: "
+                    "a discrete LQR on the return map corrects the next swing's control "
+                    "points from the state the last catch left; played --swings times with "
+                    "--noise and --bar-error, and its basin measured")
+    ga.add_argument("--noise", type=float, default=0.1, metavar="RAD_S", help="with "
+                    "--feedback: joint-velocity noise (standard deviation, rad/s) after every "
+                    "catch (default: %(default)s)")
+    ga.add_argument("--bar-error", type=float, default=0.02, metavar="M", help="with "
+                    "--feedback: every bar misplaced by up to this much in x and y, m "
+                    "(default: %(default)s)")
     ga.set_defaults(func=cmd_gait)

@@ -4,11 +4,13 @@
 * ``load_ladder`` — ``configs/ladders/*.toml`` (``_config``);
 * ``run_traverse`` — swing after swing (``_traverse``), its series and per-swing rows
   (``_run``); the run directory and resume are ``jaxbrach.runs.brachiate``;
-* ``find_gait`` — a periodic gait by least squares on the return map (``_gait``).
+* ``find_gait`` — a periodic gait by least squares on the return map (``_gait``);
+* ``hold_gait`` — a swing-to-swing LQR that holds it, and its basin (``_feedback``).
 """
 
 from ._batch import traverse_tailored
 from ._config import LadderConfig, SwingPlan, ladder_path, load_ladder
+from ._feedback import Feedback, design_feedback, dlqr, hold_gait, linearise, run_closed_loop
 from ._gait import (
     GAIT_DT_S,
     TOLERANCE,
@@ -48,11 +50,12 @@ from ._traverse import (
     world_segments,
 )
 
-__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "TOLERANCE", "Catch", "GaitProblem", "GaitResult",
-           "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse", "angular_momentum",
-           "catch", "catch_state", "find_gait", "finish_swing", "first_start",
-           "gait_control_points", "gait_energy", "gp_dt", "kinetic_energy", "ladder_path",
-           "load_ladder", "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
-           "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_swing", "run_traverse",
+__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "TOLERANCE", "Catch", "Feedback", "GaitProblem",
+           "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse",
+           "angular_momentum", "catch", "catch_state", "design_feedback", "dlqr", "find_gait",
+           "finish_swing", "first_start", "gait_control_points", "gait_energy", "gp_dt",
+           "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder", "map_state",
+           "measure_traverse", "mirror_map", "next_start", "permuted", "plot_traverse_energy",
+           "plot_traverse_strobe", "reroot", "run_closed_loop", "run_swing", "run_traverse",
            "swing_model", "swing_rows", "swing_to", "traverse_accuracy", "traverse_series",
            "traverse_tailored", "world_segments"]

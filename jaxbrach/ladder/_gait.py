@@ -81,6 +81,9 @@ class GaitProblem:
     #: closest approach near it) strictly inside the clamped B-spline's interval, whose end
     #: is a kink of the torque (its slope jumps to 0), so the map is differentiable there
     tail_s: float = 0.1
+    #: N m per joint row: the control points are ``limit tanh(u / limit)`` of unknowns ``u``,
+    #: so every gait keeps its torques inside the limits (None: unbounded points)
+    torque_limit: tuple[float, ...] | None = None
 
     @property
     def n(self) -> int:
@@ -99,16 +102,26 @@ class GaitProblem:
         return self.seg_free * self.steps_free
 
     def pack(self, points, nodes, release, t_catch) -> jnp.ndarray:
-        """``z``: points (J, n), node states (nodes, 2 n), r, T_c; node 0 is the start."""
-        return jnp.concatenate([jnp.ravel(jnp.asarray(points)), jnp.ravel(jnp.asarray(nodes)),
+        """``z``: points (J, n), node states (nodes, 2 n), r, T_c; node 0 is the start. With
+        torque limits the points are stored as ``u = limit atanh(points / limit)`` (points
+        at or beyond a limit are first brought 0.1 % inside it)."""
+        u = jnp.asarray(points)
+        if self.torque_limit is not None:
+            lim = jnp.asarray(self.torque_limit, u.dtype)[:, None]
+            u = lim * jnp.arctanh(jnp.clip(u / lim, -0.999, 0.999))
+        return jnp.concatenate([jnp.ravel(u), jnp.ravel(jnp.asarray(nodes)),
                                 jnp.asarray([release, t_catch])])
 
     def unpack_nodes(self, z):
+        """(points (J, n) N m, node states, r, T_c) of ``z`` (:meth:`pack`)."""
         J, n = len(self.joints), self.n_points
         k = J * n
         m = self.nodes * 2 * self.n
-        return z[:k].reshape(J, n), z[k:k + m].reshape(self.nodes, 2 * self.n), z[k + m], \
-            z[k + m + 1]
+        points = z[:k].reshape(J, n)
+        if self.torque_limit is not None:
+            lim = jnp.asarray(self.torque_limit, points.dtype)[:, None]
+            points = lim * jnp.tanh(points / lim)
+        return points, z[k:k + m].reshape(self.nodes, 2 * self.n), z[k + m], z[k + m + 1]
 
     def unpack(self, z):
         """(points, q0, qd0, r, T_c)."""
@@ -394,7 +407,8 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
                      seg_free=seg_free,
                      steps_free=max(1, int(round((tc - r) / seg_free / dt))),
                      hold_kp=plan.hold_kp, hold_kd=plan.hold_kd,
-                     grasp_radius=float(scene.grasp_radius))
+                     grasp_radius=float(scene.grasp_radius),
+                     torque_limit=tuple(float(model.torque_limit[j]) for j in joints))
     # node states: the tailored run's samples nearest to the segment starts (the tailored
     # run's own pivot is the origin of the gait's frame: positions are relative to it)
     tn = np.asarray(node_times(gp, r, tc))

@@ -27,9 +27,9 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int,
     ``gait.json``'s ``"closed_loop"`` and a section of ``gait.md``."""
     from pathlib import Path
 
+    from .._configs import display_path as _rel
     from ..control import save_control_points
     from ..io import atomic_write_text, write_json
-    from .._configs import display_path as _rel
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -113,7 +113,7 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int,
             "at the catch moves neither the catch time nor the next swing, so it stays as it "
             "is — neutral, like gripping a bar a little to one side."
             if np.any(np.abs(lam - 1.0) < 1e-9) else ""), "",
-        "| # | |lambda| | lambda |", "|---:|---:|---|",
+        "| # | abs(lambda) | lambda |", "|---:|---:|---|",
         *(f"| {i + 1} | {abs(x):.4g} | {x.real:.4g} {x.imag:+.4g}i |" for i, x in
           enumerate(lam)), "",
         f"## {res.n_swings} swings open loop", "",
@@ -173,15 +173,18 @@ def _closed_loop_lines(c: dict) -> list[str]:
     ol, cl = c["open_loop_abs"], c["closed_loop_abs"]
     lines = [
         "## Feedback that holds the gait", "",
-        f"{c['controller']} (`jaxbrach/ladder/_feedback.py`): the gain of a discrete LQR on "
-        "the return map linearised by `jax.jacfwd` in the state and the control points, "
+        "Once per swing the next swing's control points are corrected from the state the "
+        "last catch left and from where the next bar is: `P_k = P* - K (x_k - x*) - K_b e_k` "
+        "(`jaxbrach/ladder/_feedback.py`). K is the gain of a discrete LQR on the return map "
+        "linearised by `jax.jacfwd` in the state, the control points and the bar's place, "
         f"with Bryson weights (an error of {w['angle_rad']:g} rad, {w['velocity_rad_s']:g} "
         f"rad/s, {w['offset_m']:g} m and a correction of {w['correction_of_torque_limit']:g} "
         "of each torque limit cost alike). Torques are clipped at the limits.", "",
         f"Largest multiplier: open loop {ol[0]:.4g}, closed loop **{cl[0]:.4g}**" + (
             " — all inside |lambda| < 0.5." if cl[0] < 0.5 else
             " — not all inside |lambda| < 0.5."), "",
-        "| # | open loop |lambda| | reach of B | closed loop |lambda| |", "|---:|---:|---:|---:|",
+        "| # | open loop abs(lambda) | reach of B | closed loop abs(lambda) |",
+        "|---:|---:|---:|---:|",
         *(f"| {i + 1} | {a:.4g} | {r:.2g} | {x:.4g} |" for i, (a, r, x) in
           enumerate(zip(ol, c["open_loop_reach"], cl, strict=True))), "",
         "| run | swings caught | largest correction (of a torque limit) | swings clipped |",
