@@ -1,46 +1,25 @@
-"""Greedy control-point search speed and wall time to a grasp on the 9-link model.
+"""Greedy control-point search speed and wall time to a grasp on the 9-link model
+(configs/search/nine_link.toml, thesis §5.4-5.6, §8.3.2, from zero torque).
 
-Problem: configs/search/nine_link.toml (thesis §5.4-5.6, §8.3.2), from zero torque.
+a) Search speed: one round of the greedy FHC search (§5.2, eq. 5.8: 12 x 8 control points;
+   ``--quick``: 12 decisions) as the thesis's one-at-a-time loop (the baseline) and batched
+   (all K increases and K decreases of a decision in one vmapped call), each with the plain
+   evaluator and the fast one (``make_evaluator(fast=True)``: the trajectory prefix before a
+   column's B-spline support reused). Compiled before the timed rounds (compile time
+   reported apart), interleaved over ``--rounds`` rounds in rotated order; min and median
+   wall time. Every variant must end at bit-identical points with the same moves.
+   "Rollouts evaluated" counts candidates rolled out, "needed" those the sequential rule
+   needs. Target: batched + fast >= 5x the baseline; single evaluator calls (B = 1 vs
+   B = 2K) explain the batching factor.
 
-a) Search speed. The same greedy FHC search (thesis §5.2, eq. 5.8: one stage over all
-   12 x 8 control points), one round from zeros (96 decisions; ``--quick``: the first
-   12), run in four variants:
-
-   * ``sequential + plain``: the thesis's one-at-a-time loop, one rollout from t = 0
-     per candidate, stopping as early as the rule allows (the baseline);
-   * ``sequential + fast``: the same loop, each rollout reusing the cached trajectory
-     prefix before the column's B-spline support (``make_evaluator(fast=True)``);
-   * ``batched + plain`` / ``batched + fast``: all K increases and K decreases of one
-     decision in one vmapped call (B = 2K = 10), the sequential rule applied to the costs.
-
-   Each variant has its own evaluator, compiled before the timed rounds (compile time =
-   first call - second call, reported separately). Variants are interleaved over
-   ``--rounds`` rounds (order rotated per round); wall time is min and median over the
-   rounds. The script asserts that every run of every variant ends at bit-identical
-   control points with the same accepted moves. "rollouts evaluated" counts candidates
-   actually rolled out (batched: 2K per decision, padding included); "rollouts needed"
-   those the sequential rule needs. Factors: batching = sequential / batched (same
-   evaluator), prefix reuse = plain / fast (same mode). Target: batched greedy
-   search >= 5x the one-at-a-time loop; judged for batched + fast against the baseline.
-   A short study of single evaluator calls (B = 1 vs B = 2K) explains the batching factor.
-
-b) Wall time to a grasp (palm within the scene's grasp radius, judged on the full 1 s
-   rollout of the running best points with ``swing_features(..., release=0)``), from
-   zeros, for greedy FHC, greedy PFHC (stages SFD, SFU, GRP in turn: eqs 5.9-5.11) and
-   the gradient baseline (``jaxopt.LBFGSB`` on the FHC surrogate, ``run_gradient``).
-   The running best is checked after every decision that moved a point (greedy) or every
-   step that improved the best exact cost (gradient); the checks' own time is excluded
-   and the run stops at the first grasp. Each method is run in this process,
-   *cold* (evaluators created and compiled inside the timed span, what a user's first
-   call costs: ``run_greedy`` for the greedy strategies; one sample) and *warm* (the same
-   run with the compiled functions reused, repeated: compile excluded). Greedy in both
-   modes (same decisions). Budgets: greedy the config's
-   ``max_rounds`` per stage, gradient ``GRAD_STEPS`` steps (``--quick``: a few decisions
-   or steps, which will usually report "no grasp within budget").
-
-The gradient's per-step loop is that of ``jaxbrach.search._gradient.gradient_search``
-restated here (it keeps its best point private); the script asserts that
-``run_gradient`` with the same step count ends at the same point.
+b) Wall time to a grasp (palm within the grasp radius on the full 1 s rollout of the
+   running best points) for greedy FHC, greedy PFHC (SFD, SFU, GRP: eqs 5.9-5.11) and
+   ``jaxopt.LBFGSB`` on the FHC surrogate, checked after every move (greedy) or improving
+   step (gradient; the checks' time excluded), stopping at the first grasp; *cold*
+   (compiled inside the timed span, one sample) and *warm* (compiled functions reused).
+   Budgets: the config's ``max_rounds`` per stage, ``GRAD_STEPS`` gradient steps. The
+   gradient loop is ``search._gradient.gradient_search``'s restated (its best point is
+   private); the script asserts ``run_gradient`` ends at the same point.
 
 Usage::
 

@@ -134,3 +134,16 @@ def test_every_subpackage_is_reachable_as_an_attribute():
 
     for name in sorted(SUBPACKAGES):
         assert getattr(jaxbrach, name).__name__ == f"jaxbrach.{name}"
+
+
+def test_scripts_hold_benchmarks_only():
+    """scripts/ is the benchmarks (thin: their logic lives in the package): at most 3,000
+    lines in all, and no test loads a script."""
+    scripts = PKG.parent / "scripts"
+    total = sum(len(f.read_text().splitlines()) for f in scripts.glob("*.py"))
+    assert total <= 3000, total
+    tests = PKG.parent / "tests"
+    loads = [f.name for f in tests.glob("*.py")
+             if "scripts/" in f.read_text().replace("\\\\", "/") and "spec_from_file" in
+             f.read_text()]
+    assert not loads, loads

@@ -244,3 +244,85 @@ def crossing_report(rows: list[dict], bars: dict, *, command: str, n_goal: int,
     if machine:
         lines += ["## Machine", "", *machine, ""]
     return "\n".join(lines)
+
+
+def cross_ladder(model: str, seed: int, work: Path, *, fresh: bool = False,
+                 root: Path | None = None, log=None) -> dict:
+    """Cross the random ladder ``work/<model>/seed_<seed>.toml`` with ``jaxbrach brachiate
+    --no-animation`` in a fresh process (or read the ``result.json`` a previous run left
+    there, unless ``fresh``): exit code, wall time, cpu/wall and the traverse's summary."""
+    import json
+    import shutil
+    import sys
+
+    from ..io import time_child, write_json
+
+    run = work / model / f"seed_{seed}"
+    res = run / "result.json"
+    if res.exists() and not fresh:
+        return {**json.loads(res.read_text()), "earlier": True}
+    if run.exists():
+        shutil.rmtree(run)  # an interrupted or stale run: from the start
+    cmd = [sys.executable, "-m", "jaxbrach", "brachiate", str(work / model / f"seed_{seed}.toml"),
+           "--no-animation", "--out", str(run)]
+    t = time_child(cmd, cwd=root)
+    s = run / "summary.json"
+    out = {"model": model, "seed": seed, "rc": t.returncode, "wall_s": t.wall_s,
+           "cpu_wall": t.cpu_wall, "summary": json.loads(s.read_text()) if s.exists()
+           else None, "stderr": t.stderr[-2000:] if t.returncode not in (0, 1) else ""}
+    (run / "checkpoint.json").unlink(missing_ok=True)
+    write_json(res, out)
+    if log is not None:
+        log(f"{model} seed {seed}: rc {t.returncode}, "
+            f"{(out['summary'] or {}).get('swings_caught', '-')} swings caught, "
+            f"{t.wall_s:.0f} s")
+    return out
+
+
+def crossing_csv(rows: list[dict], bars: dict) -> str:
+    """``random.csv``: every row of :func:`ladder_row` with its ladder's gaps and heights."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=[*rows[0], "gaps_m", "heights_m"], lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        b = bars[(r["model"], r["seed"])]
+        w.writerow({**r, "gaps_m": " ".join(f"{g:.4f}" for g in np.diff(b[:, 0])),
+                    "heights_m": " ".join(f"{y:+.4f}" for y in b[1:, 1])})
+    return buf.getvalue()
+
+
+def random_ladders_report(results: list[dict], work: Path, *, command: str, n: int, seed: int,
+                          n_goal: int, jobs: int, load0, note: str = "", log=None
+                          ) -> tuple[str, str]:
+    """``random.md`` and ``random.csv`` from :func:`cross_ladder`'s ``results`` (the ladders'
+    configs read from ``work``); a sample smaller than ``n_goal`` says so."""
+    import os
+
+    from ..io import machine_lines
+
+    rows, bars = [], {}
+    for r in results:
+        with open(work / r["model"] / f"seed_{r['seed']}.toml", "rb") as fh:
+            b = np.asarray(tomllib.load(fh)["ladder"]["bars"])
+        bars[(r["model"], r["seed"])] = b
+        rows.append(ladder_row(r["model"], r["seed"], b, r["summary"], r["wall_s"]))
+        if r.get("stderr") and log is not None:
+            log(f"{r['model']} seed {r['seed']}: exit {r['rc']}\n{r['stderr']}")
+    if n < n_goal:
+        note = (f"**A smaller sample: {n} ladders per model (seeds {seed}-{seed + n - 1}), "
+                f"not the {n_goal} the goal is measured over**; a goal is marked met only "
+                f"over {n_goal}. " + note).strip()
+    walls = [r["wall_s"] for r in results]
+    machine = [*machine_lines(load0, os.getloadavg()),
+               f"- traverses: {len(results)} ({sum(bool(r.get('earlier')) for r in results)}"
+               " of them run by an earlier, interrupted or smaller invocation, read from "
+               f"--work; the load above is this one's), {jobs} at a time, wall per traverse "
+               f"{min(walls):.0f}-{max(walls):.0f} s (compile included, compilation cache "
+               f"on), {sum(walls) / 60:.1f} min in all"]
+    md = crossing_report(rows, bars, command=command, n_goal=n_goal, machine=machine,
+                         note=note)
+    return md, crossing_csv(rows, bars)
+
