@@ -143,7 +143,6 @@ def test_scripts_hold_benchmarks_only():
     total = sum(len(f.read_text().splitlines()) for f in scripts.glob("*.py"))
     assert total <= 3000, total
     tests = PKG.parent / "tests"
-    loads = [f.name for f in tests.glob("*.py")
-             if "scripts/" in f.read_text().replace("\\\\", "/") and "spec_from_file" in
-             f.read_text()]
+    loads = [f.name for f in tests.glob("*.py") if f.name != Path(__file__).name
+             and "spec_from_file" in f.read_text() and "scripts" in f.read_text()]
     assert not loads, loads

@@ -39,7 +39,7 @@ def cmd_ladder_make(args) -> int:
     if not (math.isfinite(args.heights) and 0 <= args.heights <= MAX_HEIGHT):
         raise _error("--heights", f"a height half-range in [0, {MAX_HEIGHT:g}] m",
                      args.heights)
-    from ..ladder._config import MAX_BARS
+    from ..ladder import MAX_BARS
 
     if not 2 <= args.bars <= MAX_BARS:
         raise _error("--bars", f"2..{MAX_BARS} bars", args.bars)
@@ -52,7 +52,7 @@ def cmd_ladder_make(args) -> int:
         if out.is_dir():
             raise _error("--out", "a file to write (not a folder)", str(out))
         check_output_dir(out.parent, "--out")
-    from ..tune._ladders import random_bars, random_ladder_toml
+    from ..tune import random_bars, random_ladder_toml
 
     bars = random_bars(args.bars, (lo, hi), args.heights, args.seed)
     cmd = ["jaxbrach", "ladder", "make", "--model", args.model, "--gaps", args.gaps,

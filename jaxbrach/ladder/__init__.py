@@ -9,7 +9,7 @@
 """
 
 from ._batch import traverse_tailored
-from ._config import LadderConfig, SwingPlan, ladder_path, load_ladder
+from ._config import MAX_BARS, LadderConfig, SwingPlan, ladder_path, load_ladder
 from ._feedback import Feedback, design_feedback, dlqr, hold_gait, linearise, run_closed_loop
 from ._gait import (
     GAIT_DT_S,
@@ -50,12 +50,12 @@ from ._traverse import (
     world_segments,
 )
 
-__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "TOLERANCE", "Catch", "Feedback", "GaitProblem",
-           "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult", "Traverse",
-           "angular_momentum", "catch", "catch_state", "design_feedback", "dlqr", "find_gait",
-           "finish_swing", "first_start", "gait_control_points", "gait_energy", "gp_dt",
-           "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder", "map_state",
-           "measure_traverse", "mirror_map", "next_start", "permuted", "plot_traverse_energy",
-           "plot_traverse_strobe", "reroot", "run_closed_loop", "run_swing", "run_traverse",
-           "swing_model", "swing_rows", "swing_to", "traverse_accuracy", "traverse_series",
-           "traverse_tailored", "world_segments"]
+__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "Feedback",
+           "GaitProblem", "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult",
+           "Traverse", "angular_momentum", "catch", "catch_state", "design_feedback", "dlqr",
+           "find_gait", "finish_swing", "first_start", "gait_control_points", "gait_energy",
+           "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
+           "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
+           "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_closed_loop",
+           "run_swing", "run_traverse", "swing_model", "swing_rows", "swing_to",
+           "traverse_accuracy", "traverse_series", "traverse_tailored", "world_segments"]

@@ -8,7 +8,8 @@
   scene-checks``);
 * ``tune_ladder`` — a hold-arm phase for a ladder, §4.3.2 (``_ladder``; ``jaxbrach tune
   ladder``);
-* ``ladders`` — the shipped ladders' bars (``_ladders``; ``jaxbrach make-ladders``).
+* ``ladders`` / ``random_bars`` — the shipped ladders' bars and random ones, crossed and
+  reported (``_ladders``; ``jaxbrach make-ladders``, ``jaxbrach ladder make``).
 
 The functions compute and return; the commands write and print. Everything runs in float64.
 """
@@ -38,14 +39,24 @@ from ._calibration_report import (
 )
 from ._ladder import HLD_ANGLES_DEG, LadderTune, tune_ladder
 from ._ladder import header as ladder_header
-from ._ladders import bars_block, ladders, same_bars
+from ._ladders import (
+    bars_block,
+    cross_ladder,
+    crossing_csv,
+    ladders,
+    random_bars,
+    random_ladder_toml,
+    random_ladders_report,
+    same_bars,
+)
 from ._scenes import scene_checks
 from ._tailored import GROUPS as TAILORED_GROUPS
 from ._tailored import TailoredOptions, TailoredTune, rewrite_gains, tune_tailored
 
 __all__ = ["CALIBRATE_COMMAND", "DT", "FULL", "HLD_ANGLES_DEG", "PROBLEMS", "QUICK",
            "TAILORED_GROUPS", "LadderTune", "Problem", "Settings", "TailoredOptions",
-           "TailoredTune", "bars_block", "check_unsaved", "command_line", "experiment_toml",
-           "fit", "ladder_header", "ladders", "model_toml", "plot_png", "problem", "report",
-           "rewrite_gains", "same_bars", "scene_checks", "table_lines", "tune_ladder",
+           "TailoredTune", "bars_block", "check_unsaved", "command_line", "cross_ladder",
+           "crossing_csv", "experiment_toml", "fit", "ladder_header", "ladders", "model_toml",
+           "plot_png", "problem", "random_bars", "random_ladder_toml", "random_ladders_report",
+           "report", "rewrite_gains", "same_bars", "scene_checks", "table_lines", "tune_ladder",
            "tune_tailored", "verify"]
