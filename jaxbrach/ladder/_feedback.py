@@ -59,6 +59,12 @@ def _deviation(gp: GaitProblem, x, xs):
     return d.at[:n].set(wrap_into(d[:n], -jnp.pi, jnp.pi))
 
 
+# compiled once per gait problem (hashed by identity) and reused by every closed-loop run
+# of it: basin's bisection plays the gait dozens of times
+_swing_jit = jax.jit(_swing, static_argnums=5)
+_deviation_jit = jax.jit(_deviation, static_argnums=0)
+
+
 @dataclass
 class Linearisation:
     """The return map linearised at the gait: ``A`` (m, m), ``B`` (m, J n), ``E`` (m, 2)
@@ -171,19 +177,19 @@ def run_closed_loop(gp: GaitProblem, z, fb: Feedback | None, *, n_swings: int = 
     shape = P.shape
     lim = np.asarray([float(gp.model.torque_limit[j]) for j in gp.joints])[:, None]
     xs = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
-    step = jax.jit(lambda x, p, b: _swing(x, p, b, r, tc, gp))
-    dev = jax.jit(lambda x: _deviation(gp, x, jnp.asarray(xs)))
+    xs_j = jnp.asarray(xs)
     rng = np.random.default_rng(seed)
     n = gp.n
     x = xs.copy()
     rows = []
     for k in range(1, n_swings + 1):
-        dx = np.asarray(dev(jnp.asarray(x)))
+        dx = np.asarray(_deviation_jit(gp, jnp.asarray(x), xs_j))
         shift = rng.uniform(-bar_error, bar_error, 2) if bar_error else np.zeros(2)
         corr = (np.zeros(shape) if fb is None else
                 -(fb.K @ dx + fb.K_bar @ shift).reshape(shape))
         p = np.clip(P + corr, -lim, lim)
-        nxt, dist, T = step(jnp.asarray(x), jnp.asarray(p), jnp.asarray(shift))
+        nxt, dist, T = _swing_jit(jnp.asarray(x), jnp.asarray(p), jnp.asarray(shift), r, tc,
+                                  gp)
         caught = bool(float(dist) < gp.grasp_radius)
         rows.append({"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
                      "caught": caught, "state_error": float(np.linalg.norm(dx[:2 * n])),
