@@ -57,13 +57,13 @@ def cmd_ladder_make(args) -> int:
     bars = random_bars(args.bars, (lo, hi), args.heights, args.seed)
     cmd = ["jaxbrach", "ladder", "make", "--model", args.model, "--gaps", args.gaps,
            "--heights", f"{args.heights:g}", "--bars", str(args.bars), "--seed",
-           str(args.seed)] + (["--out", str(out)] if out else [])
+           str(args.seed), "--strategy", args.strategy] + (["--out", str(out)] if out else [])
     header = (f"Written by `{shlex.join(cmd)}`: {args.bars} bars, bar 0 at the origin, gaps "
               f"(bar to bar in x) uniform in [{lo:g}, {hi:g}] m, later bars' heights uniform "
               f"in [-{args.heights:g}, {args.heights:g}] m relative to bar 0 "
               f"(numpy default_rng({args.seed}): gaps first, then heights).")
     text = random_ladder_toml(args.model, bars, header=textwrap.fill(header, 90),
-                              out_dir=out.parent if out else None)
+                              out_dir=out.parent if out else None, strategy=args.strategy)
     if out is None:
         sys.stdout.write(text)
         return 0
@@ -85,8 +85,9 @@ def register(sub) -> None:
         "config: bar 0 at the origin, each gap (the x distance from one bar to the next) "
         "uniform in [LO, HI] m, each later bar's height uniform in [-H, H] m relative to "
         "bar 0, from numpy's default_rng(S) (the same seed, the same ladder). Start, "
-        "solver and per-swing plans are those of configs/ladders/<model>_regular.toml, so "
-        "`jaxbrach brachiate FILE` crosses it as it is.")
+        "solver and per-swing plans are those of configs/ladders/<model>_regular.toml "
+        "(its strategy replaced by --strategy), so `jaxbrach brachiate FILE` crosses it as "
+        "it is.")
     mk.add_argument("--model", required=True, metavar="{" + ",".join(MODELS) + "}",
                     help="the model (its shipped regular ladder gives start and plans)")
     mk.add_argument("--gaps", required=True, metavar="LO,HI",
@@ -97,6 +98,9 @@ def register(sub) -> None:
                     help="number of bars (default: %(default)s; N - 1 swings)")
     mk.add_argument("--seed", type=int, default=0, metavar="S",
                     help="random seed (default: %(default)s)")
+    mk.add_argument("--strategy", choices=("adaptive", "tailored"), default="adaptive",
+                    help="every swing's control: the regular ladder's tailored controller "
+                    "re-tuned per swing for its bar (adaptive, default) or as it is")
     mk.add_argument("--out", metavar="FILE", help="config to write (its file paths "
                     "relative to it); default: print it, with absolute paths")
     mk.set_defaults(func=cmd_ladder_make)

@@ -15,7 +15,8 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     dt_s = 0.00125         # RK4 step (default: the start experiment's, else DEFAULT_DT)
 
     [plan]                 # every swing; [[swing]] tables override it for one swing
-    strategy = "fhc"       # tailored | phc | fhc | pfhc (greedy, §5.2) | lbfgsb | bfgs
+    strategy = "fhc"       # tailored | adaptive (tailored, re-tuned per swing: _adapt) |
+                           # phc | fhc | pfhc (greedy, §5.2) | lbfgsb | bfgs
     objective = "fhc"      # the stages a gradient strategy minimises (phc | fhc | pfhc)
     search = "../search/nine_link.toml"   # weights, greedy steps, points, gestures
     controller = "../controllers/nine_link_tailored.toml"  # tailored control / its transfer
@@ -29,6 +30,10 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     max_moves = 5          # greedy K (default: the search config's)
     max_rounds = 20        # greedy rounds per stage (default: the search config's)
     max_steps = 60         # gradient steps per stage
+    adapt_batch = 64       # adaptive: candidate swings per round, rounds, the closest
+    adapt_rounds = 3       #   approach a candidate must reach (× grasp radius), seed
+    adapt_margin = 0.5
+    adapt_seed = 0
 
     [quick]                # budgets of --quick (defaults shown)
     max_rounds = 2
@@ -62,14 +67,17 @@ from ..experiments import load_experiment
 from ..model import Model, Scene, load_model, resolve_model_path
 from ..search import STRATEGIES
 from ..sim import RK4, solver_from_table
+from ._adapt import Adapt
 
 GREEDY = ("phc", "fhc", "pfhc")
 GRADIENT = ("lbfgsb", "bfgs")
-STRATEGY_NAMES = ("tailored", *GREEDY, *GRADIENT)
+ADAPTIVE = "adaptive"
+STRATEGY_NAMES = ("tailored", ADAPTIVE, *GREEDY, *GRADIENT)
 INITS = ("zeros", "tailored", "previous")
 _PLAN_KEYS = {"strategy", "objective", "search", "controller", "init", "duration_s",
               "SFD_end_s", "SFU_end_s", "release_s", "hold_kp", "hold_kd", "max_moves",
-              "max_rounds", "max_steps", "description"}
+              "max_rounds", "max_steps", "description", "adapt_batch", "adapt_rounds",
+              "adapt_margin", "adapt_seed"}
 MAX_BARS = 200
 
 
@@ -92,6 +100,7 @@ class SwingPlan:
     max_rounds: int | None
     max_steps: int
     field: str               # where it came from, for messages
+    adapt: Adapt = Adapt()   # the per-swing search of strategy "adaptive" (``_adapt``)
 
     def budget(self, quick: bool, q: dict) -> dict:
         """Greedy and gradient budgets of this swing (``q``: the [quick] table)."""
@@ -180,6 +189,17 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
             if min(g) < 0 or max(g) > 1e6:
                 raise t.error(key, "two gains in [0, 1e6]", list(g))
             v[key] = g
+    for key, lo, hi in (("adapt_batch", 8, 4096), ("adapt_rounds", 1, 100),
+                        ("adapt_seed", 0, 2**31 - 1)):
+        if key in t:
+            v[key] = t.integer(key, lo=lo)
+            if v[key] > hi:
+                raise t.error(key, f"an integer in [{lo}, {hi}]", v[key])
+    if "adapt_margin" in t:
+        v["adapt_margin"] = t.number("adapt_margin", positive=True)
+        if v["adapt_margin"] > 1.0:
+            raise t.error("adapt_margin", "a fraction of the grasp radius in (0, 1]",
+                          v["adapt_margin"])
     for key in ("max_moves", "max_rounds", "max_steps"):
         if key in t:
             v[key] = t.integer(key, lo=1)
@@ -188,7 +208,7 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
     if not v.get("controller"):
         raise t.error("controller", "a tailored-controller file for the swing (here or in "
                       "[plan])", "nothing (missing)")
-    if v["strategy"] != "tailored" and not v.get("search"):
+    if v["strategy"] not in ("tailored", ADAPTIVE) and not v.get("search"):
         raise t.error("search", f"a search config for strategy {v['strategy']!r} (here or in "
                       "[plan])", "nothing (missing)")
     if v["strategy"] in GREEDY:
@@ -205,7 +225,11 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
                      sfd_end=sfd, sfu_end=sfu, release=v["release_s"],
                      hold_kp=tuple(v["hold_kp"]), hold_kd=tuple(v["hold_kd"]),
                      max_moves=v.get("max_moves"), max_rounds=v.get("max_rounds"),
-                     max_steps=v["max_steps"], field=field)
+                     max_steps=v["max_steps"], field=field,
+                     adapt=Adapt(batch=v.get("adapt_batch", Adapt.batch),
+                                 rounds=v.get("adapt_rounds", Adapt.rounds),
+                                 margin=v.get("adapt_margin", Adapt.margin),
+                                 seed=v.get("adapt_seed", Adapt.seed)))
 
 
 def load_ladder(path: str | Path) -> LadderConfig:
@@ -296,7 +320,9 @@ def load_ladder(path: str | Path) -> LadderConfig:
             "controller": plan.controller, "init": plan.init, "duration_s": plan.duration,
             "SFD_end_s": plan.sfd_end, "SFU_end_s": plan.sfu_end, "release_s": plan.release,
             "hold_kp": plan.hold_kp, "hold_kd": plan.hold_kd, "max_moves": plan.max_moves,
-            "max_rounds": plan.max_rounds, "max_steps": plan.max_steps}
+            "max_rounds": plan.max_rounds, "max_steps": plan.max_steps,
+            "adapt_batch": plan.adapt.batch, "adapt_rounds": plan.adapt.rounds,
+            "adapt_margin": plan.adapt.margin, "adapt_seed": plan.adapt.seed}
     base = {k: v for k, v in base.items() if v is not None}
     n_sw = len(bars) - 1
     plans = [dataclasses.replace(plan, field=f"swing[{k + 1}]") for k in range(n_sw)]

@@ -61,6 +61,7 @@ from ..sim import (
     simulate,
     stability,
 )
+from ._adapt import adapt_swing, adapted
 from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
 
@@ -98,6 +99,7 @@ class SwingResult:
     hold_drift: float | None = None  # m, the holding palm's largest drift (hold_drift)
     weight: float = float("nan")  # N, m g of the whole body
     distance: float = float("nan")  # m, |x| from the bar it hung from to its target bar
+    adapt: np.ndarray | None = None  # (P,) θ of an adaptive swing (``_adapt``), else None
 
     @property
     def catch_palm_speed(self) -> float | None:
@@ -116,7 +118,7 @@ class SwingResult:
         c = self.catch
         return {"swing": self.index, "from_bar": self.index - 1, "to_bar": self.index,
                 "strategy": self.plan.strategy, "init": self.plan.init
-                if self.plan.strategy != "tailored" else "-",
+                if self.plan.strategy not in ("tailored", "adaptive") else "-",
                 "closest_m": self.closest, "closest_time_s": self.closest_time,
                 "grasped": self.grasped, "grasp_time_s": self.grasp_time,
                 "peak_kinetic_J": self.peak_kinetic,
@@ -302,6 +304,17 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     T, dt = plan.duration, cfg.dt
     n_steps = int(round(T / dt))
     points, rollouts, info = None, 1, []
+    if plan.strategy == "adaptive":
+        model_, _, _, _, _, (_, p), hold_, n_ = swing_control(cfg, k, start, None)
+        progress.status(f"{label}: {plan.adapt.rounds} rounds of {plan.adapt.batch} "
+                        "candidate swings")
+        theta, found = adapt_swing(model_, p, hold_, start, cfg.bars[k], n_steps=n_,
+                                   dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
+                                   index=k)
+        res = finish_swing(cfg, k, start, None, rollouts=found["rollouts"] + 1,
+                           search={"adapt": found}, adapt=theta)
+        res.wall_time = time.perf_counter() - t0
+        return res
     if plan.strategy != "tailored":
         prob = swing_problem(plan, model, scene, q0j, qd0j, hold, dt, budget["max_moves"])
         if plan.init == "zeros":
@@ -329,10 +342,10 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     return res
 
 
-def swing_control(cfg: LadderConfig, k: int, start: tuple, points):
+def swing_control(cfg: LadderConfig, k: int, start: tuple, points, adapt=None):
     """Everything that plays swing ``k`` from ``start``: ``(model, scene, q0, qd0,
     controller, params, hold, n_steps)``; ``points`` (J, n) N m open loop, or None for the
-    plan's tailored control."""
+    plan's tailored control, with θ ``adapt`` (``_adapt.adapted``) applied if given."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
     model, scene = swing_scene(cfg, k, anchor, rear)
@@ -343,6 +356,9 @@ def swing_control(cfg: LadderConfig, k: int, start: tuple, points):
     if points is None:
         controller = tailored_controller
         params = _tailored_params(plan, model, scene, plan.release)
+        if adapt is not None:
+            p, hold = adapted(model, params[1], hold, adapt)
+            params = (model, p)
     else:
         joints = tuple(j for j in range(model.n) if model.actuated[j])
         controller = open_loop
@@ -352,23 +368,27 @@ def swing_control(cfg: LadderConfig, k: int, start: tuple, points):
     return model, scene, q0j, qd0j, controller, params, hold, n_steps
 
 
-def play_swing(cfg: LadderConfig, k: int, start: tuple, points) -> Trajectory:
+def play_swing(cfg: LadderConfig, k: int, start: tuple, points, adapt=None) -> Trajectory:
     """The rollout of swing ``k`` from ``start`` under its control: ``points`` (J, n) N m
-    played open loop, or its plan's tailored control when ``points`` is None."""
+    played open loop, or its plan's tailored control when ``points`` is None (θ ``adapt``
+    applied if given)."""
     model, _, q0j, qd0j, controller, params, hold, n_steps = swing_control(cfg, k, start,
-                                                                           points)
+                                                                           points, adapt)
     return simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,
                     controller=controller, params=params, hold=hold)
 
 
 def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: int = 1,
-                 wall_time: float = 0.0, search: dict | None = None) -> SwingResult:
-    """Play swing ``k``'s control (:func:`play_swing`), locate its grasp, catch the bar."""
+                 wall_time: float = 0.0, search: dict | None = None,
+                 adapt=None) -> SwingResult:
+    """Play swing ``k``'s control (:func:`play_swing`; θ ``adapt`` of an adaptive swing),
+    locate its grasp, catch the bar."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
-    model, scene, _, _, controller, params, hold, _ = swing_control(cfg, k, start, points)
-    release = plan.release
-    traj = play_swing(cfg, k, start, points)
+    model, scene, _, _, controller, params, hold, _ = swing_control(cfg, k, start, points,
+                                                                    adapt)
+    release = plan.release if hold is None else float(hold.release)
+    traj = play_swing(cfg, k, start, points, adapt)
     target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
     ctl = Control(controller, params, hold)
     event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())
@@ -395,7 +415,8 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
         stability=stab, positive_work=positive_work(traj),
         hold_drift=hold_drift(model, traj, hold),
         weight=float(jnp.sum(model.mass) * model.gravity),
-        distance=float(abs(cfg.bars[k][0] - cfg.bars[k - 1][0])))
+        distance=float(abs(cfg.bars[k][0] - cfg.bars[k - 1][0])),
+        adapt=None if adapt is None else np.asarray(adapt, float))
     if not grasped:
         res.why = _diagnose(model, scene, traj, closest)
     return res

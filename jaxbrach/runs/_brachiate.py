@@ -59,6 +59,7 @@ def _swing_record(s: SwingResult) -> dict:
     return {"index": s.index, "anchor": s.anchor.tolist(), "rear_bar": s.rear_bar.tolist(),
             "q0": s.q0.tolist(), "qd0": s.qd0.tolist(),
             "points": None if s.points is None else s.points.tolist(),
+            "adapt": None if s.adapt is None else s.adapt.tolist(),
             "rollouts": s.rollouts, "wall_time_s": s.wall_time, "search": s.search}
 
 
@@ -101,8 +102,10 @@ def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool, *, force: bool =
                                                                               strict=True)):
                 raise ValueError(f"swing {k}'s start differs from the state handed over")
             pts = None if r["points"] is None else np.asarray(r["points"], float)
+            th = r.get("adapt")
             res = finish_swing(cfg, k, start, pts, rollouts=int(r["rollouts"]),
-                               wall_time=float(r["wall_time_s"]), search=r.get("search", {}))
+                               wall_time=float(r["wall_time_s"]), search=r.get("search", {}),
+                               adapt=None if th is None else np.asarray(th, float))
             out.append(res)
             if not res.grasped:
                 break
@@ -209,7 +212,10 @@ def resolved_config(cfg: LadderConfig) -> dict:
                       "hold_kd": list(p.hold_kd),
                       **({"max_moves": p.max_moves} if p.max_moves is not None else {}),
                       **({"max_rounds": p.max_rounds} if p.max_rounds is not None else {}),
-                      "max_steps": p.max_steps})
+                      "max_steps": p.max_steps,
+                      **({"adapt_batch": p.adapt.batch, "adapt_rounds": p.adapt.rounds,
+                          "adapt_margin": p.adapt.margin, "adapt_seed": p.adapt.seed}
+                         if p.strategy == "adaptive" else {})})
     return {"ladder": {"name": cfg.name, "description": cfg.description,
                        "start": _rel(cfg.start_ref) if cfg.start_ref != "pose" else "pose",
                        "bars": np.asarray(cfg.bars).tolist(),

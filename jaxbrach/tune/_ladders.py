@@ -80,10 +80,11 @@ def _rebase(ref: str, src: Path, out_dir: Path | None) -> str:
 
 
 def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
-                       out_dir: str | Path | None = None) -> str:
+                       out_dir: str | Path | None = None, strategy: str | None = None) -> str:
     """A ladder config with these ``bars`` and everything else (start, solver, plans,
-    quick budgets) from ``configs/ladders/<model>_regular.toml``; the files it names are
-    relative to ``out_dir`` (where the config will be written), absolute without it."""
+    quick budgets) from ``configs/ladders/<model>_regular.toml``, its ``[plan]`` strategy
+    replaced by ``strategy`` if given; the files it names are relative to ``out_dir``
+    (where the config will be written), absolute without it."""
     from .._configs import shipped_dir
     from ..io import to_toml
 
@@ -96,6 +97,8 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
         for key in _PATH_KEYS:
             if key in t:
                 t[key] = _rebase(t[key], src, out_dir)
+    if strategy is not None:
+        data.setdefault("plan", {})["strategy"] = strategy
     gaps = np.diff(bars[:, 0])
     lad = data["ladder"]
     lad["description"] = (f"{model}, {len(bars)} random bars: gaps {gaps.min():.3f}-"
@@ -104,7 +107,8 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
     lad["bars"] = [[round(float(x), 6), round(float(y), 6)] for x, y in bars]
     data = {"ladder": lad, **{k: v for k, v in data.items() if k != "ladder"}}
     lines = [*header.splitlines(),
-             f"Start, [solver], [plan] and [quick] as configs/ladders/{src.name}.",
+             f"Start, [solver], [plan] and [quick] as configs/ladders/{src.name}"
+             + (f", with strategy = {strategy!r}." if strategy else "."),
              "Gaps: " + ", ".join(f"{g:.3f}" for g in gaps) + " m."]
     text = to_toml(data, header="\n".join(lines))
     block = bars_block("", bars).split("\n", 1)[1]
