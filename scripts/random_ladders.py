@@ -4,7 +4,7 @@
 brachiate`` in a fresh process (``tune.cross_ladder``); ladders already crossed in ``--work``
 are read back unless ``--fresh``.
 
-    python scripts/random_ladders.py [--model M] [--n 50] [--seed 0] [--jobs 1] [--fresh]
+    python scripts/random_ladders.py [--model M] [--n 50] [--strategy S] [--jobs 1] [--fresh]
 """
 
 from __future__ import annotations
@@ -32,11 +32,11 @@ from jaxbrach.tune._ladders import (  # noqa: E402
 N_GOAL = 50  # ladders per model the goal is measured over
 
 
-def make(model: str, seed: int, cfg: Path) -> None:
+def make(model: str, seed: int, cfg: Path, strategy: str) -> None:
     (lo, hi), h = RANGES[model]
     rc = jaxbrach(["ladder", "make", "--model", model, "--gaps", f"{lo:g},{hi:g}",
                    "--heights", f"{h:g}", "--bars", str(BENCH_BARS), "--seed", str(seed),
-                   "--out", str(cfg)])
+                   "--strategy", strategy, "--out", str(cfg)])
     if rc:
         raise SystemExit(f"ladder make {model} seed {seed}: exit {rc}")
 
@@ -47,6 +47,8 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=N_GOAL, help="ladders per model "
                     "(default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="first seed (default: %(default)s)")
+    ap.add_argument("--strategy", choices=("adaptive", "tailored"), default="adaptive",
+                    help="every swing's control (ladder make --strategy; %(default)s)")
     ap.add_argument("--jobs", type=int, default=1, help="traverses at once (default: "
                     "%(default)s; each is mostly one core)")
     ap.add_argument("--fresh", action="store_true", help="rerun ladders already crossed "
@@ -64,7 +66,7 @@ def main() -> int:
     jobs = [(m, s) for m in models for s in range(a.seed, a.seed + a.n)]
     for m, s in jobs:  # here, not in the pool: the command sets signal handlers
         if a.fresh or not (a.work / m / f"seed_{s}" / "result.json").exists():
-            make(m, s, a.work / m / f"seed_{s}.toml")
+            make(m, s, a.work / m / f"seed_{s}.toml", a.strategy)
     load0 = os.getloadavg()
     with ThreadPoolExecutor(a.jobs) as pool:
         results = list(pool.map(lambda j: cross_ladder(*j, a.work, fresh=a.fresh, root=ROOT,
