@@ -81,6 +81,8 @@ def test_adaptive_swings_catch_where_the_tuned_controller_misses(tmp_path):
 
 @pytest.mark.parametrize("line, field", [("adapt_batch = 2", "adapt_batch"),
                                          ("adapt_rounds = 0", "adapt_rounds"),
+                                         ("adapt_rounds = 5\nadapt_max_rounds = 4",
+                                          "adapt_max_rounds"),
                                          ("adapt_margin = 1.5", "adapt_margin"),
                                          ('adapt_seed = "a"', "adapt_seed")])
 def test_bad_adapt_keys_name_the_field(tmp_path, line, field):

@@ -4,7 +4,8 @@ The tailored control of Chapter 4 (with the hold-arm phase, §4.3.2) is tuned fo
 spacing. On a ladder of unknown bars, strategy ``adaptive`` keeps its phase machine and
 gains and, before each swing, chooses a few of its numbers for *this* swing — from the
 state the last catch left and the position of the next bar — by a batched search over
-whole rollouts (the cross-entropy method: sample, keep the best eighth, refit, repeat):
+whole rollouts (the cross-entropy method: sample, keep the best eighth, refit, repeat;
+``rounds`` of them, and on up to ``max_rounds`` while no candidate reaches the margin):
 
 * ``release_scale`` — the hand-over's length, × the plan's ``release_s``;
 * ``pump_scale`` — the desired joint velocities of the downswing rows (SFD, SBD: the
@@ -57,6 +58,7 @@ class Adapt:
 
     batch: int = 64        # candidate swings per round
     rounds: int = 3        # cross-entropy rounds
+    max_rounds: int = 12   # rounds while no candidate reaches the margin
     margin: float = 0.5    # the closest approach a candidate must reach, × grasp radius
     seed: int = 0
 
@@ -128,11 +130,11 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps
 
 def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start: tuple,
                 target, *, n_steps: int, dt: float, radius: float, spec: Adapt,
-                index: int) -> tuple[np.ndarray, dict]:
+                index: int, progress=None) -> tuple[np.ndarray, dict]:
     """θ for one swing from ``start = (anchor, rear, q0, qd0)`` to ``target`` (module
     docstring) and what the search found: ``{"theta": {name: value}, "closest_m",
-    "swing_energy_J", "rollouts", "feasible"}`` (the last: some candidate reached the
-    margin)."""
+    "swing_energy_J", "rollouts", "rounds", "feasible"}`` (the last: some candidate
+    reached the margin); ``progress(round, closest_m, feasible)`` after every round."""
     dtype = model.mass.dtype
     zero = jnp.zeros(2, dtype)  # what varies per swing is an argument, not a constant
     model = model.replace(anchor=zero)
@@ -148,17 +150,21 @@ def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start:
     mu, sd = nominal_theta(model), (hi - lo) / 4
     best, best_s, best_c, best_e = mu.copy(), np.inf, np.inf, np.nan
     n_elite = max(2, spec.batch // 8)
-    for _ in range(spec.rounds):
+    rounds = 0
+    while rounds < spec.rounds or (best_s >= 1e6 and rounds < spec.max_rounds):
+        rounds += 1
         th = np.clip(mu + sd * rng.standard_normal((spec.batch, mu.size)), lo, hi)
         th[0] = best  # the best so far stays in the batch (round 1: the plan's own)
         s, c, e = (np.asarray(x) for x in score(jnp.asarray(th, dtype), *args))
         i = int(np.argmin(s))
         if s[i] < best_s:
             best, best_s, best_c, best_e = th[i].copy(), float(s[i]), float(c[i]), float(e[i])
+        if progress is not None:
+            progress(rounds, best_c, best_s < 1e6)
         elite = th[np.argsort(s)[:n_elite]]
         mu, sd = elite.mean(axis=0), elite.std(axis=0) + 1e-3 * (hi - lo)
     names = theta_names(model)
     return best, {"theta": dict(zip(names, best.tolist(), strict=True)),
                   "closest_m": best_c, "swing_energy_J": best_e,
-                  "rollouts": spec.batch * spec.rounds,
+                  "rollouts": spec.batch * rounds, "rounds": rounds,
                   "feasible": bool(best_s < 1e6)}

@@ -30,8 +30,9 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     max_moves = 5          # greedy K (default: the search config's)
     max_rounds = 20        # greedy rounds per stage (default: the search config's)
     max_steps = 60         # gradient steps per stage
-    adapt_batch = 64       # adaptive: candidate swings per round, rounds, the closest
-    adapt_rounds = 3       #   approach a candidate must reach (× grasp radius), seed
+    adapt_batch = 64       # adaptive: candidate swings per round, rounds (and the most
+    adapt_rounds = 3       #   while none reaches the margin), the closest approach a
+    adapt_max_rounds = 12  #   candidate must reach (× grasp radius), seed
     adapt_margin = 0.5
     adapt_seed = 0
 
@@ -77,7 +78,7 @@ INITS = ("zeros", "tailored", "previous")
 _PLAN_KEYS = {"strategy", "objective", "search", "controller", "init", "duration_s",
               "SFD_end_s", "SFU_end_s", "release_s", "hold_kp", "hold_kd", "max_moves",
               "max_rounds", "max_steps", "description", "adapt_batch", "adapt_rounds",
-              "adapt_margin", "adapt_seed"}
+              "adapt_max_rounds", "adapt_margin", "adapt_seed"}
 MAX_BARS = 200
 
 
@@ -190,11 +191,16 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
                 raise t.error(key, "two gains in [0, 1e6]", list(g))
             v[key] = g
     for key, lo, hi in (("adapt_batch", 8, 4096), ("adapt_rounds", 1, 100),
+                        ("adapt_max_rounds", 1, 1000),
                         ("adapt_seed", 0, 2**31 - 1)):
         if key in t:
             v[key] = t.integer(key, lo=lo)
             if v[key] > hi:
                 raise t.error(key, f"an integer in [{lo}, {hi}]", v[key])
+    if v.get("adapt_max_rounds", Adapt.max_rounds) < v.get("adapt_rounds", Adapt.rounds):
+        raise t.error("adapt_max_rounds", "at least adapt_rounds "
+                      f"({v.get('adapt_rounds', Adapt.rounds)})",
+                      v.get("adapt_max_rounds", Adapt.max_rounds))
     if "adapt_margin" in t:
         v["adapt_margin"] = t.number("adapt_margin", positive=True)
         if v["adapt_margin"] > 1.0:
@@ -228,6 +234,7 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
                      max_steps=v["max_steps"], field=field,
                      adapt=Adapt(batch=v.get("adapt_batch", Adapt.batch),
                                  rounds=v.get("adapt_rounds", Adapt.rounds),
+                                 max_rounds=v.get("adapt_max_rounds", Adapt.max_rounds),
                                  margin=v.get("adapt_margin", Adapt.margin),
                                  seed=v.get("adapt_seed", Adapt.seed)))
 
@@ -322,6 +329,7 @@ def load_ladder(path: str | Path) -> LadderConfig:
             "hold_kp": plan.hold_kp, "hold_kd": plan.hold_kd, "max_moves": plan.max_moves,
             "max_rounds": plan.max_rounds, "max_steps": plan.max_steps,
             "adapt_batch": plan.adapt.batch, "adapt_rounds": plan.adapt.rounds,
+            "adapt_max_rounds": plan.adapt.max_rounds,
             "adapt_margin": plan.adapt.margin, "adapt_seed": plan.adapt.seed}
     base = {k: v for k, v in base.items() if v is not None}
     n_sw = len(bars) - 1

@@ -306,11 +306,13 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     points, rollouts, info = None, 1, []
     if plan.strategy == "adaptive":
         model_, _, _, _, _, (_, p), hold_, n_ = swing_control(cfg, k, start, None)
-        progress.status(f"{label}: {plan.adapt.rounds} rounds of {plan.adapt.batch} "
-                        "candidate swings")
+        def prog(r, closest, ok):
+            progress.status(f"{label} round {r}: {plan.adapt.batch} candidate swings, "
+                            f"closest {closest:.4f} m{'' if ok else ', none in the margin'}")
+
         theta, found = adapt_swing(model_, p, hold_, start, cfg.bars[k], n_steps=n_,
                                    dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
-                                   index=k)
+                                   index=k, progress=prog)
         res = finish_swing(cfg, k, start, None, rollouts=found["rollouts"] + 1,
                            search={"adapt": found}, adapt=theta)
         res.wall_time = time.perf_counter() - t0
@@ -465,8 +467,10 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
     start = next_start(swings[-1]) if swings else first_start(cfg)
     previous = swings[-1].points if swings else None
     for k in range(len(swings) + 1, cfg.n_swings + 1):
-        progress.phase(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} "
-                       f"({cfg.plans[k - 1].strategy}, init {cfg.plans[k - 1].init})")
+        plan = cfg.plans[k - 1]
+        how = plan.strategy if plan.strategy in ("tailored", "adaptive") else \
+            f"{plan.strategy}, init {plan.init}"
+        progress.phase(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} ({how})")
         res = run_swing(cfg, k, start, previous, quick=quick, progress=progress)
         swings.append(res)
         tr.wall_time = time.perf_counter() - t0

@@ -214,6 +214,7 @@ def resolved_config(cfg: LadderConfig) -> dict:
                       **({"max_rounds": p.max_rounds} if p.max_rounds is not None else {}),
                       "max_steps": p.max_steps,
                       **({"adapt_batch": p.adapt.batch, "adapt_rounds": p.adapt.rounds,
+                          "adapt_max_rounds": p.adapt.max_rounds,
                           "adapt_margin": p.adapt.margin, "adapt_seed": p.adapt.seed}
                          if p.strategy == "adaptive" else {})})
     return {"ladder": {"name": cfg.name, "description": cfg.description,

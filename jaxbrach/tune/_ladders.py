@@ -34,6 +34,10 @@ MODELS = ("three_link", "nine_link")
 RANGES = {"nine_link": ((0.85, 1.25), 0.12), "three_link": ((1.00, 1.35), 0.10)}
 #: bars of a benchmark ladder
 BENCH_BARS = 10
+#: s, the swing window of an adaptive random ladder per model (``ladder make --strategy
+#: adaptive``): room for a second pumping swing when one is not enough (the 3-link's
+#: swing period is about 2 s); a caught swing ends at its catch
+ADAPTIVE_DURATION_S = {"three_link": 4.0, "nine_link": 2.0}
 #: fraction of random ladders a model's controllers should cross
 GOAL = 0.95
 #: the fields of a ladder config naming another file, relative to the config
@@ -99,6 +103,8 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
                 t[key] = _rebase(t[key], src, out_dir)
     if strategy is not None:
         data.setdefault("plan", {})["strategy"] = strategy
+    if strategy == "adaptive":
+        data["plan"]["duration_s"] = ADAPTIVE_DURATION_S[model]
     gaps = np.diff(bars[:, 0])
     lad = data["ladder"]
     lad["description"] = (f"{model}, {len(bars)} random bars: gaps {gaps.min():.3f}-"
@@ -108,7 +114,9 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
     data = {"ladder": lad, **{k: v for k, v in data.items() if k != "ladder"}}
     lines = [*header.splitlines(),
              f"Start, [solver], [plan] and [quick] as configs/ladders/{src.name}"
-             + (f", with strategy = {strategy!r}." if strategy else "."),
+             + (f", with strategy = {strategy!r}" if strategy else "")
+             + (f" and duration_s = {ADAPTIVE_DURATION_S[model]:g}." if strategy == "adaptive"
+                else "."),
              "Gaps: " + ", ".join(f"{g:.3f}" for g in gaps) + " m."]
     text = to_toml(data, header="\n".join(lines))
     block = bars_block("", bars).split("\n", 1)[1]
