@@ -18,11 +18,15 @@ whole rollouts (the cross-entropy method: sample, keep the best eighth, refit, r
 θ = 0 offsets and unit scales are the plan's own controller. Each candidate swing is the
 full rollout at the ladder's step; its score is lexicographic: a candidate whose palm
 comes within ``margin × grasp radius`` of the target bar after the release beats every
-one that does not, and among those the swing energy the catch leaves (kinetic plus
-potential about the new pivot, after the catch's impulse, ``_reroot``) decides: the more,
-the easier the next swing. A candidate that never gets there is ranked by its closest
-sampled approach. The chosen θ is played by the ordinary swing path (the grasp located
-between samples, the catch applied), and recorded so a resumed traverse replays it.
+one that does not. Among those, with ``lookahead``, the next swing decides: from the state
+this candidate's catch leaves (the catch's impulse applied, ``_reroot``) the plan's own
+controller (θ nominal) swings at the bar after, and the nearer it gets (down to the
+margin) the better — a swing is chosen for the swing it leaves, not only for its own
+catch; ties, and the last swing, go to the swing energy the catch leaves (kinetic plus
+potential about the new pivot: the more, the easier the next swing). A candidate that
+never gets there is ranked by its closest sampled approach. The chosen θ is played by the
+ordinary swing path (the grasp located between samples, the catch applied), and recorded
+so a resumed traverse replays it.
 
 Sampling is seeded by ``(seed, swing index)``: a swing's search depends only on its start,
 its bar and the plan, so a resumed traverse ends where an uninterrupted one does.
@@ -60,6 +64,7 @@ class Adapt:
     rounds: int = 3        # cross-entropy rounds
     max_rounds: int = 12   # rounds while no candidate reaches the margin
     margin: float = 0.5    # the closest approach a candidate must reach, × grasp radius
+    lookahead: bool = True  # rank by the plan's own next swing too (module docstring)
     seed: int = 0
 
 
@@ -99,16 +104,19 @@ def adapted(model: Model, p: TailoredParams, hold: HoldingBar | None, theta
 
 
 def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps: int,
-            dt: float, radius: float, margin: float):
-    """The jitted batch score ``(thetas (B, P), anchor, rear, target, q0, qd0) -> (B,)``
-    (lower is better) and its parts."""
+            dt: float, radius: float, margin: float, lookahead: bool):
+    """The jitted batch score ``(thetas (B, P), anchor, rear, target, q0, qd0, after) ->
+    (B,)`` (lower is better) and its parts; ``after`` (2,) m is the bar after the target
+    (nan: none)."""
     rr = reroot(model, model.grasp_link, "distal")
     perm = np.asarray(mirror_map(rr, model))
     dtype = model.mass.dtype
     t = dt * jnp.arange(n_steps + 1, dtype=dtype)
     weight = jnp.sum(model.mass) * model.gravity
 
-    def one(theta, anchor, rear, target, q0, qd0):
+    def closest_of(anchor, rear, target, q0, qd0, theta):
+        """(closest sampled approach after the release (m), the first sample inside the
+        grasp radius, the trajectory) of one swing."""
         m = model.replace(anchor=anchor)
         h = None if hold is None else dataclasses.replace(hold, bar=rear)
         pp, hh = adapted(m, dataclasses.replace(p, target=target), h, theta)
@@ -117,34 +125,47 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps
                             controller=tailored_controller)
         d = jnp.linalg.norm(jax.vmap(lambda a: palm(m, a))(tr.q) - target, axis=1)
         d = jnp.where((t > pp.release) & (t < tr.failed_at), d, jnp.inf)
-        closest = jnp.min(d)
-        i = jnp.argmax(d < radius)  # the first sample inside the grasp radius
+        return jnp.min(d), jnp.argmax(d < radius), tr
+
+    nominal = jnp.asarray(nominal_theta(model), dtype)
+
+    def one(theta, anchor, rear, target, q0, qd0, after):
+        closest, i, tr = closest_of(anchor, rear, target, q0, qd0, theta)
+        m = model.replace(anchor=anchor)
         a2, q2, qd2, _, _ = _catch_core(m, rr, perm, model, tr.q[i], tr.qd[i])
         ek, ep = energy(model.replace(anchor=a2), q2, qd2)
         left = ek + ep - weight * a2[1]  # J, swing energy about the new pivot
         ok = closest < margin * radius
-        return jnp.where(ok, -left, 1e6 + closest), closest, jnp.where(ok, left, jnp.nan)
+        s = -1e-3 * left
+        if lookahead:  # how near the plan's own controller then gets to the bar after
+            has_next = jnp.all(jnp.isfinite(after))
+            nxt, _, _ = closest_of(a2, anchor, jnp.where(has_next, after, target), q2, qd2,
+                                   nominal)
+            s = s + jnp.where(has_next, 10.0 * jnp.maximum(nxt, margin * radius), 0.0)
+        return jnp.where(ok, s, 1e6 + closest), closest, jnp.where(ok, left, jnp.nan)
 
-    return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, None)))
+    return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, None, None)))
 
 
 def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start: tuple,
                 target, *, n_steps: int, dt: float, radius: float, spec: Adapt,
-                index: int, progress=None) -> tuple[np.ndarray, dict]:
-    """θ for one swing from ``start = (anchor, rear, q0, qd0)`` to ``target`` (module
-    docstring) and what the search found: ``{"theta": {name: value}, "closest_m",
-    "swing_energy_J", "rollouts", "rounds", "feasible"}`` (the last: some candidate
-    reached the margin); ``progress(round, closest_m, feasible)`` after every round."""
+                index: int, after=None, progress=None) -> tuple[np.ndarray, dict]:
+    """θ for one swing from ``start = (anchor, rear, q0, qd0)`` to ``target`` with
+    ``after`` the bar beyond it (None: the last; module docstring) and what the search
+    found: ``{"theta": {name: value}, "closest_m", "swing_energy_J", "rollouts", "rounds",
+    "feasible"}`` (the last: some candidate reached the margin); ``progress(round,
+    closest_m, feasible)`` after every round."""
     dtype = model.mass.dtype
     zero = jnp.zeros(2, dtype)  # what varies per swing is an argument, not a constant
     model = model.replace(anchor=zero)
     p = dataclasses.replace(p, target=zero)
     hold = None if hold is None else dataclasses.replace(hold, bar=zero)
     score = program(("adapt", model.name, model.names, n_steps, float(dt), float(radius),
-                     float(spec.margin), value_key(model, p, hold)),
+                     float(spec.margin), spec.lookahead, value_key(model, p, hold)),
                     lambda: _scores(model, p, hold, n_steps=n_steps, dt=dt, radius=radius,
-                                    margin=spec.margin))
-    args = tuple(jnp.asarray(x, dtype) for x in (*start[:2], target, *start[2:]))
+                                    margin=spec.margin, lookahead=spec.lookahead))
+    after = np.full(2, np.nan) if after is None else after
+    args = tuple(jnp.asarray(x, dtype) for x in (*start[:2], target, *start[2:], after))
     lo, hi = theta_bounds(model)
     rng = np.random.default_rng([spec.seed, index])
     mu, sd = nominal_theta(model), (hi - lo) / 4

@@ -35,6 +35,7 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     adapt_max_rounds = 12  #   candidate must reach (× grasp radius), seed
     adapt_margin = 0.5
     adapt_seed = 0
+    adapt_lookahead = true # rank a swing by the plan's own next swing too
 
     [quick]                # budgets of --quick (defaults shown)
     max_rounds = 2
@@ -78,7 +79,7 @@ INITS = ("zeros", "tailored", "previous")
 _PLAN_KEYS = {"strategy", "objective", "search", "controller", "init", "duration_s",
               "SFD_end_s", "SFU_end_s", "release_s", "hold_kp", "hold_kd", "max_moves",
               "max_rounds", "max_steps", "description", "adapt_batch", "adapt_rounds",
-              "adapt_max_rounds", "adapt_margin", "adapt_seed"}
+              "adapt_max_rounds", "adapt_margin", "adapt_seed", "adapt_lookahead"}
 MAX_BARS = 200
 
 
@@ -201,6 +202,8 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
         raise t.error("adapt_max_rounds", "at least adapt_rounds "
                       f"({v.get('adapt_rounds', Adapt.rounds)})",
                       v.get("adapt_max_rounds", Adapt.max_rounds))
+    if "adapt_lookahead" in t:
+        v["adapt_lookahead"] = t.boolean("adapt_lookahead")
     if "adapt_margin" in t:
         v["adapt_margin"] = t.number("adapt_margin", positive=True)
         if v["adapt_margin"] > 1.0:
@@ -236,7 +239,8 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
                                  rounds=v.get("adapt_rounds", Adapt.rounds),
                                  max_rounds=v.get("adapt_max_rounds", Adapt.max_rounds),
                                  margin=v.get("adapt_margin", Adapt.margin),
-                                 seed=v.get("adapt_seed", Adapt.seed)))
+                                 seed=v.get("adapt_seed", Adapt.seed),
+                                 lookahead=v.get("adapt_lookahead", Adapt.lookahead)))
 
 
 def load_ladder(path: str | Path) -> LadderConfig:
@@ -330,7 +334,8 @@ def load_ladder(path: str | Path) -> LadderConfig:
             "max_rounds": plan.max_rounds, "max_steps": plan.max_steps,
             "adapt_batch": plan.adapt.batch, "adapt_rounds": plan.adapt.rounds,
             "adapt_max_rounds": plan.adapt.max_rounds,
-            "adapt_margin": plan.adapt.margin, "adapt_seed": plan.adapt.seed}
+            "adapt_margin": plan.adapt.margin, "adapt_seed": plan.adapt.seed,
+            "adapt_lookahead": plan.adapt.lookahead}
     base = {k: v for k, v in base.items() if v is not None}
     n_sw = len(bars) - 1
     plans = [dataclasses.replace(plan, field=f"swing[{k + 1}]") for k in range(n_sw)]

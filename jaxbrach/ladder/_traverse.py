@@ -312,7 +312,8 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
 
         theta, found = adapt_swing(model_, p, hold_, start, cfg.bars[k], n_steps=n_,
                                    dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
-                                   index=k, progress=prog)
+                                   index=k, progress=prog, after=cfg.bars[k + 1]
+                                   if k + 1 < len(cfg.bars) else None)
         res = finish_swing(cfg, k, start, None, rollouts=found["rollouts"] + 1,
                            search={"adapt": found}, adapt=theta)
         res.wall_time = time.perf_counter() - t0

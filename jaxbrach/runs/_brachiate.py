@@ -215,7 +215,8 @@ def resolved_config(cfg: LadderConfig) -> dict:
                       "max_steps": p.max_steps,
                       **({"adapt_batch": p.adapt.batch, "adapt_rounds": p.adapt.rounds,
                           "adapt_max_rounds": p.adapt.max_rounds,
-                          "adapt_margin": p.adapt.margin, "adapt_seed": p.adapt.seed}
+                          "adapt_margin": p.adapt.margin, "adapt_seed": p.adapt.seed,
+                          "adapt_lookahead": p.adapt.lookahead}
                          if p.strategy == "adaptive" else {})})
     return {"ladder": {"name": cfg.name, "description": cfg.description,
                        "start": _rel(cfg.start_ref) if cfg.start_ref != "pose" else "pose",

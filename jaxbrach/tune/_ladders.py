@@ -34,10 +34,14 @@ MODELS = ("three_link", "nine_link")
 RANGES = {"nine_link": ((0.85, 1.25), 0.12), "three_link": ((1.00, 1.35), 0.10)}
 #: bars of a benchmark ladder
 BENCH_BARS = 10
-#: s, the swing window of an adaptive random ladder per model (``ladder make --strategy
-#: adaptive``): room for a second pumping swing when one is not enough (the 3-link's
-#: swing period is about 2 s); a caught swing ends at its catch
-ADAPTIVE_DURATION_S = {"three_link": 4.0, "nine_link": 2.0}
+#: the [plan] of an adaptive random ladder per model (``ladder make --strategy adaptive``)
+#: beside the regular ladder's: the 3-link's swing window leaves room for a second pumping
+#: swing when one is not enough (its swing period is about 2 s; a caught swing ends at its
+#: catch); the 9-link's search is smaller and ranks without the lookahead, for time (its
+#: rollouts are 3,200 steps of a 9-link tree: one candidate costs ~10x a 3-link's)
+ADAPTIVE_PLAN = {"three_link": {"duration_s": 4.0},
+                 "nine_link": {"adapt_batch": 32, "adapt_rounds": 2,
+                               "adapt_lookahead": False}}
 #: fraction of random ladders a model's controllers should cross
 GOAL = 0.95
 #: the fields of a ladder config naming another file, relative to the config
@@ -104,7 +108,7 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
     if strategy is not None:
         data.setdefault("plan", {})["strategy"] = strategy
     if strategy == "adaptive":
-        data["plan"]["duration_s"] = ADAPTIVE_DURATION_S[model]
+        data["plan"].update(ADAPTIVE_PLAN[model])
     gaps = np.diff(bars[:, 0])
     lad = data["ladder"]
     lad["description"] = (f"{model}, {len(bars)} random bars: gaps {gaps.min():.3f}-"
@@ -112,11 +116,14 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
                           f"{bars[1:, 1].max():+.3f} m (start and plans of {src.stem})")
     lad["bars"] = [[round(float(x), 6), round(float(y), 6)] for x, y in bars]
     data = {"ladder": lad, **{k: v for k, v in data.items() if k != "ladder"}}
+    import textwrap
+
+    changed = ({"strategy": strategy} if strategy else {}) | (
+        ADAPTIVE_PLAN[model] if strategy == "adaptive" else {})
     lines = [*header.splitlines(),
-             f"Start, [solver], [plan] and [quick] as configs/ladders/{src.name}"
-             + (f", with strategy = {strategy!r}" if strategy else "")
-             + (f" and duration_s = {ADAPTIVE_DURATION_S[model]:g}." if strategy == "adaptive"
-                else "."),
+             *textwrap.wrap(f"Start, [solver], [plan] and [quick] as configs/ladders/"
+                            f"{src.name}" + "".join(", " + to_toml({k: v}).strip()
+                                                    for k, v in changed.items()) + ".", 90),
              "Gaps: " + ", ".join(f"{g:.3f}" for g in gaps) + " m."]
     text = to_toml(data, header="\n".join(lines))
     block = bars_block("", bars).split("\n", 1)[1]
