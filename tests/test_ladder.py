@@ -584,6 +584,28 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     assert run_closed_loop(gp, res.z, fb, n_swings=20)["held"]
     noisy = run_closed_loop(gp, res.z, fb, n_swings=20, velocity_noise=0.05, seed=3)
     assert noisy["held"] and noisy["largest_correction_of_limit"] <= 1.0
+    # along the swing (time-varying LQR): the tracked return map's Jacobian by jacfwd
+    # equals central differences, its multipliers are inside 0.5, and it holds 100 swings
+    # with both disturbances of the issue, its applied torques inside the limits
+    from jaxbrach.ladder._tracking import (
+        design_tracking,
+        run_tracked,
+        tracked_multipliers,
+        tracked_swing_fn,
+    )
+
+    trk = design_tracking(gp, res.z)
+    sw = tracked_swing_fn(gp, res.z, trk)
+    ft = lambda y: sw(y, jnp.zeros(2, y.dtype))[0]  # noqa: E731
+    Jt = np.asarray(jax.jacfwd(ft)(x))
+    fdt = np.stack([(np.asarray(ft(x + h * e)) - np.asarray(ft(x - h * e))) / (2 * h)
+                    for e in eye], axis=1)
+    np.testing.assert_allclose(Jt, fdt, atol=1e-4, rtol=0)
+    assert np.abs(tracked_multipliers(gp, res.z, sw)).max() < 0.5
+    both = run_tracked(gp, res.z, trk, n_swings=100, velocity_noise=0.1, bar_error=0.02,
+                       swing=sw)
+    assert both["held"] and both["caught"] == 100
+    assert run_tracked(gp, res.z, trk, n_swings=3, swing=sw)["swings"][0]["closest_m"] < 1e-8
 
 
 @pytest.mark.slow  # ~1 min: the 3-link traverse to swing 5 and one solver step

@@ -100,11 +100,18 @@ def cmd_gait(args) -> int:
         return 1
     print(f"gait: converged in {res.steps} steps ({figures})")
     if closed is not None:
-        c = closed["disturbed"]
-        print(f"gait feedback: closed-loop |lambda| max {closed['closed_loop_abs'][0]:.3g}; "
-              f"{c['caught']} of {args.swings} swings caught with velocity noise "
-              f"{args.noise:g} rad/s and bars misplaced by up to {args.bar_error:g} m")
-        if not c["held"]:
+        held = False
+        for name, rec in (("swing-to-swing LQR", closed),
+                          ("LQR along the swing", closed.get("tracking"))):
+            if rec is None:
+                continue
+            c = rec["disturbed"]
+            held = held or c["held"]
+            print(f"gait feedback ({name}): closed-loop |lambda| max "
+                  f"{rec['closed_loop_abs'][0]:.3g}; {c['caught']} of {args.swings} swings "
+                  f"caught with velocity noise {args.noise:g} rad/s and bars misplaced by up "
+                  f"to {args.bar_error:g} m")
+        if not held:
             return 1
     return 0
 
@@ -147,10 +154,12 @@ def register(sub) -> None:
                     "ladder's [solver] dt_s")
     ga.add_argument("--gait-dt", type=positive_float, metavar="S", help="RK4 step in s of the "
                     "gait's own open-loop swing (default: 0.0025; checked at half of it)")
-    ga.add_argument("--feedback", action="store_true", help="close the loop around the gait: "
-                    "a discrete LQR on the return map corrects the next swing's control "
-                    "points from the state the last catch left; played --swings times with "
-                    "--noise and --bar-error, and its basin measured")
+    ga.add_argument("--feedback", action="store_true", help="close the loop around the gait, "
+                    "two ways: a discrete LQR on the return map corrects the next swing's "
+                    "control points from the state the last catch left, and a time-varying "
+                    "LQR corrects the torque at every step along the swing; each played "
+                    "--swings times with --noise and --bar-error, and its basin measured "
+                    "(exit 1 if neither holds)")
     ga.add_argument("--noise", type=float, default=0.1, metavar="RAD_S", help="with "
                     "--feedback: joint-velocity noise (standard deviation, rad/s) after every "
                     "catch (default: %(default)s)")

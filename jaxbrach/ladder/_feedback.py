@@ -234,11 +234,13 @@ def _complex(lam) -> list[list[float]]:
 
 def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
               bar_error: float = 0.02, seed: int = 0, basin_hi: tuple[float, float] = (
-                  1.0, 0.04), progress=None) -> dict:
+                  1.0, 0.04), tracking: bool = True, progress=None) -> dict:
     """Design the feedback (:func:`design_feedback`) and measure it: the closed-loop
     multipliers, ``n_swings`` swings with the given disturbances with and without it, and
-    the basin of each disturbance (:func:`basin`, up to ``basin_hi`` = (rad/s, m)). A
-    JSON-ready record (``gait.json``'s ``"closed_loop"``)."""
+    the basin of each disturbance (:func:`basin`, up to ``basin_hi`` = (rad/s, m)); with
+    ``tracking``, the same for the time-varying LQR along the swing
+    (``_tracking.hold_tracked``, under ``"tracking"``). A JSON-ready record
+    (``gait.json``'s ``"closed_loop"``)."""
     from .._progress import meter
 
     progress = meter(progress)
@@ -254,7 +256,15 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
     progress.phase("gait feedback: the basin of each disturbance (bisection)")
     reach = {kind: basin(gp, z, fb, kind, n_swings=n_swings, hi=hi, seed=seed)
              for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True)}
+    tracked = None
+    if tracking:
+        from ._tracking import hold_tracked
+
+        tracked = hold_tracked(gp, z, n_swings=n_swings, velocity_noise=velocity_noise,
+                               bar_error=bar_error, seed=seed, basin_hi=basin_hi,
+                               progress=progress)
     return {
+        **({"tracking": tracked} if tracked is not None else {}),
         "controller": "discrete LQR on the return map, once per swing: "
                       "P_k = P* - K (x_k - x*) - K_b e_k",
         "weights": {"angle_rad": float(fb.q_weights[0]),

@@ -199,4 +199,42 @@ def _closed_loop_lines(c: dict) -> list[str]:
         f"to **{b['velocity_noise_rad_s']:.3g} rad/s** (searched up to "
         f"{b['searched_up_to'][0]:g}), bars misplaced by up to **{b['bar_error_m']:.3g} m** "
         f"(searched up to {b['searched_up_to'][1]:g}).", ""]
+    if "tracking" in c:
+        lines += _tracking_lines(c["tracking"], c["n_swings"])
     return lines
+
+
+def _tracking_lines(t: dict, n_swings: int) -> list[str]:
+    """gait.md's section on the time-varying LQR along the swing (``hold_tracked``)."""
+    w, d, u, b = t["weights"], t["disturbed"], t["undisturbed"], t["basin"]
+
+    def run(r):
+        return (f"{r['caught']} of {n_swings}" + (" (held)" if r["held"] else
+                                                  " (**falls**)"))
+
+    cl = t["closed_loop_abs"]
+    return [
+        "## Feedback along the swing (time-varying LQR)", "",
+        "At every RK4 step the torque is corrected from the state: `tau_k = clip(P*(t_k) - "
+        "K_k (x_k - x*_k) + G_k e)`, `x*` the gait's own swing and `e` where the next bar "
+        "is against where the gait meets it (`jaxbrach/ladder/_tracking.py`). The gains come "
+        "from the Riccati recursion on the swing's step maps linearised along the gait by "
+        "`jax.jacfwd`, with Bryson weights (an error of "
+        f"{w['angle_rad']:g} rad or {w['velocity_rad_s']:g} rad/s costs as a correction of "
+        f"{w['correction_of_torque_limit']:g} of each torque limit, per second), a terminal "
+        f"cost of {w['terminal_s']:g} s of it and a palm miss of {w['palm_m']:g} m at the "
+        f"gait's catch step ({t['catch_step']} of {t['steps']}). The applied torque is "
+        "clipped at the limits.", "",
+        f"Largest multiplier of the tracked return map (jacfwd): **{cl[0]:.4g}**" + (
+            " — all inside |lambda| < 0.5." if cl[0] < 0.5 else
+            " — not all inside |lambda| < 0.5."), "",
+        "| run | swings caught | largest applied correction (of a torque limit) |",
+        "|---|---|---:|",
+        f"| undisturbed | {run(u)} | {u['largest_correction_of_limit']:.3g} |",
+        f"| velocity noise {d['velocity_noise_rad_s']:g} rad/s after every catch and bars "
+        f"misplaced by up to {d['bar_error_m']:g} m | {run(d)} | "
+        f"{d['largest_correction_of_limit']:.3g} |", "",
+        f"Basin over {b['n_swings']} swings (seed {b['seed']}, {b['halvings']} halvings): "
+        f"velocity noise up to **{b['velocity_noise_rad_s']:.3g} rad/s** (searched up to "
+        f"{b['searched_up_to'][0]:g}), bars misplaced by up to **{b['bar_error_m']:.3g} m** "
+        f"(searched up to {b['searched_up_to'][1]:g}).", ""]

@@ -1,0 +1,333 @@
+"""Time-varying LQR along the swing: feedback inside every swing of a gait.
+
+The swing-to-swing controller of :mod:`._feedback` corrects a swing's control points once,
+from the state the last catch left; everything that happens during the swing (a kick, the
+linearisation's error over 1-2 s of an unstable swing) goes uncorrected until the next
+catch. Here the torque is corrected at every RK4 step, as AcroMonk and RicMonk (DFKI,
+2023-24) do on their trajectory-optimised swings::
+
+    tau_k = clip(P*(t_k) - K_k (x_k - x*_k) + G_k e,  torque limits)   held over step k
+
+``P*(t)`` the gait's open-loop B-spline torque, ``x*_k`` the gait's own state at step
+``k`` (the swing played from its fixed point on its own grid: the hand-over part at
+``r / n_hold``, the free part at ``(T_c - r) / n_free``, continued ``tail_s`` past the
+catch), and ``e`` (2,) m the next bar's displacement from where the gait's swing meets it
+(a misplaced bar, and the offset of the pivot the last catch left). The gains come from
+the Riccati recursion of the swing's step maps linearised along the reference
+(``A_k = d x_{k+1} / d x_k``, ``B_k = d x_{k+1} / d u_k`` by ``jax.jacfwd``, a torque offset
+``u_k`` held over the step), with Bryson's weights per second of swing and a terminal cost
+at the gait's catch step on the state and on the palm's miss of the (moved) bar::
+
+    sum_k (dx' Q dx + u' R u) h_k  +  dx_N' Q_N dx_N  +  w |J_palm dx_N - e|^2
+
+``G_k e`` is the same cost's optimal answer to a bar known at the start of the swing (the
+linear term of the recursion). Past the gait's catch step the last gain is held. The
+swing is caught at the palm's closest approach to the real bar (located inside its step
+by Newton on ``(p - bar) . v``) when it is within the grasp radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..control import open_loop
+from ..dynamics import palm, palm_velocity
+from ..sim import simulate_steps
+from ._gait import GaitProblem, _hold, gait_control_points
+from ._reroot import catch_state, wrap_into
+
+
+def _tracked(t, q, qd, params):
+    """Controller: the gait's open-loop torque plus an offset held over the step."""
+    cp, du = params
+    return open_loop(t, q, qd, cp) + du
+
+
+@dataclass
+class Tracking:
+    """Gains along one swing: ``K`` (N, n, 2 n), ``G`` (N, n, 2) over the N steps of the
+    reference (``t`` (N + 1,) s, ``h`` (N,) s, ``hold`` (N,) bool: the hand-over part),
+    ``x_ref`` (N + 1, 2 n), ``i_catch`` the gait's catch step; ``weights`` as designed."""
+
+    K: np.ndarray
+    G: np.ndarray
+    t: np.ndarray
+    h: np.ndarray
+    hold: np.ndarray
+    x_ref: np.ndarray
+    i_catch: int
+    weights: dict
+
+
+def _parts(gp: GaitProblem, z):
+    """(points, q0, qd0, r, tc, cp, hold, steps): ``steps`` lists (t (N,), h (N,), hold
+    (N,)) of the reference grid, hand-over part then free part and its tail."""
+    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
+    r, tc = float(r), float(tc)
+    cp = gait_control_points(gp, points, tc)
+    ha, hb = r / gp.n_hold, (tc - r) / gp.n_free
+    n_tail = int(np.ceil(gp.tail_s / hb)) - 1
+    t = np.concatenate([ha * np.arange(gp.n_hold), r + hb * np.arange(gp.n_free + n_tail)])
+    h = np.concatenate([np.full(gp.n_hold, ha), np.full(gp.n_free + n_tail, hb)])
+    holding = np.arange(t.size) < gp.n_hold
+    return points, q0, qd0, r, tc, cp, _hold(gp, q0), (t, h, holding)
+
+
+def _step_fn(gp: GaitProblem, cp, hold):
+    """``step(x, u, t, h, holding) -> x+``: one RK4 step with the torque offset ``u`` (n,)
+    held, the old hand on its bar in the hand-over part."""
+    m, n = gp.model, gp.n
+    dtype = m.mass.dtype
+
+    def run(x, u, t, h, hd):
+        tr = simulate_steps(m, x[:n], x[n:], h, (cp, u), hd, t, n_steps=1,
+                            controller=_tracked)
+        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
+
+    def step(x, u, t, h, holding):
+        t, h = jnp.asarray(t, dtype), jnp.asarray(h, dtype)
+        return jax.lax.cond(holding, lambda: run(x, u, t, h, hold),
+                            lambda: run(x, u, t, h, None))
+
+    return step
+
+
+def riccati(A, B, Q, R, h, S_N, s_N):
+    """Gains of the finite-horizon LQR with costs ``sum_k (x'Qx + u'Ru) h_k + x_N' S_N x_N
+    + 2 s_N' x_N e`` under ``x_{k+1} = A_k x_k + B_k u_k``: ``u_k = -K_k x_k + G_k e``.
+    ``A`` (N, m, m), ``B`` (N, m, J), ``h`` (N,) s, ``s_N`` (m, p) the terminal linear
+    term per unit of ``e`` (p,); returns ``K`` (N, J, m), ``G`` (N, J, p)."""
+    N = len(A)
+    K = np.zeros((N, B.shape[2], A.shape[1]))
+    G = np.zeros((N, B.shape[2], s_N.shape[1]))
+    S, s = np.asarray(S_N, float), np.asarray(s_N, float)
+    for k in range(N - 1, -1, -1):
+        Ak, Bk, hk = A[k], B[k], float(h[k])
+        M = R * hk + Bk.T @ S @ Bk
+        K[k] = np.linalg.solve(M, Bk.T @ S @ Ak)
+        G[k] = -np.linalg.solve(M, Bk.T @ s)
+        Acl = Ak - Bk @ K[k]
+        s = Acl.T @ s
+        S = Q * hk + Ak.T @ S @ Acl
+        S = 0.5 * (S + S.T)
+    return K, G
+
+
+def design_tracking(gp: GaitProblem, z, *, angle_rad: float = 0.01,
+                    velocity_rad_s: float = 0.1, torque_frac: float = 0.2,
+                    terminal_s: float = 0.1, palm_m: float = 0.002) -> Tracking:
+    """The gains of the module docstring. Bryson's weights: an error of ``angle_rad`` or
+    ``velocity_rad_s`` held for a second costs as much as a correction of ``torque_frac``
+    of each joint's limit held for a second; the terminal state cost is ``terminal_s``
+    seconds of it, and a palm miss of ``palm_m`` costs one unit."""
+    m, n = gp.model, gp.n
+    dtype = m.mass.dtype
+    points, q0, qd0, r, tc, cp, hold, (t, h, holding) = _parts(gp, z)
+    step = _step_fn(gp, cp, hold)
+    N = t.size
+    zero_u = jnp.zeros(n, dtype)
+
+    x0 = jnp.concatenate([q0, qd0])
+    ts, hs, hd = (jnp.asarray(a) for a in (t, h, holding))
+
+    def body(x, inp):
+        tk, hk, dk = inp
+        x1 = step(x, zero_u, tk, hk, dk)
+        return x1, x1
+
+    _, xs = jax.lax.scan(body, x0, (ts, hs, hd))
+    x_ref = jnp.concatenate([x0[None], xs])
+    jac = jax.vmap(jax.jacfwd(step, argnums=(0, 1)))
+    A, B = (np.asarray(a) for a in jac(x_ref[:-1], jnp.zeros((N, n), dtype), ts, hs, hd))
+    act = np.asarray(m.actuated, bool)
+    B = B[:, :, act]                                  # only the actuated joints move
+    lim = np.asarray(m.torque_limit, float)[act]
+    Q = np.diag(np.concatenate([np.full(n, angle_rad ** -2), np.full(n, velocity_rad_s ** -2)]))
+    R = np.diag((torque_frac * lim) ** -2.0)
+    i_c = gp.n_hold + gp.n_free                       # the gait's catch step
+    xc = np.asarray(x_ref[i_c])
+    Jp = np.asarray(jax.jacfwd(lambda x: palm(m, x[:n]))(jnp.asarray(xc)))  # (2, 2 n)
+    w = palm_m ** -2.0
+    K = np.zeros((N, act.sum(), 2 * n))
+    G = np.zeros((N, act.sum(), 2))
+    K[:i_c], G[:i_c] = riccati(A[:i_c], B[:i_c], Q, R, h[:i_c],
+                               terminal_s * Q + w * Jp.T @ Jp, -w * Jp.T)
+    K[i_c:] = K[i_c - 1]
+    return Tracking(K=K, G=G, t=np.concatenate([t, [t[-1] + h[-1]]]), h=h, hold=holding,
+                    x_ref=np.asarray(x_ref), i_catch=i_c,
+                    weights={"angle_rad": angle_rad, "velocity_rad_s": velocity_rad_s,
+                             "correction_of_torque_limit": torque_frac,
+                             "terminal_s": terminal_s, "palm_m": palm_m})
+
+
+def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
+    """A jitted ``swing(x, bar_shift) -> (x+, closest m, its time s, the largest applied
+    correction's share of a torque limit)``: one tracked swing from ``x = (q0, qd0, o)`` to the next
+    bar moved by ``bar_shift`` (2,) m (``x+`` meaningful when caught)."""
+    m, n = gp.model, gp.n
+    dtype = m.mass.dtype
+    points, q0, qd0, r, tc, cp, hold, _ = _parts(gp, z)
+    step = _step_fn(gp, cp, hold)
+    act = np.asarray(m.actuated, bool)
+    lim = jnp.asarray(np.asarray(m.torque_limit, float)[act], dtype)
+    ref_u = jax.vmap(lambda t: open_loop(t, q0, qd0, cp))(jnp.asarray(tr.t[:-1], dtype))
+    ref_u = ref_u[:, jnp.asarray(np.flatnonzero(act))]
+    K, G = jnp.asarray(tr.K, dtype), jnp.asarray(tr.G, dtype)
+    x_ref = jnp.asarray(tr.x_ref, dtype)
+    ts, hs, hd = (jnp.asarray(a) for a in (tr.t[:-1], tr.h, tr.hold))
+    idx = jnp.asarray(np.flatnonzero(act))
+    step_dir = jnp.asarray(gp.step, dtype)
+
+    def offset(k, x, e):
+        d = x - x_ref[k]
+        d = d.at[:n].set(wrap_into(d[:n], -jnp.pi, jnp.pi))
+        u = -K[k] @ d + G[k] @ e
+        total = jnp.clip(ref_u[k] + u, -lim, lim)     # the applied torque stays in limits
+        du = total - ref_u[k]
+        return jnp.zeros(n, dtype).at[idx].set(du), jnp.max(jnp.abs(du) / lim)
+
+    @jax.jit
+    def swing(x, shift):
+        o = x[2 * n:]
+        e = shift - o                                 # where the bar is vs the gait's
+        bar = step_dir + e
+        xs0 = x[:2 * n]
+
+        def body(c, inp):
+            k, tk, hk, dk = inp
+            du, share = offset(k, c, e)
+            x1 = step(c, du, tk, hk, dk)
+            return x1, (x1, du, share)
+
+        ks = jnp.arange(ts.size)
+        _, (xs, dus, shares) = jax.lax.scan(body, xs0, (ks, ts, hs, hd))
+        X = jnp.concatenate([xs0[None], xs])
+        d = jnp.linalg.norm(jax.vmap(lambda y: palm(m, y[:n]))(X) - bar, axis=1)
+        free = jnp.arange(X.shape[0]) >= gp.n_hold
+        j = jnp.argmin(jnp.where(free, d, jnp.inf))
+
+        def locate(k):
+            """The closest approach inside step k (du_k held): Newton on (p - bar) . v."""
+            def at(sub):
+                return step(X[k], dus[k], ts[k], sub, hd[k])
+
+            def g(sub):
+                y = at(sub)
+                return (palm(m, y[:n]) - bar) @ palm_velocity(m, y[:n], y[n:])
+
+            sub = 0.5 * hs[k]
+            for _ in range(6):
+                val, slope = jax.jvp(g, (sub,), (jnp.ones_like(sub),))
+                sub = jnp.clip(sub - val / slope, 0.0, hs[k])
+            y = at(sub)
+            return jnp.linalg.norm(palm(m, y[:n]) - bar), y, ts[k] + sub
+
+        ka = jnp.clip(j - 1, gp.n_hold, ts.size - 1)
+        kb = jnp.clip(j, gp.n_hold, ts.size - 1)
+        da, ya, ta = locate(ka)
+        db, yb, tb = locate(kb)
+        first = da <= db
+        dist, y, t_c = jnp.where(first, da, db), jnp.where(first, ya, yb), jnp.where(first, ta, tb)
+        k0 = jnp.where(first, ka, kb)
+        anchor, q1, qd1, _, _ = catch_state(m, y[:n], y[n:])
+        x1 = jnp.concatenate([q1, qd1, anchor - bar])
+        upto = ks < k0 + 1
+        return x1, dist, t_c, jnp.max(jnp.where(upto, shares, 0.0))
+
+    return swing
+
+
+def run_tracked(gp: GaitProblem, z, tr: Tracking, *, n_swings: int = 100,
+                velocity_noise: float = 0.0, bar_error: float = 0.0, seed: int = 0,
+                swing=None) -> dict:
+    """:func:`._feedback.run_closed_loop` with the tracking controller: the same kicks and
+    misplaced bars from the same seed, per swing the closest approach, caught, the largest
+    correction's share of a torque limit; stops at the first miss."""
+    swing = tracked_swing_fn(gp, z, tr) if swing is None else swing
+    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
+    n = gp.n
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
+    rows = []
+    for k in range(1, n_swings + 1):
+        shift = rng.uniform(-bar_error, bar_error, 2) if bar_error else np.zeros(2)
+        nxt, dist, T, share = swing(jnp.asarray(x), jnp.asarray(shift))
+        caught = bool(float(dist) < gp.grasp_radius)
+        rows.append({"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
+                     "caught": caught, "correction_of_limit": float(share)})
+        if not caught:
+            break
+        x = np.array(nxt)
+        if velocity_noise:
+            x[n:2 * n] += rng.normal(0.0, velocity_noise, n)
+    held = len(rows) == n_swings and rows[-1]["caught"]
+    return {"swings": rows, "held": held, "caught": sum(s["caught"] for s in rows),
+            "velocity_noise_rad_s": velocity_noise, "bar_error_m": bar_error, "seed": seed,
+            "largest_correction_of_limit": max((s["correction_of_limit"] for s in rows),
+                                               default=0.0)}
+
+
+def tracked_multipliers(gp: GaitProblem, z, swing) -> np.ndarray:
+    """Eigenvalues of the tracked return map's Jacobian at the gait (``jax.jacfwd`` of
+    ``swing``), by modulus, largest first."""
+    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
+    xs = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
+    J = jax.jacfwd(lambda x: swing(x, jnp.zeros(2, x.dtype))[0])(xs)
+    lam = np.linalg.eigvals(np.asarray(J))
+    return lam[np.argsort(-np.abs(lam))]
+
+
+def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
+                 bar_error: float = 0.02, seed: int = 0,
+                 basin_hi: tuple[float, float] = (1.0, 0.04), basin_iters: int = 6,
+                 progress=None) -> dict:
+    """Design the tracking controller (:func:`design_tracking`) and measure it as
+    ``_feedback.hold_gait`` measures the swing-to-swing one: closed-loop multipliers,
+    ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance by
+    bisection (``basin_iters`` halvings up to ``basin_hi`` = (rad/s, m)). JSON-ready
+    (``gait.json``'s ``"closed_loop"["tracking"]``)."""
+    from .._progress import meter
+
+    progress = meter(progress)
+    progress.phase("gait tracking: the swing's step maps linearised (jacfwd), Riccati "
+                   "recursion")
+    tr = design_tracking(gp, z)
+    swing = tracked_swing_fn(gp, z, tr)
+    lam = tracked_multipliers(gp, z, swing)
+    progress.phase(f"gait tracking: {n_swings} swings, disturbed and not")
+
+    def run(**kw):
+        return run_tracked(gp, z, tr, n_swings=n_swings, seed=seed, swing=swing, **kw)
+
+    disturbed = run(velocity_noise=velocity_noise, bar_error=bar_error)
+    nominal = run()
+    progress.phase("gait tracking: the basin of each disturbance (bisection)")
+    reach = {}
+    for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True):
+        if run(**{kind: hi})["held"]:
+            reach[kind] = hi
+            continue
+        lo, up = 0.0, hi
+        for _ in range(basin_iters):
+            mid = 0.5 * (lo + up)
+            lo, up = (mid, up) if run(**{kind: mid})["held"] else (lo, mid)
+        reach[kind] = lo
+    strip = lambda r: {k: v for k, v in r.items() if k != "swings"}  # noqa: E731
+    return {
+        "controller": "time-varying LQR along the swing, every RK4 step: tau_k = "
+                      "clip(P*(t_k) - K_k (x_k - x*_k) + G_k e)",
+        "weights": tr.weights, "steps": int(tr.K.shape[0]), "catch_step": tr.i_catch,
+        "gain_max": float(np.abs(tr.K).max()),
+        "closed_loop_abs": np.abs(lam).tolist(),
+        "closed_loop": [[float(x.real), float(x.imag)] for x in lam],
+        "n_swings": n_swings, "seed": seed,
+        "disturbed": strip(disturbed), "disturbed_swings": disturbed["swings"],
+        "undisturbed": strip(nominal),
+        "basin": {"velocity_noise_rad_s": reach["velocity_noise"],
+                  "bar_error_m": reach["bar_error"], "searched_up_to": list(basin_hi),
+                  "halvings": basin_iters, "n_swings": n_swings, "seed": seed},
+    }
