@@ -5,7 +5,10 @@
 * ``run_traverse`` — swing after swing (``_traverse``), its series and per-swing rows
   (``_run``); the run directory and resume are ``jaxbrach.runs.brachiate``;
 * ``find_gait`` — a periodic gait by least squares on the return map (``_gait``);
-* ``hold_gait`` — a swing-to-swing LQR that holds it, and its basin (``_feedback``).
+* ``hold_gait`` — a swing-to-swing LQR that holds it, and its basin (``_feedback``), and a
+  time-varying LQR along the swing (``_tracking``);
+* strategy ``adaptive`` — the tailored controller re-tuned before every swing for its bar
+  (``_adapt``).
 """
 
 from ._batch import traverse_tailored
