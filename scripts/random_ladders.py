@@ -44,8 +44,8 @@ def make(model: str, seed: int, cfg: Path, strategy: str) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", choices=MODELS, help="one model (default: both)")
-    ap.add_argument("--n", type=int, default=N_GOAL, help="ladders per model "
-                    "(default: %(default)s)")
+    ap.add_argument("--n", default=str(N_GOAL), help="ladders per model, or per model as "
+                    "MODEL=N,... (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="first seed (default: %(default)s)")
     ap.add_argument("--strategy", choices=("adaptive", "tailored"), default="adaptive",
                     help="every swing's control (ladder make --strategy; %(default)s)")
@@ -60,10 +60,15 @@ def main() -> int:
     ap.add_argument("--note", default="", help="a paragraph for the report (e.g. why N is "
                     "smaller than the goal's)")
     a = ap.parse_args()
-    if a.n < 1 or a.jobs < 1 or a.seed < 0:
-        ap.error("--n and --jobs must be >= 1, --seed >= 0")
     models = [a.model] if a.model else list(MODELS[::-1])
-    jobs = [(m, s) for m in models for s in range(a.seed, a.seed + a.n)]
+    try:
+        pairs = [x.split("=") for x in a.n.split(",")] if "=" in a.n else None
+        n = {m: int(v) for m, v in pairs} if pairs else dict.fromkeys(models, int(a.n))
+    except ValueError:
+        ap.error(f"--n: expected N or MODEL=N,... got {a.n!r}")
+    if set(n) != set(models) or min(n.values()) < 1 or a.jobs < 1 or a.seed < 0:
+        ap.error(f"--n (one per model: {models}) and --jobs must be >= 1, --seed >= 0")
+    jobs = [(m, s) for m in models for s in range(a.seed, a.seed + n[m])]
     for m, s in jobs:  # here, not in the pool: the command sets signal handlers
         if a.fresh or not (a.work / m / f"seed_{s}" / "result.json").exists():
             make(m, s, a.work / m / f"seed_{s}.toml", a.strategy)
@@ -74,7 +79,7 @@ def main() -> int:
     shown = ["--note", "TEXT"] if a.note else []  # the text is the report's own paragraph
     argv = [x for x in sys.argv[1:] if x != a.note and not x.startswith("--note")]
     command = "python " + shlex.join(["scripts/random_ladders.py", *argv, *shown])
-    md, table = random_ladders_report(results, a.work, command=command, n=a.n, seed=a.seed,
+    md, table = random_ladders_report(results, a.work, command=command, n=n, seed=a.seed,
                                       n_goal=N_GOAL, jobs=a.jobs, load0=load0, note=a.note,
                                       log=print)
     a.out.mkdir(parents=True, exist_ok=True)

@@ -319,11 +319,12 @@ def crossing_csv(rows: list[dict], bars: dict) -> str:
     return buf.getvalue()
 
 
-def random_ladders_report(results: list[dict], work: Path, *, command: str, n: int, seed: int,
+def random_ladders_report(results: list[dict], work: Path, *, command: str, n, seed: int,
                           n_goal: int, jobs: int, load0, note: str = "", log=None
                           ) -> tuple[str, str]:
     """``random.md`` and ``random.csv`` from :func:`cross_ladder`'s ``results`` (the ladders'
-    configs read from ``work``); a sample smaller than ``n_goal`` says so."""
+    configs read from ``work``); ``n`` ladders per model (an int, or a dict by model): a
+    sample smaller than ``n_goal`` says so."""
     import os
 
     from ..io import machine_lines
@@ -338,10 +339,12 @@ def random_ladders_report(results: list[dict], work: Path, *, command: str, n: i
                                strategy=data.get("plan", {}).get("strategy", "")))
         if r.get("stderr") and log is not None:
             log(f"{r['model']} seed {r['seed']}: exit {r['rc']}\n{r['stderr']}")
-    if n < n_goal:
-        note = (f"**A smaller sample: {n} ladders per model (seeds {seed}-{seed + n - 1}), "
-                f"not the {n_goal} the goal is measured over**; a goal is marked met only "
-                f"over {n_goal}. " + note).strip()
+    n = n if isinstance(n, dict) else {r["model"]: n for r in results}
+    small = [f"{k}: {v} ladders (seeds {seed}-{seed + v - 1})" for k, v in n.items()
+             if v < n_goal]
+    if small:
+        note = (f"**A smaller sample — {'; '.join(small)} — not the {n_goal} the goal is "
+                f"measured over**; a goal is marked met only over {n_goal}. " + note).strip()
     walls = [r["wall_s"] for r in results]
     machine = [*machine_lines(load0, os.getloadavg()),
                f"- traverses: {len(results)} ({sum(bool(r.get('earlier')) for r in results)}"
