@@ -178,23 +178,41 @@ def run_closed_loop(gp: GaitProblem, z, fb: Feedback | None, *, n_swings: int = 
     lim = np.asarray([float(gp.model.torque_limit[j]) for j in gp.joints])[:, None]
     xs = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
     xs_j = jnp.asarray(xs)
-    rng = np.random.default_rng(seed)
-    n = gp.n
-    x = xs.copy()
-    rows = []
-    for k in range(1, n_swings + 1):
+
+    def one(x, shift):
         dx = np.asarray(_deviation_jit(gp, jnp.asarray(x), xs_j))
-        shift = rng.uniform(-bar_error, bar_error, 2) if bar_error else np.zeros(2)
         corr = (np.zeros(shape) if fb is None else
                 -(fb.K @ dx + fb.K_bar @ shift).reshape(shape))
         p = np.clip(P + corr, -lim, lim)
         nxt, dist, T = _swing_jit(jnp.asarray(x), jnp.asarray(p), jnp.asarray(shift), r, tc,
                                   gp)
-        caught = bool(float(dist) < gp.grasp_radius)
-        rows.append({"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
-                     "caught": caught, "state_error": float(np.linalg.norm(dx[:2 * n])),
+        return nxt, {"closest_m": float(dist), "closest_time_s": float(T),
+                     "state_error": float(np.linalg.norm(dx[:2 * gp.n])),
                      "correction_of_limit": float(np.max(np.abs(p - P) / lim)),
-                     "clipped": bool(np.any(np.abs(P + corr) > lim))})
+                     "clipped": bool(np.any(np.abs(P + corr) > lim))}
+
+    out = disturbed_run(gp, xs, one, n_swings=n_swings, velocity_noise=velocity_noise,
+                        bar_error=bar_error, seed=seed)
+    return {**out, "clipped_swings": sum(s["clipped"] for s in out["swings"])}
+
+
+def disturbed_run(gp: GaitProblem, x0, one, *, n_swings: int, velocity_noise: float,
+                  bar_error: float, seed: int) -> dict:
+    """Swings ``x -> one(x, shift) = (x+, row)`` from ``x0`` until one misses (``row``'s
+    ``closest_m`` beyond the grasp radius): before every swing the next bar is moved by a
+    uniform ``shift`` in ``[-bar_error, bar_error]`` m (x and y), after every catch each
+    joint velocity gets a N(0, ``velocity_noise``^2) rad/s kick, from one seeded
+    generator. The rows, whether all ``n_swings`` were caught, and the largest
+    ``correction_of_limit``."""
+    rng = np.random.default_rng(seed)
+    n = gp.n
+    x = np.array(x0, float)
+    rows = []
+    for k in range(1, n_swings + 1):
+        shift = rng.uniform(-bar_error, bar_error, 2) if bar_error else np.zeros(2)
+        nxt, row = one(x, shift)
+        caught = bool(row["closest_m"] < gp.grasp_radius)
+        rows.append({"swing": k, **row, "caught": caught})
         if not caught:
             break
         x = np.array(nxt)  # a writable copy
@@ -204,8 +222,7 @@ def run_closed_loop(gp: GaitProblem, z, fb: Feedback | None, *, n_swings: int = 
     return {"swings": rows, "held": held, "caught": sum(s["caught"] for s in rows),
             "velocity_noise_rad_s": velocity_noise, "bar_error_m": bar_error, "seed": seed,
             "largest_correction_of_limit": max((s["correction_of_limit"] for s in rows),
-                                               default=0.0),
-            "clipped_swings": sum(s["clipped"] for s in rows)}
+                                               default=0.0)}
 
 
 def basin(gp: GaitProblem, z, fb: Feedback | None, kind: str, *, n_swings: int = 100,
@@ -287,5 +304,6 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
     }
 
 
-__all__ = ["Feedback", "Linearisation", "basin", "design_feedback", "dlqr", "hold_gait",
+__all__ = ["Feedback", "Linearisation", "basin", "design_feedback", "disturbed_run", "dlqr",
+           "hold_gait",
            "linearise", "run_closed_loop"]

@@ -37,6 +37,7 @@ import numpy as np
 from ..control import open_loop
 from ..dynamics import palm, palm_velocity
 from ..sim import simulate_steps
+from ._feedback import disturbed_run
 from ._gait import GaitProblem, _hold, gait_control_points
 from ._reroot import catch_state, wrap_into
 
@@ -249,26 +250,15 @@ def run_tracked(gp: GaitProblem, z, tr: Tracking, *, n_swings: int = 100,
     correction's share of a torque limit; stops at the first miss."""
     swing = tracked_swing_fn(gp, z, tr) if swing is None else swing
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
-    n = gp.n
-    rng = np.random.default_rng(seed)
-    x = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
-    rows = []
-    for k in range(1, n_swings + 1):
-        shift = rng.uniform(-bar_error, bar_error, 2) if bar_error else np.zeros(2)
+    x0 = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
+
+    def one(x, shift):
         nxt, dist, T, share = swing(jnp.asarray(x), jnp.asarray(shift))
-        caught = bool(float(dist) < gp.grasp_radius)
-        rows.append({"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
-                     "caught": caught, "correction_of_limit": float(share)})
-        if not caught:
-            break
-        x = np.array(nxt)
-        if velocity_noise:
-            x[n:2 * n] += rng.normal(0.0, velocity_noise, n)
-    held = len(rows) == n_swings and rows[-1]["caught"]
-    return {"swings": rows, "held": held, "caught": sum(s["caught"] for s in rows),
-            "velocity_noise_rad_s": velocity_noise, "bar_error_m": bar_error, "seed": seed,
-            "largest_correction_of_limit": max((s["correction_of_limit"] for s in rows),
-                                               default=0.0)}
+        return nxt, {"closest_m": float(dist), "closest_time_s": float(T),
+                     "correction_of_limit": float(share)}
+
+    return disturbed_run(gp, x0, one, n_swings=n_swings, velocity_noise=velocity_noise,
+                         bar_error=bar_error, seed=seed)
 
 
 def tracked_multipliers(gp: GaitProblem, z, swing) -> np.ndarray:
