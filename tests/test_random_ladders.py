@@ -101,7 +101,10 @@ def test_the_miss_is_read_from_the_reason():
 
 def test_the_report_marks_the_goal():
     bars = lib.random_bars(10, (1.0, 1.35), 0.1, 0)
-    ok = {"swings_caught": 9, "completed": True, "failed_swing": None, "why": ""}
+    acc = {"relative_to_peak_kinetic": 2e-4, "within_tolerance": True, "worst_swing": 4,
+           "tolerance": 1e-3}
+    ok = {"swings_caught": 9, "completed": True, "failed_swing": None, "why": "",
+          "integration": acc}
     miss = {"swings_caught": 2, "completed": False, "failed_swing": 3, "why":
             "0.100 m short of the bar, 0.020 m above it", "swings": [
                 {"swing": 3, "closest_m": 0.1}]}
@@ -113,3 +116,13 @@ def test_the_report_marks_the_goal():
     assert "1 (50 %)" in md and "≥ 95 %: not met" in md
     md = lib.crossing_report(rows[:1], {("three_link", 0): bars}, command="x", n_goal=2)
     assert "not measured (N = 1 < 2)" in md
+    # a crossing the step does not resolve (a swing's work-energy residual beyond its
+    # tolerance) is crossed, but does not count toward the goal
+    loose = {**ok, "integration": {**acc, "relative_to_peak_kinetic": 4e-3,
+                                   "within_tolerance": False}}
+    rows = [lib.ladder_row("three_link", s, bars, loose if s else ok, 30.0) for s in (0, 1)]
+    md = lib.crossing_report(rows, {("three_link", s): bars for s in (0, 1)}, command="x",
+                             n_goal=2)
+    line = next(x for x in md.splitlines() if x.startswith("| three_link |"))
+    assert "| 2 (100 %) | 1 (50 %) |" in line and "not met" in line
+    assert "0.004 (4) **> 0.001**" in md

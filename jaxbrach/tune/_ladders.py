@@ -171,6 +171,11 @@ def ladder_row(model: str, seed: int, bars: np.ndarray, summary: dict | None,
            "crossed": bool(s.get("completed", False)), "failed_swing": k or "",
            "gap_m": "", "step_m": "", "closest_m": "", "miss": "", "why": s.get("why", ""),
            "wall_s": round(float(wall_s), 1)}
+    acc = s.get("integration") or {}
+    row["residual"] = acc.get("relative_to_peak_kinetic", "")
+    row["residual_ok"] = bool(acc.get("within_tolerance", False))
+    row["residual_swing"] = acc.get("worst_swing", "")
+    row["tolerance"] = acc.get("tolerance", "")
     if summary is None:
         row["miss"], row["why"] = "no-run", "the traverse left no summary.json"
     elif k:
@@ -181,6 +186,13 @@ def ladder_row(model: str, seed: int, bars: np.ndarray, summary: dict | None,
             row["closest_m"] = round(float(sw["closest_m"]), 4)
         row["miss"] = miss_kind(row["why"])
     return row
+
+
+def _residual_cell(r: dict) -> str:
+    if r.get("residual", "") == "":
+        return "-"
+    flag = "" if r.get("residual_ok") else f" **> {r['tolerance']:g}**"
+    return f"{r['residual']:.2g} ({r['residual_swing']}){flag}"
 
 
 def _pct(a: int, n: int) -> str:
@@ -207,25 +219,31 @@ def crossing_report(rows: list[dict], bars: dict, *, command: str, n_goal: int,
              "before every swing for that swing's start and bar (release, downswing pump, "
              "alert angle and hold posture chosen by a batched cross-entropy search over "
              "whole rollouts at the same step, `jaxbrach.ladder._adapt`); the swing played "
-             "is the ordinary one, its grasp located between samples.", ""]
+             "is the ordinary one, its grasp located between samples. A crossing counts "
+             "toward the goal only when every swing's work-energy residual (the energy the "
+             "integrator gains or loses against the work done, relative to peak E_k, "
+             "`jaxbrach.experiments._accuracy`) is within its tolerance: a traverse the "
+             "step does not resolve is not a result.", ""]
     if note:
         lines += [note, ""]
     models = [m for m in MODELS[::-1] if any(r["model"] == m for r in rows)]
     summary = []
     for m in models:
         rs = [r for r in rows if r["model"] == m]
-        n, ok = len(rs), sum(r["crossed"] for r in rs)
+        n, crossed = len(rs), sum(r["crossed"] for r in rs)
+        ok = sum(r["crossed"] and r.get("residual_ok", False) for r in rs)
         (lo, hi), h = RANGES[m]
         caught = [r["caught"] for r in rs]
         met = "met" if n >= n_goal and ok / n >= GOAL else (
             "not met" if ok / n < GOAL else f"not measured (N = {n} < {n_goal})")
         strat = ", ".join(sorted({r.get("strategy") or "?" for r in rs}))
         summary.append([m, strat, f"{lo:.2f}-{hi:.2f}", f"±{h:.2f}", n,
-                        f"{ok} ({_pct(ok, n)})",
+                        f"{crossed} ({_pct(crossed, n)})", f"{ok} ({_pct(ok, n)})",
                         f"{np.mean(caught):.1f} of {rs[0]['swings']}", min(caught),
                         f"≥ {100 * GOAL:.0f} %: {met}"])
     lines += ["## Crossing rate", "",
               md_table(["model", "strategy", "gaps m", "heights m", "ladders", "crossed",
+                        "crossed within the integration tolerance",
                         "swings caught, mean", "fewest", "goal"], summary), ""]
     for m in models:
         rs = [r for r in rows if r["model"] == m]
@@ -262,10 +280,11 @@ def crossing_report(rows: list[dict], bars: dict, *, command: str, n_goal: int,
                   "no", r["failed_swing"] or "-", f"{r['gap_m']:.3f}" if r["gap_m"] != "" else "-",
                   f"{r['step_m']:+.3f}" if r["step_m"] != "" else "-",
                   f"{r['closest_m']:.3f}" if r["closest_m"] != "" else "-", r["miss"] or "-",
-                  f"{r['wall_s']:.0f}", r["why"] or "-"] for r in rs]
+                  _residual_cell(r), f"{r['wall_s']:.0f}", r["why"] or "-"] for r in rs]
         lines += [md_table(["seed", "swings caught", "crossed", "missed swing",
                             "its gap m", "its height change m", "closest approach m",
-                            "miss", "wall s", "why (summary.json)"], table), ""]
+                            "miss", "worst work-energy residual (swing)", "wall s",
+                            "why (summary.json)"], table), ""]
     if machine:
         lines += ["## Machine", "", *machine, ""]
     return "\n".join(lines)
