@@ -274,12 +274,13 @@ def tracked_multipliers(gp: GaitProblem, z, swing) -> np.ndarray:
 def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
                  bar_error: float = 0.02, seed: int = 0,
                  basin_hi: tuple[float, float] = (1.0, 0.04), basin_iters: int = 6,
-                 progress=None) -> dict:
+                 basin_doublings: int = 4, progress=None) -> dict:
     """Design the tracking controller (:func:`design_tracking`) and measure it as
     ``_feedback.hold_gait`` measures the swing-to-swing one: closed-loop multipliers,
-    ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance by
-    bisection (``basin_iters`` halvings up to ``basin_hi`` = (rad/s, m)). JSON-ready
-    (``gait.json``'s ``"closed_loop"["tracking"]``)."""
+    ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance: from
+    ``basin_hi`` = (rad/s, m) doubled while it still holds (up to ``basin_doublings``
+    times), then ``basin_iters`` halvings between the last held and the first lost.
+    JSON-ready (``gait.json``'s ``"closed_loop"["tracking"]``)."""
     from .._progress import meter
 
     progress = meter(progress)
@@ -296,12 +297,17 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
     disturbed = run(velocity_noise=velocity_noise, bar_error=bar_error)
     nominal = run()
     progress.phase("gait tracking: the basin of each disturbance (bisection)")
-    reach = {}
+    reach, tried = {}, {}
     for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True):
-        if run(**{kind: hi})["held"]:
-            reach[kind] = hi
-            continue
         lo, up = 0.0, hi
+        for _ in range(basin_doublings):   # held at up: the basin is wider, look further
+            if not run(**{kind: up})["held"]:
+                break
+            lo, up = up, 2.0 * up
+        else:
+            reach[kind], tried[kind] = lo, lo  # held everywhere it looked
+            continue
+        tried[kind] = up
         for _ in range(basin_iters):
             mid = 0.5 * (lo + up)
             lo, up = (mid, up) if run(**{kind: mid})["held"] else (lo, mid)
@@ -318,6 +324,7 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
         "disturbed": strip(disturbed), "disturbed_swings": disturbed["swings"],
         "undisturbed": strip(nominal),
         "basin": {"velocity_noise_rad_s": reach["velocity_noise"],
-                  "bar_error_m": reach["bar_error"], "searched_up_to": list(basin_hi),
+                  "bar_error_m": reach["bar_error"],
+                  "searched_up_to": [tried["velocity_noise"], tried["bar_error"]],
                   "halvings": basin_iters, "n_swings": n_swings, "seed": seed},
     }
