@@ -32,7 +32,7 @@ LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 FEEDBACK = ["--feedback", "--swings", "100"]  # closed around the gait, 100 swings disturbed
 GAITS = (("three_link_regular", "gait_three_link", FEEDBACK),
          ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
-                                                  *FEEDBACK]))
+                                                  *FEEDBACK, "--no-tracking"]))
 GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 
 

@@ -87,7 +87,7 @@ def cmd_gait(args) -> int:
 
             closed = hold_gait(res.problem, res.z, n_swings=args.swings,
                                velocity_noise=args.noise, bar_error=args.bar_error,
-                               progress=console)
+                               tracking=not args.no_tracking, progress=console)
     write_gait(out, cfg, res, source_swing=k, closed_loop=closed)
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
@@ -160,6 +160,9 @@ def register(sub) -> None:
                     "LQR corrects the torque at every step along the swing; each played "
                     "--swings times with --noise and --bar-error, and its basin measured "
                     "(exit 1 if neither holds)")
+    ga.add_argument("--no-tracking", action="store_true", help="with --feedback: only the "
+                    "swing-to-swing LQR (the time-varying LQR's multipliers, by forward mode "
+                    "through the whole tracked swing, need more than 23 GB on the 9-link)")
     ga.add_argument("--noise", type=float, default=0.1, metavar="RAD_S", help="with "
                     "--feedback: joint-velocity noise (standard deviation, rad/s) after every "
                     "catch (default: %(default)s)")
