@@ -1,6 +1,7 @@
 """Experiments of thesis Chapter 8: free swing (§8.1), tailored control (§8.2)."""
 
 from ._accuracy import (
+    ENERGY_TOLERANCE,
     TABLE_HEAD,
     TABLE_NOTE,
     accuracy_line,
@@ -35,7 +36,8 @@ from ._free_swing import (
 from ._metrics import energy_series, palm_distance_series, swing_features
 from ._report import TABLE_81, format_beyond, format_energy, joint_report, spin_note, table81_row
 
-__all__ = ["TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING", "TOLERANCES",
+__all__ = ["ENERGY_TOLERANCE", "TABLE_81", "TABLE_HEAD", "TABLE_NOTE", "THESIS_FREE_SWING",
+           "TOLERANCES",
            "ExperimentConfig", "FreeSwingConfig", "accuracy_line", "accuracy_warning",
            "convergence_measure", "energy_series", "experiment_control",
            "experiment_trajectory", "format_beyond", "format_energy", "half_step_check",

@@ -24,7 +24,12 @@ controller (θ nominal) swings at the bar after, and the nearer it gets (down to
 margin) the better — a swing is chosen for the swing it leaves, not only for its own
 catch; ties, and the last swing, go to the swing energy the catch leaves (kinetic plus
 potential about the new pivot: the more, the easier the next swing). A candidate that
-never gets there is ranked by its closest sampled approach. The chosen θ is played by the
+never gets there is ranked by its closest sampled approach. A candidate the step does not
+resolve is not a swing: its work-energy residual (``experiments._accuracy``: ``max |E(t) −
+E(0) − W(t)|`` up to the catch, over the peak kinetic energy) must stay within
+:data:`RESIDUAL_BOUND`, half the reports' tolerance, or it ranks with those that miss (an
+unresolved whip can look like the best catch, and the search would find it). The chosen θ
+is played by the
 ordinary swing path (the grasp located between samples, the catch applied), and recorded
 so a resumed traverse replays it.
 
@@ -44,6 +49,7 @@ import numpy as np
 from ..backend import program, value_key
 from ..control import TailoredParams, tailored_controller
 from ..dynamics import HoldingBar, energy, palm
+from ..experiments import ENERGY_TOLERANCE
 from ..model import Model
 from ..sim import simulate_steps
 from ._reroot import _catch_core, mirror_map, reroot
@@ -54,6 +60,8 @@ LEADING = (("release_scale", 0.6, 1.4), ("pump_scale", 0.5, 1.6), ("alert_shift"
 HOLD_RANGE = 0.6
 #: rows of TailoredParams (control._tailored.PHASES): HLD, SFD, SBD
 _HLD, _SFD, _SBD = 0, 1, 3
+#: largest work-energy residual / peak E_K a candidate swing may have (module docstring)
+RESIDUAL_BOUND = 0.5 * ENERGY_TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -116,7 +124,7 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps
 
     def closest_of(anchor, rear, target, q0, qd0, theta):
         """(closest sampled approach after the release (m), the first sample inside the
-        grasp radius, the trajectory) of one swing."""
+        grasp radius, the trajectory, the model) of one swing."""
         m = model.replace(anchor=anchor)
         h = None if hold is None else dataclasses.replace(hold, bar=rear)
         pp, hh = adapted(m, dataclasses.replace(p, target=target), h, theta)
@@ -125,24 +133,37 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps
                             controller=tailored_controller)
         d = jnp.linalg.norm(jax.vmap(lambda a: palm(m, a))(tr.q) - target, axis=1)
         d = jnp.where((t > pp.release) & (t < tr.failed_at), d, jnp.inf)
-        return jnp.min(d), jnp.argmax(d < radius), tr
+        return jnp.min(d), jnp.argmax(d < radius), tr, m
+
+    def residual(m, tr, i):
+        """Work-energy residual / peak E_K over the samples up to ``i``."""
+        ek, ep = jax.vmap(lambda q, qd: energy(m, q, qd))(tr.q, tr.qd)
+        upto = jnp.arange(n_steps + 1) <= i
+        r = jnp.max(jnp.where(upto, jnp.abs(ek + ep - ek[0] - ep[0] - tr.work), 0.0))
+        return r / jnp.maximum(jnp.max(jnp.where(upto, ek, 0.0)), 1e-12)
 
     nominal = jnp.asarray(nominal_theta(model), dtype)
 
     def one(theta, anchor, rear, target, q0, qd0, after):
-        closest, i, tr = closest_of(anchor, rear, target, q0, qd0, theta)
-        m = model.replace(anchor=anchor)
+        closest, i, tr, m = closest_of(anchor, rear, target, q0, qd0, theta)
+        reached = closest < margin * radius
+        rel = residual(m, tr, jnp.where(reached, i, n_steps))
         a2, q2, qd2, _, _ = _catch_core(m, rr, perm, model, tr.q[i], tr.qd[i])
         ek, ep = energy(model.replace(anchor=a2), q2, qd2)
         left = ek + ep - weight * a2[1]  # J, swing energy about the new pivot
-        ok = closest < margin * radius
+        resolved = rel <= RESIDUAL_BOUND
+        ok = reached & resolved
         s = -1e-3 * left
         if lookahead:  # how near the plan's own controller then gets to the bar after
             has_next = jnp.all(jnp.isfinite(after))
-            nxt, _, _ = closest_of(a2, anchor, jnp.where(has_next, after, target), q2, qd2,
-                                   nominal)
+            nxt, _, _, _ = closest_of(a2, anchor, jnp.where(has_next, after, target), q2,
+                                      qd2, nominal)
             s = s + jnp.where(has_next, 10.0 * jnp.maximum(nxt, margin * radius), 0.0)
-        return jnp.where(ok, s, 1e6 + closest), closest, jnp.where(ok, left, jnp.nan)
+        # not a catch: ranked by how far it stays, and 1 cm per bound the residual exceeds
+        miss = 1e6 + jnp.maximum(closest, margin * radius) + 1e-2 * jnp.where(
+            resolved, 0.0, rel / RESIDUAL_BOUND)
+        return (jnp.where(ok, s, jnp.where(jnp.isfinite(miss), miss, 1e9)), closest,
+                jnp.where(ok, left, jnp.nan), rel)
 
     return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, None, None)))
 
@@ -152,8 +173,9 @@ def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start:
                 index: int, after=None, progress=None) -> tuple[np.ndarray, dict]:
     """θ for one swing from ``start = (anchor, rear, q0, qd0)`` to ``target`` with
     ``after`` the bar beyond it (None: the last; module docstring) and what the search
-    found: ``{"theta": {name: value}, "closest_m", "swing_energy_J", "rollouts", "rounds",
-    "feasible"}`` (the last: some candidate reached the margin); ``progress(round,
+    found: ``{"theta": {name: value}, "closest_m", "swing_energy_J", "residual",
+    "rollouts", "rounds", "feasible"}`` (the last: some candidate reached the margin within
+    :data:`RESIDUAL_BOUND`); ``progress(round,
     closest_m, feasible)`` after every round."""
     dtype = model.mass.dtype
     zero = jnp.zeros(2, dtype)  # what varies per swing is an argument, not a constant
@@ -169,23 +191,24 @@ def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start:
     lo, hi = theta_bounds(model)
     rng = np.random.default_rng([spec.seed, index])
     mu, sd = nominal_theta(model), (hi - lo) / 4
-    best, best_s, best_c, best_e = mu.copy(), np.inf, np.inf, np.nan
+    best, best_s, best_c, best_e, best_r = mu.copy(), np.inf, np.inf, np.nan, np.nan
     n_elite = max(2, spec.batch // 8)
     rounds = 0
     while rounds < spec.rounds or (best_s >= 1e6 and rounds < spec.max_rounds):
         rounds += 1
         th = np.clip(mu + sd * rng.standard_normal((spec.batch, mu.size)), lo, hi)
         th[0] = best  # the best so far stays in the batch (round 1: the plan's own)
-        s, c, e = (np.asarray(x) for x in score(jnp.asarray(th, dtype), *args))
+        s, c, e, r = (np.asarray(x) for x in score(jnp.asarray(th, dtype), *args))
         i = int(np.argmin(s))
         if s[i] < best_s:
-            best, best_s, best_c, best_e = th[i].copy(), float(s[i]), float(c[i]), float(e[i])
+            best, best_s, best_c, best_e, best_r = (th[i].copy(), float(s[i]), float(c[i]),
+                                                    float(e[i]), float(r[i]))
         if progress is not None:
             progress(rounds, best_c, best_s < 1e6)
         elite = th[np.argsort(s)[:n_elite]]
         mu, sd = elite.mean(axis=0), elite.std(axis=0) + 1e-3 * (hi - lo)
     names = theta_names(model)
     return best, {"theta": dict(zip(names, best.tolist(), strict=True)),
-                  "closest_m": best_c, "swing_energy_J": best_e,
+                  "closest_m": best_c, "swing_energy_J": best_e, "residual": best_r,
                   "rollouts": spec.batch * rounds, "rounds": rounds,
                   "feasible": bool(best_s < 1e6)}
