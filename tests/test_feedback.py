@@ -35,3 +35,24 @@ def test_dlqr_says_when_it_cannot_settle():
     A, B = np.diag([1.5, 0.5]), np.array([[0.0], [1.0]])
     with pytest.raises(RuntimeError, match="did not settle"):
         dlqr(A, B, np.eye(2), np.eye(1), max_iter=2000)
+
+
+def test_bisect_basin_brackets_the_edge_and_looks_beyond_its_first_bound():
+    """The basin search: the edge of a held region found to within its halvings, from
+    below; a region wider than the first bound is followed out (doubling), and one held
+    everywhere tried says so (reach = searched bound)."""
+    from jaxbrach.ladder import bisect_basin
+
+    tried = []
+
+    def holds(v):
+        tried.append(v)
+        return v <= 0.3
+
+    reach, lost = bisect_basin(holds, 1.0, iters=6, expand=4)
+    assert lost == 1.0 and 0.3 - 1.0 / 2 ** 6 <= reach <= 0.3
+    assert len(tried) == 7  # the first bound, then six halvings
+    reach, lost = bisect_basin(lambda v: v <= 2.9, 1.0, iters=8, expand=4)
+    assert lost == 4.0 and 2.9 - 2.0 / 2 ** 8 <= reach <= 2.9
+    assert bisect_basin(lambda v: True, 1.0, iters=8, expand=3) == (4.0, 4.0)
+    assert bisect_basin(lambda v: False, 1.0, iters=3, expand=4) == (0.0, 1.0)

@@ -590,6 +590,7 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     from jaxbrach.ladder._tracking import (
         design_tracking,
         run_tracked,
+        tracked_jacobian,
         tracked_multipliers,
         tracked_swing_fn,
     )
@@ -601,7 +602,11 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     fdt = np.stack([(np.asarray(ft(x + h * e)) - np.asarray(ft(x - h * e))) / (2 * h)
                     for e in eye], axis=1)
     np.testing.assert_allclose(Jt, fdt, atol=1e-4, rtol=0)
-    assert np.abs(tracked_multipliers(gp, res.z, sw)).max() < 0.5
+    # the chain rule along the swing (what the 9-link uses: jacfwd through it does not
+    # fit in memory) is the same Jacobian
+    k0 = int(sw(x, jnp.zeros(2, x.dtype))[4])
+    np.testing.assert_allclose(tracked_jacobian(gp, res.z, trk, k0), Jt, atol=1e-8, rtol=0)
+    assert np.abs(tracked_multipliers(gp, res.z, trk, sw)).max() < 0.5
     both = run_tracked(gp, res.z, trk, n_swings=100, velocity_noise=0.1, bar_error=0.02,
                        swing=sw)
     assert both["held"] and both["caught"] == 100
@@ -621,6 +626,9 @@ def test_gait_that_does_not_converge_says_so_and_exits_1(tmp_path, capsys):
     assert g["converged"] is False and "multipliers" not in g and "open_loop" not in g
     md = (tmp_path / "gait.md").read_text().splitlines()
     assert "NOT CONVERGED" in md[0]
+    # it names the command that reproduces it, every option spelled
+    assert ("`jaxbrach gait three_link_regular --from-swing 5 --swings 20 --max-steps 1 "
+            "--points 12 --segment 0.1`" in md[2])
     assert not (tmp_path / "multipliers.png").exists()
 
 

@@ -13,7 +13,15 @@
 
 from ._batch import traverse_tailored
 from ._config import MAX_BARS, LadderConfig, SwingPlan, ladder_path, load_ladder
-from ._feedback import Feedback, design_feedback, dlqr, hold_gait, linearise, run_closed_loop
+from ._feedback import (
+    Feedback,
+    bisect_basin,
+    design_feedback,
+    dlqr,
+    hold_gait,
+    linearise,
+    run_closed_loop,
+)
 from ._gait import (
     GAIT_DT_S,
     TOLERANCE,
@@ -55,7 +63,8 @@ from ._traverse import (
 
 __all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "Feedback",
            "GaitProblem", "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult",
-           "Traverse", "angular_momentum", "catch", "catch_state", "design_feedback", "dlqr",
+           "Traverse", "angular_momentum", "bisect_basin", "catch", "catch_state",
+           "design_feedback", "dlqr",
            "find_gait", "finish_swing", "first_start", "gait_control_points", "gait_energy",
            "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
            "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",

@@ -225,24 +225,38 @@ def disturbed_run(gp: GaitProblem, x0, one, *, n_swings: int, velocity_noise: fl
                                                default=0.0)}
 
 
+def bisect_basin(holds, hi: float, *, iters: int = 6, expand: int = 4
+                 ) -> tuple[float, float]:
+    """The largest disturbance ``v >= 0`` with ``holds(v)``: ``hi`` doubled while it still
+    holds (up to ``expand`` bounds tried), then ``iters`` halvings between the last held
+    and the first lost. ``(reach, searched_up_to)``: the last held and the first lost (both
+    the last held if every bound tried held)."""
+    lo, up = 0.0, hi
+    for _ in range(expand):
+        if not holds(up):
+            break
+        lo, up = up, 2.0 * up
+    else:
+        return lo, lo
+    first_lost = up
+    for _ in range(iters):
+        mid = 0.5 * (lo + up)
+        lo, up = (mid, up) if holds(mid) else (lo, mid)
+    return lo, first_lost
+
+
 def basin(gp: GaitProblem, z, fb: Feedback | None, kind: str, *, n_swings: int = 100,
-          hi: float, iters: int = 8, seed: int = 0) -> float:
-    """The largest disturbance of ``kind`` ("velocity_noise" rad/s or "bar_error" m) in
-    ``[0, hi]`` that the controller still holds over ``n_swings`` swings (same seed), by
-    bisection; ``hi`` itself if it holds that."""
+          hi: float, iters: int = 6, expand: int = 4, seed: int = 0) -> tuple[float, float]:
+    """The largest disturbance of ``kind`` ("velocity_noise" rad/s or "bar_error" m) that
+    the swing-to-swing controller still holds over ``n_swings`` swings (same seed), by
+    :func:`bisect_basin` from ``hi``: ``(reach, searched_up_to)``."""
     if kind not in ("velocity_noise", "bar_error"):
         raise ValueError(f"kind: expected 'velocity_noise' or 'bar_error', got {kind!r}")
 
     def holds(v):
         return run_closed_loop(gp, z, fb, n_swings=n_swings, seed=seed, **{kind: v})["held"]
 
-    if holds(hi):
-        return hi
-    lo, up = 0.0, hi
-    for _ in range(iters):
-        mid = 0.5 * (lo + up)
-        lo, up = (mid, up) if holds(mid) else (lo, mid)
-    return lo
+    return bisect_basin(holds, hi, iters=iters, expand=expand)
 
 
 def _complex(lam) -> list[list[float]]:
@@ -271,7 +285,7 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
                              bar_error=bar_error, seed=seed)
     nominal = run_closed_loop(gp, z, fb, n_swings=n_swings, seed=seed)
     progress.phase("gait feedback: the basin of each disturbance (bisection)")
-    reach = {kind: basin(gp, z, fb, kind, n_swings=n_swings, hi=hi, seed=seed)
+    found = {kind: basin(gp, z, fb, kind, n_swings=n_swings, hi=hi, seed=seed)
              for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True)}
     tracked = None
     if tracking:
@@ -298,12 +312,12 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
         "disturbed_swings": closed["swings"],
         "open_loop_disturbed": {k: v for k, v in opened.items() if k != "swings"},
         "undisturbed": {k: v for k, v in nominal.items() if k != "swings"},
-        "basin": {"velocity_noise_rad_s": reach["velocity_noise"],
-                  "bar_error_m": reach["bar_error"], "searched_up_to": list(basin_hi),
-                  "n_swings": n_swings, "seed": seed},
+        "basin": {"velocity_noise_rad_s": found["velocity_noise"][0],
+                  "bar_error_m": found["bar_error"][0],
+                  "searched_up_to": [found["velocity_noise"][1], found["bar_error"][1]],
+                  "halvings": 6, "n_swings": n_swings, "seed": seed},
     }
 
 
-__all__ = ["Feedback", "Linearisation", "basin", "design_feedback", "disturbed_run", "dlqr",
-           "hold_gait",
-           "linearise", "run_closed_loop"]
+__all__ = ["Feedback", "Linearisation", "basin", "bisect_basin", "design_feedback",
+           "disturbed_run", "dlqr", "hold_gait", "linearise", "run_closed_loop"]

@@ -37,7 +37,7 @@ import numpy as np
 from ..control import open_loop
 from ..dynamics import palm, palm_velocity
 from ..sim import simulate_steps
-from ._feedback import disturbed_run
+from ._feedback import bisect_basin, disturbed_run
 from ._gait import GaitProblem, _hold, gait_control_points
 from ._reroot import catch_state, wrap_into
 
@@ -50,9 +50,11 @@ def _tracked(t, q, qd, params):
 
 @dataclass
 class Tracking:
-    """Gains along one swing: ``K`` (N, n, 2 n), ``G`` (N, n, 2) over the N steps of the
+    """Gains along one swing: ``K`` (N, a, 2 n), ``G`` (N, a, 2) over the N steps of the
     reference (``t`` (N + 1,) s, ``h`` (N,) s, ``hold`` (N,) bool: the hand-over part),
-    ``x_ref`` (N + 1, 2 n), ``i_catch`` the gait's catch step; ``weights`` as designed."""
+    ``x_ref`` (N + 1, 2 n), ``i_catch`` the gait's catch step; the step maps they come from,
+    ``A`` (N, 2 n, 2 n) and ``B`` (N, 2 n, a) (``a`` actuated joints); ``weights`` as
+    designed."""
 
     K: np.ndarray
     G: np.ndarray
@@ -62,6 +64,8 @@ class Tracking:
     x_ref: np.ndarray
     i_catch: int
     weights: dict
+    A: np.ndarray
+    B: np.ndarray
 
 
 def _parts(gp: GaitProblem, z):
@@ -162,84 +166,136 @@ def design_tracking(gp: GaitProblem, z, *, angle_rad: float = 0.01,
                     x_ref=np.asarray(x_ref), i_catch=i_c,
                     weights={"angle_rad": angle_rad, "velocity_rad_s": velocity_rad_s,
                              "correction_of_torque_limit": torque_frac,
-                             "terminal_s": terminal_s, "palm_m": palm_m})
+                             "terminal_s": terminal_s, "palm_m": palm_m}, A=A, B=B)
+
+
+class _Parts:
+    """What a tracked swing is built of (:func:`tracked_swing_fn`, :func:`tracked_jacobian`):
+    ``offset(k, x, e) -> (du (n,), share)`` the applied correction at step ``k`` (and its
+    mask: 1 where the torque is not clipped), ``step`` the RK4 step, ``locate(xk, duk, k,
+    bar)`` the closest approach inside step ``k``, ``finish(y, bar)`` the catch."""
+
+    def __init__(self, gp: GaitProblem, z, tr: Tracking):
+        m, n = gp.model, gp.n
+        self.gp, self.m, self.n = gp, m, n
+        dtype = self.dtype = m.mass.dtype
+        points, q0, qd0, r, tc, cp, hold, _ = _parts(gp, z)
+        self.q0, self.qd0 = q0, qd0
+        self.step = _step_fn(gp, cp, hold)
+        self.idx = jnp.asarray(np.flatnonzero(np.asarray(m.actuated, bool)))
+        self.lim = jnp.asarray(np.asarray(m.torque_limit, float)[np.asarray(self.idx)], dtype)
+        ref_u = jax.vmap(lambda t: open_loop(t, q0, qd0, cp))(jnp.asarray(tr.t[:-1], dtype))
+        self.ref_u = ref_u[:, self.idx]
+        self.K, self.G = jnp.asarray(tr.K, dtype), jnp.asarray(tr.G, dtype)
+        self.x_ref = jnp.asarray(tr.x_ref, dtype)
+        self.ts, self.hs, self.hd = (jnp.asarray(a) for a in (tr.t[:-1], tr.h, tr.hold))
+        self.step_dir = jnp.asarray(gp.step, dtype)
+
+    def offset(self, k, x, e):
+        n = self.n
+        d = x - self.x_ref[k]
+        d = d.at[:n].set(wrap_into(d[:n], -jnp.pi, jnp.pi))
+        u = -self.K[k] @ d + self.G[k] @ e
+        total = jnp.clip(self.ref_u[k] + u, -self.lim, self.lim)  # applied: inside limits
+        du = total - self.ref_u[k]
+        free = (jnp.abs(self.ref_u[k] + u) < self.lim).astype(self.dtype)
+        return (jnp.zeros(n, self.dtype).at[self.idx].set(du),
+                jnp.max(jnp.abs(du) / self.lim), free)
+
+    def locate(self, xk, duk, k, bar):
+        """The closest approach inside step k (``duk`` held): Newton on (p - bar) . v;
+        (distance m, state (2 n,), time s)."""
+        m, n = self.m, self.n
+
+        def at(sub):
+            return self.step(xk, duk, self.ts[k], sub, self.hd[k])
+
+        def g(sub):
+            y = at(sub)
+            return (palm(m, y[:n]) - bar) @ palm_velocity(m, y[:n], y[n:])
+
+        sub = 0.5 * self.hs[k]
+        for _ in range(6):
+            val, slope = jax.jvp(g, (sub,), (jnp.ones_like(sub),))
+            sub = jnp.clip(sub - val / slope, 0.0, self.hs[k])
+        y = at(sub)
+        return jnp.linalg.norm(palm(m, y[:n]) - bar), y, self.ts[k] + sub
+
+    def finish(self, y, bar):
+        anchor, q1, qd1, _, _ = catch_state(self.m, y[:self.n], y[self.n:])
+        return jnp.concatenate([q1, qd1, anchor - bar])
 
 
 def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
     """A jitted ``swing(x, bar_shift) -> (x+, closest m, its time s, the largest applied
-    correction's share of a torque limit)``: one tracked swing from ``x = (q0, qd0, o)`` to the next
-    bar moved by ``bar_shift`` (2,) m (``x+`` meaningful when caught)."""
-    m, n = gp.model, gp.n
-    dtype = m.mass.dtype
-    points, q0, qd0, r, tc, cp, hold, _ = _parts(gp, z)
-    step = _step_fn(gp, cp, hold)
-    act = np.asarray(m.actuated, bool)
-    lim = jnp.asarray(np.asarray(m.torque_limit, float)[act], dtype)
-    ref_u = jax.vmap(lambda t: open_loop(t, q0, qd0, cp))(jnp.asarray(tr.t[:-1], dtype))
-    ref_u = ref_u[:, jnp.asarray(np.flatnonzero(act))]
-    K, G = jnp.asarray(tr.K, dtype), jnp.asarray(tr.G, dtype)
-    x_ref = jnp.asarray(tr.x_ref, dtype)
-    ts, hs, hd = (jnp.asarray(a) for a in (tr.t[:-1], tr.h, tr.hold))
-    idx = jnp.asarray(np.flatnonzero(act))
-    step_dir = jnp.asarray(gp.step, dtype)
-
-    def offset(k, x, e):
-        d = x - x_ref[k]
-        d = d.at[:n].set(wrap_into(d[:n], -jnp.pi, jnp.pi))
-        u = -K[k] @ d + G[k] @ e
-        total = jnp.clip(ref_u[k] + u, -lim, lim)     # the applied torque stays in limits
-        du = total - ref_u[k]
-        return jnp.zeros(n, dtype).at[idx].set(du), jnp.max(jnp.abs(du) / lim)
+    correction's share of a torque limit, the step the catch is in)``: one tracked swing
+    from ``x = (q0, qd0, o)`` to the next bar moved by ``bar_shift`` (2,) m (``x+``
+    meaningful when caught)."""
+    P = _Parts(gp, z, tr)
+    n = P.n
 
     @jax.jit
     def swing(x, shift):
         o = x[2 * n:]
         e = shift - o                                 # where the bar is vs the gait's
-        bar = step_dir + e
+        bar = P.step_dir + e
         xs0 = x[:2 * n]
 
         def body(c, inp):
             k, tk, hk, dk = inp
-            du, share = offset(k, c, e)
-            x1 = step(c, du, tk, hk, dk)
+            du, share, _ = P.offset(k, c, e)
+            x1 = P.step(c, du, tk, hk, dk)
             return x1, (x1, du, share)
 
-        ks = jnp.arange(ts.size)
-        _, (xs, dus, shares) = jax.lax.scan(body, xs0, (ks, ts, hs, hd))
+        ks = jnp.arange(P.ts.size)
+        _, (xs, dus, shares) = jax.lax.scan(body, xs0, (ks, P.ts, P.hs, P.hd))
         X = jnp.concatenate([xs0[None], xs])
-        d = jnp.linalg.norm(jax.vmap(lambda y: palm(m, y[:n]))(X) - bar, axis=1)
+        d = jnp.linalg.norm(jax.vmap(lambda y: palm(P.m, y[:n]))(X) - bar, axis=1)
         free = jnp.arange(X.shape[0]) >= gp.n_hold
         j = jnp.argmin(jnp.where(free, d, jnp.inf))
-
-        def locate(k):
-            """The closest approach inside step k (du_k held): Newton on (p - bar) . v."""
-            def at(sub):
-                return step(X[k], dus[k], ts[k], sub, hd[k])
-
-            def g(sub):
-                y = at(sub)
-                return (palm(m, y[:n]) - bar) @ palm_velocity(m, y[:n], y[n:])
-
-            sub = 0.5 * hs[k]
-            for _ in range(6):
-                val, slope = jax.jvp(g, (sub,), (jnp.ones_like(sub),))
-                sub = jnp.clip(sub - val / slope, 0.0, hs[k])
-            y = at(sub)
-            return jnp.linalg.norm(palm(m, y[:n]) - bar), y, ts[k] + sub
-
-        ka = jnp.clip(j - 1, gp.n_hold, ts.size - 1)
-        kb = jnp.clip(j, gp.n_hold, ts.size - 1)
-        da, ya, ta = locate(ka)
-        db, yb, tb = locate(kb)
+        ka = jnp.clip(j - 1, gp.n_hold, P.ts.size - 1)
+        kb = jnp.clip(j, gp.n_hold, P.ts.size - 1)
+        da, ya, ta = P.locate(X[ka], dus[ka], ka, bar)
+        db, yb, tb = P.locate(X[kb], dus[kb], kb, bar)
         first = da <= db
         dist, y, t_c = jnp.where(first, da, db), jnp.where(first, ya, yb), jnp.where(first, ta, tb)
         k0 = jnp.where(first, ka, kb)
-        anchor, q1, qd1, _, _ = catch_state(m, y[:n], y[n:])
-        x1 = jnp.concatenate([q1, qd1, anchor - bar])
         upto = ks < k0 + 1
-        return x1, dist, t_c, jnp.max(jnp.where(upto, shares, 0.0))
+        return P.finish(y, bar), dist, t_c, jnp.max(jnp.where(upto, shares, 0.0)), k0
 
     return swing
+
+
+def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int) -> np.ndarray:
+    """(2 n + 2, 2 n + 2) Jacobian of the tracked return map at the gait, by the chain rule
+    along the swing instead of ``jax.jacfwd`` through it (whose tangents of the whole scan
+    do not fit in memory for the 9-link): with the step maps ``A_k``, ``B_k`` of the
+    reference (:attr:`Tracking.A`, ``B``; the gait's own swing is the reference) and the
+    correction's mask ``D_k`` (0 where the torque is clipped),
+    ``Phi_{k+1} = (A_k - B_k D_k K_k) Phi_k``, ``Psi_{k+1} = (A_k - B_k D_k K_k) Psi_k +
+    B_k D_k G_k`` carry the state's and the bar's (``e = -o``) tangents to the step ``k0``
+    the catch is in (``swing(...)[4]``); there the located catch is differentiated by
+    ``jax.jacfwd`` of that one step (Newton's location, the catch's impulse)."""
+    P = _Parts(gp, z, tr)
+    n = P.n
+    zero_e = jnp.zeros(2, P.dtype)
+    D = np.stack([np.asarray(P.offset(k, P.x_ref[k], zero_e)[2]) for k in range(k0)]) \
+        if k0 else np.zeros((0, P.idx.size))
+    Phi, Psi = np.eye(2 * n), np.zeros((2 * n, 2))
+    for k in range(k0):
+        BD = tr.B[k] * D[k]
+        Acl = tr.A[k] - BD @ tr.K[k]
+        Phi, Psi = Acl @ Phi, Acl @ Psi + BD @ tr.G[k]
+
+    def tail(xk, e):
+        du, _, _ = P.offset(k0, xk, e)
+        bar = P.step_dir + e
+        return P.finish(P.locate(xk, du, k0, bar)[1], bar)
+
+    Jx, Je = (np.asarray(a) for a in jax.jacfwd(tail, argnums=(0, 1))(P.x_ref[k0], zero_e))
+    dX = np.concatenate([Phi, -Psi], axis=1)          # d x_k0 / d (q0, qd0, o)
+    dE = np.concatenate([np.zeros((2, 2 * n)), -np.eye(2)], axis=1)  # e = -o
+    return Jx @ dX + Je @ dE
 
 
 def run_tracked(gp: GaitProblem, z, tr: Tracking, *, n_swings: int = 100,
@@ -253,7 +309,7 @@ def run_tracked(gp: GaitProblem, z, tr: Tracking, *, n_swings: int = 100,
     x0 = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
 
     def one(x, shift):
-        nxt, dist, T, share = swing(jnp.asarray(x), jnp.asarray(shift))
+        nxt, dist, T, share, _ = swing(jnp.asarray(x), jnp.asarray(shift))
         return nxt, {"closest_m": float(dist), "closest_time_s": float(T),
                      "correction_of_limit": float(share)}
 
@@ -261,13 +317,13 @@ def run_tracked(gp: GaitProblem, z, tr: Tracking, *, n_swings: int = 100,
                          bar_error=bar_error, seed=seed)
 
 
-def tracked_multipliers(gp: GaitProblem, z, swing) -> np.ndarray:
-    """Eigenvalues of the tracked return map's Jacobian at the gait (``jax.jacfwd`` of
-    ``swing``), by modulus, largest first."""
+def tracked_multipliers(gp: GaitProblem, z, tr: Tracking, swing) -> np.ndarray:
+    """Eigenvalues of the tracked return map's Jacobian at the gait
+    (:func:`tracked_jacobian`), by modulus, largest first."""
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
     xs = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
-    J = jax.jacfwd(lambda x: swing(x, jnp.zeros(2, x.dtype))[0])(xs)
-    lam = np.linalg.eigvals(np.asarray(J))
+    k0 = int(swing(xs, jnp.zeros(2, xs.dtype))[4])
+    lam = np.linalg.eigvals(tracked_jacobian(gp, z, tr, k0))
     return lam[np.argsort(-np.abs(lam))]
 
 
@@ -277,9 +333,9 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
                  basin_doublings: int = 4, progress=None) -> dict:
     """Design the tracking controller (:func:`design_tracking`) and measure it as
     ``_feedback.hold_gait`` measures the swing-to-swing one: closed-loop multipliers,
-    ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance: from
-    ``basin_hi`` = (rad/s, m) doubled while it still holds (up to ``basin_doublings``
-    times), then ``basin_iters`` halvings between the last held and the first lost.
+    ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance
+    (``_feedback.bisect_basin`` from ``basin_hi`` = (rad/s, m), ``basin_doublings`` bounds
+    tried, ``basin_iters`` halvings).
     JSON-ready (``gait.json``'s ``"closed_loop"["tracking"]``)."""
     from .._progress import meter
 
@@ -288,7 +344,7 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
                    "recursion")
     tr = design_tracking(gp, z)
     swing = tracked_swing_fn(gp, z, tr)
-    lam = tracked_multipliers(gp, z, swing)
+    lam = tracked_multipliers(gp, z, tr, swing)
     progress.phase(f"gait tracking: {n_swings} swings, disturbed and not")
 
     def run(**kw):
@@ -297,21 +353,9 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
     disturbed = run(velocity_noise=velocity_noise, bar_error=bar_error)
     nominal = run()
     progress.phase("gait tracking: the basin of each disturbance (bisection)")
-    reach, tried = {}, {}
-    for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True):
-        lo, up = 0.0, hi
-        for _ in range(basin_doublings):   # held at up: the basin is wider, look further
-            if not run(**{kind: up})["held"]:
-                break
-            lo, up = up, 2.0 * up
-        else:
-            reach[kind], tried[kind] = lo, lo  # held everywhere it looked
-            continue
-        tried[kind] = up
-        for _ in range(basin_iters):
-            mid = 0.5 * (lo + up)
-            lo, up = (mid, up) if run(**{kind: mid})["held"] else (lo, mid)
-        reach[kind] = lo
+    found = {kind: bisect_basin(lambda v, kind=kind: run(**{kind: v})["held"], hi,
+                                iters=basin_iters, expand=basin_doublings)
+             for kind, hi in zip(("velocity_noise", "bar_error"), basin_hi, strict=True)}
     strip = lambda r: {k: v for k, v in r.items() if k != "swings"}  # noqa: E731
     return {
         "controller": "time-varying LQR along the swing, every RK4 step: tau_k = "
@@ -323,8 +367,8 @@ def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: flo
         "n_swings": n_swings, "seed": seed,
         "disturbed": strip(disturbed), "disturbed_swings": disturbed["swings"],
         "undisturbed": strip(nominal),
-        "basin": {"velocity_noise_rad_s": reach["velocity_noise"],
-                  "bar_error_m": reach["bar_error"],
-                  "searched_up_to": [tried["velocity_noise"], tried["bar_error"]],
+        "basin": {"velocity_noise_rad_s": found["velocity_noise"][0],
+                  "bar_error_m": found["bar_error"][0],
+                  "searched_up_to": [found["velocity_noise"][1], found["bar_error"][1]],
                   "halvings": basin_iters, "n_swings": n_swings, "seed": seed},
     }

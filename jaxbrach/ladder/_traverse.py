@@ -384,14 +384,15 @@ def play_swing(cfg: LadderConfig, k: int, start: tuple, points, adapt=None) -> T
 def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: int = 1,
                  wall_time: float = 0.0, search: dict | None = None,
                  adapt=None) -> SwingResult:
-    """Play swing ``k``'s control (:func:`play_swing`; θ ``adapt`` of an adaptive swing),
-    locate its grasp, catch the bar."""
+    """Play swing ``k``'s control (as :func:`play_swing`; θ ``adapt`` of an adaptive
+    swing), locate its grasp, catch the bar."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
-    model, scene, _, _, controller, params, hold, _ = swing_control(cfg, k, start, points,
-                                                                    adapt)
+    model, scene, q0j, qd0j, controller, params, hold, n_steps = swing_control(
+        cfg, k, start, points, adapt)
     release = plan.release if hold is None else float(hold.release)
-    traj = play_swing(cfg, k, start, points, adapt)
+    traj = simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,  # = play_swing
+                    controller=controller, params=params, hold=hold)
     target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
     ctl = Control(controller, params, hold)
     event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())
