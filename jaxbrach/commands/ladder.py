@@ -88,7 +88,7 @@ def cmd_gait(args) -> int:
             closed = hold_gait(res.problem, res.z, n_swings=args.swings,
                                velocity_noise=args.noise, bar_error=args.bar_error,
                                tracking=not args.no_tracking, progress=console)
-    write_gait(out, cfg, res, source_swing=k, closed_loop=closed)
+    write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=_gait_command(args))
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
     r = res.residual
@@ -114,6 +114,22 @@ def cmd_gait(args) -> int:
         if not held:
             return 1
     return 0
+
+
+def _gait_command(args) -> str:
+    """The ``jaxbrach gait`` command line that reproduces this run (every option spelled)."""
+    import shlex
+
+    cmd = ["jaxbrach", "gait", args.config, "--from-swing", str(args.from_swing), "--swings",
+           str(args.swings), "--max-steps", str(args.max_steps), "--points", str(args.points),
+           "--segment", f"{args.segment:g}"]
+    cmd += [f"--{k.replace('_', '-')}={getattr(args, k):g}" for k in ("dt", "gait_dt")
+            if getattr(args, k) is not None]
+    cmd += ["--quick"] * args.quick
+    if args.feedback:
+        cmd += ["--feedback", "--noise", f"{args.noise:g}", "--bar-error",
+                f"{args.bar_error:g}"] + ["--no-tracking"] * args.no_tracking
+    return shlex.join(cmd)
 
 
 def register(sub) -> None:
@@ -161,8 +177,7 @@ def register(sub) -> None:
                     "--swings times with --noise and --bar-error, and its basin measured "
                     "(exit 1 if neither holds)")
     ga.add_argument("--no-tracking", action="store_true", help="with --feedback: only the "
-                    "swing-to-swing LQR (the time-varying LQR's multipliers, by forward mode "
-                    "through the whole tracked swing, need more than 23 GB on the 9-link)")
+                    "swing-to-swing LQR (skip the time-varying LQR along the swing)")
     ga.add_argument("--noise", type=float, default=0.1, metavar="RAD_S", help="with "
                     "--feedback: joint-velocity noise (standard deviation, rad/s) after every "
                     "catch (default: %(default)s)")
