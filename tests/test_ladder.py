@@ -611,6 +611,18 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
                        swing=sw)
     assert both["held"] and both["caught"] == 100
     assert run_tracked(gp, res.z, trk, n_swings=3, swing=sw)["swings"][0]["closest_m"] < 1e-8
+    # gaits over the spacing: the neighbour 5 cm wider, by continuation, is a gait of the
+    # wider ladder played in one shot (no shooting nodes), its palm at the farther bar
+    from jaxbrach.ladder import gait_family
+    from jaxbrach.ladder._family import at_gap
+    from jaxbrach.ladder._gait import _single_shot
+
+    base = float(gp.step[0])
+    (row,) = gait_family(gp, res.z, [base + 0.05], max_steps=40)
+    assert row["converged"] and row["gap_m"] == pytest.approx(base + 0.05)
+    shot = _single_shot(at_gap(gp, base + 0.05), np.asarray(row["z"]))
+    assert shot["catch_miss_m"] < 1e-8 and shot["state_norm"] < 1e-7
+    assert row["energy_lost_J"] > 0 and row["multipliers_abs"][0] == row["largest_multiplier"]
 
 
 @pytest.mark.slow  # ~1 min: the 3-link traverse to swing 5 and one solver step

@@ -63,6 +63,11 @@ def cmd_gait(args) -> int:
     if not 4 <= args.points <= 100:
         raise ConfigError("command line", "--points", "4..100 control points per joint",
                           args.points)
+    if args.family is not None:
+        lo, hi, count = args.family
+        if not (0.1 <= lo < hi <= 5.0 and count == int(count) and 2 <= count <= 50):
+            raise ConfigError("command line", "--family", "LO,HI,N: gaps 0.1 <= LO < HI <= 5 "
+                              "m and 2..50 gaits", ",".join(f"{v:g}" for v in args.family))
     for name, v, hi in (("--noise", args.noise, 10.0), ("--bar-error", args.bar_error, 0.2)):
         if not 0 <= v <= hi:
             raise ConfigError("command line", name, f"a disturbance in [0, {hi:g}]", v)
@@ -81,6 +86,15 @@ def cmd_gait(args) -> int:
         res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                         progress=console, n_points=args.points, segment_s=args.segment,
                         dt=args.gait_dt)
+        family = None
+        if args.family is not None and res.converged:
+            import numpy as np
+
+            from ..ladder import gait_family
+
+            family = gait_family(res.problem, res.z, np.linspace(*args.family[:2],
+                                                                  int(args.family[2])),
+                                 max_steps=args.max_steps, progress=console)
         closed = None
         if args.feedback and res.converged:
             from ..ladder import hold_gait
@@ -89,6 +103,14 @@ def cmd_gait(args) -> int:
                                velocity_noise=args.noise, bar_error=args.bar_error,
                                tracking=not args.no_tracking, progress=console)
     write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=_gait_command(args))
+    if family is not None:
+        from ..runs import write_gait_family
+
+        write_gait_family(out, cfg, family, base_gap=float(res.problem.step[0]),
+                          command=_gait_command(args))
+        ok = sum(r["converged"] for r in family)
+        print(f"gait family: {ok} of {len(family)} gaps converged "
+              f"({out / 'gait_family.md'})")
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
     r = res.residual
@@ -116,6 +138,17 @@ def cmd_gait(args) -> int:
     return 0
 
 
+def _floats3(text: str) -> tuple[float, float, float]:
+    import argparse
+
+    try:
+        lo, hi, n = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI,N (three numbers), got {text!r}"
+                                         ) from None
+    return lo, hi, n
+
+
 def _gait_command(args) -> str:
     """The ``jaxbrach gait`` command line that reproduces this run (every option spelled)."""
     import shlex
@@ -126,6 +159,8 @@ def _gait_command(args) -> str:
     cmd += [f"--{k.replace('_', '-')}={getattr(args, k):g}" for k in ("dt", "gait_dt")
             if getattr(args, k) is not None]
     cmd += ["--quick"] * args.quick
+    if args.family is not None:
+        cmd += ["--family", ",".join(f"{v:g}" for v in args.family)]
     if args.feedback:
         cmd += ["--feedback", "--noise", f"{args.noise:g}", "--bar-error",
                 f"{args.bar_error:g}"] + ["--no-tracking"] * args.no_tracking
@@ -184,4 +219,7 @@ def register(sub) -> None:
     ga.add_argument("--bar-error", type=float, default=0.02, metavar="M", help="with "
                     "--feedback: every bar misplaced by up to this much in x and y, m "
                     "(default: %(default)s)")
+    ga.add_argument("--family", type=_floats3, metavar="LO,HI,N", help="also N gaits over "
+                    "the gap from LO to HI m, by continuation from this one "
+                    "(gait_family.md, .json, .png)")
     ga.set_defaults(func=cmd_gait)

@@ -13,6 +13,7 @@
 
 from ._batch import traverse_tailored
 from ._config import MAX_BARS, LadderConfig, SwingPlan, ladder_path, load_ladder
+from ._family import gait_family
 from ._feedback import (
     Feedback,
     bisect_basin,
@@ -64,8 +65,8 @@ from ._traverse import (
 __all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "Feedback",
            "GaitProblem", "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult",
            "Traverse", "angular_momentum", "bisect_basin", "catch", "catch_state",
-           "design_feedback", "dlqr",
-           "find_gait", "finish_swing", "first_start", "gait_control_points", "gait_energy",
+           "design_feedback", "dlqr", "find_gait", "finish_swing", "first_start",
+           "gait_control_points", "gait_energy", "gait_family",
            "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
            "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
            "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_closed_loop",
