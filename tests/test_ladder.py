@@ -490,6 +490,33 @@ def _tiny_gait():
                        hold_kp=(3000.0, 3000.0), hold_kd=(15.0, 15.0), grasp_radius=0.04)
 
 
+@pytest.mark.slow  # ~1 min under load: two Jacobians compiled
+def test_gait_jacobian_by_blocks_is_jacfwds():
+    """The Levenberg-Marquardt step's Jacobian assembled segment by segment
+    (``_gait.residual_blocked``: each segment differentiated in its own node, the points,
+    the times and, while the old hand holds, node 0's angles) equals ``jax.jacfwd`` of the
+    plain residual, torque-limited points and the hold part included; its value is the
+    residual's."""
+    import dataclasses
+
+    from jaxbrach.ladder._gait import residual, residual_blocked
+
+    gp = dataclasses.replace(_tiny_gait(), torque_limit=(40.0, 40.0))
+    rng = np.random.default_rng(7)
+    points = jnp.asarray(rng.uniform(-20, 20, (2, 5)))
+    X = np.concatenate([np.tile([-0.9, 0.6, -1.8], (gp.nodes, 1)),
+                        rng.normal(0.0, 1.0, (gp.nodes, 3))], axis=1)
+    X[:, :3] += rng.normal(0.0, 0.1, (gp.nodes, 3))
+    z = gp.pack(points, jnp.asarray(X), 0.2, 0.8)
+    f = jax.jit(jax.jacfwd(lambda y: residual(y, gp)))
+    g = jax.jit(jax.jacfwd(lambda y: residual_blocked(y, gp)))
+    J = np.asarray(f(z))
+    assert np.abs(J).max() > 1.0 and np.count_nonzero(np.abs(J) > 1e-12) > 0.2 * J.size / 3
+    np.testing.assert_allclose(np.asarray(g(z)), J, atol=1e-11 * np.abs(J).max(), rtol=0)
+    np.testing.assert_array_equal(np.asarray(residual_blocked(z, gp)),
+                                  np.asarray(residual(z, gp)))
+
+
 @pytest.mark.slow
 def test_gait_segments_chain_into_the_single_shot():
     """Nodes placed on the single-shot rollout close every segment gap: the multiple-

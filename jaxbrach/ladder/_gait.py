@@ -192,14 +192,95 @@ def residual(z, gp: GaitProblem):
     """The scaled residual: catch miss (2, m), periodicity (2 n: rad, scaled rad/s) and the
     continuity of the segments ((nodes - 1) x 2 n)."""
     points, X, r, tc = gp.unpack_nodes(z)
+    return _outer(gp, _segment_ends(gp, points, X, r, tc), z)
+
+
+def _outer(gp: GaitProblem, E, z):
+    """The residual from the segment ends ``E`` (nodes, 2 n) and ``z`` (:func:`residual`)."""
+    _, X, _, _ = gp.unpack_nodes(z)
     m, n = gp.model, gp.n
-    E = _segment_ends(gp, points, X, r, tc)
     qT, qdT = E[-1, :n], E[-1, n:]
     d = palm(m, qT) - jnp.asarray(gp.step, qT.dtype)
     _, q1, qd1, _, _ = catch_state(m, qT, qdT)
     per = _state_gap(gp, jnp.concatenate([q1, qd1]), X[0])
     cont = _state_gap(gp, E[:-1], X[1:])
     return jnp.concatenate([d, per, jnp.ravel(cont)])
+
+
+def _segment_jacobian(gp: GaitProblem, z):
+    """``(E, dE/dz)``: the segment ends (nodes, 2 n) and their Jacobian (nodes, 2 n, Z) by
+    blocks. Segment ``i`` depends only on its own node, the control points, the release
+    and catch times and (in the hand-over part, through the held bar) node 0's angles, so
+    each is differentiated by ``jax.jacfwd`` in those entries of ``z`` alone (about a fifth
+    of them on the 9-link) instead of forward mode in all of ``z`` through every segment."""
+    J, n2 = len(gp.joints) * gp.n_points, 2 * gp.n
+    m_nodes = gp.nodes * n2
+    shared = np.concatenate([np.arange(J), [J + m_nodes, J + m_nodes + 1]])
+
+    def idx(i, hold):
+        own = J + i * n2 + np.arange(n2)
+        return np.concatenate([own, shared] + ([J + np.arange(gp.n)] if hold else []))
+
+    def end(i, hold, zi):
+        points, X, r, tc = gp.unpack_nodes(zi)
+        cp = gait_control_points(gp, points, tc)
+        t0 = node_times(gp, r, tc)[i]
+        dt = r / gp.n_hold if hold else (tc - r) / gp.n_free
+        tr = simulate_steps(gp.model, X[i, :gp.n], X[i, gp.n:], dt, cp,
+                            _hold(gp, X[0, :gp.n]) if hold else None, t0,
+                            n_steps=gp.steps_hold if hold else gp.steps_free,
+                            controller=open_loop)
+        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
+
+    def block(i, ix, hold):
+        def f(w):  # z with its entries ix moved to w (a repeated index: the same column)
+            return end(i, hold, z.at[ix].add(w - z[ix]))
+        w0 = z[ix]
+        return f(w0), jax.jacfwd(f)(w0)
+
+    out_E, out_J = [], []
+    for hold, nodes in ((True, range(gp.seg_hold)), (False, range(gp.seg_hold, gp.nodes))):
+        nodes = np.asarray(list(nodes))
+        if not nodes.size:
+            continue
+        ix = np.stack([idx(i, hold) for i in nodes])
+        E, Jb = jax.vmap(lambda i, x, h=hold: block(i, x, h))(jnp.asarray(nodes),
+                                                              jnp.asarray(ix))
+        dense = jnp.zeros((nodes.size, n2, z.size), z.dtype)
+        dense = jax.vmap(lambda d, j, x: d.at[:, x].set(j))(dense, Jb, jnp.asarray(ix))
+        out_E.append(E)
+        out_J.append(dense)
+    return jnp.concatenate(out_E), jnp.concatenate(out_J)
+
+
+@jax.custom_jvp
+def _fast_residual(z, gp_box):
+    return residual(z, gp_box.gp)
+
+
+@_fast_residual.defjvp
+def _fast_residual_jvp(primals, tangents):
+    z, gp_box = primals
+    dz, _ = tangents
+    gp = gp_box.gp
+    E, dE = _segment_jacobian(gp, z)
+    R = _outer(gp, E, z)
+    gE, gz = jax.jacfwd(lambda e, y: _outer(gp, e, y), argnums=(0, 1))(E, z)
+    JR = jnp.tensordot(gE, dE, axes=((1, 2), (0, 1))) + gz
+    return R, JR @ dz
+
+
+class _Box(eqx.Module):
+    """A gait problem passed through ``custom_jvp`` as a static leaf."""
+
+    gp: GaitProblem = eqx.field(static=True)
+
+
+def residual_blocked(z, gp: GaitProblem):
+    """:func:`residual`, whose derivative (any ``jvp``, hence ``jacfwd``) is assembled from
+    :func:`_segment_jacobian`'s blocks: the Levenberg-Marquardt step's Jacobian at a
+    fraction of the cost and memory (the same Jacobian: a test)."""
+    return _fast_residual(z, _Box(gp))
 
 
 def state_residual(z, gp: GaitProblem) -> dict:
@@ -337,8 +418,8 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
     progress = meter(progress)
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
-    def fn(y, _):
-        return residual(y, gp), None
+    def fn(y, _):  # its Jacobian assembled by blocks (the same as jacfwd's: a test)
+        return residual_blocked(y, gp), None
 
     z = jnp.asarray(z0)
     f_struct = jax.ShapeDtypeStruct(jax.eval_shape(lambda y: residual(y, gp), z).shape, z.dtype)
