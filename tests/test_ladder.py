@@ -186,6 +186,9 @@ def ladder_text():
     (("release_s = 0.1", "release_s = -1"), "plan.release_s"),
     (("duration_s = 1.8", "duration_s = 1e9"), "plan.duration_s"),
     (("[plan]", "[plan]\nspeed = 3"), "plan.speed"),
+    (("[plan]", "[gait]\nfrom_swing = 3\n[plan]"), "gait.from_swing"),  # 2 swings
+    (("[plan]", "[gait]\nsegment_s = 0\n[plan]"), "gait.segment_s"),
+    (("[plan]", "[gait]\nnodes = 4\n[plan]"), "gait.nodes"),
 ])
 def test_bad_ladder_configs_name_file_and_field(tmp_path, ladder_text, change, field):
     p = _write(tmp_path, ladder_text.replace(*change))

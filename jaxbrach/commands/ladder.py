@@ -55,6 +55,9 @@ def cmd_gait(args) -> int:
         from ..sim import RK4
 
         cfg = cfg.with_solver(RK4(dt))
+    for key in ("from_swing", "segment", "points"):  # unset: the ladder's [gait] table
+        if getattr(args, key) is None:
+            setattr(args, key, cfg.gait["segment_s" if key == "segment" else key])
     if not 1 <= args.from_swing <= cfg.n_swings:
         raise ConfigError("command line", "--from-swing", f"a swing in 1..{cfg.n_swings}",
                           args.from_swing)
@@ -190,15 +193,15 @@ def register(sub) -> None:
                         "multipliers and an open-loop run")
     ga.add_argument("config", help="regular ladder config (.toml) or a shipped name, e.g. "
                     "nine_link_regular")
-    ga.add_argument("--from-swing", type=int, default=5, help="start from this swing of the "
-                    "ladder's own traverse (default: %(default)s)")
+    ga.add_argument("--from-swing", type=int, help="start from this swing of the ladder's "
+                    "own traverse (default: the ladder's [gait] from_swing, else 5)")
     ga.add_argument("--swings", type=int, default=20, help="open-loop swings to play "
                     "(default: %(default)s)")
     ga.add_argument("--max-steps", type=int, default=200, help="Levenberg-Marquardt steps")
-    ga.add_argument("--points", type=int, default=12, help="control points per joint "
-                    "(default: %(default)s)")
-    ga.add_argument("--segment", type=positive_float, default=0.1, help="multiple-shooting "
-                    "segment length in s (default: %(default)s)")
+    ga.add_argument("--points", type=int, help="control points per joint (default: the "
+                    "ladder's [gait] points, else 12)")
+    ga.add_argument("--segment", type=positive_float, help="multiple-shooting segment length "
+                    "in s (default: the ladder's [gait] segment_s, else 0.1)")
     ga.add_argument("--quick", action="store_true", help="the traverse's quick budgets")
     ga.add_argument("--out", help="output directory (default: ./results/runs/gait_<name>)")
     ga.add_argument("--dt", type=float, metavar="S", help="RK4 step in s, instead of the "

@@ -41,6 +41,11 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     max_rounds = 2
     max_steps = 10
 
+    [gait]                 # defaults of `jaxbrach gait` on this ladder (shown)
+    from_swing = 5         # the gait starts from this swing of the ladder's own traverse
+    segment_s = 0.1        # multiple-shooting segment length, s
+    points = 12            # control points per joint
+
     [[swing]]
     index = 3              # 1-based: swing k goes from bars[k-1] to bars[k]
     strategy = "pfhc"      # any [plan] key
@@ -81,6 +86,8 @@ _PLAN_KEYS = {"strategy", "objective", "search", "controller", "init", "duration
               "max_rounds", "max_steps", "description", "adapt_batch", "adapt_rounds",
               "adapt_max_rounds", "adapt_margin", "adapt_seed", "adapt_lookahead"}
 MAX_BARS = 200
+#: defaults of the [gait] table (``jaxbrach gait``'s options)
+GAIT_DEFAULTS = {"from_swing": 5, "segment_s": 0.1, "points": 12}
 
 
 @dataclass(frozen=True)
@@ -132,6 +139,7 @@ class LadderConfig:
     plans: tuple[SwingPlan, ...]   # one per swing (len(bars) - 1)
     quick: dict
     raw: dict
+    gait: dict = dataclasses.field(default_factory=lambda: dict(GAIT_DEFAULTS))  # [gait]
 
     @property
     def n_swings(self) -> int:
@@ -248,7 +256,7 @@ def load_ladder(path: str | Path) -> LadderConfig:
     name (``"nine_link_regular"``)."""
     path = config_file(path, "ladders")
     t = read_toml(path)
-    t.check_keys({"ladder", "plan", "quick", "swing", "solver"})
+    t.check_keys({"ladder", "plan", "quick", "swing", "solver", "gait"})
     lt = t.table("ladder")
     if "dt_s" in lt:
         raise lt.error("dt_s", "the step in a [solver] table ([solver] method = \"rk4\", "
@@ -359,8 +367,15 @@ def load_ladder(path: str | Path) -> LadderConfig:
              "max_steps": qt.integer("max_steps", 10, lo=1)}
     if "max_moves" in qt:
         quick["max_moves"] = qt.integer("max_moves", lo=1)
+    gt = t.table("gait", {})
+    gt.check_keys(set(GAIT_DEFAULTS))
+    gait = {"from_swing": gt.integer("from_swing", GAIT_DEFAULTS["from_swing"], lo=1,
+                                     hi=n_sw if "from_swing" in gt else None),
+            "segment_s": gt.number("segment_s", GAIT_DEFAULTS["segment_s"], lo=0.01, hi=1.0,
+                                   unit="s"),
+            "points": gt.integer("points", GAIT_DEFAULTS["points"], lo=4, hi=100)}
     return LadderConfig(source=str(path), name=lt.string("name", path.stem),
                         description=lt.string("description", ""), model=model, scene=scene,
                         bars=bars, q0=q0, qd0=qd0, solver=solver, start_release=release,
                         start_hold=hold, start_ref=start_ref, plans=tuple(plans), quick=quick,
-                        raw=t.data)
+                        raw=t.data, gait=gait)
