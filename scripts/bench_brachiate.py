@@ -5,9 +5,7 @@ Each ladder runs as ``python -m jaxbrach brachiate <name> --out results/ladders/
 in its own process, so its wall time includes start-up and every compilation; the
 process's CPU time over its wall time (cpu/wall) says whether it had the machine's cores.
 The gaits run as ``python -m jaxbrach gait <ladder> --out results/ladders/gait_<model>``
-(arguments in ``GAITS``); each writes its own ``gait.md`` there.
-Writes ``results/ladders/bench.md`` with the machine, its load and one row per run, and
-the per-swing tables under it.
+(``GAITS``; the 9-link once more with its defaults alone, timed). Writes bench.md there.
 
 Usage::
 
@@ -20,6 +18,7 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,9 +29,9 @@ from jaxbrach.io import atomic_write_text, machine_lines, md_table, time_child  
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 # (ladder, folder, extra arguments of `jaxbrach gait`)
 FEEDBACK = ["--feedback", "--swings", "100"]  # closed around the gait, 100 swings disturbed
-GAITS = (("three_link_regular", "gait_three_link", FEEDBACK),
-         ("nine_link_regular", "gait_nine_link", ["--from-swing", "9", "--segment", "0.05",
-                                                  *FEEDBACK, "--no-tracking"]))
+GAITS = (("three_link_regular", "gait_three_link", [*FEEDBACK, "--family", "1.00,1.35,8"]),
+         ("nine_link_regular", "gait_nine_link", [*FEEDBACK, "--family", "0.90,1.25,8"]),
+         ("nine_link_regular", "", []))  # "": the defaults alone, timed (out: a scratch dir)
 GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 
 
@@ -75,8 +74,9 @@ def main() -> int:
     if not a.no_gait:
         for name, folder, extra in GAITS:
             print(f"gait {name} ...", flush=True)
-            r = timed(py + ["gait", name, "--out", str(out / folder), *extra])
-            r["name"] = f"gait {name}"
+            dest = out / folder if folder else Path(tempfile.mkdtemp()) / "gait"
+            r = timed(py + ["gait", name, "--out", str(dest), *extra])
+            r["name"] = f"gait {name}" + ("" if folder else " (its defaults alone)")
             gaits.append(r)
             print(f"  {r['wall_s']:.0f} s wall, rc {r['rc']}", flush=True)
     lines = ["# Ladders: every shipped ladder end to end", "",
@@ -92,13 +92,16 @@ def main() -> int:
         goal = "-"
         if r["name"].startswith("nine_link"):
             goal = "met" if r["wall_s"] < GOAL_S and s.get("completed") else "not met"
+        elif r["name"].endswith("(its defaults alone)"):  # converged (rc 0), < 2 min, < 2 GB
+            goal = "met" if (r["rc"], r["wall_s"] < 120, r["peak_rss_MB"] < 2048) == (
+                0, True, True) else "not met"
         caught = f"{s.get('swings_caught')} of {s.get('swings_planned')}" if s else "-"
         table.append([r["name"], caught, s.get("completed", "-"), f"{r['wall_s']:.0f}",
                       f"{r['cpu_wall']:.2f}", f"{r['peak_rss_MB']:.0f}",
                       " ".join(f"{x:.1f}" for x in r["load_start"]), goal])
     lines.append(md_table(["run", "swings caught", "completed", "wall s (compile included)",
                            "cpu/wall", "largest process so far, peak RSS MB", "load at start",
-                           "goal (9-link < 60 s cold)"], table))
+                           "goal (9-link < 60 s cold; its gait < 120 s, < 2 GB)"], table))
     for r in rows:
         t = out / r["name"] / "swings.md"
         if t.exists():
