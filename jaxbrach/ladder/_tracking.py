@@ -146,8 +146,20 @@ def design_tracking(gp: GaitProblem, z, *, angle_rad: float = 0.01,
 
     _, xs = jax.lax.scan(body, x0, (ts, hs, hd))
     x_ref = jnp.concatenate([x0[None], xs])
-    jac = jax.vmap(jax.jacfwd(step, argnums=(0, 1)))
-    A, B = (np.asarray(a) for a in jac(x_ref[:-1], jnp.zeros((N, n), dtype), ts, hs, hd))
+    # the step maps in chunks of steps: one batch of every step's tangents does not fit in
+    # memory on the 9-link
+    jac = jax.jit(jax.vmap(jax.jacfwd(step, argnums=(0, 1))))
+    chunk = 64
+    parts = []
+    for a in range(0, N, chunk):
+        sl = [jnp.asarray(v[a:a + chunk]) for v in (x_ref[:-1], ts, hs, hd)]
+        pad = chunk - sl[0].shape[0]               # one compiled shape: pad the last chunk
+        sl = [jnp.concatenate([v, jnp.repeat(v[-1:], pad, axis=0)]) if pad else v
+              for v in sl]
+        AB = jac(sl[0], jnp.zeros((chunk, n), dtype), *sl[1:])
+        parts.append([np.asarray(v)[:chunk - pad] for v in AB])
+    A = np.concatenate([p[0] for p in parts])
+    B = np.concatenate([p[1] for p in parts])
     act = np.asarray(m.actuated, bool)
     B = B[:, :, act]                                  # only the actuated joints move
     lim = np.asarray(m.torque_limit, float)[act]
