@@ -147,24 +147,32 @@ def _gait_plots(out, gp, res, points, q0, qd0, r, tc, closed_loop=None) -> None:
         sets += [(name, np.array([complex(a, b) for a, b in c["closed_loop"]]), mk, col)
                  for name, c, mk, col in pairs if c is not None]
     fig, axes = subplots(1, 2, figsize=(9, 4.5), layout="constrained")
+    ax = axes[0]  # every multiplier by modulus (log): any range stays readable
+    for name, v, mk, col in sets:
+        a = np.sort(np.abs(v))[::-1]
+        ax.semilogy(np.arange(1, a.size + 1), np.maximum(a, 1e-16), mk, color=col, ms=7,
+                    mew=1.5, label=name)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.axhline(0.5, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("multiplier, largest first")
+    ax.set_ylabel("|lambda|")
+    ax.grid(alpha=0.3)
+    ax.set_title("return-map multipliers by modulus", fontsize=9)
+    ax = axes[1]  # the complex plane near the unit circle
     th = np.linspace(0, 2 * np.pi, 200)
-    for ax, zoom in zip(axes, (False, True), strict=True):
-        ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
-        if zoom:
-            ax.plot(0.5 * np.cos(th), 0.5 * np.sin(th), "k:", lw=0.8, label="|lambda| = 0.5")
-        for name, v, mk, col in sets:
-            ax.plot(v.real, v.imag, mk, color=col, ms=7, mew=1.5,
-                    label=f"{name} (max {np.abs(v).max():.3g})")
-        ax.set_aspect("equal")
-        ax.set_xlabel("Re lambda")
-        ax.set_ylabel("Im lambda")
-        ax.grid(alpha=0.3)
-        if zoom:
-            ax.set_xlim(-1.3, 1.3)
-            ax.set_ylim(-1.3, 1.3)
-            ax.legend(fontsize=7, loc="upper left")
-    axes[0].set_title("return-map multipliers, all", fontsize=9)
-    axes[1].set_title("near the unit circle", fontsize=9)
+    ax.plot(np.cos(th), np.sin(th), "k-", lw=0.8)
+    ax.plot(0.5 * np.cos(th), 0.5 * np.sin(th), "k:", lw=0.8, label="|lambda| = 0.5")
+    for name, v, mk, col in sets:
+        ax.plot(v.real, v.imag, mk, color=col, ms=7, mew=1.5,
+                label=f"{name} (max {np.abs(v).max():.3g})")
+    ax.set_aspect("equal")
+    ax.set_xlabel("Re lambda")
+    ax.set_ylabel("Im lambda")
+    ax.grid(alpha=0.3)
+    ax.set_xlim(-1.3, 1.3)
+    ax.set_ylim(-1.3, 1.3)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title("near the unit circle", fontsize=9)
     save_figure(fig, out / "multipliers.png")
     _, _, a, b = swing_to(gp, points, q0, qd0, r, tc, tc)
     qs = np.concatenate([np.asarray(a.q), np.asarray(b.q)[1:]])
@@ -224,6 +232,8 @@ def _basin_line(b: dict) -> str:
     def one(v, edge, unit):
         where = (f"lost at {edge:g}" if edge > v else f"held at every bound tried, up to "
                  f"{edge:g}")
+        if v == 0 and "halvings" in b:  # not held at the search's finest step
+            return f"**below {edge / 2 ** b['halvings']:.3g} {unit}** ({where})"
         return f"**{v:.3g} {unit}** ({where})"
 
     halvings = f", {b['halvings']} halvings" if "halvings" in b else ""
