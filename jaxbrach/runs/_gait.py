@@ -234,13 +234,13 @@ def _basin_line(b: dict) -> str:
                  f"{edge:g}")
         if v == 0 and "halvings" in b:  # not held at the search's finest step
             return f"**below {edge / 2 ** b['halvings']:.3g} {unit}** ({where})"
-        return f"**{v:.3g} {unit}** ({where})"
+        return f"up to **{v:.3g} {unit}** ({where})"
 
     halvings = f", {b['halvings']} halvings" if "halvings" in b else ""
     v = one(b["velocity_noise_rad_s"], b["searched_up_to"][0], "rad/s")
     e = one(b["bar_error_m"], b["searched_up_to"][1], "m")
     return (f"Basin over {b['n_swings']} swings (seed {b['seed']}, bisection{halvings}): "
-            f"velocity noise up to {v}, bars misplaced by up to {e}.")
+            f"velocity noise {v}, bars misplaced by {e}.")
 
 
 def _tracking_lines(t: dict, n_swings: int) -> list[str]:
