@@ -187,6 +187,7 @@ def test_run_directory_stops_at_the_grasp_and_reports_its_accuracy(tmp_path):
     assert (tmp_path / "energy_distance.png").stat().st_size > 0
 
 
+@pytest.mark.slow  # ~20 s: a whole tailored run under the adaptive solver
 def test_run_directory_grasp_sample_carries_its_own_energies(tmp_path):
     """A controlled run's grasp is located between samples and its state appended to the
     series: each series gets its own value there (they were once appended in jit's sorted

@@ -60,6 +60,7 @@ def test_the_nominal_theta_is_the_plans_own_controller(tmp_path):
     assert float(p2.angle[0, act[0]]) == pytest.approx(float(p.angle[0, act[0]]) + 0.1)
 
 
+@pytest.mark.slow  # ~1 min: two adaptive swings searched end to end (the default suite's largest)
 def test_adaptive_swings_catch_where_the_tuned_controller_misses(tmp_path):
     from jaxbrach.runs._brachiate import load_checkpoint, write_checkpoint
 
