@@ -105,12 +105,13 @@ def cmd_gait(args) -> int:
             closed = hold_gait(res.problem, res.z, n_swings=args.swings,
                                velocity_noise=args.noise, bar_error=args.bar_error,
                                tracking=not args.no_tracking, progress=console)
-    write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=_gait_command(args))
+    command = _gait_command(args)
+    write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=command)
     if family is not None:
         from ..runs import write_gait_family
 
         write_gait_family(out, cfg, family, base_gap=float(res.problem.step[0]),
-                          command=_gait_command(args))
+                          command=command)
         ok = sum(r["converged"] for r in family)
         print(f"gait family: {ok} of {len(family)} gaps converged "
               f"({out / 'gait_family.md'})")

@@ -225,7 +225,11 @@ def disturbed_run(gp: GaitProblem, x0, one, *, n_swings: int, velocity_noise: fl
                                                default=0.0)}
 
 
-def bisect_basin(holds, hi: float, *, iters: int = 6, expand: int = 4
+#: halvings and bounds tried of every basin search (:func:`bisect_basin`)
+BASIN_HALVINGS, BASIN_BOUNDS = 6, 4
+
+
+def bisect_basin(holds, hi: float, *, iters: int = BASIN_HALVINGS, expand: int = BASIN_BOUNDS
                  ) -> tuple[float, float]:
     """The largest disturbance ``v >= 0`` with ``holds(v)``: ``hi`` doubled while it still
     holds (up to ``expand`` bounds tried), then ``iters`` halvings between the last held
@@ -246,7 +250,8 @@ def bisect_basin(holds, hi: float, *, iters: int = 6, expand: int = 4
 
 
 def basin(gp: GaitProblem, z, fb: Feedback | None, kind: str, *, n_swings: int = 100,
-          hi: float, iters: int = 6, expand: int = 4, seed: int = 0) -> tuple[float, float]:
+          hi: float, iters: int = BASIN_HALVINGS, expand: int = BASIN_BOUNDS,
+          seed: int = 0) -> tuple[float, float]:
     """The largest disturbance of ``kind`` ("velocity_noise" rad/s or "bar_error" m) that
     the swing-to-swing controller still holds over ``n_swings`` swings (same seed), by
     :func:`bisect_basin` from ``hi``: ``(reach, searched_up_to)``."""
@@ -315,7 +320,7 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
         "basin": {"velocity_noise_rad_s": found["velocity_noise"][0],
                   "bar_error_m": found["bar_error"][0],
                   "searched_up_to": [found["velocity_noise"][1], found["bar_error"][1]],
-                  "halvings": 6, "n_swings": n_swings, "seed": seed},
+                  "halvings": BASIN_HALVINGS, "n_swings": n_swings, "seed": seed},
     }
 
 

@@ -37,7 +37,7 @@ import numpy as np
 from ..control import open_loop
 from ..dynamics import palm, palm_velocity
 from ..sim import simulate_steps
-from ._feedback import bisect_basin, disturbed_run
+from ._feedback import BASIN_BOUNDS, BASIN_HALVINGS, bisect_basin, disturbed_run
 from ._gait import GaitProblem, _hold, gait_control_points
 from ._reroot import catch_state, wrap_into
 
@@ -189,10 +189,9 @@ class _Parts:
 
     def __init__(self, gp: GaitProblem, z, tr: Tracking):
         m, n = gp.model, gp.n
-        self.gp, self.m, self.n = gp, m, n
+        self.m, self.n = m, n
         dtype = self.dtype = m.mass.dtype
         points, q0, qd0, r, tc, cp, hold, _ = _parts(gp, z)
-        self.q0, self.qd0 = q0, qd0
         self.step = _step_fn(gp, cp, hold)
         self.idx = jnp.asarray(np.flatnonzero(np.asarray(m.actuated, bool)))
         self.lim = jnp.asarray(np.asarray(m.torque_limit, float)[np.asarray(self.idx)], dtype)
@@ -291,8 +290,8 @@ def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int) -> np.ndarray:
     P = _Parts(gp, z, tr)
     n = P.n
     zero_e = jnp.zeros(2, P.dtype)
-    D = np.stack([np.asarray(P.offset(k, P.x_ref[k], zero_e)[2]) for k in range(k0)]) \
-        if k0 else np.zeros((0, P.idx.size))
+    D = np.asarray(jax.vmap(lambda k, x: P.offset(k, x, zero_e)[2])(
+        jnp.arange(k0), P.x_ref[:k0]))                # (k0, a) the clip mask per step
     Phi, Psi = np.eye(2 * n), np.zeros((2 * n, 2))
     for k in range(k0):
         BD = tr.B[k] * D[k]
@@ -341,8 +340,9 @@ def tracked_multipliers(gp: GaitProblem, z, tr: Tracking, swing) -> np.ndarray:
 
 def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
                  bar_error: float = 0.02, seed: int = 0,
-                 basin_hi: tuple[float, float] = (1.0, 0.04), basin_iters: int = 6,
-                 basin_doublings: int = 4, progress=None) -> dict:
+                 basin_hi: tuple[float, float] = (1.0, 0.04),
+                 basin_iters: int = BASIN_HALVINGS, basin_doublings: int = BASIN_BOUNDS,
+                 progress=None) -> dict:
     """Design the tracking controller (:func:`design_tracking`) and measure it as
     ``_feedback.hold_gait`` measures the swing-to-swing one: closed-loop multipliers,
     ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance

@@ -375,8 +375,12 @@ def play_swing(cfg: LadderConfig, k: int, start: tuple, points, adapt=None) -> T
     """The rollout of swing ``k`` from ``start`` under its control: ``points`` (J, n) N m
     played open loop, or its plan's tailored control when ``points`` is None (θ ``adapt``
     applied if given)."""
-    model, _, q0j, qd0j, controller, params, hold, n_steps = swing_control(cfg, k, start,
-                                                                           points, adapt)
+    return _rollout(cfg, swing_control(cfg, k, start, points, adapt))
+
+
+def _rollout(cfg: LadderConfig, control: tuple) -> Trajectory:
+    """The rollout of one swing's :func:`swing_control` tuple."""
+    model, _, q0j, qd0j, controller, params, hold, n_steps = control
     return simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,
                     controller=controller, params=params, hold=hold)
 
@@ -388,11 +392,10 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     swing), locate its grasp, catch the bar."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
-    model, scene, q0j, qd0j, controller, params, hold, n_steps = swing_control(
-        cfg, k, start, points, adapt)
+    control = swing_control(cfg, k, start, points, adapt)
+    model, scene, _, _, controller, params, hold, _ = control
     release = plan.release if hold is None else float(hold.release)
-    traj = simulate(model, q0j, qd0j, solver=cfg.solver, n_steps=n_steps,  # = play_swing
-                    controller=controller, params=params, hold=hold)
+    traj = _rollout(cfg, control)
     target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
     ctl = Control(controller, params, hold)
     event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())

@@ -279,7 +279,8 @@ def _tracking_lines(t: dict, n_swings: int) -> list[str]:
 
 def write_gait_family(out, cfg, rows: list[dict], *, base_gap: float, command: str) -> None:
     """``gait_family.md``, ``gait_family.json`` and ``gait_family.png`` of
-    ``ladder.gait_family``'s rows (the ladder's own gait at ``base_gap`` m among them)."""
+    ``ladder.gait_family``'s rows, continued from the ladder's own gait at ``base_gap`` m
+    (reported in gait.md, not among the rows)."""
     from pathlib import Path
 
     from .._configs import display_path as _rel
