@@ -200,3 +200,33 @@ def test_chunks_hold_the_state_after_a_blow_up():
     assert 0 < t_fail < 0.25 and float(two.failed_at) == t_fail  # in the first chunk
     np.testing.assert_allclose(np.asarray(two.q), np.asarray(one.q), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(two.t), np.asarray(one.t), rtol=0, atol=1e-12)
+
+
+def test_looped_rk4_step_is_the_unrolled_one():
+    """``rk4_step_looped`` (the four stages one loop, the gait's step) is ``rk4_step`` to
+    rounding, with torques and the palm held; its tangents too (it is differentiated)."""
+    from jaxbrach.sim import rk4_step, rk4_step_looped, vector_field
+
+    cfg = CONFIGS["three_link"]
+    m = cfg.model
+    hold = jb.HoldingBar(bar=jnp.asarray([1.1, 0.05]), kp=jnp.asarray([3000.0, 3000.0]),
+                         kd=jnp.asarray([15.0, 15.0]), release=jnp.asarray(1e9))
+
+    def ctl(t, q, qd, params):
+        return params * jnp.sin(3.0 * t + jnp.arange(m.n))
+
+    f = vector_field(m, ctl, jnp.asarray([0.0, 8.0, -5.0]), hold)
+    q, qd = jnp.asarray(cfg.q0), jnp.asarray([0.4, -0.7, 1.1])
+
+    def both(x, looped):
+        if looped:
+            return jnp.concatenate(rk4_step_looped(f, 0.3, x[:3], x[3:], 0.01, True))
+        dq, dv, _, _ = rk4_step(f, 0.3, x[:3], x[3:], 0.01, True)
+        return jnp.concatenate([x[:3] + dq, x[3:] + dv])
+
+    x = jnp.concatenate([q, qd])
+    a, b = both(x, True), both(x, False)
+    assert np.abs(np.asarray(a - x)).max() > 1e-3          # the step moves the state
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-14)
+    Ja, Jb = (np.asarray(jax.jacfwd(lambda y, lp=lp: both(y, lp))(x)) for lp in (True, False))
+    np.testing.assert_allclose(Ja, Jb, rtol=0, atol=1e-12)

@@ -17,6 +17,7 @@ from ._integrate import (
            applied_torque,
            held_rk4_step,
            rk4_step,
+           rk4_step_looped,
            simulate,
            simulate_steps,
            vector_field,
@@ -30,5 +31,6 @@ __all__ = ["DEFAULT_DT", "RK4", "Adaptive", "Control", "Controller", "Phase", "S
            "Switched", "Trajectory", "applied_torque", "bisect_entry", "closest_approach",
            "cut_at_event", "first_crossing", "golden_min", "held_rk4_step", "holding_arm_angle",
            "locate_swing", "merge_stability", "phase_sequence", "read_sensors", "rk4_step",
+           "rk4_step_looped",
            "simulate", "simulate_steps", "solver_from_table", "stability", "stability_warning",
            "step_from_table", "swing_phase", "vector_field"]

@@ -123,6 +123,31 @@ def rk4_step(f, t, q, qd, dt, *args):
     return q1 - q, qd1 - qd, w1, tau
 
 
+#: classical RK4's tableau: stage offsets (of the step and of the previous stage's
+#: derivative) and weights
+_RK4_C = (0.0, 0.5, 0.5, 1.0)
+_RK4_B = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
+
+
+def rk4_step_looped(f, t, q, qd, dt, *args):
+    """(q1, qd1): one classical RK4 step as :func:`rk4_step`, its four stages one loop of
+    one evaluation of ``f`` (``lax.fori_loop``), so a program holds the dynamics once per
+    step instead of four times: a quarter of the compile, at a loop's small run-time
+    cost. The same step to rounding (its weighted sum is accumulated stage by stage)."""
+    c = jnp.asarray(_RK4_C, q.dtype)
+    b = jnp.asarray(_RK4_B, q.dtype)
+
+    def stage(i, carry):
+        kq, kv, aq, av = carry
+        h = c[i] * dt
+        kq, kv = f(t + h, q + h * kq, qd + h * kv, *args)[:2]
+        return kq, kv, aq + b[i] * kq, av + b[i] * kv
+
+    zq, zv = jnp.zeros_like(q), jnp.zeros_like(qd)
+    _, _, aq, av = jax.lax.fori_loop(0, 4, stage, (zq, zv, zq, zv))
+    return q + dt * aq, qd + dt * av
+
+
 def _finite_step(step_fn):
     """``step_fn(q, qd, w, m, t, dt) -> (q1, qd1, w1, tau, m1, n_sw, late)`` wrapped with the
     blow-up guard: from the first non-finite step on the state stays at the last finite one
