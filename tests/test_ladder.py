@@ -524,7 +524,7 @@ def test_gait_jacobian_by_blocks_is_jacfwds():
 def test_gait_segments_chain_into_the_single_shot():
     """Nodes placed on the single-shot rollout close every segment gap: the multiple-
     shooting residual's continuity part is the single shot's own, to rounding."""
-    from jaxbrach.ladder._gait import node_times, residual, swing_to
+    from jaxbrach.ladder._gait import node_times, residual, swing_path
 
     gp = _tiny_gait()
     rng = np.random.default_rng(4)
@@ -532,35 +532,30 @@ def test_gait_segments_chain_into_the_single_shot():
     q0 = jnp.asarray([-0.9, 0.6, -1.8])
     qd0 = jnp.asarray([0.3, -0.2, 0.5])
     r, tc = 0.2, 0.8
-    _, _, hold, free = swing_to(gp, points, q0, qd0, r, tc, tc)
-    ia = np.arange(gp.seg_hold) * gp.steps_hold
-    ib = np.arange(gp.seg_free) * gp.steps_free
-    X = np.concatenate([np.concatenate([np.asarray(hold.q)[ia], np.asarray(free.q)[ib]]),
-                        np.concatenate([np.asarray(hold.qd)[ia], np.asarray(free.qd)[ib]])],
-                       axis=1)
-    np.testing.assert_allclose(np.asarray(node_times(gp, r, tc)),
-                               np.concatenate([np.asarray(hold.t)[ia], np.asarray(free.t)[ib]]),
-                               atol=1e-12)
-    z = gp.pack(points, X, r, tc)
+    t, X = (np.asarray(a) for a in swing_path(gp, points, q0, qd0, r, tc, tc))
+    idx = np.concatenate([np.arange(gp.seg_hold) * gp.steps_hold,
+                          gp.n_hold + np.arange(gp.seg_free) * gp.steps_free])
+    np.testing.assert_allclose(np.asarray(node_times(gp, r, tc)), t[idx], atol=1e-12)
+    z = gp.pack(points, X[idx], r, tc)
     R = np.asarray(residual(z, gp))
     assert np.abs(R[2 + 2 * gp.n:]).max() < 1e-9
     # the catch-miss part is the single shot's palm at T_c minus the next bar
-    qT, _, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
-    np.testing.assert_allclose(R[:2], np.asarray(palm(gp.model, qT)) - gp.step, atol=1e-9)
+    np.testing.assert_allclose(R[:2], np.asarray(palm(gp.model, jnp.asarray(X[-1, :gp.n])))
+                               - gp.step, atol=1e-9)
 
 
 @pytest.mark.slow  # ~2 min: the 3-link traverse to swing 5, the gait solve, jacfwd and FD
 def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_path):
     """jaxbrach gait on the shipped 3-link ladder converges (every residual part under
     1e-10, ``"converged": true``) and its first open-loop swing is caught at the bar; the
-    return map's Jacobian by ``jax.jacfwd`` at the gait equals central finite differences
-    to 1e-4 (the catch is strictly inside the control points' interval, so the map is
-    differentiable there: at its end the clamped spline's torque has a kink)."""
+    return map's Jacobian (by ``jax.jacfwd`` and by the chain rule along the swing) at the
+    gait equals central finite differences to 1e-4 (the catch is strictly inside the
+    control points' interval, so the map is differentiable there: at its end the clamped
+    spline's torque has a kink)."""
     import dataclasses
 
-    from jaxbrach.ladder import run_traverse
+    from jaxbrach.ladder import find_gait, run_traverse
     from jaxbrach.ladder._config import ladder_path
-    from jaxbrach.ladder._gait import find_gait, return_map
     from jaxbrach.runs import write_gait
 
     cfg = load_ladder(ladder_path("three_link_regular"))
@@ -576,13 +571,30 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     points, q0, qd0, r, tc = res.unpacked()
     assert float(tc) + 1e-3 < float(tc) + gp.tail_s  # the catch inside the interval
     x = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
-    f = jax.jit(lambda y: return_map(y, points, r, tc, gp))
+    # the open-loop return map (the swing on its grid, zero gains): jacfwd through it is
+    # central differences, the chain rule along its step maps (what find_gait uses) is
+    # jacfwd, and the reported multipliers are the differences' eigenvalues
+    from jaxbrach.ladder._tracking import (
+        design_tracking,
+        open_loop_tracking,
+        run_tracked,
+        tracked_jacobian,
+        tracked_multipliers,
+        tracked_swing_fn,
+    )
+
+    zero2 = jnp.zeros(2, x.dtype)
+    ol = open_loop_tracking(gp, res.z, res.reference)
+    so = tracked_swing_fn(gp, res.z, ol)
+    f = lambda y: so(y, zero2)[0]  # noqa: E731
     J = np.asarray(jax.jacfwd(f)(x))
     h = 1e-6
     eye = np.eye(x.shape[0])
     fd = np.stack([(np.asarray(f(x + h * e)) - np.asarray(f(x - h * e))) / (2 * h)
                    for e in eye], axis=1)
     np.testing.assert_allclose(J, fd, atol=1e-4, rtol=0)
+    np.testing.assert_allclose(tracked_jacobian(gp, res.z, ol, int(so(x, zero2)[4])), J,
+                               atol=1e-8, rtol=0)
     lam = np.sort(np.abs(np.linalg.eigvals(fd)))[::-1]
     # the multipliers that matter (|lambda| > 0.01); the cluster near 0 (~1e-6) is
     # defective, so its eigenvalues move as (perturbation)^(1/3): 1e-3 for FD's 1e-9
@@ -617,15 +629,7 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     # along the swing (time-varying LQR): the tracked return map's Jacobian by jacfwd
     # equals central differences, its multipliers are inside 0.5, and it holds 100 swings
     # with both disturbances of the issue, its applied torques inside the limits
-    from jaxbrach.ladder._tracking import (
-        design_tracking,
-        run_tracked,
-        tracked_jacobian,
-        tracked_multipliers,
-        tracked_swing_fn,
-    )
-
-    trk = design_tracking(gp, res.z)
+    trk = design_tracking(gp, res.z, ref=res.reference)
     sw = tracked_swing_fn(gp, res.z, trk)
     ft = lambda y: sw(y, jnp.zeros(2, y.dtype))[0]  # noqa: E731
     Jt = np.asarray(jax.jacfwd(ft)(x))

@@ -104,7 +104,8 @@ def cmd_gait(args) -> int:
 
             closed = hold_gait(res.problem, res.z, n_swings=args.swings,
                                velocity_noise=args.noise, bar_error=args.bar_error,
-                               tracking=not args.no_tracking, progress=console)
+                               tracking=not args.no_tracking, ref=res.reference,
+                               progress=console)
     command = _gait_command(args)
     write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=command)
     if family is not None:

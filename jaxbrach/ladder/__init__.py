@@ -4,7 +4,8 @@
 * ``load_ladder`` — ``configs/ladders/*.toml`` (``_config``);
 * ``run_traverse`` — swing after swing (``_traverse``), its series and per-swing rows
   (``_run``); the run directory and resume are ``jaxbrach.runs.brachiate``;
-* ``find_gait`` — a periodic gait by least squares on the return map (``_gait``);
+* ``find_gait`` — a periodic gait by least squares on the return map (``_gait``), measured
+  (``_find``): multipliers and open loop from the swing's step maps (``_tracking``);
 * ``hold_gait`` — a swing-to-swing LQR that holds it, and its basin (``_feedback``), and a
   time-varying LQR along the swing (``_tracking``);
 * strategy ``adaptive`` — the tailored controller re-tuned before every swing for its bar
@@ -23,15 +24,15 @@ from ._feedback import (
     linearise,
     run_closed_loop,
 )
+from ._find import GaitResult, find_gait
 from ._gait import (
     GAIT_DT_S,
     TOLERANCE,
     GaitProblem,
-    GaitResult,
-    find_gait,
     gait_control_points,
     gait_energy,
     gp_dt,
+    swing_path,
     swing_to,
 )
 from ._plots import plot_traverse_energy, plot_traverse_strobe
@@ -70,5 +71,5 @@ __all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "
            "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
            "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
            "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_closed_loop",
-           "run_swing", "run_traverse", "swing_model", "swing_rows", "swing_to",
+           "run_swing", "run_traverse", "swing_model", "swing_path", "swing_rows", "swing_to",
            "traverse_accuracy", "traverse_series", "traverse_tailored", "world_segments"]

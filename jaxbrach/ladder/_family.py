@@ -8,9 +8,10 @@ target the solver misses is approached again through the midpoint from the last 
 gap (up to ``halvings`` times); past that the branch ends and says where.
 
 Per gait: whether it converged (every residual part below :data:`._gait.TOLERANCE`), the
-return map's multipliers (``jax.jacfwd``), the energy the catch removes — in a periodic
-gait also the net work the joints put in every swing — and the cost of transport
-``E_lost / (m g d)``; the bar height difference is kept (the family moves in the gap).
+return map's multipliers (from the swing's step maps, ``_tracking``), the energy the catch
+removes — in a periodic gait also the net work the joints put in every swing — and the
+cost of transport ``E_lost / (m g d)``; the bar height difference is kept (the family
+moves in the gap).
 """
 
 from __future__ import annotations
@@ -26,10 +27,10 @@ from ._gait import (
     GaitProblem,
     gait_energy,
     is_converged,
-    multipliers,
     solve_gait,
     state_residual,
 )
+from ._tracking import open_loop_gait
 
 
 def at_gap(gp: GaitProblem, gap: float) -> GaitProblem:
@@ -44,7 +45,7 @@ def _record(gp: GaitProblem, z, gap: float, steps: int, wall: float) -> dict:
            "residual": {k: float(v) for k, v in res.items()}}
     if ok:
         points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
-        lam = multipliers(gp, jnp.asarray(z))
+        lam, _ = open_loop_gait(gp, z, n_swings=0)
         e = gait_energy(gp, z)
         lost = e["kinetic_before_catch_J"] - e["kinetic_after_catch_J"]
         weight = float(jnp.sum(gp.model.mass) * gp.model.gravity)

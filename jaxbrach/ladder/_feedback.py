@@ -47,7 +47,7 @@ def _swing(x, points, bar_shift, r, tc, gp: GaitProblem):
     q0, qd0, o = x[:n], x[n:2 * n], x[2 * n:]
     bar = jnp.asarray(gp.step, x.dtype) + bar_shift - o      # the next bar from this pivot
     T = _closest_time(gp, points, q0, qd0, r, tc, bar)
-    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, T)
+    qT, qdT = swing_to(gp, points, q0, qd0, r, tc, T)
     anchor, q1, qd1, _, _ = catch_state(gp.model, qT, qdT)
     dist = jnp.linalg.norm(palm(gp.model, qT) - bar)
     return jnp.concatenate([q1, qd1, anchor - bar]), dist, T
@@ -270,12 +270,13 @@ def _complex(lam) -> list[list[float]]:
 
 def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
               bar_error: float = 0.02, seed: int = 0, basin_hi: tuple[float, float] = (
-                  1.0, 0.04), tracking: bool = True, progress=None) -> dict:
+                  1.0, 0.04), tracking: bool = True, ref=None, progress=None) -> dict:
     """Design the feedback (:func:`design_feedback`) and measure it: the closed-loop
     multipliers, ``n_swings`` swings with the given disturbances with and without it, and
     the basin of each disturbance (:func:`basin`, up to ``basin_hi`` = (rad/s, m)); with
     ``tracking``, the same for the time-varying LQR along the swing
-    (``_tracking.hold_tracked``, under ``"tracking"``). A JSON-ready record
+    (``_tracking.hold_tracked``, under ``"tracking"``; ``ref`` the gait's
+    ``_tracking.Reference`` if made already). A JSON-ready record
     (``gait.json``'s ``"closed_loop"``)."""
     from .._progress import meter
 
@@ -298,7 +299,7 @@ def hold_gait(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float 
 
         tracked = hold_tracked(gp, z, n_swings=n_swings, velocity_noise=velocity_noise,
                                bar_error=bar_error, seed=seed, basin_hi=basin_hi,
-                               progress=progress)
+                               ref=ref, progress=progress)
     return {
         **({"tracking": tracked} if tracked is not None else {}),
         "controller": "discrete LQR on the return map, once per swing: "

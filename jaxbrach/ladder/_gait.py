@@ -6,7 +6,8 @@ after bar. Its unknowns ``z``: the control points ``P`` (J, n) N m played open l
 ``(q0, qd0)`` (the state just after a catch, hanging from ``b_k`` with the old hand on
 ``b_{k-1}``), the release time ``r`` (s; the old hand holds its
 bar with the holding-bar force of eqs 4.8-4.9 until then) and the catch time ``T_c`` (s).
-One swing is two fixed-step RK4 runs, ``[0, r]`` holding and ``[r, T_c]`` free, with
+One swing is two fixed-step RK4 runs (:func:`gait_step`), ``[0, r]`` holding and
+``[r, T_c]`` free, with
 ``n_1`` and ``n_2`` steps of ``r / n_1`` and ``(T_c - r) / n_2`` s, so the state at the
 catch is a smooth function of ``r`` and ``T_c`` too. Its residual
 
@@ -15,21 +16,21 @@ catch is a smooth function of ``r`` and ``T_c`` too. Its residual
 
 with ``(q+, qd+)`` the state :func:`~jaxbrach.ladder.catch_state` hands over (the catch
 at the palm, re-rooted and mirrored), is driven to zero by Levenberg-Marquardt
-(``optimistix.LevenbergMarquardt``, Jacobians by forward-mode autodiff). The swing is
+(``optimistix.LevenbergMarquardt``, Jacobians by forward-mode autodiff, segment by
+segment: :func:`residual_blocked`). The swing is
 solved by multiple shooting: both parts are cut into segments of about 0.05-0.1 s whose
 start states are unknowns too, and the residual adds the gaps between consecutive
 segments. Played open loop from a guessed state the swing diverges within a fraction of
 a second (single shooting from the tailored run's transferred torques missed the bar by
 1.2-1.4 m and no Levenberg-Marquardt step was accepted); over one segment it does not.
 
-Stability. Played open loop, the gait's swing map is the *return map* ``x -> x+`` of the
-state ``x = (q0, qd0, o)`` with ``o`` the offset of the pivot from its bar (m): the palm
-catches the bar at its closest approach to the bar (the root of ``(p - b) . p' = 0`` near
-``T_c``, found by Newton's method, differentiable), ``o+`` is where it caught it. Its
-Jacobian at the gait (``jax.jacfwd``) has eigenvalues ``lambda``: all ``|lambda| < 1``
-means small errors die out swing by swing without feedback. :func:`run_open_loop` plays
-the gait over many swings from the found state, catching at the closest approach when it
-is inside the grasp radius, and reports where it falls off.
+Stability (:mod:`._find`, :mod:`._tracking`). Played open loop, the gait's swing map is
+the *return map* ``x -> x+`` of the state ``x = (q0, qd0, o)`` with ``o`` the offset of
+the pivot from its bar (m): the palm catches the bar at its closest approach to the bar
+(the root of ``(p - b) . p' = 0``, located inside its RK4 step), ``o+`` is where it caught
+it. Its Jacobian at the gait, by the chain rule along the swing's steps, has eigenvalues
+``lambda``: all ``|lambda| < 1`` means small errors die out swing by swing without
+feedback.
 
 A solve counts as a gait only when every part of the residual (catch miss, periodicity,
 segment gaps) is under :data:`TOLERANCE`; otherwise :func:`find_gait` reports the last
@@ -38,7 +39,6 @@ iterate as what it is, with no multipliers, open loop or half-step check.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import equinox as eqx
@@ -51,7 +51,7 @@ from .._progress import meter
 from ..control import ControlPoints, open_loop
 from ..dynamics import HoldingBar, energy, palm, palm_velocity
 from ..model import Model
-from ..sim import simulate_steps
+from ..sim import rk4_step_looped, vector_field
 from ._reroot import catch_state, wrap_into
 
 
@@ -137,24 +137,66 @@ def gait_control_points(gp: GaitProblem, points, t_catch) -> ControlPoints:
                          model_name=gp.model.name)
 
 
-def _hold(gp: GaitProblem, q0) -> HoldingBar:
+def _hold_at(gp: GaitProblem, bar) -> HoldingBar:
+    """The old hand's holding-bar force (eqs 4.8-4.9) on the bar at ``bar`` (2,) m, kept
+    for the whole run (each run of the swing ends its hand-over part itself)."""
     dtype = gp.model.mass.dtype
-    return HoldingBar(bar=palm(gp.model, q0), kp=jnp.asarray(gp.hold_kp, dtype),
+    return HoldingBar(bar=bar, kp=jnp.asarray(gp.hold_kp, dtype),
                       kd=jnp.asarray(gp.hold_kd, dtype), release=jnp.asarray(1e9, dtype))
 
 
-def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
-    """(q, qd, hold part, free part) at ``t_end`` (s) of the swing from ``(q0, qd0)`` in one
-    shot: the control points live on ``[0, t_catch + tail_s]``, the old hand holds its bar (where
-    its palm starts) until ``release``."""
+def _hold(gp: GaitProblem, q0) -> HoldingBar:
+    """:func:`_hold_at` the rear palm's place at the start ``q0``: it holds where it is."""
+    return _hold_at(gp, palm(gp.model, q0))
+
+
+def gait_step(gp: GaitProblem, params, x, t, h, holding, bar, controller=open_loop):
+    """(2 n,) the state ``x`` (q, qd) after one classical RK4 step of ``h`` s from ``t``
+    under ``controller`` with ``params`` (the gait's: :func:`open_loop` of its control
+    points), the old hand's holding force (eqs 4.8-4.9) on its bar at ``bar`` (2,) m
+    while ``holding`` (a traced bool). One step body for the hand-over and free parts, its
+    stages one loop (:func:`~jaxbrach.sim.rk4_step_looped`): the gait's programs hold the
+    dynamics once per step."""
+    m, n = gp.model, gp.n
+    f = vector_field(m, controller, params, _hold_at(gp, bar))
+    q1, qd1 = rk4_step_looped(f, t, x[:n], x[n:], h, holding)
+    return jnp.concatenate([q1, qd1])
+
+
+def swing_path(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
+    """``(t (N + 1,) s, X (N + 1, 2 n))``: the swing from ``(q0, qd0)`` in one shot to
+    ``t_end`` s, ``N = n_hold + n_free`` RK4 steps (:func:`gait_step`: ``release / n_hold``
+    s while the old hand holds its bar, where its palm starts, then ``(t_end - release) /
+    n_free``); the control points live on ``[0, t_catch + tail_s]``."""
     m = gp.model
     dtype = m.mass.dtype
     cp = gait_control_points(gp, points, t_catch)
-    a = simulate_steps(m, q0, qd0, release / gp.n_hold, cp, _hold(gp, q0), jnp.asarray(0.0, dtype),
-                  n_steps=gp.n_hold, controller=open_loop)
-    b = simulate_steps(m, a.q[-1], a.qd[-1], (t_end - release) / gp.n_free, cp, None, release,
-                  n_steps=gp.n_free, controller=open_loop)
-    return b.q[-1], b.qd[-1], a, b
+    k = jnp.arange(gp.n_hold + gp.n_free)
+    holding = k < gp.n_hold
+    ha, hb = release / gp.n_hold, (t_end - release) / gp.n_free
+    t = jnp.where(holding, ha * k, release + hb * (k - gp.n_hold)).astype(dtype)
+    h = jnp.where(holding, ha, hb).astype(dtype)
+    bar = palm(m, q0)
+
+    def body(x, inp):
+        tk, hk, dk = inp
+        x1 = gait_step(gp, cp, x, tk, hk, dk, bar)
+        return x1, x1
+
+    x0 = jnp.concatenate([q0, qd0])
+    _, xs = jax.lax.scan(body, x0, (t, h, holding))
+    return (jnp.concatenate([t, jnp.asarray(t_end, dtype)[None]]),
+            jnp.concatenate([x0[None], xs]))
+
+
+def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
+    """(q, qd) at ``t_end`` s of the swing from ``(q0, qd0)`` in one shot
+    (:func:`swing_path`)."""
+    x = swing_path(gp, points, q0, qd0, release, t_catch, t_end)[1][-1]
+    return x[:gp.n], x[gp.n:]
+
+
+_swing_to_jit = jax.jit(swing_to, static_argnums=0)  # one program per gait problem
 
 
 def node_times(gp: GaitProblem, release, t_catch):
@@ -164,22 +206,32 @@ def node_times(gp: GaitProblem, release, t_catch):
     return jnp.concatenate([ta, tb])
 
 
+def _segment_end(gp: GaitProblem, points, X, r, tc, i):
+    """(2 n,) the state at the end of segment ``i`` (a traced index) started from its node
+    ``X[i]``: every segment is one scan of ``max(steps_hold, steps_free)`` RK4 steps, the
+    ones beyond its own count of length 0 (the identity), and the old hand holds its bar
+    (where node 0's palm is) in the hand-over segments only, so all segments share one
+    compiled step (:func:`gait_step`)."""
+    m, n = gp.model, gp.n
+    dtype = m.mass.dtype
+    cp = gait_control_points(gp, points, tc)
+    holding = i < gp.seg_hold
+    t0 = node_times(gp, r, tc)[i]
+    dt = jnp.where(holding, r / gp.n_hold, (tc - r) / gp.n_free)
+    steps = jnp.where(holding, gp.steps_hold, gp.steps_free)
+    bar = palm(m, X[0, :n])
+
+    def body(x, k):
+        h = jnp.where(k < steps, dt, jnp.zeros((), dtype))
+        return gait_step(gp, cp, x, t0 + dt * k, h, holding, bar), None
+
+    k = jnp.arange(max(gp.steps_hold, gp.steps_free), dtype=dtype)
+    return jax.lax.scan(body, X[i], k)[0]
+
+
 def _segment_ends(gp: GaitProblem, points, X, r, tc):
     """(nodes, 2 n) the state at the end of every segment started from its node."""
-    m, n = gp.model, gp.n
-    cp = gait_control_points(gp, points, tc)
-    hold = _hold(gp, X[0, :n])
-    t0 = node_times(gp, r, tc)
-
-    def run(x, t, dt, h, steps):
-        tr = simulate_steps(m, x[:n], x[n:], dt, cp, h, t, n_steps=steps, controller=open_loop)
-        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
-
-    ha = gp.seg_hold
-    ea = jax.vmap(lambda x, t: run(x, t, r / gp.n_hold, hold, gp.steps_hold))(X[:ha], t0[:ha])
-    eb = jax.vmap(lambda x, t: run(x, t, (tc - r) / gp.n_free, None, gp.steps_free))(
-        X[ha:], t0[ha:])
-    return jnp.concatenate([ea, eb])
+    return jax.vmap(lambda i: _segment_end(gp, points, X, r, tc, i))(jnp.arange(gp.nodes))
 
 
 def _state_gap(gp, a, b):
@@ -210,47 +262,27 @@ def _outer(gp: GaitProblem, E, z):
 def _segment_jacobian(gp: GaitProblem, z):
     """``(E, dE/dz)``: the segment ends (nodes, 2 n) and their Jacobian (nodes, 2 n, Z) by
     blocks. Segment ``i`` depends only on its own node, the control points, the release
-    and catch times and (in the hand-over part, through the held bar) node 0's angles, so
-    each is differentiated by ``jax.jacfwd`` in those entries of ``z`` alone (about a fifth
-    of them on the 9-link) instead of forward mode in all of ``z`` through every segment."""
+    and catch times and (through the held bar) node 0's angles, so each is differentiated
+    by ``jax.jacfwd`` in those entries of ``z`` alone (about a fifth of them on the 9-link)
+    instead of forward mode in all of ``z`` through every segment; one vmapped scan for
+    all segments (:func:`_segment_end`), its end and tangents in one pass."""
     J, n2 = len(gp.joints) * gp.n_points, 2 * gp.n
     m_nodes = gp.nodes * n2
-    shared = np.concatenate([np.arange(J), [J + m_nodes, J + m_nodes + 1]])
+    shared = np.concatenate([np.arange(J), [J + m_nodes, J + m_nodes + 1], J + np.arange(gp.n)])
+    ix = np.stack([np.concatenate([J + i * n2 + np.arange(n2), shared])
+                   for i in range(gp.nodes)])
 
-    def idx(i, hold):
-        own = J + i * n2 + np.arange(n2)
-        return np.concatenate([own, shared] + ([J + np.arange(gp.n)] if hold else []))
-
-    def end(i, hold, zi):
-        points, X, r, tc = gp.unpack_nodes(zi)
-        cp = gait_control_points(gp, points, tc)
-        t0 = node_times(gp, r, tc)[i]
-        dt = r / gp.n_hold if hold else (tc - r) / gp.n_free
-        tr = simulate_steps(gp.model, X[i, :gp.n], X[i, gp.n:], dt, cp,
-                            _hold(gp, X[0, :gp.n]) if hold else None, t0,
-                            n_steps=gp.steps_hold if hold else gp.steps_free,
-                            controller=open_loop)
-        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
-
-    def block(i, ix, hold):
+    def block(i, ix):
         def f(w):  # z with its entries ix moved to w (a repeated index: the same column)
-            return end(i, hold, z.at[ix].add(w - z[ix]))
-        w0 = z[ix]
-        return f(w0), jax.jacfwd(f)(w0)
+            points, X, r, tc = gp.unpack_nodes(z.at[ix].add(w - z[ix]))
+            e = _segment_end(gp, points, X, r, tc, i)
+            return e, e
+        return jax.jacfwd(f, has_aux=True)(z[ix])
 
-    out_E, out_J = [], []
-    for hold, nodes in ((True, range(gp.seg_hold)), (False, range(gp.seg_hold, gp.nodes))):
-        nodes = np.asarray(list(nodes))
-        if not nodes.size:
-            continue
-        ix = np.stack([idx(i, hold) for i in nodes])
-        E, Jb = jax.vmap(lambda i, x, h=hold: block(i, x, h))(jnp.asarray(nodes),
-                                                              jnp.asarray(ix))
-        dense = jnp.zeros((nodes.size, n2, z.size), z.dtype)
-        dense = jax.vmap(lambda d, j, x: d.at[:, x].set(j))(dense, Jb, jnp.asarray(ix))
-        out_E.append(E)
-        out_J.append(dense)
-    return jnp.concatenate(out_E), jnp.concatenate(out_J)
+    Jb, E = jax.vmap(block)(jnp.arange(gp.nodes), jnp.asarray(ix))
+    dense = jnp.zeros((gp.nodes, n2, z.size), z.dtype)
+    dense = jax.vmap(lambda d, j, x: d.at[:, x].set(j))(dense, Jb, jnp.asarray(ix))
+    return E, dense
 
 
 @jax.custom_jvp
@@ -306,7 +338,7 @@ def _closest_time(gp, points, q0, qd0, r, tc, bar, iters: int = 4):
     m = gp.model
 
     def g(T):
-        q, qd, _, _ = swing_to(gp, points, q0, qd0, r, tc, T)
+        q, qd = swing_to(gp, points, q0, qd0, r, tc, T)
         return (palm(m, q) - bar) @ palm_velocity(m, q, qd)
 
     T = tc
@@ -314,63 +346,6 @@ def _closest_time(gp, points, q0, qd0, r, tc, bar, iters: int = 4):
         val, slope = jax.jvp(g, (T,), (jnp.ones_like(T),))
         T = T - val / slope
     return T
-
-
-def return_map(x, points, r, tc, gp: GaitProblem):
-    """``x = (q0, qd0, o)`` -> the next swing's ``x+`` playing the gait open loop."""
-    n = gp.n
-    q0, qd0, o = x[:n], x[n:2 * n], x[2 * n:]
-    m = gp.model
-    bar = jnp.asarray(gp.step, x.dtype) - o      # the next bar from this pivot
-    T = _closest_time(gp, points, q0, qd0, r, tc, bar)
-    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, T)
-    anchor, q1, qd1, _, _ = catch_state(m, qT, qdT)
-    return jnp.concatenate([q1, qd1, anchor - bar])
-
-
-def multipliers(gp: GaitProblem, z) -> np.ndarray:
-    """Eigenvalues of the return map's Jacobian at the gait, by modulus (largest first)."""
-    points, q0, qd0, r, tc = gp.unpack(z)
-    x = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
-    J = jax.jacfwd(return_map)(x, points, r, tc, gp)
-    lam = np.linalg.eigvals(np.asarray(J))
-    return lam[np.argsort(-np.abs(lam))]
-
-
-def run_open_loop(gp: GaitProblem, z, n_swings: int = 20) -> list[dict]:
-    """Play the gait open loop swing after swing from its own start (module docstring):
-    per swing the closest approach (m), its time (s), the catch offset and the state's
-    distance from the gait's start, until a swing misses the grasp radius."""
-    points, q0, qd0, r, tc = gp.unpack(z)
-    x0 = np.concatenate([np.asarray(q0), np.asarray(qd0), np.zeros(2)])
-    step = jax.jit(lambda x: _swing_report(x, points, r, tc, gp))
-    x = jnp.asarray(x0)
-    out = []
-    for k in range(1, n_swings + 1):
-        nxt, T, dist = step(x)
-        rec = {"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
-               "caught": bool(dist < gp.grasp_radius)}
-        if rec["caught"]:
-            nxt = np.asarray(nxt)
-            rec["offset_m"] = float(np.linalg.norm(nxt[2 * gp.n:]))
-            dev = nxt[:2 * gp.n] - x0[:2 * gp.n]
-            dev[:gp.n] = np.asarray(wrap_into(jnp.asarray(dev[:gp.n]), -np.pi, np.pi))
-            rec["state_error"] = float(np.linalg.norm(dev))
-            x = jnp.asarray(nxt)
-        out.append(rec)
-        if not rec["caught"]:
-            break
-    return out
-
-
-def _swing_report(x, points, r, tc, gp):
-    n = gp.n
-    q0, qd0, o = x[:n], x[n:2 * n], x[2 * n:]
-    bar = jnp.asarray(gp.step, x.dtype) - o
-    T = _closest_time(gp, points, q0, qd0, r, tc, bar)
-    qT, _, _, _ = swing_to(gp, points, q0, qd0, r, tc, T)
-    dist = jnp.linalg.norm(palm(gp.model, qT) - bar)
-    return return_map(x, points, r, tc, gp), T, dist
 
 
 # ------------------------------------------------------------ solve
@@ -383,32 +358,6 @@ GAIT_DT_S = 0.0025
 #: a gait is found when the catch miss (m), the periodicity of the state (rad, rad/s) and
 #: every gap between shooting segments are all below this
 TOLERANCE = 1e-10
-
-
-@dataclass
-class GaitResult:
-    """A gait solve. Multipliers, open loop and the half-step check only of a converged
-    one (``converged``: every residual part below :data:`TOLERANCE`); otherwise empty."""
-
-    z: np.ndarray
-    problem: GaitProblem
-    residual_start: dict
-    residual: dict
-    steps: int
-    wall_time_s: float
-    multipliers: np.ndarray
-    open_loop: list[dict]
-    history: list[float]
-    n_swings: int = 20        # open-loop swings asked for (the run stops at the first miss)
-    converged: bool = False
-    half_step: dict | None = None
-
-    @property
-    def stable(self) -> bool:
-        return self.converged and bool(np.all(np.abs(self.multipliers) < 1.0))
-
-    def unpacked(self):
-        return self.problem.unpack(jnp.asarray(self.z))
 
 
 def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13,
@@ -499,33 +448,6 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
     return gp, z0
 
 
-def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=None,
-              n_points: int | None = None, segment_s: float = 0.1,
-              dt: float | None = None) -> GaitResult:
-    """Find a periodic gait near the caught swing ``res`` (:func:`gait_from_swing`; ``dt``
-    s its RK4 step, default :data:`GAIT_DT_S`) and, if found, its multipliers, its
-    open-loop run and its half-step check."""
-    progress = meter(progress)
-    t0 = time.perf_counter()
-    gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s,
-                             dt=dt or GAIT_DT_S)
-    r0 = state_residual(z0, gp)
-    z, steps, hist = solve_gait(gp, z0, max_steps=max_steps, progress=progress)
-    r1 = state_residual(jnp.asarray(z), gp)
-    ok = is_converged(r1)
-    lam, ol, half = np.zeros(0, complex), [], None
-    if ok:
-        progress.phase("gait: multipliers of the return map (jacfwd)")
-        lam = multipliers(gp, jnp.asarray(z))
-        progress.phase(f"gait: open loop over {n_swings} swings")
-        ol = run_open_loop(gp, jnp.asarray(z), n_swings)
-        half = half_step_check(gp, z)
-    return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,
-                      steps=steps, wall_time_s=time.perf_counter() - t0, multipliers=lam,
-                      open_loop=ol, history=hist, n_swings=n_swings, converged=ok,
-                      half_step=half)
-
-
 def is_converged(res: dict) -> bool:
     """Every part of a :func:`state_residual` below :data:`TOLERANCE`."""
     return all(res[k] < TOLERANCE for k in ("catch_miss_m", "state_norm", "segment_gap"))
@@ -537,7 +459,7 @@ def _single_shot(gp: GaitProblem, z) -> dict:
     ``state_norm``) and the energy the catch removes (J)."""
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
     m, n = gp.model, gp.n
-    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
+    qT, qdT = _swing_to_jit(gp, points, q0, qd0, r, tc, tc)
     _, q1, qd1, _, _ = catch_state(m, qT, qdT)
     gap = np.asarray(_state_gap(gp, jnp.concatenate([q1, qd1]), jnp.concatenate([q0, qd0])))
     e = gait_energy(gp, z)
@@ -573,16 +495,15 @@ def gait_energy(gp: GaitProblem, z) -> dict:
     """Kinetic energy at the start, before and after the catch (J) of the gait's swing."""
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
     m = gp.model
-    qT, qdT, _, _ = swing_to(gp, points, q0, qd0, r, tc, tc)
+    qT, qdT = _swing_to_jit(gp, points, q0, qd0, r, tc, tc)
     _, q1, qd1, _, _ = catch_state(m, qT, qdT)
     return {"kinetic_start_J": float(energy(m, q0, qd0)[0]),
             "kinetic_before_catch_J": float(energy(m, qT, qdT)[0]),
             "kinetic_after_catch_J": float(energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0])}
 
 
-__all__ = ["GAIT_DT_S", "TOLERANCE", "GaitProblem", "GaitResult", "find_gait", "gait_from_swing",
-           "half_step_check", "is_converged", "multipliers", "residual", "return_map",
-           "run_open_loop", "solve_gait", "state_residual"]
+__all__ = ["GAIT_DT_S", "TOLERANCE", "GaitProblem", "gait_from_swing", "half_step_check",
+           "is_converged", "residual", "solve_gait", "state_residual"]
 
 
 # ------------------------------------------------------------ jaxbrach gait

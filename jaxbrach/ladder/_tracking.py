@@ -22,8 +22,10 @@ at the gait's catch step on the state and on the palm's miss of the (moved) bar:
 
 ``G_k e`` is the same cost's optimal answer to a bar known at the start of the swing (the
 linear term of the recursion). Past the gait's catch step the last gain is held. The
-swing is caught at the palm's closest approach to the real bar (located inside its step
-by Newton on ``(p - bar) . v``) when it is within the grasp radius.
+swing is caught at the palm's closest approach to the real bar (located by Newton on
+``(p - bar) . v`` as a partial RK4 step from the sample before the closest one) when it
+is within the grasp radius. With zero gains the same swing is the gait open loop
+(:func:`open_loop_gait`): its multipliers by the same chain rule.
 """
 
 from __future__ import annotations
@@ -36,9 +38,8 @@ import numpy as np
 
 from ..control import open_loop
 from ..dynamics import palm, palm_velocity
-from ..sim import simulate_steps
 from ._feedback import BASIN_BOUNDS, BASIN_HALVINGS, bisect_basin, disturbed_run
-from ._gait import GaitProblem, _hold, gait_control_points
+from ._gait import GaitProblem, gait_control_points, gait_step
 from ._reroot import catch_state, wrap_into
 
 
@@ -51,26 +52,22 @@ def _tracked(t, q, qd, params):
 @dataclass
 class Tracking:
     """Gains along one swing: ``K`` (N, a, 2 n), ``G`` (N, a, 2) over the N steps of the
-    reference (``t`` (N + 1,) s, ``h`` (N,) s, ``hold`` (N,) bool: the hand-over part),
-    ``x_ref`` (N + 1, 2 n), ``i_catch`` the gait's catch step; the step maps they come from,
-    ``A`` (N, 2 n, 2 n) and ``B`` (N, 2 n, a) (``a`` actuated joints); ``weights`` as
-    designed."""
+    reference ``ref`` (:class:`Reference`; ``a`` actuated joints), ``weights`` as designed.
+    Zero gains (:func:`open_loop_tracking`) play the gait open loop."""
 
     K: np.ndarray
     G: np.ndarray
-    t: np.ndarray
-    h: np.ndarray
-    hold: np.ndarray
-    x_ref: np.ndarray
-    i_catch: int
     weights: dict
-    A: np.ndarray
-    B: np.ndarray
+    ref: Reference
+
+    @property
+    def i_catch(self) -> int:
+        return self.ref.i_catch
 
 
 def _parts(gp: GaitProblem, z):
-    """(points, q0, qd0, r, tc, cp, hold, steps): ``steps`` lists (t (N,), h (N,), hold
-    (N,)) of the reference grid, hand-over part then free part and its tail."""
+    """(points, q0, qd0, r, tc, cp, steps): ``steps`` lists (t (N,), h (N,), hold (N,)) of
+    the reference grid, hand-over part then free part and its tail."""
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
     r, tc = float(r), float(tc)
     cp = gait_control_points(gp, points, tc)
@@ -79,26 +76,78 @@ def _parts(gp: GaitProblem, z):
     t = np.concatenate([ha * np.arange(gp.n_hold), r + hb * np.arange(gp.n_free + n_tail)])
     h = np.concatenate([np.full(gp.n_hold, ha), np.full(gp.n_free + n_tail, hb)])
     holding = np.arange(t.size) < gp.n_hold
-    return points, q0, qd0, r, tc, cp, _hold(gp, q0), (t, h, holding)
+    return points, q0, qd0, r, tc, cp, (t, h, holding)
 
 
-def _step_fn(gp: GaitProblem, cp, hold):
-    """``step(x, u, t, h, holding) -> x+``: one RK4 step with the torque offset ``u`` (n,)
-    held, the old hand on its bar in the hand-over part."""
-    m, n = gp.model, gp.n
-    dtype = m.mass.dtype
+def _step_fn(gp: GaitProblem, cp):
+    """``step(x, u, t, h, holding, bar) -> x+``: one RK4 step (:func:`._gait.gait_step`)
+    with the torque offset ``u`` (n,) held, in the hand-over part (``holding``) the old hand
+    on its bar at ``bar`` (2,) m (where its palm was at the swing's start: it holds where
+    it let the previous swing end)."""
+    dtype = gp.model.mass.dtype
 
-    def run(x, u, t, h, hd):
-        tr = simulate_steps(m, x[:n], x[n:], h, (cp, u), hd, t, n_steps=1,
-                            controller=_tracked)
-        return jnp.concatenate([tr.q[-1], tr.qd[-1]])
-
-    def step(x, u, t, h, holding):
+    def step(x, u, t, h, holding, bar):
         t, h = jnp.asarray(t, dtype), jnp.asarray(h, dtype)
-        return jax.lax.cond(holding, lambda: run(x, u, t, h, hold),
-                            lambda: run(x, u, t, h, None))
+        return gait_step(gp, (cp, u), x, t, h, holding, bar, controller=_tracked)
 
     return step
+
+
+@dataclass
+class Reference:
+    """The gait's swing played from its fixed point on its own grid and linearised along
+    it: ``t`` (N,) s the step starts, ``h`` (N,) s, ``hold`` (N,) bool (the hand-over part),
+    ``x`` (N + 1, 2 n) the states, ``i_catch`` the gait's catch step, the step maps
+    ``A`` (N, 2 n, 2 n) = dx+/dx, ``B`` (N, 2 n, a) = dx+/du (``a`` actuated joints, a
+    torque offset held over the step) and ``C`` (N, 2 n, 2) = dx+/d(held bar) (0 in the
+    free part), ``bar`` (2,) m the held bar (the start's rear palm)."""
+
+    t: np.ndarray
+    h: np.ndarray
+    hold: np.ndarray
+    x: np.ndarray
+    i_catch: int
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    bar: np.ndarray
+
+
+def swing_reference(gp: GaitProblem, z, *, chunk: int = 64) -> Reference:
+    """The :class:`Reference` of the gait ``z``: the swing by one scan of :func:`_step_fn`,
+    its step maps by ``jax.jacfwd`` of one step, vmapped over ``chunk`` steps at a time
+    (one batch of every step's tangents does not fit in memory on the 9-link)."""
+    m, n = gp.model, gp.n
+    dtype = m.mass.dtype
+    points, q0, qd0, r, tc, cp, (t, h, holding) = _parts(gp, z)
+    step = _step_fn(gp, cp)
+    N = t.size
+    bar = palm(m, q0)
+    x0 = jnp.concatenate([q0, qd0])
+    ts, hs, hd = (jnp.asarray(a) for a in (t, h, holding))
+    zero_u = jnp.zeros(n, dtype)
+
+    def body(x, inp):
+        tk, hk, dk = inp
+        x1 = step(x, zero_u, tk, hk, dk, bar)
+        return x1, x1
+
+    _, xs = jax.jit(lambda: jax.lax.scan(body, x0, (ts, hs, hd)))()
+    x_ref = jnp.concatenate([x0[None], xs])
+    jac = jax.jit(jax.vmap(jax.jacfwd(step, argnums=(0, 1, 5)),
+                           in_axes=(0, 0, 0, 0, 0, None)))
+    parts = []
+    for a in range(0, N, chunk):
+        sl = [jnp.asarray(v[a:a + chunk]) for v in (x_ref[:-1], ts, hs, hd)]
+        pad = chunk - sl[0].shape[0]               # one compiled shape: pad the last chunk
+        sl = [jnp.concatenate([v, jnp.repeat(v[-1:], pad, axis=0)]) if pad else v
+              for v in sl]
+        ABC = jac(sl[0], jnp.zeros((chunk, n), dtype), *sl[1:], bar)
+        parts.append([np.asarray(v)[:chunk - pad] for v in ABC])
+    act = np.asarray(m.actuated, bool)
+    A, B, C = (np.concatenate([p[i] for p in parts]) for i in range(3))
+    return Reference(t=t, h=h, hold=holding, x=np.asarray(x_ref), i_catch=gp.n_hold + gp.n_free,
+                     A=A, B=B[:, :, act], C=C, bar=np.asarray(bar))
 
 
 def riccati(A, B, Q, R, h, S_N, s_N):
@@ -124,83 +173,67 @@ def riccati(A, B, Q, R, h, S_N, s_N):
 
 def design_tracking(gp: GaitProblem, z, *, angle_rad: float = 0.01,
                     velocity_rad_s: float = 0.1, torque_frac: float = 0.2,
-                    terminal_s: float = 0.1, palm_m: float = 0.002) -> Tracking:
-    """The gains of the module docstring. Bryson's weights: an error of ``angle_rad`` or
-    ``velocity_rad_s`` held for a second costs as much as a correction of ``torque_frac``
-    of each joint's limit held for a second; the terminal state cost is ``terminal_s``
-    seconds of it, and a palm miss of ``palm_m`` costs one unit."""
+                    terminal_s: float = 0.1, palm_m: float = 0.002,
+                    ref: Reference | None = None) -> Tracking:
+    """The gains of the module docstring along ``ref`` (default :func:`swing_reference`).
+    Bryson's weights: an error of ``angle_rad`` or ``velocity_rad_s`` held for a second
+    costs as much as a correction of ``torque_frac`` of each joint's limit held for a
+    second; the terminal state cost is ``terminal_s`` seconds of it, and a palm miss of
+    ``palm_m`` costs one unit."""
     m, n = gp.model, gp.n
-    dtype = m.mass.dtype
-    points, q0, qd0, r, tc, cp, hold, (t, h, holding) = _parts(gp, z)
-    step = _step_fn(gp, cp, hold)
-    N = t.size
-    zero_u = jnp.zeros(n, dtype)
-
-    x0 = jnp.concatenate([q0, qd0])
-    ts, hs, hd = (jnp.asarray(a) for a in (t, h, holding))
-
-    def body(x, inp):
-        tk, hk, dk = inp
-        x1 = step(x, zero_u, tk, hk, dk)
-        return x1, x1
-
-    _, xs = jax.lax.scan(body, x0, (ts, hs, hd))
-    x_ref = jnp.concatenate([x0[None], xs])
-    # the step maps in chunks of steps: one batch of every step's tangents does not fit in
-    # memory on the 9-link
-    jac = jax.jit(jax.vmap(jax.jacfwd(step, argnums=(0, 1))))
-    chunk = 64
-    parts = []
-    for a in range(0, N, chunk):
-        sl = [jnp.asarray(v[a:a + chunk]) for v in (x_ref[:-1], ts, hs, hd)]
-        pad = chunk - sl[0].shape[0]               # one compiled shape: pad the last chunk
-        sl = [jnp.concatenate([v, jnp.repeat(v[-1:], pad, axis=0)]) if pad else v
-              for v in sl]
-        AB = jac(sl[0], jnp.zeros((chunk, n), dtype), *sl[1:])
-        parts.append([np.asarray(v)[:chunk - pad] for v in AB])
-    A = np.concatenate([p[0] for p in parts])
-    B = np.concatenate([p[1] for p in parts])
-    act = np.asarray(m.actuated, bool)
-    B = B[:, :, act]                                  # only the actuated joints move
-    lim = np.asarray(m.torque_limit, float)[act]
+    ref = swing_reference(gp, z) if ref is None else ref
+    N, a = ref.B.shape[0], ref.B.shape[2]
+    lim = np.asarray(m.torque_limit, float)[np.asarray(m.actuated, bool)]
     Q = np.diag(np.concatenate([np.full(n, angle_rad ** -2), np.full(n, velocity_rad_s ** -2)]))
     R = np.diag((torque_frac * lim) ** -2.0)
-    i_c = gp.n_hold + gp.n_free                       # the gait's catch step
-    xc = np.asarray(x_ref[i_c])
-    Jp = np.asarray(jax.jacfwd(lambda x: palm(m, x[:n]))(jnp.asarray(xc)))  # (2, 2 n)
+    i_c = ref.i_catch
+    Jp = np.asarray(jax.jacfwd(lambda x: palm(m, x[:n]))(jnp.asarray(ref.x[i_c])))  # (2, 2 n)
     w = palm_m ** -2.0
-    K = np.zeros((N, act.sum(), 2 * n))
-    G = np.zeros((N, act.sum(), 2))
-    K[:i_c], G[:i_c] = riccati(A[:i_c], B[:i_c], Q, R, h[:i_c],
+    K = np.zeros((N, a, 2 * n))
+    G = np.zeros((N, a, 2))
+    K[:i_c], G[:i_c] = riccati(ref.A[:i_c], ref.B[:i_c], Q, R, ref.h[:i_c],
                                terminal_s * Q + w * Jp.T @ Jp, -w * Jp.T)
     K[i_c:] = K[i_c - 1]
-    return Tracking(K=K, G=G, t=np.concatenate([t, [t[-1] + h[-1]]]), h=h, hold=holding,
-                    x_ref=np.asarray(x_ref), i_catch=i_c,
+    return Tracking(K=K, G=G, ref=ref,
                     weights={"angle_rad": angle_rad, "velocity_rad_s": velocity_rad_s,
                              "correction_of_torque_limit": torque_frac,
-                             "terminal_s": terminal_s, "palm_m": palm_m}, A=A, B=B)
+                             "terminal_s": terminal_s, "palm_m": palm_m})
+
+
+def open_loop_tracking(gp: GaitProblem, z, ref: Reference | None = None) -> Tracking:
+    """Zero gains along ``ref`` (default :func:`swing_reference`): the gait open loop."""
+    ref = swing_reference(gp, z) if ref is None else ref
+    N, a = ref.B.shape[0], ref.B.shape[2]
+    return Tracking(K=np.zeros((N, a, 2 * gp.n)), G=np.zeros((N, a, 2)), weights={}, ref=ref)
 
 
 class _Parts:
     """What a tracked swing is built of (:func:`tracked_swing_fn`, :func:`tracked_jacobian`):
     ``offset(k, x, e) -> (du (n,), share)`` the applied correction at step ``k`` (and its
-    mask: 1 where the torque is not clipped), ``step`` the RK4 step, ``locate(xk, duk, k,
-    bar)`` the closest approach inside step ``k``, ``finish(y, bar)`` the catch."""
+    mask: 1 where the torque is not clipped), ``step`` the RK4 step, ``held(x)`` the bar
+    the old hand holds in a swing from ``x`` (where its palm starts), ``locate(xk, duk, k,
+    bar)`` the closest approach from sample ``k`` (a free step), ``finish(y, bar)`` the
+    catch."""
 
     def __init__(self, gp: GaitProblem, z, tr: Tracking):
         m, n = gp.model, gp.n
         self.m, self.n = m, n
         dtype = self.dtype = m.mass.dtype
-        points, q0, qd0, r, tc, cp, hold, _ = _parts(gp, z)
-        self.step = _step_fn(gp, cp, hold)
+        points, q0, qd0, r, tc, cp, _ = _parts(gp, z)
+        self.step = _step_fn(gp, cp)
         self.idx = jnp.asarray(np.flatnonzero(np.asarray(m.actuated, bool)))
         self.lim = jnp.asarray(np.asarray(m.torque_limit, float)[np.asarray(self.idx)], dtype)
-        ref_u = jax.vmap(lambda t: open_loop(t, q0, qd0, cp))(jnp.asarray(tr.t[:-1], dtype))
+        ref = tr.ref
+        ref_u = jax.jit(jax.vmap(lambda t: open_loop(t, q0, qd0, cp)))(jnp.asarray(ref.t, dtype))
         self.ref_u = ref_u[:, self.idx]
         self.K, self.G = jnp.asarray(tr.K, dtype), jnp.asarray(tr.G, dtype)
-        self.x_ref = jnp.asarray(tr.x_ref, dtype)
-        self.ts, self.hs, self.hd = (jnp.asarray(a) for a in (tr.t[:-1], tr.h, tr.hold))
+        self.x_ref = jnp.asarray(ref.x, dtype)
+        self.ts, self.hs, self.hd = (jnp.asarray(a) for a in (ref.t, ref.h, ref.hold))
         self.step_dir = jnp.asarray(gp.step, dtype)
+        self.bar0 = jnp.asarray(ref.bar, dtype)
+
+    def held(self, x):
+        return palm(self.m, x[:self.n])
 
     def offset(self, k, x, e):
         n = self.n
@@ -213,24 +246,36 @@ class _Parts:
         return (jnp.zeros(n, self.dtype).at[self.idx].set(du),
                 jnp.max(jnp.abs(du) / self.lim), free)
 
-    def locate(self, xk, duk, k, bar):
-        """The closest approach inside step k (``duk`` held): Newton on (p - bar) . v;
-        (distance m, state (2 n,), time s)."""
+    def locate(self, xk, duk, k, bar, sub0=None):
+        """The closest approach within two steps from sample ``k`` (a partial RK4 step of
+        ``s`` in ``[0, 2 h_k]``, ``duk`` held): the root ``s*`` of ``g = (p - bar) . v``,
+        by 6 Newton iterations from ``h_k`` (the next sample) on values alone (or
+        ``sub0``, a root already found), then one more
+        as a first-order correction of the state, ``y = y(s*) - g / g' * y'(s*)`` with
+        ``g'``, ``y'`` held: its value is the root's and its derivative in ``xk``, ``duk``
+        and ``bar`` the implicit function theorem's, ``dy = y_x - y' g_x / g'`` (so
+        differentiating a located catch costs one step, not the loop); (distance m,
+        state (2 n,), time s)."""
         m, n = self.m, self.n
+        sg = jax.lax.stop_gradient
 
-        def at(sub):
-            return self.step(xk, duk, self.ts[k], sub, self.hd[k])
+        def g(x, u, b, sub):  # a free step: no bar held (bar0 only fills the argument)
+            y = self.step(x, u, self.ts[k], sub, self.hd[k], self.bar0)
+            return (palm(m, y[:n]) - b) @ palm_velocity(m, y[:n], y[n:]), y
 
-        def g(sub):
-            y = at(sub)
-            return (palm(m, y[:n]) - bar) @ palm_velocity(m, y[:n], y[n:])
+        const = (sg(xk), sg(duk), sg(bar))
 
-        sub = 0.5 * self.hs[k]
-        for _ in range(6):
-            val, slope = jax.jvp(g, (sub,), (jnp.ones_like(sub),))
-            sub = jnp.clip(sub - val / slope, 0.0, self.hs[k])
-        y = at(sub)
-        return jnp.linalg.norm(palm(m, y[:n]) - bar), y, self.ts[k] + sub
+        def newton(_, sub):
+            val, slope = jax.jvp(lambda h: g(*const, h)[0], (sub,), (jnp.ones_like(sub),))
+            return jnp.clip(sub - val / slope, 0.0, 2.0 * self.hs[k])
+
+        if sub0 is None:
+            sub0 = jax.lax.fori_loop(0, 6, newton, self.hs[k])
+        _, (gs, ys) = jax.jvp(lambda h: g(*const, h), (sub0,), (jnp.ones_like(sub0),))
+        gx, yx = g(xk, duk, bar, sub0)
+        d = -gx / gs
+        y = yx + d * ys
+        return jnp.linalg.norm(palm(m, y[:n]) - bar), y, self.ts[k] + sub0 + d
 
     def finish(self, y, bar):
         anchor, q1, qd1, _, _ = catch_state(self.m, y[:self.n], y[self.n:])
@@ -239,7 +284,7 @@ class _Parts:
 
 def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
     """A jitted ``swing(x, bar_shift) -> (x+, closest m, its time s, the largest applied
-    correction's share of a torque limit, the step the catch is in)``: one tracked swing
+    correction's share of a torque limit, the sample the catch is located from)``: one tracked swing
     from ``x = (q0, qd0, o)`` to the next bar moved by ``bar_shift`` (2,) m (``x+``
     meaningful when caught)."""
     P = _Parts(gp, z, tr)
@@ -251,11 +296,12 @@ def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
         e = shift - o                                 # where the bar is vs the gait's
         bar = P.step_dir + e
         xs0 = x[:2 * n]
+        held = P.held(xs0)
 
         def body(c, inp):
             k, tk, hk, dk = inp
             du, share, _ = P.offset(k, c, e)
-            x1 = P.step(c, du, tk, hk, dk)
+            x1 = P.step(c, du, tk, hk, dk, held)
             return x1, (x1, du, share)
 
         ks = jnp.arange(P.ts.size)
@@ -264,46 +310,53 @@ def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
         d = jnp.linalg.norm(jax.vmap(lambda y: palm(P.m, y[:n]))(X) - bar, axis=1)
         free = jnp.arange(X.shape[0]) >= gp.n_hold
         j = jnp.argmin(jnp.where(free, d, jnp.inf))
-        ka = jnp.clip(j - 1, gp.n_hold, P.ts.size - 1)
-        kb = jnp.clip(j, gp.n_hold, P.ts.size - 1)
-        da, ya, ta = P.locate(X[ka], dus[ka], ka, bar)
-        db, yb, tb = P.locate(X[kb], dus[kb], kb, bar)
-        first = da <= db
-        dist, y, t_c = jnp.where(first, da, db), jnp.where(first, ya, yb), jnp.where(first, ta, tb)
-        k0 = jnp.where(first, ka, kb)
+        # the catch is located from the sample before the closest one, over up to two
+        # steps: a gait's catch falls on a sample (T_c ends its grid), and one partial step
+        # from one base keeps the map smooth there (switching base samples at the catch
+        # would make its second derivative jump)
+        k0 = jnp.clip(j - 1, gp.n_hold, P.ts.size - 1)
+        dist, y, t_c = P.locate(X[k0], dus[k0], k0, bar)
         upto = ks < k0 + 1
         return P.finish(y, bar), dist, t_c, jnp.max(jnp.where(upto, shares, 0.0)), k0
 
     return swing
 
 
-def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int) -> np.ndarray:
+def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int, t_catch: float | None = None
+                     ) -> np.ndarray:
     """(2 n + 2, 2 n + 2) Jacobian of the tracked return map at the gait, by the chain rule
     along the swing instead of ``jax.jacfwd`` through it (whose tangents of the whole scan
-    do not fit in memory for the 9-link): with the step maps ``A_k``, ``B_k`` of the
-    reference (:attr:`Tracking.A`, ``B``; the gait's own swing is the reference) and the
-    correction's mask ``D_k`` (0 where the torque is clipped),
-    ``Phi_{k+1} = (A_k - B_k D_k K_k) Phi_k``, ``Psi_{k+1} = (A_k - B_k D_k K_k) Psi_k +
-    B_k D_k G_k`` carry the state's and the bar's (``e = -o``) tangents to the step ``k0``
-    the catch is in (``swing(...)[4]``); there the located catch is differentiated by
-    ``jax.jacfwd`` of that one step (Newton's location, the catch's impulse)."""
+    do not fit in memory for the 9-link): with the step maps ``A_k``, ``B_k``, ``C_k`` of
+    the reference (:class:`Reference`; the gait's own swing is the reference), the
+    correction's mask ``D_k`` (0 where the torque is clipped) and ``J_b`` the held bar's
+    derivative in the start state (it is the start's rear palm),
+    ``Phi_{k+1} = (A_k - B_k D_k K_k) Phi_k + C_k J_b``, ``Psi_{k+1} = (A_k - B_k D_k K_k)
+    Psi_k + B_k D_k G_k`` carry the state's and the bar's (``e = -o``) tangents to the step
+    ``k0``
+    the catch is in (``swing(...)[4]``); there the located catch (at ``t_catch`` s, the
+    swing's ``[2]``, if known: else located again) is differentiated by ``jax.jacfwd`` of
+    that one step (the location's implicit derivative, the catch's impulse)."""
     P = _Parts(gp, z, tr)
     n = P.n
     zero_e = jnp.zeros(2, P.dtype)
-    D = np.asarray(jax.vmap(lambda k, x: P.offset(k, x, zero_e)[2])(
+    D = np.asarray(jax.jit(jax.vmap(lambda k, x: P.offset(k, x, zero_e)[2]))(
         jnp.arange(k0), P.x_ref[:k0]))                # (k0, a) the clip mask per step
+    ref = tr.ref
+    Jb = np.asarray(jax.jacfwd(P.held)(P.x_ref[0]))  # (2, 2 n)
     Phi, Psi = np.eye(2 * n), np.zeros((2 * n, 2))
     for k in range(k0):
-        BD = tr.B[k] * D[k]
-        Acl = tr.A[k] - BD @ tr.K[k]
-        Phi, Psi = Acl @ Phi, Acl @ Psi + BD @ tr.G[k]
+        BD = ref.B[k] * D[k]
+        Acl = ref.A[k] - BD @ tr.K[k]
+        Phi, Psi = Acl @ Phi + ref.C[k] @ Jb, Acl @ Psi + BD @ tr.G[k]
 
     def tail(xk, e):
         du, _, _ = P.offset(k0, xk, e)
         bar = P.step_dir + e
-        return P.finish(P.locate(xk, du, k0, bar)[1], bar)
+        return P.finish(P.locate(xk, du, k0, bar, sub0)[1], bar)
 
-    Jx, Je = (np.asarray(a) for a in jax.jacfwd(tail, argnums=(0, 1))(P.x_ref[k0], zero_e))
+    sub0 = None if t_catch is None else jnp.asarray(t_catch - tr.ref.t[k0], P.dtype)
+    Jx, Je = (np.asarray(a) for a in jax.jit(jax.jacfwd(tail, argnums=(0, 1)))(
+        P.x_ref[k0], zero_e))
     dX = np.concatenate([Phi, -Psi], axis=1)          # d x_k0 / d (q0, qd0, o)
     dE = np.concatenate([np.zeros((2, 2 * n)), -np.eye(2)], axis=1)  # e = -o
     return Jx @ dX + Je @ dE
@@ -333,28 +386,60 @@ def tracked_multipliers(gp: GaitProblem, z, tr: Tracking, swing) -> np.ndarray:
     (:func:`tracked_jacobian`), by modulus, largest first."""
     points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
     xs = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
-    k0 = int(swing(xs, jnp.zeros(2, xs.dtype))[4])
-    lam = np.linalg.eigvals(tracked_jacobian(gp, z, tr, k0))
+    out = swing(xs, jnp.zeros(2, xs.dtype))
+    lam = np.linalg.eigvals(tracked_jacobian(gp, z, tr, int(out[4]), float(out[2])))
     return lam[np.argsort(-np.abs(lam))]
+
+
+def open_loop_gait(gp: GaitProblem, z, *, n_swings: int = 20, ref: Reference | None = None
+                   ) -> tuple[np.ndarray, list[dict]]:
+    """The gait played open loop (zero gains, :func:`open_loop_tracking`): the multipliers
+    of its return map (:func:`tracked_multipliers`, by modulus) and its run swing after
+    swing from its own start, per swing the closest approach (m), its time (s), the catch
+    offset (m) and the state's distance from the gait's start, until a swing misses the
+    grasp radius."""
+    tr = open_loop_tracking(gp, z, ref)
+    swing = tracked_swing_fn(gp, z, tr)
+    lam = tracked_multipliers(gp, z, tr, swing)
+    n = gp.n
+    x0 = np.asarray(tr.ref.x[0])
+    x = jnp.concatenate([jnp.asarray(x0), jnp.zeros(2, x0.dtype)])
+    zero = jnp.zeros(2, x.dtype)
+    rows = []
+    for k in range(1, n_swings + 1):
+        nxt, dist, T, _, _ = swing(x, zero)
+        rec = {"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
+               "caught": bool(dist < gp.grasp_radius)}
+        if rec["caught"]:
+            nxt = np.asarray(nxt)
+            rec["offset_m"] = float(np.linalg.norm(nxt[2 * n:]))
+            dev = nxt[:2 * n] - x0
+            dev[:n] = np.asarray(wrap_into(jnp.asarray(dev[:n]), -np.pi, np.pi))
+            rec["state_error"] = float(np.linalg.norm(dev))
+            x = jnp.asarray(nxt)
+        rows.append(rec)
+        if not rec["caught"]:
+            break
+    return lam, rows
 
 
 def hold_tracked(gp: GaitProblem, z, *, n_swings: int = 100, velocity_noise: float = 0.1,
                  bar_error: float = 0.02, seed: int = 0,
                  basin_hi: tuple[float, float] = (1.0, 0.04),
                  basin_iters: int = BASIN_HALVINGS, basin_doublings: int = BASIN_BOUNDS,
-                 progress=None) -> dict:
+                 ref: Reference | None = None, progress=None) -> dict:
     """Design the tracking controller (:func:`design_tracking`) and measure it as
     ``_feedback.hold_gait`` measures the swing-to-swing one: closed-loop multipliers,
     ``n_swings`` disturbed and undisturbed swings, and the basin of each disturbance
     (``_feedback.bisect_basin`` from ``basin_hi`` = (rad/s, m), ``basin_doublings`` bounds
-    tried, ``basin_iters`` halvings).
+    tried, ``basin_iters`` halvings); ``ref`` the gait's :class:`Reference` if made already.
     JSON-ready (``gait.json``'s ``"closed_loop"["tracking"]``)."""
     from .._progress import meter
 
     progress = meter(progress)
     progress.phase("gait tracking: the swing's step maps linearised (jacfwd), Riccati "
                    "recursion")
-    tr = design_tracking(gp, z)
+    tr = design_tracking(gp, z, ref=ref)
     swing = tracked_swing_fn(gp, z, tr)
     lam = tracked_multipliers(gp, z, tr, swing)
     progress.phase(f"gait tracking: {n_swings} swings, disturbed and not")

@@ -13,7 +13,7 @@ from ..ladder import (
     gait_control_points,
     gait_energy,
     gp_dt,
-    swing_to,
+    swing_path,
 )
 
 
@@ -104,8 +104,10 @@ def write_gait(out, cfg, res: GaitResult, *, source_swing: int,
         f"of it ({hs['dt_s'] * 1e3:.3g} ms); the energy the catch removes moves by "
         f"{hs['energy_lost_change_J']:.2e} J.", "",
         "## Multipliers of the return map", "",
-        "Eigenvalues of the Jacobian (`jax.jacfwd`) of one open-loop swing's map of the state "
-        "(angles, velocities, pivot offset) with the catch at the palm's closest approach. "
+        "Eigenvalues of the Jacobian of one open-loop swing's map of the state (angles, "
+        "velocities, pivot offset) with the catch at the palm's closest approach, by the chain "
+        "rule along the swing's RK4 steps (each step's Jacobian by `jax.jacfwd`; "
+        "`jaxbrach/ladder/_tracking.py`). "
         f"Largest |lambda| = {np.abs(lam).max():.4g}: " + (
             "all inside the unit circle, so small errors die out swing by swing."
             if res.stable else "outside the unit circle, so played open loop the gait does "
@@ -174,8 +176,7 @@ def _gait_plots(out, gp, res, points, q0, qd0, r, tc, closed_loop=None) -> None:
     ax.legend(fontsize=7, loc="upper left")
     ax.set_title("near the unit circle", fontsize=9)
     save_figure(fig, out / "multipliers.png")
-    _, _, a, b = swing_to(gp, points, q0, qd0, r, tc, tc)
-    qs = np.concatenate([np.asarray(a.q), np.asarray(b.q)[1:]])
+    qs = np.asarray(swing_path(gp, points, q0, qd0, r, tc, tc)[1])[:, :gp.n]
     idx = np.linspace(0, len(qs) - 1, 11).round().astype(int)
     fr = jax.vmap(lambda q: link_frames(gp.model, q))(jnp.asarray(qs[idx]))
     frames = [np.stack([np.asarray(fr["proximal"][k]), np.asarray(fr["distal"][k])], 1)
@@ -299,8 +300,8 @@ def write_gait_family(out, cfg, rows: list[dict], *, base_gap: float, command: s
         "Levenberg-Marquardt from its neighbour's (continuation outwards from the ladder's "
         f"own gap {base_gap:.4f} m; `jaxbrach/ladder/_family.py`); the bars' height "
         "difference is kept. Energy lost is what the catch removes every swing (the joints "
-        "put the same back in); cost of transport = lost / (m g gap). Multipliers by "
-        "`jax.jacfwd` of the open-loop return map.", "",
+        "put the same back in); cost of transport = lost / (m g gap). Multipliers of the "
+        "open-loop return map, by the chain rule along the swing's RK4 steps.", "",
         f"**{len(ok)} of {len(rows)} gaps converged**" + (
             "." if not lost else " — not converged at " + ", ".join(
                 f"{r['gap_m']:.4f} m (residual parts up to {worst[id(r)]:.1e})"
