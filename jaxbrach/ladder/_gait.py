@@ -315,10 +315,13 @@ def residual_blocked(z, gp: GaitProblem):
     return _fast_residual(z, _Box(gp))
 
 
+_residual_jit = jax.jit(residual, static_argnums=1)  # one program per gait problem
+
+
 def state_residual(z, gp: GaitProblem) -> dict:
     """Unscaled pieces of the residual: catch miss (m), periodicity of the angles (rad) and
     velocities (rad/s), their norm, and the largest gap between segments."""
-    R = np.asarray(residual(jnp.asarray(z), gp))
+    R = np.asarray(_residual_jit(jnp.asarray(z), gp))
     n, s = gp.n, gp.velocity_scale
     per = R[2:2 + 2 * n]
     cont = R[2 + 2 * n:].reshape(-1, 2 * n) if gp.nodes > 1 else np.zeros((0, 2 * n))
@@ -382,7 +385,9 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
         done, _ = solver.terminate(fn, y1, None, opts, state1, frozenset())
         return y1, state1, done
 
-    norm = jax.jit(lambda y: jnp.linalg.norm(residual(y, gp)))
+    def norm(y):  # the residual's program, shared with state_residual's
+        return np.linalg.norm(np.asarray(_residual_jit(y, gp)))
+
     state = init(z)
     best = (float(norm(z)), z)
     hist = [best[0]]
