@@ -593,7 +593,8 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     fd = np.stack([(np.asarray(f(x + h * e)) - np.asarray(f(x - h * e))) / (2 * h)
                    for e in eye], axis=1)
     np.testing.assert_allclose(J, fd, atol=1e-4, rtol=0)
-    np.testing.assert_allclose(tracked_jacobian(gp, res.z, ol, int(so(x, zero2)[4])), J,
+    out = so(x, zero2)
+    np.testing.assert_allclose(tracked_jacobian(gp, res.z, ol, int(out[4]), float(out[2])), J,
                                atol=1e-8, rtol=0)
     lam = np.sort(np.abs(np.linalg.eigvals(fd)))[::-1]
     # the multipliers that matter (|lambda| > 0.01); the cluster near 0 (~1e-6) is
@@ -638,8 +639,9 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     np.testing.assert_allclose(Jt, fdt, atol=1e-4, rtol=0)
     # the chain rule along the swing (what the 9-link uses: jacfwd through it does not
     # fit in memory) is the same Jacobian
-    k0 = int(sw(x, jnp.zeros(2, x.dtype))[4])
-    np.testing.assert_allclose(tracked_jacobian(gp, res.z, trk, k0), Jt, atol=1e-8, rtol=0)
+    out = sw(x, jnp.zeros(2, x.dtype))
+    np.testing.assert_allclose(tracked_jacobian(gp, res.z, trk, int(out[4]), float(out[2])), Jt,
+                               atol=1e-8, rtol=0)
     assert np.abs(tracked_multipliers(gp, res.z, trk, sw)).max() < 0.5
     both = run_tracked(gp, res.z, trk, n_swings=100, velocity_noise=0.1, bar_error=0.02,
                        swing=sw)

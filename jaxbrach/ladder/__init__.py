@@ -32,6 +32,7 @@ from ._gait import (
     gait_control_points,
     gait_energy,
     gp_dt,
+    shot_path,
     swing_path,
     swing_to,
 )
@@ -69,7 +70,7 @@ __all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "
            "design_feedback", "dlqr", "find_gait", "finish_swing", "first_start",
            "gait_control_points", "gait_energy", "gait_family",
            "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
-           "map_state", "measure_traverse", "mirror_map", "next_start", "permuted",
+           "map_state", "measure_traverse", "mirror_map", "next_start", "permuted", "shot_path",
            "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_closed_loop",
            "run_swing", "run_traverse", "swing_model", "swing_path", "swing_rows", "swing_to",
            "traverse_accuracy", "traverse_series", "traverse_tailored", "world_segments"]

@@ -13,6 +13,7 @@ feedback designed around the gait reuses it.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -75,13 +76,15 @@ def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=No
     r1 = state_residual(jnp.asarray(z), gp)
     ok = is_converged(r1)
     lam, ol, half, ref = np.zeros(0, complex), [], None, None
-    if ok:
-        progress.phase("gait: the swing's step maps (jacfwd of one RK4 step)")
-        ref = swing_reference(gp, z)
-        progress.phase(f"gait: multipliers and open loop over {n_swings} swings")
-        lam, ol = open_loop_gait(gp, z, n_swings=n_swings, ref=ref)
-        progress.phase("gait: the swing in one shot at half the step")
-        half = half_step_check(gp, z)
+    if ok:  # the half-step check compiles and runs beside the rest (its own programs)
+        with ThreadPoolExecutor(1) as pool:
+            checked = pool.submit(half_step_check, gp, z)
+            progress.phase("gait: the swing's step maps (jacfwd of one RK4 step)")
+            ref = swing_reference(gp, z)
+            progress.phase(f"gait: multipliers and open loop over {n_swings} swings")
+            lam, ol = open_loop_gait(gp, z, n_swings=n_swings, ref=ref)
+            progress.phase("gait: the swing in one shot at half the step")
+            half = checked.result()
     return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,
                       steps=steps, wall_time_s=time.perf_counter() - t0, multipliers=lam,
                       open_loop=ol, history=hist, n_swings=n_swings, converged=ok,

@@ -196,9 +196,6 @@ def swing_to(gp: GaitProblem, points, q0, qd0, release, t_catch, t_end):
     return x[:gp.n], x[gp.n:]
 
 
-_swing_to_jit = jax.jit(swing_to, static_argnums=0)  # one program per gait problem
-
-
 def node_times(gp: GaitProblem, release, t_catch):
     """(nodes,) s, the start time of every segment."""
     ta = release / gp.seg_hold * jnp.arange(gp.seg_hold)
@@ -458,20 +455,40 @@ def is_converged(res: dict) -> bool:
     return all(res[k] < TOLERANCE for k in ("catch_miss_m", "state_norm", "segment_gap"))
 
 
+def _shot(z, gp: GaitProblem):
+    """The gait's swing in one shot from its start (no shooting nodes), to its catch:
+    its path ``X`` (N + 1, 2 n), the caught state's gap from the start (2 n,: rad, scaled
+    rad/s), the palm's miss of the bar (2,) m and the kinetic energy at the start, before
+    and after the catch (3,) J."""
+    points, q0, qd0, r, tc = gp.unpack(z)
+    m, n = gp.model, gp.n
+    X = swing_path(gp, points, q0, qd0, r, tc, tc)[1]
+    qT, qdT = X[-1, :n], X[-1, n:]
+    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
+    gap = _state_gap(gp, jnp.concatenate([q1, qd1]), jnp.concatenate([q0, qd0]))
+    ke = jnp.stack([energy(m, q0, qd0)[0], energy(m, qT, qdT)[0],
+                    energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0]])
+    return X, gap, palm(m, qT) - jnp.asarray(gp.step, qT.dtype), ke
+
+
+_shot_jit = jax.jit(_shot, static_argnums=1)  # one program per gait problem
+
+
+def shot_path(gp: GaitProblem, z) -> np.ndarray:
+    """(N + 1, 2 n) the gait's swing in one shot from its start to its catch."""
+    return np.asarray(_shot_jit(jnp.asarray(z), gp)[0])
+
+
 def _single_shot(gp: GaitProblem, z) -> dict:
-    """The gait's swing in one shot from its start (no shooting nodes): the catch miss (m),
+    """The gait's swing in one shot from its start (:func:`_shot`): the catch miss (m),
     the periodicity of the caught state (rad and rad/s, as :func:`state_residual`'s
     ``state_norm``) and the energy the catch removes (J)."""
-    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
-    m, n = gp.model, gp.n
-    qT, qdT = _swing_to_jit(gp, points, q0, qd0, r, tc, tc)
-    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
-    gap = np.asarray(_state_gap(gp, jnp.concatenate([q1, qd1]), jnp.concatenate([q0, qd0])))
-    e = gait_energy(gp, z)
-    return {"catch_miss_m": float(np.linalg.norm(np.asarray(palm(m, qT)) - gp.step)),
+    _, gap, miss, ke = (np.asarray(a) for a in _shot_jit(jnp.asarray(z), gp))
+    n = gp.n
+    return {"catch_miss_m": float(np.linalg.norm(miss)),
             "state_norm": float(np.linalg.norm(np.concatenate([gap[:n],
                                                                 gap[n:] / gp.velocity_scale]))),
-            "energy_lost_J": e["kinetic_before_catch_J"] - e["kinetic_after_catch_J"]}
+            "energy_lost_J": float(ke[1] - ke[2])}
 
 
 def half_step_check(gp: GaitProblem, z) -> dict:
@@ -498,13 +515,9 @@ def gp_dt(gp: GaitProblem, z) -> float:
 
 def gait_energy(gp: GaitProblem, z) -> dict:
     """Kinetic energy at the start, before and after the catch (J) of the gait's swing."""
-    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
-    m = gp.model
-    qT, qdT = _swing_to_jit(gp, points, q0, qd0, r, tc, tc)
-    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
-    return {"kinetic_start_J": float(energy(m, q0, qd0)[0]),
-            "kinetic_before_catch_J": float(energy(m, qT, qdT)[0]),
-            "kinetic_after_catch_J": float(energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0])}
+    ke = np.asarray(_shot_jit(jnp.asarray(z), gp)[3])
+    return {"kinetic_start_J": float(ke[0]), "kinetic_before_catch_J": float(ke[1]),
+            "kinetic_after_catch_J": float(ke[2])}
 
 
 __all__ = ["GAIT_DT_S", "TOLERANCE", "GaitProblem", "gait_from_swing", "half_step_check",

@@ -30,7 +30,8 @@ is within the grasp radius. With zero gains the same swing is the gait open loop
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
@@ -100,7 +101,9 @@ class Reference:
     ``x`` (N + 1, 2 n) the states, ``i_catch`` the gait's catch step, the step maps
     ``A`` (N, 2 n, 2 n) = dx+/dx, ``B`` (N, 2 n, a) = dx+/du (``a`` actuated joints, a
     torque offset held over the step) and ``C`` (N, 2 n, 2) = dx+/d(held bar) (0 in the
-    free part), ``bar`` (2,) m the held bar (the start's rear palm)."""
+    free part), ``bar`` (2,) m the held bar (the start's rear palm); ``maps(k, h)`` the
+    same maps and ``dx+/dh`` of a step of ``h`` s from sample ``k`` (the compiled program
+    they came from)."""
 
     t: np.ndarray
     h: np.ndarray
@@ -111,6 +114,7 @@ class Reference:
     B: np.ndarray
     C: np.ndarray
     bar: np.ndarray
+    maps: Callable = field(repr=False, default=None)
 
 
 def swing_reference(gp: GaitProblem, z, *, chunk: int = 64) -> Reference:
@@ -134,20 +138,28 @@ def swing_reference(gp: GaitProblem, z, *, chunk: int = 64) -> Reference:
 
     _, xs = jax.jit(lambda: jax.lax.scan(body, x0, (ts, hs, hd)))()
     x_ref = jnp.concatenate([x0[None], xs])
-    jac = jax.jit(jax.vmap(jax.jacfwd(step, argnums=(0, 1, 5)),
+    jac = jax.jit(jax.vmap(jax.jacfwd(step, argnums=(0, 1, 3, 5)),
                            in_axes=(0, 0, 0, 0, 0, None)))
-    parts = []
-    for a in range(0, N, chunk):
-        sl = [jnp.asarray(v[a:a + chunk]) for v in (x_ref[:-1], ts, hs, hd)]
-        pad = chunk - sl[0].shape[0]               # one compiled shape: pad the last chunk
+    act = np.asarray(m.actuated, bool)
+
+    def run(rows, h_rows):  # the maps of the steps from samples ``rows``, ``h_rows`` s long
+        sl = [jnp.asarray(v)[rows] for v in (x_ref, ts, hs, hd)]
+        sl[2] = jnp.asarray(h_rows, dtype)
+        pad = chunk - rows.size                    # one compiled shape: pad the last chunk
         sl = [jnp.concatenate([v, jnp.repeat(v[-1:], pad, axis=0)]) if pad else v
               for v in sl]
-        ABC = jac(sl[0], jnp.zeros((chunk, n), dtype), *sl[1:], bar)
-        parts.append([np.asarray(v)[:chunk - pad] for v in ABC])
-    act = np.asarray(m.actuated, bool)
+        out = jac(sl[0], jnp.zeros((chunk, n), dtype), *sl[1:], bar)
+        A, B, H, C = (np.asarray(v)[:rows.size] for v in out)
+        return A, B[:, :, act], C, H
+
+    parts = [run(np.arange(a, min(a + chunk, N)), h[a:a + chunk]) for a in range(0, N, chunk)]
     A, B, C = (np.concatenate([p[i] for p in parts]) for i in range(3))
+
+    def maps(k, sub):
+        return tuple(v[0] for v in run(np.asarray([k]), np.asarray([sub])))
+
     return Reference(t=t, h=h, hold=holding, x=np.asarray(x_ref), i_catch=gp.n_hold + gp.n_free,
-                     A=A, B=B[:, :, act], C=C, bar=np.asarray(bar))
+                     A=A, B=B, C=C, bar=np.asarray(bar), maps=maps)
 
 
 def riccati(A, B, Q, R, h, S_N, s_N):
@@ -322,7 +334,7 @@ def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
     return swing
 
 
-def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int, t_catch: float | None = None
+def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int, t_catch: float
                      ) -> np.ndarray:
     """(2 n + 2, 2 n + 2) Jacobian of the tracked return map at the gait, by the chain rule
     along the swing instead of ``jax.jacfwd`` through it (whose tangents of the whole scan
@@ -331,32 +343,42 @@ def tracked_jacobian(gp: GaitProblem, z, tr: Tracking, k0: int, t_catch: float |
     correction's mask ``D_k`` (0 where the torque is clipped) and ``J_b`` the held bar's
     derivative in the start state (it is the start's rear palm),
     ``Phi_{k+1} = (A_k - B_k D_k K_k) Phi_k + C_k J_b``, ``Psi_{k+1} = (A_k - B_k D_k K_k)
-    Psi_k + B_k D_k G_k`` carry the state's and the bar's (``e = -o``) tangents to the step
-    ``k0``
-    the catch is in (``swing(...)[4]``); there the located catch (at ``t_catch`` s, the
-    swing's ``[2]``, if known: else located again) is differentiated by ``jax.jacfwd`` of
-    that one step (the location's implicit derivative, the catch's impulse)."""
+    Psi_k + B_k D_k G_k`` carry the state's and the bar's (``e = -o``) tangents to the
+    sample ``k0`` the catch is located from (``swing(...)[4]``, at ``t_catch`` s, its
+    ``[2]``). There the located catch is differentiated by the implicit function theorem
+    on the partial step's maps (``Reference.maps``) and ``jax.jacfwd`` of the catch."""
     P = _Parts(gp, z, tr)
-    n = P.n
+    m, n = P.m, P.n
+    ref = tr.ref
     zero_e = jnp.zeros(2, P.dtype)
     D = np.asarray(jax.jit(jax.vmap(lambda k, x: P.offset(k, x, zero_e)[2]))(
-        jnp.arange(k0), P.x_ref[:k0]))                # (k0, a) the clip mask per step
-    ref = tr.ref
+        jnp.arange(k0 + 1), P.x_ref[:k0 + 1]))       # (k0 + 1, a) the clip mask per step
     Jb = np.asarray(jax.jacfwd(P.held)(P.x_ref[0]))  # (2, 2 n)
     Phi, Psi = np.eye(2 * n), np.zeros((2 * n, 2))
     for k in range(k0):
         BD = ref.B[k] * D[k]
         Acl = ref.A[k] - BD @ tr.K[k]
         Phi, Psi = Acl @ Phi + ref.C[k] @ Jb, Acl @ Psi + BD @ tr.G[k]
+    # the catch: a partial step of s* from sample k0, s* the root of g = (p - bar) . v
+    sub = float(t_catch - ref.t[k0])
+    Ap, Bp, _, Hp = ref.maps(k0, sub)                 # d y / d (x, u, h) of that step
+    y = np.asarray(P.step(P.x_ref[k0], jnp.zeros(n, P.dtype), P.ts[k0],
+                          jnp.asarray(sub, P.dtype), P.hd[k0], P.bar0))
+    bar = np.asarray(P.step_dir)
 
-    def tail(xk, e):
-        du, _, _ = P.offset(k0, xk, e)
-        bar = P.step_dir + e
-        return P.finish(P.locate(xk, du, k0, bar, sub0)[1], bar)
+    def g(yy, b):
+        return (palm(m, yy[:n]) - b) @ palm_velocity(m, yy[:n], yy[n:])
 
-    sub0 = None if t_catch is None else jnp.asarray(t_catch - tr.ref.t[k0], P.dtype)
-    Jx, Je = (np.asarray(a) for a in jax.jit(jax.jacfwd(tail, argnums=(0, 1)))(
-        P.x_ref[k0], zero_e))
+    gy, gb = (np.asarray(v) for v in jax.jit(jax.grad(g, argnums=(0, 1)))(y, bar))
+    slope = gy @ Hp                                   # dg/ds along the partial step
+    Dy_x = Ap - np.outer(Hp, gy @ Ap) / slope
+    Dy_u = Bp - np.outer(Hp, gy @ Bp) / slope
+    Dy_b = -np.outer(Hp, gb) / slope
+    Fy, Fb = (np.asarray(v) for v in jax.jit(jax.jacfwd(P.finish, argnums=(0, 1)))(y, bar))
+    M = D[k0][:, None]                                # the correction at k0: -K dx + G e
+    Jy_x = Dy_x - Dy_u @ (M * tr.K[k0])
+    Jy_e = Dy_u @ (M * tr.G[k0]) + Dy_b               # the bar is step + e
+    Jx, Je = Fy @ Jy_x, Fy @ Jy_e + Fb
     dX = np.concatenate([Phi, -Psi], axis=1)          # d x_k0 / d (q0, qd0, o)
     dE = np.concatenate([np.zeros((2, 2 * n)), -np.eye(2)], axis=1)  # e = -o
     return Jx @ dX + Je @ dE

@@ -13,7 +13,7 @@ from ..ladder import (
     gait_control_points,
     gait_energy,
     gp_dt,
-    swing_path,
+    shot_path,
 )
 
 
@@ -176,7 +176,7 @@ def _gait_plots(out, gp, res, points, q0, qd0, r, tc, closed_loop=None) -> None:
     ax.legend(fontsize=7, loc="upper left")
     ax.set_title("near the unit circle", fontsize=9)
     save_figure(fig, out / "multipliers.png")
-    qs = np.asarray(swing_path(gp, points, q0, qd0, r, tc, tc)[1])[:, :gp.n]
+    qs = shot_path(gp, res.z)[:, :gp.n]
     idx = np.linspace(0, len(qs) - 1, 11).round().astype(int)
     fr = jax.vmap(lambda q: link_frames(gp.model, q))(jnp.asarray(qs[idx]))
     frames = [np.stack([np.asarray(fr["proximal"][k]), np.asarray(fr["distal"][k])], 1)
