@@ -296,9 +296,9 @@ class _Parts:
 
 def tracked_swing_fn(gp: GaitProblem, z, tr: Tracking):
     """A jitted ``swing(x, bar_shift) -> (x+, closest m, its time s, the largest applied
-    correction's share of a torque limit, the sample the catch is located from)``: one tracked swing
-    from ``x = (q0, qd0, o)`` to the next bar moved by ``bar_shift`` (2,) m (``x+``
-    meaningful when caught)."""
+    correction's share of a torque limit, the sample the catch is located from)``: one
+    tracked swing from ``x = (q0, qd0, o)`` to the next bar moved by ``bar_shift`` (2,) m
+    (``x+`` meaningful when caught)."""
     P = _Parts(gp, z, tr)
     n = P.n
 
