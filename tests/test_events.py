@@ -8,6 +8,7 @@
   the same run to 1e-5 s and 1e-5 m; the sampled ones do not.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -110,11 +111,11 @@ def test_a_pass_through_the_disc_between_samples_is_a_grasp():
     tr = experiment_trajectory(cfg)
     t, q, qd = np.asarray(tr.t), tr.q, tr.qd
     j = int(np.argmax(np.linalg.norm(np.diff(np.asarray(
-        jb.sim._events._palms(M, q)), axis=0), axis=1))) + 1  # the fastest step: j-1 -> j
+        jb.sim.per_sample(jb.palm, M, q)), axis=0), axis=1))) + 1  # the fastest step: j-1 -> j
     fine = jb.simulate(M, q[j - 1], qd[j - 1], solver=jb.RK4(cfg.dt / 64), n_steps=64,
                        controller=ctl.controller, params=ctl.params, hold=ctl.hold,
                        t0=float(t[j - 1]))
-    path = np.asarray(jb.sim._events._palms(M, fine.q))
+    path = jb.sim.per_sample(jb.palm, M, fine.q)
     r = float(cfg.scene.grasp_radius)
     chord = float(np.linalg.norm(path[-1] - path[0]))
     tangent = (path[33] - path[31]) / np.linalg.norm(path[33] - path[31])
@@ -143,3 +144,15 @@ def test_closest_approach_is_a_true_minimum(cfg):
     t_f, d_f, _ = closest_approach(cfg.model, experiment_trajectory(cfg, refine=8), target)
     assert abs(d_c - d_f) < 1e-5 and abs(t_c - t_f) < 1e-5, (d_c, d_f, t_c, t_f)
     assert d_c <= palm_distances(cfg.model, tr, target).min()
+
+
+def test_per_sample_is_the_plain_vmap_at_any_length():
+    """``sim.per_sample`` (rows padded to a bucket, one program per bucket) gives what a
+    plain vmap gives, at lengths below, on and above a bucket's edge."""
+    rng = np.random.default_rng(3)
+    for T in (1, 7, jb.sim.SAMPLE_BUCKET, jb.sim.SAMPLE_BUCKET + 1):
+        q = jnp.asarray(rng.normal(size=(T, M.n)))
+        got = jb.sim.per_sample(jb.palm, M, q)
+        assert got.shape == (T, 2)
+        np.testing.assert_allclose(got, np.asarray(jax.vmap(lambda a: jb.palm(M, a))(q)),
+                                   rtol=0, atol=1e-13)

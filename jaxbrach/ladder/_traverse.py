@@ -58,6 +58,7 @@ from ..sim import (
     closest_approach,
     cut_at_event,
     first_crossing,
+    per_sample,
     simulate,
     stability,
 )
@@ -224,6 +225,11 @@ def positive_work(traj: Trajectory) -> float:
     return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
 
 
+def kinetic(model, q, qd):
+    """J, the kinetic energy of ``model`` at ``(q, qd)`` (:func:`per_sample`'s key)."""
+    return energy(model, q, qd)[0]
+
+
 def hold_drift(model, traj: Trajectory, hold: HoldingBar | None) -> float | None:
     """m, the largest distance of the holding palm from its bar over the samples at
     ``t <= hold.release`` (the hand-over: the holding-bar force of eqs 4.8-4.9 is a PD
@@ -233,7 +239,7 @@ def hold_drift(model, traj: Trajectory, hold: HoldingBar | None) -> float | None
     if hold is None:
         return None
     held = np.asarray(traj.t) <= float(hold.release) + 1e-9
-    p = np.asarray(jax.vmap(lambda q: palm(model, q))(traj.q[held]))
+    p = per_sample(palm, model, traj.q)[held]
     return float(np.max(np.linalg.norm(p - np.asarray(hold.bar, float), axis=1)))
 
 
@@ -405,7 +411,7 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     if grasped:
         traj = cut_at_event(model, traj, event, ctl)
     closest = closest_approach(model, traj, target, t_from=release, **ctl._asdict())
-    ke = np.asarray(jax.vmap(lambda a, b: energy(model, a, b)[0])(traj.q, traj.qd))
+    ke = per_sample(kinetic, model, traj.q, traj.qd)
     qd_abs = np.abs(np.asarray(traj.qd))
     fi = np.unravel_index(int(np.argmax(qd_abs)), qd_abs.shape)
     c = catch(model, traj.q[-1], traj.qd[-1]) if grasped else None

@@ -160,14 +160,31 @@ def _sample(traj: Trajectory, k: int):
             jnp.asarray(mode, jnp.int32))
 
 
-@jax.jit
-def _palms(model, q):
-    return jax.vmap(lambda a: palm(model, a))(q)
+#: rows per compiled program of :func:`per_sample` (a run cut at its event has a length of
+#: its own; padded up to a multiple of this, every cut of a run shares one program)
+SAMPLE_BUCKET = 512
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _vmapped(fn, model, *xs):
+    return jax.vmap(lambda *row: fn(model, *row))(*xs)
+
+
+def per_sample(fn, model, *xs):
+    """``fn(model, *row)`` at every row of ``xs`` (arrays (T, ...)), as numpy arrays: one
+    compiled program per ``fn`` (a module-level function: it is the cache key) and length
+    bucket of :data:`SAMPLE_BUCKET` rows, the rows padded with the last one and the
+    results cut back to T."""
+    T = int(xs[0].shape[0])
+    L = -(-T // SAMPLE_BUCKET) * SAMPLE_BUCKET
+    xs = [np.asarray(x) for x in xs]
+    xs = [np.concatenate([x, np.repeat(x[-1:], L - T, axis=0)]) for x in xs]
+    return jax.tree.map(lambda a: np.asarray(a)[:T], _vmapped(fn, model, *xs))
 
 
 def palm_distances(model, traj: Trajectory, target) -> np.ndarray:
     """(T,) m, the palm's distance to ``target`` at every sample."""
-    return np.linalg.norm(np.asarray(_palms(model, traj.q)) - np.asarray(target), axis=1)
+    return np.linalg.norm(per_sample(palm, model, traj.q) - np.asarray(target), axis=1)
 
 
 def first_crossing(model, traj: Trajectory, target, radius: float, *, controller=None,
@@ -190,7 +207,7 @@ def first_crossing(model, traj: Trajectory, target, radius: float, *, controller
     k_in = int(idx[0]) if len(idx) else len(t)
     ctl = (model, controller, params, hold, limits)
     dtype = traj.q.dtype
-    chord = np.linalg.norm(np.diff(np.asarray(_palms(model, traj.q)), axis=0), axis=1)
+    chord = np.linalg.norm(np.diff(per_sample(palm, model, traj.q), axis=0), axis=1)
     for j in range(1, min(k_in, len(t) - 1)):  # fly-throughs before the first sample inside
         if not (win[j - 1] and win[j + 1] and d[j] <= d[j - 1] and d[j] <= d[j + 1]):
             continue
@@ -254,8 +271,9 @@ def cut_at_event(model, traj: Trajectory, event, control: Control) -> Trajectory
     tau_e = applied_torque(model, control.controller, control.params, t_e, q_e, qd_e,
                            None if traj.mode is None else jnp.asarray(m_e, jnp.int32))
 
-    def cat(a, b):
-        return jnp.concatenate([a[:k], jnp.asarray(b, a.dtype)[None]])
+    def cat(a, b):  # on the host: a device concatenate compiles anew for every cut length
+        a = np.asarray(a)
+        return jnp.asarray(np.concatenate([a[:k], np.asarray(b, a.dtype)[None]]))
 
     return Trajectory(t=cat(traj.t, t_e), q=cat(traj.q, q_e), qd=cat(traj.qd, qd_e),
                       tau=cat(traj.tau, tau_e), work=cat(traj.work, w_e),
