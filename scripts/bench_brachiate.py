@@ -34,10 +34,10 @@ GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a m
 
 
 def timed(cmd: list[str]) -> dict:
-    """One cold run (compilation cache off: every compilation counted)."""
-    t = time_child(cmd, cwd=ROOT, env={**os.environ, "JAXBRACH_CACHE": "off"})
-    return {"rc": t.returncode, "wall_s": t.wall_s, "cpu_wall": t.cpu_wall,
-            "load_start": t.load_start, "peak_rss_MB": t.peak_mb, "stderr": t.stderr}
+    """One cold run (cache off: every compilation counted); its own peak RSS, sampled."""
+    t = time_child(cmd, cwd=ROOT, env={**os.environ, "JAXBRACH_CACHE": "off"}, sample_memory=True)
+    return {"rc": t.returncode, "wall_s": t.wall_s, "cpu_wall": t.cpu_wall, "load_start":
+            t.load_start, "peak_rss_MB": t.peak_mb, "stderr": t.stderr}
 
 
 def main() -> int:
@@ -101,7 +101,7 @@ def main() -> int:
                       f"{r['cpu_wall']:.2f}", f"{r['peak_rss_MB']:.0f}",
                       " ".join(f"{x:.1f}" for x in r["load_start"]), goal])
     lines.append(md_table(["run", "swings caught", "completed", "wall s (compile included)",
-                           "cpu/wall", "largest process so far, peak RSS MB", "load at start",
+                           "cpu/wall", "peak RSS MB (sampled every 0.2 s)", "load at start",
                            "goal (9-link < 60 s cold; its gait < 120 s, < 2 GB)"], table))
     for r in rows:
         t = out / r["name"] / "swings.md"
