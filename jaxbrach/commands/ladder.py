@@ -81,7 +81,8 @@ def cmd_gait(args) -> int:
     k = args.from_swing
     short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])
     with Console() as console:
-        tr = run_traverse(short, quick=args.quick, progress=console)
+        # the traverse is only the gait's starting point: no stability reports
+        tr = run_traverse(short, quick=args.quick, progress=console, stability_check=False)
         if not tr.completed:
             f = tr.failure
             raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches "

@@ -294,7 +294,7 @@ def _diagnose(model, scene, traj, closest) -> str:
 
 
 def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | None, *,
-              quick: bool = False, progress=None) -> SwingResult:
+              quick: bool = False, progress=None, stability_check: bool = True) -> SwingResult:
     """Swing ``k`` from ``start = (anchor, rear, q0, qd0)`` (module docstring)."""
     progress = meter(progress)
     plan = cfg.plans[k - 1]
@@ -321,7 +321,8 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
                                    index=k, progress=prog, after=cfg.bars[k + 1]
                                    if k + 1 < len(cfg.bars) else None)
         res = finish_swing(cfg, k, start, None, rollouts=found["rollouts"] + 1,
-                           search={"adapt": found}, adapt=theta)
+                           search={"adapt": found}, adapt=theta,
+                           stability_check=stability_check)
         res.wall_time = time.perf_counter() - t0
         return res
     if plan.strategy != "tailored":
@@ -346,7 +347,8 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
             assert plan.strategy in GRADIENT
             points, r, info = _gradient(prob, plan.strategy, x0, budget, progress, label)
         rollouts += r
-    res = finish_swing(cfg, k, start, points, rollouts=rollouts, search={"stages": info})
+    res = finish_swing(cfg, k, start, points, rollouts=rollouts, search={"stages": info},
+                       stability_check=stability_check)
     res.wall_time = time.perf_counter() - t0
     return res
 
@@ -393,9 +395,10 @@ def _rollout(cfg: LadderConfig, control: tuple) -> Trajectory:
 
 def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: int = 1,
                  wall_time: float = 0.0, search: dict | None = None,
-                 adapt=None) -> SwingResult:
+                 adapt=None, stability_check: bool = True) -> SwingResult:
     """Play swing ``k``'s control (as :func:`play_swing`; θ ``adapt`` of an adaptive
-    swing), locate its grasp, catch the bar."""
+    swing), locate its grasp, catch the bar; its RK4 stability report unless
+    ``stability_check`` is False."""
     plan = cfg.plans[k - 1]
     anchor, rear, q0, qd0 = start
     control = swing_control(cfg, k, start, points, adapt)
@@ -407,7 +410,7 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     event = first_crossing(model, traj, target, radius, t_from=release, **ctl._asdict())
     grasped = event is not None
     stab = stability(model, controller, params, traj, cfg.dt, hold=hold,
-                     t_end=event[1] if grasped else None)
+                     t_end=event[1] if grasped else None) if stability_check else {}
     if grasped:
         traj = cut_at_event(model, traj, event, ctl)
     closest = closest_approach(model, traj, target, t_from=release, **ctl._asdict())
@@ -463,11 +466,13 @@ def swing_model(cfg: LadderConfig, res: SwingResult):
 
 def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | None = None,
                  done: list[SwingResult] | None = None, progress=None,
-                 on_swing=None) -> Traverse:
+                 on_swing=None, stability_check: bool = True) -> Traverse:
     """Every swing of ``cfg`` in order, stopping at the first miss (module docstring).
 
     ``done`` are swings finished earlier (a resumed run); ``on_swing(traverse)`` is called
-    after every swing (e.g. to checkpoint).
+    after every swing (e.g. to checkpoint). ``stability_check=False`` leaves out every
+    swing's RK4 stability report (``SwingResult.stability`` empty): for a traverse whose
+    swings are only a starting point (``jaxbrach gait``), never reported.
     """
     progress = meter(progress)
     t0 = time.perf_counter()
@@ -482,7 +487,8 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
         how = plan.strategy if plan.strategy in ("tailored", "adaptive") else \
             f"{plan.strategy}, init {plan.init}"
         progress.phase(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} ({how})")
-        res = run_swing(cfg, k, start, previous, quick=quick, progress=progress)
+        res = run_swing(cfg, k, start, previous, quick=quick, progress=progress,
+                        stability_check=stability_check)
         swings.append(res)
         tr.wall_time = time.perf_counter() - t0
         if on_swing is not None:
