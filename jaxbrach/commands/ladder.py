@@ -42,6 +42,7 @@ def cmd_gait(args) -> int:
     import dataclasses
 
     from .._errors import ConfigError
+    from ..backend import drop_compiled_programs
     from ..experiments import set_precision
     from ..ladder import ladder_path
 
@@ -87,9 +88,10 @@ def cmd_gait(args) -> int:
             f = tr.failure
             raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches "
                               f"(swing {f.index} missed: {f.why})", k)
+        drop_compiled_programs()  # the traverse's programs: the gait solve uses none of them
         res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                         progress=console, n_points=args.points, segment_s=args.segment,
-                        dt=args.gait_dt)
+                        dt=args.gait_dt, drop_programs=True)
         family = None
         if args.family is not None and res.converged:
             import numpy as np

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._progress import meter
+from ..backend import drop_compiled_programs, release_memory
 from ._gait import (
     GAIT_DT_S,
     TOLERANCE,
@@ -63,10 +64,12 @@ class GaitResult:
 
 def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=None,
               n_points: int | None = None, segment_s: float = 0.1,
-              dt: float | None = None) -> GaitResult:
+              dt: float | None = None, drop_programs: bool = False) -> GaitResult:
     """Find a periodic gait near the caught swing ``res`` of a traverse of ``cfg``
     (:func:`._gait.gait_from_swing`; ``dt`` s its RK4 step, default :data:`GAIT_DT_S`)
-    and, if found, measure it (module docstring)."""
+    and, if found, measure it (module docstring). ``drop_programs``: drop every compiled
+    program of the process after the solve (``backend.drop_compiled_programs``), for a
+    process that runs one gait and wants its peak memory low."""
     progress = meter(progress)
     t0 = time.perf_counter()
     gp, z0 = gait_from_swing(cfg, res, n_points=n_points, segment_s=segment_s,
@@ -76,13 +79,20 @@ def find_gait(cfg, res, *, max_steps: int = 200, n_swings: int = 20, progress=No
     r1 = state_residual(jnp.asarray(z), gp)
     ok = is_converged(r1)
     lam, ol, half, ref = np.zeros(0, complex), [], None, None
-    if ok:  # the half-step check compiles and runs beside the rest (its own programs)
+    if ok and drop_programs:
+        # the solver's programs are not used again: dropped before the measurements
+        # compile, the run's peak is one phase's and not the sum of the phases
+        drop_compiled_programs()
+    if ok:
+        # the half-step check compiles and runs beside the rest (its own programs)
         with ThreadPoolExecutor(1) as pool:
             checked = pool.submit(half_step_check, gp, z)
             progress.phase("gait: the swing's step maps (jacfwd of one RK4 step)")
             ref = swing_reference(gp, z)
+            release_memory()  # the step maps' compilation garbage
             progress.phase(f"gait: multipliers and open loop over {n_swings} swings")
             lam, ol = open_loop_gait(gp, z, n_swings=n_swings, ref=ref)
+            release_memory()
             progress.phase("gait: the swing in one shot at half the step")
             half = checked.result()
     return GaitResult(z=np.asarray(z), problem=gp, residual_start=r0, residual=r1,
