@@ -27,21 +27,24 @@ _LAZY = {
     **{name: ".dynamics" for name in (
         "HoldingBar", "JointLimits", "absolute_angles", "bias_forces", "center_of_mass",
         "center_of_mass_velocity", "com_height", "energy", "external_force",
+        "floating_energy", "floating_forward_dynamics", "floating_mass_matrix",
         "forward_dynamics", "gravity_forces", "link_frames", "mass_matrix", "palm",
         "point_jacobian", "point_position")},
     **{name: ".model" for name in ("Model", "Scene", "load_model")},
-    **{name: ".sim" for name in ("Adaptive", "Phase", "RK4", "Switched", "Trajectory",
-                                 "phase_sequence", "read_sensors", "simulate")},
+    **{name: ".sim" for name in ("Adaptive", "Flight", "Phase", "RK4", "Switched", "Trajectory",
+                                 "phase_sequence", "read_sensors", "simulate",
+                                 "simulate_flight")},
 }
 
 __version__ = "0.1.0"
 
-__all__ = ["Adaptive", "ConfigError", "DEFAULT_DT", "HoldingBar", "JointLimits", "Model", "Phase",
-           "Scene", "SimulationError", "Trajectory", "absolute_angles", "bias_forces",
+__all__ = ["Adaptive", "ConfigError", "DEFAULT_DT", "Flight", "HoldingBar", "JointLimits", "Model",
+           "Phase", "Scene", "SimulationError", "Trajectory", "absolute_angles", "bias_forces",
            "center_of_mass", "center_of_mass_velocity", "com_height", "energy",
-           "external_force", "forward_dynamics", "gravity_forces", "link_frames",
+           "external_force", "floating_energy", "floating_forward_dynamics",
+           "floating_mass_matrix", "forward_dynamics", "gravity_forces", "link_frames",
            "load_model", "mass_matrix", "palm", "phase_sequence", "point_jacobian",
-           "point_position", "RK4", "read_sensors", "simulate", "Switched"]
+           "point_position", "RK4", "read_sensors", "simulate", "simulate_flight", "Switched"]
 
 
 _SUBPACKAGES = {"backend", "cli", "commands", "control", "dynamics", "edit", "experiments",

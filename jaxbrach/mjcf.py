@@ -96,13 +96,17 @@ def _capsule_radius(model: Model, i: int) -> float:
     return round(float(min(max(r, 0.01 * L), 0.25 * L)), 4)
 
 
-def export_mjcf(model: Model, dt: float | None = None) -> str:
+def export_mjcf(model: Model, dt: float | None = None, *, floating: bool = False) -> str:
     """MJCF XML text of ``model`` for MuJoCo (see the module docstring for the mapping).
 
     Parameters
     ----------
     model : the link tree (thesis §3.2: 3-link Tables 3.1–3.3, 9-link Tables 3.4–3.6).
     dt : s, the RK4 timestep (thesis §3.3); default :data:`jaxbrach.DEFAULT_DT`.
+    floating : the tree in flight (issue 28): the root body gets two slide joints, along
+        x and z, before its hinge, so ``qpos`` is ``(x - anchor_x, y - anchor_y, q)``
+        (the root joint's displacement from ``model.anchor``, then the angles) and the
+        motion is that of :func:`jaxbrach.dynamics.floating_forward_dynamics`.
 
     Returns
     -------
@@ -150,6 +154,9 @@ def export_mjcf(model: Model, dt: float | None = None) -> str:
         nm = quoteattr(model.names[i])
         L, c, inertia = f["length"][i], f["com"][i], f["inertia"][i]
         w(f"{pad}<body name={nm} pos=\"{_vec(*pos)}\">")
+        if floating and i == root:
+            w(f'{pad}  <joint name="base_x" type="slide" axis="1 0 0"/>')
+            w(f'{pad}  <joint name="base_y" type="slide" axis="0 0 1"/>')
         w(f"{pad}  <joint name={nm}/>")
         w(f'{pad}  <inertial pos="{_vec(0.0, 0.0, -c)}" mass="{_num(f["mass"][i])}" '
           f'diaginertia="{_vec(inertia, inertia, _OFF_AXIS_FRACTION * inertia)}"/>')

@@ -222,3 +222,32 @@ def test_trajectories_match(pair, rng):
         assert err < TRAJ_TOL, (model.name, err)
         worst = max(worst, err)
     print(f"{model.name}: max |q_jax - q_mujoco| over {DURATION} s = {worst:.2e} rad")
+
+
+def test_flight_matches_a_free_base(pair, rng):
+    """Issue 28 §1: 1 s of flight (the MJCF's root on two slide joints and its hinge)
+    against jaxbrach.simulate_flight, same RK4 and step, random states and small constant
+    torques: base and angles to 1e-8 (m, rad)."""
+    model, _ = pair
+    mj = mujoco.MjModel.from_xml_string(export_mjcf(model, floating=True))
+    assert (mj.nq, mj.nv) == (model.n + 2, model.n + 2)
+    n, dt = model.n, jaxbrach.DEFAULT_DT
+    n_steps = int(round(1.0 / dt))
+    lim = np.asarray(model.torque_limit)
+    anchor = np.asarray(model.anchor)
+    worst = 0.0
+    for _ in range(2):
+        b0, bv0 = anchor + rng.uniform(-0.2, 0.2, 2), rng.uniform(-2, 2, 2)
+        q0, qd0 = rng.uniform(-1.0, 1.0, n), rng.uniform(-1.0, 1.0, n)
+        tau = np.where(model.actuated, rng.uniform(-0.02, 0.02, n), 0.0) * lim
+        fl = jaxbrach.simulate_flight(model, q0, qd0, b0, bv0, solver=jaxbrach.RK4(dt),
+                                      n_steps=n_steps, controller=_constant,
+                                      params=jnp.asarray(tau)).check()
+        x_mj = _mujoco_rollout(mj, np.concatenate([b0 - anchor, q0]),
+                               np.concatenate([bv0, qd0]), _ctrl(model, tau), n_steps)
+        x_jb = np.concatenate([np.asarray(fl.base) - anchor, np.asarray(fl.q)], axis=1)
+        assert np.abs(x_jb[:, 1] - x_jb[0, 1]).max() > 0.5  # it really fell
+        err = np.abs(x_mj - x_jb).max()
+        assert err < 1e-8, (model.name, err)
+        worst = max(worst, err)
+    print(f"{model.name}: flight, max |x_jax - x_mujoco| over 1 s = {worst:.2e}")

@@ -10,6 +10,15 @@ from ._dynamics import (
     mass_matrix,
     parent_difference,
 )
+from ._floating import (
+    angular_momentum,
+    com_state,
+    com_velocities,
+    floating_energy,
+    floating_forward_dynamics,
+    floating_mass_matrix,
+    kinetic_energy,
+)
 from ._forces import (
     HoldingBar,
     JointLimits,
@@ -37,7 +46,9 @@ from ._kinematics import (
 )
 from ._linalg import cholesky_solve
 
-__all__ = ["HoldingBar", "JointLimits", "absolute_angles", "ancestor_matrix", "bias_forces",
+__all__ = ["HoldingBar", "JointLimits", "absolute_angles", "ancestor_matrix", "angular_momentum",
+           "bias_forces", "com_state", "com_velocities", "floating_energy",
+           "floating_forward_dynamics", "floating_mass_matrix", "kinetic_energy",
            "center_of_mass", "center_of_mass_velocity", "cholesky_solve", "com_coefficients",
            "com_height", "energy", "external_force", "forward_dynamics", "gravity_forces",
            "holding_force", "holding_generalised_force", "limit_frequency",

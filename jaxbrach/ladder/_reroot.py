@@ -44,14 +44,13 @@ from ..backend import program, value_key
 from ..dynamics import (
     absolute_angles,
     ancestor_matrix,
+    angular_momentum,
     cholesky_solve,
-    com_coefficients,
-    link_frames,
+    kinetic_energy,
     mass_matrix,
     parent_difference,
     point_position,
     point_velocity,
-    unit_perp,
 )
 from ..model import Model
 
@@ -225,36 +224,11 @@ def permuted(model: Model, perm, names=None, **static) -> Model:
 
 # ------------------------------------------------------------ states and the catch
 
-def com_velocities(model: Model, q: Array, qd: Array, anchor_velocity=None) -> Array:
-    """(n, 2) m/s, every link's COM velocity; the pivot moves at ``anchor_velocity``."""
-    A = jnp.asarray(ancestor_matrix(model), q.dtype)
-    phi, phid = A @ q, A @ qd
-    v = com_coefficients(model) @ (unit_perp(phi) * phid[:, None])
-    return v if anchor_velocity is None else v + anchor_velocity
-
-
-def kinetic_energy(model: Model, q: Array, qd: Array, anchor_velocity=None) -> Array:
-    """() J, kinetic energy of the tree whose pivot moves at ``anchor_velocity`` (2,) m/s
-    (the floating tree; ``None``: a fixed pivot, as :func:`jaxbrach.energy`)."""
-    v = com_velocities(model, q, qd, anchor_velocity)
-    phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
-    return 0.5 * jnp.sum(model.mass * jnp.sum(v * v, axis=1)) + 0.5 * model.inertia @ (
-        phid * phid)
-
-
-def angular_momentum(model: Model, q: Array, qd: Array, point, anchor_velocity=None) -> Array:
-    """() kg m^2/s, angular momentum about the fixed world point ``point`` (2,) m
-    (anticlockwise positive)."""
-    r = link_frames(model, q)["com"] - jnp.asarray(point, q.dtype)
-    v = com_velocities(model, q, qd, anchor_velocity)
-    phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
-    return jnp.sum(model.mass * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0])) + model.inertia @ phid
-
-
-def map_state(model: Model, rr: Rerooted, q: Array, qd: Array):
+def map_state(model: Model, rr: Rerooted, q: Array, qd: Array, base_velocity=None):
     """The state ``(q, qd)`` of ``model`` in the re-rooted tree ``rr``, before any catch:
     ``(anchor (2,), q' (n,), qd' (n,), anchor_velocity (2,))`` — the new pivot's position
-    and velocity are those of the point the tree is re-rooted at."""
+    and velocity are those of the point the tree is re-rooted at. ``base_velocity`` (2,)
+    m/s: the old root joint's (a floating tree in flight; None: pinned)."""
     phi = absolute_angles(model, q)
     phid = jnp.asarray(ancestor_matrix(model), q.dtype) @ qd
     order = np.asarray(rr.order)
@@ -266,6 +240,8 @@ def map_state(model: Model, rr: Rerooted, q: Array, qd: Array):
     s = model.length[root_old] if rr.flipped[0] else 0.0
     anchor = point_position(model, q, root_old, s)
     v = point_velocity(model, q, qd, root_old, s)
+    if base_velocity is not None:
+        v = v + base_velocity
     return anchor, parent_difference(new, phi_n), parent_difference(new, phid_n), v
 
 
@@ -303,22 +279,23 @@ class Catch:
         return float(np.linalg.norm(self.palm_velocity))
 
 
-def _catch_core(model: Model, rr: Rerooted, perm, target: Model, q, qd):
-    anchor, qn, qdn, v = map_state(model, rr, q, qd)
+def _catch_core(model: Model, rr: Rerooted, perm, target: Model, q, qd, base_velocity=None):
+    anchor, qn, qdn, v = map_state(model, rr, q, qd, base_velocity)
     new = rr.model.replace(anchor=anchor)
     qd_after = catch_velocity(new, qn, qdn, v)
     qn = wrap_into(qn[perm], target.angle_lower, target.angle_upper)
     return anchor, qn, qd_after[perm], qdn[perm], v
 
 
-def catch_state(model: Model, q, qd, target: Model | None = None):
+def catch_state(model: Model, q, qd, target: Model | None = None, base_velocity=None):
     """Traceable core of :func:`catch`: ``(anchor, q+, qd+, qd-, v_palm)`` in ``target``'s
     link order (``target`` defaults to ``model``: the mirror of a symmetric tree). The
-    model must be concrete (e.g. closed over), ``q`` and ``qd`` may be traced."""
+    model must be concrete (e.g. closed over), ``q``, ``qd`` and ``base_velocity`` (the
+    root joint's, (2,) m/s, of a tree in flight; None: pinned) may be traced."""
     target = model if target is None else target
     rr = reroot(model, model.grasp_link, "distal")
     perm = np.asarray(mirror_map(rr, target))
-    return _catch_core(model, rr, perm, target, q, qd)
+    return _catch_core(model, rr, perm, target, q, qd, base_velocity)
 
 
 def _model_key(m: Model) -> tuple:
@@ -329,18 +306,20 @@ def _model_key(m: Model) -> tuple:
 
 
 def _jitted_catch(model: Model, target: Model):
-    """``(anchor, q, qd) -> (catch_state, kinetic before/after, momenta)`` compiled once per
-    model (the pivot's position is an argument, so every swing of a ladder shares it)."""
+    """``(anchor, q, qd, base_velocity) -> (catch_state, kinetic before/after, momenta)``
+    compiled once per model (the pivot's position and velocity are arguments, so every
+    swing of a ladder, and every catch from flight, shares it)."""
     def build():
         rr = reroot(model, model.grasp_link, "distal")
         perm = np.asarray(mirror_map(rr, target))
 
-        def f(anchor, q, qd):
+        def f(anchor, q, qd, vb):
             m = model.replace(anchor=anchor)
-            a, qn, qd_after, qd_before, v = _catch_core(m, rr, perm, target, q, qd)
+            a, qn, qd_after, qd_before, v = _catch_core(m, rr, perm, target, q, qd, vb)
             nxt = target.replace(anchor=a)
-            books = jnp.stack([kinetic_energy(m, q, qd), kinetic_energy(nxt, qn, qd_after),
-                               angular_momentum(m, q, qd, a),
+            books = jnp.stack([kinetic_energy(m, q, qd, vb),
+                               kinetic_energy(nxt, qn, qd_after),
+                               angular_momentum(m, q, qd, a, vb),
                                angular_momentum(nxt, qn, qd_after, a)])
             return a, qn, qd_after, qd_before, v, books
         return jax.jit(f)
@@ -348,15 +327,18 @@ def _jitted_catch(model: Model, target: Model):
     return program(("catch", _model_key(model), _model_key(target)), build)
 
 
-def catch(model: Model, q, qd, target: Model | None = None) -> Catch:
+def catch(model: Model, q, qd, target: Model | None = None, base_velocity=None) -> Catch:
     """Catch the bar with the palm at state ``(q, qd)`` of ``model`` and hand over: the
     next swing's state in ``target`` (default ``model`` itself, its arms exchanged by the
-    mirror map), with the energy and angular-momentum books of the catch."""
+    mirror map), with the energy and angular-momentum books of the catch. From flight
+    (issue 28) ``model.anchor`` is the root joint's position and ``base_velocity`` (2,)
+    m/s its velocity; the impulse is the same, at the palm only."""
     target = model if target is None else target
     dtype = model.mass.dtype
     q, qd = jnp.asarray(q, dtype), jnp.asarray(qd, dtype)
+    vb = jnp.zeros(2, dtype) if base_velocity is None else jnp.asarray(base_velocity, dtype)
     anchor, qn, qd_after, qd_before, v, books = _jitted_catch(model, target)(
-        model.anchor, q, qd)
+        model.anchor, q, qd, vb)
     ke_before, ke_after, l_before, l_after = (float(x) for x in np.asarray(books))
     return Catch(anchor=np.asarray(anchor), q=np.asarray(qn), qd=np.asarray(qd_after),
                  qd_before=np.asarray(qd_before), palm_velocity=np.asarray(v),

@@ -12,6 +12,7 @@ from ._events import (
            locate_swing,
            per_sample,
 )
+from ._flight import Flight, flight_entry, flight_field, flight_palm, simulate_flight
 from ._integrate import (
            DEFAULT_DT,
            Controller,
@@ -29,7 +30,8 @@ from ._solvers import RK4, Adaptive, Solver, solver_from_table, step_from_table
 from ._stability import merge_stability, stability, stability_warning
 from ._switched import Switched
 
-__all__ = ["DEFAULT_DT", "RK4", "SAMPLE_BUCKET", "Adaptive", "Control", "Controller", "Phase",
+__all__ = ["DEFAULT_DT", "RK4", "SAMPLE_BUCKET", "Adaptive", "Control", "Controller", "Flight",
+           "Phase", "flight_entry", "flight_field", "flight_palm", "simulate_flight",
            "Solver", "Switched", "Trajectory", "applied_torque", "bisect_entry", "closest_approach",
            "cut_at_event", "first_crossing", "golden_min", "held_rk4_step", "holding_arm_angle",
            "locate_swing", "merge_stability", "per_sample", "phase_sequence", "read_sensors",
