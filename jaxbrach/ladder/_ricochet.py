@@ -32,8 +32,7 @@ from ..backend import program, value_key
 from ..control import TailoredParams, tailored_controller
 from ..dynamics import HoldingBar, energy, floating_energy
 from ..model import Model
-from ..sim import simulate_steps
-from ..sim._flight import _flight_steps, flight_palm
+from ..sim import flight_palm, simulate_flight_steps, simulate_steps
 from ._adapt import (
     RESIDUAL_BOUND,
     Adapt,
@@ -100,7 +99,7 @@ def _rollout(model, p, hold, theta, anchor, rear, target, q0, qd0, *, n_bar, n_f
     fly = (q + off, pp.kp[_GRP], pp.kd[_GRP])
     x0 = jnp.concatenate([anchor, q])
     v0 = jnp.concatenate([jnp.zeros(2, dtype), qd])
-    fl = _flight_steps(m, x0, v0, jnp.asarray(dt, dtype), fly, tr.t[k_r],
+    fl = simulate_flight_steps(m, x0, v0, jnp.asarray(dt, dtype), fly, tr.t[k_r],
                        jnp.zeros((), jnp.int32), n_steps=n_fly, controller=flight_posture)
     return tr, k_r, fl, pp, hh
 

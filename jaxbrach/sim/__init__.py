@@ -12,7 +12,14 @@ from ._events import (
            locate_swing,
            per_sample,
 )
-from ._flight import Flight, flight_entry, flight_field, flight_palm, simulate_flight
+from ._flight import (
+           Flight,
+           flight_entry,
+           flight_field,
+           flight_palm,
+           simulate_flight,
+           simulate_flight_steps,
+)
 from ._integrate import (
            DEFAULT_DT,
            Controller,
@@ -32,6 +39,7 @@ from ._switched import Switched
 
 __all__ = ["DEFAULT_DT", "RK4", "SAMPLE_BUCKET", "Adaptive", "Control", "Controller", "Flight",
            "Phase", "flight_entry", "flight_field", "flight_palm", "simulate_flight",
+           "simulate_flight_steps",
            "Solver", "Switched", "Trajectory", "applied_torque", "bisect_entry", "closest_approach",
            "cut_at_event", "first_crossing", "golden_min", "held_rk4_step", "holding_arm_angle",
            "locate_swing", "merge_stability", "per_sample", "phase_sequence", "read_sensors",

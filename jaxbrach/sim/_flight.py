@@ -87,7 +87,10 @@ def flight_step(f, mode_fn, t, h, y, m):
 
 
 @functools.partial(jax.jit, static_argnames=("n_steps", "controller"))
-def _flight_steps(model, x0, v0, dt, params, t0, mode0, *, n_steps, controller) -> Flight:
+def simulate_flight_steps(model, x0, v0, dt, params, t0, mode0, *, n_steps, controller) -> Flight:
+    """The traceable core of :func:`simulate_flight` on the stacked state ``x0 = (base,
+    q)``, ``v0 = (base', q')`` (n + 2,) with every argument an array (for use inside
+    ``jit``/``vmap``; ``mode0`` () int32, ignored by a plain controller)."""
     f = flight_field(model, controller, params)
     mode_fn = _joint_mode_fn(controller, params)
     dtype = x0.dtype
@@ -143,7 +146,7 @@ def simulate_flight(model: Model, q0, qd0, base0, base_velocity0, *, solver: RK4
     x0 = jnp.concatenate([vecs["base0"], vecs["q0"]])
     v0 = jnp.concatenate([vecs["base_velocity0"], vecs["qd0"]])
     mode0 = np.asarray(mode0 if isinstance(controller, Switched) else 0, np.int32)
-    return _flight_steps(model, x0, v0, _scalar(solver.dt, dtype), params,
+    return simulate_flight_steps(model, x0, v0, _scalar(solver.dt, dtype), params,
                          _scalar(t0, dtype), mode0, n_steps=int(n_steps),
                          controller=controller)
 
@@ -207,4 +210,5 @@ def _entry(t, x, v, mode) -> dict:
             "mode": mode}
 
 
-__all__ = ["Flight", "flight_entry", "flight_field", "flight_palm", "simulate_flight"]
+__all__ = ["Flight", "flight_entry", "flight_field", "flight_palm", "simulate_flight",
+           "simulate_flight_steps"]
