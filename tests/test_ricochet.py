@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import jax.numpy as jnp
 import numpy as np
@@ -45,3 +46,60 @@ def test_a_searched_ricochetal_swing_catches_a_bar_beyond_reach():
     q = out["entry"]["q"]
     mb = model.replace(anchor=jnp.asarray(out["entry"]["base"]))
     np.testing.assert_allclose(np.asarray(palm(mb, jnp.asarray(q))), c.anchor, atol=1e-12)
+
+
+def _ricochetal(tmp_path, bars, extra=""):
+    from jaxbrach.tune import random_ladder_toml
+
+    text = random_ladder_toml("nine_link", np.asarray(bars, float), out_dir=tmp_path,
+                              strategy="ricochetal")
+    text = re.sub(r"^from_swing = .*$", "from_swing = 1", text, count=1, flags=re.M)
+    for line in extra.splitlines():  # replaces the generated line of the same key
+        key = line.split("=")[0].strip()
+        text = re.sub(rf"^{key} = .*$", line, text, count=1, flags=re.M)
+    path = tmp_path / "ricochetal.toml"
+    path.write_text(text)
+    return load_ladder(path)
+
+
+def test_a_ricochetal_plan_reads_its_let_go_and_flight(tmp_path):
+    cfg = _ricochetal(tmp_path, [[0, 0], [1.5, 0.0]], "let_go_s = [0.8, 1.6]")
+    p = cfg.plans[0]
+    assert p.ricochetal and p.let_go == (0.8, 1.6) and p.flight_max == 0.7
+
+
+@pytest.mark.parametrize("line, field", [("let_go_s = [1.6, 0.8]", "let_go_s"),
+                                         ("let_go_s = [0.3, 1.6]", "let_go_s"),
+                                         ("let_go_s = [0.8, 2.5]", "let_go_s"),
+                                         ("flight_max_s = -1", "flight_max_s"),
+                                         ("flight_max_s = 5", "flight_max_s")])
+def test_bad_ricochetal_keys_name_the_field(tmp_path, line, field):
+    from jaxbrach._errors import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        _ricochetal(tmp_path, [[0, 0], [1.5, 0.0]], line)
+    assert e.value.field == f"plan.{field}"
+
+
+@pytest.mark.slow
+def test_a_ricochetal_traverse_flies_catches_and_resumes(tmp_path):
+    """Two ricochetal swings (gaps 1.5 and 1.7 m) by run_traverse: both let go, fly and
+    catch; each row names its kind and flight; the flight's samples join the traverse's
+    series; a checkpoint replays the same catches."""
+    from jaxbrach.ladder import run_traverse, swing_rows, traverse_accuracy, traverse_series
+    from jaxbrach.runs._brachiate import load_checkpoint, write_checkpoint
+
+    cfg = _ricochetal(tmp_path, [[0, 0], [1.5, 0.0], [3.2, 0.05]])
+    tr = run_traverse(cfg)
+    assert tr.completed, [s.why for s in tr.swings]
+    for s, row in zip(tr.swings, swing_rows(tr), strict=True):
+        assert row["kind"] == "ricochetal" and row["flight_s"] > 0.05
+        assert s.flight is not None and float(s.flight.t[-1]) == pytest.approx(s.grasp_time)
+        assert s.catch.energy_lost >= -1e-12
+    series = traverse_series(tr)
+    assert np.all(np.diff(series["t"]) > 0)
+    assert series["segments"].shape[0] == series["t"].shape[0]
+    assert traverse_accuracy(tr)["integration"]["within_tolerance"]
+    write_checkpoint(tmp_path / "checkpoint.json", tr)
+    again = load_checkpoint(tmp_path / "checkpoint.json", cfg, False)
+    assert [s.grasp_time for s in again] == [s.grasp_time for s in tr.swings]

@@ -98,9 +98,11 @@ def register(sub) -> None:
                     help="number of bars (default: %(default)s; N - 1 swings)")
     mk.add_argument("--seed", type=int, default=0, metavar="S",
                     help="random seed (default: %(default)s)")
-    mk.add_argument("--strategy", choices=("adaptive", "tailored"), default="adaptive",
+    mk.add_argument("--strategy", choices=("adaptive", "tailored", "ricochetal"),
+                    default="adaptive",
                     help="every swing's control: the regular ladder's tailored controller "
-                    "re-tuned per swing for its bar (adaptive, default) or as it is")
+                    "re-tuned per swing for its bar (adaptive, default), as it is, or "
+                    "re-tuned to let go and fly to a bar beyond reach (ricochetal)")
     mk.add_argument("--out", metavar="FILE", help="config to write (its file paths "
                     "relative to it); default: print it, with absolute paths")
     mk.set_defaults(func=cmd_ladder_make)

@@ -16,6 +16,7 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
 
     [plan]                 # every swing; [[swing]] tables override it for one swing
     strategy = "fhc"       # tailored | adaptive (tailored, re-tuned per swing: _adapt) |
+                           # ricochetal (adaptive, then let go and fly: _ricochet) |
                            # phc | fhc | pfhc (greedy, §5.2) | lbfgsb | bfgs
     objective = "fhc"      # the stages a gradient strategy minimises (phc | fhc | pfhc)
     search = "../search/nine_link.toml"   # weights, greedy steps, points, gestures
@@ -36,6 +37,8 @@ Schema (times s, lengths m, angles in DEGREES where the key says ``_deg``)::
     adapt_margin = 0.5
     adapt_seed = 0
     adapt_lookahead = true # rank a swing by the plan's own next swing too
+    let_go_s = [0.6, 1.7]  # ricochetal: bounds of the let-go time (after release_s)
+    flight_max_s = 0.7     # ricochetal: the longest flight searched and played
 
     [quick]                # budgets of --quick (defaults shown)
     max_rounds = 2
@@ -79,12 +82,19 @@ from ._adapt import Adapt
 GREEDY = ("phc", "fhc", "pfhc")
 GRADIENT = ("lbfgsb", "bfgs")
 ADAPTIVE = "adaptive"
-STRATEGY_NAMES = ("tailored", ADAPTIVE, *GREEDY, *GRADIENT)
+RICOCHETAL = "ricochetal"
+#: strategies whose control is the tailored controller re-tuned per swing (no search config)
+TUNED = (ADAPTIVE, RICOCHETAL)
+STRATEGY_NAMES = ("tailored", ADAPTIVE, RICOCHETAL, *GREEDY, *GRADIENT)
+#: s, defaults of a ricochetal swing's let-go bounds and longest flight
+LET_GO_S = (0.6, 1.7)
+FLIGHT_MAX_S = 0.7
 INITS = ("zeros", "tailored", "previous")
 _PLAN_KEYS = {"strategy", "objective", "search", "controller", "init", "duration_s",
               "SFD_end_s", "SFU_end_s", "release_s", "hold_kp", "hold_kd", "max_moves",
               "max_rounds", "max_steps", "description", "adapt_batch", "adapt_rounds",
-              "adapt_max_rounds", "adapt_margin", "adapt_seed", "adapt_lookahead"}
+              "adapt_max_rounds", "adapt_margin", "adapt_seed", "adapt_lookahead",
+              "let_go_s", "flight_max_s"}
 MAX_BARS = 200
 #: defaults of the [gait] table (``jaxbrach gait``'s options)
 GAIT_DEFAULTS = {"from_swing": 5, "segment_s": 0.1, "points": 12}
@@ -110,6 +120,12 @@ class SwingPlan:
     max_steps: int
     field: str               # where it came from, for messages
     adapt: Adapt = Adapt()   # the per-swing search of strategy "adaptive" (``_adapt``)
+    let_go: tuple[float, float] = LET_GO_S  # s, bounds of a ricochetal swing's let-go
+    flight_max: float = FLIGHT_MAX_S        # s, its longest flight
+
+    @property
+    def ricochetal(self) -> bool:
+        return self.strategy == RICOCHETAL
 
     def budget(self, quick: bool, q: dict) -> dict:
         """Greedy and gradient budgets of this swing (``q``: the [quick] table)."""
@@ -225,7 +241,22 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
     if not v.get("controller"):
         raise t.error("controller", "a tailored-controller file for the swing (here or in "
                       "[plan])", "nothing (missing)")
-    if v["strategy"] not in ("tailored", ADAPTIVE) and not v.get("search"):
+    if "let_go_s" in t:
+        lo, hi = t.numbers("let_go_s", length=2)
+        if not 0 < lo < hi <= v["duration_s"]:
+            raise t.error("let_go_s", f"two times 0 < lo < hi <= duration_s = "
+                          f"{v['duration_s']} s", [lo, hi])
+        v["let_go_s"] = (lo, hi)
+    if "flight_max_s" in t:
+        v["flight_max_s"] = t.number("flight_max_s", positive=True)
+        if v["flight_max_s"] > 3.0:
+            raise t.error("flight_max_s", "a flight of at most 3 s", v["flight_max_s"])
+    if v["strategy"] == RICOCHETAL:
+        lo, hi = v.get("let_go_s", LET_GO_S)
+        if hi > v["duration_s"] or lo <= v["release_s"]:
+            raise t.error("let_go_s", f"let-go bounds after release_s = {v['release_s']} s "
+                          f"and within duration_s = {v['duration_s']} s", [lo, hi])
+    if v["strategy"] not in ("tailored", *TUNED) and not v.get("search"):
         raise t.error("search", f"a search config for strategy {v['strategy']!r} (here or in "
                       "[plan])", "nothing (missing)")
     if v["strategy"] in GREEDY:
@@ -248,7 +279,9 @@ def _plan(t: Table, base: dict, config: Path, field: str) -> SwingPlan:
                                  max_rounds=v.get("adapt_max_rounds", Adapt.max_rounds),
                                  margin=v.get("adapt_margin", Adapt.margin),
                                  seed=v.get("adapt_seed", Adapt.seed),
-                                 lookahead=v.get("adapt_lookahead", Adapt.lookahead)))
+                                 lookahead=v.get("adapt_lookahead", Adapt.lookahead)),
+                     let_go=tuple(v.get("let_go_s", LET_GO_S)),
+                     flight_max=v.get("flight_max_s", FLIGHT_MAX_S))
 
 
 def load_ladder(path: str | Path) -> LadderConfig:
@@ -343,7 +376,8 @@ def load_ladder(path: str | Path) -> LadderConfig:
             "adapt_batch": plan.adapt.batch, "adapt_rounds": plan.adapt.rounds,
             "adapt_max_rounds": plan.adapt.max_rounds,
             "adapt_margin": plan.adapt.margin, "adapt_seed": plan.adapt.seed,
-            "adapt_lookahead": plan.adapt.lookahead}
+            "adapt_lookahead": plan.adapt.lookahead, "let_go_s": plan.let_go,
+            "flight_max_s": plan.flight_max}
     base = {k: v for k, v in base.items() if v is not None}
     n_sw = len(bars) - 1
     plans = [dataclasses.replace(plan, field=f"swing[{k + 1}]") for k in range(n_sw)]

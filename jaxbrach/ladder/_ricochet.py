@@ -203,6 +203,7 @@ def play_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, star
     (``sim.simulate_flight``, ``n_fly`` steps at most), the palm's entry into the grasp
     radius of ``target`` located (``sim.flight_entry``) and caught from flight. Returns
     ``{"bar": Trajectory, "flight": Flight, "t_let_go", "entry" (None: no catch),
+    "params" and "hold" (the bar part's tailored parameters and hand-over, θ applied),
     "catch" (a :class:`._reroot.Catch` or None), "flight_s", "flight_length_m" (the COM's
     horizontal travel), "let_go_speed_m_s" (the COM's), "catch_speed_m_s" (the palm's)}``."""
     from ..dynamics import com_state
@@ -229,6 +230,7 @@ def play_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, star
                          params=params)
     c0, v0 = com_state(m, b0, q, jnp.zeros(2, dtype), qd)
     out = {"bar": bar, "flight": fl, "t_let_go": t_let, "entry": entry, "catch": None,
+           "params": (m, pp), "hold": hh,
            "let_go_speed_m_s": float(jnp.linalg.norm(v0)), "flight_s": float("nan"),
            "flight_length_m": float("nan"), "catch_speed_m_s": float("nan")}
     if entry is not None:

@@ -6,11 +6,12 @@ stability over every swing (:func:`traverse_accuracy`) and one row per swing
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics import com_height, energy, palm
-from ..experiments import accuracy_warning, work_energy_residual, worst_of
-from ..sim import stability_warning
+from ..dynamics import com_height, com_state, energy, floating_energy, link_frames, palm
+from ..experiments import ENERGY_TOLERANCE, accuracy_warning, work_energy_residual, worst_of
+from ..sim import flight_palm, stability_warning
 from ._traverse import (
     Traverse,
     swing_model,
@@ -45,6 +46,10 @@ def traverse_series(tr: Traverse) -> dict[str, np.ndarray]:
                        ("potential_J", pe), ("com_height_m", y), ("palm_distance_m", d),
                        ("segments", seg)):
             parts[key].append(np.asarray(v)[sl])
+        if s.flight is not None:  # a ricochetal swing's flight, after its let-go sample
+            for key, v in flight_series(model, s.flight, scene.target_bar).items():
+                parts[key].append(np.asarray(v)[1:] + (offset if key == "t" else 0))
+            parts["swing"].append(np.full(s.flight.t.shape[0] - 1, s.index))
         anchors.append(s.anchor)
         if s.grasped:
             offset += s.grasp_time
@@ -56,12 +61,54 @@ def traverse_series(tr: Traverse) -> dict[str, np.ndarray]:
     return out
 
 
+def flight_series(model, fl, target) -> dict[str, np.ndarray]:
+    """The flight ``fl`` (``sim.Flight``) as :func:`traverse_series`'s per-sample arrays
+    (``t`` on the swing's clock; ``target`` the bar the palm flies to)."""
+    def one(b, q, bv, qd):
+        ke, pe = floating_energy(model, b, q, bv, qd)
+        m = model.replace(anchor=b)
+        fr = link_frames(m, q)
+        return (ke, pe, com_state(model, b, q, bv, qd)[0][1], flight_palm(model, b, q),
+                jnp.stack([fr["proximal"], fr["distal"]], axis=1))
+
+    ke, pe, y, p, seg = jax.vmap(one)(fl.base, fl.q, fl.base_velocity, fl.qd)
+    d = np.linalg.norm(np.asarray(p) - np.asarray(target), axis=1)
+    return {"t": np.asarray(fl.t), "q": np.asarray(fl.q), "qd": np.asarray(fl.qd),
+            "tau": np.asarray(fl.tau), "kinetic_J": np.asarray(ke), "potential_J":
+            np.asarray(pe), "com_height_m": np.asarray(y), "palm_distance_m": d,
+            "segments": np.asarray(seg)}
+
+
+def flight_residual(model, fl) -> dict:
+    """:func:`~jaxbrach.experiments.work_energy_residual` of a flight: ``max |E(t) - E(0)
+    - W(t)|`` with the floating tree's energy, over its peak kinetic energy."""
+    ke, pe = jax.vmap(lambda b, q, bv, qd: floating_energy(model, b, q, bv, qd))(
+        fl.base, fl.q, fl.base_velocity, fl.qd)
+    ke, e = np.asarray(ke), np.asarray(ke + pe)
+    res = float(np.max(np.abs(e - e[0] - np.asarray(fl.work))))
+    rel = res / float(ke.max()) if ke.max() > 0 else 0.0
+    return {"work_energy_residual_J": res, "relative_to_peak_kinetic": rel,
+            "tolerance": ENERGY_TOLERANCE, "within_tolerance": bool(rel <= ENERGY_TOLERANCE)}
+
+
+def swing_accuracy(tr: Traverse, s) -> dict:
+    """A swing's work-energy residual up to its catch: on the bar and, for a ricochetal
+    swing, in flight (the worse of the two)."""
+    model = swing_model(tr.config, s)[0]
+    acc = work_energy_residual(model, s.traj)
+    if s.flight is None:
+        return acc
+    fly = flight_residual(model, s.flight)
+    worse = (fly["relative_to_peak_kinetic"] or 0) > (acc["relative_to_peak_kinetic"] or 0)
+    return fly if worse else acc
+
+
 def traverse_accuracy(tr: Traverse) -> dict:
     """``{"integration": ..., ["warnings": [...]]}``: every swing's work-energy residual
     up to its catch (its own re-rooted model), the worst of them against the tolerance,
     and the RK4 stability check of every swing (``sim._stability``; the worst swing's
     report, a warning for each swing outside the region)."""
-    accs = [work_energy_residual(swing_model(tr.config, s)[0], s.traj) for s in tr.swings]
+    accs = [swing_accuracy(tr, s) for s in tr.swings]
     rec = {"solver": "rk4", "dt_s": tr.config.dt, **worst_of(accs)}
     name = tr.config.name
     warns = [w for w in [accuracy_warning(rec, f"{name} swing {rec['worst_swing']}")

@@ -54,6 +54,7 @@ from ..dynamics import HoldingBar, energy, link_frames, palm
 from ..search import SearchProblem, load_problem
 from ..sim import (
     Control,
+    Flight,
     Trajectory,
     closest_approach,
     cut_at_event,
@@ -63,8 +64,9 @@ from ..sim import (
     stability,
 )
 from ._adapt import adapt_swing, adapted
-from ._config import GRADIENT, GREEDY, LadderConfig, SwingPlan
+from ._config import GRADIENT, GREEDY, TUNED, LadderConfig, SwingPlan
 from ._reroot import Catch, catch
+from ._ricochet import play_ricochet, search_ricochet
 
 CHECKPOINT_FORMAT = "jaxbrach-traverse"
 
@@ -100,7 +102,21 @@ class SwingResult:
     hold_drift: float | None = None  # m, the holding palm's largest drift (hold_drift)
     weight: float = float("nan")  # N, m g of the whole body
     distance: float = float("nan")  # m, |x| from the bar it hung from to its target bar
-    adapt: np.ndarray | None = None  # (P,) θ of an adaptive swing (``_adapt``), else None
+    adapt: np.ndarray | None = None  # (P,) θ of an adaptive or ricochetal swing, else None
+    flight: Flight | None = None  # a ricochetal swing's flight, up to the catch
+    let_go: float = float("nan")  # s, when the pivot hand let go (ricochetal)
+    let_go_speed: float = float("nan")  # m/s, the COM's speed then
+    flight_length: float = float("nan")  # m, the COM's forward travel in flight
+
+    @property
+    def kind(self) -> str:
+        """``"ricochetal"`` (it let go of its pivot and flew) or ``"continuous"``."""
+        return "ricochetal" if self.plan.ricochetal else "continuous"
+
+    @property
+    def flight_time(self) -> float:
+        """s, from the let-go to the catch (nan: no flight, or no catch)."""
+        return self.grasp_time - self.let_go if self.plan.ricochetal else float("nan")
 
     @property
     def catch_palm_speed(self) -> float | None:
@@ -119,7 +135,10 @@ class SwingResult:
         c = self.catch
         return {"swing": self.index, "from_bar": self.index - 1, "to_bar": self.index,
                 "strategy": self.plan.strategy, "init": self.plan.init
-                if self.plan.strategy not in ("tailored", "adaptive") else "-",
+                if self.plan.strategy not in ("tailored", *TUNED) else "-",
+                "kind": self.kind, "let_go_s": self.let_go, "flight_s": self.flight_time,
+                "flight_length_m": self.flight_length,
+                "let_go_speed_m_s": self.let_go_speed,
                 "closest_m": self.closest, "closest_time_s": self.closest_time,
                 "grasped": self.grasped, "grasp_time_s": self.grasp_time,
                 "peak_kinetic_J": self.peak_kinetic,
@@ -310,12 +329,23 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     T, dt = plan.duration, cfg.dt
     n_steps = int(round(T / dt))
     points, rollouts, info = None, 1, []
-    if plan.strategy == "adaptive":
+    if plan.strategy in TUNED:
         model_, _, _, _, _, (_, p), hold_, n_ = swing_control(cfg, k, start, None)
         def prog(r, closest, ok):
             progress.status(f"{label} round {r}: {plan.adapt.batch} candidate swings, "
                             f"closest {closest:.4f} m{'' if ok else ', none in the margin'}")
 
+        if plan.ricochetal:
+            theta, found = search_ricochet(
+                model_, p, hold_, start, cfg.bars[k], n_bar=int(round(plan.let_go[1] / dt)),
+                n_fly=_n_fly(cfg, plan),
+                dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
+                let_go=plan.let_go, index=k, progress=prog)
+            res = finish_swing(cfg, k, start, None, rollouts=found["rollouts"] + 1,
+                               search={"ricochet": found}, adapt=theta,
+                               stability_check=stability_check)
+            res.wall_time = time.perf_counter() - t0
+            return res
         theta, found = adapt_swing(model_, p, hold_, start, cfg.bars[k], n_steps=n_,
                                    dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
                                    index=k, progress=prog, after=cfg.bars[k + 1]
@@ -400,6 +430,10 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     swing), locate its grasp, catch the bar; its RK4 stability report unless
     ``stability_check`` is False."""
     plan = cfg.plans[k - 1]
+    if plan.ricochetal:
+        return _finish_ricochet(cfg, k, start, adapt, rollouts=rollouts,
+                                wall_time=wall_time, search=search,
+                                stability_check=stability_check)
     anchor, rear, q0, qd0 = start
     control = swing_control(cfg, k, start, points, adapt)
     model, scene, _, _, controller, params, hold, _ = control
@@ -435,6 +469,76 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
         adapt=None if adapt is None else np.asarray(adapt, float))
     if not grasped:
         res.why = _diagnose(model, scene, traj, closest)
+    return res
+
+
+def _n_fly(cfg: LadderConfig, plan: SwingPlan) -> int:
+    return int(round(plan.flight_max / cfg.dt))
+
+
+def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts: int,
+                     wall_time: float, search: dict | None, stability_check: bool
+                     ) -> SwingResult:
+    """Play ricochetal swing ``k``'s θ (``_ricochet.play_ricochet``: the bar part to the
+    let-go, the flight, the catch located and applied) and report it as a swing: the
+    trajectory is the bar part, ``flight`` the flight up to the catch."""
+    from ..dynamics import floating_energy
+    from ..sim import flight_palm
+
+    plan = cfg.plans[k - 1]
+    anchor, rear, q0, qd0 = start
+    model, scene, _, _, _, (_, p), hold, _ = swing_control(cfg, k, start, None)
+    target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
+    if theta is None:
+        raise ValueError(f"swing {k}: a ricochetal swing needs its searched theta")
+    theta = np.asarray(theta, float)
+    out = play_ricochet(model, p, hold, start, target, theta, n_fly=_n_fly(cfg, plan),
+                        dt=cfg.dt, radius=radius)
+    traj, fl, entry = out["bar"], out["flight"], out["entry"]
+    grasped = entry is not None
+    dtype = model.mass.dtype
+    if grasped:  # the flight's samples before the catch, then the caught instant
+        keep = int(np.searchsorted(np.asarray(fl.t), entry["t"], side="left"))
+        cut = {f: np.asarray(getattr(fl, f))[:keep] for f in
+               ("t", "base", "base_velocity", "q", "qd", "tau", "work")}
+        last = {"t": entry["t"], "base": entry["base"], "base_velocity": entry["base_velocity"],
+                "q": entry["q"], "qd": entry["qd"], "tau": cut["tau"][-1],
+                "work": cut["work"][-1]}
+        fl = Flight(**{f: jnp.asarray(np.concatenate([cut[f], np.asarray(last[f], dtype)[None]]))
+                       for f in cut}, failed_at=fl.failed_at)
+    pal = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(fl.base, fl.q))
+    d = np.linalg.norm(pal - target, axis=1)
+    i = int(np.argmin(d))
+    ke_bar = per_sample(kinetic, model, traj.q, traj.qd)
+    ke_fly = np.asarray(jax.vmap(lambda b, q, bv, qd: floating_energy(model, b, q, bv, qd)[0])(
+        fl.base, fl.q, fl.base_velocity, fl.qd))
+    qd_abs = np.abs(np.concatenate([np.asarray(traj.qd), np.asarray(fl.qd)]))
+    fi = np.unravel_index(int(np.argmax(qd_abs)), qd_abs.shape)
+    hold_a = out["hold"]
+    stab = stability(model, tailored_controller, out["params"], traj, cfg.dt, hold=hold_a) \
+        if stability_check else {}
+    work_fly = np.asarray(fl.work)
+    pw = positive_work(traj) + float(np.sum(np.maximum(np.diff(work_fly), 0.0)))
+    res = SwingResult(
+        index=k, plan=plan, anchor=np.asarray(anchor, float), rear_bar=np.asarray(rear, float),
+        target=target, q0=np.asarray(q0, float), qd0=np.asarray(qd0, float),
+        release=float(hold_a.release) if hold_a is not None else plan.release,
+        points=None, traj=traj, grasped=grasped,
+        grasp_time=float(entry["t"]) if grasped else float("nan"),
+        closest=radius if grasped else float(d[i]),
+        closest_time=float(entry["t"]) if grasped else float(fl.t[i]),
+        closest_offset=pal[-1] - target if grasped else pal[i] - target,
+        peak_kinetic=float(max(ke_bar.max(), ke_fly.max())),
+        fastest_joint=(model.names[fi[1]], float(qd_abs[fi])), catch=out["catch"],
+        rollouts=rollouts, wall_time=wall_time, search=search or {}, stability=stab,
+        positive_work=pw, hold_drift=hold_drift(model, traj, hold_a),
+        weight=float(jnp.sum(model.mass) * model.gravity),
+        distance=float(abs(cfg.bars[k][0] - cfg.bars[k - 1][0])), adapt=theta, flight=fl,
+        let_go=out["t_let_go"], let_go_speed=out["let_go_speed_m_s"],
+        flight_length=out["flight_length_m"])
+    if not grasped:
+        res.why = (f"the flight never brought the palm within {radius} m of bar {k} (closest "
+                   f"{d[i]:.4f} m at {float(fl.t[i]):.3f} s; let go at {out['t_let_go']:.3f} s)")
     return res
 
 
@@ -484,7 +588,7 @@ def run_traverse(cfg: LadderConfig, *, quick: bool = False, checkpoint: Path | N
     previous = swings[-1].points if swings else None
     for k in range(len(swings) + 1, cfg.n_swings + 1):
         plan = cfg.plans[k - 1]
-        how = plan.strategy if plan.strategy in ("tailored", "adaptive") else \
+        how = plan.strategy if plan.strategy in ("tailored", *TUNED) else \
             f"{plan.strategy}, init {plan.init}"
         progress.phase(f"swing {k}/{cfg.n_swings}: bar {k - 1} -> bar {k} ({how})")
         res = run_swing(cfg, k, start, previous, quick=quick, progress=progress,

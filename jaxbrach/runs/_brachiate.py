@@ -130,6 +130,7 @@ def swing_table(rows: list[dict]) -> Table:
             md("bars", "bars", lambda r: f"{r['from_bar']} -> {r['to_bar']}"),
             md("strategy", "strategy", lambda r: str(r["strategy"])),
             md("init", "init", lambda r: str(r["init"])),
+            md("kind", "kind", lambda r: str(r["kind"])),
             md("closest", "closest approach [m]", lambda r: f"{r['closest_m']:.4f}"),
             md("grasp", "grasp [s]", lambda r: _fmt(r["grasp_time_s"], ".3f")),
             md("peak", "peak E_k [J]", lambda r: f"{r['peak_kinetic_J']:.1f}"),
@@ -139,6 +140,12 @@ def swing_table(rows: list[dict]) -> Table:
             md("offset", "catch offset [m]", lambda r: _fmt(r["catch_offset_m"], ".4f")),
             md("speed", "palm speed at the catch [m/s]",
                lambda r: _fmt(r["catch_palm_speed_m_s"], ".2f")),
+            md("let_go", "let go [s]", lambda r: _fmt(r["let_go_s"], ".3f")),
+            md("let_go_speed", "COM speed at the let-go [m/s]",
+               lambda r: _fmt(r["let_go_speed_m_s"], ".2f")),
+            md("flight", "flight [s]", lambda r: _fmt(r["flight_s"], ".3f")),
+            md("flight_length", "flight length [m]",
+               lambda r: _fmt(r["flight_length_m"], ".3f")),
             md("drift", "hold drift [m]", lambda r: _fmt(r["hold_drift_max_m"], ".4f")),
             md("work", "positive work [J]", lambda r: _fmt(r["positive_work_J"], ".2f")),
             md("cot", "cost of transport", lambda r: _fmt(r["cost_of_transport"], ".3f")),
@@ -164,7 +171,10 @@ def write_tables(out: Path, tr: Traverse) -> None:
              "bar while the holding-bar force (eqs 4.8-4.9) holds it, up to the release. "
              "Positive work: ∫ max(0, τ·q̇) dt up to the catch. Cost of transport: (lost at "
              f"the catch + positive work) / (m g d), m g = {_weight(cfg):.2f} N, d the "
-             "horizontal distance between the two bars.", "", *table.markdown_lines()]
+             "horizontal distance between the two bars. A ricochetal swing lets go of its "
+             "bar at the let-go and flies (the floating tree) until the palm's entry, "
+             "caught from flight; flight length: its COM's forward travel.", "",
+             *table.markdown_lines()]
     f = tr.failure
     lines.append("")
     if tr.completed:
@@ -217,7 +227,9 @@ def resolved_config(cfg: LadderConfig) -> dict:
                           "adapt_max_rounds": p.adapt.max_rounds,
                           "adapt_margin": p.adapt.margin, "adapt_seed": p.adapt.seed,
                           "adapt_lookahead": p.adapt.lookahead}
-                         if p.strategy == "adaptive" else {})})
+                         if p.strategy in ("adaptive", "ricochetal") else {}),
+                      **({"let_go_s": list(p.let_go), "flight_max_s": p.flight_max}
+                         if p.ricochetal else {})})
     return {"ladder": {"name": cfg.name, "description": cfg.description,
                        "start": _rel(cfg.start_ref) if cfg.start_ref != "pose" else "pose",
                        "bars": np.asarray(cfg.bars).tolist(),

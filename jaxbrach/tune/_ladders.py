@@ -42,6 +42,12 @@ BENCH_BARS = 10
 ADAPTIVE_PLAN = {"three_link": {"duration_s": 4.0},
                  "nine_link": {"adapt_batch": 32, "adapt_rounds": 2,
                                "adapt_lookahead": False}}
+#: [plan] keys of a ricochetal ladder (issue 28: let go, fly, catch; _ricochet)
+RICOCHETAL_PLAN = {"nine_link": {"adapt_batch": 64, "adapt_rounds": 6, "adapt_max_rounds": 16,
+                                 "let_go_s": [0.6, 1.7], "flight_max_s": 0.7},
+                   "three_link": {"adapt_batch": 64, "adapt_rounds": 6, "adapt_max_rounds": 16,
+                                  "let_go_s": [0.6, 3.0], "flight_max_s": 0.8}}
+_PLAN_FOR = {"adaptive": ADAPTIVE_PLAN, "ricochetal": RICOCHETAL_PLAN}
 #: fraction of random ladders a model's controllers should cross
 GOAL = 0.95
 #: the fields of a ladder config naming another file, relative to the config
@@ -107,8 +113,8 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
                 t[key] = _rebase(t[key], src, out_dir)
     if strategy is not None:
         data.setdefault("plan", {})["strategy"] = strategy
-    if strategy == "adaptive":
-        data["plan"].update(ADAPTIVE_PLAN[model])
+    if strategy in _PLAN_FOR:
+        data["plan"].update(_PLAN_FOR[strategy][model])
     gaps = np.diff(bars[:, 0])
     lad = data["ladder"]
     lad["description"] = (f"{model}, {len(bars)} random bars: gaps {gaps.min():.3f}-"
@@ -119,7 +125,7 @@ def random_ladder_toml(model: str, bars: np.ndarray, *, header: str = "",
     import textwrap
 
     changed = ({"strategy": strategy} if strategy else {}) | (
-        ADAPTIVE_PLAN[model] if strategy == "adaptive" else {})
+        _PLAN_FOR[strategy][model] if strategy in _PLAN_FOR else {})
     lines = [*header.splitlines(),
              *textwrap.wrap(f"Start, [solver], [plan] and [quick] as configs/ladders/"
                             f"{src.name}" + "".join(", " + to_toml({k: v}).strip()
