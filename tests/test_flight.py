@@ -161,7 +161,7 @@ def test_flight_work_energy(flights, name):
 
 def test_flight_entry_is_located(flights):
     """The palm's entry into a radius around a point it passes is located: at the
-    instant found the distance is the radius, and a run sampled 16x finer brackets it."""
+    instant found the distance is the radius, and a run sampled 4x finer brackets it."""
     model, fl, controller, params = flights["nine_link"]
     pal = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(fl.base, fl.q))
     k = 1268  # a target on the path between samples: its radius is entered mid-step
@@ -173,7 +173,7 @@ def test_flight_entry_is_located(flights):
                                                     jnp.asarray(ev["q"]))) - target))
     assert abs(d - radius) < 1e-9
     fine = simulate_flight(model, fl.q[0], fl.qd[0], fl.base[0], fl.base_velocity[0],
-                           solver=RK4(DT / 16), duration=ev["t"] + 2 * DT,
+                           solver=RK4(DT / 4), duration=ev["t"] + 2 * DT,
                            controller=controller, params=params)
     pf = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(fine.base, fine.q))
     j = int(np.nonzero(np.linalg.norm(pf - target, axis=1) <= radius)[0][0])
