@@ -34,8 +34,8 @@ def test_a_searched_ricochetal_swing_catches_a_bar_beyond_reach():
                                    spec=Adapt(batch=64, rounds=6, max_rounds=16),
                                    let_go=(0.7, 1.7), index=1)
     assert found["feasible"], found
-    out = play_ricochet(model, p, hold, start, bars[1], theta, n_fly=n_fly, dt=dt,
-                        radius=radius)
+    out = play_ricochet(model, p, hold, start, bars[1], theta, n_bar=int(round(1.7 / dt)),
+                        n_fly=n_fly, dt=dt, radius=radius)
     assert out["entry"] is not None and out["t_let_go"] > float(hold.release)
     assert out["flight_s"] > 0.05
     c = out["catch"]

@@ -197,9 +197,10 @@ def search_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, st
 
 
 def play_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, start: tuple,
-                  target, theta, *, n_fly: int, dt: float, radius: float) -> dict:
+                  target, theta, *, n_bar: int, n_fly: int, dt: float, radius: float) -> dict:
     """Play θ's ricochetal swing from ``start = (anchor, rear, q0, qd0)`` on the grid of
-    step ``dt``: the bar part to the let-go sample (``sim.simulate``), the flight from it
+    step ``dt``: the bar part to the let-go sample (``sim.simulate``, ``n_bar`` steps as the
+    search, cut there), the flight from it
     (``sim.simulate_flight``, ``n_fly`` steps at most), the palm's entry into the grasp
     radius of ``target`` located (``sim.flight_entry``) and caught from flight. Returns
     ``{"bar": Trajectory, "flight": Flight, "t_let_go", "entry" (None: no catch),
@@ -207,7 +208,7 @@ def play_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, star
     "catch" (a :class:`._reroot.Catch` or None), "flight_s", "flight_length_m" (the COM's
     horizontal travel), "let_go_speed_m_s" (the COM's), "catch_speed_m_s" (the palm's)}``."""
     from ..dynamics import com_state
-    from ..sim import RK4, flight_entry, simulate, simulate_flight
+    from ..sim import RK4, Trajectory, flight_entry, simulate, simulate_flight
     from ._reroot import catch
 
     anchor, rear, q0, qd0 = start
@@ -217,9 +218,19 @@ def play_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, star
     theta = jnp.asarray(theta, dtype)
     th_a, t_r, off = split_theta(model, theta)
     pp, hh = adapted(m, dataclasses.replace(p, target=jnp.asarray(target, dtype)), h, th_a)
-    k_r = max(1, int(round(float(t_r) / dt)))
-    bar = simulate(m, q0, qd0, solver=RK4(dt), n_steps=k_r, controller=tailored_controller,
-                   params=(m, pp), hold=hh).check()
+    # the bar part as the search played it: n_bar steps (one program for every swing),
+    # cut at the let-go sample
+    k_r = min(max(1, int(round(float(t_r) / dt))), n_bar)
+    full = jax.device_get(simulate(m, q0, qd0, solver=RK4(dt), n_steps=n_bar,
+                                   controller=tailored_controller, params=(m, pp), hold=hh))
+    keep = slice(0, k_r + 1)
+    bar = Trajectory(t=full.t[keep], q=full.q[keep], qd=full.qd[keep], tau=full.tau[keep],
+                     work=full.work[keep], failed_at=np.asarray(
+                         full.failed_at if full.failed_at <= full.t[k_r] else np.inf, dtype),
+                     mode=None if full.mode is None else full.mode[keep],
+                     switches=None if full.switches is None else full.switches[keep],
+                     unlocated=full.unlocated)
+    bar = jax.device_put(bar).check()
     t_let = float(bar.t[-1])
     q, qd = bar.q[-1], bar.qd[-1]
     params = (q + off, pp.kp[_GRP], pp.kd[_GRP])

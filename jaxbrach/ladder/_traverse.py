@@ -337,7 +337,7 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
 
         if plan.ricochetal:
             theta, found = search_ricochet(
-                model_, p, hold_, start, cfg.bars[k], n_bar=int(round(plan.let_go[1] / dt)),
+                model_, p, hold_, start, cfg.bars[k], n_bar=_n_bar(cfg, plan),
                 n_fly=_n_fly(cfg, plan),
                 dt=dt, radius=float(scene.grasp_radius), spec=plan.adapt,
                 let_go=plan.let_go, index=k, progress=prog)
@@ -476,6 +476,11 @@ def _n_fly(cfg: LadderConfig, plan: SwingPlan) -> int:
     return int(round(plan.flight_max / cfg.dt))
 
 
+def _n_bar(cfg: LadderConfig, plan: SwingPlan) -> int:
+    """RK4 steps of a ricochetal swing's bar part: to its latest let-go."""
+    return int(round(plan.let_go[1] / cfg.dt))
+
+
 def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts: int,
                      wall_time: float, search: dict | None, stability_check: bool
                      ) -> SwingResult:
@@ -492,8 +497,8 @@ def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts
     if theta is None:
         raise ValueError(f"swing {k}: a ricochetal swing needs its searched theta")
     theta = np.asarray(theta, float)
-    out = play_ricochet(model, p, hold, start, target, theta, n_fly=_n_fly(cfg, plan),
-                        dt=cfg.dt, radius=radius)
+    out = play_ricochet(model, p, hold, start, target, theta, n_bar=_n_bar(cfg, plan),
+                        n_fly=_n_fly(cfg, plan), dt=cfg.dt, radius=radius)
     traj, fl, entry = out["bar"], out["flight"], out["entry"]
     grasped = entry is not None
     dtype = model.mass.dtype
