@@ -209,3 +209,16 @@ def test_catch_from_flight_is_the_floating_tree_s_impulse(model, rng):
         assert c.energy_lost >= -1e-12
         np.testing.assert_allclose(c.anchor, flight_palm(model, jnp.asarray(b),
                                                          jnp.asarray(q)), atol=1e-14)
+
+
+def test_flight_with_the_adaptive_solver_agrees_with_rk4(flights):
+    """The same solver objects as on the bar: Adaptive (Dopri8, rtol 1e-12) sampled on the
+    RK4 grid agrees with RK4 at 0.25 ms to 1e-9 over the 1 s flight (RK4's own error)."""
+    model, fl, controller, params = flights["three_link"]
+    ad = simulate_flight(model, fl.q[0], fl.qd[0], fl.base[0], fl.base_velocity[0],
+                         solver=jb.Adaptive(1e-12, dt=DT), n_steps=fl.t.shape[0] - 1,
+                         controller=controller, params=params).check()
+    for f in ("base", "q", "base_velocity", "qd"):
+        np.testing.assert_allclose(np.asarray(getattr(ad, f)), np.asarray(getattr(fl, f)),
+                                   rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(ad.work), np.asarray(fl.work), rtol=0, atol=1e-9)

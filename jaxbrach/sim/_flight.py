@@ -28,7 +28,7 @@ from .._errors import SimulationError
 from ..dynamics import floating_forward_dynamics, palm
 from ..model import Model
 from ._integrate import _finite_step, _mode_fn, _scalar, applied_torque
-from ._solvers import RK4, as_solver
+from ._solvers import RK4, Adaptive, as_solver
 from ._switched import Switched, rk4_stages, switched_step
 
 N_BISECT = 48  # bisection iterations on the partial step: its fraction to ~4e-15
@@ -117,19 +117,59 @@ def simulate_flight_steps(model, x0, v0, dt, params, t0, mode0, *, n_steps, cont
                   mode=None if mode_fn is None else jnp.concatenate([m0[None], m]))
 
 
-def simulate_flight(model: Model, q0, qd0, base0, base_velocity0, *, solver: RK4 | None = None,
+@functools.partial(jax.jit, static_argnames=("n_steps", "controller", "method", "max_steps"))
+def _flight_adaptive(model, x0, v0, dt, params, t0, rtol, atol, *, n_steps, controller,
+                     method, max_steps) -> Flight:
+    """The flight with diffrax's error-controlled ``method`` (``_adaptive.SOLVERS``),
+    sampled on the RK4 grid; a failed solve keeps its samples before the failure and
+    freezes the state after it, as :func:`jaxbrach.simulate` does."""
+    import diffrax
+
+    from ._adaptive import SOLVERS
+
+    f = flight_field(model, controller, params)
+    dtype = x0.dtype
+    ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dtype)
+
+    def field(t, y, args):
+        return f(t, y[0], y[1])[:3]
+
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(field), SOLVERS[method](), ts[0], ts[-1], dt,
+                              (x0, v0, jnp.zeros((), dtype)), saveat=diffrax.SaveAt(ts=ts),
+                              stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+                              max_steps=max_steps, throw=False)
+    xs, vs, ws = sol.ys
+    finite = (jnp.all(jnp.isfinite(xs), axis=1) & jnp.all(jnp.isfinite(vs), axis=1)
+              & jnp.isfinite(ws))
+    good = jnp.cumprod(finite.astype(jnp.int32)).astype(bool)
+    n_good = jnp.sum(good)
+    last = jnp.maximum(n_good - 1, 0)
+    failed_at = jnp.where(n_good == ts.shape[0], jnp.asarray(jnp.inf, dtype),
+                          ts[jnp.minimum(n_good, ts.shape[0] - 1)])
+    xs, vs = jnp.where(good[:, None], xs, xs[last]), jnp.where(good[:, None], vs, vs[last])
+    ws = jnp.where(good, ws, ws[last])
+    tau = jax.vmap(lambda t, x, v: applied_torque(model, controller, params, t, x[2:], v[2:]))(
+        ts, xs, vs)
+    return Flight(t=ts, base=xs[:, :2], base_velocity=vs[:, :2], q=xs[:, 2:], qd=vs[:, 2:],
+                  tau=tau, work=ws, failed_at=failed_at)
+
+
+def simulate_flight(model: Model, q0, qd0, base0, base_velocity0, *,
+                    solver: RK4 | Adaptive | None = None,
                     duration: float = 0.5, n_steps: int | None = None, controller=None,
                     params=None, t0: float = 0.0, mode0: int = -1) -> Flight:
     """Integrate the floating tree from joint state ``(q0, qd0)`` (n,) rad, rad/s and the
     root joint at ``base0`` (2,) m moving at ``base_velocity0`` (2,) m/s, with ``solver``
-    (``RK4(dt)``; default the simulator's step) for ``duration`` s or ``n_steps`` steps,
-    under ``controller(t, q, qd, params)`` (or a :class:`~jaxbrach.sim.Switched` one,
-    starting in ``mode0``; -1: the mode its start reads). Jit-compiled per
-    ``(n_steps, controller)``; vmap over any array argument."""
+    (``RK4(dt)``, default the simulator's step; or :class:`~jaxbrach.Adaptive`,
+    error-controlled and sampled every ``dt``) for ``duration`` s or ``n_steps`` samples,
+    under ``controller(t, q, qd, params)`` (or, with RK4, a
+    :class:`~jaxbrach.sim.Switched` one starting in ``mode0``; -1: the mode its start
+    reads). Jit-compiled per ``(n_steps, controller)``; vmap over any array argument."""
     solver = RK4() if solver is None else as_solver(solver)
-    if not isinstance(solver, RK4):
-        raise ValueError(f"solver: flight integrates with RK4(dt) (fixed step, switches "
-                         f"located); got {type(solver).__name__}")
+    if isinstance(solver, Adaptive) and isinstance(controller, Switched):
+        raise ValueError(f"controller: a switched controller ({controller.name}) needs its "
+                         "mode switches located, which the adaptive solver does not do; use "
+                         "RK4(dt)")
     dtype = model.mass.dtype
     vecs = {}
     for name, val, size in (("q0", q0, model.n), ("qd0", qd0, model.n), ("base0", base0, 2),
@@ -145,6 +185,12 @@ def simulate_flight(model: Model, q0, qd0, base0, base_velocity0, *, solver: RK4
         n_steps = int(round(duration / solver.dt))
     x0 = jnp.concatenate([vecs["base0"], vecs["q0"]])
     v0 = jnp.concatenate([vecs["base_velocity0"], vecs["qd0"]])
+    if isinstance(solver, Adaptive):
+        return _flight_adaptive(model, x0, v0, _scalar(solver.dt, dtype), params,
+                                _scalar(t0, dtype), _scalar(solver.rtol, dtype),
+                                _scalar(solver.atol, dtype), n_steps=int(n_steps),
+                                controller=controller, method=solver.method,
+                                max_steps=int(solver.max_steps))
     mode0 = np.asarray(mode0 if isinstance(controller, Switched) else 0, np.int32)
     return simulate_flight_steps(model, x0, v0, _scalar(solver.dt, dtype), params,
                          _scalar(t0, dtype), mode0, n_steps=int(n_steps),
