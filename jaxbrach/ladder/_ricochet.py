@@ -15,9 +15,11 @@ the floating state (:func:`._reroot.catch` with the base's velocity).
 by the same cross-entropy search over whole batched rollouts as ``_adapt``. A candidate
 that brings the palm within ``margin x grasp radius`` of the bar in flight, whose
 work-energy residual on the bar and in flight stays within ``_adapt.RESIDUAL_BOUND``,
-beats every one that does not; among those the swing energy the catch leaves about the
-new pivot decides (the more, the easier the next flight), the catch's loss thereby
-included. The chosen θ is played again on the ladder's grid with the catch located.
+whose rear hand stays within :data:`HOLD_DRIFT_MAX` of its bar during the hand-over and
+whose joints stay under :data:`SPEED_MAX`, beats every one that does not; among those
+the swing energy the catch leaves about the new pivot decides (the more, the easier the
+next flight), the catch's loss thereby included. The chosen θ is played again on the
+ladder's grid with the catch located.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 
 from ..backend import program, value_key
 from ..control import TailoredParams, tailored_controller
-from ..dynamics import HoldingBar, energy, floating_energy
+from ..dynamics import HoldingBar, energy, floating_energy, palm
 from ..model import Model
 from ..sim import flight_palm, simulate_flight_steps, simulate_steps
 from ._adapt import (
@@ -45,6 +47,14 @@ from ._reroot import _catch_core, mirror_map, reroot
 
 #: rad, bound of every flight posture offset
 FLIGHT_RANGE = 1.0
+#: m, the largest drift of the rear hand from its bar during the hand-over a swing may have:
+#: the holding-bar force is a stiff spring (eq. 4.9), and a hand torn far from its bar
+#: stores energy the body does not have (the first, unconstrained searches found swings
+#: that pulled it 0.6-1.6 m away and whipped a forearm at up to 870 rad/s). The tailored
+#: continuous swings drift 0.03-0.07 m.
+HOLD_DRIFT_MAX = 0.1
+#: rad/s, the fastest any joint may turn up to the catch (the continuous swings: 45-70)
+SPEED_MAX = 100.0
 #: row of TailoredParams (control._tailored.PHASES) whose gains hold the flight posture
 _GRP = 5
 
@@ -114,7 +124,7 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_bar: 
     weight = jnp.sum(model.mass) * model.gravity
 
     def one(theta, anchor, rear, target, q0, qd0):
-        tr, k_r, fl, pp, _ = _rollout(model, p, hold, theta, anchor, rear, target, q0, qd0,
+        tr, k_r, fl, pp, hh = _rollout(model, p, hold, theta, anchor, rear, target, q0, qd0,
                                       n_bar=n_bar, n_fly=n_fly, dt=dt)
         m = model.replace(anchor=anchor)
         pal = jax.vmap(lambda b, q: flight_palm(model, b, q))(fl.base, fl.q)
@@ -141,9 +151,18 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_bar: 
         left = ek2 + ep2 - weight * a2[1]
         lost = fk[i] + fp[i] - (ek2 + ep2)
         resolved = rel <= RESIDUAL_BOUND
-        ok = reached & resolved
+        # the hand-over holds and no joint whips (HOLD_DRIFT_MAX, SPEED_MAX)
+        held = tr.t <= (pp.release if hh is not None else -1.0)
+        pal_bar = jax.vmap(lambda q: palm(m, q))(tr.q)
+        drift = jnp.max(jnp.where(held, jnp.linalg.norm(pal_bar - rear, axis=1), 0.0))
+        speed = jnp.maximum(jnp.max(jnp.where(upto[:, None], jnp.abs(tr.qd), 0.0)),
+                            jnp.max(jnp.where(upto_f[:, None], jnp.abs(fl.qd), 0.0)))
+        sane = (drift <= HOLD_DRIFT_MAX) & (speed <= SPEED_MAX)
+        ok = reached & resolved & sane
+        excess = jnp.maximum(drift / HOLD_DRIFT_MAX - 1, 0) + jnp.maximum(
+            speed / SPEED_MAX - 1, 0)
         miss = 1e6 + jnp.maximum(closest, margin * radius) + 1e-2 * jnp.where(
-            resolved, 0.0, rel / RESIDUAL_BOUND)
+            resolved, 0.0, rel / RESIDUAL_BOUND) + 1e-2 * excess
         score = jnp.where(ok, -1e-3 * left, jnp.where(jnp.isfinite(miss), miss, 1e9))
         return score, closest, jnp.where(ok, left, jnp.nan), rel, jnp.where(ok, lost, jnp.nan)
 

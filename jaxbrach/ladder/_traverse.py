@@ -321,7 +321,7 @@ def run_swing(cfg: LadderConfig, k: int, start: tuple, previous: np.ndarray | No
     model, scene = swing_scene(cfg, k, anchor, rear)
     dtype = model.mass.dtype
     q0j, qd0j = jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype)
-    release = plan.release
+    release = hand_over(plan, k, rear)
     hold = _hold(plan, scene, release)
     budget = plan.budget(quick, cfg.quick)
     label = f"swing {k}/{cfg.n_swings} ({plan.strategy})"
@@ -392,11 +392,12 @@ def swing_control(cfg: LadderConfig, k: int, start: tuple, points, adapt=None):
     model, scene = swing_scene(cfg, k, anchor, rear)
     dtype = model.mass.dtype
     q0j, qd0j = jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype)
-    hold = _hold(plan, scene, plan.release)
+    release = hand_over(plan, k, rear)
+    hold = _hold(plan, scene, release)
     n_steps = int(round(plan.duration / cfg.dt))
     if points is None:
         controller = tailored_controller
-        params = _tailored_params(plan, model, scene, plan.release)
+        params = _tailored_params(plan, model, scene, release)
         if adapt is not None:
             p, hold = adapted(model, params[1], hold, adapt)
             params = (model, p)
@@ -437,7 +438,7 @@ def finish_swing(cfg: LadderConfig, k: int, start: tuple, points, *, rollouts: i
     anchor, rear, q0, qd0 = start
     control = swing_control(cfg, k, start, points, adapt)
     model, scene, _, _, controller, params, hold, _ = control
-    release = plan.release if hold is None else float(hold.release)
+    release = hand_over(plan, k, rear) if hold is None else float(hold.release)
     traj = _rollout(cfg, control)
     target, radius = np.asarray(cfg.bars[k], float), float(scene.grasp_radius)
     ctl = Control(controller, params, hold)
@@ -549,9 +550,19 @@ def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts
 
 def next_start(res: SwingResult) -> tuple:
     """``(anchor, rear, q0, qd0)`` of the swing after a caught one: the catch's state, the
-    old pivot as the rear bar."""
+    old pivot as the rear bar -- none (nan) after a ricochetal swing, whose old hand let go
+    of that bar before its flight."""
     c = res.catch
-    return c.anchor, res.anchor, c.q, c.qd
+    rear = np.full(2, np.nan) if res.plan.ricochetal else res.anchor
+    return c.anchor, rear, c.q, c.qd
+
+
+def hand_over(plan: SwingPlan, k: int, rear) -> float:
+    """s, swing ``k``'s hand-over (the plan's ``release_s``): none (0) when its rear hand
+    holds no bar because the swing before let go of it and flew."""
+    if k > 1 and not np.all(np.isfinite(np.asarray(rear, float))):
+        return 0.0
+    return plan.release
 
 
 def first_start(cfg: LadderConfig) -> tuple:

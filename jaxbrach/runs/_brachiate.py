@@ -98,8 +98,8 @@ def load_checkpoint(path: Path, cfg: LadderConfig, quick: bool, *, force: bool =
                 raise ValueError("swings out of order")
             saved = (np.asarray(r["anchor"], float), np.asarray(r["rear_bar"], float),
                      np.asarray(r["q0"], float), np.asarray(r["qd0"], float))
-            if not all(np.allclose(a, b, rtol=0, atol=1e-12) for a, b in zip(saved, start,
-                                                                              strict=True)):
+            if not all(np.allclose(a, b, rtol=0, atol=1e-12, equal_nan=True)
+                       for a, b in zip(saved, start, strict=True)):
                 raise ValueError(f"swing {k}'s start differs from the state handed over")
             pts = None if r["points"] is None else np.asarray(r["points"], float)
             th = r.get("adapt")
