@@ -178,6 +178,9 @@ def test_flight_entry_is_located(flights):
     pf = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(fine.base, fine.q))
     j = int(np.nonzero(np.linalg.norm(pf - target, axis=1) <= radius)[0][0])
     assert float(fine.t[j - 1]) < ev["t"] <= float(fine.t[j]) + 1e-12
+    # the torques' work up to the entry lies between the finer run's on either side
+    lo, hi = sorted((float(fine.work[j - 1]), float(fine.work[j])))
+    assert lo - 1e-9 <= ev["work"] <= hi + 1e-9
 
 
 def test_catch_from_flight_is_the_floating_tree_s_impulse(model, rng):

@@ -503,15 +503,17 @@ def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts
     traj, fl, entry = out["bar"], out["flight"], out["entry"]
     grasped = entry is not None
     dtype = model.mass.dtype
-    if grasped:  # the flight's samples before the catch, then the caught instant
-        keep = int(np.searchsorted(np.asarray(fl.t), entry["t"], side="left"))
+    keep = int(np.searchsorted(np.asarray(fl.t), entry["t"], side="left")) if grasped else 0
+    if keep:  # the flight's samples before the catch, then the caught instant
         cut = {f: np.asarray(getattr(fl, f))[:keep] for f in
                ("t", "base", "base_velocity", "q", "qd", "tau", "work")}
         last = {"t": entry["t"], "base": entry["base"], "base_velocity": entry["base_velocity"],
                 "q": entry["q"], "qd": entry["qd"], "tau": cut["tau"][-1],
-                "work": cut["work"][-1]}
+                "work": entry["work"]}
         fl = Flight(**{f: jnp.asarray(np.concatenate([cut[f], np.asarray(last[f], dtype)[None]]))
                        for f in cut}, failed_at=fl.failed_at)
+    elif grasped:  # caught at the let-go itself: a flight of one sample
+        fl = jax.tree_util.tree_map(lambda a: a[:1] if getattr(a, "ndim", 0) else a, fl)
     pal = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(fl.base, fl.q))
     d = np.linalg.norm(pal - target, axis=1)
     i = int(np.argmin(d))
@@ -528,7 +530,7 @@ def _finish_ricochet(cfg: LadderConfig, k: int, start: tuple, theta, *, rollouts
     res = SwingResult(
         index=k, plan=plan, anchor=np.asarray(anchor, float), rear_bar=np.asarray(rear, float),
         target=target, q0=np.asarray(q0, float), qd0=np.asarray(qd0, float),
-        release=float(hold_a.release) if hold_a is not None else plan.release,
+        release=float(hold_a.release) if hold_a is not None else hand_over(plan, k, rear),
         points=None, traj=traj, grasped=grasped,
         grasp_time=float(entry["t"]) if grasped else float("nan"),
         closest=radius if grasped else float(d[i]),

@@ -219,16 +219,17 @@ def _bisect_entry(model, controller, params, t, x, v, m, h_max, target, radius):
         return jnp.where(hit, lo, mid), jnp.where(hit, mid, hi)
 
     _, hi = jax.lax.fori_loop(0, N_BISECT, body, (jnp.zeros((), x.dtype), h_max))
-    (x1, v1, _), _, m1 = flight_step(f, mode_fn, t, hi, y, m)
-    return t + hi, x1, v1, m1
+    (x1, v1, w1), _, m1 = flight_step(f, mode_fn, t, hi, y, m)
+    return t + hi, x1, v1, m1, w1
 
 
 def flight_entry(model: Model, flight: Flight, target, radius: float, *, controller=None,
                  params=None) -> dict | None:
     """The first instant the palm is within ``radius`` m of ``target`` (2,) m during
     ``flight`` (simulated with ``controller``, ``params``): ``{"t", "base", "q",
-    "base_velocity", "qd", "mode"}`` at that instant, or None if it never is. Located by
-    bisection on a partial RK4 step from the sample before the sampled entry."""
+    "base_velocity", "qd", "mode", "work"}`` at that instant (``work`` J: the joint torques'
+    since the flight's start), or None if it never is. Located by bisection on a partial
+    RK4 step from the sample before the sampled entry."""
     target = np.asarray(target, np.float64)
     pal = np.asarray(jax.vmap(lambda b, q: flight_palm(model, b, q))(flight.base, flight.q))
     d = np.linalg.norm(pal - target, axis=1)
@@ -240,20 +241,21 @@ def flight_entry(model: Model, flight: Flight, target, radius: float, *, control
     if k == 0:
         x, v = (np.concatenate([np.asarray(a[0]), np.asarray(b[0])]) for a, b in
                 ((flight.base, flight.q), (flight.base_velocity, flight.qd)))
-        return _entry(float(flight.t[0]), x, v, mode)
+        return _entry(float(flight.t[0]), x, v, mode, float(flight.work[0]))
     j, dtype = k - 1, model.mass.dtype
     x = jnp.concatenate([flight.base[j], flight.q[j]])
     v = jnp.concatenate([flight.base_velocity[j], flight.qd[j]])
-    t, x1, v1, m1 = _bisect_entry(model, controller, params, flight.t[j], x, v,
+    t, x1, v1, m1, w1 = _bisect_entry(model, controller, params, flight.t[j], x, v,
                                   jnp.asarray(mode or 0, jnp.int32),
                                   jnp.asarray(flight.t[k] - flight.t[j], dtype),
                                   jnp.asarray(target, dtype), jnp.asarray(radius, dtype))
-    return _entry(float(t), np.asarray(x1), np.asarray(v1), None if mode is None else int(m1))
+    return _entry(float(t), np.asarray(x1), np.asarray(v1), None if mode is None else int(m1),
+                  float(flight.work[j]) + float(w1))
 
 
-def _entry(t, x, v, mode) -> dict:
+def _entry(t, x, v, mode, work) -> dict:
     return {"t": t, "base": x[:2], "q": x[2:], "base_velocity": v[:2], "qd": v[2:],
-            "mode": mode}
+            "mode": mode, "work": work}
 
 
 __all__ = ["Flight", "flight_entry", "flight_field", "flight_palm", "simulate_flight",
