@@ -72,6 +72,7 @@ def test_mass_matrix_and_accelerations_are_lagrange_s(model, rng):
             jnp.abs(a_ref).max())))
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_a_base_held_still_is_the_pinned_tree(model, rng):
     """With the base force that keeps r'' = 0 (solved from the floating equations) the
     joint accelerations are the pinned tree's, eq. 3.1 as checked against MuJoCo."""
@@ -159,6 +160,7 @@ def test_flight_work_energy(flights, name):
     np.testing.assert_allclose(E - E[0], W, rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_flight_entry_is_located(flights):
     """The palm's entry into a radius around a point it passes is located: at the
     instant found the distance is the radius, and a run sampled 4x finer brackets it."""
@@ -183,6 +185,7 @@ def test_flight_entry_is_located(flights):
     assert lo - 1e-9 <= ev["work"] <= hi + 1e-9
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_catch_from_flight_is_the_floating_tree_s_impulse(model, rng):
     """From flight (base moving) the catch equals the KKT impulse at the palm of the
     floating tree: M_f dx' = J^T lam, J x'+ = 0; energy removed >= 0."""
@@ -214,6 +217,7 @@ def test_catch_from_flight_is_the_floating_tree_s_impulse(model, rng):
                                                          jnp.asarray(q)), atol=1e-14)
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_flight_with_the_adaptive_solver_agrees_with_rk4(flights):
     """The same solver objects as on the bar: Adaptive (Dopri8, rtol 1e-12) sampled on the
     RK4 grid agrees with RK4 at 0.25 ms to 1e-9 over the 1 s flight (RK4's own error)."""
