@@ -444,10 +444,15 @@ def test_traverse_reports_palm_speed_hold_drift_and_cost_of_transport(tmp_path, 
         np.testing.assert_allclose(float(row["positive_work_J"]), s.positive_work, rtol=1e-12)
     assert float(rows[0]["cost_of_transport"]) == tr.swings[0].cost_of_transport
     assert rows[1]["cost_of_transport"] == "" == rows[1]["catch_palm_speed_m_s"]
-    md = (out / "swings.md").read_text()
-    assert "| palm speed at the catch [m/s] | hold drift [m] | positive work [J] | cost of " \
-           "transport |" in md
-    assert f"| {tr.swings[0].catch_palm_speed:.2f} | {tr.swings[0].hold_drift:.4f} |" in md
+    md = [line for line in (out / "swings.md").read_text().splitlines()
+          if line.startswith("| ")]
+    heads = [h.strip() for h in md[0].strip("|").split("|")]
+    for h in ("palm speed at the catch [m/s]", "hold drift [m]", "positive work [J]",
+              "cost of transport"):
+        assert h in heads, h
+    cell = dict(zip(heads, (x.strip() for x in md[1].strip("|").split("|")), strict=True))
+    assert cell["palm speed at the catch [m/s]"] == f"{tr.swings[0].catch_palm_speed:.2f}"
+    assert cell["hold drift [m]"] == f"{tr.swings[0].hold_drift:.4f}"
     js = json.loads((out / "summary.json").read_text())
     assert js["swings"][1]["cost_of_transport"] is None
     np.testing.assert_allclose(js["cost_of_transport"], tr.swings[0].cost_of_transport)
