@@ -168,6 +168,34 @@ def _scores(model: Model, p: TailoredParams, hold: HoldingBar | None, *, n_steps
     return jax.jit(jax.vmap(one, in_axes=(0, None, None, None, None, None, None)))
 
 
+def cross_entropy(evaluate, mu, lo, hi, spec: Adapt, rng, parts, progress=None):
+    """The cross-entropy search of ``adapt_swing`` (module docstring): ``spec.batch``
+    candidates per round drawn about ``mu`` (spread a quarter of the bounds at first), the
+    best so far kept in every batch, the best eighth refitted; ``spec.rounds`` rounds, and
+    up to ``spec.max_rounds`` while no candidate scores below 1e6. ``evaluate(thetas (B, P))
+    -> (scores (B,), *parts (B,) each)``; ``parts`` the best's parts before any round.
+    Returns ``(best θ, its score, its parts, rounds)``; ``progress(round, parts[0],
+    feasible)`` after every round."""
+    sd = (hi - lo) / 4
+    best, best_s = np.asarray(mu, float).copy(), np.inf
+    n_elite = max(2, spec.batch // 8)
+    rounds = 0
+    while rounds < spec.rounds or (best_s >= 1e6 and rounds < spec.max_rounds):
+        rounds += 1
+        th = np.clip(mu + sd * rng.standard_normal((spec.batch, mu.size)), lo, hi)
+        th[0] = best  # the best so far stays in the batch (round 1: the plan's own)
+        s, *rest = (np.asarray(x) for x in evaluate(th))
+        i = int(np.argmin(s))
+        if s[i] < best_s:
+            best, best_s = th[i].copy(), float(s[i])
+            parts = tuple(float(x[i]) for x in rest)
+        if progress is not None:
+            progress(rounds, parts[0], best_s < 1e6)
+        elite = th[np.argsort(s)[:n_elite]]
+        mu, sd = elite.mean(axis=0), elite.std(axis=0) + 1e-3 * (hi - lo)
+    return best, best_s, parts, rounds
+
+
 def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start: tuple,
                 target, *, n_steps: int, dt: float, radius: float, spec: Adapt,
                 index: int, after=None, progress=None) -> tuple[np.ndarray, dict]:
@@ -190,23 +218,9 @@ def adapt_swing(model: Model, p: TailoredParams, hold: HoldingBar | None, start:
     args = tuple(jnp.asarray(x, dtype) for x in (*start[:2], target, *start[2:], after))
     lo, hi = theta_bounds(model)
     rng = np.random.default_rng([spec.seed, index])
-    mu, sd = nominal_theta(model), (hi - lo) / 4
-    best, best_s, best_c, best_e, best_r = mu.copy(), np.inf, np.inf, np.nan, np.nan
-    n_elite = max(2, spec.batch // 8)
-    rounds = 0
-    while rounds < spec.rounds or (best_s >= 1e6 and rounds < spec.max_rounds):
-        rounds += 1
-        th = np.clip(mu + sd * rng.standard_normal((spec.batch, mu.size)), lo, hi)
-        th[0] = best  # the best so far stays in the batch (round 1: the plan's own)
-        s, c, e, r = (np.asarray(x) for x in score(jnp.asarray(th, dtype), *args))
-        i = int(np.argmin(s))
-        if s[i] < best_s:
-            best, best_s, best_c, best_e, best_r = (th[i].copy(), float(s[i]), float(c[i]),
-                                                    float(e[i]), float(r[i]))
-        if progress is not None:
-            progress(rounds, best_c, best_s < 1e6)
-        elite = th[np.argsort(s)[:n_elite]]
-        mu, sd = elite.mean(axis=0), elite.std(axis=0) + 1e-3 * (hi - lo)
+    best, best_s, (best_c, best_e, best_r), rounds = cross_entropy(
+        lambda th: score(jnp.asarray(th, dtype), *args), nominal_theta(model), lo, hi, spec,
+        rng, (np.inf, np.nan, np.nan), progress)
     names = theta_names(model)
     return best, {"theta": dict(zip(names, best.tolist(), strict=True)),
                   "closest_m": best_c, "swing_energy_J": best_e, "residual": best_r,

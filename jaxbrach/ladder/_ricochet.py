@@ -39,6 +39,7 @@ from ._adapt import (
     RESIDUAL_BOUND,
     Adapt,
     adapted,
+    cross_entropy,
     nominal_theta,
     theta_bounds,
     theta_names,
@@ -189,25 +190,10 @@ def search_ricochet(model: Model, p: TailoredParams, hold: HoldingBar | None, st
     args = tuple(jnp.asarray(x, dtype) for x in (*start[:2], target, *start[2:]))
     lo, hi = ricochet_bounds(model, let_go)
     rng = np.random.default_rng([spec.seed, index])
-    mu = ricochet_nominal(model, 0.5 * (let_go[0] + let_go[1]))
-    sd = (hi - lo) / 4
-    best, best_s = mu.copy(), np.inf
-    parts = (np.inf, np.nan, np.nan, np.nan)
-    n_elite = max(2, spec.batch // 8)
-    rounds = 0
-    while rounds < spec.rounds or (best_s >= 1e6 and rounds < spec.max_rounds):
-        rounds += 1
-        th = np.clip(mu + sd * rng.standard_normal((spec.batch, mu.size)), lo, hi)
-        th[0] = best
-        s, c, e, r, lost = (np.asarray(x) for x in score(jnp.asarray(th, dtype), *args))
-        i = int(np.argmin(s))
-        if s[i] < best_s:
-            best, best_s = th[i].copy(), float(s[i])
-            parts = (float(c[i]), float(e[i]), float(r[i]), float(lost[i]))
-        if progress is not None:
-            progress(rounds, parts[0], best_s < 1e6)
-        elite = th[np.argsort(s)[:n_elite]]
-        mu, sd = elite.mean(axis=0), elite.std(axis=0) + 1e-3 * (hi - lo)
+    best, best_s, parts, rounds = cross_entropy(
+        lambda th: score(jnp.asarray(th, dtype), *args),
+        ricochet_nominal(model, 0.5 * (let_go[0] + let_go[1])), lo, hi, spec, rng,
+        (np.inf, np.nan, np.nan, np.nan), progress)
     return best, {"theta": dict(zip(ricochet_names(model), best.tolist(), strict=True)),
                   "closest_m": parts[0], "swing_energy_J": parts[1],
                   "energy_lost_J": parts[3], "residual": parts[2],
