@@ -39,12 +39,12 @@ import jaxbrach  # noqa: E402
 from jaxbrach.experiments._accuracy import work_energy_residual  # noqa: E402
 from jaxbrach.io import (  # noqa: E402
     Timed,
-    atomic_write_text,
     got_cores,
     machine_lines,
     md_table,
     ratio_text,
     rotated,
+    written,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,9 +150,7 @@ atol = rtol, sampled every {dt} s.
 
 {table}
 """
-    atomic_write_text(args.out, md)
-    print(md)
-    print(f"wrote {args.out}")
+    print(written(args.out, md))
     return 0
 
 

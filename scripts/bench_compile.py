@@ -49,10 +49,10 @@ import jaxbrach.sim._integrate as integ  # noqa: E402
 from jaxbrach.backend import gradient_options  # noqa: E402
 from jaxbrach.io import (  # noqa: E402
     Timed,
-    atomic_write_text,
     machine_lines,
     md_table,
     module_at_revision,
+    written,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -250,8 +250,7 @@ of libm sin/cos). Compile cpu = process CPU time (all threads) during `Lowered.c
 
 {ratio_table}
 """
-    atomic_write_text(args.out, md)
-    print(md)
+    print(written(args.out, md))
     return 0
 
 

@@ -38,11 +38,11 @@ import numpy as np  # noqa: E402
 
 from jaxbrach.io import (  # noqa: E402
     Timed,
-    atomic_write_text,
     got_cores,
     machine_lines,
     md_table,
     rotated,
+    written,
 )
 from jaxbrach.search import tailored_points  # noqa: E402
 from jaxbrach.search._greedy import GreedySettings, greedy_steps  # noqa: E402
@@ -178,8 +178,7 @@ before timing ({compile_s:.0f} s warm-up){late}.
 
 {table}
 """
-    atomic_write_text(args.out, md)
-    print(md)
+    print(written(args.out, md))
     return 0
 
 

@@ -71,11 +71,11 @@ import jaxbrach.dynamics._trig as trig  # noqa: E402
 import jaxbrach.sim._integrate as integ  # noqa: E402
 from jaxbrach.io import (  # noqa: E402  # noqa: E402
     Timed,
-    atomic_write_text,
     machine_lines,
     md_table,
     module_at_revision,
     rotated,
+    written,
 )
 from jaxbrach.mjcf import export_mjcf  # noqa: E402
 
@@ -436,9 +436,7 @@ with libm the lean count is 8, one cos and one sin of the n angles per stage).
 
 {ftable}
 """
-    atomic_write_text(args.out, md)
-    print(md)
-    print(f"wrote {args.out}")
+    print(written(args.out, md))
     for e in engines:
         if e.kind == "mujoco":
             e.pool.close()

@@ -43,7 +43,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jaxbrach.experiments import swing_features  # noqa: E402
-from jaxbrach.io import Timed, atomic_write_text, machine_lines, md_table, rotated  # noqa: E402
+from jaxbrach.io import Timed, machine_lines, md_table, rotated, written  # noqa: E402
 from jaxbrach.search._gradient import (  # noqa: E402
     REMAT_ALONE,
     _compiled,
@@ -505,9 +505,7 @@ one gradient evaluation is one rollout with its reverse-mode gradient.
 
 {table_b}
 """
-    atomic_write_text(args.out, md)
-    print(md)
-    print(f"wrote {args.out}")
+    print(written(args.out, md))
     return 0
 
 

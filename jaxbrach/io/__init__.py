@@ -19,6 +19,7 @@ from ._files import (
     save_npz,
     to_toml,
     write_json,
+    written,
 )
 from ._table import Column, Table
 
@@ -46,5 +47,5 @@ __all__ = ["Circle", "Column", "Table", "Timed", "animate", "atomic_path", "atom
            "frame_times", "got_cores", "machine_info", "machine_lines", "md_table",
            "module_at_revision", "place_labels", "plot_energy_distance", "plot_strobe",
            "plot_strobe_stages", "prepare_output_dir", "process_memory_mb", "ratio_text",
-           "remove_orphans", "reset_peak_memory", "rotated", "save_figure", "save_npz",
-           "subplots", "time_child", "timed_call", "to_toml", "write_json"]
+           "remove_orphans", "reset_peak_memory", "rotated", "save_figure", "save_npz", "subplots",
+           "time_child", "timed_call", "to_toml", "write_json", "written"]

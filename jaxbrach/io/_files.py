@@ -159,6 +159,13 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def written(path: str | Path, text: str) -> str:
+    """Write ``text`` to ``path`` atomically; returns it followed by a line naming the
+    file, for a script to print."""
+    atomic_write_text(path, text)
+    return f"{text}\nwrote {path}"
+
+
 def _plain(x):
     if isinstance(x, dict):
         return {k: _plain(v) for k, v in x.items()}
