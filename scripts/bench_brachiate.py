@@ -5,7 +5,8 @@ in its own process, so its wall time includes start-up and every compilation; th
 process's CPU time over its wall time (cpu/wall) says whether it had the machine's cores.
 The gaits run as ``python -m jaxbrach gait <ladder> --out results/ladders/gait_<model>``
 (``GAITS``; the 9-link once more with its defaults alone, timed). Writes bench.md there,
-and gait_family.md / .png: both models' gaits over the gap (``--families``: only those).
+gait_family.md / .png (both models' gaits over the gap) and economy.md / .png (their
+economy families; ``--families``: only these two, from the gait directories).
 Usage: ``python scripts/bench_brachiate.py [--only nine_link_regular ...] [--no-gait]``
 """
 
@@ -27,8 +28,10 @@ from jaxbrach.runs import write_gait_families  # noqa: E402
 LADDERS = ("nine_link_regular", "nine_link_irregular", "three_link_regular")
 # (ladder, folder, extra arguments of `jaxbrach gait`)
 FEEDBACK = ["--feedback", "--swings", "100"]  # closed around the gait, 100 swings disturbed
-GAITS = (("three_link_regular", "gait_three_link", [*FEEDBACK, "--family", "1.00,1.35,8"]),
-         ("nine_link_regular", "gait_nine_link", [*FEEDBACK, "--family", "0.90,1.25,8"]),
+GAITS = (("three_link_regular", "gait_three_link", [*FEEDBACK, "--family", "1.00,1.35,8",
+                                                     "--economy", "0.8,0.6,0.4,0.3,0.2,0.1"]),
+         ("nine_link_regular", "gait_nine_link", [*FEEDBACK, "--family", "0.90,1.25,8",
+                                                  "--economy", "0.02,0.1,0.2,0.4"]),
          ("nine_link_regular", "", []))  # "": the defaults alone, timed (out: a scratch dir)
 GOAL_S = 60.0  # a 10-bar 9-link traverse at its converged step, cold, under a minute
 

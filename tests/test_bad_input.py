@@ -354,6 +354,12 @@ def _(c, t):
              t / "out"], "command line", "--points")
 
 
+@case("gait --economy 1.2")
+def _(c, t):
+    return (["gait", c / "ladders" / "three_link_regular.toml", "--economy", "0.2,1.2",
+             "--out", t / "out"], "command line", "--economy")
+
+
 # an output place that cannot be written, refused before the work
 @case("free-swing --out a file")
 def _(c, t):

@@ -84,6 +84,7 @@ def test_off_grid_release_keeps_fourth_order():
     assert err[0] / err[1] > 12.0, err
 
 
+@pytest.mark.slow  # ~15 s: a fine-step reference run; the default suite is near its budget
 def test_tailored_grasp_is_located_against_a_fine_step_reference():
     """The 3-link tailored run's grasp: located at its own 2.5 ms step, equal to the same
     run at dt/8 within 1e-5 s (the sampled grasp is on the 2.5 ms grid: off by more)."""

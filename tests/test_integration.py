@@ -202,6 +202,7 @@ def test_chunks_hold_the_state_after_a_blow_up():
     np.testing.assert_allclose(np.asarray(two.t), np.asarray(one.t), rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # ~20 s: four programs of the 9-link; the default suite is near its budget
 def test_looped_rk4_step_is_the_unrolled_one():
     """``rk4_step_looped`` (the four stages one loop, the gait's step) is ``rk4_step`` to
     rounding, with torques and the palm held; its tangents too (it is differentiated)."""

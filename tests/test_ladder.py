@@ -150,6 +150,42 @@ def test_catch_matches_the_constrained_impulse_of_the_floating_tree(model):
         np.testing.assert_allclose(phid_new[back], kkt(q, qd), atol=1e-10)
 
 
+def test_point_mass_catch_is_the_impulse_on_a_mass_held_by_a_rigid_arm(model):
+    """The collisional model against its own mechanics solved as a KKT system: a mass M
+    at c moving at v, an impulse lam along the arm e (c - bar) that leaves no velocity
+    along it, M (v+ - v) = lam e, e . v+ = 0. And the catch's books: the COM and its
+    velocity as the mass-weighted link centres (their velocities by jvp)."""
+    from jaxbrach.dynamics import point_position
+    from jaxbrach.ladder import point_mass_catch
+
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        M, c, v, bar = 10 * rng.random() + 1, rng.normal(size=2), rng.normal(size=2), \
+            rng.normal(size=2)
+        e = (c - bar) / np.linalg.norm(c - bar)
+        K = np.block([[M * np.eye(2), -e[:, None]], [e[None, :], np.zeros((1, 1))]])
+        vp = np.linalg.solve(K, np.concatenate([M * v, [0.0]]))[:2]
+        ke, loss = (float(x) for x in point_mass_catch(M, jnp.asarray(c), jnp.asarray(v),
+                                                          jnp.asarray(bar)))
+        np.testing.assert_allclose(ke, 0.5 * M * v @ v, rtol=1e-14)
+        np.testing.assert_allclose(loss, 0.5 * M * (v @ v - vp @ vp), rtol=1e-12)
+    m = np.asarray(model.mass)
+
+    def com(q):
+        return sum(m[i] * point_position(model, q, i, model.com[i])
+                   for i in range(model.n)) / m.sum()
+
+    for q, qd in zip(*_batch(model, 3, 4), strict=True):
+        ct = catch(model, q, qd)
+        c, v = jax.jvp(com, (q,), (qd,))
+        np.testing.assert_allclose(ct.com, c, atol=1e-13)
+        np.testing.assert_allclose(ct.com_velocity, v, atol=1e-12)
+        ke, loss = point_mass_catch(m.sum(), c, v, jnp.asarray(ct.anchor))
+        np.testing.assert_allclose([ct.point_mass_kinetic, ct.point_mass_loss], [ke, loss],
+                                   rtol=1e-12, atol=1e-14)
+        assert 0.0 <= ct.point_mass_fraction <= 1.0 and 0.0 <= ct.loss_fraction <= 1.0
+
+
 # ------------------------------------------------------------ configs
 
 LADDER = """
@@ -577,19 +613,21 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     assert float(tc) + 1e-3 < float(tc) + gp.tail_s  # the catch inside the interval
     x = jnp.concatenate([q0, qd0, jnp.zeros(2, q0.dtype)])
     # the open-loop return map (the swing on its grid, zero gains): jacfwd through it is
-    # central differences, the chain rule along its step maps (what find_gait uses) is
-    # jacfwd, and the reported multipliers are the differences' eigenvalues
+    # central differences (find_gait's multipliers are jacfwd's), the chain rule along its
+    # step maps (what the tracked map uses) is jacfwd, and the reported multipliers are the
+    # differences' eigenvalues
     from jaxbrach.ladder._tracking import (
         design_tracking,
         open_loop_tracking,
         run_tracked,
+        swing_reference,
         tracked_jacobian,
         tracked_multipliers,
         tracked_swing_fn,
     )
 
     zero2 = jnp.zeros(2, x.dtype)
-    ol = open_loop_tracking(gp, res.z, res.reference)
+    ol = open_loop_tracking(gp, res.z, swing_reference(gp, res.z))
     so = tracked_swing_fn(gp, res.z, ol)
     f = lambda y: so(y, zero2)[0]  # noqa: E731
     J = np.asarray(jax.jacfwd(f)(x))
@@ -635,7 +673,7 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     # along the swing (time-varying LQR): the tracked return map's Jacobian by jacfwd
     # equals central differences, its multipliers are inside 0.5, and it holds 100 swings
     # with both disturbances of the issue, its applied torques inside the limits
-    trk = design_tracking(gp, res.z, ref=res.reference)
+    trk = design_tracking(gp, res.z, ref=ol.ref)
     sw = tracked_swing_fn(gp, res.z, trk)
     ft = lambda y: sw(y, jnp.zeros(2, y.dtype))[0]  # noqa: E731
     Jt = np.asarray(jax.jacfwd(ft)(x))
@@ -664,6 +702,33 @@ def test_gait_three_link_is_periodic_and_its_multipliers_are_derivatives(tmp_pat
     shot = _single_shot(at_gap(gp, base + 0.05), np.asarray(row["z"]))
     assert shot["catch_miss_m"] < 1e-8 and shot["state_norm"] < 1e-7
     assert row["energy_lost_J"] > 0 and row["multipliers_abs"][0] == row["largest_multiplier"]
+    # economy (issue 28 §3): the gait whose catch removes a tenth less of the kinetic
+    # energy, by continuation; its share by the traverse's own catch (jaxbrach.ladder.catch)
+    # on its single-shot state, and its reach margin against the located closest approach
+    # of the open-loop swing to a bar moved just inside and just beyond it
+    import dataclasses
+
+    from jaxbrach.ladder import economy_family, gait_energy
+    from jaxbrach.ladder._gait import shot_path
+
+    en = gait_energy(gp, res.z)
+    e0 = 1.0 - en["kinetic_after_catch_J"] / en["kinetic_before_catch_J"]
+    rows = economy_family(gp, res.z, [e0 - 0.1], max_steps=60)
+    low = next(r for r in rows if not r.get("base"))
+    assert low["converged"] and low["loss_fraction"] == pytest.approx(e0 - 0.1, abs=1e-9)
+    gq = dataclasses.replace(gp, loss_target=e0 - 0.1)
+    end = shot_path(gq, np.asarray(low["z"]))[-1]
+    c = catch(gp.model, end[:gp.n], end[gp.n:])
+    assert c.loss_fraction == pytest.approx(e0 - 0.1, abs=1e-8)
+    u = np.asarray(gp.step) / np.linalg.norm(gp.step)
+    so = tracked_swing_fn(gq, np.asarray(low["z"]), open_loop_tracking(gq, np.asarray(low["z"])))
+    p0, q0_, qd0_, _, _ = gq.unpack(jnp.asarray(low["z"]))
+    xs = jnp.concatenate([q0_, qd0_, jnp.zeros(2, q0_.dtype)])
+    d = low["reach_margin_m"]
+    near, far = (float(so(xs, jnp.asarray((d + s) * u))[1]) for s in (-2e-4, 2e-4))
+    assert d > 0.0 and near < gp.grasp_radius
+    if low["bounded"]:  # else the margin is the path's end (a lower bound)
+        assert far > gp.grasp_radius
 
 
 @pytest.mark.slow  # ~1 min: the 3-link traverse to swing 5 and one solver step

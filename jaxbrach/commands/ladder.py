@@ -42,7 +42,6 @@ def cmd_gait(args) -> int:
     import dataclasses
 
     from .._errors import ConfigError
-    from ..backend import drop_compiled_programs
     from ..experiments import set_precision
     from ..ladder import ladder_path
 
@@ -72,6 +71,10 @@ def cmd_gait(args) -> int:
         if not (0.1 <= lo < hi <= 5.0 and count == int(count) and 2 <= count <= 50):
             raise ConfigError("command line", "--family", "LO,HI,N: gaps 0.1 <= LO < HI <= 5 "
                               "m and 2..50 gaits", ",".join(f"{v:g}" for v in args.family))
+    if args.economy is not None and not all(0.0 < v < 1.0 for v in args.economy):
+        raise ConfigError("command line", "--economy", "shares of the kinetic energy lost at "
+                          "the catch, each strictly between 0 and 1",
+                          ",".join(f"{v:g}" for v in args.economy))
     for name, v, hi in (("--noise", args.noise, 10.0), ("--bar-error", args.bar_error, 0.2)):
         if not 0 <= v <= hi:
             raise ConfigError("command line", name, f"a disturbance in [0, {hi:g}]", v)
@@ -88,7 +91,6 @@ def cmd_gait(args) -> int:
             f = tr.failure
             raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches "
                               f"(swing {f.index} missed: {f.why})", k)
-        drop_compiled_programs()  # the traverse's programs: the gait solve uses none of them
         res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                         progress=console, n_points=args.points, segment_s=args.segment,
                         dt=args.gait_dt, drop_programs=True)
@@ -101,13 +103,19 @@ def cmd_gait(args) -> int:
             family = gait_family(res.problem, res.z, np.linspace(*args.family[:2],
                                                                   int(args.family[2])),
                                  max_steps=args.max_steps, progress=console)
+        economy = None
+        if args.economy is not None and res.converged:
+            from ..ladder import economy_family
+
+            economy = economy_family(res.problem, res.z, args.economy,
+                                     max_steps=args.max_steps, progress=console)
         closed = None
         if args.feedback and res.converged:
             from ..ladder import hold_gait
 
             closed = hold_gait(res.problem, res.z, n_swings=args.swings,
                                velocity_noise=args.noise, bar_error=args.bar_error,
-                               tracking=not args.no_tracking, ref=res.reference,
+                               tracking=not args.no_tracking,
                                progress=console)
     command = _gait_command(args)
     write_gait(out, cfg, res, source_swing=k, closed_loop=closed, command=command)
@@ -119,6 +127,19 @@ def cmd_gait(args) -> int:
         ok = sum(r["converged"] for r in family)
         print(f"gait family: {ok} of {len(family)} gaps converged "
               f"({out / 'gait_family.md'})")
+    if economy is not None:
+        from .._configs import display_path
+        from ..io import write_json
+        from ..runs import write_economy
+
+        write_json(out / "economy.json", {"config": display_path(path), "model": cfg.model.name,
+                                          "command": command, "gaits": economy})
+        write_economy(out, {cfg.model.name: {"command": command, "rows": economy}},
+                      command=command)
+        ok = [r for r in economy if r["converged"]]
+        least = min((r["loss_fraction"] for r in ok), default=float("nan"))
+        print(f"gait economy: {len(ok)} of {len(economy)} gaits converged, least share lost "
+              f"at the catch {100 * least:.1f} % ({out / 'economy.md'})")
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
     r = res.residual
@@ -157,6 +178,16 @@ def _floats3(text: str) -> tuple[float, float, float]:
     return lo, hi, n
 
 
+def _shares(text: str) -> tuple[float, ...]:
+    import argparse
+
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}"
+                                         ) from None
+
+
 def _gait_command(args) -> str:
     """The ``jaxbrach gait`` command line that reproduces this run (every option spelled)."""
     import shlex
@@ -169,6 +200,8 @@ def _gait_command(args) -> str:
     cmd += ["--quick"] * args.quick
     if args.family is not None:
         cmd += ["--family", ",".join(f"{v:g}" for v in args.family)]
+    if args.economy is not None:
+        cmd += ["--economy", ",".join(f"{v:g}" for v in args.economy)]
     if args.feedback:
         cmd += ["--feedback", "--noise", f"{args.noise:g}", "--bar-error",
                 f"{args.bar_error:g}"] + ["--no-tracking"] * args.no_tracking
@@ -230,4 +263,8 @@ def register(sub) -> None:
     ga.add_argument("--family", type=_floats3, metavar="LO,HI,N", help="also N gaits over "
                     "the gap from LO to HI m, by continuation from this one "
                     "(gait_family.md, .json, .png)")
+    ga.add_argument("--economy", type=_shares, metavar="S1,S2,...", help="also the gaits "
+                    "whose catch removes these shares (0-1) of the kinetic energy before it, "
+                    "by continuation from this one, each with the reach margin it leaves "
+                    "(economy.md, .json, .png)")
     ga.set_defaults(func=cmd_gait)

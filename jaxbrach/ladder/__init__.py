@@ -14,6 +14,7 @@
 
 from ._batch import traverse_tailored
 from ._config import MAX_BARS, LadderConfig, SwingPlan, ladder_path, load_ladder
+from ._economy import economy_family, reach_margin
 from ._family import gait_family
 from ._feedback import (
     Feedback,
@@ -47,9 +48,10 @@ from ._reroot import (
     map_state,
     mirror_map,
     permuted,
+    point_mass_catch,
     reroot,
 )
-from ._run import swing_rows, traverse_accuracy, traverse_series
+from ._run import swing_rows, traverse_accuracy, traverse_economy, traverse_series
 from ._traverse import (
     CHECKPOINT_FORMAT,
     SwingResult,
@@ -64,13 +66,14 @@ from ._traverse import (
     world_segments,
 )
 
-__all__ = ["CHECKPOINT_FORMAT", "GAIT_DT_S", "MAX_BARS", "TOLERANCE", "Catch", "Feedback",
-           "GaitProblem", "GaitResult", "LadderConfig", "Rerooted", "SwingPlan", "SwingResult",
+__all__ = ["CHECKPOINT_FORMAT", "Catch", "Feedback", "GAIT_DT_S", "GaitProblem", "GaitResult",
+           "LadderConfig", "MAX_BARS", "Rerooted", "SwingPlan", "SwingResult", "TOLERANCE",
            "Traverse", "angular_momentum", "bisect_basin", "catch", "catch_state",
-           "design_feedback", "dlqr", "find_gait", "finish_swing", "first_start",
-           "gait_control_points", "gait_energy", "gait_family",
-           "gp_dt", "hold_gait", "kinetic_energy", "ladder_path", "linearise", "load_ladder",
-           "map_state", "measure_traverse", "mirror_map", "next_start", "permuted", "shot_path",
-           "plot_traverse_energy", "plot_traverse_strobe", "reroot", "run_closed_loop",
-           "run_swing", "run_traverse", "swing_model", "swing_path", "swing_rows", "swing_to",
-           "traverse_accuracy", "traverse_series", "traverse_tailored", "world_segments"]
+           "design_feedback", "dlqr", "economy_family", "find_gait", "finish_swing", "first_start",
+           "gait_control_points", "gait_energy", "gait_family", "gp_dt", "hold_gait",
+           "kinetic_energy", "ladder_path", "linearise", "load_ladder", "map_state",
+           "measure_traverse", "mirror_map", "next_start", "permuted", "plot_traverse_energy",
+           "plot_traverse_strobe", "point_mass_catch", "reach_margin", "reroot", "run_closed_loop",
+           "run_swing", "run_traverse", "shot_path", "swing_model", "swing_path", "swing_rows",
+           "swing_to", "traverse_accuracy", "traverse_economy", "traverse_series",
+           "traverse_tailored", "world_segments"]

@@ -28,7 +28,7 @@ Stability (:mod:`._find`, :mod:`._tracking`). Played open loop, the gait's swing
 the *return map* ``x -> x+`` of the state ``x = (q0, qd0, o)`` with ``o`` the offset of
 the pivot from its bar (m): the palm catches the bar at its closest approach to the bar
 (the root of ``(p - b) . p' = 0``, located inside its RK4 step), ``o+`` is where it caught
-it. Its Jacobian at the gait, by the chain rule along the swing's steps, has eigenvalues
+it. Its Jacobian at the gait, by ``jax.jacfwd`` through the swing, has eigenvalues
 ``lambda``: all ``|lambda| < 1`` means small errors die out swing by swing without
 feedback.
 
@@ -84,6 +84,9 @@ class GaitProblem:
     #: N m per joint row: the control points are ``limit tanh(u / limit)`` of unknowns ``u``,
     #: so every gait keeps its torques inside the limits (None: unbounded points)
     torque_limit: tuple[float, ...] | None = None
+    #: the share of the kinetic energy the catch removes, held by one more residual row
+    #: when set (an economical gait, :mod:`._economy`); None: free
+    loss_target: float | None = None
 
     @property
     def n(self) -> int:
@@ -244,16 +247,30 @@ def residual(z, gp: GaitProblem):
     return _outer(gp, _segment_ends(gp, points, X, r, tc), z)
 
 
+def _catch_energies(gp: GaitProblem, qT, qdT):
+    """``(q+, qd+, kinetic energy before the catch J, after it J)`` of a catch at the
+    state ``(qT, qdT)`` of the swing (the pivot at the origin)."""
+    m = gp.model
+    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
+    return (q1, qd1, energy(m, qT, qdT)[0],
+            energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0])
+
+
 def _outer(gp: GaitProblem, E, z):
-    """The residual from the segment ends ``E`` (nodes, 2 n) and ``z`` (:func:`residual`)."""
+    """The residual from the segment ends ``E`` (nodes, 2 n) and ``z`` (:func:`residual`);
+    with ``gp.loss_target`` a last row, the catch's share of kinetic energy lost minus
+    the target."""
     _, X, _, _ = gp.unpack_nodes(z)
     m, n = gp.model, gp.n
     qT, qdT = E[-1, :n], E[-1, n:]
     d = palm(m, qT) - jnp.asarray(gp.step, qT.dtype)
-    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
+    q1, qd1, ke0, ke1 = _catch_energies(gp, qT, qdT)
     per = _state_gap(gp, jnp.concatenate([q1, qd1]), X[0])
     cont = _state_gap(gp, E[:-1], X[1:])
-    return jnp.concatenate([d, per, jnp.ravel(cont)])
+    rows = [d, per, jnp.ravel(cont)]
+    if gp.loss_target is not None:
+        rows.append(jnp.reshape(1.0 - ke1 / ke0 - gp.loss_target, (1,)))
+    return jnp.concatenate(rows)
 
 
 def _segment_jacobian(gp: GaitProblem, z):
@@ -321,14 +338,18 @@ def state_residual(z, gp: GaitProblem) -> dict:
     R = np.asarray(_residual_jit(jnp.asarray(z), gp))
     n, s = gp.n, gp.velocity_scale
     per = R[2:2 + 2 * n]
-    cont = R[2 + 2 * n:].reshape(-1, 2 * n) if gp.nodes > 1 else np.zeros((0, 2 * n))
+    k = 2 + 2 * n + (gp.nodes - 1) * 2 * n
+    cont = R[2 + 2 * n:k].reshape(-1, 2 * n)
     if len(cont):
         cont = np.concatenate([cont[:, :n], cont[:, n:] / s], axis=1)
-    return {"catch_miss_m": float(np.linalg.norm(R[:2])),
-            "angles_rad": float(np.linalg.norm(per[:n])),
-            "velocities_rad_s": float(np.linalg.norm(per[n:]) / s),
-            "state_norm": float(np.linalg.norm(np.concatenate([per[:n], per[n:] / s]))),
-            "segment_gap": float(np.abs(cont).max()) if len(cont) else 0.0}
+    out = {"catch_miss_m": float(np.linalg.norm(R[:2])),
+           "angles_rad": float(np.linalg.norm(per[:n])),
+           "velocities_rad_s": float(np.linalg.norm(per[n:]) / s),
+           "state_norm": float(np.linalg.norm(np.concatenate([per[:n], per[n:] / s]))),
+           "segment_gap": float(np.abs(cont).max()) if len(cont) else 0.0}
+    if gp.loss_target is not None:
+        out["loss_gap"] = float(abs(R[k]))
+    return out
 
 
 # ------------------------------------------------------------ the return map
@@ -365,7 +386,14 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
     """``optimistix.LevenbergMarquardt`` on :func:`residual` from ``z0``, one compiled step
     at a time (progress per step); ``(z, steps, history of |R|)``."""
     progress = meter(progress)
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    # optimistix's Levenberg-Marquardt widens its trust region (lowers the damping) only
+    # after a step achieved 99 % of the reduction its linear model predicted, so on this
+    # strongly nonlinear residual it crept for tens of steps at one damping; here half the
+    # predicted reduction is enough to double the region (a step under 1 % of it is
+    # rejected and the region shrinks fourfold, as before)
+    solver = eqx.tree_at(lambda s: s.search, optx.LevenbergMarquardt(rtol=rtol, atol=atol),
+                         optx.ClassicalTrustRegion(high_cutoff=0.5, low_cutoff=0.01,
+                                                   high_constant=2.0, low_constant=0.25))
 
     def fn(y, _):  # its Jacobian assembled by blocks (the same as jacfwd's: a test)
         return residual_blocked(y, gp), None
@@ -452,7 +480,8 @@ def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None =
 
 def is_converged(res: dict) -> bool:
     """Every part of a :func:`state_residual` below :data:`TOLERANCE`."""
-    return all(res[k] < TOLERANCE for k in ("catch_miss_m", "state_norm", "segment_gap"))
+    return all(res[k] < TOLERANCE for k in ("catch_miss_m", "state_norm", "segment_gap",
+                                             "loss_gap") if k in res)
 
 
 def _shot(z, gp: GaitProblem):
@@ -464,10 +493,9 @@ def _shot(z, gp: GaitProblem):
     m, n = gp.model, gp.n
     X = swing_path(gp, points, q0, qd0, r, tc, tc)[1]
     qT, qdT = X[-1, :n], X[-1, n:]
-    _, q1, qd1, _, _ = catch_state(m, qT, qdT)
+    q1, qd1, ke0, ke1 = _catch_energies(gp, qT, qdT)
     gap = _state_gap(gp, jnp.concatenate([q1, qd1]), jnp.concatenate([q0, qd0]))
-    ke = jnp.stack([energy(m, q0, qd0)[0], energy(m, qT, qdT)[0],
-                    energy(m.replace(anchor=palm(m, qT)), q1, qd1)[0]])
+    ke = jnp.stack([energy(m, q0, qd0)[0], ke0, ke1])
     return X, gap, palm(m, qT) - jnp.asarray(gp.step, qT.dtype), ke
 
 

@@ -46,6 +46,7 @@ from ..dynamics import (
     ancestor_matrix,
     angular_momentum,
     cholesky_solve,
+    com_state,
     kinetic_energy,
     mass_matrix,
     parent_difference,
@@ -272,11 +273,38 @@ class Catch:
     energy_lost: float        # J, >= 0
     momentum_before: float    # kg m^2/s, angular momentum about the new pivot
     momentum_after: float
+    com: np.ndarray = None    # (2,) m, the centre of mass at the catch
+    com_velocity: np.ndarray = None  # (2,) m/s, its velocity just before the impulse
+    point_mass_kinetic: float = float("nan")  # J, (1/2) M |v_com|^2
+    point_mass_loss: float = float("nan")     # J, what the collisional model loses
 
     @property
     def palm_speed(self) -> float:
         """m/s, the palm's speed just before the impulse (``|palm_velocity|``)."""
         return float(np.linalg.norm(self.palm_velocity))
+
+    @property
+    def loss_fraction(self) -> float:
+        """The share of the kinetic energy before the catch that it removes."""
+        return self.energy_lost / self.kinetic_before if self.kinetic_before > 0 else 0.0
+
+    @property
+    def point_mass_fraction(self) -> float:
+        """The collisional model's share (:func:`point_mass_catch`)."""
+        k = self.point_mass_kinetic
+        return self.point_mass_loss / k if k > 0 else 0.0
+
+
+def point_mass_catch(mass, com, com_velocity, handhold):
+    """The collisional model of a catch (Usherwood and Bertram 2003): the whole body a
+    point mass ``mass`` kg at ``com`` (2,) m moving at ``com_velocity`` (2,) m/s, caught
+    by a massless rigid arm from ``handhold`` (2,) m. The catch keeps the velocity across
+    the new arm and removes its component along it, so it loses
+    ``(1/2) M (v . e)^2`` with ``e`` the arm's direction; a collision-free path meets the
+    handhold moving across the arm. ``(kinetic energy before J, loss J)``."""
+    arm = com - handhold
+    e = arm / jnp.linalg.norm(arm)
+    return 0.5 * mass * com_velocity @ com_velocity, 0.5 * mass * (com_velocity @ e) ** 2
 
 
 def _catch_core(model: Model, rr: Rerooted, perm, target: Model, q, qd, base_velocity=None):
@@ -317,11 +345,13 @@ def _jitted_catch(model: Model, target: Model):
             m = model.replace(anchor=anchor)
             a, qn, qd_after, qd_before, v = _catch_core(m, rr, perm, target, q, qd, vb)
             nxt = target.replace(anchor=a)
+            c, vc = com_state(m, m.anchor, q, vb, qd)
+            pm = point_mass_catch(jnp.sum(m.mass), c, vc, a)
             books = jnp.stack([kinetic_energy(m, q, qd, vb),
                                kinetic_energy(nxt, qn, qd_after),
                                angular_momentum(m, q, qd, a, vb),
-                               angular_momentum(nxt, qn, qd_after, a)])
-            return a, qn, qd_after, qd_before, v, books
+                               angular_momentum(nxt, qn, qd_after, a), *pm])
+            return a, qn, qd_after, qd_before, v, books, c, vc
         return jax.jit(f)
 
     return program(("catch", _model_key(model), _model_key(target)), build)
@@ -337,11 +367,13 @@ def catch(model: Model, q, qd, target: Model | None = None, base_velocity=None) 
     dtype = model.mass.dtype
     q, qd = jnp.asarray(q, dtype), jnp.asarray(qd, dtype)
     vb = jnp.zeros(2, dtype) if base_velocity is None else jnp.asarray(base_velocity, dtype)
-    anchor, qn, qd_after, qd_before, v, books = _jitted_catch(model, target)(
+    anchor, qn, qd_after, qd_before, v, books, c, vc = _jitted_catch(model, target)(
         model.anchor, q, qd, vb)
-    ke_before, ke_after, l_before, l_after = (float(x) for x in np.asarray(books))
+    ke_before, ke_after, l_before, l_after, pm_ke, pm_loss = (float(x)
+                                                              for x in np.asarray(books))
     return Catch(anchor=np.asarray(anchor), q=np.asarray(qn), qd=np.asarray(qd_after),
                  qd_before=np.asarray(qd_before), palm_velocity=np.asarray(v),
                  kinetic_before=ke_before, kinetic_after=ke_after,
                  energy_lost=ke_before - ke_after, momentum_before=l_before,
-                 momentum_after=l_after)
+                 momentum_after=l_after, com=np.asarray(c), com_velocity=np.asarray(vc),
+                 point_mass_kinetic=pm_ke, point_mass_loss=pm_loss)

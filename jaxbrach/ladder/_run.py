@@ -132,3 +132,24 @@ def swing_rows(tr: Traverse) -> list[dict]:
     return [s.row() for s in tr.swings]
 
 
+def traverse_economy(tr: Traverse) -> dict | None:
+    """The caught swings together (None before the first catch): ``distance_m`` covered
+    (bar to bar), ``time_s`` (their durations up to the catch), ``mean_speed_m_s``,
+    ``cost_of_transport`` = (catch losses + positive work) / (m g x distance), and the
+    shares of kinetic energy the catches remove (total over total, and per catch) beside
+    the point-mass model's (:func:`._reroot.point_mass_catch`)."""
+    caught = [s for s in tr.swings if s.catch]
+    if not caught:
+        return None
+    dist = sum(s.distance for s in caught)
+    time_s = sum(s.grasp_time for s in caught)
+    spent = sum(s.catch.energy_lost + s.positive_work for s in caught)
+    frac = [s.catch.loss_fraction for s in caught]
+    return {"catches": len(caught), "distance_m": dist, "time_s": time_s,
+            "mean_speed_m_s": dist / time_s,
+            "cost_of_transport": spent / (caught[0].weight * dist),
+            "loss_fraction": sum(s.catch.energy_lost for s in caught)
+            / sum(s.catch.kinetic_before for s in caught),
+            "loss_fraction_min": min(frac), "loss_fraction_max": max(frac),
+            "point_mass_fraction": sum(s.catch.point_mass_loss for s in caught)
+            / sum(s.catch.point_mass_kinetic for s in caught)}

@@ -25,7 +25,8 @@ linear term of the recursion). Past the gait's catch step the last gain is held.
 swing is caught at the palm's closest approach to the real bar (located by Newton on
 ``(p - bar) . v`` as a partial RK4 step from the sample before the closest one) when it
 is within the grasp radius. With zero gains the same swing is the gait open loop
-(:func:`open_loop_gait`): its multipliers by the same chain rule.
+(:func:`open_loop_gait`): its multipliers by ``jax.jacfwd`` through that swing (the
+tracked map's by the chain rule along the step maps, :func:`tracked_jacobian`).
 """
 
 from __future__ import annotations
@@ -103,18 +104,26 @@ class Reference:
     torque offset held over the step) and ``C`` (N, 2 n, 2) = dx+/d(held bar) (0 in the
     free part), ``bar`` (2,) m the held bar (the start's rear palm); ``maps(k, h)`` the
     same maps and ``dx+/dh`` of a step of ``h`` s from sample ``k`` (the compiled program
-    they came from)."""
+    they came from). :func:`reference_grid` has the grid only (``x``, the maps None)."""
 
     t: np.ndarray
     h: np.ndarray
     hold: np.ndarray
-    x: np.ndarray
+    x: np.ndarray | None
     i_catch: int
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
+    A: np.ndarray | None
+    B: np.ndarray | None
+    C: np.ndarray | None
     bar: np.ndarray
     maps: Callable = field(repr=False, default=None)
+
+
+def reference_grid(gp: GaitProblem, z) -> Reference:
+    """The gait's grid alone (``t``, ``h``, ``hold``, ``i_catch``, ``bar``; no states, no
+    step maps): all the open loop needs."""
+    points, q0, qd0, r, tc, cp, (t, h, holding) = _parts(gp, z)
+    return Reference(t=t, h=h, hold=holding, x=None, i_catch=gp.n_hold + gp.n_free,
+                     A=None, B=None, C=None, bar=np.asarray(palm(gp.model, q0)))
 
 
 def swing_reference(gp: GaitProblem, z, *, chunk: int = 64) -> Reference:
@@ -213,9 +222,9 @@ def design_tracking(gp: GaitProblem, z, *, angle_rad: float = 0.01,
 
 
 def open_loop_tracking(gp: GaitProblem, z, ref: Reference | None = None) -> Tracking:
-    """Zero gains along ``ref`` (default :func:`swing_reference`): the gait open loop."""
-    ref = swing_reference(gp, z) if ref is None else ref
-    N, a = ref.B.shape[0], ref.B.shape[2]
+    """Zero gains along ``ref`` (default :func:`reference_grid`): the gait open loop."""
+    ref = reference_grid(gp, z) if ref is None else ref
+    N, a = ref.t.size, int(np.sum(np.asarray(gp.model.actuated, bool)))
     return Tracking(K=np.zeros((N, a, 2 * gp.n)), G=np.zeros((N, a, 2)), weights={}, ref=ref)
 
 
@@ -239,7 +248,9 @@ class _Parts:
         ref_u = jax.jit(jax.vmap(lambda t: open_loop(t, q0, qd0, cp)))(jnp.asarray(ref.t, dtype))
         self.ref_u = ref_u[:, self.idx]
         self.K, self.G = jnp.asarray(tr.K, dtype), jnp.asarray(tr.G, dtype)
-        self.x_ref = jnp.asarray(ref.x, dtype)
+        # open loop (a grid without states: zero gains) the state's error is not needed
+        self.x_ref = (jnp.zeros((ref.t.size + 1, 2 * n), dtype) if ref.x is None
+                      else jnp.asarray(ref.x, dtype))
         self.ts, self.hs, self.hd = (jnp.asarray(a) for a in (ref.t, ref.h, ref.hold))
         self.step_dir = jnp.asarray(gp.step, dtype)
         self.bar0 = jnp.asarray(ref.bar, dtype)
@@ -416,20 +427,35 @@ def tracked_multipliers(gp: GaitProblem, z, tr: Tracking, swing) -> np.ndarray:
 def open_loop_gait(gp: GaitProblem, z, *, n_swings: int = 20, ref: Reference | None = None
                    ) -> tuple[np.ndarray, list[dict]]:
     """The gait played open loop (zero gains, :func:`open_loop_tracking`): the multipliers
-    of its return map (:func:`tracked_multipliers`, by modulus) and its run swing after
+    of its return map (by modulus, largest first: the eigenvalues of ``jax.jacfwd`` through
+    the swing at the gait's start, its located catch included) and its run swing after
     swing from its own start, per swing the closest approach (m), its time (s), the catch
     offset (m) and the state's distance from the gait's start, until a swing misses the
-    grasp radius."""
+    grasp radius. One compiled program serves both: the swing's value is the Jacobian's
+    auxiliary output (forward mode through the scan: 2 n + 2 tangents, none of the scan
+    stored)."""
     tr = open_loop_tracking(gp, z, ref)
     swing = tracked_swing_fn(gp, z, tr)
-    lam = tracked_multipliers(gp, z, tr, swing)
     n = gp.n
-    x0 = np.asarray(tr.ref.x[0])
+    points, q0, qd0, r, tc = gp.unpack(jnp.asarray(z))
+    x0 = np.concatenate([np.asarray(q0), np.asarray(qd0)])
     x = jnp.concatenate([jnp.asarray(x0), jnp.zeros(2, x0.dtype)])
     zero = jnp.zeros(2, x.dtype)
+
+    def value_and_map(y):
+        out = swing(y, zero)
+        return out[0], out
+
+    jac = jax.jit(jax.jacfwd(value_and_map, has_aux=True))
+    lam = None
     rows = []
-    for k in range(1, n_swings + 1):
-        nxt, dist, T, _, _ = swing(x, zero)
+    for k in range(1, max(n_swings, 1) + 1):
+        Jk, (nxt, dist, T, _, _) = jac(x)
+        if lam is None:                   # at the gait's start: its return map's Jacobian
+            lam = np.linalg.eigvals(np.asarray(Jk))
+            lam = lam[np.argsort(-np.abs(lam))]
+            if n_swings == 0:
+                break
         rec = {"swing": k, "closest_m": float(dist), "closest_time_s": float(T),
                "caught": bool(dist < gp.grasp_radius)}
         if rec["caught"]:

@@ -144,6 +144,10 @@ class SwingResult:
                 "peak_kinetic_J": self.peak_kinetic,
                 "catch_kinetic_before_J": c.kinetic_before if c else float("nan"),
                 "catch_energy_lost_J": c.energy_lost if c else float("nan"),
+                "catch_loss_fraction": c.loss_fraction if c else None,
+                "point_mass_kinetic_J": c.point_mass_kinetic if c else None,
+                "point_mass_loss_J": c.point_mass_loss if c else None,
+                "point_mass_fraction": c.point_mass_fraction if c else None,
                 "catch_momentum_error": (c.momentum_after - c.momentum_before) if c
                 else float("nan"),
                 "catch_offset_m": float(np.linalg.norm(c.anchor - self.target)) if c

@@ -10,7 +10,8 @@ resolved configs — and holds the resume rules every run directory follows. The
 * ``strobe_frames`` / ``scene_bars`` — the postures and bars a strobe draws;
 * ``brachiate`` — a ladder traverse's directory, checkpoint and resume (``_brachiate``);
 * ``write_gait`` — a periodic gait's report (``_gait``), ``write_gait_family`` the gaits over
-  the gap, ``write_gait_families`` every model's families in one report;
+  the gap, ``write_gait_families`` every model's families in one report,
+  ``write_economy`` the economy families (loss share against reach margin);
 * ``sweep`` — objective weights over a grid, run and reported (``_sweep``, thesis §5.7);
 * ``file_hashes`` / ``check_inputs`` — the resume rules every run directory follows
   (``_resume``);
@@ -29,7 +30,7 @@ from ._experiment import (
     strobe_frames,
     write_run,
 )
-from ._gait import write_gait, write_gait_families, write_gait_family
+from ._gait import write_economy, write_gait, write_gait_families, write_gait_family
 from ._integrate import write_integrate_run
 from ._interactive import run_interactive
 from ._resume import check_inputs, file_hashes
@@ -37,5 +38,5 @@ from ._sweep import sweep
 
 __all__ = ["AFTER_GRASP", "animate_run", "brachiate", "check_inputs", "cut_at_grasp",
            "file_hashes", "run_experiment", "run_interactive", "scene_bars", "strobe_frames",
-           "sweep", "write_gait", "write_gait_families", "write_gait_family",
+           "sweep", "write_economy", "write_gait", "write_gait_families", "write_gait_family",
            "write_integrate_run", "write_run"]

@@ -51,6 +51,7 @@ from ..ladder import (
     swing_model,
     swing_rows,
     traverse_accuracy,
+    traverse_economy,
     traverse_series,
 )
 
@@ -120,6 +121,10 @@ def _fmt(v, spec):
     return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
 
 
+def _pct(v):
+    return "—" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.0f} %"
+
+
 def swing_table(rows: list[dict]) -> Table:
     """The per-swing table: formatted cells in the markdown, every field of the rows raw in
     the CSV (one description of both)."""
@@ -137,6 +142,9 @@ def swing_table(rows: list[dict]) -> Table:
             md("before", "E_k at the catch [J]",
                lambda r: _fmt(r["catch_kinetic_before_J"], ".2f")),
             md("lost", "lost at the catch [J]", lambda r: _fmt(r["catch_energy_lost_J"], ".2f")),
+            md("share", "share lost", lambda r: _pct(r["catch_loss_fraction"])),
+            md("pm_share", "point mass: share lost",
+               lambda r: _pct(r["point_mass_fraction"])),
             md("offset", "catch offset [m]", lambda r: _fmt(r["catch_offset_m"], ".4f")),
             md("speed", "palm speed at the catch [m/s]",
                lambda r: _fmt(r["catch_palm_speed_m_s"], ".2f")),
@@ -173,7 +181,12 @@ def write_tables(out: Path, tr: Traverse) -> None:
              f"the catch + positive work) / (m g d), m g = {_weight(cfg):.2f} N, d the "
              "horizontal distance between the two bars. A ricochetal swing lets go of its "
              "bar at the let-go and flies (the floating tree) until the palm's entry, "
-             "caught from flight; flight length: its COM's forward travel.", "",
+             "caught from flight; flight length: its COM's forward travel. Share lost: of "
+             "the kinetic energy just before the catch. Point mass: Usherwood and Bertram "
+             "(2003)'s collisional model of the same catch, the body's mass at its COM "
+             "(position and velocity just before the catch) caught by a rigid massless arm "
+             "from the new bar, which removes the velocity along the arm; its share is of "
+             "the point mass's own kinetic energy (`jaxbrach.ladder.point_mass_catch`).", "",
              *table.markdown_lines()]
     f = tr.failure
     lines.append("")
@@ -184,6 +197,15 @@ def write_tables(out: Path, tr: Traverse) -> None:
     else:
         lines.append(f"Interrupted after {len(tr.swings)} of {cfg.n_swings} swings "
                      "(`--resume` continues).")
+    if (ec := traverse_economy(tr)) is not None:
+        lines += ["", f"Economy over the {ec['catches']} catches: mean speed along the "
+                  f"ladder {ec['mean_speed_m_s']:.3f} m/s ({ec['distance_m']:.3f} m in "
+                  f"{ec['time_s']:.3f} s of swing), cost of transport "
+                  f"{ec['cost_of_transport']:.3f}; the catches remove "
+                  f"{100 * ec['loss_fraction']:.0f} % of the kinetic energy before them "
+                  f"(total over total; {100 * ec['loss_fraction_min']:.0f}-"
+                  f"{100 * ec['loss_fraction_max']:.0f} % per catch), the point-mass "
+                  f"model {100 * ec['point_mass_fraction']:.0f} %."]
     acc = traverse_accuracy(tr)
     if tr.swings:
         lines += ["", accuracy_line(acc["integration"]) + " — the worst swing's "
@@ -239,16 +261,6 @@ def resolved_config(cfg: LadderConfig) -> dict:
             "quick": cfg.quick, "swing": plans}
 
 
-def _traverse_cot(tr: Traverse) -> float | None:
-    """The caught swings' cost of transport together: (catch losses + positive work) /
-    (m g x the distance they covered); None before the first catch."""
-    caught = [s for s in tr.swings if s.catch]
-    if not caught:
-        return None
-    spent = sum(s.catch.energy_lost + s.positive_work for s in caught)
-    return spent / (caught[0].weight * sum(s.distance for s in caught))
-
-
 def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = True,
                   progress=None) -> dict:
     """Every file of the run directory but the checkpoint; returns the summary."""
@@ -261,6 +273,7 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
     atomic_write_text(out / "config.toml", to_toml(resolved_config(cfg),
                                                    header=f"resolved from {cfg.source}"))
     f = tr.failure
+    ec = traverse_economy(tr)
     summary = {"ladder": cfg.name, "model": cfg.model.name, "config": _rel(cfg.source),
                "bars": len(cfg.bars), "swings_planned": cfg.n_swings,
                "swings_caught": sum(s.grasped for s in tr.swings), "completed": tr.completed,
@@ -271,7 +284,8 @@ def write_outputs(out: Path, tr: Traverse, *, animate: bool = True, mp4: bool = 
                                                if s.catch),
                "positive_work_J": sum(s.positive_work for s in tr.swings),
                "weight_N": _weight(cfg),
-               "cost_of_transport": _traverse_cot(tr),
+               "cost_of_transport": None if ec is None else ec["cost_of_transport"],
+               "economy": ec,
                "swings": swing_rows(tr)}
     summary.update(traverse_accuracy(tr))
     write_json(out / "summary.json", summary)
