@@ -91,6 +91,8 @@ def cmd_gait(args) -> int:
             f = tr.failure
             raise ConfigError(str(path), "--from-swing", f"a swing the traverse reaches "
                               f"(swing {f.index} missed: {f.why})", k)
+        if tr.swings[-1].plan.ricochetal:
+            return _ricochet_gait(args, path, short, tr.swings[-1], out, console)
         res = find_gait(short, tr.swings[-1], max_steps=args.max_steps, n_swings=args.swings,
                         progress=console, n_points=args.points, segment_s=args.segment,
                         dt=args.gait_dt, drop_programs=True)
@@ -164,6 +166,69 @@ def cmd_gait(args) -> int:
                   f"to {args.bar_error:g} m")
         if not held:
             return 1
+    return 0
+
+
+def _ricochet_gait(args, path, cfg, swing, out, console) -> int:
+    """``jaxbrach gait`` on a ricochetal ladder: the periodic ricochetal gait near the
+    traverse's swing ``swing`` (``ladder.find_ricochet_gait``), its multipliers and reach
+    margin, and with ``--family`` / ``--economy`` its continuations."""
+    import numpy as np
+
+    from .._errors import ConfigError
+    from ..ladder import (
+        continue_ricochet,
+        find_ricochet_gait,
+        ricochet_multipliers,
+        ricochet_reach_margin,
+    )
+    from ..runs import write_ricochet_family, write_ricochet_gait
+
+    if swing.release > 0 or swing.flight is None:
+        raise ConfigError(str(path), "--from-swing", "a ricochetal swing that starts hanging "
+                          "by one hand, after a catch from flight (swing 2 or later of a "
+                          "ricochetal ladder)", args.from_swing)
+    if args.feedback:
+        raise ConfigError("command line", "--feedback", "a continuous ladder: feedback "
+                          "around a ricochetal gait is not built yet", "--feedback")
+    res = find_ricochet_gait(cfg, swing, max_steps=args.max_steps, n_points=args.points,
+                             dt=args.gait_dt or 0.0025, segment_s=args.segment,
+                             progress=console)
+    lam = reach = None
+    if res.converged:
+        console.phase("ricochetal gait: multipliers (jacfwd through the swing), reach margin")
+        lam = ricochet_multipliers(res.problem, res.z)
+        reach = ricochet_reach_margin(res.problem, res.z)
+    command = _gait_command(args)
+    families = []
+    if res.converged and args.family is not None:
+        gaps = np.linspace(*args.family[:2], int(args.family[2]))
+        families.append(("gap", continue_ricochet(res.problem, res.z, gaps, what="gap",
+                                                  max_steps=args.max_steps,
+                                                  progress=console)))
+    if res.converged and args.economy is not None:
+        rows = continue_ricochet(res.problem, res.z, args.economy, what="loss",
+                                 max_steps=args.max_steps, progress=console, margins=True)
+        families.append(("loss", rows))
+    write_ricochet_gait(out, cfg, res, source_swing=args.from_swing, command=command,
+                        multipliers=lam, reach=reach)
+    for what, rows in families:
+        write_ricochet_family(out, rows, what=what, command=command)
+        ok = [r for r in rows if r["converged"]]
+        least = min((r["loss_fraction"] for r in ok), default=float("nan"))
+        print(f"ricochetal gaits over the {what}: {len(ok)} of {len(rows)} converged, least "
+              f"share lost at the catch {100 * least:.1f} %")
+    print((out / "gait.md").read_text())
+    print(f"wrote {out}")
+    r = res.residual
+    figures = (f"catch miss {r['catch_miss_m']:.2e} m, state residual {r['state_norm']:.2e}, "
+               f"segment gaps {r['segment_gap']:.2e}")
+    if not res.converged:
+        print(f"ricochetal gait: NOT converged after {res.steps} Levenberg-Marquardt steps "
+              f"({figures}; all must be under 1e-10): no gait found")
+        return 1
+    print(f"ricochetal gait: converged in {res.steps} steps ({figures}); the catch removes "
+          f"{100 * res.row['loss_fraction']:.1f} % of the kinetic energy")
     return 0
 
 

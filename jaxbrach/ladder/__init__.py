@@ -9,7 +9,10 @@
 * ``hold_gait`` — a swing-to-swing LQR that holds it, and its basin (``_feedback``), and a
   time-varying LQR along the swing (``_tracking``);
 * strategy ``adaptive`` — the tailored controller re-tuned before every swing for its bar
-  (``_adapt``).
+  (``_adapt``); strategy ``ricochetal`` — let go, fly and catch a bar beyond reach
+  (``_ricochet``);
+* ``find_ricochet_gait`` — a periodic ricochetal gait (``_ricochet_gait``), continued over
+  the gap and the catch's loss by ``continue_ricochet``.
 """
 
 from ._batch import traverse_tailored
@@ -51,6 +54,15 @@ from ._reroot import (
     point_mass_catch,
     reroot,
 )
+from ._ricochet_gait import (
+    RicochetGait,
+    RicochetProblem,
+    continue_ricochet,
+    find_ricochet_gait,
+    ricochet_multipliers,
+    ricochet_paths,
+    ricochet_reach_margin,
+)
 from ._run import swing_rows, traverse_accuracy, traverse_economy, traverse_series
 from ._traverse import (
     CHECKPOINT_FORMAT,
@@ -67,13 +79,14 @@ from ._traverse import (
 )
 
 __all__ = ["CHECKPOINT_FORMAT", "Catch", "Feedback", "GAIT_DT_S", "GaitProblem", "GaitResult",
-           "LadderConfig", "MAX_BARS", "Rerooted", "SwingPlan", "SwingResult", "TOLERANCE",
-           "Traverse", "angular_momentum", "bisect_basin", "catch", "catch_state",
-           "design_feedback", "dlqr", "economy_family", "find_gait", "finish_swing", "first_start",
-           "gait_control_points", "gait_energy", "gait_family", "gp_dt", "hold_gait",
-           "kinetic_energy", "ladder_path", "linearise", "load_ladder", "map_state",
-           "measure_traverse", "mirror_map", "next_start", "permuted", "plot_traverse_energy",
-           "plot_traverse_strobe", "point_mass_catch", "reach_margin", "reroot", "run_closed_loop",
-           "run_swing", "run_traverse", "shot_path", "swing_model", "swing_path", "swing_rows",
-           "swing_to", "traverse_accuracy", "traverse_economy", "traverse_series",
-           "traverse_tailored", "world_segments"]
+           "LadderConfig", "MAX_BARS", "Rerooted", "RicochetGait", "RicochetProblem", "SwingPlan",
+           "SwingResult", "TOLERANCE", "Traverse", "angular_momentum", "bisect_basin", "catch",
+           "catch_state", "continue_ricochet", "design_feedback", "dlqr", "economy_family",
+           "find_gait", "find_ricochet_gait", "finish_swing", "first_start", "gait_control_points",
+           "gait_energy", "gait_family", "gp_dt", "hold_gait", "kinetic_energy", "ladder_path",
+           "linearise", "load_ladder", "map_state", "measure_traverse", "mirror_map", "next_start",
+           "permuted", "plot_traverse_energy", "plot_traverse_strobe", "point_mass_catch",
+           "reach_margin", "reroot", "ricochet_multipliers", "ricochet_paths",
+           "ricochet_reach_margin", "run_closed_loop", "run_swing", "run_traverse", "shot_path",
+           "swing_model", "swing_path", "swing_rows", "swing_to", "traverse_accuracy",
+           "traverse_economy", "traverse_series", "traverse_tailored", "world_segments"]

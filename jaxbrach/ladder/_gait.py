@@ -381,10 +381,12 @@ GAIT_DT_S = 0.0025
 TOLERANCE = 1e-10
 
 
-def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13,
-               atol: float = 1e-13, progress=None) -> tuple[np.ndarray, int, list[float]]:
-    """``optimistix.LevenbergMarquardt`` on :func:`residual` from ``z0``, one compiled step
-    at a time (progress per step); ``(z, steps, history of |R|)``."""
+def levenberg_marquardt(fn, z0, norm, *, max_steps: int = 100, rtol: float = 1e-13,
+                        atol: float = 1e-13, progress=None, label: str = "gait"
+                        ) -> tuple[np.ndarray, int, list[float]]:
+    """``optimistix.LevenbergMarquardt`` on the residual ``fn(z)`` (forward-mode Jacobian)
+    from ``z0``, one compiled step at a time (progress per step, ``norm(z)`` the residual's
+    norm from its own program); ``(z, steps, history of |R|)``, ``z`` the best iterate."""
     progress = meter(progress)
     # optimistix's Levenberg-Marquardt widens its trust region (lowers the damping) only
     # after a step achieved 99 % of the reduction its linear model predicted, so on this
@@ -395,23 +397,20 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
                          optx.ClassicalTrustRegion(high_cutoff=0.5, low_cutoff=0.01,
                                                    high_constant=2.0, low_constant=0.25))
 
-    def fn(y, _):  # its Jacobian assembled by blocks (the same as jacfwd's: a test)
-        return residual_blocked(y, gp), None
+    def f(y, _):
+        return fn(y), None
 
     z = jnp.asarray(z0)
-    f_struct = jax.ShapeDtypeStruct(jax.eval_shape(lambda y: residual(y, gp), z).shape, z.dtype)
+    f_struct = jax.ShapeDtypeStruct(jax.eval_shape(fn, z).shape, z.dtype)
     opts = {"jac": "fwd"}
-    init = eqx.filter_jit(lambda y: solver.init(fn, y, None, opts, f_struct, None,
+    init = eqx.filter_jit(lambda y: solver.init(f, y, None, opts, f_struct, None,
                                                  frozenset()))
 
     @eqx.filter_jit
     def step(y, state):
-        y1, state1, _ = solver.step(fn, y, None, opts, state, frozenset())
-        done, _ = solver.terminate(fn, y1, None, opts, state1, frozenset())
+        y1, state1, _ = solver.step(f, y, None, opts, state, frozenset())
+        done, _ = solver.terminate(f, y1, None, opts, state1, frozenset())
         return y1, state1, done
-
-    def norm(y):  # the residual's program, shared with state_residual's
-        return np.linalg.norm(np.asarray(_residual_jit(y, gp)))
 
     state = init(z)
     best = (float(norm(z)), z)
@@ -423,10 +422,22 @@ def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13
         if np.isfinite(r) and r < best[0]:
             best = (r, z)
         hist.append(best[0])
-        progress.status(f"gait: Levenberg-Marquardt step {steps}: |R| = {best[0]:.3e}")
+        progress.status(f"{label}: Levenberg-Marquardt step {steps}: |R| = {best[0]:.3e}")
         if bool(done) or best[0] < 1e-12:
             break
     return np.asarray(best[1]), steps, hist
+
+
+def solve_gait(gp: GaitProblem, z0, *, max_steps: int = 100, rtol: float = 1e-13,
+               atol: float = 1e-13, progress=None) -> tuple[np.ndarray, int, list[float]]:
+    """:func:`levenberg_marquardt` on :func:`residual` from ``z0``, its Jacobian assembled
+    by blocks (:func:`residual_blocked`, the same as ``jacfwd``'s: a test); ``(z, steps,
+    history of |R|)``."""
+    def norm(y):  # the residual's program, shared with state_residual's
+        return np.linalg.norm(np.asarray(_residual_jit(y, gp)))
+
+    return levenberg_marquardt(lambda y: residual_blocked(y, gp), z0, norm,
+                               max_steps=max_steps, rtol=rtol, atol=atol, progress=progress)
 
 
 def gait_from_swing(cfg, res, *, n_points: int | None = None, dt: float | None = None,
@@ -549,7 +560,7 @@ def gait_energy(gp: GaitProblem, z) -> dict:
 
 
 __all__ = ["GAIT_DT_S", "TOLERANCE", "GaitProblem", "gait_from_swing", "half_step_check",
-           "is_converged", "residual", "solve_gait", "state_residual"]
+           "is_converged", "levenberg_marquardt", "residual", "solve_gait", "state_residual"]
 
 
 # ------------------------------------------------------------ jaxbrach gait

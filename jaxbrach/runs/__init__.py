@@ -12,6 +12,8 @@ resolved configs — and holds the resume rules every run directory follows. The
 * ``write_gait`` — a periodic gait's report (``_gait``), ``write_gait_family`` the gaits over
   the gap, ``write_gait_families`` every model's families in one report,
   ``write_economy`` the economy families (loss share against reach margin);
+  ``write_ricochet_gait`` / ``write_ricochet_family`` the same for a ricochetal gait
+  (``_ricochet_gait``);
 * ``sweep`` — objective weights over a grid, run and reported (``_sweep``, thesis §5.7);
 * ``file_hashes`` / ``check_inputs`` — the resume rules every run directory follows
   (``_resume``);
@@ -34,9 +36,11 @@ from ._gait import write_economy, write_gait, write_gait_families, write_gait_fa
 from ._integrate import write_integrate_run
 from ._interactive import run_interactive
 from ._resume import check_inputs, file_hashes
+from ._ricochet_gait import write_ricochet_family, write_ricochet_gait
 from ._sweep import sweep
 
 __all__ = ["AFTER_GRASP", "animate_run", "brachiate", "check_inputs", "cut_at_grasp",
            "file_hashes", "run_experiment", "run_interactive", "scene_bars", "strobe_frames",
            "sweep", "write_economy", "write_gait", "write_gait_families", "write_gait_family",
+           "write_ricochet_family", "write_ricochet_gait",
            "write_integrate_run", "write_run"]
