@@ -66,12 +66,14 @@ def test_the_residual_s_segments_are_the_simulators_swing_and_flight():
 def test_a_ricochetal_gait_converges_and_its_multipliers_are_finite_differences(tmp_path):
     """`jaxbrach gait nine_link_ricochetal_regular` from its searched traverse: converged
     (every residual part < 1e-10) with a flight of real length, one shot at its step
-    catches the bar, and the return map's Jacobian by jacfwd equals central differences."""
+    catches the bar, and the return map's Jacobian by jacfwd equals central differences.
+    From the gait, a transfer swing leaving a disturbed start (0.3 rad/s velocity noise)
+    for a bar moved 0.1 m out and 0.05 m up converges too."""
     import json
 
     from jaxbrach.cli import main
     from jaxbrach.ladder import RicochetProblem as RP
-    from jaxbrach.ladder._ricochet_gait import return_map_fn
+    from jaxbrach.ladder._ricochet_gait import is_converged, return_map_fn, transfer
 
     out = tmp_path / "g"
     assert main(["gait", "nine_link_ricochetal_regular", "--out", str(out)]) == 0
@@ -106,3 +108,12 @@ def test_a_ricochetal_gait_converges_and_its_multipliers_are_finite_differences(
         dx = jnp.zeros_like(x).at[i].set(e)
         fd = (np.asarray(f(x + dx)) - np.asarray(f(x - dx))) / (2 * e)
         assert np.abs(fd - J[:, i]).max() < 1e-4 * max(1.0, np.abs(J[:, i]).max()), i
+    x0 = np.asarray(x[:2 * n])
+    start = x0.copy()
+    start[n:] += np.random.default_rng(0).normal(0.0, 0.3, n)
+    step = np.asarray(g["step_m"]) + [0.1, 0.05]
+    hard, zs, r, _ = transfer(rp, z, start, step, aim=x0, dt=0.0025)
+    assert is_converged(r), r
+    pts, Xb, Xf, t_r, t_c = hard.unpack(jnp.asarray(zs))
+    np.testing.assert_allclose(np.asarray(Xb[0]), start, atol=1e-8)
+    assert float(t_c - t_r) > 0.1

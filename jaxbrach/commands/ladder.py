@@ -142,14 +142,8 @@ def cmd_gait(args) -> int:
         least = min((r["loss_fraction"] for r in ok), default=float("nan"))
         print(f"gait economy: {len(ok)} of {len(economy)} gaits converged, least share lost "
               f"at the catch {100 * least:.1f} % ({out / 'economy.md'})")
-    print((out / "gait.md").read_text())
-    print(f"wrote {out}")
-    r = res.residual
-    figures = (f"catch miss {r['catch_miss_m']:.2e} m, state residual {r['state_norm']:.2e}, "
-               f"segment gaps {r['segment_gap']:.2e}")
-    if not res.converged:
-        print(f"gait: NOT converged after {res.steps} Levenberg-Marquardt steps ({figures}; "
-              "all must be under 1e-10): no gait found")
+    figures = _verdict(out, "gait", res)
+    if figures is None:
         return 1
     print(f"gait: converged in {res.steps} steps ({figures})")
     if closed is not None:
@@ -218,18 +212,27 @@ def _ricochet_gait(args, path, cfg, swing, out, console) -> int:
         least = min((r["loss_fraction"] for r in ok), default=float("nan"))
         print(f"ricochetal gaits over the {what}: {len(ok)} of {len(rows)} converged, least "
               f"share lost at the catch {100 * least:.1f} %")
+    figures = _verdict(out, "ricochetal gait", res)
+    if figures is None:
+        return 1
+    print(f"ricochetal gait: converged in {res.steps} steps ({figures}); the catch removes "
+          f"{100 * res.row['loss_fraction']:.1f} % of the kinetic energy")
+    return 0
+
+
+def _verdict(out, label: str, res) -> str | None:
+    """Print gait.md and where the run went; the residual's figures of a converged solve,
+    None (after saying so) of one that is not."""
     print((out / "gait.md").read_text())
     print(f"wrote {out}")
     r = res.residual
     figures = (f"catch miss {r['catch_miss_m']:.2e} m, state residual {r['state_norm']:.2e}, "
                f"segment gaps {r['segment_gap']:.2e}")
     if not res.converged:
-        print(f"ricochetal gait: NOT converged after {res.steps} Levenberg-Marquardt steps "
-              f"({figures}; all must be under 1e-10): no gait found")
-        return 1
-    print(f"ricochetal gait: converged in {res.steps} steps ({figures}); the catch removes "
-          f"{100 * res.row['loss_fraction']:.1f} % of the kinetic energy")
-    return 0
+        print(f"{label}: NOT converged after {res.steps} Levenberg-Marquardt steps ({figures}; "
+              "all must be under 1e-10): no gait found")
+        return None
+    return figures
 
 
 def _floats3(text: str) -> tuple[float, float, float]:

@@ -55,6 +55,25 @@ from ..sim import rk4_step_looped, vector_field
 from ._reroot import catch_state, wrap_into
 
 
+def to_unbounded(points, limit):
+    """``u = limit atanh(points / limit)`` per row (points at or beyond a limit first
+    brought 0.1 % inside it); ``points`` as they are when ``limit`` is None."""
+    u = jnp.asarray(points)
+    if limit is None:
+        return u
+    lim = jnp.asarray(limit, u.dtype)[:, None]
+    return lim * jnp.arctanh(jnp.clip(u / lim, -0.999, 0.999))
+
+
+def to_bounded(u, limit):
+    """``points = limit tanh(u / limit)`` per row, inside the torque limits (the inverse of
+    :func:`to_unbounded`); ``u`` as it is when ``limit`` is None."""
+    if limit is None:
+        return u
+    lim = jnp.asarray(limit, u.dtype)[:, None]
+    return lim * jnp.tanh(u / lim)
+
+
 @dataclass(frozen=True, eq=False)
 class GaitProblem:
     """A regular ladder's swing, its multiple-shooting discretisation and residual scaling.
@@ -108,10 +127,7 @@ class GaitProblem:
         """``z``: points (J, n), node states (nodes, 2 n), r, T_c; node 0 is the start. With
         torque limits the points are stored as ``u = limit atanh(points / limit)`` (points
         at or beyond a limit are first brought 0.1 % inside it)."""
-        u = jnp.asarray(points)
-        if self.torque_limit is not None:
-            lim = jnp.asarray(self.torque_limit, u.dtype)[:, None]
-            u = lim * jnp.arctanh(jnp.clip(u / lim, -0.999, 0.999))
+        u = to_unbounded(points, self.torque_limit)
         return jnp.concatenate([jnp.ravel(u), jnp.ravel(jnp.asarray(nodes)),
                                 jnp.asarray([release, t_catch])])
 
@@ -120,10 +136,7 @@ class GaitProblem:
         J, n = len(self.joints), self.n_points
         k = J * n
         m = self.nodes * 2 * self.n
-        points = z[:k].reshape(J, n)
-        if self.torque_limit is not None:
-            lim = jnp.asarray(self.torque_limit, points.dtype)[:, None]
-            points = lim * jnp.tanh(points / lim)
+        points = to_bounded(z[:k].reshape(J, n), self.torque_limit)
         return points, z[k:k + m].reshape(self.nodes, 2 * self.n), z[k + m], z[k + m + 1]
 
     def unpack(self, z):

@@ -20,6 +20,11 @@ the let-go the pinned end against the flight's first node), and with ``loss_targ
 share of the kinetic energy the catch removes minus that target (an economical gait).
 Solved by Levenberg-Marquardt (:func:`._gait.levenberg_marquardt`, forward-mode
 Jacobians). A solve is a gait only when every part is under :data:`._gait.TOLERANCE`.
+
+The same residual with the start fixed instead of periodic is a *transfer*: one ricochetal
+swing from the state a catch left to a bar anywhere (:func:`transfer`, the gradient
+counterpart of the cross-entropy search in :mod:`._ricochet`), optionally pulled towards a
+chosen caught state (e.g. a gait's start) by soft rows.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from ..control import ControlPoints, open_loop
 from ..dynamics import energy, floating_energy, palm
 from ..model import Model
 from ..sim import flight_field, flight_palm, rk4_step_looped, vector_field
-from ._gait import TOLERANCE, levenberg_marquardt
+from ._gait import TOLERANCE, levenberg_marquardt, to_bounded, to_unbounded
 from ._reroot import catch_state, wrap_into
 
 
@@ -60,6 +65,13 @@ class RicochetProblem:
     torque_limit: tuple[float, ...] | None = None  # N m per row: points = lim tanh(u / lim)
     loss_target: float | None = None  # share of kinetic energy the catch removes, or free
     grasp_radius: float = 0.04    # m, the scene's (only the reach margin reads it)
+    #: a transfer swing instead of a gait (:func:`transfer`): the start state (2 n,) it
+    #: must leave from, replacing the periodicity rows; None for a gait
+    start: np.ndarray | None = None
+    #: with ``start``: a state (2 n,) the catch should hand over, pulled towards by rows of
+    #: weight ``aim_weight`` (soft: the catch and the segments come first); None: free
+    aim: np.ndarray | None = None
+    aim_weight: float = 0.0
 
     @property
     def n(self) -> int:
@@ -71,10 +83,7 @@ class RicochetProblem:
         return len(self.joints) * self.n_points, self.seg_bar * 2 * n, self.seg_fly * 2 * (n + 2)
 
     def pack(self, points, bar_nodes, fly_nodes, let_go, t_catch) -> jnp.ndarray:
-        u = jnp.asarray(points)
-        if self.torque_limit is not None:
-            lim = jnp.asarray(self.torque_limit, u.dtype)[:, None]
-            u = lim * jnp.arctanh(jnp.clip(u / lim, -0.999, 0.999))
+        u = to_unbounded(points, self.torque_limit)
         return jnp.concatenate([jnp.ravel(u), jnp.ravel(jnp.asarray(bar_nodes)),
                                 jnp.ravel(jnp.asarray(fly_nodes)),
                                 jnp.asarray([let_go, t_catch])])
@@ -84,10 +93,7 @@ class RicochetProblem:
         2 (n + 2)), t_r s, T_c s)."""
         k, b, f = self.sizes()
         n = self.n
-        points = z[:k].reshape(len(self.joints), self.n_points)
-        if self.torque_limit is not None:
-            lim = jnp.asarray(self.torque_limit, points.dtype)[:, None]
-            points = lim * jnp.tanh(points / lim)
+        points = to_bounded(z[:k].reshape(len(self.joints), self.n_points), self.torque_limit)
         return (points, z[k:k + b].reshape(self.seg_bar, 2 * n),
                 z[k + b:k + b + f].reshape(self.seg_fly, 2 * (n + 2)), z[-2], z[-1])
 
@@ -233,13 +239,17 @@ def residual(z, rp: RicochetProblem):
     Eb, Ef = segment_ends(rp, points, Xb, Xf, t_r, t_c)
     miss, q1, qd1, ke0, ke1 = catch_of(rp, Ef[-1])
     bar_angles, fly_angles = slice(0, n), slice(2, n + 2)
-    rows = [miss,
-            _gap(rp, jnp.concatenate([q1, qd1]), Xb[0], bar_angles),
+    caught = jnp.concatenate([q1, qd1])
+    first = (_gap(rp, caught, Xb[0], bar_angles) if rp.start is None else
+             _gap(rp, Xb[0], jnp.asarray(rp.start, z.dtype), bar_angles))
+    rows = [miss, first,
             jnp.ravel(_gap(rp, Eb[:-1], Xb[1:], bar_angles)),
             _gap(rp, let_go_state(Eb[-1, :n], Eb[-1, n:]), Xf[0], fly_angles),
             jnp.ravel(_gap(rp, Ef[:-1], Xf[1:], fly_angles))]
     if rp.loss_target is not None:
         rows.append(jnp.reshape(1.0 - ke1 / ke0 - rp.loss_target, (1,)))
+    if rp.aim is not None and rp.aim_weight > 0:
+        rows.append(rp.aim_weight * _gap(rp, caught, jnp.asarray(rp.aim, z.dtype), bar_angles))
     return jnp.concatenate(rows)
 
 
@@ -595,7 +605,35 @@ def continue_ricochet(rp: RicochetProblem, z, values, *, what: str, max_steps: i
                          "skipped": "an earlier value on its side failed"}) for v in values]
 
 
+# ------------------------------------------------------------ a transfer swing
+
+def transfer(rp: RicochetProblem, z, start, step, *, aim=None, aim_weight: float = 0.01,
+             dt: float, segment_s: float = 0.05, soft_steps: int = 20, max_steps: int = 100,
+             progress=None):
+    """One ricochetal swing from the state ``start`` (2 n,) (hanging by one hand from the
+    origin) to the bar at ``step`` (2,) m, from the gait (or swing) ``z`` of ``rp`` as the
+    guess, remeshed to ``dt``: Levenberg-Marquardt first (``soft_steps`` steps) with rows
+    pulling the caught state towards ``aim`` (weight ``aim_weight``: e.g. the start of the
+    next swing's gait, so a ladder's swings stay near the gaits), then without them (up to
+    ``max_steps``), so the catch and the segments close to the tolerance. ``(problem, z,
+    state_residual, steps)``: converged when :func:`is_converged` of the residual."""
+    new, zn = remesh(rp, z, step=step, dt=dt, segment_s=segment_s)
+    start = np.asarray(start, float)
+    points, Xb, Xf, t_r, t_c = new.unpack(jnp.asarray(zn))
+    Xb = np.asarray(Xb).copy()
+    Xb[0] = start
+    zn = new.pack(np.asarray(points), Xb, Xf, t_r, t_c)
+    steps = 0
+    if aim is not None and aim_weight > 0:
+        soft = dataclasses.replace(new, start=start, aim=np.asarray(aim, float),
+                                   aim_weight=aim_weight)
+        zn, steps, _ = solve(soft, zn, max_steps=soft_steps, progress=progress)
+    hard = dataclasses.replace(new, start=start, aim=None, aim_weight=0.0)
+    zs, more, _ = solve(hard, zn, max_steps=max_steps, progress=progress)
+    return hard, zs, state_residual(zs, hard), steps + more
+
+
 __all__ = ["RicochetGait", "RicochetProblem", "catch_of", "continue_ricochet", "find_ricochet_gait",
            "gait_row", "palm_beyond", "remesh", "residual", "return_map_fn", "ricochet_from_swing",
            "ricochet_multipliers", "ricochet_paths", "ricochet_reach_margin", "single_shot",
-           "solve", "state_residual"]
+           "solve", "state_residual", "transfer"]
