@@ -505,12 +505,20 @@ class RicochetGait:
 def gait_row(rp: RicochetProblem, z) -> dict:
     """What a ricochetal gait is: its bar step, let-go and flight (s), the flight's COM
     travel (m), the kinetic energy before the catch, what the catch removes (J, share),
-    cost of transport lost / (m g |step_x|), and the swing in one shot at its step."""
+    cost of transport lost / (m g |step_x|), the swing in one shot at its step, and how far
+    its joints go beyond the model's ranges (deg; not imposed on the solve)."""
     from ..dynamics import com_state
 
     points, Xb, Xf, t_r, t_c = rp.unpack(jnp.asarray(z))
-    n = rp.n
-    _, _, tf, Pf = _paths_jit(rp, points, Xb, Xf, t_r, t_c)
+    n, m = rp.n, rp.model
+    _, Pb, tf, Pf = _paths_jit(rp, points, Xb, Xf, t_r, t_c)
+    # the joints' ranges (the model's angle_lower / angle_upper) are not imposed on the
+    # solve: how far the swing goes beyond them, the root link (absolute) left out
+    q = np.concatenate([np.asarray(Pb[:, :n]), np.asarray(Pf[:, 2:n + 2])])
+    lo, hi = np.asarray(m.angle_lower, float), np.asarray(m.angle_upper, float)
+    over = np.maximum(np.maximum(lo - q, q - hi), 0.0).max(axis=0)
+    over[0] = 0.0
+    worst = int(np.argmax(over))
     c0, v0 = com_state(rp.model, Pf[0, :2], Pf[0, 2:n + 2], Pf[0, n + 2:n + 4], Pf[0, n + 4:])
     c1, _ = com_state(rp.model, Pf[-1, :2], Pf[-1, 2:n + 2], Pf[-1, n + 2:n + 4],
                       Pf[-1, n + 4:])
@@ -526,7 +534,11 @@ def gait_row(rp: RicochetProblem, z) -> dict:
             "loss_fraction": lost / float(ke0),
             "cost_of_transport": lost / (weight * abs(float(rp.step[0]))),
             "single_shot_miss_m": shot["catch_miss_m"],
-            "single_shot_state_norm": shot["state_norm"]}
+            "single_shot_state_norm": shot["state_norm"],
+            "range_excess_deg": float(np.degrees(over[worst])),
+            "range_excess_joint": m.names[worst] if over[worst] > 0 else None,
+            "range_deg": {m.names[j]: [float(np.degrees(q[:, j].min())),
+                                       float(np.degrees(q[:, j].max()))] for j in range(1, n)}}
 
 
 def find_ricochet_gait(cfg, res, *, max_steps: int = 120, n_points: int = 12,

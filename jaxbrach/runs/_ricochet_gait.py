@@ -91,6 +91,18 @@ def write_ricochet_gait(out, cfg, res: RicochetGait, *, source_swing: int, comma
         f"half of it; the share the catch removes moves from {100 * g['loss_fraction']:.3f} % "
         f"to {100 * hs['share_lost']:.3f} %. In one shot the swing's own growth of errors "
         "(the multipliers below) counts too.", ""]
+    if g.get("range_excess_joint"):
+        j = g["range_excess_joint"]
+        k = rp.model.names.index(j)
+        lo, hi = (float(np.degrees(rp.model.angle_lower[k])),
+                  float(np.degrees(rp.model.angle_upper[k])))
+        a, b = g["range_deg"][j]
+        lines += [f"**Joint ranges are not imposed on the solve**: {j} turns over "
+                  f"[{a:.0f}°, {b:.0f}°], {g['range_excess_deg']:.0f}° beyond its range "
+                  f"[{lo:.0f}°, {hi:.0f}°] (the model's angle_lower/upper); the most of any "
+                  "joint.", ""]
+    elif "range_excess_deg" in g:
+        lines += ["Every joint stays within the model's ranges (angle_lower/upper).", ""]
     if reach is not None:
         lines += [f"Reach margin: the same open-loop flight would still bring the palm within "
                   f"the grasp radius ({rp.grasp_radius:g} m) of a bar up to **{reach:.3f} m** "
@@ -137,6 +149,13 @@ def _strobe(path, rp, z, t_c: float) -> None:
                 grasp_radius=rp.grasp_radius, times=np.asarray(times))
 
 
+def _range_cell(r: dict) -> str:
+    if not r.get("converged") or "range_excess_deg" not in r:
+        return "-"
+    j = r.get("range_excess_joint")
+    return f"{j} {r['range_excess_deg']:.0f}°" if j else "none"
+
+
 def write_ricochet_family(out, rows: list[dict], *, what: str, command: str) -> None:
     """``gait_family.*`` (``what="gap"``) or ``economy.*`` (``what="loss"``): one row per
     continued gait and a plot (share lost, and kinetic energy before the catch or reach
@@ -161,8 +180,8 @@ def write_ricochet_family(out, rows: list[dict], *, what: str, command: str) -> 
         f" **{len(ok)} of {len(rows)} converged.**", "",
         f"| {head} | converged | LM steps | let go [s] | flight [s] | flight length [m] | "
         "COM speed at the let-go [m/s] | E_k before the catch [J] | lost [J] | share lost | "
-        "cost of transport | reach margin [m] | one shot: miss [m] |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        "cost of transport | reach margin [m] | one shot: miss [m] | beyond a joint range |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         c = r["converged"]
         lines.append(
@@ -174,7 +193,7 @@ def write_ricochet_family(out, rows: list[dict], *, what: str, command: str) -> 
             + (f"{100 * r['loss_fraction']:.1f} %" if c else "-") + " | "
             + " | ".join(_fmt(r.get(k) if c else None, f) for k, f in (
                 ("cost_of_transport", ".3f"), ("reach_margin_m", ".3f"),
-                ("single_shot_miss_m", ".1e"))) + " |")
+                ("single_shot_miss_m", ".1e"))) + " | " + _range_cell(r) + " |")
     atomic_write_text(out / f"{stem}.md", "\n".join(lines + [""]))
     if not ok:
         return
