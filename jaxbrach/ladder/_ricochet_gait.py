@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..backend import drop_compiled_programs
 from ..control import ControlPoints, open_loop
 from ..dynamics import energy, floating_energy, palm
 from ..model import Model
@@ -594,6 +595,10 @@ def continue_ricochet(rp: RicochetProblem, z, values, *, what: str, max_steps: i
                  sorted([v for v in values if v < start], reverse=True)):
         cur, zc = rp, np.asarray(z)
         for v in side:
+            # every value is a new problem (its remesh), so its programs compile anew and
+            # are not used again: dropped first, or the process accumulates them until LLVM
+            # cannot map more (a 12-value 9-link run died so at its 10th)
+            drop_compiled_programs()
             progress.phase(f"ricochetal gait: {what} {v:g}")
             if what == "gap":
                 nxt, zn = remesh(cur, zc, step=(v, float(rp.step[1])), dt=dt,
