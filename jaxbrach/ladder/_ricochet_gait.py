@@ -106,20 +106,22 @@ def _points(rp: RicochetProblem, points, t_catch) -> ControlPoints:
                          model_name=rp.model.name)
 
 
-def _run(f, x, t0, h, steps):
-    """(q, v) after ``steps`` RK4 steps of ``h`` s from ``t0`` on the field ``f``."""
-    k = jnp.arange(steps, dtype=x.dtype)
+def _run(f, x, t0, h, steps, path: bool):
+    """``steps`` RK4 steps of ``h`` s from ``t0`` on the field ``f`` from ``x = (q, v)``:
+    the state after them, or with ``path`` every state after a step (steps, len(x))."""
     half = x.shape[0] // 2
 
     def body(y, kk):
         q1, v1 = rk4_step_looped(f, t0 + h * kk, y[:half], y[half:], h)
-        return jnp.concatenate([q1, v1]), None
+        y1 = jnp.concatenate([q1, v1])
+        return y1, (y1 if path else None)
 
-    return jax.lax.scan(body, x, k)[0]
+    end, ys = jax.lax.scan(body, x, jnp.arange(steps, dtype=x.dtype))
+    return ys if path else end
 
 
-def segment_ends(rp: RicochetProblem, points, Xb, Xf, t_r, t_c):
-    """((seg_bar, 2 n), (seg_fly, 2 (n + 2))): every segment's end from its node."""
+def _segments(rp: RicochetProblem, points, Xb, Xf, t_r, t_c, path: bool):
+    """Every segment played from its node (:func:`_run`), the bar's and the flight's."""
     m = rp.model
     cp = _points(rp, points, t_c)
     pinned = vector_field(m, open_loop, cp, None)
@@ -128,43 +130,26 @@ def segment_ends(rp: RicochetProblem, points, Xb, Xf, t_r, t_c):
 
     def bar(i, x):
         return _run(lambda t, q, v: pinned(t, q, v, False), x, i * rp.steps_bar * hb, hb,
-                    rp.steps_bar)
+                    rp.steps_bar, path)
 
     def fly(j, x):
         return _run(lambda t, q, v: flying(t, q, v), x, t_r + j * rp.steps_fly * hf, hf,
-                    rp.steps_fly)
+                    rp.steps_fly, path)
 
-    Eb = jax.vmap(bar)(jnp.arange(rp.seg_bar), Xb)
-    Ef = jax.vmap(fly)(jnp.arange(rp.seg_fly), Xf)
-    return Eb, Ef
+    return (jax.vmap(bar)(jnp.arange(rp.seg_bar), Xb),
+            jax.vmap(fly)(jnp.arange(rp.seg_fly), Xf), hb, hf)
+
+
+def segment_ends(rp: RicochetProblem, points, Xb, Xf, t_r, t_c):
+    """((seg_bar, 2 n), (seg_fly, 2 (n + 2))): every segment's end from its node."""
+    return _segments(rp, points, Xb, Xf, t_r, t_c, False)[:2]
 
 
 def segment_paths(rp: RicochetProblem, points, Xb, Xf, t_r, t_c):
     """``(t_bar (seg_bar steps_bar + 1,) s, bar states (.., 2 n), t_fly s, flight states
     (.., 2 (n + 2)))``: every segment played from its node, its samples joined (at a
     solution the segments meet, so this is the swing on the gait's RK4 grid)."""
-    m = rp.model
-    cp = _points(rp, points, t_c)
-    pinned = vector_field(m, open_loop, cp, None)
-    flying = flight_field(m, open_loop, cp)
-    hb, hf = t_r / (rp.seg_bar * rp.steps_bar), (t_c - t_r) / (rp.seg_fly * rp.steps_fly)
-
-    def path(f, x, t0, h, steps):
-        half = x.shape[0] // 2
-
-        def body(y, kk):
-            q1, v1 = rk4_step_looped(f, t0 + h * kk, y[:half], y[half:], h)
-            y1 = jnp.concatenate([q1, v1])
-            return y1, y1
-
-        return jax.lax.scan(body, x, jnp.arange(steps, dtype=x.dtype))[1]
-
-    Pb = jax.vmap(lambda i, x: path(lambda t, q, v: pinned(t, q, v, False), x,
-                                    i * rp.steps_bar * hb, hb, rp.steps_bar))(
-        jnp.arange(rp.seg_bar), Xb)
-    Pf = jax.vmap(lambda j, x: path(lambda t, q, v: flying(t, q, v), x,
-                                    t_r + j * rp.steps_fly * hf, hf, rp.steps_fly))(
-        jnp.arange(rp.seg_fly), Xf)
+    Pb, Pf, hb, hf = _segments(rp, points, Xb, Xf, t_r, t_c, True)
     Nb, Nf = rp.seg_bar * rp.steps_bar, rp.seg_fly * rp.steps_fly
     tb = hb * jnp.arange(Nb + 1, dtype=Xb.dtype)
     tf = t_r + hf * jnp.arange(Nf + 1, dtype=Xb.dtype)
