@@ -360,6 +360,18 @@ def _(c, t):
              "--out", t / "out"], "command line", "--economy")
 
 
+@case("gait --feedback on a ricochetal ladder")
+def _(c, t):
+    return (["gait", c / "ladders" / "nine_link_ricochetal_regular.toml", "--feedback",
+             "--out", t / "out"], "command line", "--feedback")
+
+
+@case("gait --from-swing 1 on a ricochetal ladder")  # swing 1 hangs by both hands
+def _(c, t):
+    return (["gait", c / "ladders" / "nine_link_ricochetal_regular.toml", "--from-swing", "1",
+             "--out", t / "out"], "command line", "--from-swing")
+
+
 # an output place that cannot be written, refused before the work
 @case("free-swing --out a file")
 def _(c, t):

@@ -78,11 +78,19 @@ def cmd_gait(args) -> int:
     for name, v, hi in (("--noise", args.noise, 10.0), ("--bar-error", args.bar_error, 0.2)):
         if not 0 <= v <= hi:
             raise ConfigError("command line", name, f"a disturbance in [0, {hi:g}]", v)
+    k = args.from_swing
+    if cfg.plans[k - 1].ricochetal:  # refused before the traverse, not after it
+        if k == 1 or not cfg.plans[k - 2].ricochetal:
+            raise ConfigError("command line", "--from-swing", "a ricochetal swing that starts "
+                              "hanging by one hand, after a catch from flight (its swing "
+                              "before ricochetal too)", k)
+        if args.feedback:
+            raise ConfigError("command line", "--feedback", "a continuous ladder: feedback "
+                              "around a ricochetal gait is not built yet", "--feedback")
     out = Path(args.out) if args.out else RUNS / f"gait_{cfg.name}"
     from ..io import prepare_output_dir
 
     prepare_output_dir(out)  # before the solve, not after it
-    k = args.from_swing
     short = dataclasses.replace(cfg, bars=cfg.bars[:k + 1], plans=cfg.plans[:k])
     with Console() as console:
         # the traverse is only the gait's starting point: no stability reports
@@ -178,13 +186,9 @@ def _ricochet_gait(args, path, cfg, swing, out, console) -> int:
     )
     from ..runs import write_ricochet_family, write_ricochet_gait
 
-    if swing.release > 0 or swing.flight is None:
+    if swing.release > 0 or swing.flight is None:  # cmd_gait checked the plans already
         raise ConfigError(str(path), "--from-swing", "a ricochetal swing that starts hanging "
-                          "by one hand, after a catch from flight (swing 2 or later of a "
-                          "ricochetal ladder)", args.from_swing)
-    if args.feedback:
-        raise ConfigError("command line", "--feedback", "a continuous ladder: feedback "
-                          "around a ricochetal gait is not built yet", "--feedback")
+                          "by one hand, after a catch from flight", args.from_swing)
     res = find_ricochet_gait(cfg, swing, max_steps=args.max_steps, n_points=args.points,
                              dt=args.gait_dt or 0.0025, segment_s=args.segment,
                              progress=console)
