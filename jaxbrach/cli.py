@@ -33,6 +33,17 @@ def _on_sigint(signum, frame):
     raise KeyboardInterrupt
 
 
+def _signal_cause(exc: BaseException):
+    """Terminated or KeyboardInterrupt if one is in ``exc``'s chain of causes, else None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        if isinstance(exc, (Terminated, KeyboardInterrupt)):
+            return type(exc) if isinstance(exc, Terminated) else KeyboardInterrupt
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
@@ -50,6 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     except Terminated:
         print("jaxbrach: terminated (SIGTERM)", file=sys.stderr)
         return 143
+    except Exception as exc:  # a signal's exception that Python wrapped on its way: raised
+        # inside __set_name__ during an import it comes out as RuntimeError, its cause ours
+        cause = _signal_cause(exc)
+        if cause is None:
+            raise
+        print(f"jaxbrach: {'terminated (SIGTERM)' if cause is Terminated else 'interrupted'}",
+              file=sys.stderr)
+        return 143 if cause is Terminated else 130
     finally:
         if watchdog is not None:
             watchdog.close()

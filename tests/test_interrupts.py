@@ -78,3 +78,29 @@ def test_sigint_inside_a_long_compiled_call_stops_within_seconds():
     assert "interrupted (SIGINT) while a compiled computation ran" in err
     assert "finished" not in out
     print(f"SIGINT took effect after {waited:.2f} s")
+
+
+def test_a_signal_wrapped_by_python_still_exits_by_its_code(monkeypatch, capsys):
+    """SIGTERM's exception raised inside ``__set_name__`` (a class body being made during
+    an import, as when the signal lands while JAX imports) reaches the CLI as a
+    RuntimeError whose cause is it: the exit is still 143 (and 130 for Ctrl-C), and any
+    other RuntimeError is not swallowed."""
+    import jaxbrach.cli as cli
+
+    def wrapped(exc):
+        def run(argv):
+            class Raise:
+                def __set_name__(self, owner, name):
+                    raise exc
+
+            class Body:  # noqa: F841 - its creation raises
+                a = Raise()
+        return run
+
+    monkeypatch.setattr(cli, "_main", wrapped(cli.Terminated()))
+    assert cli.main([]) == 143 and "terminated" in capsys.readouterr().err
+    monkeypatch.setattr(cli, "_main", wrapped(KeyboardInterrupt()))
+    assert cli.main([]) == 130 and "interrupted" in capsys.readouterr().err
+    monkeypatch.setattr(cli, "_main", wrapped(ValueError("not a signal")))
+    with pytest.raises(RuntimeError):
+        cli.main([])
