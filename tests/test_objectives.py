@@ -144,6 +144,7 @@ def constructed_trajectory(problem, omega=1.3, resolved=True):
                       work=work, failed_at=jnp.asarray(jnp.inf))
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_unresolved_rollouts_are_refused(problems):
     """A rollout whose work-energy residual exceeds 1e-4 of its peak kinetic energy (the
     same constructed motion with no work recorded) costs inf in every stage, exact and

@@ -150,6 +150,7 @@ def test_pyproject_packs_the_configs_where_the_resolver_looks():
     assert rules["force-include"] == {"configs": str(INSTALLED.relative_to(PACKAGE.parent))}
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_an_installed_copy_reads_its_own_configs(tmp_path):
     """The package laid out as the wheel installs it (``_shipped_configs`` inside, no
     ``configs/`` beside it), imported from another directory: names, README paths and

@@ -15,6 +15,7 @@ from jaxbrach.ladder._ricochet_gait import RicochetProblem, catch_of, residual
 from jaxbrach.sim import RK4, flight_palm, simulate, simulate_flight
 
 
+@pytest.mark.slow  # the default suite's 3-minute budget
 def test_the_residual_s_segments_are_the_simulators_swing_and_flight():
     """Nodes taken from jaxbrach.simulate (pinned, open-loop control points) and
     simulate_flight (let go at rest at the pivot) on the same RK4 grid close every segment
