@@ -120,24 +120,37 @@ def _run(f, x, t0, h, steps, path: bool):
     return ys if path else end
 
 
-def _segments(rp: RicochetProblem, points, Xb, Xf, t_r, t_c, path: bool):
-    """Every segment played from its node (:func:`_run`), the bar's and the flight's."""
-    m = rp.model
+def _fields(rp: RicochetProblem, points, t_c):
+    """The pinned and the floating tree's fields under the points on ``[0, t_c + tail_s]``."""
     cp = _points(rp, points, t_c)
-    pinned = vector_field(m, open_loop, cp, None)
-    flying = flight_field(m, open_loop, cp)
-    hb, hf = t_r / (rp.seg_bar * rp.steps_bar), (t_c - t_r) / (rp.seg_fly * rp.steps_fly)
+    pinned = vector_field(rp.model, open_loop, cp, None)
+    return (lambda t, q, v: pinned(t, q, v, False), flight_field(rp.model, open_loop, cp))
 
-    def bar(i, x):
-        return _run(lambda t, q, v: pinned(t, q, v, False), x, i * rp.steps_bar * hb, hb,
-                    rp.steps_bar, path)
 
-    def fly(j, x):
-        return _run(lambda t, q, v: flying(t, q, v), x, t_r + j * rp.steps_fly * hf, hf,
-                    rp.steps_fly, path)
+def _bar_runs(rp: RicochetProblem, points, Xb, t_r, t_c, path: bool):
+    """Every bar segment played from its node (:func:`_run`), RK4 steps of ``t_r /
+    (seg_bar steps_bar)`` s; ``(ends or paths, step s)``."""
+    pinned, _ = _fields(rp, points, t_c)
+    hb = t_r / (rp.seg_bar * rp.steps_bar)
+    return jax.vmap(lambda i, x: _run(pinned, x, i * rp.steps_bar * hb, hb, rp.steps_bar,
+                                      path))(jnp.arange(rp.seg_bar), Xb), hb
 
-    return (jax.vmap(bar)(jnp.arange(rp.seg_bar), Xb),
-            jax.vmap(fly)(jnp.arange(rp.seg_fly), Xf), hb, hf)
+
+def _fly_runs(rp: RicochetProblem, points, Xf, t_r, t_end, t_c, path: bool):
+    """Every flight segment played from its node over ``[t_r, t_end]`` (RK4 steps of
+    ``(t_end - t_r) / (seg_fly steps_fly)`` s), the points on ``[0, t_c + tail_s]``;
+    ``(ends or paths, step s)``."""
+    _, flying = _fields(rp, points, t_c)
+    hf = (t_end - t_r) / (rp.seg_fly * rp.steps_fly)
+    return jax.vmap(lambda j, x: _run(flying, x, t_r + j * rp.steps_fly * hf, hf,
+                                      rp.steps_fly, path))(jnp.arange(rp.seg_fly), Xf), hf
+
+
+def _segments(rp: RicochetProblem, points, Xb, Xf, t_r, t_c, path: bool):
+    """Every segment played from its node, the bar's and the flight's, and their steps."""
+    B, hb = _bar_runs(rp, points, Xb, t_r, t_c, path)
+    F, hf = _fly_runs(rp, points, Xf, t_r, t_c, t_c, path)
+    return B, F, hb, hf
 
 
 def segment_ends(rp: RicochetProblem, points, Xb, Xf, t_r, t_c):
@@ -267,9 +280,9 @@ def _single_shot(z, rp: RicochetProblem):
     points, Xb, _, t_r, t_c = rp.unpack(z)
     one = dataclasses.replace(rp, seg_bar=1, steps_bar=rp.seg_bar * rp.steps_bar, seg_fly=1,
                               steps_fly=rp.seg_fly * rp.steps_fly)
-    Eb, _ = segment_ends(one, points, Xb[:1], jnp.zeros((1, 2 * (n + 2)), z.dtype), t_r, t_c)
+    Eb = _bar_runs(one, points, Xb[:1], t_r, t_c, False)[0]
     x = let_go_state(Eb[0, :n], Eb[0, n:])
-    Ef = segment_ends(one, points, Xb[:1], x[None], t_r, t_c)[1]
+    Ef = _fly_runs(one, points, x[None], t_r, t_c, t_c, False)[0]
     miss, q1, qd1, ke0, ke1 = catch_of(rp, Ef[-1])
     gap = _gap(rp, jnp.concatenate([q1, qd1]), Xb[0], slice(0, n))
     return miss, gap, jnp.stack([ke0, ke1])
@@ -359,13 +372,12 @@ def return_map_fn(rp: RicochetProblem, z):
                               steps_fly=rp.seg_fly * rp.steps_fly)
     step = jnp.asarray(rp.step, points.dtype)
 
-    def fly_to(y0, T):
-        return segment_ends(one, points, y0[None, :2 * n], y0[None], t_r, T)[1][0]
+    def fly_to(y0, T):  # the flight to T, the points as the gait plays them
+        return _fly_runs(one, points, y0[None], t_r, T, t_c, False)[0][0]
 
     def F(x):
         q0, qd0, o = x[:n], x[n:2 * n], x[2 * n:]
-        Eb, _ = segment_ends(one, points, jnp.concatenate([q0, qd0])[None],
-                             jnp.zeros((1, 2 * (n + 2)), x.dtype), t_r, t_c)
+        Eb = _bar_runs(one, points, jnp.concatenate([q0, qd0])[None], t_r, t_c, False)[0]
         y0 = let_go_state(Eb[0, :n], Eb[0, n:]).at[:2].add(o)
 
         def g(T):
@@ -401,13 +413,12 @@ def palm_beyond(rp: RicochetProblem, z) -> tuple[np.ndarray, np.ndarray, np.ndar
         points, Xb, Xf, t_r, t_c = rp.unpack(z)
         _, _, tf, Pf = segment_paths(rp, points, Xb, Xf, t_r, t_c)
         hf = (t_c - t_r) / (rp.seg_fly * rp.steps_fly)
-        cp = _points(rp, points, t_c)
-        flying = flight_field(m, open_loop, cp)
+        _, flying = _fields(rp, points, t_c)
         k = jnp.arange(_BEYOND, dtype=z.dtype)
 
         def body(y, kk):
             h = jnp.minimum(hf, jnp.maximum(t_c + rp.tail_s - (t_c + hf * kk), 0.0))
-            q1, v1 = rk4_step_looped(lambda t, q, v: flying(t, q, v), t_c + hf * kk,
+            q1, v1 = rk4_step_looped(flying, t_c + hf * kk,
                                      y[:n + 2], y[n + 2:], h)
             y1 = jnp.concatenate([q1, v1])
             return y1, (y1, t_c + hf * kk + h)
