@@ -178,6 +178,15 @@ def ricochet_paths(rp: RicochetProblem, z):
     return _paths_jit(rp, *rp.unpack(jnp.asarray(z)))
 
 
+def mesh(t_r: float, t_c: float, dt: float, segment_s: float) -> dict:
+    """Segments of about ``segment_s`` s and RK4 steps of about ``dt`` s for a bar part of
+    ``t_r`` s and a flight to ``t_c``: :class:`RicochetProblem`'s four counts."""
+    seg_bar = max(1, int(round(t_r / segment_s)))
+    seg_fly = max(1, int(round((t_c - t_r) / segment_s)))
+    return {"seg_bar": seg_bar, "steps_bar": max(1, int(round(t_r / seg_bar / dt))),
+            "seg_fly": seg_fly, "steps_fly": max(1, int(round((t_c - t_r) / seg_fly / dt)))}
+
+
 def remesh(rp: RicochetProblem, z, *, step=None, dt: float, segment_s: float):
     """``(rp', z')``: the gait ``z`` on new segments of about ``segment_s`` s and RK4 steps
     of about ``dt`` s for its own ``t_r`` and ``T_c`` (e.g. after a continuation step lengthened
@@ -187,12 +196,9 @@ def remesh(rp: RicochetProblem, z, *, step=None, dt: float, segment_s: float):
     points, Xb, Xf, t_r, t_c = rp.unpack(jnp.asarray(z))
     tb, Pb, tf, Pf = (np.asarray(a) for a in _paths_jit(rp, points, Xb, Xf, t_r, t_c))
     t_r, t_c = float(t_r), float(t_c)
-    seg_bar = max(1, int(round(t_r / segment_s)))
-    seg_fly = max(1, int(round((t_c - t_r) / segment_s)))
-    new = dataclasses.replace(
-        rp, step=rp.step if step is None else np.asarray(step, float), seg_bar=seg_bar,
-        steps_bar=max(1, int(round(t_r / seg_bar / dt))), seg_fly=seg_fly,
-        steps_fly=max(1, int(round((t_c - t_r) / seg_fly / dt))))
+    new = dataclasses.replace(rp, step=rp.step if step is None else np.asarray(step, float),
+                              **mesh(t_r, t_c, dt, segment_s))
+    seg_bar, seg_fly = new.seg_bar, new.seg_fly
 
     def at(ts, t, P):
         return np.stack([np.interp(ts, t, P[:, i]) for i in range(P.shape[1])], axis=1)
@@ -336,14 +342,12 @@ def ricochet_from_swing(cfg, res, *, step, n_points: int = 12, dt: float = 0.002
     tau = np.concatenate([np.asarray(res.traj.tau), np.asarray(fl.tau)[1:]])[:, list(joints)]
     cp = fit_control_points(t, tau, n_points, (0.0, t_c + RicochetProblem.tail_s), joints,
                             model.name)
-    seg_bar = max(1, int(round(t_r / segment_s)))
-    seg_fly = max(1, int(round((t_c - t_r) / segment_s)))
     rp = RicochetProblem(
         model=model.replace(anchor=jnp.zeros(2, model.mass.dtype)),
-        step=np.asarray(step, float), joints=joints, n_points=n_points, seg_bar=seg_bar,
-        steps_bar=max(1, int(round(t_r / seg_bar / dt))), seg_fly=seg_fly,
-        steps_fly=max(1, int(round((t_c - t_r) / seg_fly / dt))),
+        step=np.asarray(step, float), joints=joints, n_points=n_points,
+        **mesh(t_r, t_c, dt, segment_s),
         torque_limit=tuple(float(model.torque_limit[j]) for j in joints))
+    seg_bar, seg_fly = rp.seg_bar, rp.seg_fly
     tb = t_r / seg_bar * np.arange(seg_bar)
     ib = np.abs(t_b[None, :] - tb[:, None]).argmin(axis=1)
     Xb = np.concatenate([np.asarray(res.traj.q)[ib], np.asarray(res.traj.qd)[ib]], axis=1)
